@@ -1,0 +1,73 @@
+//! `sylva demo`: the main job on built-in defaults. Today it explores the default tree world in
+//! 3D and in 2D with random teleport goals and reports maps, statistics and speed; later issues
+//! add policies and learned agents to it.
+
+use crate::config;
+use crate::error::Result;
+use crate::export::{self, SimSummary};
+use crate::grid::{ground_spec, GridSpec};
+use crate::io::OutDir;
+use crate::robot::{Mode, RobotConfig};
+use crate::sensor::LidarConfig;
+use crate::sim::{map_spec, Route, Sim, SimConfig};
+use crate::world::{World, WorldConfig};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+pub const DEFAULT_WORLD: &str = "tree-sparse-1";
+
+/// Run the demo into `out` (replacing an earlier demo report there).
+pub fn run(out: &Path, goals: usize, mut progress: impl FnMut(&str, usize, usize)) -> Result<PathBuf> {
+    let marker = out.join("demo.md");
+    let replace = out.is_dir() && marker.is_file();
+    let dir = OutDir::create(out, replace)?;
+    let (wc, _) = config::load::<WorldConfig>("worlds", DEFAULT_WORLD)?;
+    let world = World::build(&wc, None)?;
+    let map = crate::grid::MapConfig::default();
+    let mk = |lidar: &str| -> Result<SimConfig> {
+        Ok(SimConfig {
+            lidar: config::load::<LidarConfig>("lidars", lidar)?.0,
+            map: map.clone(),
+            robot: RobotConfig::default(),
+            noise: 1,
+            mode: Mode::Teleport,
+            seed: 7,
+            keep_scans: false,
+        })
+    };
+    let route = Route::Random(goals);
+    let mut rows: Vec<(SimSummary, f64)> = Vec::new();
+
+    let s3: GridSpec<3> = map_spec(&world, &map);
+    let t = Instant::now();
+    let mut sim3 = Sim::<3>::new(&world, mk("os1-16")?)?;
+    sim3.run(&route, |k, n| progress("3D", k, n))?;
+    let secs3 = t.elapsed().as_secs_f64();
+    std::fs::create_dir_all(dir.path("3d")).map_err(|e| crate::Error::io("demo", e))?;
+    let gt3 = world.ground_truth(&s3);
+    rows.push((export::write_sim(&sim3, &gt3, DEFAULT_WORLD, &dir.path("3d"))?, secs3));
+    drop(sim3);
+
+    let t = Instant::now();
+    let mut sim2 = Sim::<2>::new(&world, mk("planar-360")?)?;
+    sim2.run(&route, |k, n| progress("2D", k, n))?;
+    let secs2 = t.elapsed().as_secs_f64();
+    std::fs::create_dir_all(dir.path("2d")).map_err(|e| crate::Error::io("demo", e))?;
+    let gt2 = world.ground_truth_2d(&ground_spec(&s3), sim2.cfg.lidar.height);
+    rows.push((export::write_sim(&sim2, &gt2, DEFAULT_WORLD, &dir.path("2d"))?, secs2));
+
+    crate::io::write_atomic(&dir.path("demo.md"), |w| {
+        writeln!(w, "# sylva demo\n")?;
+        writeln!(w, "World `{DEFAULT_WORLD}` ({} trees, seed {}), {} random teleport goals, localization noise level 1.\n", world.assets.len(), world.seed, goals)?;
+        writeln!(w, "| dims | scans | discovered | known voxels | occupied (p>0.8) | GT voxels | observed cuboids | wall time (s) |")?;
+        writeln!(w, "|---|---|---|---|---|---|---|---|")?;
+        for (s, secs) in &rows {
+            writeln!(w, "| {}D | {} | {:.1} % | {} | {} | {} | {} | {:.2} |", s.dims, s.scans, 100.0 * s.discovered_ratio, s.known_voxels, s.occupied_voxels, s.gt_voxels, s.observed_cuboids, secs)?;
+        }
+        writeln!(w, "\n## 3D top view (ground projection; red: trajectory, blue: start)\n\n![3D](3d/topview.png)\n")?;
+        writeln!(w, "## 2D map\n\n![2D](2d/topview.png)\n")?;
+        writeln!(w, "Each folder holds the full `simulate` output (map.npy, gt.npy, stats.csv, map.ply, ...).")
+    })?;
+    dir.commit()
+}

@@ -1,0 +1,176 @@
+//! Writing a simulation's results (the `simulate` output folder, issue #2 §7).
+
+use crate::error::Result;
+use crate::grid::{traverse, Cell, Grid, GridSpec, TernaryGrid};
+use crate::io::{write_atomic, write_npy, write_ply, Image};
+use std::path::Path;
+use crate::sim::{Project, Sim};
+use std::io::Write;
+
+/// Grid metadata written beside every array (`grid.json`).
+pub fn grid_json<const D: usize>(spec: &GridSpec<D>, cuboid: usize) -> serde_json::Value {
+    serde_json::json!({
+        "origin": spec.origin.to_vec(),
+        "res": spec.res,
+        "shape": spec.shape.to_vec(),
+        "cuboid": cuboid,
+        "axes": if D == 3 { "x,y,z" } else { "x,y" },
+        "order": "C",
+    })
+}
+
+pub fn write_json(path: &std::path::Path, v: &serde_json::Value) -> Result<()> {
+    write_atomic(path, |w| {
+        serde_json::to_writer_pretty(&mut *w, v)?;
+        writeln!(w)
+    })
+}
+
+/// Top view: the ground projection (unknown grey, free white, occupied black) with the
+/// trajectory in red, +y up, one pixel per cell.
+pub fn topview(proj: &TernaryGrid, trajectory: &[[f32; 2]]) -> Image {
+    let [nx, ny] = proj.spec.shape;
+    let mut img = Image::new(nx, ny, [150, 150, 150]);
+    for i in 0..nx {
+        for j in 0..ny {
+            let c = match proj.get([i, j]) {
+                Cell::Unknown => continue,
+                Cell::Free => [255, 255, 255],
+                Cell::Occupied => [0, 0, 0],
+            };
+            img.put(i, ny - 1 - j, c);
+        }
+    }
+    for w in trajectory.windows(2) {
+        traverse(&proj.spec, w[0], w[1], |_, c, _| {
+            img.put(c[0], ny - 1 - c[1], [220, 30, 30]);
+            true
+        });
+    }
+    if let Some(p) = trajectory.first() {
+        if let Some(c) = crate::grid::projection_cell(&proj.spec, *p) {
+            for (di, dj) in [(0i64, 0i64), (1, 0), (-1, 0), (0, 1), (0, -1)] {
+                let (x, y) = (c[0] as i64 + di, c[1] as i64 + dj);
+                if x >= 0 && y >= 0 {
+                    img.put(x as usize, ny - 1 - (y as usize).min(ny - 1), [30, 60, 220]);
+                }
+            }
+        }
+    }
+    img
+}
+
+/// Counts reported by `simulate` (and printed as `summary.json`).
+#[derive(Debug, serde::Serialize)]
+pub struct SimSummary {
+    pub world: String,
+    pub seed: u64,
+    pub dims: usize,
+    pub scans: usize,
+    pub points: usize,
+    pub known_voxels: usize,
+    pub occupied_voxels: usize,
+    pub gt_voxels: usize,
+    pub observed_cuboids: usize,
+    pub discovered_ratio: f64,
+    pub path_m: f32,
+    pub sim_time_s: f32,
+}
+
+/// Write every `simulate` output into the folder `dir` (see README: simulate).
+pub fn write_sim<const D: usize>(
+    sim: &Sim<'_, D>,
+    gt: &Grid<u8, D>,
+    world_name: &str,
+    dir: &Path,
+) -> Result<SimSummary>
+where
+    for<'a> Sim<'a, D>: Project,
+{
+    let spec = sim.map.spec;
+    let cfg = &sim.cfg.map;
+    let probs = sim.map.probabilities();
+    write_npy(&dir.join("map.npy"), &spec.shape, &probs)?;
+    write_npy(&dir.join("gt.npy"), &gt.spec.shape, &gt.data)?;
+    write_json(&dir.join("grid.json"), &grid_json(&spec, cfg.cuboid))?;
+
+    let observed = sim.stats.observed();
+    write_atomic(&dir.join("stats.csv"), |w| {
+        writeln!(w, "i,j,k,n_obs,r_min,n_omega,sigma_theta")?;
+        for (c, s) in &observed {
+            let k = if D == 3 { c[2] } else { 0 };
+            let r_min = if s.r_min.is_finite() { s.r_min } else { sim.cfg.lidar.max_range };
+            writeln!(w, "{},{},{},{},{},{},{}", c[0], c[1], k, s.n_obs, r_min, s.n_omega, s.sigma_theta)?;
+        }
+        Ok(())
+    })?;
+
+    write_atomic(&dir.join("trajectory.csv"), |w| {
+        writeln!(w, "scan,t,x,y,z,yaw,est_x,est_y,est_z,est_yaw")?;
+        for r in &sim.trajectory {
+            let (a, b) = (r.truth, r.est);
+            writeln!(w, "{},{:.3},{},{},{},{},{},{},{},{}", r.scan, r.t, a.x, a.y, a.z, a.yaw, b.x, b.y, b.z, b.yaw)?;
+        }
+        Ok(())
+    })?;
+
+    write_atomic(&dir.join("assets.csv"), |w| {
+        writeln!(w, "id,kind,model,x,y,yaw,scale_xy,scale_z")?;
+        for (id, a) in sim.world.assets.iter().enumerate() {
+            let p = a.placement;
+            let kind = serde_json::to_value(a.kind).unwrap();
+            writeln!(w, "{id},{},{},{},{},{},{},{}", kind.as_str().unwrap(), a.model, p.x, p.y, p.yaw, p.scale_xy, p.scale_z)?;
+        }
+        Ok(())
+    })?;
+
+    let proj = sim.project();
+    let traj: Vec<[f32; 2]> = sim.trajectory.iter().map(|r| [r.truth.x, r.truth.y]).collect();
+    topview(&proj, &traj).save(&dir.join("topview.png"))?;
+
+    let z2d = sim.cfg.lidar.height;
+    let occupied: Vec<[f32; 3]> = (0..spec.len())
+        .filter(|&i| sim.map.is_known(i) && probs[i] > cfg.display_threshold)
+        .map(|i| {
+            let c = spec.centre(spec.unlinear(i));
+            if D == 3 { [c[0], c[1], c[2]] } else { [c[0], c[1], z2d] }
+        })
+        .collect();
+    write_ply(&dir.join("map.ply"), &occupied)?;
+
+    if sim.cfg.keep_scans {
+        let dir = dir.join("scans");
+        std::fs::create_dir_all(&dir).map_err(|e| crate::Error::io(format!("creating {}", dir.display()), e))?;
+        let mut origins = Vec::with_capacity(sim.scans.len() * 3);
+        for (k, s) in sim.scans.iter().enumerate() {
+            let flat: Vec<f32> = s.points.iter().flat_map(|p| p.p).collect();
+            write_npy(&dir.join(format!("scan_{k:05}.npy")), &[s.points.len(), 3], &flat)?;
+            origins.extend_from_slice(&s.origin);
+        }
+        write_npy(&dir.join("origins.npy"), &[sim.scans.len(), 3], &origins)?;
+    }
+
+    let roi = roi(sim.world.half());
+    let path_m = traj.windows(2).map(|w| crate::robot::husky::dist(w[0], w[1])).sum();
+    let summary = SimSummary {
+        world: world_name.to_string(),
+        seed: sim.world.seed,
+        dims: D,
+        scans: sim.trajectory.len(),
+        points: sim.scans.iter().map(|s| s.points.len()).sum(),
+        known_voxels: sim.map.known_count(),
+        occupied_voxels: occupied.len(),
+        gt_voxels: gt.data.iter().filter(|&&v| v != 0).count(),
+        observed_cuboids: observed.len(),
+        discovered_ratio: proj.discovered_ratio(roi),
+        path_m,
+        sim_time_s: sim.time,
+    };
+    write_json(&dir.join("summary.json"), &serde_json::to_value(&summary).unwrap())?;
+    Ok(summary)
+}
+
+/// The region of interest's ground box: the interior, one cuboid (1 m) from the walls (SPEC §1).
+pub fn roi(half: f32) -> ([f32; 2], [f32; 2]) {
+    ([-half + 1.0, -half + 1.0], [half - 1.0, half - 1.0])
+}

@@ -1,0 +1,157 @@
+//! Dense grids in 2D and 3D (one type family, generic over the dimension `D`), the exact
+//! traversal, the log-odds occupancy map, and the ground projection with its costmap and
+//! frontiers (SPEC §3).
+
+mod map;
+mod projection;
+mod traversal;
+
+pub use map::{MapConfig, OccupancyMap, ScanPoint, SensorModel};
+pub use projection::{cell_at as projection_cell, Cell, TernaryGrid, NEIGHBOURS8};
+pub use traversal::traverse;
+
+/// Geometry of a dense axis-aligned grid: min corner, cell size, cells per axis.
+/// Linear indices are C order (last axis fastest), matching `.npy` files with axes x, y(, z).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GridSpec<const D: usize> {
+    pub origin: [f32; D],
+    pub res: f32,
+    pub shape: [usize; D],
+}
+
+impl<const D: usize> GridSpec<D> {
+    pub fn new(origin: [f32; D], res: f32, shape: [usize; D]) -> Self {
+        assert!(res > 0.0 && shape.iter().all(|&n| n > 0), "degenerate grid");
+        GridSpec { origin, res, shape }
+    }
+
+    /// A grid covering `[lo, hi)` with cells of `res`, `lo` snapped down and `hi` up to
+    /// multiples of `align` (so grids of different resolutions share one origin, SPEC §4).
+    pub fn covering(lo: [f32; D], hi: [f32; D], res: f32, align: f32) -> Self {
+        let mut origin = [0.0; D];
+        let mut shape = [0; D];
+        for a in 0..D {
+            let o = (lo[a] / align).floor() * align;
+            let top = (hi[a] / align).ceil() * align;
+            origin[a] = o;
+            shape[a] = (((top - o) / res).round() as usize).max(1);
+        }
+        GridSpec { origin, res, shape }
+    }
+
+    pub fn len(&self) -> usize {
+        self.shape.iter().product()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Strides of the C-order layout.
+    pub fn strides(&self) -> [usize; D] {
+        let mut s = [1; D];
+        for a in (0..D.saturating_sub(1)).rev() {
+            s[a] = s[a + 1] * self.shape[a + 1];
+        }
+        s
+    }
+
+    /// Cell coordinates of a point (may be outside the grid).
+    #[inline]
+    pub fn cell_of(&self, p: [f32; D]) -> [i64; D] {
+        let mut c = [0; D];
+        for a in 0..D {
+            c[a] = ((p[a] - self.origin[a]) / self.res).floor() as i64;
+        }
+        c
+    }
+
+    #[inline]
+    pub fn contains_cell(&self, c: [i64; D]) -> bool {
+        (0..D).all(|a| c[a] >= 0 && (c[a] as usize) < self.shape[a])
+    }
+
+    /// Linear index of an in-grid cell.
+    #[inline]
+    pub fn linear(&self, c: [usize; D]) -> usize {
+        let mut i = 0;
+        for a in 0..D {
+            i = i * self.shape[a] + c[a];
+        }
+        i
+    }
+
+    /// Linear index of the cell holding `p`, if inside.
+    #[inline]
+    pub fn index_of(&self, p: [f32; D]) -> Option<usize> {
+        let c = self.cell_of(p);
+        self.contains_cell(c).then(|| self.linear(c.map(|v| v as usize)))
+    }
+
+    /// Cell coordinates of a linear index.
+    pub fn unlinear(&self, mut i: usize) -> [usize; D] {
+        let mut c = [0; D];
+        for a in (0..D).rev() {
+            c[a] = i % self.shape[a];
+            i /= self.shape[a];
+        }
+        c
+    }
+
+    /// Centre of a cell in world coordinates.
+    #[inline]
+    pub fn centre(&self, c: [usize; D]) -> [f32; D] {
+        let mut p = [0.0; D];
+        for a in 0..D {
+            p[a] = self.origin[a] + (c[a] as f32 + 0.5) * self.res;
+        }
+        p
+    }
+
+    /// Max corner of the grid.
+    pub fn max_corner(&self) -> [f32; D] {
+        let mut p = self.origin;
+        for a in 0..D {
+            p[a] += self.shape[a] as f32 * self.res;
+        }
+        p
+    }
+}
+
+/// A dense grid of values over a [`GridSpec`].
+#[derive(Clone, Debug)]
+pub struct Grid<T, const D: usize> {
+    pub spec: GridSpec<D>,
+    pub data: Vec<T>,
+}
+
+impl<T: Clone, const D: usize> Grid<T, D> {
+    pub fn filled(spec: GridSpec<D>, value: T) -> Self {
+        Grid { data: vec![value; spec.len()], spec }
+    }
+}
+
+impl<T, const D: usize> Grid<T, D> {
+    pub fn from_fn(spec: GridSpec<D>, f: impl FnMut(usize) -> T) -> Self {
+        Grid { data: (0..spec.len()).map(f).collect(), spec }
+    }
+
+    #[inline]
+    pub fn get(&self, c: [usize; D]) -> &T {
+        &self.data[self.spec.linear(c)]
+    }
+
+    #[inline]
+    pub fn get_mut(&mut self, c: [usize; D]) -> &mut T {
+        let i = self.spec.linear(c);
+        &mut self.data[i]
+    }
+}
+
+/// A 2D cell index as (i, j).
+pub type Cell2 = [usize; 2];
+
+/// Drop the last axis of a 3D spec (the ground plane of a 3D grid).
+pub fn ground_spec(spec: &GridSpec<3>) -> GridSpec<2> {
+    GridSpec::new([spec.origin[0], spec.origin[1]], spec.res, [spec.shape[0], spec.shape[1]])
+}

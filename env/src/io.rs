@@ -1,0 +1,148 @@
+//! Output files: `.npy` arrays (npyz), PLY point clouds, PNG images, and the staging folder
+//! that makes every `--out` appear whole or not at all.
+
+use crate::error::{Error, Result};
+use std::fs;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+/// An output folder written under a temporary name and renamed into place on `commit`, so a
+/// failure never leaves a half-written result. Dropped without commit, it removes itself.
+pub struct OutDir {
+    pub tmp: PathBuf,
+    pub dest: PathBuf,
+    committed: bool,
+}
+
+impl OutDir {
+    /// Check `dest` (must not be a file, nor a non-empty folder unless `replace`) and create
+    /// the staging folder beside it.
+    pub fn create(dest: &Path, replace: bool) -> Result<OutDir> {
+        let shown = dest.display();
+        if dest.is_file() {
+            return Err(Error::input(format!("--out {shown}: exists and is a file (give a folder path that does not exist)")));
+        }
+        if dest.is_dir() && !replace && fs::read_dir(dest).map(|mut d| d.next().is_some()).unwrap_or(true) {
+            return Err(Error::input(format!("--out {shown}: folder exists and is not empty (give a new path)")));
+        }
+        let parent = match dest.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+            _ => PathBuf::from("."),
+        };
+        fs::create_dir_all(&parent).map_err(|e| Error::input(format!("--out {shown}: cannot create {}: {e}", parent.display())))?;
+        let name = dest.file_name().ok_or_else(|| Error::input(format!("--out {shown}: not a folder name")))?;
+        let tmp = parent.join(format!(".{}.tmp-{}", name.to_string_lossy(), std::process::id()));
+        let _ = fs::remove_dir_all(&tmp);
+        fs::create_dir(&tmp).map_err(|e| Error::input(format!("--out {shown}: cannot write in {}: {e}", parent.display())))?;
+        Ok(OutDir { tmp, dest: dest.to_path_buf(), committed: false })
+    }
+
+    pub fn path(&self, name: &str) -> PathBuf {
+        self.tmp.join(name)
+    }
+
+    /// Move the finished folder into place.
+    pub fn commit(mut self) -> Result<PathBuf> {
+        if self.dest.is_dir() {
+            fs::remove_dir_all(&self.dest).map_err(|e| Error::io(format!("replacing {}", self.dest.display()), e))?;
+        }
+        fs::rename(&self.tmp, &self.dest).map_err(|e| Error::io(format!("renaming into {}", self.dest.display()), e))?;
+        self.committed = true;
+        Ok(self.dest.clone())
+    }
+}
+
+impl Drop for OutDir {
+    fn drop(&mut self) {
+        if !self.committed {
+            let _ = fs::remove_dir_all(&self.tmp);
+        }
+    }
+}
+
+/// Write a file atomically: to `path.tmp`, then rename.
+pub fn write_atomic(path: &Path, f: impl FnOnce(&mut BufWriter<fs::File>) -> std::io::Result<()>) -> Result<()> {
+    let tmp = path.with_extension(format!("{}.tmp", path.extension().map(|e| e.to_string_lossy()).unwrap_or_default()));
+    let ctx = || format!("writing {}", path.display());
+    let file = fs::File::create(&tmp).map_err(|e| Error::io(ctx(), e))?;
+    let mut w = BufWriter::new(file);
+    let res = f(&mut w).and_then(|_| w.flush());
+    drop(w);
+    if let Err(e) = res {
+        let _ = fs::remove_file(&tmp);
+        return Err(Error::io(ctx(), e));
+    }
+    fs::rename(&tmp, path).map_err(|e| Error::io(ctx(), e))
+}
+
+/// Write a C-order `.npy` array of any npyz-serializable element type.
+pub fn write_npy<T: npyz::AutoSerialize + Copy>(path: &Path, shape: &[usize], data: &[T]) -> Result<()> {
+    assert_eq!(shape.iter().product::<usize>(), data.len());
+    let shape: Vec<u64> = shape.iter().map(|&v| v as u64).collect();
+    write_atomic(path, |w| {
+        use npyz::WriterBuilder;
+        let mut out = npyz::WriteOptions::new().default_dtype().shape(&shape).writer(w).begin_nd()?;
+        out.extend(data.iter().copied())?;
+        out.finish()
+    })
+}
+
+/// Read a float32 `.npy` array of shape (N, 3) (or empty), as in `scans/`.
+pub fn read_points_npy(path: &Path) -> Result<Vec<[f32; 3]>> {
+    let bytes = fs::read(path).map_err(|e| Error::user_io(path, e))?;
+    let npy = npyz::NpyFile::new(&bytes[..]).map_err(|e| Error::input(format!("{}: not a .npy file: {e}", path.display())))?;
+    let shape = npy.shape().to_vec();
+    let ok_shape = (shape.len() == 2 && shape[1] == 3) || (shape.len() == 1 && shape[0] == 0);
+    if !ok_shape {
+        return Err(Error::input(format!("{}: shape {:?}, expected (N, 3)", path.display(), shape)));
+    }
+    let data: Vec<f32> = npy
+        .into_vec()
+        .map_err(|e| Error::input(format!("{}: expected float32 data: {e}", path.display())))?;
+    Ok(data.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect())
+}
+
+/// Binary little-endian PLY with one vertex per point (CloudCompare, MeshLab).
+pub fn write_ply(path: &Path, points: &[[f32; 3]]) -> Result<()> {
+    write_atomic(path, |w| {
+        write!(
+            w,
+            "ply\nformat binary_little_endian 1.0\ncomment sylva occupied voxel centres\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\nend_header\n",
+            points.len()
+        )?;
+        for p in points {
+            for v in p {
+                w.write_all(&v.to_le_bytes())?;
+            }
+        }
+        Ok(())
+    })
+}
+
+/// An RGB image to be saved as PNG.
+pub struct Image {
+    pub width: usize,
+    pub height: usize,
+    pub rgb: Vec<u8>,
+}
+
+impl Image {
+    pub fn new(width: usize, height: usize, fill: [u8; 3]) -> Self {
+        Image { width, height, rgb: fill.repeat(width * height) }
+    }
+
+    #[inline]
+    pub fn put(&mut self, x: usize, y: usize, c: [u8; 3]) {
+        if x < self.width && y < self.height {
+            let i = 3 * (y * self.width + x);
+            self.rgb[i..i + 3].copy_from_slice(&c);
+        }
+    }
+
+    pub fn save(&self, path: &Path) -> Result<()> {
+        let img = image::RgbImage::from_raw(self.width as u32, self.height as u32, self.rgb.clone()).expect("buffer size");
+        write_atomic(path, |w| {
+            img.write_to(w, image::ImageFormat::Png).map_err(std::io::Error::other)
+        })
+    }
+}

@@ -1,0 +1,22 @@
+//! sylva-env: the simulated exploration environment (SPEC §1–§4, §7).
+//!
+//! Data flow of one scan: a [`world::World`] (parry3d scene + ground truth) is sensed by a
+//! [`sensor::Lidar`] from the [`robot`]'s pose; the returned points update the
+//! [`grid::OccupancyMap`] (log-odds, OctoMap sensor model) and the [`stats::ViewpointStats`].
+//! 2D and 3D share the code: grids are generic over the dimension `D`.
+
+pub mod bench;
+pub mod config;
+pub mod demo;
+pub mod error;
+pub mod export;
+pub mod grid;
+pub mod io;
+pub mod robot;
+pub mod scans;
+pub mod sensor;
+pub mod sim;
+pub mod stats;
+pub mod world;
+
+pub use error::{Error, Result};

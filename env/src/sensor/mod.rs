@@ -1,0 +1,150 @@
+//! The lidar: presets as data, beam geometry, ray casting against the scene, range noise
+//! (SPEC §2, thesis Table 3.1).
+
+mod noise;
+
+pub use noise::RangeNoise;
+
+use crate::error::{check_range, Result};
+use crate::grid::ScanPoint;
+use crate::robot::Pose;
+use crate::world::Scene;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// A lidar preset (configs/lidars/*.toml).
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct LidarConfig {
+    pub name: String,
+    /// Vertical channels; 1 with `planar = true` for a 2D lidar.
+    pub channels: usize,
+    /// Vertical field of view, degrees (channels evenly spaced from min to max inclusive).
+    #[serde(default)]
+    pub fov_min_deg: f32,
+    #[serde(default)]
+    pub fov_max_deg: f32,
+    /// Beams per revolution over 360°.
+    pub azimuth_samples: usize,
+    pub rate_hz: f32,
+    pub min_range: f32,
+    pub max_range: f32,
+    /// Mount height of the optical centre above the ground (SPEC: 0.42 m).
+    pub height: f32,
+    /// A single horizontal plane (for 2D worlds).
+    #[serde(default)]
+    pub planar: bool,
+    #[serde(default)]
+    pub range_noise: RangeNoise,
+}
+
+impl crate::config::Validate for LidarConfig {
+    fn validate(&self, f: &str) -> Result<()> {
+        check_range(f, "channels", self.channels, 1, 1024)?;
+        check_range(f, "azimuth_samples", self.azimuth_samples, 1, 1 << 16)?;
+        check_range(f, "fov_min_deg", self.fov_min_deg, -90.0, 90.0)?;
+        check_range(f, "fov_max_deg", self.fov_max_deg, self.fov_min_deg, 90.0)?;
+        check_range(f, "rate_hz", self.rate_hz, 0.1, 1000.0)?;
+        check_range(f, "min_range", self.min_range, 0.0, 10.0)?;
+        check_range(f, "max_range", self.max_range, self.min_range + 0.01, 1000.0)?;
+        check_range(f, "height", self.height, 0.0, 10.0)?;
+        if self.planar && self.channels != 1 {
+            return Err(crate::Error::input(format!(
+                "{f}: `channels` = {} but a planar lidar has exactly 1 channel",
+                self.channels
+            )));
+        }
+        self.range_noise.validate(f)
+    }
+}
+
+/// A lidar ready to scan: the preset plus its unit beam directions in the sensor frame.
+#[derive(Clone, Debug)]
+pub struct Lidar {
+    pub config: LidarConfig,
+    dirs: Vec<[f32; 3]>,
+}
+
+/// Rays per noise stream: fixed, so the noise does not depend on the thread count.
+const RAYS_PER_STREAM: usize = 256;
+
+/// One scan in the map frame: the (estimated) sensor origin and the returned points.
+#[derive(Clone, Debug)]
+pub struct Scan<const D: usize> {
+    pub origin: [f32; D],
+    pub points: Vec<ScanPoint<D>>,
+}
+
+impl Lidar {
+    pub fn new(config: LidarConfig) -> Self {
+        let mut dirs = Vec::with_capacity(config.channels * config.azimuth_samples);
+        for c in 0..config.channels {
+            let el = if config.channels == 1 || config.planar {
+                if config.planar { 0.0 } else { config.fov_min_deg.to_radians() }
+            } else {
+                let t = c as f32 / (config.channels - 1) as f32;
+                (config.fov_min_deg + t * (config.fov_max_deg - config.fov_min_deg)).to_radians()
+            };
+            for a in 0..config.azimuth_samples {
+                let az = a as f32 * std::f32::consts::TAU / config.azimuth_samples as f32;
+                dirs.push([el.cos() * az.cos(), el.cos() * az.sin(), el.sin()]);
+            }
+        }
+        Lidar { config, dirs }
+    }
+
+    pub fn beams(&self) -> usize {
+        self.dirs.len()
+    }
+
+    /// Cast every beam from the true pose and return noisy ranges (NaN: no return), in beam
+    /// order. `seed` fixes the noise of this scan.
+    pub fn ranges(&self, scene: &Scene, truth: &Pose, seed: u64) -> Vec<f32> {
+        let cfg = &self.config;
+        let origin = [truth.x, truth.y, truth.z + cfg.height];
+        let (s, c) = truth.yaw.sin_cos();
+        self.dirs
+            .par_chunks(RAYS_PER_STREAM)
+            .enumerate()
+            .flat_map_iter(|(chunk, dirs)| {
+                let mut rng = ChaCha8Rng::seed_from_u64(seed);
+                rng.set_stream(chunk as u64);
+                let out: Vec<f32> = dirs
+                    .iter()
+                    .map(|d| {
+                        let w = [c * d[0] - s * d[1], s * d[0] + c * d[1], d[2]];
+                        match scene.cast(origin, w, cfg.max_range) {
+                            Some(r0) if r0 > cfg.min_range => cfg.range_noise.apply(r0, cfg.min_range, &mut rng),
+                            _ => f32::NAN,
+                        }
+                    })
+                    .collect();
+                out
+            })
+            .collect()
+    }
+
+    /// Points (map frame, placed with the estimated pose) of a 3D scan.
+    pub fn scan3(&self, scene: &Scene, truth: &Pose, est: &Pose, seed: u64, ground_z: f32) -> Scan<3> {
+        let ranges = self.ranges(scene, truth, seed);
+        let origin = [est.x, est.y, est.z + self.config.height];
+        let (s, c) = est.yaw.sin_cos();
+        let points = self
+            .dirs
+            .iter()
+            .zip(&ranges)
+            .filter(|(_, r)| !r.is_nan())
+            .map(|(d, &r)| {
+                let p = [
+                    origin[0] + r * (c * d[0] - s * d[1]),
+                    origin[1] + r * (s * d[0] + c * d[1]),
+                    origin[2] + r * d[2],
+                ];
+                ScanPoint { p, ground: p[2] < ground_z }
+            })
+            .collect();
+        Scan { origin, points }
+    }
+}

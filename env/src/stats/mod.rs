@@ -1,0 +1,141 @@
+//! Viewpoint statistics per cuboid (SPEC §7, thesis §5.2.1, eq 5.1–5.5), 2D and 3D.
+
+use crate::grid::{traverse, GridSpec, ScanPoint};
+use rayon::prelude::*;
+use serde::Serialize;
+use std::sync::atomic::{AtomicU32, Ordering::Relaxed};
+
+/// Azimuth sectors of Ω (SPEC §7: m = 32).
+pub const SECTORS: u32 = 32;
+
+/// The statistics of one cell, as reported (eq 5.1–5.5).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct CellStats {
+    pub n_obs: u32,
+    /// Closest viewpoint distance; `f32::INFINITY` if never seen.
+    pub r_min: f32,
+    pub n_omega: u32,
+    pub sigma_theta: f32,
+}
+
+/// Statistics grid aligned with the cuboid grid (one cell = one cuboid).
+///
+/// Per scan, each cell crossed by a ray is updated once with the viewpoint O and its centre C.
+/// The update depends only on (O, C), so whichever ray claims the cell first (per-cell stamp,
+/// as in the map) gives the same result for any thread count.
+pub struct ViewpointStats<const D: usize> {
+    pub spec: GridSpec<D>,
+    n_obs: Vec<AtomicU32>,
+    r_min: Vec<AtomicU32>,
+    omega: Vec<AtomicU32>,
+    sum_u: Vec<[AtomicU32; D]>,
+    stamp: Vec<AtomicU32>,
+    epoch: u32,
+    rays_per_task: usize,
+}
+
+fn atomic_f32(v: f32) -> AtomicU32 {
+    AtomicU32::new(v.to_bits())
+}
+
+#[inline]
+fn load_f32(a: &AtomicU32) -> f32 {
+    f32::from_bits(a.load(Relaxed))
+}
+
+/// Ω sector of the viewpoint O seen from C (eq 5.3): ⌊(θ + π)·m/2π⌋ mod m.
+#[inline]
+pub fn sector(dx: f32, dy: f32) -> u32 {
+    let theta = dy.atan2(dx);
+    let s = ((theta + std::f32::consts::PI) * SECTORS as f32 / std::f32::consts::TAU).floor();
+    (s as i64).rem_euclid(SECTORS as i64) as u32
+}
+
+impl<const D: usize> ViewpointStats<D> {
+    pub fn new(spec: GridSpec<D>, rays_per_task: usize) -> Self {
+        let n = spec.len();
+        ViewpointStats {
+            n_obs: (0..n).map(|_| AtomicU32::new(0)).collect(),
+            r_min: (0..n).map(|_| atomic_f32(f32::INFINITY)).collect(),
+            omega: (0..n).map(|_| AtomicU32::new(0)).collect(),
+            sum_u: (0..n).map(|_| std::array::from_fn(|_| atomic_f32(0.0))).collect(),
+            stamp: (0..n).map(|_| AtomicU32::new(0)).collect(),
+            epoch: 0,
+            rays_per_task,
+            spec,
+        }
+    }
+
+    /// Update with one scan: the rays from `origin` to every returned point.
+    pub fn integrate(&mut self, origin: [f32; D], points: &[ScanPoint<D>]) {
+        self.epoch += 1;
+        let epoch = self.epoch;
+        let this = &*self;
+        let walk = |chunk: &[ScanPoint<D>]| {
+            for pt in chunk {
+                traverse(&this.spec, origin, pt.p, |i, c, _| {
+                    let s = &this.stamp[i];
+                    let old = s.load(Relaxed);
+                    if old != epoch && s.compare_exchange(old, epoch, Relaxed, Relaxed).is_ok() {
+                        this.observe(i, this.spec.centre(c), origin);
+                    }
+                    true
+                });
+            }
+        };
+        if points.len() > self.rays_per_task {
+            points.par_chunks(self.rays_per_task).for_each(walk);
+        } else {
+            walk(points);
+        }
+    }
+
+    /// Eq 5.1–5.4 for one (cell, viewpoint) pair; the caller owns cell `i` for this scan.
+    #[inline]
+    fn observe(&self, i: usize, c: [f32; D], o: [f32; D]) {
+        let mut v = [0.0f32; D];
+        let mut r2 = 0.0;
+        for a in 0..D {
+            v[a] = o[a] - c[a];
+            r2 += v[a] * v[a];
+        }
+        let r = r2.sqrt();
+        self.n_obs[i].store(self.n_obs[i].load(Relaxed) + 1, Relaxed);
+        if r < load_f32(&self.r_min[i]) {
+            self.r_min[i].store(r.to_bits(), Relaxed);
+        }
+        let bit = 1u32 << sector(v[0], v[1]);
+        self.omega[i].store(self.omega[i].load(Relaxed) | bit, Relaxed);
+        if r > 0.0 {
+            for a in 0..D {
+                let s = &self.sum_u[i][a];
+                s.store((load_f32(s) + v[a] / r).to_bits(), Relaxed);
+            }
+        }
+    }
+
+    /// The statistics of cell `i` (eq 5.5: σ_θ = 1 − R/k, 0 when k ≤ 1).
+    pub fn get(&self, i: usize) -> CellStats {
+        let k = self.n_obs[i].load(Relaxed);
+        let r = self.sum_u[i].iter().map(|a| load_f32(a).powi(2)).sum::<f32>().sqrt();
+        CellStats {
+            n_obs: k,
+            r_min: load_f32(&self.r_min[i]),
+            n_omega: self.omega[i].load(Relaxed).count_ones(),
+            sigma_theta: if k <= 1 { 0.0 } else { (1.0 - r / k as f32).max(0.0) },
+        }
+    }
+
+    /// Observed cells (n_obs > 0) with their cell coordinates, in C order.
+    pub fn observed(&self) -> Vec<([usize; D], CellStats)> {
+        (0..self.spec.len())
+            .filter(|&i| self.n_obs[i].load(Relaxed) > 0)
+            .map(|i| (self.spec.unlinear(i), self.get(i)))
+            .collect()
+    }
+
+    /// Σ n_obs over all cells (for summaries).
+    pub fn total_observations(&self) -> u64 {
+        self.n_obs.par_iter().map(|a| a.load(Relaxed) as u64).sum()
+    }
+}

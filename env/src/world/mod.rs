@@ -1,0 +1,305 @@
+//! Procedural natural worlds (SPEC §1, thesis §3.2.1): a Poisson cluster point process places
+//! assets (rect, cross, helicoid, tree) on a walled ground plane; the scene lives in parry3d
+//! for ray casting; the ground truth is the assets' surface shell voxelized at any resolution.
+
+pub mod mesh;
+mod scene;
+pub mod tree;
+
+pub use mesh::{HelicoidParams, Mesh, Placement};
+pub use scene::Scene;
+pub use tree::TreeParams;
+
+use crate::error::{check_range, Error, Result};
+use crate::grid::{Grid, GridSpec};
+use parry3d::bounding_volume::Aabb;
+use parry3d::math::Vec3;
+use parry3d::query::details::intersection_test_aabb_triangle;
+use parry3d::shape::Triangle;
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// Asset types (SPEC §1).
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum AssetKind {
+    Rect,
+    Cross,
+    Helicoid,
+    Tree,
+}
+
+/// How assets are laid out.
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum Layout {
+    /// Poisson cluster point process.
+    Cluster,
+    /// One asset at the origin, unrotated and unscaled (FRONT / LAT experiments).
+    Single,
+}
+
+/// A world preset (configs/worlds/*.toml). Defaults are SPEC §1's.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct WorldConfig {
+    pub asset: AssetKind,
+    #[serde(default = "d_layout")]
+    pub layout: Layout,
+    #[serde(default = "d_n_assets")]
+    pub n_assets: usize,
+    /// Seed of the placement: the thesis's "spatial distribution" (1, 2, 3); `--seed` overrides.
+    #[serde(default = "d_distribution")]
+    pub distribution: u64,
+    /// Side of the square ground plane, metres (window [-size/2, size/2]²).
+    #[serde(default = "d_size")]
+    pub size: f32,
+    #[serde(default = "d_wall_height")]
+    pub wall_height: f32,
+    /// Walls stand this far inside the window, so that their returns land in the border voxels.
+    #[serde(default = "d_wall_inset")]
+    pub wall_inset: f32,
+    #[serde(default = "d_cluster_radius")]
+    pub cluster_radius: f32,
+    /// Parents per 50 assets (rounded, at least 1).
+    #[serde(default = "d_parents")]
+    pub parents_per_50: f32,
+    #[serde(default = "d_min_spacing")]
+    pub min_spacing: f32,
+    /// Asset centres keep at least `edge_margin` from the walls.
+    #[serde(default = "d_edge_margin")]
+    pub edge_margin: f32,
+    /// The robot's start position, and the clearance kept from any asset centre.
+    #[serde(default)]
+    pub start: [f32; 2],
+    #[serde(default)]
+    pub start_yaw: f32,
+    #[serde(default = "d_start_clearance")]
+    pub start_clearance: f32,
+    #[serde(default = "d_scale")]
+    pub scale_xy: [f32; 2],
+    #[serde(default = "d_scale")]
+    pub scale_z: [f32; 2],
+    #[serde(default)]
+    pub tree: TreeParams,
+    #[serde(default)]
+    pub helicoid: HelicoidParams,
+}
+
+fn d_layout() -> Layout { Layout::Cluster }
+fn d_n_assets() -> usize { 25 }
+fn d_distribution() -> u64 { 1 }
+fn d_size() -> f32 { 60.0 }
+fn d_wall_height() -> f32 { 6.0 }
+fn d_wall_inset() -> f32 { 0.05 }
+fn d_cluster_radius() -> f32 { 8.0 }
+fn d_parents() -> f32 { 3.0 }
+fn d_min_spacing() -> f32 { 2.5 }
+fn d_edge_margin() -> f32 { 2.0 }
+fn d_start_clearance() -> f32 { 3.0 }
+fn d_scale() -> [f32; 2] { [0.7, 1.3] }
+
+impl crate::config::Validate for WorldConfig {
+    fn validate(&self, f: &str) -> Result<()> {
+        check_range(f, "n_assets", self.n_assets, 1, 1000)?;
+        check_range(f, "size", self.size, 10.0, 1000.0)?;
+        check_range(f, "wall_height", self.wall_height, 6.0, 100.0)?;
+        check_range(f, "wall_inset", self.wall_inset, 0.0, 1.0)?;
+        check_range(f, "cluster_radius", self.cluster_radius, 0.1, self.size)?;
+        check_range(f, "parents_per_50", self.parents_per_50, 0.01, 50.0)?;
+        check_range(f, "min_spacing", self.min_spacing, 0.0, self.size / 2.0)?;
+        check_range(f, "edge_margin", self.edge_margin, 0.0, self.size / 4.0)?;
+        check_range(f, "start_clearance", self.start_clearance, 0.0, self.size / 2.0)?;
+        let half = self.size / 2.0 - 1.0;
+        check_range(f, "start[0]", self.start[0], -half, half)?;
+        check_range(f, "start[1]", self.start[1], -half, half)?;
+        for (k, r) in [("scale_xy", self.scale_xy), ("scale_z", self.scale_z)] {
+            check_range(f, &format!("{k}[0]"), r[0], 0.05, 20.0)?;
+            check_range(f, &format!("{k}[1]"), r[1], r[0], 20.0)?;
+        }
+        let t = &self.tree;
+        check_range(f, "tree.models", t.models, 1, 1000)?;
+        check_range(f, "tree.height[0]", t.height[0], 0.5, 50.0)?;
+        check_range(f, "tree.height[1]", t.height[1], t.height[0], 50.0)?;
+        check_range(f, "tree.attractors", t.attractors, 1, 100_000)?;
+        check_range(f, "tree.step", t.step, 0.01, 5.0)?;
+        check_range(f, "tree.kill", t.kill, 0.0, t.influence)?;
+        let h = &self.helicoid;
+        check_range(f, "helicoid.turns", h.turns, 0.1, 50.0)?;
+        check_range(f, "helicoid.outer_radius", h.outer_radius, h.cone_radius, 20.0)?;
+        check_range(f, "helicoid.thickness", h.thickness, 0.001, h.height)?;
+        check_range(f, "helicoid.samples_per_turn", h.samples_per_turn, 3, 1024)?;
+        Ok(())
+    }
+}
+
+/// One placed asset.
+#[derive(Clone, Debug, Serialize)]
+pub struct Asset {
+    pub kind: AssetKind,
+    /// Tree model index (0 for other kinds).
+    pub model: usize,
+    pub placement: Placement,
+    /// Triangle range of this asset in the world mesh.
+    pub triangles: std::ops::Range<usize>,
+}
+
+/// A built world: its assets, their merged mesh, and the ray-casting scene.
+pub struct World {
+    pub config: WorldConfig,
+    pub seed: u64,
+    pub assets: Vec<Asset>,
+    pub mesh: Mesh,
+    pub scene: Scene,
+}
+
+impl World {
+    /// Build the world of `config`, placement drawn with `seed` (default: its distribution).
+    pub fn build(config: &WorldConfig, seed: Option<u64>) -> Result<World> {
+        let seed = seed.unwrap_or(config.distribution);
+        let placements = match config.layout {
+            Layout::Single => vec![(Placement { x: 0.0, y: 0.0, yaw: 0.0, scale_xy: 1.0, scale_z: 1.0 }, 0)],
+            Layout::Cluster => place(config, seed)?,
+        };
+        // Tree models are grown once each, in parallel; a model's shape depends on its index only.
+        let mut used: Vec<usize> = placements.iter().map(|p| p.1).collect();
+        used.sort_unstable();
+        used.dedup();
+        let base = |kind: AssetKind, model: usize| match kind {
+            AssetKind::Rect => mesh::rect(2.0, 2.0, 2.0),
+            AssetKind::Cross => mesh::cross(2.0, 0.4, 2.0),
+            AssetKind::Helicoid => mesh::helicoid(&config.helicoid),
+            AssetKind::Tree => tree::tree(model as u64, &config.tree),
+        };
+        let models: Vec<(usize, Mesh)> = used.par_iter().map(|&m| (m, base(config.asset, m))).collect();
+        let mut world_mesh = Mesh::default();
+        let mut assets = Vec::with_capacity(placements.len());
+        for (placement, model) in placements {
+            let start = world_mesh.triangles.len();
+            let m = &models.iter().find(|(k, _)| *k == model).unwrap().1;
+            world_mesh.append_transformed(m, &placement);
+            assets.push(Asset { kind: config.asset, model, placement, triangles: start..world_mesh.triangles.len() });
+        }
+        let scene = Scene::new(&world_mesh, config.size / 2.0 - config.wall_inset, config.wall_height);
+        Ok(World { config: config.clone(), seed, assets, mesh: world_mesh, scene })
+    }
+
+    /// Half side of the window.
+    pub fn half(&self) -> f32 {
+        self.config.size / 2.0
+    }
+
+    /// The 3D map / ground-truth grid of this world at `res`: the window, from the ground up to
+    /// `height`, origin aligned to multiples of `align` (the cuboid size).
+    pub fn grid3(&self, res: f32, height: f32, align: f32) -> GridSpec<3> {
+        let h = self.half();
+        GridSpec::covering([-h, -h, 0.0], [h, h, height], res, align)
+    }
+
+    /// Ground truth (SPEC §1): 1 where an asset's surface passes through the voxel. Voxels are
+    /// half-open boxes [min, max): a face exactly on a voxel boundary belongs to the voxel above
+    /// it, as a point on it would.
+    pub fn ground_truth(&self, spec: &GridSpec<3>) -> Grid<u8, 3> {
+        let tris = &self.mesh.triangles;
+        let verts = &self.mesh.vertices;
+        let eps = spec.res * 1e-4;
+        let marked: Vec<Vec<u32>> = tris
+            .par_chunks(1024)
+            .map(|chunk| {
+                let mut out = Vec::new();
+                for t in chunk {
+                    let [a, b, c] = t.map(|i| verts[i as usize]);
+                    let tri = Triangle::new(Vec3::from(a), Vec3::from(b), Vec3::from(c));
+                    let lo: [f32; 3] = std::array::from_fn(|k| a[k].min(b[k]).min(c[k]));
+                    let hi: [f32; 3] = std::array::from_fn(|k| a[k].max(b[k]).max(c[k]));
+                    let (clo, chi) = (spec.cell_of(lo), spec.cell_of(hi));
+                    let mut r = [(0i64, 0i64); 3];
+                    for k in 0..3 {
+                        r[k] = (clo[k].max(0), chi[k].min(spec.shape[k] as i64 - 1));
+                    }
+                    if (0..3).any(|k| r[k].0 > r[k].1) {
+                        continue;
+                    }
+                    for i in r[0].0..=r[0].1 {
+                        for j in r[1].0..=r[1].1 {
+                            for k in r[2].0..=r[2].1 {
+                                let c = [i as usize, j as usize, k as usize];
+                                let mn = spec.centre(c).map(|v| v - spec.res / 2.0);
+                                let mx = mn.map(|v| v + spec.res - eps);
+                                let aabb = Aabb::new(Vec3::from(mn), Vec3::from(mx));
+                                if intersection_test_aabb_triangle(&aabb, &tri) {
+                                    out.push(spec.linear(c) as u32);
+                                }
+                            }
+                        }
+                    }
+                }
+                out
+            })
+            .collect();
+        let mut gt = Grid::filled(*spec, 0u8);
+        for v in marked {
+            for i in v {
+                gt.data[i as usize] = 1;
+            }
+        }
+        gt
+    }
+
+    /// 2D ground truth: the world sliced at height `z` (the lidar's), i.e. the voxel layer of
+    /// the 3D shell at `res` that contains `z`.
+    pub fn ground_truth_2d(&self, spec: &GridSpec<2>, z: f32) -> Grid<u8, 2> {
+        let k = (z / spec.res).floor();
+        let s3 = GridSpec::new([spec.origin[0], spec.origin[1], k * spec.res], spec.res, [spec.shape[0], spec.shape[1], 1]);
+        let g = self.ground_truth(&s3);
+        Grid { spec: *spec, data: g.data }
+    }
+}
+
+/// Poisson cluster process (SPEC §1): parents uniform in the window, children uniform in a disc
+/// of `cluster_radius` around a random parent, rejected outside the window, closer than
+/// `min_spacing` to another asset, or within `start_clearance` of the start.
+fn place(c: &WorldConfig, seed: u64) -> Result<Vec<(Placement, usize)>> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let lim = c.size / 2.0 - c.edge_margin;
+    let n_parents = ((c.n_assets as f32 * c.parents_per_50 / 50.0).round() as usize).max(1);
+    let parents: Vec<[f32; 2]> =
+        (0..n_parents).map(|_| [rng.random_range(-lim..=lim), rng.random_range(-lim..=lim)]).collect();
+    let mut out: Vec<(Placement, usize)> = Vec::with_capacity(c.n_assets);
+    let mut attempts = 0usize;
+    while out.len() < c.n_assets {
+        attempts += 1;
+        if attempts > 200_000 {
+            return Err(Error::input(format!(
+                "world: could not place {} assets with min_spacing {} m in a {} m window (placed {}); lower n_assets or min_spacing",
+                c.n_assets, c.min_spacing, c.size, out.len()
+            )));
+        }
+        let p = parents[rng.random_range(0..n_parents)];
+        let r = c.cluster_radius * rng.random::<f32>().sqrt();
+        let a = rng.random_range(0.0..std::f32::consts::TAU);
+        let (x, y) = (p[0] + r * a.cos(), p[1] + r * a.sin());
+        if x.abs() > lim || y.abs() > lim {
+            continue;
+        }
+        let d2 = |q: [f32; 2]| (q[0] - x).powi(2) + (q[1] - y).powi(2);
+        if d2(c.start) < c.start_clearance.powi(2) {
+            continue;
+        }
+        if out.iter().any(|(q, _)| d2([q.x, q.y]) < c.min_spacing.powi(2)) {
+            continue;
+        }
+        let placement = Placement {
+            x,
+            y,
+            yaw: rng.random_range(0.0..std::f32::consts::TAU),
+            scale_xy: rng.random_range(c.scale_xy[0]..=c.scale_xy[1]),
+            scale_z: rng.random_range(c.scale_z[0]..=c.scale_z[1]),
+        };
+        let model = if c.asset == AssetKind::Tree { rng.random_range(0..c.tree.models) } else { 0 };
+        out.push((placement, model));
+    }
+    Ok(out)
+}

@@ -1,0 +1,59 @@
+//! The ray-casting scene: all assets in one parry3d `TriMesh` (its BVH does the culling), plus
+//! the ground plane and the four walls, which are the inside of an axis-aligned box and are
+//! intersected in closed form.
+
+use super::Mesh;
+use parry3d::math::Vec3;
+use parry3d::query::{Ray, RayCast};
+use parry3d::shape::TriMesh;
+
+pub struct Scene {
+    assets: Option<TriMesh>,
+    /// Walls at x, y = ±half; the ground at z = 0.
+    half: f32,
+    wall_height: f32,
+}
+
+impl Scene {
+    pub fn new(mesh: &Mesh, half: f32, wall_height: f32) -> Self {
+        let assets = (!mesh.triangles.is_empty()).then(|| {
+            let v = mesh.vertices.iter().map(|p| Vec3::from(*p)).collect();
+            TriMesh::new(v, mesh.triangles.clone()).expect("asset mesh is valid")
+        });
+        Scene { assets, half, wall_height }
+    }
+
+    /// Distance along the unit direction `d` from `o` to the first surface, if within `max`.
+    #[inline]
+    pub fn cast(&self, o: [f32; 3], d: [f32; 3], max: f32) -> Option<f32> {
+        let mut t = max;
+        let mut hit = false;
+        if d[2] < 0.0 {
+            let tg = -o[2] / d[2];
+            if tg < t {
+                t = tg;
+                hit = true;
+            }
+        }
+        // Exit through the walls: the nearer of the x and y slabs, if below the wall top.
+        let mut tw = f32::INFINITY;
+        for a in 0..2 {
+            if d[a] > 0.0 {
+                tw = tw.min((self.half - o[a]) / d[a]);
+            } else if d[a] < 0.0 {
+                tw = tw.min((-self.half - o[a]) / d[a]);
+            }
+        }
+        if tw < t && o[2] + tw * d[2] <= self.wall_height {
+            t = tw;
+            hit = true;
+        }
+        if let Some(m) = &self.assets {
+            let ray = Ray::new(Vec3::from(o), Vec3::from(d));
+            if let Some(ta) = m.cast_local_ray(&ray, t, true) {
+                return Some(ta);
+            }
+        }
+        hit.then_some(t)
+    }
+}

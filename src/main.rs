@@ -1,0 +1,261 @@
+//! `sylva`: the command-line interface. Thin: parses flags, calls the crates, reports.
+
+use clap::{Parser, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
+use std::path::PathBuf;
+use std::process::ExitCode;
+use sylva_env::config;
+use sylva_env::error::{Error, Result};
+use sylva_env::grid::ground_spec;
+use sylva_env::io::OutDir;
+use sylva_env::robot::Mode;
+use sylva_env::sensor::LidarConfig;
+use sylva_env::sim::{map_spec, Route, Sim, SimConfig, SimFile};
+use sylva_env::world::{World, WorldConfig};
+
+#[derive(Parser)]
+#[command(name = "sylva", version, about = "Learning where a robot should go next so that its 3D map is as good as possible")]
+struct Cli {
+    /// Worker threads (default: all cores). Results do not depend on it.
+    #[arg(long, global = true)]
+    threads: Option<usize>,
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Drive a robot with a lidar through a world; write the map, ground truth, statistics.
+    Simulate(SimulateArgs),
+    /// Integrate saved scans (`simulate --scans`) into a fresh map.
+    Map(MapArgs),
+    /// The main job on built-in defaults: writes a report folder and prints its path.
+    Demo {
+        #[arg(long, default_value = "sylva-demo")]
+        out: PathBuf,
+        /// Random teleport goals per run.
+        #[arg(long, default_value_t = 40)]
+        goals: usize,
+    },
+    /// Measure throughput.
+    Bench {
+        #[command(subcommand)]
+        what: BenchCmd,
+    },
+}
+
+#[derive(clap::Args)]
+struct SimulateArgs {
+    /// World preset (configs/worlds/, e.g. tree-sparse-1, cross-single) or a .toml path.
+    #[arg(long, default_value = "tree-sparse-1")]
+    world: String,
+    /// Re-draw the asset placement with this seed (default: the preset's distribution).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Localization-noise level (Table 3.2).
+    #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u8).range(0..=2))]
+    noise: u8,
+    #[arg(long, default_value = "teleport", value_parser = ["teleport", "husky"])]
+    mode: String,
+    /// random:N | waypoints:FILE.csv | front:ID | lat:ID
+    #[arg(long, default_value = "random:20")]
+    route: String,
+    /// Also write every scan's points (scans/scan_00000.npy ...) and origins.npy.
+    #[arg(long)]
+    scans: bool,
+    /// 3 (os1-16 lidar, 3D map) or 2 (planar-360 lidar, 2D map of the world sliced at lidar height).
+    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u8).range(2..=3))]
+    dims: u8,
+    /// Lidar preset (configs/lidars/) or .toml path; default os1-16 in 3D, planar-360 in 2D.
+    #[arg(long)]
+    lidar: Option<String>,
+    /// TOML with [map] and [robot] tables overriding the defaults.
+    #[arg(long)]
+    config: Option<String>,
+    /// Seed of the run's randomness (range and localization noise, random goals).
+    #[arg(long, default_value_t = 0)]
+    run_seed: u64,
+    /// Output folder (must not exist, or be empty).
+    #[arg(long)]
+    out: PathBuf,
+}
+
+#[derive(clap::Args)]
+struct MapArgs {
+    /// A `scans/` folder written by `simulate --scans`.
+    #[arg(long)]
+    scans: PathBuf,
+    /// Voxel size, metres.
+    #[arg(long, default_value_t = 0.1)]
+    res: f32,
+    /// TOML with a [map] table (sensor model, ground filter).
+    #[arg(long)]
+    config: Option<String>,
+    /// Output array M.npy (M.json is written beside it).
+    #[arg(long)]
+    out: PathBuf,
+}
+
+#[derive(Subcommand)]
+enum BenchCmd {
+    /// Scans per second, 3D (os1-16) and 2D (planar-360), end to end.
+    Sim {
+        #[arg(long)]
+        json: bool,
+        #[arg(long, default_value = "tree-sparse-1")]
+        world: String,
+        #[arg(long, default_value_t = 300)]
+        scans_3d: usize,
+        #[arg(long, default_value_t = 5000)]
+        scans_2d: usize,
+    },
+}
+
+fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            if matches!(e.kind(), clap::error::ErrorKind::DisplayHelp | clap::error::ErrorKind::DisplayVersion) {
+                print!("{e}");
+                return ExitCode::SUCCESS;
+            }
+            // One line: clap's first line names the flag and what is allowed.
+            let text = e.render().to_string();
+            eprintln!("{}", text.lines().next().unwrap_or("error: bad arguments"));
+            return ExitCode::from(2);
+        }
+    };
+    if let Some(n) = cli.threads {
+        if n == 0 || rayon::ThreadPoolBuilder::new().num_threads(n).build_global().is_err() {
+            eprintln!("error: --threads {n}: must be at least 1");
+            return ExitCode::from(2);
+        }
+    }
+    match run(cli.cmd) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(if e.is_input() { 2 } else { 1 })
+        }
+    }
+}
+
+fn bar(len: usize, what: &str) -> ProgressBar {
+    let pb = ProgressBar::new(len as u64);
+    pb.set_style(ProgressStyle::with_template("{msg:>10} [{bar:30}] {pos}/{len} {elapsed}<{eta}").unwrap().progress_chars("=> "));
+    pb.set_message(what.to_string());
+    pb
+}
+
+fn run(cmd: Cmd) -> Result<()> {
+    match cmd {
+        Cmd::Simulate(a) => simulate(a),
+        Cmd::Map(a) => map(a),
+        Cmd::Demo { out, goals } => {
+            let pb = bar(goals + 1, "demo");
+            let path = sylva_env::demo::run(&out, goals, |what, k, n| {
+                pb.set_message(format!("demo {what}"));
+                pb.set_length(n as u64);
+                pb.set_position(k as u64);
+            })?;
+            pb.finish_and_clear();
+            println!("{}", path.join("demo.md").display());
+            Ok(())
+        }
+        Cmd::Bench { what: BenchCmd::Sim { json, world, scans_3d, scans_2d } } => {
+            let b = sylva_env::bench::bench_sim(&world, scans_3d.max(1), scans_2d.max(1))?;
+            if json {
+                println!("{}", serde_json::to_string(&b).unwrap());
+            } else {
+                println!("{}", serde_json::to_string_pretty(&b).unwrap());
+            }
+            Ok(())
+        }
+    }
+}
+
+fn load_sim_file(path: &Option<String>) -> Result<SimFile> {
+    match path {
+        None => Ok(SimFile::default()),
+        Some(p) => {
+            let text = std::fs::read_to_string(p).map_err(|e| Error::user_io(std::path::Path::new(p), e))?;
+            config::parse::<SimFile>(&text, p)
+        }
+    }
+}
+
+fn simulate(a: SimulateArgs) -> Result<()> {
+    let (wc, world_label) = config::load::<WorldConfig>("worlds", &a.world)?;
+    let file = load_sim_file(&a.config)?;
+    let lidar_name = a.lidar.clone().unwrap_or_else(|| if a.dims == 2 { "planar-360".into() } else { "os1-16".into() });
+    let (lidar, _) = config::load::<LidarConfig>("lidars", &lidar_name)?;
+    let route: Route = a.route.parse()?;
+    let mode: Mode = a.mode.parse().map_err(Error::input)?;
+    let out = OutDir::create(&a.out, false)?;
+    let world = World::build(&wc, a.seed)?;
+    let cfg = SimConfig { lidar, map: file.map, robot: file.robot, noise: a.noise as usize, mode, seed: a.run_seed, keep_scans: a.scans };
+    let pb = bar(1, "simulate");
+    let progress = |k: usize, n: usize| {
+        pb.set_length(n as u64);
+        pb.set_position(k as u64);
+    };
+    let name = a.world.clone();
+    let summary = if a.dims == 3 {
+        let mut sim = Sim::<3>::new(&world, cfg)?;
+        sim.run(&route, progress)?;
+        pb.set_message("writing");
+        let gt = world.ground_truth(&sim.map.spec);
+        sylva_env::export::write_sim(&sim, &gt, &name, &out.tmp)?
+    } else {
+        let mut sim = Sim::<2>::new(&world, cfg)?;
+        sim.run(&route, progress)?;
+        pb.set_message("writing");
+        let s3 = map_spec::<3>(&world, &sim.cfg.map);
+        let gt = world.ground_truth_2d(&ground_spec(&s3), sim.cfg.lidar.height);
+        sylva_env::export::write_sim(&sim, &gt, &name, &out.tmp)?
+    };
+    pb.finish_and_clear();
+    let dest = out.commit()?;
+    println!(
+        "{}: {} ({world_label}), {} scans, discovered {:.1} %, {} occupied voxels -> {}",
+        if a.dims == 3 { "3D" } else { "2D" },
+        summary.world,
+        summary.scans,
+        100.0 * summary.discovered_ratio,
+        summary.occupied_voxels,
+        dest.display()
+    );
+    Ok(())
+}
+
+fn map(a: MapArgs) -> Result<()> {
+    if !(a.res > 0.0 && a.res <= 10.0) {
+        return Err(Error::input(format!("--res {}: must be in (0, 10] metres", a.res)));
+    }
+    if a.out.extension().is_none_or(|e| e != "npy") {
+        return Err(Error::input(format!("--out {}: expected a path ending in .npy", a.out.display())));
+    }
+    if a.out.exists() {
+        return Err(Error::input(format!("--out {}: exists (give a new path)", a.out.display())));
+    }
+    let mut file = load_sim_file(&a.config)?;
+    file.map.res = a.res;
+    let scans = sylva_env::scans::SavedScans::read(&a.scans)?;
+    let spec = scans.bounds(a.res);
+    let t = std::time::Instant::now();
+    let m = scans.integrate(spec, &file.map);
+    let secs = t.elapsed().as_secs_f64();
+    let probs = m.probabilities();
+    if let Some(dir) = a.out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| Error::user_io(dir, e))?;
+    }
+    let json_path = a.out.with_extension("json");
+    let mut meta = sylva_env::export::grid_json(&spec, file.map.cuboid);
+    meta["scans"] = scans.scans.len().into();
+    meta["points"] = scans.scans.iter().map(|s| s.len()).sum::<usize>().into();
+    meta["integrate_s"] = secs.into();
+    sylva_env::export::write_json(&json_path, &meta)?;
+    sylva_env::io::write_npy(&a.out, &spec.shape, &probs)?;
+    println!("{} scans integrated in {:.3} s -> {}", scans.scans.len(), secs, a.out.display());
+    Ok(())
+}
