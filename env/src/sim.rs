@@ -111,6 +111,8 @@ pub struct Sim<'w, const D: usize> {
     pub scans: Vec<Scan<3>>,
     rng: ChaCha8Rng,
     localization: [f32; 2],
+    /// Control steps driven so far in `husky` mode (a scan every `scan_period` of them).
+    ticks: u64,
 }
 
 /// Map grid of a world for a dimension: the window (and for 3D the height), origin aligned to
@@ -150,6 +152,7 @@ impl<'w, const D: usize> Sim<'w, D> {
             scans: Vec::new(),
             rng: ChaCha8Rng::seed_from_u64(cfg.seed),
             localization,
+            ticks: 0,
             cfg,
         })
     }
@@ -305,12 +308,13 @@ impl<'w, const D: usize> Sim<'w, D> {
         let length: f32 = path.windows(2).map(|w| crate::robot::husky::dist(w[0], w[1])).sum();
         // Generous time limit: straight-line time, turns and acceleration, times four.
         let max_steps = ((4.0 * (length / r.max_speed + 10.0)) * r.control_hz) as usize;
-        for step in 1..=max_steps {
+        for _ in 0..max_steps {
             let (v, w) = pp.command(&state, &r);
             state.step(v, w, dt, &r);
-            self.time += dt;
+            self.ticks += 1;
+            self.time = self.ticks as f32 * dt;
             self.pose = state.pose;
-            if step % per_scan == 0 {
+            if self.ticks % per_scan as u64 == 0 {
                 self.scan();
             }
             if pp.done(&state) && state.v.abs() < 1e-3 {

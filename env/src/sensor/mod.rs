@@ -1,7 +1,7 @@
 //! The lidar: presets as data, beam geometry, ray casting against the scene, range noise
 //! (SPEC §2, thesis Table 3.1).
 
-mod noise;
+pub mod noise;
 
 pub use noise::RangeNoise;
 

@@ -198,13 +198,13 @@ impl World {
         GridSpec::covering([-h, -h, 0.0], [h, h, height], res, align)
     }
 
-    /// Ground truth (SPEC §1): 1 where an asset's surface passes through the voxel. Voxels are
-    /// half-open boxes [min, max): a face exactly on a voxel boundary belongs to the voxel above
-    /// it, as a point on it would.
+    /// Ground truth (SPEC §1): 1 where an asset's surface passes through the voxel (parry3d's
+    /// triangle–box test). Voxels are closed boxes whose bounds are computed identically on
+    /// both sides of a boundary, so no surface can fall between two voxels; a face lying
+    /// exactly on a boundary (only axis-aligned assets, e.g. the `-single` worlds) marks both.
     pub fn ground_truth(&self, spec: &GridSpec<3>) -> Grid<u8, 3> {
         let tris = &self.mesh.triangles;
         let verts = &self.mesh.vertices;
-        let eps = spec.res * 1e-4;
         let marked: Vec<Vec<u32>> = tris
             .par_chunks(1024)
             .map(|chunk| {
@@ -214,10 +214,11 @@ impl World {
                     let tri = Triangle::new(Vec3::from(a), Vec3::from(b), Vec3::from(c));
                     let lo: [f32; 3] = std::array::from_fn(|k| a[k].min(b[k]).min(c[k]));
                     let hi: [f32; 3] = std::array::from_fn(|k| a[k].max(b[k]).max(c[k]));
+                    // Candidate voxels: the triangle's bounding box, one voxel wider for boundaries.
                     let (clo, chi) = (spec.cell_of(lo), spec.cell_of(hi));
                     let mut r = [(0i64, 0i64); 3];
                     for k in 0..3 {
-                        r[k] = (clo[k].max(0), chi[k].min(spec.shape[k] as i64 - 1));
+                        r[k] = ((clo[k] - 1).max(0), (chi[k] + 1).min(spec.shape[k] as i64 - 1));
                     }
                     if (0..3).any(|k| r[k].0 > r[k].1) {
                         continue;
@@ -226,8 +227,8 @@ impl World {
                         for j in r[1].0..=r[1].1 {
                             for k in r[2].0..=r[2].1 {
                                 let c = [i as usize, j as usize, k as usize];
-                                let mn = spec.centre(c).map(|v| v - spec.res / 2.0);
-                                let mx = mn.map(|v| v + spec.res - eps);
+                                let mn: [f32; 3] = std::array::from_fn(|a| spec.origin[a] + c[a] as f32 * spec.res);
+                                let mx: [f32; 3] = std::array::from_fn(|a| spec.origin[a] + (c[a] + 1) as f32 * spec.res);
                                 let aabb = Aabb::new(Vec3::from(mn), Vec3::from(mx));
                                 if intersection_test_aabb_triangle(&aabb, &tri) {
                                     out.push(spec.linear(c) as u32);

@@ -1,0 +1,84 @@
+//! Viewpoint statistics on hand-made viewpoint sets (eq 5.1–5.5).
+
+use sylva_env::grid::{GridSpec, ScanPoint};
+use sylva_env::stats::{sector, ViewpointStats};
+
+/// A single 1 m cell at [0, 1)³ (centre C = (0.5, 0.5, 0.5)); each viewpoint is one scan with
+/// one ray ending at C.
+fn cell_with(viewpoints: &[[f32; 3]]) -> sylva_env::stats::CellStats {
+    let mut st = ViewpointStats::<3>::new(GridSpec::new([0.0; 3], 1.0, [1, 1, 1]), 64);
+    for o in viewpoints {
+        st.integrate(*o, &[ScanPoint { p: [0.5, 0.5, 0.5], ground: false }]);
+    }
+    st.get(0)
+}
+
+#[test]
+fn two_opposite_viewpoints() {
+    let s = cell_with(&[[5.5, 0.5, 0.5], [-4.5, 0.5, 0.5]]);
+    assert_eq!(s.n_obs, 2);
+    assert!((s.r_min - 5.0).abs() < 1e-5);
+    assert_eq!(s.n_omega, 2);
+    // U sums to 0: σ_θ = 1 − 0/2 = 1.
+    assert!((s.sigma_theta - 1.0).abs() < 1e-6);
+}
+
+#[test]
+fn repeated_viewpoint_has_no_spread() {
+    let s = cell_with(&[[0.5, 3.5, 0.5], [0.5, 3.5, 0.5], [0.5, 3.5, 0.5]]);
+    assert_eq!((s.n_obs, s.n_omega), (3, 1));
+    assert!(s.sigma_theta.abs() < 1e-6);
+    assert!((s.r_min - 3.0).abs() < 1e-6);
+}
+
+#[test]
+fn perpendicular_viewpoints_and_r_min() {
+    // U1 = +x, U2 = +y: R = √2, σ_θ = 1 − √2/2.
+    let s = cell_with(&[[10.5, 0.5, 0.5], [0.5, 2.5, 0.5]]);
+    assert!((s.sigma_theta - (1.0 - 2f32.sqrt() / 2.0)).abs() < 1e-5);
+    assert!((s.r_min - 2.0).abs() < 1e-6);
+    assert_eq!(s.n_omega, 2);
+}
+
+#[test]
+fn single_view_sigma_is_zero_and_unseen_is_infinite() {
+    let s = cell_with(&[[3.5, 0.5, 0.5]]);
+    assert_eq!(s.sigma_theta, 0.0);
+    let st = ViewpointStats::<3>::new(GridSpec::new([0.0; 3], 1.0, [1, 1, 1]), 64);
+    let u = st.get(0);
+    assert_eq!((u.n_obs, u.n_omega), (0, 0));
+    assert!(u.r_min.is_infinite());
+}
+
+#[test]
+fn sectors_follow_eq_5_3() {
+    // θ = atan2(dy, dx); sector = ⌊(θ + π)·32 / 2π⌋ mod 32.
+    assert_eq!(sector(1.0, 0.0), 16); // θ = 0
+    assert_eq!(sector(0.0, 1.0), 24); // θ = π/2
+    assert_eq!(sector(-1.0, -1e-6), 0); // θ → −π
+    assert_eq!(sector(-1.0, 0.0), 0); // θ = π wraps to 0
+    assert_eq!(sector(0.0, -1.0), 8); // θ = −π/2
+    // Eight viewpoints around the cell: eight different sectors.
+    let ring: Vec<[f32; 3]> = (0..8)
+        .map(|k| {
+            let a = k as f32 * std::f32::consts::TAU / 8.0 + 0.05;
+            [0.5 + 4.0 * a.cos(), 0.5 + 4.0 * a.sin(), 0.5]
+        })
+        .collect();
+    let s = cell_with(&ring);
+    assert_eq!((s.n_obs, s.n_omega), (8, 8));
+    // Symmetric ring: the unit vectors cancel.
+    assert!((s.sigma_theta - 1.0).abs() < 1e-5);
+}
+
+#[test]
+fn a_cell_counts_once_per_scan_and_rays_through_it_count() {
+    let mut st = ViewpointStats::<2>::new(GridSpec::new([0.0, 0.0], 1.0, [4, 1]), 64);
+    // One scan from x = -2: two rays, one ending in cell 1, one passing through to cell 3.
+    let o = [-2.0, 0.5];
+    st.integrate(o, &[ScanPoint { p: [1.5, 0.5], ground: false }, ScanPoint { p: [3.5, 0.2], ground: true }]);
+    let n: Vec<u32> = (0..4).map(|i| st.get(i).n_obs).collect();
+    assert_eq!(n, vec![1, 1, 1, 1]);
+    // r_min is measured to the cell centre.
+    assert!((st.get(2).r_min - 4.5).abs() < 1e-6);
+}

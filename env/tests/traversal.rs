@@ -1,0 +1,147 @@
+//! The exact traversal against brute-force references (issue #2 §10).
+
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use std::collections::BTreeSet;
+use sylva_env::grid::{traverse, GridSpec};
+
+fn walk<const D: usize>(spec: &GridSpec<D>, o: [f32; D], e: [f32; D]) -> (Vec<[usize; D]>, Vec<bool>) {
+    let (mut cells, mut ends) = (Vec::new(), Vec::new());
+    traverse(spec, o, e, |lin, c, end| {
+        assert_eq!(lin, spec.linear(c));
+        cells.push(c);
+        ends.push(end);
+        true
+    });
+    (cells, ends)
+}
+
+/// Exact reference in f64: all parameters where the segment crosses a grid plane, sorted; the
+/// cell of each midpoint between consecutive crossings, inside the grid.
+fn reference<const D: usize>(spec: &GridSpec<D>, o: [f32; D], e: [f32; D]) -> Vec<[usize; D]> {
+    let o: [f64; D] = o.map(|v| v as f64);
+    let e: [f64; D] = e.map(|v| v as f64);
+    let mut ts = vec![0.0f64, 1.0];
+    for a in 0..D {
+        let d = e[a] - o[a];
+        if d == 0.0 {
+            continue;
+        }
+        for k in 0..=spec.shape[a] {
+            let plane = spec.origin[a] as f64 + k as f64 * spec.res as f64;
+            let t = (plane - o[a]) / d;
+            if t > 0.0 && t < 1.0 {
+                ts.push(t);
+            }
+        }
+    }
+    ts.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    let mut out: Vec<[usize; D]> = Vec::new();
+    for w in ts.windows(2) {
+        if w[1] - w[0] < 1e-9 {
+            continue;
+        }
+        let t = 0.5 * (w[0] + w[1]);
+        let mut c = [0usize; D];
+        let mut inside = true;
+        for a in 0..D {
+            let x = o[a] + t * (e[a] - o[a]);
+            let i = ((x - spec.origin[a] as f64) / spec.res as f64).floor();
+            if i < 0.0 || i >= spec.shape[a] as f64 {
+                inside = false;
+            }
+            c[a] = i.max(0.0) as usize;
+        }
+        if inside && out.last() != Some(&c) {
+            out.push(c);
+        }
+    }
+    out
+}
+
+fn random_point<const D: usize>(rng: &mut ChaCha8Rng, lo: f32, hi: f32) -> [f32; D] {
+    std::array::from_fn(|_| rng.random_range(lo..hi))
+}
+
+fn check_random<const D: usize>(spec: GridSpec<D>, lo: f32, hi: f32, n: usize, seed: u64) {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut checked = 0;
+    for _ in 0..n {
+        let o = random_point::<D>(&mut rng, lo, hi);
+        let e = random_point::<D>(&mut rng, lo, hi);
+        let (cells, ends) = walk(&spec, o, e);
+        let want = reference(&spec, o, e);
+        assert_eq!(cells, want, "segment {o:?} -> {e:?}");
+        // Face-connected steps, and `is_end` only on the last cell when e is inside.
+        for w in cells.windows(2) {
+            let dist: usize = (0..D).map(|a| w[0][a].abs_diff(w[1][a])).sum();
+            assert_eq!(dist, 1);
+        }
+        let e_inside = spec.index_of(e).is_some();
+        for (k, &end) in ends.iter().enumerate() {
+            assert_eq!(end, e_inside && k + 1 == ends.len());
+        }
+        if e_inside {
+            assert_eq!(spec.linear(*cells.last().unwrap()), spec.index_of(e).unwrap());
+        }
+        checked += !cells.is_empty() as usize;
+    }
+    assert!(checked > n / 3, "too few segments crossed the grid: {checked}");
+}
+
+#[test]
+fn traversal_3d_matches_exact_crossings() {
+    let spec = GridSpec::new([-1.0, -2.0, 0.0], 0.1, [30, 40, 20]);
+    check_random(spec, -3.0, 4.0, 3000, 1);
+}
+
+#[test]
+fn traversal_2d_matches_exact_crossings() {
+    let spec = GridSpec::new([-3.0, 0.0], 0.25, [24, 16]);
+    check_random(spec, -5.0, 6.0, 3000, 2);
+}
+
+#[test]
+fn fine_sampling_never_finds_a_cell_the_traversal_missed() {
+    // Brute force the other way round: 20 000 samples per segment.
+    let spec = GridSpec::new([0.0, 0.0, 0.0], 0.1, [50, 50, 30]);
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    for _ in 0..300 {
+        let o = random_point::<3>(&mut rng, 0.0, 3.0);
+        let e = random_point::<3>(&mut rng, 0.0, 3.0);
+        let cells: BTreeSet<usize> = walk(&spec, o, e).0.iter().map(|c| spec.linear(*c)).collect();
+        for s in 0..=20_000 {
+            let t = s as f32 / 20_000.0;
+            let p: [f32; 3] = std::array::from_fn(|a| o[a] + t * (e[a] - o[a]));
+            if let Some(i) = spec.index_of(p) {
+                assert!(cells.contains(&i), "sample {p:?} of {o:?} -> {e:?} in a cell not traversed");
+            }
+        }
+    }
+}
+
+#[test]
+fn hand_made_cases() {
+    let spec = GridSpec::new([0.0, 0.0], 1.0, [4, 3]);
+    // Along x inside one row.
+    assert_eq!(walk(&spec, [0.5, 0.5], [3.5, 0.5]).0, vec![[0, 0], [1, 0], [2, 0], [3, 0]]);
+    // A diagonal that passes the corner (1, 1) region: (0.2,0.1) → (2.2, 2.3).
+    let (c, ends) = walk(&spec, [0.2, 0.1], [2.2, 2.3]);
+    assert_eq!(c, reference(&spec, [0.2, 0.1], [2.2, 2.3]));
+    assert_eq!(*ends.last().unwrap(), true);
+    // Starting outside on the left, ending outside on the right: clipped, no end cell.
+    let (c, ends) = walk(&spec, [-5.0, 1.5], [9.0, 1.5]);
+    assert_eq!(c, vec![[0, 1], [1, 1], [2, 1], [3, 1]]);
+    assert!(ends.iter().all(|e| !e));
+    // Entirely outside.
+    assert!(walk(&spec, [-5.0, 5.0], [9.0, 5.0]).0.is_empty());
+    // A zero-length segment inside: its own cell, which is the end.
+    assert_eq!(walk(&spec, [1.5, 1.5], [1.5, 1.5]), (vec![[1, 1]], vec![true]));
+    // Stopping early.
+    let mut n = 0;
+    traverse(&spec, [0.5, 0.5], [3.5, 0.5], |_, _, _| {
+        n += 1;
+        n < 2
+    });
+    assert_eq!(n, 2);
+}

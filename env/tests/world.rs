@@ -1,0 +1,122 @@
+//! Worlds: placement rules, reproducibility, assets, ground truth (SPEC §1).
+
+use sylva_env::config::{self, preset_names};
+use sylva_env::world::{AssetKind, World, WorldConfig};
+
+fn world(name: &str, seed: Option<u64>) -> World {
+    let (c, _) = config::load::<WorldConfig>("worlds", name).unwrap();
+    World::build(&c, seed).unwrap()
+}
+
+#[test]
+fn all_thesis_presets_exist_and_parse() {
+    let names = preset_names("worlds");
+    for asset in ["rect", "cross", "helicoid", "tree"] {
+        for sp in ["sparse", "dense"] {
+            for d in 1..=3 {
+                let n = format!("{asset}-{sp}-{d}");
+                assert!(names.contains(&n.as_str()), "{n}");
+                let (c, _) = config::load::<WorldConfig>("worlds", &n).unwrap();
+                assert_eq!(c.n_assets, if sp == "sparse" { 25 } else { 50 });
+                assert_eq!(c.distribution, d);
+            }
+        }
+        assert!(names.contains(&format!("{asset}-single").as_str()));
+    }
+}
+
+#[test]
+fn placement_rules_hold_and_the_seed_reproduces() {
+    for name in ["rect-dense-1", "tree-sparse-2", "cross-dense-3"] {
+        let w = world(name, None);
+        let c = &w.config;
+        assert_eq!(w.assets.len(), c.n_assets);
+        let lim = c.size / 2.0 - c.edge_margin;
+        for (i, a) in w.assets.iter().enumerate() {
+            let p = a.placement;
+            assert!(p.x.abs() <= lim && p.y.abs() <= lim);
+            assert!((p.x - c.start[0]).hypot(p.y - c.start[1]) >= c.start_clearance);
+            assert!((0.7..=1.3).contains(&p.scale_xy) && (0.7..=1.3).contains(&p.scale_z));
+            for b in &w.assets[..i] {
+                assert!((p.x - b.placement.x).hypot(p.y - b.placement.y) >= c.min_spacing);
+            }
+        }
+        let again = world(name, None);
+        assert_eq!(again.mesh.vertices, w.mesh.vertices);
+        let other = world(name, Some(99));
+        assert_ne!(other.assets[0].placement, w.assets[0].placement);
+    }
+}
+
+#[test]
+fn same_distribution_same_positions_across_asset_types() {
+    let a = world("rect-sparse-2", None);
+    let b = world("helicoid-sparse-2", None);
+    for (x, y) in a.assets.iter().zip(&b.assets) {
+        assert_eq!((x.placement.x, x.placement.y), (y.placement.x, y.placement.y));
+    }
+}
+
+#[test]
+fn tree_library_has_at_least_15_distinct_models_of_4_to_7_m() {
+    let (c, _) = config::load::<WorldConfig>("worlds", "tree-single").unwrap();
+    assert!(c.tree.models >= 15);
+    let mut sizes = Vec::new();
+    for m in 0..c.tree.models {
+        let mesh = sylva_env::world::tree::tree(m as u64, &c.tree);
+        let (lo, hi) = mesh.aabb();
+        let h = hi[2] - lo[2];
+        assert!((3.5..=7.5).contains(&h), "model {m}: height {h}");
+        assert!(mesh.triangles.len() > 200, "model {m}: {} triangles", mesh.triangles.len());
+        sizes.push((mesh.triangles.len(), (h * 1000.0) as i32));
+    }
+    sizes.sort();
+    sizes.dedup();
+    assert_eq!(sizes.len(), c.tree.models, "models must differ");
+}
+
+#[test]
+fn ground_truth_is_the_asset_shell_only() {
+    let w = world("rect-single", None);
+    assert_eq!(w.assets[0].kind, AssetKind::Rect);
+    let spec = w.grid3(0.1, 6.0, 1.0);
+    let gt = w.ground_truth(&spec);
+    // A 2 m box at the origin from z = 0 to 2: four side faces on voxel boundaries x, y = ±1
+    // (each belongs to the voxel above/after it) and the top at z = 2.
+    let count = gt.data.iter().filter(|&&v| v != 0).count();
+    // A 2 m box at the origin from z = 0 to 2: four side faces and the top, all lying on voxel
+    // boundaries, so each marks one or two voxel layers: between 5 faces × 20 × 20 and twice that.
+    assert!((5 * 20 * 20..=2 * 5 * 22 * 22).contains(&count), "{count}");
+    // Nothing but the asset: no voxel outside the box's closed neighbourhood, no walls.
+    for i in 0..gt.data.len() {
+        if gt.data[i] != 0 {
+            let p = spec.centre(spec.unlinear(i));
+            assert!(p[0].abs() < 1.1 && p[1].abs() < 1.1 && p[2] < 2.1, "stray voxel at {p:?}");
+        }
+    }
+    // The bottom is open: the ground layer holds only the side faces' footprint.
+    let layer0 = (0..600 * 600).filter(|&c| gt.data[c * 60] != 0).count();
+    assert!(layer0 <= 2 * 4 * 22, "{layer0}");
+    // The interior of the box is empty (a shell, not a solid).
+    let centre = spec.index_of([0.05, 0.05, 1.05]).unwrap();
+    assert_eq!(gt.data[centre], 0);
+    let (inner, outer) = (spec.index_of([0.95, 0.05, 1.05]).unwrap(), spec.index_of([1.05, 0.05, 1.05]).unwrap());
+    assert!(gt.data[inner] == 1 || gt.data[outer] == 1);
+}
+
+#[test]
+fn helicoid_occludes_vertically_and_2d_slice_matches_3d_layer() {
+    let w = world("helicoid-single", None);
+    // A ray straight down from above the ramp's outer part hits the ramp, not the ground.
+    let r = w.scene.cast([0.8, 0.0, 5.0], [0.0, 0.0, -1.0], 20.0).unwrap();
+    assert!(r < 5.0 - 0.05, "{r}");
+    let s3 = w.grid3(0.1, 6.0, 1.0);
+    let gt3 = w.ground_truth(&s3);
+    let s2 = sylva_env::grid::ground_spec(&s3);
+    let gt2 = w.ground_truth_2d(&s2, 0.42);
+    let k = 4; // the layer [0.4, 0.5) holds the lidar height
+    for c in 0..s2.len() {
+        assert_eq!(gt2.data[c], gt3.data[c * 60 + k]);
+    }
+    assert!(gt2.data.iter().any(|&v| v != 0));
+}
