@@ -41,8 +41,16 @@ pub fn topview(proj: &TernaryGrid, trajectory: &[[f32; 2]]) -> Image {
             img.put(i, ny - 1 - j, c);
         }
     }
+    // Scan positions as dots; consecutive ones closer than 1 m (driving) joined by a line.
     for w in trajectory.windows(2) {
-        traverse(&proj.spec, w[0], w[1], |_, c, _| {
+        let to = if crate::robot::husky::dist(w[0], w[1]) < 1.0 { w[1] } else { w[0] };
+        traverse(&proj.spec, w[0], to, |_, c, _| {
+            img.put(c[0], ny - 1 - c[1], [220, 30, 30]);
+            true
+        });
+    }
+    if let Some(&p) = trajectory.last() {
+        traverse(&proj.spec, p, p, |_, c, _| {
             img.put(c[0], ny - 1 - c[1], [220, 30, 30]);
             true
         });
