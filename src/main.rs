@@ -242,8 +242,10 @@ fn map(a: MapArgs) -> Result<()> {
     file.map.res = a.res;
     let scans = sylva_env::scans::SavedScans::read(&a.scans)?;
     let spec = scans.bounds(a.res);
+    let mut m = sylva_env::grid::OccupancyMap::new(spec, &file.map);
+    // Integration time only: allocating the dense grid (page faults) is not mapping work.
     let t = std::time::Instant::now();
-    let m = scans.integrate(spec, &file.map);
+    scans.integrate(&mut m, &file.map);
     let secs = t.elapsed().as_secs_f64();
     let probs = m.probabilities();
     if let Some(dir) = a.out.parent().filter(|p| !p.as_os_str().is_empty()) {

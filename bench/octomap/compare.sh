@@ -38,6 +38,8 @@ print(json.dumps({
     "sylva_s_1thread": round(s1["integrate_s"], 4), "sylva_s": round(s["integrate_s"], 4),
     "octomap_s": round(o["octomap_s"], 4),
     "octomap_insertPointCloud_s": round(o["octomap_insertPointCloud_s"], 4),
+    "octomap_insertPointCloud_all_s": round(o["octomap_insertPointCloud_all_s"], 4),
+    "speedup_vs_insertPointCloud_all": round(o["octomap_insertPointCloud_all_s"] / s["integrate_s"], 2),
     "speedup": round(o["octomap_s"] / s["integrate_s"], 2),
     "speedup_1thread": round(o["octomap_s"] / s1["integrate_s"], 2),
     "agreement_known": round(float((ss[known] == so[known]).mean()), 6),

@@ -8,6 +8,7 @@
 //              + updateNode(lazy) + updateInnerOccupancy, file reading excluded.
 //   octomap_insertPointCloud_s: stock insertPointCloud(cloud, origin) on non-ground points only
 //              (defaults: no max range, lazy_eval=false, discretize=false), a separate tree.
+//   octomap_insertPointCloud_all_s: the same on every point (ground returns become obstacles).
 #include <octomap/octomap.h>
 #include <chrono>
 #include <cmath>
@@ -124,6 +125,17 @@ int main(int argc, char** argv) {
   for (size_t k = 0; k < origins.size(); ++k) stock.insertPointCloud(clouds[k], origins[k]);
   double stock_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 
+  // 3. Stock insertPointCloud on all points (ground returns become obstacles): the plain
+  //    "insertPointCloud on the same scans" figure.
+  OcTree stock_all(res);
+  set_model(stock_all);
+  std::vector<Pointcloud> all(origins.size());
+  for (size_t k = 0; k < origins.size(); ++k)
+    for (const point3d& p : scans[k]) all[k].push_back(p);
+  t0 = std::chrono::steady_clock::now();
+  for (size_t k = 0; k < origins.size(); ++k) stock_all.insertPointCloud(all[k], origins[k]);
+  double stock_all_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+
   // Export onto sylva's grid. OctoMap key k covers [(k - 32768) res, (k - 32767) res); sylva's
   // cell i covers [origin + i res, origin + (i + 1) res). They coincide iff origin = n res, n an
   // integer, and then i = k - 32768 - n.
@@ -151,7 +163,7 @@ int main(int argc, char** argv) {
   }
   if (outside) fprintf(stderr, "octomap_map: %ld voxels outside the grid\n", outside);
   write_npy(argv[9], shape, grid);
-  printf("{\"scans\":%zu,\"points\":%ld,\"octomap_s\":%.6f,\"octomap_insertPointCloud_s\":%.6f,\"leafs\":%zu}\n",
-         origins.size(), npoints, octomap_s, stock_s, tree.getNumLeafNodes());
+  printf("{\"scans\":%zu,\"points\":%ld,\"octomap_s\":%.6f,\"octomap_insertPointCloud_s\":%.6f,\"octomap_insertPointCloud_all_s\":%.6f,\"leafs\":%zu}\n",
+         origins.size(), npoints, octomap_s, stock_s, stock_all_s, tree.getNumLeafNodes());
   return 0;
 }

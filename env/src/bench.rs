@@ -23,9 +23,24 @@ pub struct SimBench {
     pub scans_2d: usize,
     pub rays_per_scan_3d: usize,
     pub rays_per_scan_2d: usize,
-    /// Share of the 3D time spent in ray casting + noise (the rest: map + statistics).
-    pub cast_share_3d: f64,
+    /// Where a 3D scan's time goes, milliseconds: ray casting + noise, map, statistics.
+    pub cast_ms_3d: f64,
+    pub map_ms_3d: f64,
+    pub stats_ms_3d: f64,
+    /// 3D throughput when the scans come from a driven path (a scan every 0.1 m) instead of
+    /// random teleports: consecutive scans share most voxels, so the map stays in cache.
+    pub scans_per_s_3d_driving: f64,
+    /// Bytes of the 3D map (60 × 60 × 6 m at 0.1 m), MB.
     pub map_mb_3d: f64,
+}
+
+/// Per-scan timings of one run.
+struct Timing {
+    scans_per_s: f64,
+    cast_ms: f64,
+    map_ms: f64,
+    stats_ms: f64,
+    map_mb: f64,
 }
 
 /// Random reachable poses in `world` (teleport goals), seeded.
@@ -44,10 +59,10 @@ pub fn random_poses(world: &World, map: &MapConfig, robot: &RobotConfig, n: usiz
         .collect()
 }
 
-fn run<const D: usize>(world: &World, lidar: &Lidar, map_cfg: &MapConfig, poses: &[Pose]) -> (f64, f64, f64) {
+fn run<const D: usize>(world: &World, lidar: &Lidar, map_cfg: &MapConfig, poses: &[Pose]) -> Timing {
     let mut map = OccupancyMap::<D>::new(map_spec(world, map_cfg), map_cfg);
     let mut stats = ViewpointStats::<D>::new(stats_spec(world, map_cfg), map_cfg.rays_per_task);
-    let mut cast = 0.0;
+    let (mut cast, mut mapping, mut stat) = (0.0, 0.0, 0.0);
     let t0 = Instant::now();
     for (k, pose) in poses.iter().enumerate() {
         let tc = Instant::now();
@@ -56,11 +71,16 @@ fn run<const D: usize>(world: &World, lidar: &Lidar, map_cfg: &MapConfig, poses:
         let origin: [f32; D] = std::array::from_fn(|a| scan.origin[a]);
         let pts: Vec<ScanPoint<D>> =
             scan.points.iter().map(|p| ScanPoint { p: std::array::from_fn(|a| p.p[a]), ground: D == 3 && p.ground }).collect();
+        let tm = Instant::now();
         map.integrate(origin, &pts);
+        mapping += tm.elapsed().as_secs_f64();
+        let ts = Instant::now();
         stats.integrate(origin, &pts);
+        stat += ts.elapsed().as_secs_f64();
     }
     let total = t0.elapsed().as_secs_f64();
-    (poses.len() as f64 / total, cast / total, map.heap_bytes() as f64 / 1e6)
+    let ms = |v: f64| 1e3 * v / poses.len() as f64;
+    Timing { scans_per_s: poses.len() as f64 / total, cast_ms: ms(cast), map_ms: ms(mapping), stats_ms: ms(stat), map_mb: map.heap_bytes() as f64 / 1e6 }
 }
 
 /// Measure on `world` (a preset name or path) with the default lidars and map.
@@ -73,20 +93,39 @@ pub fn bench_sim(world: &str, scans_3d: usize, scans_2d: usize) -> Result<SimBen
     let l2 = Lidar::new(config::load::<LidarConfig>("lidars", "planar-360")?.0);
     let p3 = random_poses(&w, &map_cfg, &robot, scans_3d, 3);
     let p2 = random_poses(&w, &map_cfg, &robot, scans_2d, 2);
-    // Warm-up (page faults of the fresh grids, rayon start-up) is part of neither figure.
+    // A driven path: straight legs between random goals, a pose every 0.1 m (1 m/s, 10 Hz).
+    let mut driving = Vec::with_capacity(scans_3d);
+    for leg in p3.windows(2) {
+        let (a, b) = (leg[0], leg[1]);
+        let len = (b.x - a.x).hypot(b.y - a.y);
+        let yaw = (b.y - a.y).atan2(b.x - a.x);
+        for k in 0..(len / 0.1) as usize {
+            let t = k as f32 * 0.1 / len;
+            driving.push(Pose::new(a.x + t * (b.x - a.x), a.y + t * (b.y - a.y), yaw));
+        }
+        if driving.len() >= scans_3d {
+            break;
+        }
+    }
+    driving.truncate(scans_3d);
+    // Warm-up (page faults of the fresh grids, rayon start-up) is part of no figure.
     run::<3>(&w, &l3, &map_cfg, &p3[..p3.len().min(5)]);
-    let (s3, cast3, mb) = run::<3>(&w, &l3, &map_cfg, &p3);
-    let (s2, _, _) = run::<2>(&w, &l2, &map_cfg, &p2);
+    let t3 = run::<3>(&w, &l3, &map_cfg, &p3);
+    let td = run::<3>(&w, &l3, &map_cfg, &driving);
+    let t2 = run::<2>(&w, &l2, &map_cfg, &p2);
     Ok(SimBench {
-        scans_per_s_3d: s3,
-        scans_per_s_2d: s2,
+        scans_per_s_3d: t3.scans_per_s,
+        scans_per_s_2d: t2.scans_per_s,
         threads: rayon::current_num_threads(),
         world: world.to_string(),
         scans_3d,
         scans_2d,
         rays_per_scan_3d: l3.beams(),
         rays_per_scan_2d: l2.beams(),
-        cast_share_3d: cast3,
-        map_mb_3d: mb,
+        cast_ms_3d: t3.cast_ms,
+        map_ms_3d: t3.map_ms,
+        stats_ms_3d: t3.stats_ms,
+        scans_per_s_3d_driving: td.scans_per_s,
+        map_mb_3d: t3.map_mb,
     })
 }

@@ -138,7 +138,7 @@ where
 
     let z2d = sim.cfg.lidar.height;
     let occupied: Vec<[f32; 3]> = (0..spec.len())
-        .filter(|&i| sim.map.is_known(i) && probs[i] > cfg.display_threshold)
+        .filter(|&i| probs[i] > cfg.display_threshold)
         .map(|i| {
             let c = spec.centre(spec.unlinear(i));
             if D == 3 { [c[0], c[1], c[2]] } else { [c[0], c[1], z2d] }

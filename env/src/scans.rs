@@ -41,15 +41,14 @@ impl SavedScans {
         GridSpec::covering(lo, hi.map(|v| v + res), res, res)
     }
 
-    /// Integrate every scan in order (ground returns: points below `ground_filter_z`).
-    pub fn integrate(&self, spec: GridSpec<3>, cfg: &MapConfig) -> OccupancyMap<3> {
-        let mut map = OccupancyMap::new(spec, cfg);
+    /// Integrate every scan in order into `map` (ground returns: points below
+    /// `ground_filter_z`).
+    pub fn integrate(&self, map: &mut OccupancyMap<3>, cfg: &MapConfig) {
         let mut pts = Vec::new();
         for (o, scan) in self.origins.iter().zip(&self.scans) {
             pts.clear();
             pts.extend(scan.iter().map(|&p| ScanPoint { p, ground: p[2] < cfg.ground_filter_z }));
             map.integrate(*o, &pts);
         }
-        map
     }
 }

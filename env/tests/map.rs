@@ -16,9 +16,9 @@ fn one_hit_one_miss_and_unknown() {
     m.integrate([0.5, 0.5], &[hit([3.5, 0.5])]);
     let p: Vec<f32> = (0..6).map(|i| m.prob(i)).collect();
     for i in 0..3 {
-        assert!((p[i] - 0.4).abs() < 1e-6, "miss {i}: {}", p[i]);
+        assert!((p[i] - 0.4).abs() < 1e-4, "miss {i}: {}", p[i]);
     }
-    assert!((p[3] - 0.7).abs() < 1e-6);
+    assert!((p[3] - 0.7).abs() < 1e-4);
     assert_eq!(&p[4..], &[0.5, 0.5]);
     assert!(!m.is_known(4) && m.is_known(3));
 }
@@ -29,12 +29,12 @@ fn clamping_at_012_and_097() {
     for _ in 0..40 {
         m.integrate([0.5, 0.5], &[hit([3.5, 0.5])]);
     }
-    assert!((m.prob(3) - 0.97).abs() < 1e-5, "{}", m.prob(3));
-    assert!((m.prob(1) - 0.12).abs() < 1e-5, "{}", m.prob(1));
+    assert!((m.prob(3) - 0.97).abs() < 1e-4, "{}", m.prob(3));
+    assert!((m.prob(1) - 0.12).abs() < 1e-4, "{}", m.prob(1));
     // From clamped-occupied, one miss: logit(0.97) + logit(0.4).
     m.integrate([0.5, 0.5], &[hit([5.5, 0.5])]);
     let l = (0.97f32 / 0.03).ln() + (0.4f32 / 0.6).ln();
-    assert!((m.logodds(3) - l).abs() < 1e-5);
+    assert!((m.logodds(3) - l).abs() < 1e-4);
 }
 
 #[test]
@@ -42,10 +42,10 @@ fn at_most_once_per_scan_hit_wins() {
     let mut m = line_map();
     // Three rays in one scan: two pass cell 2 (a miss, once), one ends there (a hit wins).
     m.integrate([0.5, 0.5], &[hit([4.5, 0.5]), hit([4.6, 0.5]), hit([2.5, 0.5])]);
-    assert!((m.prob(1) - 0.4).abs() < 1e-6);
-    assert!((m.prob(2) - 0.7).abs() < 1e-6);
-    assert!((m.prob(4) - 0.7).abs() < 1e-6, "two hits in one voxel count once");
-    assert!((m.prob(3) - 0.4).abs() < 1e-6);
+    assert!((m.prob(1) - 0.4).abs() < 1e-4);
+    assert!((m.prob(2) - 0.7).abs() < 1e-4);
+    assert!((m.prob(4) - 0.7).abs() < 1e-4, "two hits in one voxel count once");
+    assert!((m.prob(3) - 0.4).abs() < 1e-4);
 }
 
 #[test]
@@ -53,12 +53,12 @@ fn ground_returns_are_misses_end_included() {
     let mut m = line_map();
     m.integrate([0.5, 0.5], &[ScanPoint { p: [3.5, 0.5], ground: true }]);
     for i in 0..=3 {
-        assert!((m.prob(i) - 0.4).abs() < 1e-6);
+        assert!((m.prob(i) - 0.4).abs() < 1e-4);
     }
     // A ground return and a hit on the same voxel in one scan: the hit wins.
     let mut m = line_map();
     m.integrate([0.5, 0.5], &[ScanPoint { p: [3.5, 0.5], ground: true }, hit([3.4, 0.5])]);
-    assert!((m.prob(3) - 0.7).abs() < 1e-6);
+    assert!((m.prob(3) - 0.7).abs() < 1e-4);
 }
 
 #[test]
@@ -69,8 +69,8 @@ fn the_stamp_wraps_without_losing_known_voxels() {
         m.integrate([5.5, 0.5], &[hit([4.5, 0.5])]);
     }
     assert!(m.is_known(0) && m.is_known(1));
-    assert!((m.prob(1) - 0.7).abs() < 1e-6);
-    assert!((m.prob(4) - 0.97).abs() < 1e-5);
+    assert!((m.prob(1) - 0.7).abs() < 1e-4);
+    assert!((m.prob(4) - 0.97).abs() < 1e-4);
 }
 
 #[test]

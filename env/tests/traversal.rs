@@ -145,3 +145,17 @@ fn hand_made_cases() {
     });
     assert_eq!(n, 2);
 }
+
+#[test]
+fn near_edge_crossing_follows_the_geometry() {
+    // Found by the OctoMap comparison: this ray passes 33 µm of path from a voxel edge, after
+    // 126 steps. Accumulating boundary parameters in f32 drifted by 30 µm and stepped into
+    // (113, 22, 22) instead of (112, 21, 22).
+    let spec = GridSpec::new([11.7, -30.0, 0.4], 0.1, [140, 160, 30]);
+    let o = [11.752456665039062, -15.153555870056152, 0.4150337874889374];
+    let e = [24.93462371826172, -29.975269317626953, 3.0264458656311035];
+    let (cells, _) = walk(&spec, o, e);
+    assert!(cells.contains(&[112, 21, 22]));
+    assert!(!cells.contains(&[113, 22, 22]));
+    assert_eq!(cells, reference(&spec, o, e));
+}

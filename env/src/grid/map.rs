@@ -4,7 +4,7 @@ use super::{traverse, Grid, GridSpec};
 use crate::error::{check_range, Result};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use std::sync::atomic::{AtomicU16, AtomicU32, Ordering::Relaxed};
+use std::sync::atomic::{AtomicU32, Ordering::Relaxed};
 
 /// Map and sensor-model constants (SPEC §3; defaults are OctoMap's).
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
@@ -75,23 +75,23 @@ impl MapConfig {
     }
 }
 
-/// The sensor model in log-odds.
+/// Log-odds are stored in fixed point: `LOGODDS_SCALE` steps per unit (resolution 1.2e-4,
+/// range ±4, enough for the clamping bounds of any probability in [0.018, 0.982]).
+pub const LOGODDS_SCALE: f32 = 8192.0;
+
+/// The sensor model in fixed-point log-odds.
 #[derive(Clone, Copy, Debug)]
 pub struct SensorModel {
-    pub l_hit: f32,
-    pub l_miss: f32,
-    pub l_min: f32,
-    pub l_max: f32,
+    pub hit: i32,
+    pub miss: i32,
+    pub min: i32,
+    pub max: i32,
 }
 
 impl SensorModel {
     pub fn from_config(c: &MapConfig) -> Self {
-        SensorModel {
-            l_hit: logit(c.p_hit),
-            l_miss: logit(c.p_miss),
-            l_min: logit(c.clamp_min),
-            l_max: logit(c.clamp_max),
-        }
+        let q = |p: f32| (logit(p) * LOGODDS_SCALE).round().clamp(i16::MIN as f32, i16::MAX as f32) as i32;
+        SensorModel { hit: q(c.p_hit), miss: q(c.p_miss), min: q(c.clamp_min), max: q(c.clamp_max) }
     }
 }
 
@@ -112,30 +112,51 @@ pub struct ScanPoint<const D: usize> {
 }
 
 /// Dense log-odds grid. Each voxel is updated at most once per scan, a hit winning over a miss
-/// (OctoMap's discretized insert). The per-voxel stamp records the last scan that touched it,
-/// which both deduplicates within a scan and marks "ever observed" (stamp ≠ 0).
+/// (OctoMap's discretized insert).
 ///
-/// Within a scan, the first ray to claim a voxel's stamp applies that scan's update to it. The
-/// update does not depend on which ray claims it, so the result is the same for any thread
-/// count; the atomics (relaxed, plain moves on x86) make the parallel claim safe.
+/// A voxel is one 32-bit word: the scan stamp (high 16 bits: the last scan that touched it, 0 =
+/// never observed) and the fixed-point log-odds (low 16 bits), so deduplication and the update
+/// are one memory access. Within a scan the first ray to reach a voxel applies that scan's
+/// update; the update does not depend on which ray it is, so the map is the same for any thread
+/// count. (OctoMap uses float log-odds in an octree; a dense fixed-point
+/// grid trades memory, 4 bytes per voxel, for speed.)
 pub struct OccupancyMap<const D: usize> {
     pub spec: GridSpec<D>,
     pub model: SensorModel,
-    logodds: Vec<AtomicU32>,
-    stamp: Vec<AtomicU16>,
-    epoch: u16,
+    /// Voxels in bricks of BRICK^D (C order of bricks, C order inside a brick): a ray's next
+    /// voxel is then usually in the same cache line or page, where the plain C order would put
+    /// each x step 144 KB away (a TLB miss per voxel on the 0.1 m grid).
+    cells: Vec<AtomicU32>,
+    bricks: [usize; D],
+    epoch: u32,
     rays_per_task: usize,
     /// Scratch list of this scan's hit voxels.
     hits: Vec<u32>,
 }
 
+/// log2 of the brick side.
+const BRICK_BITS: usize = 3;
+const BRICK: usize = 1 << BRICK_BITS;
+
+#[inline]
+fn pack(stamp: u32, l: i32) -> u32 {
+    (stamp << 16) | (l as i16 as u16 as u32)
+}
+
+#[inline]
+fn unpack_l(w: u32) -> i32 {
+    w as u16 as i16 as i32
+}
+
 impl<const D: usize> OccupancyMap<D> {
     pub fn new(spec: GridSpec<D>, config: &MapConfig) -> Self {
-        assert!(spec.len() < u32::MAX as usize, "grid too large for u32 indices");
+        let bricks = spec.shape.map(|n| n.div_ceil(BRICK));
+        let slots = bricks.iter().product::<usize>() << (BRICK_BITS * D);
+        assert!(slots < u32::MAX as usize, "grid too large for u32 indices");
         OccupancyMap {
             model: SensorModel::from_config(config),
-            logodds: (0..spec.len()).map(|_| AtomicU32::new(0f32.to_bits())).collect(),
-            stamp: (0..spec.len()).map(|_| AtomicU16::new(0)).collect(),
+            cells: std::iter::repeat_with(|| AtomicU32::new(0)).take(slots).collect(),
+            bricks,
             epoch: 0,
             rays_per_task: config.rays_per_task,
             hits: Vec::new(),
@@ -143,25 +164,65 @@ impl<const D: usize> OccupancyMap<D> {
         }
     }
 
+    /// Storage slot of an in-grid cell.
     #[inline]
+    fn slot(&self, c: [usize; D]) -> usize {
+        let (mut b, mut l) = (0, 0);
+        for a in 0..D {
+            b = b * self.bricks[a] + (c[a] >> BRICK_BITS);
+            l = (l << BRICK_BITS) | (c[a] & (BRICK - 1));
+        }
+        (b << (BRICK_BITS * D)) | l
+    }
+
+    #[inline]
+    fn word(&self, c: [usize; D]) -> u32 {
+        self.cells[self.slot(c)].load(Relaxed)
+    }
+
+    /// Log-odds of a cell (0 if never observed).
+    #[inline]
+    pub fn logodds_at(&self, c: [usize; D]) -> f32 {
+        unpack_l(self.word(c)) as f32 / LOGODDS_SCALE
+    }
+
+    #[inline]
+    pub fn is_known_at(&self, c: [usize; D]) -> bool {
+        self.word(c) >> 16 != 0
+    }
+
+    /// Occupancy probability of a cell; exactly 0.5 if never updated.
+    #[inline]
+    pub fn prob_at(&self, c: [usize; D]) -> f32 {
+        let w = self.word(c);
+        if w >> 16 != 0 { sigmoid(unpack_l(w) as f32 / LOGODDS_SCALE) } else { 0.5 }
+    }
+
+    /// The same by C-order linear index.
     pub fn logodds(&self, i: usize) -> f32 {
-        f32::from_bits(self.logodds[i].load(Relaxed))
+        self.logodds_at(self.spec.unlinear(i))
     }
 
-    #[inline]
     pub fn is_known(&self, i: usize) -> bool {
-        self.stamp[i].load(Relaxed) != 0
+        self.is_known_at(self.spec.unlinear(i))
     }
 
-    /// Occupancy probability; exactly 0.5 for a voxel never updated.
-    #[inline]
     pub fn prob(&self, i: usize) -> f32 {
-        if self.is_known(i) { sigmoid(self.logodds(i)) } else { 0.5 }
+        self.prob_at(self.spec.unlinear(i))
     }
 
     /// All probabilities in C order (the `map.npy` array).
     pub fn probabilities(&self) -> Vec<f32> {
-        (0..self.spec.len()).into_par_iter().map(|i| self.prob(i)).collect()
+        let n_last = self.spec.shape[D - 1];
+        let mut out = vec![0.5f32; self.spec.len()];
+        out.par_chunks_mut(n_last).enumerate().for_each(|(row, chunk)| {
+            let mut c = self.spec.unlinear(row * n_last);
+            for (k, v) in chunk.iter_mut().enumerate() {
+                c[D - 1] = k;
+                *v = self.prob_at(c);
+            }
+        });
+        out
     }
 
     pub fn to_grid(&self) -> Grid<f32, D> {
@@ -170,20 +231,21 @@ impl<const D: usize> OccupancyMap<D> {
 
     /// Number of voxels ever updated.
     pub fn known_count(&self) -> usize {
-        self.stamp.par_iter().filter(|s| s.load(Relaxed) != 0).count()
+        self.cells.par_iter().filter(|c| c.load(Relaxed) >> 16 != 0).count()
     }
 
     /// Bytes held by the map (for the memory budget).
     pub fn heap_bytes(&self) -> usize {
-        self.logodds.len() * 4 + self.stamp.len() * 2
+        self.cells.len() * 4
     }
 
     fn next_epoch(&mut self) {
-        if self.epoch == u16::MAX {
-            // Wrap: keep "known" (≠ 0) but forget which scan touched what.
-            self.stamp.par_iter().for_each(|s| {
-                if s.load(Relaxed) != 0 {
-                    s.store(1, Relaxed)
+        if self.epoch == u16::MAX as u32 {
+            // Wrap: keep "known" (stamp ≠ 0) but forget which scan touched what.
+            self.cells.par_iter().for_each(|c| {
+                let w = c.load(Relaxed);
+                if w >> 16 != 0 {
+                    c.store(pack(1, unpack_l(w)), Relaxed)
                 }
             });
             self.epoch = 1;
@@ -191,18 +253,24 @@ impl<const D: usize> OccupancyMap<D> {
         self.epoch += 1;
     }
 
-    /// Claim voxel `i` for this scan: true for the first caller only.
+    /// Stamp slot `i` for this scan without changing it: true for the first caller only.
     #[inline]
-    fn claim(&self, i: usize, epoch: u16) -> bool {
-        let s = &self.stamp[i];
-        let old = s.load(Relaxed);
-        old != epoch && s.compare_exchange(old, epoch, Relaxed, Relaxed).is_ok()
+    fn claim(&self, i: usize, epoch: u32) -> bool {
+        let c = &self.cells[i];
+        let w = c.load(Relaxed);
+        w >> 16 != epoch && c.compare_exchange(w, pack(epoch, unpack_l(w)), Relaxed, Relaxed).is_ok()
     }
 
+    /// Apply a miss to slot `i` unless this scan already touched it. A plain store suffices:
+    /// two rays racing on the same voxel read the same word and store the same result, and a
+    /// ray reading after a store sees this scan's stamp and skips.
     #[inline]
-    fn add(&self, i: usize, delta: f32) {
-        let l = (self.logodds(i) + delta).clamp(self.model.l_min, self.model.l_max);
-        self.logodds[i].store(l.to_bits(), Relaxed);
+    fn miss(&self, i: usize, epoch: u32) {
+        let c = &self.cells[i];
+        let w = c.load(Relaxed);
+        if w >> 16 != epoch {
+            c.store(pack(epoch, (unpack_l(w) + self.model.miss).max(self.model.min)), Relaxed);
+        }
     }
 
     /// Integrate one scan taken from `origin` (OctoMap `insertPointCloud` semantics, exact
@@ -213,7 +281,9 @@ impl<const D: usize> OccupancyMap<D> {
         let mut hits = std::mem::take(&mut self.hits);
         hits.clear();
         for pt in points.iter().filter(|p| !p.ground) {
-            if let Some(i) = self.spec.index_of(pt.p) {
+            let c = self.spec.cell_of(pt.p);
+            if self.spec.contains_cell(c) {
+                let i = self.slot(c.map(|v| v as usize));
                 if self.claim(i, epoch) {
                     hits.push(i as u32);
                 }
@@ -222,9 +292,9 @@ impl<const D: usize> OccupancyMap<D> {
         let this = &*self;
         let walk = |chunk: &[ScanPoint<D>]| {
             for pt in chunk {
-                traverse(&this.spec, origin, pt.p, |i, _, is_end| {
-                    if (!is_end || pt.ground) && this.claim(i, epoch) {
-                        this.add(i, this.model.l_miss);
+                traverse(&this.spec, origin, pt.p, |_, c, is_end| {
+                    if !is_end || pt.ground {
+                        this.miss(this.slot(c), epoch);
                     }
                     true
                 });
@@ -236,7 +306,9 @@ impl<const D: usize> OccupancyMap<D> {
             walk(points);
         }
         for &i in &hits {
-            self.add(i as usize, self.model.l_hit);
+            let c = &self.cells[i as usize];
+            let l = (unpack_l(c.load(Relaxed)) + self.model.hit).min(self.model.max);
+            c.store(pack(epoch, l), Relaxed);
         }
         self.hits = hits;
     }

@@ -6,7 +6,7 @@ mod map;
 mod projection;
 mod traversal;
 
-pub use map::{MapConfig, OccupancyMap, ScanPoint, SensorModel};
+pub use map::{logit, sigmoid, MapConfig, OccupancyMap, ScanPoint, SensorModel, LOGODDS_SCALE};
 pub use projection::{cell_at as projection_cell, Cell, TernaryGrid, NEIGHBOURS8};
 pub use traversal::traverse;
 
@@ -56,12 +56,13 @@ impl<const D: usize> GridSpec<D> {
         s
     }
 
-    /// Cell coordinates of a point (may be outside the grid).
+    /// Cell coordinates of a point (may be outside the grid). In f64: in f32 a point within
+    /// ~2 µm of a boundary 30 m from the origin rounds into the neighbouring cell.
     #[inline]
     pub fn cell_of(&self, p: [f32; D]) -> [i64; D] {
         let mut c = [0; D];
         for a in 0..D {
-            c[a] = ((p[a] - self.origin[a]) / self.res).floor() as i64;
+            c[a] = ((p[a] as f64 - self.origin[a] as f64) / self.res as f64).floor() as i64;
         }
         c
     }

@@ -28,13 +28,12 @@ impl TernaryGrid {
         let layer = |z: f32| (((z - map.spec.origin[2]) / map.spec.res).round().max(0.0) as usize).min(nz);
         let (k_band, k_top) = (layer(cfg.band_min), layer(cfg.robot_height));
         Grid::from_fn(spec, |c| {
-            let base = c * nz;
+            let [i, j] = spec.unlinear(c);
             let mut known = false;
             for k in 0..k_top {
-                let i = base + k;
-                if map.is_known(i) {
+                if map.is_known_at([i, j, k]) {
                     known = true;
-                    if k >= k_band && map.logodds(i) > 0.0 {
+                    if k >= k_band && map.logodds_at([i, j, k]) > 0.0 {
                         return Cell::Occupied;
                     }
                 }
@@ -46,10 +45,11 @@ impl TernaryGrid {
     /// A 2D map is its own projection.
     pub fn from_map2(map: &OccupancyMap<2>) -> Self {
         Grid::from_fn(map.spec, |i| {
-            if !map.is_known(i) {
+            let c = map.spec.unlinear(i);
+            if !map.is_known_at(c) {
                 Cell::Unknown
             } else {
-                let l = map.logodds(i);
+                let l = map.logodds_at(c);
                 if l > 0.0 {
                     Cell::Occupied
                 } else if l < 0.0 {

@@ -68,8 +68,10 @@ pub fn traverse<const D: usize>(
     let mut lin = spec.linear(cur);
     let mut remaining = [0usize; D];
     let mut step = [0i64; D];
-    let mut t_max = [f32::INFINITY; D];
-    let mut t_delta = [f32::INFINITY; D];
+    // Boundary parameters in f64: summed over hundreds of steps, f32 drifts by tens of µm
+    // and picks the wrong neighbour where a ray passes within that distance of an edge.
+    let mut t_max = [f64::INFINITY; D];
+    let mut t_delta = [f64::INFINITY; D];
     let mut total = 0usize;
     for a in 0..D {
         let diff = end[a] as i64 - start[a] as i64;
@@ -79,37 +81,44 @@ pub fn traverse<const D: usize>(
             step[a] = diff.signum();
             if d[a] != 0.0 {
                 let next = if step[a] > 0 { start[a] + 1 } else { start[a] };
-                let boundary = spec.origin[a] + next as f32 * spec.res;
-                t_max[a] = (boundary - o[a]) / d[a];
-                t_delta[a] = spec.res / d[a].abs();
+                let boundary = spec.origin[a] as f64 + next as f64 * spec.res as f64;
+                t_max[a] = (boundary - o[a] as f64) / d[a] as f64;
+                t_delta[a] = spec.res as f64 / (d[a] as f64).abs();
             } else {
                 t_max[a] = 0.0; // rounding only: step this axis first
                 t_delta[a] = 0.0;
             }
         }
     }
+    // An axis with no steps left never wins the minimum again.
+    for a in 0..D {
+        if remaining[a] == 0 {
+            t_max[a] = f64::INFINITY;
+        }
+    }
     if !visit(lin, cur, total == 0 && end_inside) {
         return;
     }
+    let signed_stride: [i64; D] = std::array::from_fn(|a| step[a] * strides[a] as i64);
     while total > 0 {
-        let mut best = usize::MAX;
-        let mut best_t = f32::INFINITY;
+        // The axis whose next boundary comes first (lowest axis on ties). Written with selects
+        // rather than branches: which axis steps next is data-dependent, and a mispredicted
+        // branch per voxel would cost more than the whole step.
+        let mut best = 0usize;
+        let mut best_t = t_max[0];
+        for b in 1..D {
+            let less = t_max[b] < best_t;
+            best_t = if less { t_max[b] } else { best_t };
+            best = if less { b } else { best };
+        }
         for a in 0..D {
-            if remaining[a] > 0 && (best == usize::MAX || t_max[a] < best_t) {
-                best = a;
-                best_t = t_max[a];
-            }
+            let sel = a == best;
+            cur[a] = (cur[a] as i64 + if sel { step[a] } else { 0 }) as usize;
+            lin = (lin as i64 + if sel { signed_stride[a] } else { 0 }) as usize;
+            remaining[a] -= sel as usize;
+            let next = if remaining[a] == 0 { f64::INFINITY } else { t_max[a] + t_delta[a] };
+            t_max[a] = if sel { next } else { t_max[a] };
         }
-        let a = best;
-        if step[a] > 0 {
-            cur[a] += 1;
-            lin += strides[a];
-        } else {
-            cur[a] -= 1;
-            lin -= strides[a];
-        }
-        t_max[a] += t_delta[a];
-        remaining[a] -= 1;
         total -= 1;
         if !visit(lin, cur, total == 0 && end_inside) {
             return;

@@ -105,25 +105,26 @@ impl Lidar {
         let cfg = &self.config;
         let origin = [truth.x, truth.y, truth.z + cfg.height];
         let (s, c) = truth.yaw.sin_cos();
-        self.dirs
-            .par_chunks(RAYS_PER_STREAM)
-            .enumerate()
-            .flat_map_iter(|(chunk, dirs)| {
-                let mut rng = ChaCha8Rng::seed_from_u64(seed);
-                rng.set_stream(chunk as u64);
-                let out: Vec<f32> = dirs
-                    .iter()
-                    .map(|d| {
-                        let w = [c * d[0] - s * d[1], s * d[0] + c * d[1], d[2]];
-                        match scene.cast(origin, w, cfg.max_range) {
-                            Some(r0) if r0 > cfg.min_range => cfg.range_noise.apply(r0, cfg.min_range, &mut rng),
-                            _ => f32::NAN,
-                        }
-                    })
-                    .collect();
-                out
-            })
-            .collect()
+        let cast_chunk = |(chunk, dirs): (usize, &[[f32; 3]])| {
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            rng.set_stream(chunk as u64);
+            dirs.iter()
+                .map(|d| {
+                    let w = [c * d[0] - s * d[1], s * d[0] + c * d[1], d[2]];
+                    match scene.cast(origin, w, cfg.max_range) {
+                        Some(r0) if r0 > cfg.min_range => cfg.range_noise.apply(r0, cfg.min_range, &mut rng),
+                        _ => f32::NAN,
+                    }
+                })
+                .collect::<Vec<f32>>()
+        };
+        // Small scans (2D lidars) are cast on the calling thread: a parallel split costs more
+        // than it saves; parallelism then comes from running several simulations at once.
+        if self.dirs.len() <= 4 * RAYS_PER_STREAM {
+            self.dirs.chunks(RAYS_PER_STREAM).enumerate().flat_map(cast_chunk).collect()
+        } else {
+            self.dirs.par_chunks(RAYS_PER_STREAM).enumerate().flat_map_iter(cast_chunk).collect()
+        }
     }
 
     /// Points (map frame, placed with the estimated pose) of a 3D scan.
