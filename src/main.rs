@@ -247,7 +247,6 @@ fn map(a: MapArgs) -> Result<()> {
     let t = std::time::Instant::now();
     scans.integrate(&mut m, &file.map);
     let secs = t.elapsed().as_secs_f64();
-    let probs = m.probabilities();
     if let Some(dir) = a.out.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(|e| Error::user_io(dir, e))?;
     }
@@ -257,7 +256,7 @@ fn map(a: MapArgs) -> Result<()> {
     meta["points"] = scans.scans.iter().map(|s| s.len()).sum::<usize>().into();
     meta["integrate_s"] = secs.into();
     sylva_env::export::write_json(&json_path, &meta)?;
-    sylva_env::io::write_npy(&a.out, &spec.shape, &probs)?;
+    sylva_env::io::write_npy_iter(&a.out, &spec.shape, m.probabilities_iter())?;
     println!("{} scans integrated in {:.3} s -> {}", scans.scans.len(), secs, a.out.display());
     Ok(())
 }

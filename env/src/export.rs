@@ -2,7 +2,7 @@
 
 use crate::error::Result;
 use crate::grid::{traverse, Cell, Grid, GridSpec, TernaryGrid};
-use crate::io::{write_atomic, write_npy, write_ply, Image};
+use crate::io::{write_atomic, write_npy, write_npy_iter, write_ply, Image};
 use std::path::Path;
 use crate::sim::{Project, Sim};
 use std::io::Write;
@@ -97,8 +97,7 @@ where
 {
     let spec = sim.map.spec;
     let cfg = &sim.cfg.map;
-    let probs = sim.map.probabilities();
-    write_npy(&dir.join("map.npy"), &spec.shape, &probs)?;
+    write_npy_iter(&dir.join("map.npy"), &spec.shape, sim.map.probabilities_iter())?;
     write_npy(&dir.join("gt.npy"), &gt.spec.shape, &gt.data)?;
     write_json(&dir.join("grid.json"), &grid_json(&spec, cfg.cuboid))?;
 
@@ -137,9 +136,12 @@ where
     topview(&proj, &traj).save(&dir.join("topview.png"))?;
 
     let z2d = sim.cfg.lidar.height;
-    let occupied: Vec<[f32; 3]> = (0..spec.len())
-        .filter(|&i| probs[i] > cfg.display_threshold)
-        .map(|i| {
+    let occupied: Vec<[f32; 3]> = sim
+        .map
+        .probabilities_iter()
+        .enumerate()
+        .filter(|&(_, p)| p > cfg.display_threshold)
+        .map(|(i, _)| {
             let c = spec.centre(spec.unlinear(i));
             if D == 3 { [c[0], c[1], c[2]] } else { [c[0], c[1], z2d] }
         })

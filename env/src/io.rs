@@ -78,11 +78,17 @@ pub fn write_atomic(path: &Path, f: impl FnOnce(&mut BufWriter<fs::File>) -> std
 /// Write a C-order `.npy` array of any npyz-serializable element type.
 pub fn write_npy<T: npyz::AutoSerialize + Copy>(path: &Path, shape: &[usize], data: &[T]) -> Result<()> {
     assert_eq!(shape.iter().product::<usize>(), data.len());
+    write_npy_iter(path, shape, data.iter().copied())
+}
+
+/// Write a C-order `.npy` array from an iterator of exactly `shape.iter().product()` values,
+/// without holding the array in memory.
+pub fn write_npy_iter<T: npyz::AutoSerialize>(path: &Path, shape: &[usize], data: impl Iterator<Item = T>) -> Result<()> {
     let shape: Vec<u64> = shape.iter().map(|&v| v as u64).collect();
     write_atomic(path, |w| {
         use npyz::WriterBuilder;
         let mut out = npyz::WriteOptions::new().default_dtype().shape(&shape).writer(w).begin_nd()?;
-        out.extend(data.iter().copied())?;
+        out.extend(data)?;
         out.finish()
     })
 }

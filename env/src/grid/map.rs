@@ -225,6 +225,18 @@ impl<const D: usize> OccupancyMap<D> {
         out
     }
 
+    /// Probabilities in C order, computed on the fly (for streaming to a file).
+    pub fn probabilities_iter(&self) -> impl Iterator<Item = f32> + '_ {
+        let n_last = self.spec.shape[D - 1];
+        (0..self.spec.len() / n_last).flat_map(move |row| {
+            let mut c = self.spec.unlinear(row * n_last);
+            (0..n_last).map(move |k| {
+                c[D - 1] = k;
+                self.prob_at(c)
+            })
+        })
+    }
+
     pub fn to_grid(&self) -> Grid<f32, D> {
         Grid { spec: self.spec, data: self.probabilities() }
     }
