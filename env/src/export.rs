@@ -167,7 +167,7 @@ where
         seed: sim.world.seed,
         dims: D,
         scans: sim.trajectory.len(),
-        points: sim.scans.iter().map(|s| s.points.len()).sum(),
+        points: sim.points,
         known_voxels: sim.map.known_count(),
         occupied_voxels: occupied.len(),
         gt_voxels: gt.data.iter().filter(|&&v| v != 0).count(),

@@ -109,6 +109,8 @@ pub struct Sim<'w, const D: usize> {
     pub trajectory: Vec<TrajectoryRow>,
     /// Every scan's points (map frame, 3D) and origin, if `keep_scans`.
     pub scans: Vec<Scan<3>>,
+    /// Returned points integrated so far.
+    pub points: usize,
     rng: ChaCha8Rng,
     localization: [f32; 2],
     /// Control steps driven so far in `husky` mode (a scan every `scan_period` of them).
@@ -150,6 +152,7 @@ impl<'w, const D: usize> Sim<'w, D> {
             time: 0.0,
             trajectory: Vec::new(),
             scans: Vec::new(),
+            points: 0,
             rng: ChaCha8Rng::seed_from_u64(cfg.seed),
             localization,
             ticks: 0,
@@ -168,6 +171,7 @@ impl<'w, const D: usize> Sim<'w, D> {
         } else {
             scan.points.iter().map(|p| ScanPoint { p: std::array::from_fn(|a| p.p[a]), ground: false }).collect()
         };
+        self.points += points.len();
         self.map.integrate(origin, &points);
         self.stats.integrate(origin, &points);
         self.trajectory.push(TrajectoryRow { scan: self.trajectory.len(), t: self.time, truth: self.pose, est });
