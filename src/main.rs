@@ -10,11 +10,15 @@ use sylva_env::grid::ground_spec;
 use sylva_env::io::OutDir;
 use sylva_env::robot::Mode;
 use sylva_env::sensor::LidarConfig;
-use sylva_env::sim::{map_spec, Route, Sim, SimConfig, SimFile};
+use sylva_env::sim::{Route, Sim, SimConfig, SimFile, map_spec};
 use sylva_env::world::{World, WorldConfig};
 
 #[derive(Parser)]
-#[command(name = "sylva", version, about = "Learning where a robot should go next so that its 3D map is as good as possible")]
+#[command(
+    name = "sylva",
+    version,
+    about = "Learning where a robot should go next so that its 3D map is as good as possible"
+)]
 struct Cli {
     /// Worker threads (default: all cores). Results do not depend on it.
     #[arg(long, global = true)]
@@ -115,7 +119,10 @@ fn main() -> ExitCode {
     let cli = match Cli::try_parse() {
         Ok(c) => c,
         Err(e) => {
-            if matches!(e.kind(), clap::error::ErrorKind::DisplayHelp | clap::error::ErrorKind::DisplayVersion) {
+            if matches!(
+                e.kind(),
+                clap::error::ErrorKind::DisplayHelp | clap::error::ErrorKind::DisplayVersion
+            ) {
                 print!("{e}");
                 return ExitCode::SUCCESS;
             }
@@ -125,11 +132,11 @@ fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    if let Some(n) = cli.threads {
-        if n == 0 || rayon::ThreadPoolBuilder::new().num_threads(n).build_global().is_err() {
-            eprintln!("error: --threads {n}: must be at least 1");
-            return ExitCode::from(2);
-        }
+    if let Some(n) = cli.threads
+        && (n == 0 || rayon::ThreadPoolBuilder::new().num_threads(n).build_global().is_err())
+    {
+        eprintln!("error: --threads {n}: must be at least 1");
+        return ExitCode::from(2);
     }
     match run(cli.cmd) {
         Ok(()) => ExitCode::SUCCESS,
@@ -142,7 +149,11 @@ fn main() -> ExitCode {
 
 fn bar(len: usize, what: &str) -> ProgressBar {
     let pb = ProgressBar::new(len as u64);
-    pb.set_style(ProgressStyle::with_template("{msg:>10} [{bar:30}] {pos}/{len} {elapsed}<{eta}").unwrap().progress_chars("=> "));
+    pb.set_style(
+        ProgressStyle::with_template("{msg:>10} [{bar:30}] {pos}/{len} {elapsed}<{eta}")
+            .unwrap()
+            .progress_chars("=> "),
+    );
     pb.set_message(what.to_string());
     pb
 }
@@ -187,13 +198,22 @@ fn load_sim_file(path: &Option<String>) -> Result<SimFile> {
 fn simulate(a: SimulateArgs) -> Result<()> {
     let (wc, world_label) = config::load::<WorldConfig>("worlds", &a.world)?;
     let file = load_sim_file(&a.config)?;
-    let lidar_name = a.lidar.clone().unwrap_or_else(|| if a.dims == 2 { "planar-360".into() } else { "os1-16".into() });
+    let lidar_name =
+        a.lidar.clone().unwrap_or_else(|| if a.dims == 2 { "planar-360".into() } else { "os1-16".into() });
     let (lidar, _) = config::load::<LidarConfig>("lidars", &lidar_name)?;
     let route: Route = a.route.parse()?;
     let mode: Mode = a.mode.parse().map_err(Error::input)?;
     let out = OutDir::create(&a.out, false)?;
     let world = World::build(&wc, a.seed)?;
-    let cfg = SimConfig { lidar, map: file.map, robot: file.robot, noise: a.noise as usize, mode, seed: a.run_seed, keep_scans: a.scans };
+    let cfg = SimConfig {
+        lidar,
+        map: file.map,
+        robot: file.robot,
+        noise: a.noise as usize,
+        mode,
+        seed: a.run_seed,
+        keep_scans: a.scans,
+    };
     let pb = bar(1, "simulate");
     let progress = |k: usize, n: usize| {
         pb.set_length(n as u64);

@@ -40,19 +40,31 @@ fn bad_input_is_one_line_exit_2_and_writes_nothing() {
     assert_bad(&["simulate", "--world", "nowhere", "--out", o], "unknown world preset `nowhere`", Some(&out));
     assert_bad(&["simulate", "--noise", "7", "--out", o], "--noise", Some(&out));
     assert_bad(&["simulate", "--route", "spiral:3", "--out", o], "--route", Some(&out));
-    assert_bad(&["simulate", "--route", "front:99", "--world", "cross-single", "--out", o], "asset id 99", Some(&out));
+    assert_bad(
+        &["simulate", "--route", "front:99", "--world", "cross-single", "--out", o],
+        "asset id 99",
+        Some(&out),
+    );
     assert_bad(&["simulate", "--lidar", "vlp-99", "--out", o], "unknown lidar preset", Some(&out));
     let dir = tmp("cfg");
     std::fs::create_dir_all(&dir).unwrap();
     let unknown_key = dir.join("w.toml");
     std::fs::write(&unknown_key, "asset = \"tree\"\nn_trees = 3\n").unwrap();
-    assert_bad(&["simulate", "--world", unknown_key.to_str().unwrap(), "--out", o], "unknown field `n_trees`", Some(&out));
+    assert_bad(
+        &["simulate", "--world", unknown_key.to_str().unwrap(), "--out", o],
+        "unknown field `n_trees`",
+        Some(&out),
+    );
     let malformed = dir.join("m.toml");
     std::fs::write(&malformed, "asset = \"tree\nn_assets = 3\n").unwrap();
     assert_bad(&["simulate", "--world", malformed.to_str().unwrap(), "--out", o], "m.toml:", Some(&out));
     let range = dir.join("r.toml");
     std::fs::write(&range, "asset = \"rect\"\nn_assets = 0\n").unwrap();
-    assert_bad(&["simulate", "--world", range.to_str().unwrap(), "--out", o], "`n_assets` = 0 is out of range", Some(&out));
+    assert_bad(
+        &["simulate", "--world", range.to_str().unwrap(), "--out", o],
+        "`n_assets` = 0 is out of range",
+        Some(&out),
+    );
     let badkind = dir.join("k.toml");
     std::fs::write(&badkind, "asset = \"rock\"\n").unwrap();
     assert_bad(&["simulate", "--world", badkind.to_str().unwrap(), "--out", o], "rock", Some(&out));
@@ -65,25 +77,57 @@ fn bad_input_is_one_line_exit_2_and_writes_nothing() {
     assert_bad(&["simulate", "--out", file.to_str().unwrap()], "exists and is a file", None);
     assert_eq!(std::fs::read(&file).unwrap(), b"x");
     assert_bad(&["simulate", "--out", "/proc/sylva/x"], "--out /proc/sylva/x", None);
-    assert_bad(&["map", "--scans", "/nonexistent", "--out", dir.join("m.npy").to_str().unwrap()], "--scans /nonexistent", None);
+    assert_bad(
+        &["map", "--scans", "/nonexistent", "--out", dir.join("m.npy").to_str().unwrap()],
+        "--scans /nonexistent",
+        None,
+    );
     assert_bad(&["bench", "sim", "--world", "nope"], "unknown world preset", None);
 }
 
 #[test]
 fn simulate_writes_every_output_and_map_replays_the_scans() {
     let out = tmp("sim");
-    let o = sylva(&["simulate", "--world", "cross-sparse-1", "--route", "random:3", "--noise", "1", "--scans", "--out", out.to_str().unwrap()]);
+    let o = sylva(&[
+        "simulate",
+        "--world",
+        "cross-sparse-1",
+        "--route",
+        "random:3",
+        "--noise",
+        "1",
+        "--scans",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    for f in ["map.npy", "gt.npy", "grid.json", "stats.csv", "trajectory.csv", "topview.png", "map.ply", "assets.csv", "summary.json", "scans/origins.npy", "scans/scan_00000.npy", "scans/scan_00003.npy"] {
+    for f in [
+        "map.npy",
+        "gt.npy",
+        "grid.json",
+        "stats.csv",
+        "trajectory.csv",
+        "topview.png",
+        "map.ply",
+        "assets.csv",
+        "summary.json",
+        "scans/origins.npy",
+        "scans/scan_00000.npy",
+        "scans/scan_00003.npy",
+    ] {
         assert!(out.join(f).is_file(), "{f} missing");
     }
-    let grid: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("grid.json")).unwrap()).unwrap();
+    let grid: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("grid.json")).unwrap()).unwrap();
     assert_eq!(grid["origin"], serde_json::json!([-30.0, -30.0, 0.0]));
     assert_eq!(grid["shape"], serde_json::json!([600, 600, 60]));
     assert_eq!(grid["cuboid"], 10);
     assert!((grid["res"].as_f64().unwrap() - 0.1).abs() < 1e-6);
     let h = npy_header(&out.join("map.npy"));
-    assert!(h.contains("'descr': '<f4'") && h.contains("'fortran_order': False") && h.contains("(600, 600, 60,"), "{h}");
+    assert!(
+        h.contains("'descr': '<f4'") && h.contains("'fortran_order': False") && h.contains("(600, 600, 60,"),
+        "{h}"
+    );
     assert!(npy_header(&out.join("gt.npy")).contains("'|u1'"));
     assert!(npy_header(&out.join("scans/origins.npy")).contains("(4, 3,"));
     let stats = std::fs::read_to_string(out.join("stats.csv")).unwrap();
@@ -95,11 +139,21 @@ fn simulate_writes_every_output_and_map_replays_the_scans() {
 
     // `sylva map` on the saved scans gives the same map where the two grids overlap.
     let m = out.join("replay.npy");
-    let o = sylva(&["map", "--scans", out.join("scans").to_str().unwrap(), "--res", "0.1", "--out", m.to_str().unwrap()]);
+    let o = sylva(&[
+        "map",
+        "--scans",
+        out.join("scans").to_str().unwrap(),
+        "--res",
+        "0.1",
+        "--out",
+        m.to_str().unwrap(),
+    ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let meta: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("replay.json")).unwrap()).unwrap();
+    let meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("replay.json")).unwrap()).unwrap();
     let origin: Vec<f64> = meta["origin"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
-    let shape: Vec<usize> = meta["shape"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap() as usize).collect();
+    let shape: Vec<usize> =
+        meta["shape"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap() as usize).collect();
     for a in 0..3 {
         let k = origin[a] / 0.1;
         assert!((k - k.round()).abs() < 1e-3, "origin {origin:?} not a multiple of res");
@@ -110,13 +164,20 @@ fn simulate_writes_every_output_and_map_replays_the_scans() {
         b[10 + len..].chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect()
     };
     let (sim_map, replay) = (read(&out.join("map.npy")), read(&m));
-    let off: Vec<i64> = (0..3).map(|a| ((-30.0f64 * (a < 2) as i32 as f64 - origin[a]) / 0.1).round() as i64).collect();
+    let off: Vec<i64> =
+        (0..3).map(|a| ((-30.0f64 * (a < 2) as i32 as f64 - origin[a]) / 0.1).round() as i64).collect();
     let (mut same, mut known) = (0usize, 0usize);
     for i in 0..600i64 {
         for j in 0..600i64 {
             for k in 0..60i64 {
                 let (x, y, z) = (i + off[0], j + off[1], k + off[2]);
-                if x < 0 || y < 0 || z < 0 || x >= shape[0] as i64 || y >= shape[1] as i64 || z >= shape[2] as i64 {
+                if x < 0
+                    || y < 0
+                    || z < 0
+                    || x >= shape[0] as i64
+                    || y >= shape[1] as i64
+                    || z >= shape[2] as i64
+                {
                     continue;
                 }
                 let a = sim_map[((i * 600 + j) * 60 + k) as usize];
@@ -140,7 +201,21 @@ fn simulate_writes_every_output_and_map_replays_the_scans() {
 fn same_seed_gives_byte_identical_maps_for_any_thread_count() {
     let (a, b) = (tmp("det1"), tmp("det2"));
     for (out, threads) in [(&a, "1"), (&b, "2")] {
-        let o = sylva(&["--threads", threads, "simulate", "--world", "tree-sparse-1", "--route", "random:3", "--noise", "2", "--seed", "4", "--out", out.to_str().unwrap()]);
+        let o = sylva(&[
+            "--threads",
+            threads,
+            "simulate",
+            "--world",
+            "tree-sparse-1",
+            "--route",
+            "random:3",
+            "--noise",
+            "2",
+            "--seed",
+            "4",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     }
     for f in ["map.npy", "stats.csv", "trajectory.csv", "gt.npy"] {
@@ -152,7 +227,19 @@ fn same_seed_gives_byte_identical_maps_for_any_thread_count() {
 #[test]
 fn two_dimensional_simulation_and_husky_mode() {
     let out = tmp("2d");
-    let o = sylva(&["simulate", "--dims", "2", "--world", "rect-single", "--mode", "husky", "--route", "lat:0", "--out", out.to_str().unwrap()]);
+    let o = sylva(&[
+        "simulate",
+        "--dims",
+        "2",
+        "--world",
+        "rect-single",
+        "--mode",
+        "husky",
+        "--route",
+        "lat:0",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(npy_header(&out.join("map.npy")).contains("(600, 600,"));
     let traj = std::fs::read_to_string(out.join("trajectory.csv")).unwrap();

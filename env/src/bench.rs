@@ -3,9 +3,9 @@
 use crate::config;
 use crate::error::Result;
 use crate::grid::{MapConfig, OccupancyMap, ScanPoint};
-use crate::robot::{planner, Pose, RobotConfig};
+use crate::robot::{Pose, RobotConfig};
 use crate::sensor::{Lidar, LidarConfig};
-use crate::sim::{free_space, map_spec, stats_spec};
+use crate::sim::{free_space, map_spec, reachable_cells, stats_spec};
 use crate::stats::ViewpointStats;
 use crate::world::{World, WorldConfig};
 use rand::{RngExt, SeedableRng};
@@ -43,20 +43,24 @@ struct Timing {
     map_mb: f64,
 }
 
-/// Random reachable poses in `world` (teleport goals), seeded.
-pub fn random_poses(world: &World, map: &MapConfig, robot: &RobotConfig, n: usize, seed: u64) -> Vec<Pose> {
+/// Random poses in the free space reachable from the world's start (teleport goals), seeded.
+pub fn random_poses(
+    world: &World,
+    map: &MapConfig,
+    robot: &RobotConfig,
+    n: usize,
+    seed: u64,
+) -> Result<Vec<Pose>> {
     let blocked = free_space(world, map, robot.radius);
     let spec = blocked.spec;
-    let start = crate::grid::projection_cell(&spec, world.config.start).expect("start inside the world");
-    let reach = planner::reachable(&blocked, start);
-    let cells: Vec<usize> = (0..spec.len()).filter(|&i| reach.data[i]).collect();
+    let cells = reachable_cells(&blocked, world.config.start)?;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    (0..n)
+    Ok((0..n)
         .map(|_| {
             let c = spec.centre(spec.unlinear(cells[rng.random_range(0..cells.len())]));
             Pose::new(c[0], c[1], rng.random_range(0.0..std::f32::consts::TAU))
         })
-        .collect()
+        .collect())
 }
 
 fn run<const D: usize>(world: &World, lidar: &Lidar, map_cfg: &MapConfig, poses: &[Pose]) -> Timing {
@@ -69,8 +73,11 @@ fn run<const D: usize>(world: &World, lidar: &Lidar, map_cfg: &MapConfig, poses:
         let scan = lidar.scan3(&world.scene, pose, pose, k as u64, map_cfg.ground_filter_z);
         cast += tc.elapsed().as_secs_f64();
         let origin: [f32; D] = std::array::from_fn(|a| scan.origin[a]);
-        let pts: Vec<ScanPoint<D>> =
-            scan.points.iter().map(|p| ScanPoint { p: std::array::from_fn(|a| p.p[a]), ground: D == 3 && p.ground }).collect();
+        let pts: Vec<ScanPoint<D>> = scan
+            .points
+            .iter()
+            .map(|p| ScanPoint { p: std::array::from_fn(|a| p.p[a]), ground: D == 3 && p.ground })
+            .collect();
         let tm = Instant::now();
         map.integrate(origin, &pts);
         mapping += tm.elapsed().as_secs_f64();
@@ -80,7 +87,13 @@ fn run<const D: usize>(world: &World, lidar: &Lidar, map_cfg: &MapConfig, poses:
     }
     let total = t0.elapsed().as_secs_f64();
     let ms = |v: f64| 1e3 * v / poses.len() as f64;
-    Timing { scans_per_s: poses.len() as f64 / total, cast_ms: ms(cast), map_ms: ms(mapping), stats_ms: ms(stat), map_mb: map.heap_bytes() as f64 / 1e6 }
+    Timing {
+        scans_per_s: poses.len() as f64 / total,
+        cast_ms: ms(cast),
+        map_ms: ms(mapping),
+        stats_ms: ms(stat),
+        map_mb: map.heap_bytes() as f64 / 1e6,
+    }
 }
 
 /// Measure on `world` (a preset name or path) with the default lidars and map.
@@ -91,8 +104,8 @@ pub fn bench_sim(world: &str, scans_3d: usize, scans_2d: usize) -> Result<SimBen
     let robot = RobotConfig::default();
     let l3 = Lidar::new(config::load::<LidarConfig>("lidars", "os1-16")?.0);
     let l2 = Lidar::new(config::load::<LidarConfig>("lidars", "planar-360")?.0);
-    let p3 = random_poses(&w, &map_cfg, &robot, scans_3d, 3);
-    let p2 = random_poses(&w, &map_cfg, &robot, scans_2d, 2);
+    let p3 = random_poses(&w, &map_cfg, &robot, scans_3d.max(2), 3)?;
+    let p2 = random_poses(&w, &map_cfg, &robot, scans_2d, 2)?;
     // A driven path: straight legs between random goals, a pose every 0.1 m (1 m/s, 10 Hz).
     let mut driving = Vec::with_capacity(scans_3d);
     for leg in p3.windows(2) {

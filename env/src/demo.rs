@@ -5,11 +5,11 @@
 use crate::config;
 use crate::error::Result;
 use crate::export::{self, SimSummary};
-use crate::grid::{ground_spec, GridSpec};
+use crate::grid::{GridSpec, ground_spec};
 use crate::io::OutDir;
 use crate::robot::{Mode, RobotConfig};
 use crate::sensor::LidarConfig;
-use crate::sim::{map_spec, Route, Sim, SimConfig};
+use crate::sim::{Route, Sim, SimConfig, map_spec};
 use crate::world::{World, WorldConfig};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -59,15 +59,41 @@ pub fn run(out: &Path, goals: usize, mut progress: impl FnMut(&str, usize, usize
 
     crate::io::write_atomic(&dir.path("demo.md"), |w| {
         writeln!(w, "# sylva demo\n")?;
-        writeln!(w, "World `{DEFAULT_WORLD}` ({} trees, seed {}), {} random teleport goals, localization noise level 1.\n", world.assets.len(), world.seed, goals)?;
-        writeln!(w, "| dims | scans | discovered | known voxels | occupied (p>0.8) | GT voxels | observed cuboids | wall time (s) |")?;
+        writeln!(
+            w,
+            "World `{DEFAULT_WORLD}` ({} trees, seed {}), {} random teleport goals, localization noise level 1.\n",
+            world.assets.len(),
+            world.seed,
+            goals
+        )?;
+        writeln!(
+            w,
+            "| dims | scans | discovered | known voxels | occupied (p>0.8) | GT voxels | observed cuboids | wall time (s) |"
+        )?;
         writeln!(w, "|---|---|---|---|---|---|---|---|")?;
         for (s, secs) in &rows {
-            writeln!(w, "| {}D | {} | {:.1} % | {} | {} | {} | {} | {:.2} |", s.dims, s.scans, 100.0 * s.discovered_ratio, s.known_voxels, s.occupied_voxels, s.gt_voxels, s.observed_cuboids, secs)?;
+            writeln!(
+                w,
+                "| {}D | {} | {:.1} % | {} | {} | {} | {} | {:.2} |",
+                s.dims,
+                s.scans,
+                100.0 * s.discovered_ratio,
+                s.known_voxels,
+                s.occupied_voxels,
+                s.gt_voxels,
+                s.observed_cuboids,
+                secs
+            )?;
         }
-        writeln!(w, "\n## 3D top view (ground projection; red: trajectory, blue: start)\n\n![3D](3d/topview.png)\n")?;
+        writeln!(
+            w,
+            "\n## 3D top view (ground projection; red: trajectory, blue: start)\n\n![3D](3d/topview.png)\n"
+        )?;
         writeln!(w, "## 2D map\n\n![2D](2d/topview.png)\n")?;
-        writeln!(w, "Each folder holds the full `simulate` output (map.npy, gt.npy, stats.csv, map.ply, ...).")
+        writeln!(
+            w,
+            "Each folder holds the full `simulate` output (map.npy, gt.npy, stats.csv, map.ply, ...)."
+        )
     })?;
     dir.commit()
 }

@@ -48,8 +48,6 @@ pub fn check_range<T: PartialOrd + std::fmt::Display + Copy>(
     if value >= lo && value <= hi {
         Ok(())
     } else {
-        Err(Error::input(format!(
-            "{file}: `{key}` = {value} is out of range (allowed {lo} ..= {hi})"
-        )))
+        Err(Error::input(format!("{file}: `{key}` = {value} is out of range (allowed {lo} ..= {hi})")))
     }
 }

@@ -1,11 +1,11 @@
 //! Writing a simulation's results (the `simulate` output folder, issue #2 §7).
 
 use crate::error::Result;
-use crate::grid::{traverse, Cell, Grid, GridSpec, TernaryGrid};
-use crate::io::{write_atomic, write_npy, write_npy_iter, write_ply, Image};
-use std::path::Path;
+use crate::grid::{Cell, Grid, GridSpec, TernaryGrid, traverse};
+use crate::io::{Image, write_atomic, write_npy, write_npy_iter, write_ply};
 use crate::sim::{Project, Sim};
 use std::io::Write;
+use std::path::Path;
 
 /// Grid metadata written beside every array (`grid.json`).
 pub fn grid_json<const D: usize>(spec: &GridSpec<D>, cuboid: usize) -> serde_json::Value {
@@ -55,13 +55,13 @@ pub fn topview(proj: &TernaryGrid, trajectory: &[[f32; 2]]) -> Image {
             true
         });
     }
-    if let Some(p) = trajectory.first() {
-        if let Some(c) = crate::grid::projection_cell(&proj.spec, *p) {
-            for (di, dj) in [(0i64, 0i64), (1, 0), (-1, 0), (0, 1), (0, -1)] {
-                let (x, y) = (c[0] as i64 + di, c[1] as i64 + dj);
-                if x >= 0 && y >= 0 {
-                    img.put(x as usize, ny - 1 - (y as usize).min(ny - 1), [30, 60, 220]);
-                }
+    if let Some(p) = trajectory.first()
+        && let Some(c) = crate::grid::projection_cell(&proj.spec, *p)
+    {
+        for (di, dj) in [(0i64, 0i64), (1, 0), (-1, 0), (0, 1), (0, -1)] {
+            let (x, y) = (c[0] as i64 + di, c[1] as i64 + dj);
+            if x >= 0 && y >= 0 {
+                img.put(x as usize, ny - 1 - (y as usize).min(ny - 1), [30, 60, 220]);
             }
         }
     }
@@ -116,7 +116,11 @@ where
         writeln!(w, "scan,t,x,y,z,yaw,est_x,est_y,est_z,est_yaw")?;
         for r in &sim.trajectory {
             let (a, b) = (r.truth, r.est);
-            writeln!(w, "{},{:.3},{},{},{},{},{},{},{},{}", r.scan, r.t, a.x, a.y, a.z, a.yaw, b.x, b.y, b.z, b.yaw)?;
+            writeln!(
+                w,
+                "{},{:.3},{},{},{},{},{},{},{},{}",
+                r.scan, r.t, a.x, a.y, a.z, a.yaw, b.x, b.y, b.z, b.yaw
+            )?;
         }
         Ok(())
     })?;
@@ -126,7 +130,17 @@ where
         for (id, a) in sim.world.assets.iter().enumerate() {
             let p = a.placement;
             let kind = serde_json::to_value(a.kind).unwrap();
-            writeln!(w, "{id},{},{},{},{},{},{},{}", kind.as_str().unwrap(), a.model, p.x, p.y, p.yaw, p.scale_xy, p.scale_z)?;
+            writeln!(
+                w,
+                "{id},{},{},{},{},{},{},{}",
+                kind.as_str().unwrap(),
+                a.model,
+                p.x,
+                p.y,
+                p.yaw,
+                p.scale_xy,
+                p.scale_z
+            )?;
         }
         Ok(())
     })?;
@@ -150,7 +164,8 @@ where
 
     if sim.cfg.keep_scans {
         let dir = dir.join("scans");
-        std::fs::create_dir_all(&dir).map_err(|e| crate::Error::io(format!("creating {}", dir.display()), e))?;
+        std::fs::create_dir_all(&dir)
+            .map_err(|e| crate::Error::io(format!("creating {}", dir.display()), e))?;
         let mut origins = Vec::with_capacity(sim.scans.len() * 3);
         for (k, s) in sim.scans.iter().enumerate() {
             let flat: Vec<f32> = s.points.iter().flat_map(|p| p.p).collect();

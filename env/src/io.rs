@@ -20,20 +20,27 @@ impl OutDir {
     pub fn create(dest: &Path, replace: bool) -> Result<OutDir> {
         let shown = dest.display();
         if dest.is_file() {
-            return Err(Error::input(format!("--out {shown}: exists and is a file (give a folder path that does not exist)")));
+            return Err(Error::input(format!(
+                "--out {shown}: exists and is a file (give a folder path that does not exist)"
+            )));
         }
         if dest.is_dir() && !replace && fs::read_dir(dest).map(|mut d| d.next().is_some()).unwrap_or(true) {
-            return Err(Error::input(format!("--out {shown}: folder exists and is not empty (give a new path)")));
+            return Err(Error::input(format!(
+                "--out {shown}: folder exists and is not empty (give a new path)"
+            )));
         }
         let parent = match dest.parent() {
             Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
             _ => PathBuf::from("."),
         };
-        fs::create_dir_all(&parent).map_err(|e| Error::input(format!("--out {shown}: cannot create {}: {e}", parent.display())))?;
-        let name = dest.file_name().ok_or_else(|| Error::input(format!("--out {shown}: not a folder name")))?;
+        fs::create_dir_all(&parent)
+            .map_err(|e| Error::input(format!("--out {shown}: cannot create {}: {e}", parent.display())))?;
+        let name =
+            dest.file_name().ok_or_else(|| Error::input(format!("--out {shown}: not a folder name")))?;
         let tmp = parent.join(format!(".{}.tmp-{}", name.to_string_lossy(), std::process::id()));
         let _ = fs::remove_dir_all(&tmp);
-        fs::create_dir(&tmp).map_err(|e| Error::input(format!("--out {shown}: cannot write in {}: {e}", parent.display())))?;
+        fs::create_dir(&tmp)
+            .map_err(|e| Error::input(format!("--out {shown}: cannot write in {}: {e}", parent.display())))?;
         Ok(OutDir { tmp, dest: dest.to_path_buf(), committed: false })
     }
 
@@ -44,9 +51,11 @@ impl OutDir {
     /// Move the finished folder into place.
     pub fn commit(mut self) -> Result<PathBuf> {
         if self.dest.is_dir() {
-            fs::remove_dir_all(&self.dest).map_err(|e| Error::io(format!("replacing {}", self.dest.display()), e))?;
+            fs::remove_dir_all(&self.dest)
+                .map_err(|e| Error::io(format!("replacing {}", self.dest.display()), e))?;
         }
-        fs::rename(&self.tmp, &self.dest).map_err(|e| Error::io(format!("renaming into {}", self.dest.display()), e))?;
+        fs::rename(&self.tmp, &self.dest)
+            .map_err(|e| Error::io(format!("renaming into {}", self.dest.display()), e))?;
         self.committed = true;
         Ok(self.dest.clone())
     }
@@ -61,8 +70,12 @@ impl Drop for OutDir {
 }
 
 /// Write a file atomically: to `path.tmp`, then rename.
-pub fn write_atomic(path: &Path, f: impl FnOnce(&mut BufWriter<fs::File>) -> std::io::Result<()>) -> Result<()> {
-    let tmp = path.with_extension(format!("{}.tmp", path.extension().map(|e| e.to_string_lossy()).unwrap_or_default()));
+pub fn write_atomic(
+    path: &Path,
+    f: impl FnOnce(&mut BufWriter<fs::File>) -> std::io::Result<()>,
+) -> Result<()> {
+    let tmp = path
+        .with_extension(format!("{}.tmp", path.extension().map(|e| e.to_string_lossy()).unwrap_or_default()));
     let ctx = || format!("writing {}", path.display());
     let file = fs::File::create(&tmp).map_err(|e| Error::io(ctx(), e))?;
     let mut w = BufWriter::new(file);
@@ -83,7 +96,11 @@ pub fn write_npy<T: npyz::AutoSerialize + Copy>(path: &Path, shape: &[usize], da
 
 /// Write a C-order `.npy` array from an iterator of exactly `shape.iter().product()` values,
 /// without holding the array in memory.
-pub fn write_npy_iter<T: npyz::AutoSerialize>(path: &Path, shape: &[usize], data: impl Iterator<Item = T>) -> Result<()> {
+pub fn write_npy_iter<T: npyz::AutoSerialize>(
+    path: &Path,
+    shape: &[usize],
+    data: impl Iterator<Item = T>,
+) -> Result<()> {
     let shape: Vec<u64> = shape.iter().map(|&v| v as u64).collect();
     write_atomic(path, |w| {
         use npyz::WriterBuilder;
@@ -96,7 +113,8 @@ pub fn write_npy_iter<T: npyz::AutoSerialize>(path: &Path, shape: &[usize], data
 /// Read a float32 `.npy` array of shape (N, 3) (or empty), as in `scans/`.
 pub fn read_points_npy(path: &Path) -> Result<Vec<[f32; 3]>> {
     let bytes = fs::read(path).map_err(|e| Error::user_io(path, e))?;
-    let npy = npyz::NpyFile::new(&bytes[..]).map_err(|e| Error::input(format!("{}: not a .npy file: {e}", path.display())))?;
+    let npy = npyz::NpyFile::new(&bytes[..])
+        .map_err(|e| Error::input(format!("{}: not a .npy file: {e}", path.display())))?;
     let shape = npy.shape().to_vec();
     let ok_shape = (shape.len() == 2 && shape[1] == 3) || (shape.len() == 1 && shape[0] == 0);
     if !ok_shape {
@@ -146,9 +164,8 @@ impl Image {
     }
 
     pub fn save(&self, path: &Path) -> Result<()> {
-        let img = image::RgbImage::from_raw(self.width as u32, self.height as u32, self.rgb.clone()).expect("buffer size");
-        write_atomic(path, |w| {
-            img.write_to(w, image::ImageFormat::Png).map_err(std::io::Error::other)
-        })
+        let img = image::RgbImage::from_raw(self.width as u32, self.height as u32, self.rgb.clone())
+            .expect("buffer size");
+        write_atomic(path, |w| img.write_to(w, image::ImageFormat::Png).map_err(std::io::Error::other))
     }
 }

@@ -15,7 +15,10 @@ pub struct SavedScans {
 impl SavedScans {
     pub fn read(dir: &Path) -> Result<SavedScans> {
         if !dir.is_dir() {
-            return Err(Error::input(format!("--scans {}: not a folder (expected simulate's scans/ folder)", dir.display())));
+            return Err(Error::input(format!(
+                "--scans {}: not a folder (expected simulate's scans/ folder)",
+                dir.display()
+            )));
         }
         let origins = read_points_npy(&dir.join("origins.npy"))?;
         let scans = (0..origins.len())

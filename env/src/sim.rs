@@ -4,7 +4,7 @@
 
 use crate::error::{Error, Result};
 use crate::grid::{Grid, GridSpec, MapConfig, OccupancyMap, ScanPoint, TernaryGrid};
-use crate::robot::{noisy_pose, planner, HuskyState, Mode, Pose, PurePursuit, RobotConfig};
+use crate::robot::{HuskyState, Mode, Pose, PurePursuit, RobotConfig, noisy_pose, planner};
 use crate::sensor::{Lidar, LidarConfig, Scan};
 use crate::stats::ViewpointStats;
 use crate::world::World;
@@ -52,11 +52,8 @@ pub enum Route {
 impl std::str::FromStr for Route {
     type Err = Error;
     fn from_str(s: &str) -> Result<Route> {
-        let bad = || {
-            Error::input(format!(
-                "--route `{s}`: allowed random:N, waypoints:FILE.csv, front:ID, lat:ID"
-            ))
-        };
+        let bad =
+            || Error::input(format!("--route `{s}`: allowed random:N, waypoints:FILE.csv, front:ID, lat:ID"));
         let (kind, arg) = s.split_once(':').ok_or_else(bad)?;
         let num = || arg.parse::<usize>().map_err(|_| bad());
         match kind {
@@ -167,14 +164,25 @@ impl<'w, const D: usize> Sim<'w, D> {
         let scan = self.lidar.scan3(&self.world.scene, &self.pose, &est, seed, self.cfg.map.ground_filter_z);
         let origin: [f32; D] = std::array::from_fn(|a| scan.origin[a]);
         let points: Vec<ScanPoint<D>> = if D == 3 {
-            scan.points.iter().map(|p| ScanPoint { p: std::array::from_fn(|a| p.p[a]), ground: p.ground }).collect()
+            scan.points
+                .iter()
+                .map(|p| ScanPoint { p: std::array::from_fn(|a| p.p[a]), ground: p.ground })
+                .collect()
         } else {
-            scan.points.iter().map(|p| ScanPoint { p: std::array::from_fn(|a| p.p[a]), ground: false }).collect()
+            scan.points
+                .iter()
+                .map(|p| ScanPoint { p: std::array::from_fn(|a| p.p[a]), ground: false })
+                .collect()
         };
         self.points += points.len();
         self.map.integrate(origin, &points);
         self.stats.integrate(origin, &points);
-        self.trajectory.push(TrajectoryRow { scan: self.trajectory.len(), t: self.time, truth: self.pose, est });
+        self.trajectory.push(TrajectoryRow {
+            scan: self.trajectory.len(),
+            t: self.time,
+            truth: self.pose,
+            est,
+        });
         if self.cfg.keep_scans {
             self.scans.push(scan);
         }
@@ -193,17 +201,9 @@ impl<'w, const D: usize> Sim<'w, D> {
     pub fn run(&mut self, route: &Route, mut progress: impl FnMut(usize, usize)) -> Result<()> {
         let blocked = free_space(self.world, &self.cfg.map, self.cfg.robot.radius);
         let spec = blocked.spec;
-        let start_cell = crate::grid::projection_cell(&spec, [self.pose.x, self.pose.y]);
         match route {
             Route::Random(n) => {
-                let reach = start_cell.map(|c| planner::reachable(&blocked, c));
-                let cells: Vec<usize> = match &reach {
-                    Some(r) => (0..spec.len()).filter(|&i| r.data[i]).collect(),
-                    None => Vec::new(),
-                };
-                if cells.is_empty() {
-                    return Err(Error::input("the start pose is inside an obstacle: no free space to sample goals"));
-                }
+                let cells = reachable_cells(&blocked, [self.pose.x, self.pose.y])?;
                 let goals: Vec<[f32; 2]> = (0..*n)
                     .map(|_| {
                         let c = spec.unlinear(cells[self.rng.random_range(0..cells.len())]);
@@ -219,7 +219,9 @@ impl<'w, const D: usize> Sim<'w, D> {
                     if !free {
                         return Err(Error::input(format!(
                             "waypoint {} ({}, {}) is outside the world or within the robot radius of an obstacle",
-                            k + 1, p[0], p[1]
+                            k + 1,
+                            p[0],
+                            p[1]
                         )));
                     }
                 }
@@ -227,7 +229,11 @@ impl<'w, const D: usize> Sim<'w, D> {
             }
             Route::Front(id) | Route::Lat(id) => {
                 let a = self.world.assets.get(*id).ok_or_else(|| {
-                    Error::input(format!("asset id {id} does not exist (this world has {} assets, ids 0..={})", self.world.assets.len(), self.world.assets.len().saturating_sub(1)))
+                    Error::input(format!(
+                        "asset id {id} does not exist (this world has {} assets, ids 0..={})",
+                        self.world.assets.len(),
+                        self.world.assets.len().saturating_sub(1)
+                    ))
                 })?;
                 let (ax, ay) = (a.placement.x, a.placement.y);
                 let (from, to) = if matches!(route, Route::Front(_)) {
@@ -243,7 +249,12 @@ impl<'w, const D: usize> Sim<'w, D> {
     }
 
     /// Visit goals in order: teleport (one scan per goal) or drive an A* path between them.
-    fn visit(&mut self, goals: &[[f32; 2]], blocked: &Grid<bool, 2>, progress: &mut impl FnMut(usize, usize)) -> Result<()> {
+    fn visit(
+        &mut self,
+        goals: &[[f32; 2]],
+        blocked: &Grid<bool, 2>,
+        progress: &mut impl FnMut(usize, usize),
+    ) -> Result<()> {
         let total = goals.len() + 1;
         self.scan();
         progress(1, total);
@@ -264,10 +275,20 @@ impl<'w, const D: usize> Sim<'w, D> {
                         _ => None,
                     };
                     let Some(path) = path else {
-                        return Err(Error::input(format!("goal {} ({}, {}) is not reachable from ({:.2}, {:.2})", k + 1, g[0], g[1], self.pose.x, self.pose.y)));
+                        return Err(Error::input(format!(
+                            "goal {} ({}, {}) is not reachable from ({:.2}, {:.2})",
+                            k + 1,
+                            g[0],
+                            g[1],
+                            self.pose.x,
+                            self.pose.y
+                        )));
                     };
                     let mut pts: Vec<[f32; 2]> = std::iter::once([self.pose.x, self.pose.y])
-                        .chain(path.iter().skip(1).map(|&c| { let p = spec.centre(c); [p[0], p[1]] }))
+                        .chain(path.iter().skip(1).map(|&c| {
+                            let p = spec.centre(c);
+                            [p[0], p[1]]
+                        }))
                         .collect();
                     *pts.last_mut().unwrap() = *g;
                     self.drive(pts);
@@ -287,7 +308,8 @@ impl<'w, const D: usize> Sim<'w, D> {
                 let n = (len / self.cfg.robot.teleport_step).round().max(1.0) as usize;
                 for k in 0..=n {
                     let t = k as f32 / n as f32;
-                    self.pose = Pose::new(from[0] + t * (to[0] - from[0]), from[1] + t * (to[1] - from[1]), yaw);
+                    self.pose =
+                        Pose::new(from[0] + t * (to[0] - from[0]), from[1] + t * (to[1] - from[1]), yaw);
                     self.time = k as f32 * self.cfg.robot.teleport_step / self.cfg.robot.max_speed;
                     self.scan();
                     progress(k + 1, n + 1);
@@ -318,7 +340,7 @@ impl<'w, const D: usize> Sim<'w, D> {
             self.ticks += 1;
             self.time = self.ticks as f32 * dt;
             self.pose = state.pose;
-            if self.ticks % per_scan as u64 == 0 {
+            if self.ticks.is_multiple_of(per_scan as u64) {
                 self.scan();
             }
             if pp.done(&state) && state.v.abs() < 1e-3 {
@@ -345,17 +367,42 @@ impl Project for Sim<'_, 2> {
     }
 }
 
+/// Linear indices of the free cells reachable from `from` (an error if `from` is blocked).
+pub fn reachable_cells(blocked: &Grid<bool, 2>, from: [f32; 2]) -> Result<Vec<usize>> {
+    let spec = blocked.spec;
+    let reach = crate::grid::projection_cell(&spec, from).map(|c| planner::reachable(blocked, c));
+    let cells: Vec<usize> = match &reach {
+        Some(r) => (0..spec.len()).filter(|&i| r.data[i]).collect(),
+        None => Vec::new(),
+    };
+    if cells.is_empty() {
+        return Err(Error::input(format!(
+            "the start pose ({}, {}) is outside the world or inside an obstacle: no free space to sample goals",
+            from[0], from[1]
+        )));
+    }
+    Ok(cells)
+}
+
 /// Blocked cells for planning with full knowledge of the world: the ground-truth surface in
 /// the robot's height band, inflated by the robot radius (the map-based planner is #5's).
 pub fn free_space(world: &World, map: &MapConfig, radius: f32) -> Grid<bool, 2> {
     let s2: GridSpec<2> = map_spec(world, map);
     let k0 = (map.band_min / map.res).floor();
     let k1 = (map.robot_height / map.res).ceil();
-    let band = GridSpec::new([s2.origin[0], s2.origin[1], k0 * map.res], map.res, [s2.shape[0], s2.shape[1], (k1 - k0).max(1.0) as usize]);
+    let band = GridSpec::new(
+        [s2.origin[0], s2.origin[1], k0 * map.res],
+        map.res,
+        [s2.shape[0], s2.shape[1], (k1 - k0).max(1.0) as usize],
+    );
     let gt = world.ground_truth(&band);
     let nz = band.shape[2];
     let occ = Grid::from_fn(s2, |c| {
-        if gt.data[c * nz..(c + 1) * nz].iter().any(|&v| v != 0) { crate::grid::Cell::Occupied } else { crate::grid::Cell::Free }
+        if gt.data[c * nz..(c + 1) * nz].iter().any(|&v| v != 0) {
+            crate::grid::Cell::Occupied
+        } else {
+            crate::grid::Cell::Free
+        }
     });
     let mut blocked = occ.inflate(radius);
     // The border ring: the walls.

@@ -15,8 +15,8 @@ fn one_hit_one_miss_and_unknown() {
     let mut m = line_map();
     m.integrate([0.5, 0.5], &[hit([3.5, 0.5])]);
     let p: Vec<f32> = (0..6).map(|i| m.prob(i)).collect();
-    for i in 0..3 {
-        assert!((p[i] - 0.4).abs() < 1e-4, "miss {i}: {}", p[i]);
+    for (i, v) in p[..3].iter().enumerate() {
+        assert!((v - 0.4).abs() < 1e-4, "miss {i}: {v}");
     }
     assert!((p[3] - 0.7).abs() < 1e-4);
     assert_eq!(&p[4..], &[0.5, 0.5]);
@@ -86,7 +86,8 @@ fn projection_frontiers_and_inflation() {
     let f = proj.frontiers();
     assert_eq!(f, vec![[0, 2], [1, 2]]);
     let inflated = proj.inflate(0.1);
-    let blocked: Vec<[usize; 2]> = (0..25).filter(|&i| inflated.data[i]).map(|i| inflated.spec.unlinear(i)).collect();
+    let blocked: Vec<[usize; 2]> =
+        (0..25).filter(|&i| inflated.data[i]).map(|i| inflated.spec.unlinear(i)).collect();
     assert_eq!(blocked, vec![[1, 2], [2, 1], [2, 2], [2, 3], [3, 2]]);
     assert!((proj.discovered_ratio(([0.0, 0.0], [0.5, 0.5])) - 3.0 / 25.0).abs() < 1e-9);
 }

@@ -3,7 +3,7 @@
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use sylva_env::robot::Pose;
-use sylva_env::sensor::{noise::Component, Lidar, LidarConfig, RangeNoise};
+use sylva_env::sensor::{Lidar, LidarConfig, RangeNoise, noise::Component};
 use sylva_env::world::{Mesh, Scene};
 
 #[test]

@@ -79,12 +79,22 @@ fn run_bytes(w: &World, threads: usize, dims: usize, mode: Mode) -> (Vec<u32>, V
         if dims == 3 {
             let mut sim = Sim::<3>::new(w, cfg("os1-16", mode, 2, 5)).unwrap();
             sim.run(&route, |_, _| {}).unwrap();
-            let st: Vec<u32> = (0..sim.stats.spec.len()).flat_map(|i| { let s = sim.stats.get(i); [s.n_obs, s.n_omega, s.r_min.to_bits(), s.sigma_theta.to_bits()] }).collect();
+            let st: Vec<u32> = (0..sim.stats.spec.len())
+                .flat_map(|i| {
+                    let s = sim.stats.get(i);
+                    [s.n_obs, s.n_omega, s.r_min.to_bits(), s.sigma_theta.to_bits()]
+                })
+                .collect();
             (sim.map.probabilities().iter().map(|v| v.to_bits()).collect(), st)
         } else {
             let mut sim = Sim::<2>::new(w, cfg("planar-360", mode, 2, 5)).unwrap();
             sim.run(&route, |_, _| {}).unwrap();
-            let st: Vec<u32> = (0..sim.stats.spec.len()).flat_map(|i| { let s = sim.stats.get(i); [s.n_obs, s.n_omega, s.r_min.to_bits(), s.sigma_theta.to_bits()] }).collect();
+            let st: Vec<u32> = (0..sim.stats.spec.len())
+                .flat_map(|i| {
+                    let s = sim.stats.get(i);
+                    [s.n_obs, s.n_omega, s.r_min.to_bits(), s.sigma_theta.to_bits()]
+                })
+                .collect();
             (sim.map.probabilities().iter().map(|v| v.to_bits()).collect(), st)
         }
     })

@@ -1,7 +1,7 @@
 //! Viewpoint statistics on hand-made viewpoint sets (eq 5.1–5.5).
 
 use sylva_env::grid::{GridSpec, ScanPoint};
-use sylva_env::stats::{sector, ViewpointStats};
+use sylva_env::stats::{ViewpointStats, sector};
 
 /// A single 1 m cell at [0, 1)³ (centre C = (0.5, 0.5, 0.5)); each viewpoint is one scan with
 /// one ray ending at C.

@@ -3,7 +3,7 @@
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::collections::BTreeSet;
-use sylva_env::grid::{traverse, GridSpec};
+use sylva_env::grid::{GridSpec, traverse};
 
 fn walk<const D: usize>(spec: &GridSpec<D>, o: [f32; D], e: [f32; D]) -> (Vec<[usize; D]>, Vec<bool>) {
     let (mut cells, mut ends) = (Vec::new(), Vec::new());
@@ -128,7 +128,7 @@ fn hand_made_cases() {
     // A diagonal that passes the corner (1, 1) region: (0.2,0.1) → (2.2, 2.3).
     let (c, ends) = walk(&spec, [0.2, 0.1], [2.2, 2.3]);
     assert_eq!(c, reference(&spec, [0.2, 0.1], [2.2, 2.3]));
-    assert_eq!(*ends.last().unwrap(), true);
+    assert!(*ends.last().unwrap());
     // Starting outside on the left, ending outside on the right: clipped, no end cell.
     let (c, ends) = walk(&spec, [-5.0, 1.5], [9.0, 1.5]);
     assert_eq!(c, vec![[0, 1], [1, 1], [2, 1], [3, 1]]);
@@ -147,6 +147,7 @@ fn hand_made_cases() {
 }
 
 #[test]
+#[allow(clippy::excessive_precision)] // the exact f32 values of the reproduction
 fn near_edge_crossing_follows_the_geometry() {
     // Found by the OctoMap comparison: this ray passes 33 µm of path from a voxel edge, after
     // 126 steps. Accumulating boundary parameters in f32 drifted by 30 µm and stepped into

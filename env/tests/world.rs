@@ -100,7 +100,8 @@ fn ground_truth_is_the_asset_shell_only() {
     // The interior of the box is empty (a shell, not a solid).
     let centre = spec.index_of([0.05, 0.05, 1.05]).unwrap();
     assert_eq!(gt.data[centre], 0);
-    let (inner, outer) = (spec.index_of([0.95, 0.05, 1.05]).unwrap(), spec.index_of([1.05, 0.05, 1.05]).unwrap());
+    let (inner, outer) =
+        (spec.index_of([0.95, 0.05, 1.05]).unwrap(), spec.index_of([1.05, 0.05, 1.05]).unwrap());
     assert!(gt.data[inner] == 1 || gt.data[outer] == 1);
 }
 

@@ -1,7 +1,7 @@
 //! Log-odds occupancy map with the OctoMap sensor model (SPEC §3, thesis §3.1.1).
 
-use super::{traverse, Grid, GridSpec};
-use crate::error::{check_range, Result};
+use super::{Grid, GridSpec, traverse};
+use crate::error::{Result, check_range};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::sync::atomic::{AtomicU32, Ordering::Relaxed};

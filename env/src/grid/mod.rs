@@ -6,8 +6,8 @@ mod map;
 mod projection;
 mod traversal;
 
-pub use map::{logit, sigmoid, MapConfig, OccupancyMap, ScanPoint, SensorModel, LOGODDS_SCALE};
-pub use projection::{cell_at as projection_cell, Cell, TernaryGrid, NEIGHBOURS8};
+pub use map::{LOGODDS_SCALE, MapConfig, OccupancyMap, ScanPoint, SensorModel, logit, sigmoid};
+pub use projection::{Cell, NEIGHBOURS8, TernaryGrid, cell_at as projection_cell};
 pub use traversal::traverse;
 
 /// Geometry of a dense axis-aligned grid: min corner, cell size, cells per axis.

@@ -1,6 +1,6 @@
 //! Ground-plane projection of a map, inflated costmap, frontiers, discovered ratio (SPEC §3).
 
-use super::{ground_spec, Cell2, Grid, GridSpec, MapConfig, OccupancyMap};
+use super::{Cell2, Grid, GridSpec, MapConfig, OccupancyMap, ground_spec};
 
 /// Ternary state of a ground cell.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]

@@ -1,6 +1,6 @@
 //! Husky kinematics (unicycle / skid-steer) and a pure-pursuit path follower (SPEC §2).
 
-use super::{wrap_angle, Pose, RobotConfig};
+use super::{Pose, RobotConfig, wrap_angle};
 
 /// Kinematic state: pose plus the current linear and angular velocities.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -6,7 +6,7 @@ pub mod planner;
 
 pub use husky::{HuskyState, PurePursuit};
 
-use crate::error::{check_range, Result};
+use crate::error::{Result, check_range};
 use rand::Rng;
 use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
@@ -120,7 +120,12 @@ pub fn noisy_pose<R: Rng + ?Sized>(truth: &Pose, sigma: [f32; 2], rng: &mut R) -
         return *truth;
     }
     let mut n = |s: f32| if s > 0.0 { Normal::new(0.0, s).unwrap().sample(rng) } else { 0.0 };
-    Pose { x: truth.x + n(sigma[0]), y: truth.y + n(sigma[0]), z: truth.z + n(sigma[0]), yaw: truth.yaw + n(sigma[1]) }
+    Pose {
+        x: truth.x + n(sigma[0]),
+        y: truth.y + n(sigma[0]),
+        z: truth.z + n(sigma[0]),
+        yaw: truth.yaw + n(sigma[1]),
+    }
 }
 
 /// Wrap an angle to (−π, π].

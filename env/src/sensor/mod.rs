@@ -5,7 +5,7 @@ pub mod noise;
 
 pub use noise::RangeNoise;
 
-use crate::error::{check_range, Result};
+use crate::error::{Result, check_range};
 use crate::grid::ScanPoint;
 use crate::robot::Pose;
 use crate::world::Scene;

@@ -1,6 +1,6 @@
 //! The range-noise mixture of thesis Table 3.1 (SPEC §2).
 
-use crate::error::{check_range, Result};
+use crate::error::{Result, check_range};
 use rand::RngExt;
 use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
@@ -66,7 +66,8 @@ impl RangeNoise {
             let e: f32 = if s > 0.0 { Normal::new(0.0, s).unwrap().sample(rng) } else { 0.0 };
             (r0 - e.abs(), Component::Short)
         } else {
-            let e: f32 = if self.sigma > 0.0 { Normal::new(0.0, self.sigma).unwrap().sample(rng) } else { 0.0 };
+            let e: f32 =
+                if self.sigma > 0.0 { Normal::new(0.0, self.sigma).unwrap().sample(rng) } else { 0.0 };
             (r0 + e, Component::Gaussian)
         }
     }

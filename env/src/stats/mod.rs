@@ -1,6 +1,6 @@
 //! Viewpoint statistics per cuboid (SPEC §7, thesis §5.2.1, eq 5.1–5.5), 2D and 3D.
 
-use crate::grid::{traverse, GridSpec, ScanPoint};
+use crate::grid::{GridSpec, ScanPoint, traverse};
 use rayon::prelude::*;
 use serde::Serialize;
 use std::sync::atomic::{AtomicU32, Ordering::Relaxed};

@@ -85,8 +85,18 @@ pub fn rect(sx: f32, sy: f32, sz: f32) -> Mesh {
 pub fn cross(length: f32, width: f32, height: f32) -> Mesh {
     let (l, w) = (length / 2.0, width / 2.0);
     let outline = [
-        [l, -w], [l, w], [w, w], [w, l], [-w, l], [-w, w],
-        [-l, w], [-l, -w], [-w, -w], [-w, -l], [w, -l], [w, -w],
+        [l, -w],
+        [l, w],
+        [w, w],
+        [w, l],
+        [-w, l],
+        [-w, w],
+        [-l, w],
+        [-l, -w],
+        [-w, -w],
+        [-w, -l],
+        [w, -l],
+        [w, -w],
     ];
     extrude(&outline, height)
 }
@@ -106,7 +116,14 @@ pub struct HelicoidParams {
 
 impl Default for HelicoidParams {
     fn default() -> Self {
-        HelicoidParams { turns: 2.5, outer_radius: 1.0, thickness: 0.1, height: 2.5, cone_radius: 0.3, samples_per_turn: 32 }
+        HelicoidParams {
+            turns: 2.5,
+            outer_radius: 1.0,
+            thickness: 0.1,
+            height: 2.5,
+            cone_radius: 0.3,
+            samples_per_turn: 32,
+        }
     }
 }
 

@@ -10,7 +10,7 @@ pub use mesh::{HelicoidParams, Mesh, Placement};
 pub use scene::Scene;
 pub use tree::TreeParams;
 
-use crate::error::{check_range, Error, Result};
+use crate::error::{Error, Result, check_range};
 use crate::grid::{Grid, GridSpec};
 use parry3d::bounding_volume::Aabb;
 use parry3d::math::Vec3;
@@ -88,18 +88,42 @@ pub struct WorldConfig {
     pub helicoid: HelicoidParams,
 }
 
-fn d_layout() -> Layout { Layout::Cluster }
-fn d_n_assets() -> usize { 25 }
-fn d_distribution() -> u64 { 1 }
-fn d_size() -> f32 { 60.0 }
-fn d_wall_height() -> f32 { 6.0 }
-fn d_wall_inset() -> f32 { 0.05 }
-fn d_cluster_radius() -> f32 { 8.0 }
-fn d_parents() -> f32 { 3.0 }
-fn d_min_spacing() -> f32 { 2.5 }
-fn d_edge_margin() -> f32 { 2.0 }
-fn d_start_clearance() -> f32 { 3.0 }
-fn d_scale() -> [f32; 2] { [0.7, 1.3] }
+fn d_layout() -> Layout {
+    Layout::Cluster
+}
+fn d_n_assets() -> usize {
+    25
+}
+fn d_distribution() -> u64 {
+    1
+}
+fn d_size() -> f32 {
+    60.0
+}
+fn d_wall_height() -> f32 {
+    6.0
+}
+fn d_wall_inset() -> f32 {
+    0.05
+}
+fn d_cluster_radius() -> f32 {
+    8.0
+}
+fn d_parents() -> f32 {
+    3.0
+}
+fn d_min_spacing() -> f32 {
+    2.5
+}
+fn d_edge_margin() -> f32 {
+    2.0
+}
+fn d_start_clearance() -> f32 {
+    3.0
+}
+fn d_scale() -> [f32; 2] {
+    [0.7, 1.3]
+}
 
 impl crate::config::Validate for WorldConfig {
     fn validate(&self, f: &str) -> Result<()> {
@@ -180,7 +204,12 @@ impl World {
             let start = world_mesh.triangles.len();
             let m = &models.iter().find(|(k, _)| *k == model).unwrap().1;
             world_mesh.append_transformed(m, &placement);
-            assets.push(Asset { kind: config.asset, model, placement, triangles: start..world_mesh.triangles.len() });
+            assets.push(Asset {
+                kind: config.asset,
+                model,
+                placement,
+                triangles: start..world_mesh.triangles.len(),
+            });
         }
         let scene = Scene::new(&world_mesh, config.size / 2.0 - config.wall_inset, config.wall_height);
         Ok(World { config: config.clone(), seed, assets, mesh: world_mesh, scene })
@@ -227,8 +256,10 @@ impl World {
                         for j in r[1].0..=r[1].1 {
                             for k in r[2].0..=r[2].1 {
                                 let c = [i as usize, j as usize, k as usize];
-                                let mn: [f32; 3] = std::array::from_fn(|a| spec.origin[a] + c[a] as f32 * spec.res);
-                                let mx: [f32; 3] = std::array::from_fn(|a| spec.origin[a] + (c[a] + 1) as f32 * spec.res);
+                                let mn: [f32; 3] =
+                                    std::array::from_fn(|a| spec.origin[a] + c[a] as f32 * spec.res);
+                                let mx: [f32; 3] =
+                                    std::array::from_fn(|a| spec.origin[a] + (c[a] + 1) as f32 * spec.res);
                                 let aabb = Aabb::new(Vec3::from(mn), Vec3::from(mx));
                                 if intersection_test_aabb_triangle(&aabb, &tri) {
                                     out.push(spec.linear(c) as u32);
@@ -253,7 +284,11 @@ impl World {
     /// the 3D shell at `res` that contains `z`.
     pub fn ground_truth_2d(&self, spec: &GridSpec<2>, z: f32) -> Grid<u8, 2> {
         let k = (z / spec.res).floor();
-        let s3 = GridSpec::new([spec.origin[0], spec.origin[1], k * spec.res], spec.res, [spec.shape[0], spec.shape[1], 1]);
+        let s3 = GridSpec::new(
+            [spec.origin[0], spec.origin[1], k * spec.res],
+            spec.res,
+            [spec.shape[0], spec.shape[1], 1],
+        );
         let g = self.ground_truth(&s3);
         Grid { spec: *spec, data: g.data }
     }
@@ -275,7 +310,10 @@ fn place(c: &WorldConfig, seed: u64) -> Result<Vec<(Placement, usize)>> {
         if attempts > 200_000 {
             return Err(Error::input(format!(
                 "world: could not place {} assets with min_spacing {} m in a {} m window (placed {}); lower n_assets or min_spacing",
-                c.n_assets, c.min_spacing, c.size, out.len()
+                c.n_assets,
+                c.min_spacing,
+                c.size,
+                out.len()
             )));
         }
         let p = parents[rng.random_range(0..n_parents)];

@@ -1,7 +1,7 @@
 //! Bare (winter) trees grown by space colonization (Runions, Lane & Prusinkiewicz 2007), the
 //! thesis's `tree` asset: trunk and branches as tapered tubes, radii from the pipe model.
 
-use super::mesh::{normalize, tube, Mesh};
+use super::mesh::{Mesh, normalize, tube};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
