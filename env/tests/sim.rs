@@ -72,31 +72,23 @@ fn lat_sees_the_cross_from_more_directions_than_front() {
     assert!((0.6..=1.67).contains(&ratio), "n_obs similar: ratio {ratio}");
 }
 
+/// The bits of a finished simulation's map and statistics.
+fn fingerprint<const D: usize>(w: &World, lidar: &str, mode: Mode) -> (Vec<u32>, Vec<u32>) {
+    let mut sim = Sim::<D>::new(w, cfg(lidar, mode, 2, 5)).unwrap();
+    sim.run(&Route::Random(4), |_, _| {}).unwrap();
+    let st: Vec<u32> = (0..sim.stats.spec.len())
+        .flat_map(|i| {
+            let s = sim.stats.get(i);
+            [s.n_obs, s.n_omega, s.r_min.to_bits(), s.sigma_theta.to_bits()]
+        })
+        .collect();
+    (sim.map.probabilities().iter().map(|v| v.to_bits()).collect(), st)
+}
+
 fn run_bytes(w: &World, threads: usize, dims: usize, mode: Mode) -> (Vec<u32>, Vec<u32>) {
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
     pool.install(|| {
-        let route = Route::Random(4);
-        if dims == 3 {
-            let mut sim = Sim::<3>::new(w, cfg("os1-16", mode, 2, 5)).unwrap();
-            sim.run(&route, |_, _| {}).unwrap();
-            let st: Vec<u32> = (0..sim.stats.spec.len())
-                .flat_map(|i| {
-                    let s = sim.stats.get(i);
-                    [s.n_obs, s.n_omega, s.r_min.to_bits(), s.sigma_theta.to_bits()]
-                })
-                .collect();
-            (sim.map.probabilities().iter().map(|v| v.to_bits()).collect(), st)
-        } else {
-            let mut sim = Sim::<2>::new(w, cfg("planar-360", mode, 2, 5)).unwrap();
-            sim.run(&route, |_, _| {}).unwrap();
-            let st: Vec<u32> = (0..sim.stats.spec.len())
-                .flat_map(|i| {
-                    let s = sim.stats.get(i);
-                    [s.n_obs, s.n_omega, s.r_min.to_bits(), s.sigma_theta.to_bits()]
-                })
-                .collect();
-            (sim.map.probabilities().iter().map(|v| v.to_bits()).collect(), st)
-        }
+        if dims == 3 { fingerprint::<3>(w, "os1-16", mode) } else { fingerprint::<2>(w, "planar-360", mode) }
     })
 }
 
