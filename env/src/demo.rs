@@ -10,6 +10,7 @@ use crate::io::OutDir;
 use crate::robot::{Mode, RobotConfig};
 use crate::sensor::LidarConfig;
 use crate::sim::{Route, Sim, SimConfig, map_spec};
+use crate::stats::observed_means;
 use crate::world::{World, WorldConfig};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -57,6 +58,17 @@ pub fn run(out: &Path, goals: usize, mut progress: impl FnMut(&str, usize, usize
     let gt2 = world.ground_truth_2d(&ground_spec(&s3), sim2.cfg.lidar.height);
     rows.push((export::write_sim(&sim2, &gt2, DEFAULT_WORLD, &dir.path("2d"))?, secs2));
 
+    // FRONT vs LAT on the single cross (thesis Fig 5.1): the same 13 m, driven in husky mode.
+    let (cw, _) = config::load::<WorldConfig>("worlds", "cross-single")?;
+    let cross = World::build(&cw, None)?;
+    let mut fig51 = Vec::new();
+    for (name, route) in [("FRONT", Route::Front(0)), ("LAT", Route::Lat(0))] {
+        let mut sim = Sim::<3>::new(&cross, SimConfig { mode: Mode::Husky, noise: 0, ..mk("os1-16")? })?;
+        sim.run(&route, |k, n| progress(name, k, n))?;
+        let gt = cross.ground_truth(&sim.map.spec);
+        fig51.push((name, sim.trajectory.len(), observed_means(&sim.stats.occupied_cells(&gt))));
+    }
+
     crate::io::write_atomic(&dir.path("demo.md"), |w| {
         writeln!(w, "# sylva demo\n")?;
         writeln!(
@@ -90,6 +102,23 @@ pub fn run(out: &Path, goals: usize, mut progress: impl FnMut(&str, usize, usize
             "\n## 3D top view (ground projection; red: trajectory, blue: start)\n\n![3D](3d/topview.png)\n"
         )?;
         writeln!(w, "## 2D map\n\n![2D](2d/topview.png)\n")?;
+        writeln!(w, "## Viewpoint statistics: FRONT vs LAT (thesis Fig 5.1)\n")?;
+        writeln!(
+            w,
+            "`cross-single`, husky mode, 13 m at up to 1 m/s: straight at the cross from 15 m to 2 m (FRONT), or along a line 3 m beside it (LAT). Means over the cross's observed cuboids:\n"
+        )?;
+        writeln!(w, "| route | scans | cuboids | n_obs | n_Ω | σ_θ |")?;
+        writeln!(w, "|---|---|---|---|---|---|")?;
+        for (name, scans, (m, n)) in &fig51 {
+            writeln!(w, "| {name} | {scans} | {n} | {:.1} | {:.2} | {:.3} |", m[0], m[1], m[2])?;
+        }
+        let (f, l) = (fig51[0].2.0, fig51[1].2.0);
+        let verdict = if l[1] > f[1] && l[2] > f[2] {
+            "LAT sees the cross from more directions (larger n_Ω and σ_θ), as in the thesis"
+        } else {
+            "Unlike the thesis, LAT does not see the cross from more directions here"
+        };
+        writeln!(w, "\n{verdict}; n_obs ratio LAT/FRONT = {:.2}.\n", l[0] / f[0].max(1e-9))?;
         writeln!(
             w,
             "Each folder holds the full `simulate` output (map.npy, gt.npy, stats.csv, map.ply, ...)."

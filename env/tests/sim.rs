@@ -6,6 +6,7 @@ use sylva_env::grid::MapConfig;
 use sylva_env::robot::{Mode, RobotConfig};
 use sylva_env::sensor::LidarConfig;
 use sylva_env::sim::{Route, Sim, SimConfig};
+use sylva_env::stats::observed_means;
 use sylva_env::world::{World, WorldConfig};
 
 fn world(name: &str) -> World {
@@ -24,44 +25,19 @@ fn cfg(lidar: &str, mode: Mode, noise: usize, seed: u64) -> SimConfig {
     }
 }
 
-/// (cuboid, n_obs, n_Ω, σ_θ) of the cuboids holding the asset's ground truth.
-fn asset_stats(w: &World, route: Route) -> Vec<(usize, [f64; 3])> {
+/// Means of (n_obs, n_Ω, σ_θ) over the asset's observed cuboids, and their count.
+fn asset_stats(w: &World, route: Route) -> ([f64; 3], usize) {
     let mut sim = Sim::<3>::new(w, cfg("os1-16", Mode::Teleport, 0, 1)).unwrap();
     sim.run(&route, |_, _| {}).unwrap();
     let gt = w.ground_truth(&sim.map.spec);
-    let sspec = sim.stats.spec;
-    let mut cells: Vec<usize> = (0..gt.data.len())
-        .filter(|&i| gt.data[i] != 0)
-        .map(|i| sspec.index_of(gt.spec.centre(gt.spec.unlinear(i))).unwrap())
-        .collect();
-    cells.sort_unstable();
-    cells.dedup();
-    cells
-        .iter()
-        .map(|&c| {
-            let s = sim.stats.get(c);
-            (c, [s.n_obs as f64, s.n_omega as f64, s.sigma_theta as f64])
-        })
-        .collect()
-}
-
-/// Means over the asset's cuboids this run observed (a cuboid never seen has no statistics).
-fn observed_means(a: &[(usize, [f64; 3])]) -> ([f64; 3], usize) {
-    let seen: Vec<&[f64; 3]> = a.iter().map(|(_, s)| s).filter(|s| s[0] > 0.0).collect();
-    let mut m = [0.0; 3];
-    for s in &seen {
-        for k in 0..3 {
-            m[k] += s[k] / seen.len() as f64;
-        }
-    }
-    (m, seen.len())
+    observed_means(&sim.stats.occupied_cells(&gt))
 }
 
 #[test]
 fn lat_sees_the_cross_from_more_directions_than_front() {
     let w = world("cross-single");
-    let (front, nf) = observed_means(&asset_stats(&w, Route::Front(0)));
-    let (lat, nl) = observed_means(&asset_stats(&w, Route::Lat(0)));
+    let (front, nf) = asset_stats(&w, Route::Front(0));
+    let (lat, nl) = asset_stats(&w, Route::Lat(0));
     eprintln!("observed asset cuboids: FRONT {nf}, LAT {nl}");
     assert!(nf >= 4 && nl >= 4);
     eprintln!("FRONT n_obs {:.1} n_omega {:.2} sigma {:.3}", front[0], front[1], front[2]);

@@ -9,13 +9,26 @@ use std::sync::atomic::{AtomicU32, Ordering::Relaxed};
 pub const SECTORS: u32 = 32;
 
 /// The statistics of one cell, as reported (eq 5.1–5.5).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Default)]
 pub struct CellStats {
     pub n_obs: u32,
     /// Closest viewpoint distance; `f32::INFINITY` if never seen.
     pub r_min: f32,
     pub n_omega: u32,
     pub sigma_theta: f32,
+}
+
+/// Means of (n_obs, n_Ω, σ_θ) over the observed cells (n_obs > 0), and their count.
+pub fn observed_means(cells: &[CellStats]) -> ([f64; 3], usize) {
+    let seen: Vec<&CellStats> = cells.iter().filter(|s| s.n_obs > 0).collect();
+    let n = seen.len().max(1) as f64;
+    let mut m = [0.0; 3];
+    for s in &seen {
+        m[0] += s.n_obs as f64 / n;
+        m[1] += s.n_omega as f64 / n;
+        m[2] += s.sigma_theta as f64 / n;
+    }
+    (m, seen.len())
 }
 
 /// Statistics grid aligned with the cuboid grid (one cell = one cuboid).
@@ -132,6 +145,18 @@ impl<const D: usize> ViewpointStats<D> {
             .filter(|&i| self.n_obs[i].load(Relaxed) > 0)
             .map(|i| (self.spec.unlinear(i), self.get(i)))
             .collect()
+    }
+
+    /// Statistics of the cells holding at least one occupied voxel of `gt` (a finer grid over
+    /// the same volume), in cell order.
+    pub fn occupied_cells(&self, gt: &crate::grid::Grid<u8, D>) -> Vec<CellStats> {
+        let mut cells: Vec<usize> = (0..gt.data.len())
+            .filter(|&i| gt.data[i] != 0)
+            .filter_map(|i| self.spec.index_of(gt.spec.centre(gt.spec.unlinear(i))))
+            .collect();
+        cells.sort_unstable();
+        cells.dedup();
+        cells.into_iter().map(|c| self.get(c)).collect()
     }
 
     /// Σ n_obs over all cells (for summaries).
