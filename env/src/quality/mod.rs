@@ -1,0 +1,333 @@
+//! Map quality per cuboid (SPEC §4–§5, thesis §3.1.2, §4.2.1, eq 4.1–4.12) and the global
+//! quality Q (eq 6.5). The metric functions take two cuboid views (`&[f32]` + shape) and
+//! nothing else; `evaluate` cuts aligned grids into cuboids and applies them. One
+//! implementation for the CLI, the studies, the evaluator and the environment.
+
+pub mod edt;
+pub mod wd;
+
+pub use wd::SinkhornConfig;
+
+use crate::error::{check_range, Result};
+use crate::grid::{Grid, GridSpec};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// Metric constants (SPEC §5 defaults).
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct QualityConfig {
+    /// Occupancy threshold p̂: U_rec = voxels with p > p̂.
+    pub threshold: f32,
+    /// Registration distance d_r, metres.
+    pub reg_dist: f64,
+    /// DKL clamping margin m.
+    pub margin: f64,
+    /// A cuboid is observed iff some voxel has |p − 0.5| ≥ this.
+    pub observed_delta: f32,
+    pub sinkhorn: SinkhornConfig,
+}
+
+impl Default for QualityConfig {
+    fn default() -> Self {
+        QualityConfig { threshold: 0.8, reg_dist: 0.1, margin: 1e-12, observed_delta: 0.1, sinkhorn: SinkhornConfig::default() }
+    }
+}
+
+impl crate::config::Validate for QualityConfig {
+    fn validate(&self, f: &str) -> Result<()> {
+        check_range(f, "threshold", self.threshold, 0.5, 0.999)?;
+        check_range(f, "reg_dist", self.reg_dist, 0.0, 100.0)?;
+        check_range(f, "margin", self.margin, 1e-300, 0.1)?;
+        check_range(f, "observed_delta", self.observed_delta, 0.0, 0.5)?;
+        check_range(f, "sinkhorn.alpha", self.sinkhorn.alpha, 1e-3, 1e6)?;
+        check_range(f, "sinkhorn.max_iter", self.sinkhorn.max_iter, 1, 1_000_000)?;
+        check_range(f, "sinkhorn.check_every", self.sinkhorn.check_every, 1, 1_000_000)?;
+        Ok(())
+    }
+}
+
+/// A cuboid's geometry: voxels per side per axis and the voxel size in metres.
+#[derive(Clone, Copy, Debug)]
+pub struct CuboidShape<'a> {
+    pub shape: &'a [usize],
+    pub res: f64,
+}
+
+impl CuboidShape<'_> {
+    pub fn len(&self) -> usize {
+        self.shape.iter().product()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// √D · RES: the worst AHD (the cuboid's diagonal for a cube).
+    pub fn worst_ahd(&self) -> f64 {
+        self.res * self.shape.iter().map(|&n| (n * n) as f64).sum::<f64>().sqrt()
+    }
+}
+
+/// Whether a cuboid was observed: some voxel with |p − 0.5| ≥ δ (SPEC §4). Compared with a
+/// 1e-6 tolerance: a single miss gives p = 0.4, which is 0.099999994 from 0.5 in f32.
+pub fn is_observed(rec: &[f32], delta: f32) -> bool {
+    let d = delta as f64 - 1e-6;
+    rec.iter().any(|&p| (p as f64 - 0.5).abs() >= d)
+}
+
+/// Distances (metres) from every voxel of the cuboid to the nearest voxel of the set `mask`.
+fn distances(mask: &[bool], c: CuboidShape) -> Vec<f64> {
+    let mut d = Vec::with_capacity(mask.len());
+    edt::squared_edt(mask, c.shape, &mut d);
+    d.iter_mut().for_each(|x| *x = x.sqrt() * c.res);
+    d
+}
+
+/// The surface sets: U_rec (p > p̂) and U_gt (gt > 0.5).
+fn sets(rec: &[f32], gt: &[f32], p_hat: f32) -> (Vec<bool>, Vec<bool>) {
+    (rec.iter().map(|&p| p > p_hat).collect(), gt.iter().map(|&g| g > 0.5).collect())
+}
+
+/// Surface coverage (eq 4.1–4.2): share of U_gt within d_r of U_rec; 0 if U_rec is empty.
+pub fn cov(rec: &[f32], gt: &[f32], c: CuboidShape, cfg: &QualityConfig) -> f64 {
+    let (ur, ug) = sets(rec, gt, cfg.threshold);
+    share_within(&ug, &distances(&ur, c), cfg.reg_dist)
+}
+
+/// Reconstruction accuracy (eq 4.3–4.4): share of U_rec within d_r of U_gt; 0 if U_rec is
+/// empty (no reconstruction is the worst accuracy).
+pub fn acc(rec: &[f32], gt: &[f32], c: CuboidShape, cfg: &QualityConfig) -> f64 {
+    let (ur, ug) = sets(rec, gt, cfg.threshold);
+    share_within(&ur, &distances(&ug, c), cfg.reg_dist)
+}
+
+fn share_within(from: &[bool], dist_to_other: &[f64], d_r: f64) -> f64 {
+    let n = from.iter().filter(|&&f| f).count();
+    if n == 0 {
+        return 0.0;
+    }
+    // A hair of tolerance: d_r = 0.1 m must include neighbours exactly 0.1 m away.
+    let k = from.iter().zip(dist_to_other).filter(|(f, d)| **f && **d <= d_r + 1e-9).count();
+    k as f64 / n as f64
+}
+
+/// Average Hausdorff distance (eq 4.5–4.7); √D·RES when U_rec (or U_gt) is empty.
+pub fn ahd(rec: &[f32], gt: &[f32], c: CuboidShape, cfg: &QualityConfig) -> f64 {
+    let (ur, ug) = sets(rec, gt, cfg.threshold);
+    let mean_to = |from: &[bool], d: &[f64]| {
+        let (s, n) = from.iter().zip(d).filter(|(f, _)| **f).fold((0.0, 0usize), |(s, n), (_, d)| (s + d, n + 1));
+        s / n as f64
+    };
+    if !ur.iter().any(|&x| x) || !ug.iter().any(|&x| x) {
+        return c.worst_ahd();
+    }
+    let d_ps = mean_to(&ur, &distances(&ug, c));
+    let d_sp = mean_to(&ug, &distances(&ur, c));
+    d_ps.max(d_sp)
+}
+
+/// Cohen's kappa (eq 4.8–4.9) of C_rec binarized at p̂ against C_gt; when N = f_c, 1 if the
+/// two agree everywhere else 0.
+pub fn kap(rec: &[f32], gt: &[f32], cfg: &QualityConfig) -> f64 {
+    let (mut tp, mut tn, mut fp, mut fnn) = (0u64, 0u64, 0u64, 0u64);
+    for (&p, &g) in rec.iter().zip(gt) {
+        match (p > cfg.threshold, g > 0.5) {
+            (true, true) => tp += 1,
+            (false, false) => tn += 1,
+            (true, false) => fp += 1,
+            (false, true) => fnn += 1,
+        }
+    }
+    let n = rec.len() as f64;
+    let (tp, tn, fp, fnn) = (tp as f64, tn as f64, fp as f64, fnn as f64);
+    let fc = ((tn + fnn) * (tn + fp) + (fp + tp) * (fnn + tp)) / n;
+    if n == fc {
+        return if tp + tn == n { 1.0 } else { 0.0 };
+    }
+    (tp + tn - fc) / (n - fc)
+}
+
+/// Sum of the voxel-wise Kullback–Leibler divergences (eq 4.10), p and g clamped to [m, 1−m].
+pub fn dkl(rec: &[f32], gt: &[f32], cfg: &QualityConfig) -> f64 {
+    let m = cfg.margin;
+    let mut sum = 0.0;
+    // Runs of equal values (unknown space is exactly 0.5, ground truth is 0 or 1) reuse the
+    // last logarithms: four ln() per voxel would dominate the metric's cost.
+    let (mut last_p, mut lp, mut lq) = (f32::NAN, 0.0, 0.0);
+    let (mut last_g, mut lg, mut lh) = (f32::NAN, 0.0, 0.0);
+    for (&p0, &g0) in rec.iter().zip(gt) {
+        let p = (p0 as f64).clamp(m, 1.0 - m);
+        if p0.to_bits() != last_p.to_bits() {
+            (last_p, lp, lq) = (p0, p.ln(), (1.0 - p).ln());
+        }
+        if g0.to_bits() != last_g.to_bits() {
+            let g = (g0 as f64).clamp(m, 1.0 - m);
+            (last_g, lg, lh) = (g0, g.ln(), (1.0 - g).ln());
+        }
+        sum += (1.0 - p) * (lq - lh) + p * (lp - lg);
+    }
+    sum
+}
+
+/// WD_occ (eq 4.11): Sinkhorn distance between the occupancy histograms (rec → gt).
+pub fn wd_occ(rec: &[f32], gt: &[f32], c: CuboidShape, cfg: &QualityConfig) -> f64 {
+    let a = wd::occ_histogram(rec, cfg.sinkhorn.eps);
+    let b = wd::occ_histogram(gt, cfg.sinkhorn.eps);
+    wd::sinkhorn_separable(&a, &b, c.shape, &cfg.sinkhorn).0
+}
+
+/// L1 norm (eq 4.12): Σ p over the cuboid (for U_empty).
+pub fn l1(rec: &[f32]) -> f64 {
+    rec.iter().map(|&p| p as f64).sum()
+}
+
+/// Which set a cuboid belongs to (by its ground truth).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Set {
+    Occ,
+    Empty,
+}
+
+/// The metrics of one cuboid; those that do not apply to its set are `None`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct Metrics {
+    pub cov: Option<f64>,
+    pub acc: Option<f64>,
+    pub ahd: Option<f64>,
+    pub kap: Option<f64>,
+    pub dkl: Option<f64>,
+    pub wd_occ: Option<f64>,
+    pub l1: Option<f64>,
+}
+
+/// Per-voxel maximum of DKL with the SPEC's margin: ln((1 − m)/m) ≈ 27.631.
+pub fn worst_dkl_per_voxel(m: f64) -> f64 {
+    (1.0 - 2.0 * m) * ((1.0 - m) / m).ln()
+}
+
+/// All metrics of one cuboid pair (thesis Algorithm 1): U_occ → COV, ACC, AHD, KAP, DKL, WD_occ;
+/// U_empty → L1; an unobserved cuboid takes the worst value of each (SPEC §5).
+pub fn cuboid_metrics(rec: &[f32], gt: &[f32], c: CuboidShape, cfg: &QualityConfig) -> (Set, bool, Metrics) {
+    let set = if gt.iter().any(|&g| g > 0.5) { Set::Occ } else { Set::Empty };
+    let observed = is_observed(rec, cfg.observed_delta);
+    let n = rec.len() as f64;
+    let m = match (set, observed) {
+        (Set::Occ, true) => Metrics {
+            cov: Some(cov(rec, gt, c, cfg)),
+            acc: Some(acc(rec, gt, c, cfg)),
+            ahd: Some(ahd(rec, gt, c, cfg)),
+            kap: Some(kap(rec, gt, cfg)),
+            dkl: Some(dkl(rec, gt, cfg)),
+            wd_occ: Some(wd_occ(rec, gt, c, cfg)),
+            l1: None,
+        },
+        (Set::Occ, false) => {
+            let uniform = vec![0.5f32; rec.len()];
+            Metrics {
+                cov: Some(0.0),
+                acc: Some(0.0),
+                ahd: Some(c.worst_ahd()),
+                kap: Some(-1.0),
+                dkl: Some(worst_dkl_per_voxel(cfg.margin) * n),
+                wd_occ: Some(wd_occ(&uniform, gt, c, cfg)),
+                l1: None,
+            }
+        }
+        (Set::Empty, true) => Metrics { l1: Some(l1(rec)), ..Default::default() },
+        (Set::Empty, false) => Metrics { l1: Some(n), ..Default::default() },
+    };
+    (set, observed, m)
+}
+
+/// One cuboid of an evaluated map.
+#[derive(Clone, Debug, Serialize)]
+pub struct CuboidQuality {
+    /// Cuboid indices (2 or 3 of them).
+    pub index: Vec<usize>,
+    pub set: Set,
+    pub observed: bool,
+    #[serde(flatten)]
+    pub metrics: Metrics,
+}
+
+/// Q and its variants (eq 6.5; SPEC §5) over a set of cuboids.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct Summary {
+    /// (Σ_occ COV + Σ_empty (1 − L1/N)) / (n + m) over the observed cuboids.
+    pub q: f64,
+    /// The same with 1 − AHD/(√D·RES) in U_occ.
+    pub q_ahd: f64,
+    /// Q over every cuboid, unobserved ones at their worst values.
+    pub q_all: f64,
+    pub cuboids: usize,
+    pub observed: usize,
+}
+
+/// Q, Q_AHD, Q_all of `cuboids`, each of `n_voxels` voxels and worst AHD `worst_ahd`.
+pub fn summarize(cuboids: &[CuboidQuality], n_voxels: usize, worst_ahd: f64) -> Summary {
+    let term = |c: &CuboidQuality, use_ahd: bool| match c.set {
+        Set::Occ if use_ahd => 1.0 - c.metrics.ahd.unwrap_or(worst_ahd) / worst_ahd,
+        Set::Occ => c.metrics.cov.unwrap_or(0.0),
+        Set::Empty => 1.0 - c.metrics.l1.unwrap_or(n_voxels as f64) / n_voxels as f64,
+    };
+    let obs: Vec<&CuboidQuality> = cuboids.iter().filter(|c| c.observed).collect();
+    let mean = |it: &mut dyn Iterator<Item = f64>, n: usize| if n == 0 { 0.0 } else { it.sum::<f64>() / n as f64 };
+    Summary {
+        q: mean(&mut obs.iter().map(|c| term(c, false)), obs.len()),
+        q_ahd: mean(&mut obs.iter().map(|c| term(c, true)), obs.len()),
+        q_all: mean(&mut cuboids.iter().map(|c| term(c, false)), cuboids.len()),
+        cuboids: cuboids.len(),
+        observed: obs.len(),
+    }
+}
+
+/// Evaluate every cuboid of aligned reconstruction and ground-truth grids (same spec; each
+/// dimension a multiple of `n`), cuboids in C order, in parallel. `keep(index)` selects the
+/// cuboids (e.g. a region of interest).
+pub fn evaluate<const D: usize>(
+    rec: &Grid<f32, D>,
+    gt: &Grid<f32, D>,
+    n: usize,
+    cfg: &QualityConfig,
+    keep: impl Fn(&[usize; D]) -> bool + Sync,
+) -> Vec<CuboidQuality> {
+    assert_eq!(rec.spec.shape, gt.spec.shape, "grids must be aligned");
+    assert!(rec.spec.shape.iter().all(|&s| s % n == 0), "dims must be multiples of the cuboid");
+    let counts: [usize; D] = rec.spec.shape.map(|s| s / n);
+    let cspec = GridSpec::new(rec.spec.origin, rec.spec.res * n as f32, counts);
+    let shape = [n; D];
+    let c = CuboidShape { shape: &shape, res: rec.spec.res as f64 };
+    (0..cspec.len())
+        .into_par_iter()
+        .filter_map(|ci| {
+            let idx = cspec.unlinear(ci);
+            if !keep(&idx) {
+                return None;
+            }
+            let (r, g) = (extract(rec, idx, n), extract(gt, idx, n));
+            let (set, observed, metrics) = cuboid_metrics(&r, &g, c, cfg);
+            Some(CuboidQuality { index: idx.to_vec(), set, observed, metrics })
+        })
+        .collect()
+}
+
+/// Copy cuboid `idx` (n per side) out of a grid, C order.
+pub fn extract<const D: usize>(g: &Grid<f32, D>, idx: [usize; D], n: usize) -> Vec<f32> {
+    let total = n.pow(D as u32);
+    let mut out = Vec::with_capacity(total);
+    let mut local = [0usize; D];
+    for _ in 0..total {
+        let c: [usize; D] = std::array::from_fn(|a| idx[a] * n + local[a]);
+        out.push(g.data[g.spec.linear(c)]);
+        for a in (0..D).rev() {
+            local[a] += 1;
+            if local[a] < n {
+                break;
+            }
+            local[a] = 0;
+        }
+    }
+    out
+}
