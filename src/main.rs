@@ -102,6 +102,13 @@ struct MapArgs {
 
 #[derive(Subcommand)]
 enum BenchCmd {
+    /// Per-cuboid microseconds of each quality metric, and a whole-map evaluation.
+    Metrics {
+        #[arg(long)]
+        json: bool,
+        #[arg(long, default_value_t = 1000)]
+        cuboids: usize,
+    },
     /// Scans per second, 3D (os1-16) and 2D (planar-360), end to end.
     Sim {
         #[arg(long)]
@@ -174,15 +181,20 @@ fn run(cmd: Cmd) -> Result<()> {
             Ok(())
         }
         Cmd::Bench { what: BenchCmd::Sim { json, world, scans_3d, scans_2d } } => {
-            let b = sylva_env::bench::bench_sim(&world, scans_3d.max(1), scans_2d.max(1))?;
-            if json {
-                println!("{}", serde_json::to_string(&b).unwrap());
-            } else {
-                println!("{}", serde_json::to_string_pretty(&b).unwrap());
-            }
+            print_json(&sylva_env::bench::bench_sim(&world, scans_3d.max(1), scans_2d.max(1))?, json);
+            Ok(())
+        }
+        Cmd::Bench { what: BenchCmd::Metrics { json, cuboids } } => {
+            print_json(&sylva_env::bench::bench_metrics(cuboids.max(1))?, json);
             Ok(())
         }
     }
+}
+
+/// One line with `--json`, pretty otherwise.
+fn print_json<T: serde::Serialize>(v: &T, one_line: bool) {
+    let text = if one_line { serde_json::to_string(v) } else { serde_json::to_string_pretty(v) };
+    println!("{}", text.expect("serializable"));
 }
 
 fn load_sim_file(path: &Option<String>) -> Result<SimFile> {

@@ -37,27 +37,48 @@ struct Separable<'a> {
 
 impl Separable<'_> {
     /// out = (⊗_axes mats) · x, one axis at a time (`tmp` is scratch of the same length).
+    /// Each pass is written as AXPYs over contiguous runs so that it vectorizes: along a strided
+    /// axis, out[o, i, :] = Σ_j K[i, j] · x[o, j, :]; along the last axis (stride 1),
+    /// out[o, :] = Σ_j x[o, j] · K[j, :] (the Gibbs kernel is symmetric).
     fn apply(&self, x: &[f64], out: &mut [f64], tmp: &mut [f64]) {
-        let n_total = x.len();
-        out.copy_from_slice(x);
-        for (axis, m) in self.mats.iter().enumerate() {
-            let len = self.shape[axis];
-            let stride: usize = self.shape[axis + 1..].iter().product();
-            let outer = n_total / (len * stride);
-            for o in 0..outer {
-                let base = o * len * stride;
-                for s in 0..stride {
-                    for i in 0..len {
-                        let row = &m[i * len..(i + 1) * len];
-                        let mut acc = 0.0;
-                        for (j, &k) in row.iter().enumerate() {
-                            acc += k * out[base + j * stride + s];
-                        }
-                        tmp[base + i * stride + s] = acc;
+        // Passes alternate between the two buffers; start so that the last lands in `out`.
+        let d = self.mats.len();
+        let (mut a, mut b): (&mut [f64], &mut [f64]) = if d % 2 == 1 { (out, tmp) } else { (tmp, out) };
+        self.pass(x, a, 0);
+        for axis in 1..d {
+            self.pass(a, b, axis);
+            std::mem::swap(&mut a, &mut b);
+        }
+    }
+
+    fn pass(&self, src: &[f64], dst: &mut [f64], axis: usize) {
+        let stride: usize = self.shape[axis + 1..].iter().product();
+        kernel_pass(&self.mats[axis], self.shape[axis], stride, src, dst);
+    }
+}
+
+/// One axis pass (see `Separable::apply`): WD_occ's whole cost.
+fn kernel_pass(m: &[f64], len: usize, stride: usize, src: &[f64], dst: &mut [f64]) {
+    for (o, block) in dst.chunks_exact_mut(len * stride).enumerate() {
+        let base = o * len * stride;
+        block.iter_mut().for_each(|v| *v = 0.0);
+        if stride == 1 {
+            for j in 0..len {
+                let xj = src[base + j];
+                for (b, &k) in block.iter_mut().zip(&m[j * len..(j + 1) * len]) {
+                    *b += xj * k;
+                }
+            }
+        } else {
+            for i in 0..len {
+                let out_run = &mut block[i * stride..(i + 1) * stride];
+                for j in 0..len {
+                    let k = m[i * len + j];
+                    for (b, &v) in out_run.iter_mut().zip(&src[base + j * stride..base + (j + 1) * stride]) {
+                        *b += k * v;
                     }
                 }
             }
-            out.copy_from_slice(tmp);
         }
     }
 }
