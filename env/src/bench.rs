@@ -216,7 +216,10 @@ pub fn bench_metrics(n_cuboids: usize) -> Result<MetricsBench> {
         iters += quality::wd::sinkhorn_separable(&a, &b, &shape, &cfg.sinkhorn).1;
     }
     Ok(MetricsBench {
-        cov_us: time(&|r, g| quality::cov(r, g, c, &cfg)),
+        cov_us: {
+            time(&|r, g| quality::acc(r, g, c, &cfg)); // warm-up
+            time(&|r, g| quality::cov(r, g, c, &cfg))
+        },
         acc_us: time(&|r, g| quality::acc(r, g, c, &cfg)),
         ahd_us: time(&|r, g| quality::ahd(r, g, c, &cfg)),
         kap_us: time(&|r, g| quality::kap(r, g, &cfg)),

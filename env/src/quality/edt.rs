@@ -22,11 +22,8 @@ pub fn squared_edt(feature: &[bool], shape: &[usize], out: &mut Vec<f64>) {
     for axis in 0..d {
         let len = shape[axis];
         let stride: usize = shape[axis + 1..].iter().product();
-        // Every line along `axis`: start offsets are all indices whose `axis` coordinate is 0.
-        for start in 0..n {
-            if (start / stride) % len != 0 {
-                continue;
-            }
+        // Every line along `axis`: start = outer · len · stride + s.
+        for start in (0..n / (len * stride)).flat_map(|o| (0..stride).map(move |s| o * len * stride + s)) {
             for k in 0..len {
                 line[k] = out[start + k * stride];
             }

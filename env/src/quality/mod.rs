@@ -92,6 +92,9 @@ fn sets(rec: &[f32], gt: &[f32], p_hat: f32) -> (Vec<bool>, Vec<bool>) {
 /// Surface coverage (eq 4.1–4.2): share of U_gt within d_r of U_rec; 0 if U_rec is empty.
 pub fn cov(rec: &[f32], gt: &[f32], c: CuboidShape, cfg: &QualityConfig) -> f64 {
     let (ur, ug) = sets(rec, gt, cfg.threshold);
+    if !ur.contains(&true) {
+        return 0.0;
+    }
     share_within(&ug, &distances(&ur, c), cfg.reg_dist)
 }
 
@@ -99,6 +102,9 @@ pub fn cov(rec: &[f32], gt: &[f32], c: CuboidShape, cfg: &QualityConfig) -> f64 
 /// empty (no reconstruction is the worst accuracy).
 pub fn acc(rec: &[f32], gt: &[f32], c: CuboidShape, cfg: &QualityConfig) -> f64 {
     let (ur, ug) = sets(rec, gt, cfg.threshold);
+    if !ur.contains(&true) || !ug.contains(&true) {
+        return 0.0;
+    }
     share_within(&ur, &distances(&ug, c), cfg.reg_dist)
 }
 
@@ -119,7 +125,7 @@ pub fn ahd(rec: &[f32], gt: &[f32], c: CuboidShape, cfg: &QualityConfig) -> f64 
         let (s, n) = from.iter().zip(d).filter(|(f, _)| **f).fold((0.0, 0usize), |(s, n), (_, d)| (s + d, n + 1));
         s / n as f64
     };
-    if !ur.iter().any(|&x| x) || !ug.iter().any(|&x| x) {
+    if !ur.contains(&true) || !ug.contains(&true) {
         return c.worst_ahd();
     }
     let d_ps = mean_to(&ur, &distances(&ug, c));
@@ -151,23 +157,31 @@ pub fn kap(rec: &[f32], gt: &[f32], cfg: &QualityConfig) -> f64 {
 /// Sum of the voxel-wise Kullback–Leibler divergences (eq 4.10), p and g clamped to [m, 1−m].
 pub fn dkl(rec: &[f32], gt: &[f32], cfg: &QualityConfig) -> f64 {
     let m = cfg.margin;
-    let mut sum = 0.0;
-    // Runs of equal values (unknown space is exactly 0.5, ground truth is 0 or 1) reuse the
-    // last logarithms: four ln() per voxel would dominate the metric's cost.
-    let (mut last_p, mut lp, mut lq) = (f32::NAN, 0.0, 0.0);
-    let (mut last_g, mut lg, mut lh) = (f32::NAN, 0.0, 0.0);
-    for (&p0, &g0) in rec.iter().zip(gt) {
-        let p = (p0 as f64).clamp(m, 1.0 - m);
-        if p0.to_bits() != last_p.to_bits() {
-            (last_p, lp, lq) = (p0, p.ln(), (1.0 - p).ln());
+    // p ln p + (1 − p) ln(1 − p) and the two ln(g) terms repeat: maps hold few distinct
+    // probabilities (unknown is exactly 0.5, log-odds move in fixed steps) and the ground truth
+    // is 0 or 1. A small direct-mapped memo avoids most of the 4 ln() per voxel.
+    const SLOTS: usize = 64;
+    let mut key = [u32::MAX; SLOTS];
+    let mut val = [(0.0f64, 0.0f64, 0.0f64); SLOTS];
+    let (mut last_g, mut lg, mut lh) = (u32::MAX, 0.0, 0.0);
+    // Four partial sums: one accumulator would chain every voxel on the add latency.
+    let mut sums = [0.0f64; 4];
+    for (k, (&p0, &g0)) in rec.iter().zip(gt).enumerate() {
+        let bits = p0.to_bits();
+        let h = (bits ^ (bits >> 11) ^ (bits >> 19)) as usize % SLOTS;
+        if key[h] != bits {
+            let c = (p0 as f64).clamp(m, 1.0 - m);
+            key[h] = bits;
+            val[h] = (c, c.ln(), (1.0 - c).ln());
         }
-        if g0.to_bits() != last_g.to_bits() {
+        let (p, lp, lq) = val[h];
+        if g0.to_bits() != last_g {
             let g = (g0 as f64).clamp(m, 1.0 - m);
-            (last_g, lg, lh) = (g0, g.ln(), (1.0 - g).ln());
+            (last_g, lg, lh) = (g0.to_bits(), g.ln(), (1.0 - g).ln());
         }
-        sum += (1.0 - p) * (lq - lh) + p * (lp - lg);
+        sums[k % 4] += (1.0 - p) * (lq - lh) + p * (lp - lg);
     }
-    sum
+    (sums[0] + sums[1]) + (sums[2] + sums[3])
 }
 
 /// WD_occ (eq 4.11): Sinkhorn distance between the occupancy histograms (rec → gt).

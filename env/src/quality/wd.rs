@@ -36,49 +36,50 @@ struct Separable<'a> {
 }
 
 impl Separable<'_> {
-    /// out = (⊗_axes mats) · x, one axis at a time (`tmp` is scratch of the same length).
-    /// Each pass is written as AXPYs over contiguous runs so that it vectorizes: along a strided
-    /// axis, out[o, i, :] = Σ_j K[i, j] · x[o, j, :]; along the last axis (stride 1),
-    /// out[o, :] = Σ_j x[o, j] · K[j, :] (the Gibbs kernel is symmetric).
+    /// out = (⊗_axes mats) · x (`tmp` is scratch of the same length). Each pass multiplies
+    /// along the current first axis as a small GEMM, Z[i, r] = Σ_j K[i, j] · X[j, r] with r
+    /// the contiguous rest, and stores Z transposed, which rotates the axis order by one; after
+    /// D passes the layout is back to C order. Every pass thus reads long contiguous rows.
     fn apply(&self, x: &[f64], out: &mut [f64], tmp: &mut [f64]) {
         // Passes alternate between the two buffers; start so that the last lands in `out`.
         let d = self.mats.len();
         let (mut a, mut b): (&mut [f64], &mut [f64]) = if d % 2 == 1 { (out, tmp) } else { (tmp, out) };
-        self.pass(x, a, 0);
+        gemm_rows_t(&self.mats[0], self.shape[0], x, a);
         for axis in 1..d {
-            self.pass(a, b, axis);
+            gemm_rows_t(&self.mats[axis], self.shape[axis], a, b);
             std::mem::swap(&mut a, &mut b);
         }
     }
-
-    fn pass(&self, src: &[f64], dst: &mut [f64], axis: usize) {
-        let stride: usize = self.shape[axis + 1..].iter().product();
-        kernel_pass(&self.mats[axis], self.shape[axis], stride, src, dst);
-    }
 }
 
-/// One axis pass (see `Separable::apply`): WD_occ's whole cost.
-fn kernel_pass(m: &[f64], len: usize, stride: usize, src: &[f64], dst: &mut [f64]) {
-    for (o, block) in dst.chunks_exact_mut(len * stride).enumerate() {
-        let base = o * len * stride;
-        block.iter_mut().for_each(|v| *v = 0.0);
-        if stride == 1 {
-            for j in 0..len {
-                let xj = src[base + j];
-                for (b, &k) in block.iter_mut().zip(&m[j * len..(j + 1) * len]) {
-                    *b += xj * k;
+/// Accumulator width of `gemm_rows_t`, in f64 lanes.
+const LANES: usize = 16;
+
+/// Y = (K · X)ᵀ with X viewed as `len` rows of `x.len() / len` contiguous values, i.e.
+/// y[r·len + i] = Σ_j K[i, j] · x[j·rest + r]: WD_occ's whole cost. Accumulates `LANES`
+/// outputs in registers across the kernel row; also compiled for AVX2+FMA and picked at run
+/// time (the baseline x86-64 target has neither).
+#[multiversion::multiversion(targets("x86_64+avx2+fma"))]
+fn gemm_rows_t(m: &[f64], len: usize, x: &[f64], y: &mut [f64]) {
+    let rest = x.len() / len;
+    for i in 0..len {
+        let row = &m[i * len..(i + 1) * len];
+        let mut r = 0;
+        while r + LANES <= rest {
+            let mut acc = [0.0f64; LANES];
+            for (j, &k) in row.iter().enumerate() {
+                let xj = &x[j * rest + r..j * rest + r + LANES];
+                for l in 0..LANES {
+                    acc[l] += k * xj[l];
                 }
             }
-        } else {
-            for i in 0..len {
-                let out_run = &mut block[i * stride..(i + 1) * stride];
-                for j in 0..len {
-                    let k = m[i * len + j];
-                    for (b, &v) in out_run.iter_mut().zip(&src[base + j * stride..base + (j + 1) * stride]) {
-                        *b += k * v;
-                    }
-                }
+            for (l, v) in acc.iter().enumerate() {
+                y[(r + l) * len + i] = *v;
             }
+            r += LANES;
+        }
+        for r in r..rest {
+            y[r * len + i] = row.iter().enumerate().map(|(j, &k)| k * x[j * rest + r]).sum();
         }
     }
 }
@@ -103,10 +104,15 @@ pub fn sinkhorn_separable(a: &[f64], b: &[f64], shape: &[usize], c: &SinkhornCon
     let mut v = vec![1.0 / n as f64; n];
     let (mut ku, mut kv, mut tmp) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
     let mut iters = 0;
+    // Whether `ku` already holds K·u for the current u (the convergence check computes it,
+    // and the next iteration starts with the same product).
+    let mut ku_fresh = false;
     for it in 0..c.max_iter {
         iters = it + 1;
         // K is symmetric: Kᵀu = K u.
-        k.apply(&u, &mut ku, &mut tmp);
+        if !ku_fresh {
+            k.apply(&u, &mut ku, &mut tmp);
+        }
         for j in 0..n {
             v[j] = b[j] / ku[j];
         }
@@ -114,8 +120,10 @@ pub fn sinkhorn_separable(a: &[f64], b: &[f64], shape: &[usize], c: &SinkhornCon
         for i in 0..n {
             u[i] = a[i] / kv[i];
         }
+        ku_fresh = false;
         if it % c.check_every == 0 {
             k.apply(&u, &mut ku, &mut tmp);
+            ku_fresh = true;
             let err: f64 = (0..n).map(|j| (v[j] * ku[j] - b[j]).powi(2)).sum::<f64>().sqrt();
             if err <= c.tol {
                 break;
