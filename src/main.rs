@@ -41,6 +41,9 @@ enum Cmd {
         #[arg(long, default_value_t = 40)]
         goals: usize,
     },
+    /// Map quality per cuboid (COV, ACC, AHD, KAP, DKL, WD_occ, L1) and Q of a reconstruction
+    /// against its ground truth.
+    Quality(QualityArgs),
     /// Measure throughput.
     Bench {
         #[command(subcommand)]
@@ -82,6 +85,34 @@ struct SimulateArgs {
     /// Output folder (must not exist, or be empty).
     #[arg(long)]
     out: PathBuf,
+}
+
+#[derive(clap::Args)]
+struct QualityArgs {
+    /// Ground truth .npy (uint8 / bool / float; non-zero = occupied), 2D or 3D.
+    #[arg(long)]
+    gt: PathBuf,
+    /// Reconstruction .npy: float32/float64 probabilities (0.5 = unknown), or uint8 as v/255.
+    #[arg(long)]
+    rec: PathBuf,
+    /// Voxel size, metres.
+    #[arg(long, default_value_t = 0.1)]
+    res: f32,
+    /// Voxels per cuboid side.
+    #[arg(long, default_value_t = 10)]
+    cuboid: usize,
+    /// Occupancy threshold p̂ (U_rec = voxels with p > p̂).
+    #[arg(long, default_value_t = 0.8)]
+    threshold: f32,
+    /// Registration distance d_r, metres.
+    #[arg(long, default_value_t = 0.1)]
+    reg_dist: f64,
+    /// One JSON object per cuboid per line, then a summary line.
+    #[arg(long, conflicts_with = "csv")]
+    json: bool,
+    /// Write the per-cuboid metrics to this CSV file (and print the summary table).
+    #[arg(long)]
+    csv: Option<PathBuf>,
 }
 
 #[derive(clap::Args)]
@@ -169,6 +200,7 @@ fn run(cmd: Cmd) -> Result<()> {
     match cmd {
         Cmd::Simulate(a) => simulate(a),
         Cmd::Map(a) => map(a),
+        Cmd::Quality(a) => quality(a),
         Cmd::Demo { out, goals } => {
             let pb = bar(goals + 1, "demo");
             let path = sylva_env::demo::run(&out, goals, |what, k, n| {
@@ -290,5 +322,83 @@ fn map(a: MapArgs) -> Result<()> {
     sylva_env::export::write_json(&json_path, &meta)?;
     sylva_env::io::write_npy_iter(&a.out, &spec.shape, m.probabilities_iter())?;
     println!("{} scans integrated in {:.3} s -> {}", scans.scans.len(), secs, a.out.display());
+    Ok(())
+}
+
+fn quality(a: QualityArgs) -> Result<()> {
+    use sylva_env::config::Validate;
+    use sylva_env::io::{ArrayRole, read_array};
+    use sylva_env::quality::{QualityConfig, evaluate_arrays};
+    if !(a.res > 0.0 && a.res.is_finite()) {
+        return Err(Error::input(format!("--res {}: must be a positive number of metres", a.res)));
+    }
+    let cfg = QualityConfig { threshold: a.threshold, reg_dist: a.reg_dist, ..QualityConfig::default() };
+    cfg.validate("flags").map_err(|e| {
+        Error::input(
+            e.to_string()
+                .replace("flags: `threshold`", "--threshold")
+                .replace("flags: `reg_dist`", "--reg-dist"),
+        )
+    })?;
+    let (gshape, gt) = read_array(&a.gt, ArrayRole::GroundTruth)?;
+    let (rshape, rec) = read_array(&a.rec, ArrayRole::Probability)?;
+    if gshape != rshape {
+        return Err(Error::input(format!(
+            "--gt {} has shape {gshape:?} but --rec {} has shape {rshape:?}: they must be the same grid",
+            a.gt.display(),
+            a.rec.display()
+        )));
+    }
+    let (cubs, sum) = evaluate_arrays(&gshape, gt, rec, a.res, a.cuboid, &cfg)
+        .map_err(|e| Error::input(format!("{}: {e}", a.gt.display())))?;
+    if a.json {
+        let mut out = std::io::BufWriter::new(std::io::stdout().lock());
+        use std::io::Write;
+        for c in &cubs {
+            writeln!(out, "{}", serde_json::to_string(c).unwrap()).map_err(|e| Error::io("stdout", e))?;
+        }
+        #[derive(serde::Serialize)]
+        struct Line {
+            summary: bool,
+            #[serde(flatten)]
+            s: sylva_env::quality::Summary,
+        }
+        let line = serde_json::to_string(&Line { summary: true, s: sum }).unwrap();
+        writeln!(out, "{line}").map_err(|e| Error::io("stdout", e))?;
+        return Ok(());
+    }
+    if let Some(path) = &a.csv {
+        sylva_env::io::write_atomic(path, |w| {
+            use std::io::Write;
+            let axes = ["i", "j", "k"];
+            let dims = gshape.len();
+            writeln!(w, "{},set,observed,cov,acc,ahd,kap,dkl,wd_occ,l1", axes[..dims].join(","))?;
+            let f = |v: Option<f64>| v.map(|x| x.to_string()).unwrap_or_default();
+            for c in &cubs {
+                let m = &c.metrics;
+                let idx: Vec<String> = c.index.iter().map(|v| v.to_string()).collect();
+                let set = if c.set == sylva_env::quality::Set::Occ { "occ" } else { "empty" };
+                writeln!(
+                    w,
+                    "{},{set},{},{},{},{},{},{},{},{}",
+                    idx.join(","),
+                    c.observed as u8,
+                    f(m.cov),
+                    f(m.acc),
+                    f(m.ahd),
+                    f(m.kap),
+                    f(m.dkl),
+                    f(m.wd_occ),
+                    f(m.l1)
+                )?;
+            }
+            Ok(())
+        })
+        .map_err(|e| match e {
+            Error::Io { source, .. } => Error::input(format!("--csv {}: {source}", path.display())),
+            other => other,
+        })?;
+    }
+    print!("{}", sylva_env::quality::table(&cubs, &sum));
     Ok(())
 }

@@ -260,3 +260,145 @@ fn demo_writes_a_report_and_prints_its_path() {
     assert!(sylva(&["demo", "--goals", "2", "--out", out.to_str().unwrap()]).status.success());
     let _ = std::fs::remove_dir_all(&out);
 }
+
+fn write_npy<T: npyz::AutoSerialize + Copy>(path: &Path, shape: &[u64], data: &[T]) {
+    use npyz::WriterBuilder;
+    let mut buf = Vec::new();
+    let mut w = npyz::WriteOptions::new().default_dtype().shape(shape).writer(&mut buf).begin_nd().unwrap();
+    w.extend(data.iter().copied()).unwrap();
+    w.finish().unwrap();
+    std::fs::write(path, buf).unwrap();
+}
+
+#[test]
+fn quality_on_one_cuboid_pair_json_and_table() {
+    let dir = tmp("quality");
+    std::fs::create_dir_all(&dir).unwrap();
+    // A 10×10×10 pair: a plane x = 4 in the ground truth, reconstructed one voxel off (x = 5).
+    let mut gt = vec![0u8; 1000];
+    let mut rec = vec![0.3f32; 1000];
+    for j in 0..10 {
+        for k in 0..10 {
+            gt[(4 * 10 + j) * 10 + k] = 1;
+            rec[(5 * 10 + j) * 10 + k] = 0.9;
+        }
+    }
+    let (g, r) = (dir.join("gt.npy"), dir.join("rec.npy"));
+    write_npy(&g, &[10, 10, 10], &gt);
+    write_npy(&r, &[10, 10, 10], &rec);
+    let o = sylva(&["quality", "--gt", g.to_str().unwrap(), "--rec", r.to_str().unwrap(), "--json"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = String::from_utf8_lossy(&o.stdout);
+    let lines: Vec<serde_json::Value> = text.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(lines.len(), 2);
+    let c = &lines[0];
+    assert_eq!(c["index"], serde_json::json!([0, 0, 0]));
+    assert_eq!((c["set"].as_str(), c["observed"].as_bool()), (Some("occ"), Some(true)));
+    // One voxel (0.1 m = d_r) apart: all covered and accurate, AHD = 0.1 m.
+    assert_eq!((c["cov"].as_f64(), c["acc"].as_f64()), (Some(1.0), Some(1.0)));
+    assert!((c["ahd"].as_f64().unwrap() - 0.1).abs() < 1e-9);
+    // KAP: TP 0, FP 100, FN 100, TN 800 → f_c = (900·900 + 100·100)/1000 = 820, KAP = −20/180.
+    assert!((c["kap"].as_f64().unwrap() + 20.0 / 180.0).abs() < 1e-9);
+    assert!(c["l1"].is_null() && c["wd_occ"].as_f64().unwrap() > 0.0);
+    let s = &lines[1];
+    assert_eq!(
+        (s["summary"].as_bool(), s["cuboids"].as_u64(), s["observed"].as_u64()),
+        (Some(true), Some(1), Some(1))
+    );
+    assert!((s["q"].as_f64().unwrap() - 1.0).abs() < 1e-9, "Q = COV = 1");
+    // Table and CSV.
+    let csv = dir.join("q.csv");
+    let o = sylva(&[
+        "quality",
+        "--gt",
+        g.to_str().unwrap(),
+        "--rec",
+        r.to_str().unwrap(),
+        "--csv",
+        csv.to_str().unwrap(),
+    ]);
+    assert!(o.status.success());
+    assert!(String::from_utf8_lossy(&o.stdout).contains("Q 1.0000"));
+    let c = std::fs::read_to_string(&csv).unwrap();
+    assert!(c.starts_with("i,j,k,set,observed,cov,acc,ahd,kap,dkl,wd_occ,l1\n0,0,0,occ,1,1,1,"), "{c}");
+    // A stricter registration distance: nothing is within 0.05 m.
+    let o = sylva(&[
+        "quality",
+        "--gt",
+        g.to_str().unwrap(),
+        "--rec",
+        r.to_str().unwrap(),
+        "--reg-dist",
+        "0.05",
+        "--json",
+    ]);
+    let first: serde_json::Value =
+        serde_json::from_str(String::from_utf8_lossy(&o.stdout).lines().next().unwrap()).unwrap();
+    assert_eq!(first["cov"].as_f64(), Some(0.0));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn quality_2d_uint8_reconstruction_and_bad_arrays() {
+    let dir = tmp("quality-bad");
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = |n: &str| dir.join(n);
+    // 2D, 20×10 at 5-pixel cuboids: 8 cuboids; uint8 reconstruction read as v / 255.
+    write_npy(&p("g2.npy"), &[20, 10], &[0u8; 200]);
+    write_npy(&p("r2.npy"), &[20, 10], &[51u8; 200]); // p = 0.2 everywhere: observed empty
+    let o = sylva(&[
+        "quality",
+        "--gt",
+        p("g2.npy").to_str().unwrap(),
+        "--rec",
+        p("r2.npy").to_str().unwrap(),
+        "--cuboid",
+        "5",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = String::from_utf8_lossy(&o.stdout);
+    let last: serde_json::Value = serde_json::from_str(text.lines().last().unwrap()).unwrap();
+    assert_eq!(last["cuboids"].as_u64(), Some(8));
+    assert!((last["q"].as_f64().unwrap() - 0.8).abs() < 1e-6, "1 − L1/N = 1 − 0.2");
+    // Bad arrays: one line, exit 2.
+    write_npy(&p("i4.npy"), &[10, 10], &vec![0i32; 100]);
+    write_npy(&p("f3.npy"), &[10, 10, 10], &vec![0.5f32; 1000]);
+    let mut nan = vec![0.5f32; 100];
+    nan[7] = f32::NAN;
+    write_npy(&p("nan.npy"), &[10, 10], &nan);
+    write_npy(&p("big.npy"), &[10, 10], &vec![1.5f32; 100]);
+    write_npy(&p("odd.npy"), &[10, 15], &[0u8; 150]);
+    write_npy(&p("oddr.npy"), &[10, 15], &vec![0.5f32; 150]);
+    let good = std::fs::read(p("r2.npy")).unwrap();
+    std::fs::write(p("trunc.npy"), &good[..good.len() - 50]).unwrap();
+    std::fs::write(p("text.npy"), "not an array").unwrap();
+    let g = p("g2.npy");
+    let gs = g.to_str().unwrap();
+    let q = |gt: &str, rec: &Path| -> Vec<String> {
+        vec![
+            "quality".into(),
+            "--gt".into(),
+            gt.into(),
+            "--rec".into(),
+            rec.to_str().unwrap().into(),
+            "--cuboid".into(),
+            "5".into(),
+        ]
+    };
+    let run = |args: Vec<String>, needle: &str| {
+        let a: Vec<&str> = args.iter().map(|s| s.as_str()).collect();
+        assert_bad(&a, needle, None);
+    };
+    run(q(gs, &p("f3.npy")), "must be the same grid");
+    run(q(gs, &p("i4.npy")), "dtype <i4 is not supported");
+    run(q(gs, &p("nan.npy")), "not finite");
+    run(q(gs, &p("big.npy")), "not a probability");
+    run(q(gs, &p("trunc.npy")), "truncated");
+    run(q(gs, &p("text.npy")), "not a .npy file");
+    run(q(gs, &p("missing.npy")), "missing.npy");
+    let mut odd = q(p("odd.npy").to_str().unwrap(), &p("oddr.npy"));
+    odd[6] = "10".into();
+    run(odd, "not a multiple of the cuboid side");
+    let _ = std::fs::remove_dir_all(&dir);
+}

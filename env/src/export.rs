@@ -1,22 +1,17 @@
 //! Writing a simulation's results (the `simulate` output folder, issue #2 §7).
 
 use crate::error::Result;
-use crate::grid::{Cell, Grid, GridSpec, TernaryGrid, traverse};
+use crate::grid::{Cell, Grid, GridSpec, TernaryGrid, decimal_f64, traverse};
 use crate::io::{Image, write_atomic, write_npy, write_npy_iter, write_ply};
 use crate::sim::{Project, Sim};
 use std::io::Write;
 use std::path::Path;
 
-/// An f32 as the f64 with the same shortest decimal form (0.2, not 0.20000000298023224).
-fn short(v: f32) -> f64 {
-    v.to_string().parse().unwrap_or(v as f64)
-}
-
 /// Grid metadata written beside every array (`grid.json`).
 pub fn grid_json<const D: usize>(spec: &GridSpec<D>, cuboid: usize) -> serde_json::Value {
     serde_json::json!({
-        "origin": spec.origin.iter().map(|&v| short(v)).collect::<Vec<f64>>(),
-        "res": short(spec.res),
+        "origin": spec.origin.iter().map(|&v| decimal_f64(v)).collect::<Vec<f64>>(),
+        "res": decimal_f64(spec.res),
         "shape": spec.shape.to_vec(),
         "cuboid": cuboid,
         "axes": if D == 3 { "x,y,z" } else { "x,y" },

@@ -110,6 +110,95 @@ pub fn write_npy_iter<T: npyz::AutoSerialize>(
     })
 }
 
+/// What an array's values mean when read as probabilities or ground truth.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ArrayRole {
+    /// Ground truth: uint8 / bool / float, non-zero (> 0.5 for floats) = occupied.
+    GroundTruth,
+    /// Probabilities: float32 / float64 in [0, 1], or uint8 read as v / 255.
+    Probability,
+}
+
+/// Read a 2D or 3D `.npy` array as f32 values in C order, with its shape. Every failure is
+/// bad input: a one-line message naming the file and what is allowed.
+pub fn read_array(path: &Path, role: ArrayRole) -> Result<(Vec<usize>, Vec<f32>)> {
+    let shown = path.display();
+    let bytes = fs::read(path).map_err(|e| Error::user_io(path, e))?;
+    let npy = npyz::NpyFile::new(&bytes[..])
+        .map_err(|e| Error::input(format!("{shown}: not a .npy file ({e})")))?;
+    let shape: Vec<usize> = npy.shape().iter().map(|&v| v as usize).collect();
+    if !(2..=3).contains(&shape.len()) || shape.contains(&0) {
+        return Err(Error::input(format!("{shown}: shape {shape:?}: expected a non-empty 2D or 3D array")));
+    }
+    let fortran = npy.order() == npyz::Order::Fortran;
+    let npyz::DType::Plain(ts) = npy.dtype() else {
+        return Err(Error::input(format!("{shown}: structured dtype: expected a plain numeric array")));
+    };
+    let code = ts.to_string();
+    let kind = &code[1..];
+    let truncated = |e: std::io::Error| Error::input(format!("{shown}: truncated or unreadable data ({e})"));
+    let mut data: Vec<f32> = match (kind, role) {
+        ("u1", ArrayRole::GroundTruth) => {
+            npy.into_vec::<u8>().map_err(truncated)?.into_iter().map(|v| (v != 0) as u8 as f32).collect()
+        }
+        ("u1", ArrayRole::Probability) => {
+            npy.into_vec::<u8>().map_err(truncated)?.into_iter().map(|v| v as f32 / 255.0).collect()
+        }
+        ("b1", ArrayRole::GroundTruth) => {
+            npy.into_vec::<bool>().map_err(truncated)?.into_iter().map(|v| v as u8 as f32).collect()
+        }
+        ("f4", _) => npy.into_vec::<f32>().map_err(truncated)?,
+        ("f8", _) => npy.into_vec::<f64>().map_err(truncated)?.into_iter().map(|v| v as f32).collect(),
+        _ => {
+            let allowed = match role {
+                ArrayRole::GroundTruth => "uint8, bool, float32, float64",
+                ArrayRole::Probability => "float32, float64, uint8 (read as v/255)",
+            };
+            return Err(Error::input(format!("{shown}: dtype {code} is not supported (allowed: {allowed})")));
+        }
+    };
+    if let Some(i) = data.iter().position(|v| !v.is_finite()) {
+        return Err(Error::input(format!("{shown}: value {} at flat index {i} is not finite", data[i])));
+    }
+    if role == ArrayRole::Probability {
+        if let Some(i) = data.iter().position(|v| !(0.0..=1.0).contains(v)) {
+            return Err(Error::input(format!(
+                "{shown}: value {} at flat index {i} is not a probability in [0, 1]",
+                data[i]
+            )));
+        }
+    } else {
+        data.iter_mut().for_each(|v| *v = (*v > 0.5) as u8 as f32);
+    }
+    if fortran {
+        data = fortran_to_c(&data, &shape);
+    }
+    Ok((shape, data))
+}
+
+/// Reorder a Fortran-order (first axis fastest) array into C order.
+fn fortran_to_c(data: &[f32], shape: &[usize]) -> Vec<f32> {
+    let n = data.len();
+    let mut out = vec![0.0; n];
+    let mut idx = vec![0usize; shape.len()];
+    for v in out.iter_mut() {
+        // idx is the C-order multi-index of this output; find its Fortran offset.
+        let mut f = 0;
+        for a in (0..shape.len()).rev() {
+            f = f * shape[a] + idx[a];
+        }
+        *v = data[f];
+        for a in (0..shape.len()).rev() {
+            idx[a] += 1;
+            if idx[a] < shape[a] {
+                break;
+            }
+            idx[a] = 0;
+        }
+    }
+    out
+}
+
 /// Read a float32 `.npy` array of shape (N, 3) (or empty), as in `scans/`.
 pub fn read_points_npy(path: &Path) -> Result<Vec<[f32; 3]>> {
     let bytes = fs::read(path).map_err(|e| Error::user_io(path, e))?;

@@ -72,7 +72,8 @@ fn random_surface(rng: &mut ChaCha8Rng, n: usize) -> Vec<f32> {
     let mut v = vec![0.0f32; n * n * n];
     for i in 0..n {
         for j in 0..n {
-            let k = (n as f32 / 2.0 + a * (i as f32 - n as f32 / 2.0) + b * (j as f32 - n as f32 / 2.0)).round();
+            let k =
+                (n as f32 / 2.0 + a * (i as f32 - n as f32 / 2.0) + b * (j as f32 - n as f32 / 2.0)).round();
             if (0.0..n as f32).contains(&k) {
                 v[(i * n + j) * n + k as usize] = 1.0;
             }
@@ -115,7 +116,8 @@ fn separable_sinkhorn_equals_dense() {
     let cfg = SinkhornConfig::default();
     for shape in [vec![4usize, 5, 3], vec![6, 7], vec![5, 5, 5]] {
         let n: usize = shape.iter().product();
-        let va: Vec<f32> = (0..n).map(|_| if rng.random_bool(0.3) { rng.random_range(0.5..1.0) } else { 0.2 }).collect();
+        let va: Vec<f32> =
+            (0..n).map(|_| if rng.random_bool(0.3) { rng.random_range(0.5..1.0) } else { 0.2 }).collect();
         let vb: Vec<f32> = (0..n).map(|_| if rng.random_bool(0.2) { 1.0 } else { 0.0 }).collect();
         let a = wd::occ_histogram(&va, cfg.eps);
         let b = wd::occ_histogram(&vb, cfg.eps);
@@ -220,13 +222,13 @@ fn edt_matches_brute_force() {
             }
             c
         };
-        for i in 0..n {
+        for (i, &got) in d.iter().enumerate() {
             let ci = coord(i);
             let want = (0..n)
                 .filter(|&j| mask[j])
                 .map(|j| coord(j).iter().zip(&ci).map(|(a, b)| ((a - b) * (a - b)) as f64).sum::<f64>())
                 .fold(f64::INFINITY, f64::min);
-            assert_eq!(d[i], want, "voxel {ci:?}");
+            assert_eq!(got, want, "voxel {ci:?}");
         }
     }
 }

@@ -149,6 +149,12 @@ impl<T, const D: usize> Grid<T, D> {
     }
 }
 
+/// An f32 as the f64 with the same shortest decimal form (0.1f32 → 0.1, not 0.100000001):
+/// voxel sizes are typed as decimals, and metric distances should be in those units.
+pub fn decimal_f64(v: f32) -> f64 {
+    v.to_string().parse().unwrap_or(v as f64)
+}
+
 /// A 2D cell index as (i, j).
 pub type Cell2 = [usize; 2];
 

@@ -8,7 +8,7 @@ pub mod wd;
 
 pub use wd::SinkhornConfig;
 
-use crate::error::{check_range, Result};
+use crate::error::{Result, check_range};
 use crate::grid::{Grid, GridSpec};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -30,7 +30,13 @@ pub struct QualityConfig {
 
 impl Default for QualityConfig {
     fn default() -> Self {
-        QualityConfig { threshold: 0.8, reg_dist: 0.1, margin: 1e-12, observed_delta: 0.1, sinkhorn: SinkhornConfig::default() }
+        QualityConfig {
+            threshold: 0.8,
+            reg_dist: 0.1,
+            margin: 1e-12,
+            observed_delta: 0.1,
+            sinkhorn: SinkhornConfig::default(),
+        }
     }
 }
 
@@ -113,8 +119,10 @@ fn share_within(from: &[bool], dist_to_other: &[f64], d_r: f64) -> f64 {
     if n == 0 {
         return 0.0;
     }
-    // A hair of tolerance: d_r = 0.1 m must include neighbours exactly 0.1 m away.
-    let k = from.iter().zip(dist_to_other).filter(|(f, d)| **f && **d <= d_r + 1e-9).count();
+    // A relative hair of tolerance: d_r = 0.1 m must include neighbours 0.1 m away even when
+    // the voxel size went through f32 (0.100000001 m).
+    let lim = d_r * (1.0 + 1e-6);
+    let k = from.iter().zip(dist_to_other).filter(|(f, d)| **f && **d <= lim).count();
     k as f64 / n as f64
 }
 
@@ -122,7 +130,8 @@ fn share_within(from: &[bool], dist_to_other: &[f64], d_r: f64) -> f64 {
 pub fn ahd(rec: &[f32], gt: &[f32], c: CuboidShape, cfg: &QualityConfig) -> f64 {
     let (ur, ug) = sets(rec, gt, cfg.threshold);
     let mean_to = |from: &[bool], d: &[f64]| {
-        let (s, n) = from.iter().zip(d).filter(|(f, _)| **f).fold((0.0, 0usize), |(s, n), (_, d)| (s + d, n + 1));
+        let (s, n) =
+            from.iter().zip(d).filter(|(f, _)| **f).fold((0.0, 0usize), |(s, n), (_, d)| (s + d, n + 1));
         s / n as f64
     };
     if !ur.contains(&true) || !ug.contains(&true) {
@@ -287,7 +296,8 @@ pub fn summarize(cuboids: &[CuboidQuality], n_voxels: usize, worst_ahd: f64) -> 
         Set::Empty => 1.0 - c.metrics.l1.unwrap_or(n_voxels as f64) / n_voxels as f64,
     };
     let obs: Vec<&CuboidQuality> = cuboids.iter().filter(|c| c.observed).collect();
-    let mean = |it: &mut dyn Iterator<Item = f64>, n: usize| if n == 0 { 0.0 } else { it.sum::<f64>() / n as f64 };
+    let mean =
+        |it: &mut dyn Iterator<Item = f64>, n: usize| if n == 0 { 0.0 } else { it.sum::<f64>() / n as f64 };
     Summary {
         q: mean(&mut obs.iter().map(|c| term(c, false)), obs.len()),
         q_ahd: mean(&mut obs.iter().map(|c| term(c, true)), obs.len()),
@@ -312,7 +322,7 @@ pub fn evaluate<const D: usize>(
     let counts: [usize; D] = rec.spec.shape.map(|s| s / n);
     let cspec = GridSpec::new(rec.spec.origin, rec.spec.res * n as f32, counts);
     let shape = [n; D];
-    let c = CuboidShape { shape: &shape, res: rec.spec.res as f64 };
+    let c = CuboidShape { shape: &shape, res: crate::grid::decimal_f64(rec.spec.res) };
     (0..cspec.len())
         .into_par_iter()
         .filter_map(|ci| {
@@ -343,5 +353,101 @@ pub fn extract<const D: usize>(g: &Grid<f32, D>, idx: [usize; D], n: usize) -> V
             local[a] = 0;
         }
     }
+    out
+}
+
+/// Evaluate two aligned C-order arrays of `shape` (2D or 3D) with cuboids of `n` voxels per
+/// side and voxels of `res` metres: every cuboid and the summary. Errors name what is wrong
+/// (the caller adds the file names).
+pub fn evaluate_arrays(
+    shape: &[usize],
+    gt: Vec<f32>,
+    rec: Vec<f32>,
+    res: f32,
+    n: usize,
+    cfg: &QualityConfig,
+) -> Result<(Vec<CuboidQuality>, Summary)> {
+    if n == 0 {
+        return Err(crate::Error::input("--cuboid must be at least 1"));
+    }
+    if let Some(d) = shape.iter().find(|&&d| d % n != 0) {
+        return Err(crate::Error::input(format!(
+            "shape {shape:?}: dimension {d} is not a multiple of the cuboid side {n} (--cuboid)"
+        )));
+    }
+    let side = vec![n; shape.len()];
+    let worst = CuboidShape { shape: &side, res: crate::grid::decimal_f64(res) }.worst_ahd();
+    let n_vox = side.iter().product();
+    let cubs = match shape.len() {
+        2 => {
+            let spec = GridSpec::new([0.0; 2], res, [shape[0], shape[1]]);
+            evaluate(&Grid { spec, data: rec }, &Grid { spec, data: gt }, n, cfg, |_| true)
+        }
+        3 => {
+            let spec = GridSpec::new([0.0; 3], res, [shape[0], shape[1], shape[2]]);
+            evaluate(&Grid { spec, data: rec }, &Grid { spec, data: gt }, n, cfg, |_| true)
+        }
+        d => return Err(crate::Error::input(format!("{d}-dimensional arrays: expected 2D or 3D"))),
+    };
+    let summary = summarize(&cubs, n_vox, worst);
+    Ok((cubs, summary))
+}
+
+/// A human-readable report: each cuboid when there are few, else the means per set, then Q.
+pub fn table(cubs: &[CuboidQuality], s: &Summary) -> String {
+    use std::fmt::Write;
+    let mut out = String::new();
+    let f = |v: Option<f64>| v.map(|x| format!("{x:>9.4}")).unwrap_or_else(|| format!("{:>9}", "-"));
+    let head = format!(
+        "{:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}",
+        "COV", "ACC", "AHD", "KAP", "DKL", "WD_occ", "L1"
+    );
+    if cubs.len() <= 20 {
+        let _ = writeln!(out, "{:<14} {:<6} {:<5} {head}", "cuboid", "set", "obs");
+        for c in cubs {
+            let m = &c.metrics;
+            let set = if c.set == Set::Occ { "occ" } else { "empty" };
+            let _ = writeln!(
+                out,
+                "{:<14} {set:<6} {:<5} {} {} {} {} {} {} {}",
+                format!("{:?}", c.index),
+                if c.observed { "yes" } else { "no" },
+                f(m.cov),
+                f(m.acc),
+                f(m.ahd),
+                f(m.kap),
+                f(m.dkl),
+                f(m.wd_occ),
+                f(m.l1)
+            );
+        }
+    } else {
+        let _ = writeln!(out, "{:<22} {head}", "means over observed");
+        for set in [Set::Occ, Set::Empty] {
+            let seen: Vec<&CuboidQuality> = cubs.iter().filter(|c| c.set == set && c.observed).collect();
+            let total = cubs.iter().filter(|c| c.set == set).count();
+            let mean = |g: fn(&Metrics) -> Option<f64>| {
+                let v: Vec<f64> = seen.iter().filter_map(|c| g(&c.metrics)).collect();
+                (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
+            };
+            let label = format!("{} {}/{}", if set == Set::Occ { "occ" } else { "empty" }, seen.len(), total);
+            let _ = writeln!(
+                out,
+                "{label:<22} {} {} {} {} {} {} {}",
+                f(mean(|m| m.cov)),
+                f(mean(|m| m.acc)),
+                f(mean(|m| m.ahd)),
+                f(mean(|m| m.kap)),
+                f(mean(|m| m.dkl)),
+                f(mean(|m| m.wd_occ)),
+                f(mean(|m| m.l1))
+            );
+        }
+    }
+    let _ = writeln!(
+        out,
+        "Q {:.4}   Q_AHD {:.4}   Q_all {:.4}   ({} cuboids, {} observed)",
+        s.q, s.q_ahd, s.q_all, s.cuboids, s.observed
+    );
     out
 }

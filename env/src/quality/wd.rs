@@ -160,7 +160,8 @@ pub fn sinkhorn_dense(a: &[f64], b: &[f64], shape: &[usize], c: &SinkhornConfig)
     let mut u = vec![1.0 / n as f64; n];
     let mut v = vec![1.0 / n as f64; n];
     let mut iters = 0;
-    let ktu = |u: &[f64]| -> Vec<f64> { (0..n).map(|j| (0..n).map(|i| kmat[i * n + j] * u[i]).sum()).collect() };
+    let ktu =
+        |u: &[f64]| -> Vec<f64> { (0..n).map(|j| (0..n).map(|i| kmat[i * n + j] * u[i]).sum()).collect() };
     for it in 0..c.max_iter {
         iters = it + 1;
         let t = ktu(&u);
