@@ -44,6 +44,11 @@ enum Cmd {
     /// Map quality per cuboid (COV, ACC, AHD, KAP, DKL, WD_occ, L1) and Q of a reconstruction
     /// against its ground truth.
     Quality(QualityArgs),
+    /// Studies of the thesis, end to end (figures, tables, report).
+    Study {
+        #[command(subcommand)]
+        what: StudyCmd,
+    },
     /// Measure throughput.
     Bench {
         #[command(subcommand)]
@@ -132,6 +137,18 @@ struct MapArgs {
 }
 
 #[derive(Subcommand)]
+enum StudyCmd {
+    /// Chapter 4: metrics under controlled degradation, precision–recall, sensitivity,
+    /// experimental comparison, timing.
+    Metrics {
+        #[arg(long, default_value = "configs/study-metrics.toml")]
+        config: String,
+        #[arg(long)]
+        out: PathBuf,
+    },
+}
+
+#[derive(Subcommand)]
 enum BenchCmd {
     /// Per-cuboid microseconds of each quality metric, and a whole-map evaluation.
     Metrics {
@@ -201,6 +218,20 @@ fn run(cmd: Cmd) -> Result<()> {
         Cmd::Simulate(a) => simulate(a),
         Cmd::Map(a) => map(a),
         Cmd::Quality(a) => quality(a),
+        Cmd::Study { what: StudyCmd::Metrics { config: path, out } } => {
+            let text =
+                std::fs::read_to_string(&path).map_err(|e| Error::user_io(std::path::Path::new(&path), e))?;
+            let cfg: sylva_eval::study_metrics::StudyMetricsConfig = config::parse(&text, &path)?;
+            let pb = bar(1, "study");
+            let dest = sylva_eval::study_metrics::run(&cfg, &out, |stage, k, n| {
+                pb.set_message(stage.to_string());
+                pb.set_length(n as u64);
+                pb.set_position(k as u64);
+            })?;
+            pb.finish_and_clear();
+            println!("{}", dest.join("report.md").display());
+            Ok(())
+        }
         Cmd::Demo { out, goals } => {
             let pb = bar(goals + 1, "demo");
             let path = sylva_env::demo::run(&out, goals, |what, k, n| {

@@ -402,3 +402,70 @@ fn quality_2d_uint8_reconstruction_and_bad_arrays() {
     run(odd, "not a multiple of the cuboid side");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn study_metrics_quick_writes_every_output() {
+    let out = tmp("study");
+    let o = sylva(&[
+        "study",
+        "metrics",
+        "--config",
+        "configs/study-metrics-quick.toml",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for f in [
+        "curves.csv",
+        "curves_rect.png",
+        "curves_tree.png",
+        "pr.csv",
+        "pr.png",
+        "experimental.csv",
+        "hist_cross.png",
+        "correlation.csv",
+        "correlation.png",
+        "report.md",
+    ] {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
+    let curves = std::fs::read_to_string(out.join("curves.csv")).unwrap();
+    assert_eq!(
+        curves.lines().next().unwrap(),
+        "world,cuboid,model,iteration,level,cov,acc,ahd,kap,dkl,wd_occ"
+    );
+    // 2 worlds × 3 cuboids × 6 models × (0, 100, ..., 1000) = 11 records each.
+    assert_eq!(curves.lines().count() - 1, 2 * 3 * 6 * 11);
+    // Iteration 0 is the ground truth itself: COV = ACC = KAP = 1, AHD = 0.
+    for l in curves.lines().skip(1).filter(|l| l.split(',').nth(3) == Some("0")) {
+        let v: Vec<f64> = l.split(',').skip(5).map(|x| x.parse().unwrap()).collect();
+        assert_eq!((v[0], v[1], v[2], v[3]), (1.0, 1.0, 0.0, 1.0), "{l}");
+    }
+    let pr = std::fs::read_to_string(out.join("pr.csv")).unwrap();
+    // 6 metrics × 10 thresholds × (all + 2 world types).
+    assert_eq!(pr.lines().count() - 1, 6 * 10 * 3);
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(report.contains("| AHD |") && report.contains("Table 4.7"));
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn study_config_errors_name_the_key() {
+    let dir = tmp("study-bad");
+    std::fs::create_dir_all(&dir).unwrap();
+    let cfg = dir.join("s.toml");
+    std::fs::write(&cfg, "[degradation]\nworlds = [\"rect-sparse-1\"]\ncuboids_per_world = 0\nrecord_every = 10\n[experimental]\nworlds = []\nnoise = [0]\ngoals = 1\n").unwrap();
+    let out = dir.join("out");
+    assert_bad(
+        &["study", "metrics", "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap()],
+        "degradation.cuboids_per_world",
+        Some(&out),
+    );
+    std::fs::write(&cfg, "[degradation]\nworlds = [\"moon-1\"]\ncuboids_per_world = 1\nrecord_every = 10\n[experimental]\nworlds = []\nnoise = [0]\ngoals = 1\n").unwrap();
+    assert_bad(
+        &["study", "metrics", "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap()],
+        "unknown world preset `moon-1`",
+        Some(&out),
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -3,6 +3,7 @@
 //! nothing else; `evaluate` cuts aligned grids into cuboids and applies them. One
 //! implementation for the CLI, the studies, the evaluator and the environment.
 
+pub mod degrade;
 pub mod edt;
 pub mod wd;
 

@@ -1,0 +1,6 @@
+//! sylva-eval: studies and evaluations over the environment — experiments, statistics,
+//! curves, plots and reports. Depends on sylva-env; nothing depends on it but the binary.
+
+pub mod plot;
+pub mod stats;
+pub mod study_metrics;

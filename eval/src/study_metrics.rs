@@ -1,0 +1,595 @@
+//! `sylva study metrics`: the chapter-4 methodology (thesis §4.2.2–§4.3, SPEC §6). Controlled
+//! degradation of ground-truth cuboids with the six models, precision–recall of every metric
+//! at n̂ = 20 %, the sensitivity table computed from the curves, the experimental comparison on
+//! simulated reconstructions, the timing table, and a report.
+
+use crate::plot::{self, Band, PALETTE};
+use crate::stats::{pearson, quantile};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::Deserialize;
+use std::io::Write;
+use std::path::Path;
+use sylva_env::config::{self, Validate};
+use sylva_env::error::{Error, Result, check_range};
+use sylva_env::grid::{Grid, MapConfig};
+use sylva_env::io::{OutDir, write_atomic};
+use sylva_env::quality::{self, CuboidShape, QualityConfig, Set, degrade::Degradation, degrade::Model};
+use sylva_env::robot::{Mode, RobotConfig};
+use sylva_env::sensor::LidarConfig;
+use sylva_env::sim::{Route, Sim, SimConfig};
+use sylva_env::world::{World, WorldConfig};
+
+/// The metrics the degradation study evaluates (thesis Table 4.1) and whether higher is better.
+pub const METRICS: [(&str, bool); 6] =
+    [("cov", true), ("acc", true), ("ahd", false), ("kap", true), ("dkl", false), ("wd_occ", false)];
+
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StudyMetricsConfig {
+    #[serde(default)]
+    pub metrics: QualityConfig,
+    pub degradation: DegradationConfig,
+    pub experimental: ExperimentalConfig,
+    #[serde(default)]
+    pub timing: TimingConfig,
+}
+
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DegradationConfig {
+    /// World presets to sample U_occ cuboids from (one world type each).
+    pub worlds: Vec<String>,
+    pub cuboids_per_world: usize,
+    /// A sampled cuboid holds at least this many ground-truth voxels.
+    #[serde(default = "d_min_gt")]
+    pub min_gt_voxels: usize,
+    /// Iterations between two metric records (1 = every iteration, as the thesis).
+    pub record_every: usize,
+    /// "Good" reconstructions: degradation level ≤ this share of the voxels (n̂).
+    #[serde(default = "d_good")]
+    pub good_level: f64,
+    /// Thresholds θ̂ per metric for precision–recall.
+    #[serde(default = "d_thresholds")]
+    pub thresholds: usize,
+    #[serde(default)]
+    pub seed: u64,
+    #[serde(default = "d_res")]
+    pub res: f32,
+    #[serde(default = "d_cuboid")]
+    pub cuboid: usize,
+}
+
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExperimentalConfig {
+    /// World presets for the RANDOM reconstructions (`simulate --route random:goals`).
+    pub worlds: Vec<String>,
+    pub noise: Vec<usize>,
+    pub goals: usize,
+    #[serde(default)]
+    pub seed: u64,
+}
+
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TimingConfig {
+    pub cuboids: usize,
+}
+
+impl Default for TimingConfig {
+    fn default() -> Self {
+        TimingConfig { cuboids: 300 }
+    }
+}
+
+fn d_min_gt() -> usize {
+    10
+}
+fn d_good() -> f64 {
+    0.2
+}
+fn d_thresholds() -> usize {
+    10
+}
+fn d_res() -> f32 {
+    0.1
+}
+fn d_cuboid() -> usize {
+    10
+}
+
+impl Validate for StudyMetricsConfig {
+    fn validate(&self, f: &str) -> Result<()> {
+        self.metrics.validate(f)?;
+        let d = &self.degradation;
+        if d.worlds.is_empty() {
+            return Err(Error::input(format!("{f}: `degradation.worlds` is empty (give world presets)")));
+        }
+        check_range(f, "degradation.cuboids_per_world", d.cuboids_per_world, 1, 100_000)?;
+        check_range(f, "degradation.record_every", d.record_every, 1, 1_000_000)?;
+        check_range(f, "degradation.good_level", d.good_level, 0.0, 1.0)?;
+        check_range(f, "degradation.thresholds", d.thresholds, 1, 1000)?;
+        check_range(f, "degradation.res", d.res, 0.01, 2.0)?;
+        check_range(f, "degradation.cuboid", d.cuboid, 2, 64)?;
+        let e = &self.experimental;
+        check_range(f, "experimental.goals", e.goals, 1, 100_000)?;
+        for &n in &e.noise {
+            check_range(f, "experimental.noise[]", n, 0, 2)?;
+        }
+        check_range(f, "timing.cuboids", self.timing.cuboids, 1, 1_000_000)?;
+        // Every world must be a loadable preset or file.
+        for w in d.worlds.iter().chain(&e.worlds) {
+            config::load::<WorldConfig>("worlds", w).map_err(|e| Error::input(format!("{f}: {e}")))?;
+        }
+        Ok(())
+    }
+}
+
+/// One observed U_occ cuboid of the experimental comparison: world type, noise, index, n_rec,
+/// metrics.
+type ExpRow = (String, usize, Vec<usize>, usize, [f64; 6]);
+
+/// One record of a degradation curve.
+struct Record {
+    world: usize,
+    cuboid: usize,
+    model: Model,
+    iteration: usize,
+    level: f64,
+    values: [f64; 6],
+}
+
+fn metric_values(rec: &[f32], gt: &[f32], c: CuboidShape, cfg: &QualityConfig) -> [f64; 6] {
+    [
+        quality::cov(rec, gt, c, cfg),
+        quality::acc(rec, gt, c, cfg),
+        quality::ahd(rec, gt, c, cfg),
+        quality::kap(rec, gt, cfg),
+        quality::dkl(rec, gt, cfg),
+        quality::wd_occ(rec, gt, c, cfg),
+    ]
+}
+
+/// World type of a preset ("rect", "cross", ...).
+fn kind_name(w: &World) -> String {
+    serde_json::to_value(w.config.asset).unwrap().as_str().unwrap().to_string()
+}
+
+/// Sample `k` U_occ cuboids (ground truth, C order) from the region of interest of `world`.
+fn sample_cuboids(world: &World, d: &DegradationConfig, k: usize, rng: &mut ChaCha8Rng) -> Vec<Vec<f32>> {
+    let n = d.cuboid;
+    let size = d.res * n as f32;
+    let spec = world.grid3(d.res, 3.0, size);
+    let gt = world.ground_truth(&spec);
+    let gtf = Grid { spec, data: gt.data.iter().map(|&v| v as f32).collect() };
+    let counts = spec.shape.map(|s| s / n);
+    let mut candidates = Vec::new();
+    for i in 1..counts[0].saturating_sub(1) {
+        for j in 1..counts[1].saturating_sub(1) {
+            for kz in 0..counts[2] {
+                let c = quality::extract(&gtf, [i, j, kz], n);
+                if c.iter().filter(|&&v| v > 0.5).count() >= d.min_gt_voxels {
+                    candidates.push(c);
+                }
+            }
+        }
+    }
+    use rand::RngExt;
+    for i in (1..candidates.len()).rev() {
+        candidates.swap(i, rng.random_range(0..=i));
+    }
+    candidates.truncate(k);
+    candidates
+}
+
+/// Run the whole study into `out`; `progress(stage, done, total)`.
+pub fn run(
+    cfg: &StudyMetricsConfig,
+    out: &Path,
+    mut progress: impl FnMut(&str, usize, usize) + Send,
+) -> Result<std::path::PathBuf> {
+    let dir = OutDir::create(out, false)?;
+    let q = &cfg.metrics;
+    let d = &cfg.degradation;
+    let n = d.cuboid;
+    let shape = vec![n; 3];
+    let c = CuboidShape { shape: &shape, res: sylva_env::grid::decimal_f64(d.res) };
+
+    // 1. Controlled degradation.
+    let mut worlds = Vec::new();
+    let mut cuboids: Vec<(usize, Vec<f32>)> = Vec::new();
+    for (wi, name) in d.worlds.iter().enumerate() {
+        let (wc, _) = config::load::<WorldConfig>("worlds", name)?;
+        let w = World::build(&wc, None)?;
+        let mut rng = ChaCha8Rng::seed_from_u64(d.seed);
+        rng.set_stream(wi as u64);
+        for cub in sample_cuboids(&w, d, d.cuboids_per_world, &mut rng) {
+            cuboids.push((wi, cub));
+        }
+        worlds.push(kind_name(&w));
+    }
+    let tasks: Vec<(usize, Model)> = (0..cuboids.len()).flat_map(|ci| Model::ALL.map(|m| (ci, m))).collect();
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let total = tasks.len();
+    let progress = std::sync::Mutex::new(&mut progress);
+    let records: Vec<Record> = tasks
+        .par_iter()
+        .flat_map_iter(|&(ci, model)| {
+            let (wi, gt) = &cuboids[ci];
+            let mut rng = ChaCha8Rng::seed_from_u64(d.seed ^ 0x5EED);
+            rng.set_stream((ci * 8 + model as usize) as u64);
+            let mut deg = Degradation::new(gt, &shape, model, &mut rng);
+            let len = deg.len();
+            let mut recs = Vec::new();
+            loop {
+                if deg.step.is_multiple_of(d.record_every) || deg.step == len {
+                    recs.push(Record {
+                        world: *wi,
+                        cuboid: ci,
+                        model,
+                        iteration: deg.step,
+                        level: deg.step as f64 / len as f64,
+                        values: metric_values(&deg.values, gt, c, q),
+                    });
+                }
+                if !deg.next(&mut rng) {
+                    break;
+                }
+            }
+            let k = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+            if let Ok(mut p) = progress.lock() {
+                (*p)("degrade", k, total);
+            }
+            recs
+        })
+        .collect();
+    let progress = progress.into_inner().unwrap();
+
+    write_atomic(&dir.path("curves.csv"), |w| {
+        writeln!(w, "world,cuboid,model,iteration,level,{}", METRICS.map(|m| m.0).join(","))?;
+        for r in &records {
+            let v: Vec<String> = r.values.iter().map(|x| x.to_string()).collect();
+            writeln!(
+                w,
+                "{},{},{},{},{},{}",
+                worlds[r.world],
+                r.cuboid,
+                r.model.name(),
+                r.iteration,
+                r.level,
+                v.join(",")
+            )?;
+        }
+        Ok(())
+    })?;
+
+    // Median and 10–90 % band per (world, metric, model), over cuboids, per iteration.
+    let band =
+        |world: Option<usize>, metric: usize, model: Model| -> (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>) {
+            let mut by_it: std::collections::BTreeMap<usize, Vec<f64>> = Default::default();
+            for r in records.iter().filter(|r| r.model == model && world.is_none_or(|w| r.world == w)) {
+                by_it.entry(r.iteration).or_default().push(r.values[metric]);
+            }
+            let x = by_it.keys().map(|&i| i as f64).collect();
+            let mid = by_it.values().map(|v| quantile(v, 0.5)).collect();
+            let lo = by_it.values().map(|v| quantile(v, 0.1)).collect();
+            let hi = by_it.values().map(|v| quantile(v, 0.9)).collect();
+            (x, mid, lo, hi)
+        };
+    let mut types: Vec<(usize, String)> = worlds.iter().cloned().enumerate().collect();
+    types.dedup_by(|a, b| a.1 == b.1);
+    for (wi, wname) in &types {
+        let mut panels = Vec::new();
+        for (mi, (mname, _)) in METRICS.iter().enumerate() {
+            for model in Model::ALL {
+                let (x, mid, lo, hi) = band(Some(*wi), mi, model);
+                panels.push((
+                    format!("{} / N_{}", mname.to_uppercase(), model.name()),
+                    "iteration n".to_string(),
+                    vec![Band { label: String::new(), x, mid, lo, hi, color: PALETTE[0] }],
+                ));
+            }
+        }
+        plot::band_grid(
+            &dir.path(&format!("curves_{wname}.png")),
+            &format!("Metrics under degradation, {wname} worlds (median, 10–90 %)"),
+            METRICS.len(),
+            6,
+            &panels,
+        )?;
+    }
+
+    // 2. Precision–recall at n̂ (Table 4.2): good = level ≤ n̂; predicted good = θ > θ̂ for a
+    // score, θ ≤ θ̂ for a distance; θ̂ spread evenly over each metric's observed range.
+    struct Pr {
+        world: String,
+        metric: &'static str,
+        threshold: f64,
+        tp: usize,
+        fp: usize,
+        fnn: usize,
+        tn: usize,
+    }
+    let mut prs = Vec::new();
+    let groups: Vec<(String, Option<usize>)> = std::iter::once(("all".to_string(), None))
+        .chain(types.iter().map(|(i, n)| (n.clone(), Some(*i))))
+        .collect();
+    for (mi, (mname, score)) in METRICS.iter().enumerate() {
+        let vals: Vec<f64> = records.iter().map(|r| r.values[mi]).filter(|v| v.is_finite()).collect();
+        let (lo, hi) = (quantile(&vals, 0.0), quantile(&vals, 1.0));
+        for t in 0..d.thresholds {
+            let th = lo + (t as f64 + 0.5) / d.thresholds as f64 * (hi - lo);
+            for (gname, gw) in &groups {
+                let (mut tp, mut fp, mut fnn, mut tn) = (0, 0, 0, 0);
+                for r in records.iter().filter(|r| gw.is_none_or(|w| worlds[r.world] == worlds[w])) {
+                    let good = r.level <= d.good_level;
+                    let v = r.values[mi];
+                    let pred = if *score { v > th } else { v <= th };
+                    match (good, pred) {
+                        (true, true) => tp += 1,
+                        (false, true) => fp += 1,
+                        (true, false) => fnn += 1,
+                        (false, false) => tn += 1,
+                    }
+                }
+                prs.push(Pr { world: gname.clone(), metric: mname, threshold: th, tp, fp, fnn, tn });
+            }
+        }
+    }
+    let ratio = |a: usize, b: usize| if a + b == 0 { f64::NAN } else { a as f64 / (a + b) as f64 };
+    write_atomic(&dir.path("pr.csv"), |w| {
+        writeln!(w, "world,metric,threshold,tp,fp,fn,tn,precision,recall")?;
+        for p in &prs {
+            writeln!(
+                w,
+                "{},{},{},{},{},{},{},{},{}",
+                p.world,
+                p.metric,
+                p.threshold,
+                p.tp,
+                p.fp,
+                p.fnn,
+                p.tn,
+                ratio(p.tp, p.fp),
+                ratio(p.tp, p.fnn)
+            )?;
+        }
+        Ok(())
+    })?;
+    let pr_panels: Vec<(String, Vec<plot::Series>)> = METRICS
+        .iter()
+        .map(|(m, _)| {
+            let series = groups
+                .iter()
+                .map(|(g, _)| {
+                    let pts = prs
+                        .iter()
+                        .filter(|p| p.metric == *m && &p.world == g)
+                        .map(|p| (ratio(p.tp, p.fnn), ratio(p.tp, p.fp)))
+                        .collect();
+                    (g.clone(), pts)
+                })
+                .collect();
+            (m.to_uppercase(), series)
+        })
+        .collect();
+    plot::pr_grid(
+        &dir.path("pr.png"),
+        &format!("Precision–recall, good = degradation ≤ {:.0} %", 100.0 * d.good_level),
+        3,
+        &pr_panels,
+    )?;
+
+    // 3. Sensitivity (Table 4.5), by a stated rule on the pooled median curves.
+    let mut sens = vec![vec!['-'; 6]; METRICS.len()];
+    let mut rel = vec![vec![0.0f64; 6]; METRICS.len()];
+    for (mi, _) in METRICS.iter().enumerate() {
+        let vals: Vec<f64> = records.iter().map(|r| r.values[mi]).filter(|v| v.is_finite()).collect();
+        let scale = (quantile(&vals, 0.99) - quantile(&vals, 0.01)).max(1e-12);
+        for (k, model) in Model::ALL.iter().enumerate() {
+            let (_, mid, _, _) = band(None, mi, *model);
+            let spread = quantile(&mid, 1.0) - quantile(&mid, 0.0);
+            rel[mi][k] = spread / scale;
+            sens[mi][k] = if rel[mi][k] < 0.05 {
+                '-'
+            } else if rel[mi][k] < 0.25 {
+                '?'
+            } else {
+                'x'
+            };
+        }
+    }
+
+    // 4. Experimental comparison on simulated RANDOM reconstructions.
+    let e = &cfg.experimental;
+    let mut exp_rows: Vec<ExpRow> = Vec::new();
+    let runs: Vec<(String, usize)> =
+        e.worlds.iter().flat_map(|w| e.noise.iter().map(move |&z| (w.clone(), z))).collect();
+    for (k, (wname, noise)) in runs.iter().enumerate() {
+        progress("simulate", k, runs.len());
+        let (wc, _) = config::load::<WorldConfig>("worlds", wname)?;
+        let w = World::build(&wc, None)?;
+        let map = MapConfig { res: d.res, cuboid: n, height: 3.0, ..MapConfig::default() };
+        let sc = SimConfig {
+            lidar: config::load::<LidarConfig>("lidars", "os1-16")?.0,
+            map,
+            robot: RobotConfig::default(),
+            noise: *noise,
+            mode: Mode::Teleport,
+            seed: e.seed + k as u64,
+            keep_scans: false,
+        };
+        let mut sim = Sim::<3>::new(&w, sc)?;
+        sim.run(&Route::Random(e.goals), |_, _| {})?;
+        let rec = sim.map.to_grid();
+        let gt = w.ground_truth(&sim.map.spec);
+        let gtf = Grid { spec: gt.spec, data: gt.data.iter().map(|&v| v as f32).collect() };
+        let counts = rec.spec.shape.map(|s| s / n);
+        let roi = |c: &[usize; 3]| c[0] >= 1 && c[1] >= 1 && c[0] + 1 < counts[0] && c[1] + 1 < counts[1];
+        let cubs = quality::evaluate(&rec, &gtf, n, q, roi);
+        for cq in cubs.iter().filter(|c| c.observed && c.set == Set::Occ) {
+            let idx = [cq.index[0], cq.index[1], cq.index[2]];
+            let r = quality::extract(&rec, idx, n);
+            let n_rec = r.iter().filter(|&&p| p > q.threshold).count();
+            let m = &cq.metrics;
+            let v = [m.cov, m.acc, m.ahd, m.kap, m.dkl, m.wd_occ].map(|x| x.unwrap_or(f64::NAN));
+            exp_rows.push((kind_name(&w), *noise, cq.index.clone(), n_rec, v));
+        }
+    }
+    progress("simulate", runs.len(), runs.len());
+    write_atomic(&dir.path("experimental.csv"), |w| {
+        writeln!(w, "world,noise,i,j,k,n_rec,{}", METRICS.map(|m| m.0).join(","))?;
+        for (wn, z, idx, nr, v) in &exp_rows {
+            let v: Vec<String> = v.iter().map(|x| x.to_string()).collect();
+            writeln!(w, "{wn},{z},{},{},{},{nr},{}", idx[0], idx[1], idx[2], v.join(","))?;
+        }
+        Ok(())
+    })?;
+    let mut exp_types: Vec<String> = exp_rows.iter().map(|r| r.0.clone()).collect();
+    exp_types.dedup();
+    for t in &exp_types {
+        let panels: Vec<(String, Vec<plot::Sample>)> = METRICS
+            .iter()
+            .enumerate()
+            .map(|(mi, (m, _))| {
+                let sel = |zero: bool| {
+                    exp_rows.iter().filter(|r| &r.0 == t && (r.3 == 0) == zero).map(|r| r.4[mi]).collect()
+                };
+                (
+                    m.to_uppercase(),
+                    vec![("n_rec = 0".to_string(), sel(true)), ("n_rec > 0".to_string(), sel(false))],
+                )
+            })
+            .collect();
+        plot::histogram_grid(
+            &dir.path(&format!("hist_{t}.png")),
+            &format!("Metric histograms, {t} worlds, RANDOM runs"),
+            3,
+            &panels,
+            30,
+        )?;
+    }
+    // Correlation matrix (Pearson) over the observed U_occ cuboids with n_rec > 0.
+    let with_rec: Vec<&ExpRow> = exp_rows.iter().filter(|r| r.3 > 0).collect();
+    let corr: Vec<Vec<f64>> = (0..6)
+        .map(|a| {
+            (0..6)
+                .map(|b| {
+                    let xa: Vec<f64> = with_rec.iter().map(|r| r.4[a]).collect();
+                    let xb: Vec<f64> = with_rec.iter().map(|r| r.4[b]).collect();
+                    if xa.len() > 2 { pearson(&xa, &xb) } else { f64::NAN }
+                })
+                .collect()
+        })
+        .collect();
+    let labels = METRICS.map(|m| m.0);
+    write_atomic(&dir.path("correlation.csv"), |w| {
+        writeln!(w, "metric,{}", labels.join(","))?;
+        for (a, row) in corr.iter().enumerate() {
+            let v: Vec<String> = row.iter().map(|x| format!("{x:.4}")).collect();
+            writeln!(w, "{},{}", labels[a], v.join(","))?;
+        }
+        Ok(())
+    })?;
+    let upper = labels.map(|l| l.to_uppercase());
+    let upper: Vec<&str> = upper.iter().map(|s| s.as_str()).collect();
+    plot::matrix(
+        &dir.path("correlation.png"),
+        "Correlation of the metrics (Pearson, n_rec > 0)",
+        &upper,
+        &corr,
+    )?;
+
+    // 5. Timing (Table 4.7) from the same code.
+    progress("timing", 0, 1);
+    let t = sylva_env::bench::bench_metrics(cfg.timing.cuboids)?;
+
+    // 6. Report.
+    let thesis_sens = [
+        ("dkl", "X ? X X ? X"),
+        ("wd_occ", "X - - X - X"),
+        ("cov", "- X X X X X"),
+        ("acc", "X - - X X X"),
+        ("ahd", "X ? ? X ? X"),
+        ("kap", "X ? ? X ? X"),
+    ];
+    write_atomic(&dir.path("report.md"), |w| {
+        writeln!(w, "# Metric study (thesis chapter 4)\n")?;
+        writeln!(
+            w,
+            "Settings: p̂ = {}, d_r = {} m, cuboids of {n}³ voxels at {} m, {} U_occ cuboids ({} per world from {}), metrics recorded every {} iterations, good = degradation ≤ {:.0} %.\n",
+            q.threshold,
+            q.reg_dist,
+            d.res,
+            cuboids.len(),
+            d.cuboids_per_world,
+            d.worlds.join(", "),
+            d.record_every,
+            100.0 * d.good_level
+        )?;
+        writeln!(w, "## Degradation curves (Fig 4.2)\n")?;
+        for (_, t) in &types {
+            writeln!(w, "![{t}](curves_{t}.png)\n")?;
+        }
+        writeln!(w, "Data: `curves.csv`.\n")?;
+        writeln!(w, "## Sensitivity (Table 4.5)\n")?;
+        writeln!(
+            w,
+            "Rule: for each (metric, model), the spread (max − min) of the median curve over all cuboids of all worlds, divided by the metric's 1–99 % range over every record of the study: below 0.05 `-` (flat, not sensitive), below 0.25 `?` (slight, inconclusive), else `x` (sensitive). Relative spread in brackets; the thesis's verdict after the slash.\n"
+        )?;
+        writeln!(w, "| metric | N_occ | N_free | N_unknown | N_random | N_shift | N_flip |")?;
+        writeln!(w, "|---|---|---|---|---|---|---|")?;
+        for (mi, (m, _)) in METRICS.iter().enumerate() {
+            let th: Vec<&str> = thesis_sens.iter().find(|t| t.0 == *m).unwrap().1.split(' ').collect();
+            let cells: Vec<String> = (0..6)
+                .map(|k| format!("{} ({:.2}) / {}", sens[mi][k], rel[mi][k], th[k].to_lowercase()))
+                .collect();
+            writeln!(w, "| {} | {} |", m.to_uppercase(), cells.join(" | "))?;
+        }
+        writeln!(
+            w,
+            "\n## Precision–recall (Fig 4.3)\n\n![pr](pr.png)\n\nData: `pr.csv` (10 thresholds per metric, pooled and per world type).\n"
+        )?;
+        writeln!(w, "## Experimental comparison (Fig 4.4, 4.5)\n")?;
+        writeln!(
+            w,
+            "RANDOM teleport runs ({} goals) in {} at noise levels {:?}: {} observed U_occ cuboids in the region of interest ({} with n_rec > 0).\n",
+            e.goals,
+            e.worlds.join(", "),
+            e.noise,
+            exp_rows.len(),
+            with_rec.len()
+        )?;
+        for t in &exp_types {
+            writeln!(w, "![{t}](hist_{t}.png)\n")?;
+        }
+        writeln!(w, "![correlation](correlation.png)\n\nData: `experimental.csv`, `correlation.csv`.\n")?;
+        writeln!(w, "## Computation time (Table 4.7)\n")?;
+        writeln!(
+            w,
+            "Per cuboid of {n}³ voxels, one thread, over {} observed U_occ cuboids of a simulated tree-world map (`sylva bench metrics`); thesis values beside.\n",
+            t.cuboids
+        )?;
+        writeln!(w, "| metric | sylva (µs) | thesis (µs) |")?;
+        writeln!(w, "|---|---|---|")?;
+        for (name, ours, theirs) in [
+            ("DKL", t.dkl_us, "12 ± 1"),
+            ("WD_occ", t.wd_occ_us, "137 000 ± 63 000"),
+            ("COV", t.cov_us, "230 ± 53"),
+            ("ACC", t.acc_us, "11 ± 17"),
+            ("AHD", t.ahd_us, "241 ± 57"),
+            ("KAP", t.kap_us, "5 ± 1"),
+            ("L1", t.l1_us, "-"),
+        ] {
+            writeln!(w, "| {name} | {ours:.1} | {theirs} |")?;
+        }
+        writeln!(
+            w,
+            "\nWhole-map evaluation (60 × 60 × 3 m at 0.1 m, every cuboid, all threads): {:.2} s. WD_occ needs {:.0} Sinkhorn iterations on average at the tolerance 1e-9.",
+            t.map_eval_s, t.wd_iterations
+        )
+    })?;
+    dir.commit()
+}
