@@ -138,6 +138,14 @@ struct MapArgs {
 
 #[derive(Subcommand)]
 enum StudyCmd {
+    /// Chapter 5 (in progress): WAYPOINTS / RANDOM experiments, the per-cuboid dataset of
+    /// viewpoint statistics and quality, the Mann–Whitney tests of Table 5.3.
+    Viewpoints {
+        #[arg(long, default_value = "configs/study-viewpoints.toml")]
+        config: String,
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Chapter 4: metrics under controlled degradation, precision–recall, sensitivity,
     /// experimental comparison, timing.
     Metrics {
@@ -218,6 +226,20 @@ fn run(cmd: Cmd) -> Result<()> {
         Cmd::Simulate(a) => simulate(a),
         Cmd::Map(a) => map(a),
         Cmd::Quality(a) => quality(a),
+        Cmd::Study { what: StudyCmd::Viewpoints { config: path, out } } => {
+            let text =
+                std::fs::read_to_string(&path).map_err(|e| Error::user_io(std::path::Path::new(&path), e))?;
+            let cfg: sylva_eval::study_viewpoints::StudyViewpointsConfig = config::parse(&text, &path)?;
+            let pb = bar(1, "study");
+            let dest = sylva_eval::study_viewpoints::run(&cfg, &out, |stage, k, n| {
+                pb.set_message(stage.to_string());
+                pb.set_length(n as u64);
+                pb.set_position(k as u64);
+            })?;
+            pb.finish_and_clear();
+            println!("{}", dest.join("report.md").display());
+            Ok(())
+        }
         Cmd::Study { what: StudyCmd::Metrics { config: path, out } } => {
             let text =
                 std::fs::read_to_string(&path).map_err(|e| Error::user_io(std::path::Path::new(&path), e))?;

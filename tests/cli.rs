@@ -469,3 +469,39 @@ fn study_config_errors_name_the_key() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn study_viewpoints_quick_dataset_and_tests() {
+    let out = tmp("viewpoints");
+    let o = sylva(&[
+        "study",
+        "viewpoints",
+        "--config",
+        "configs/study-viewpoints-quick.toml",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let data = std::fs::read_to_string(out.join("dataset.csv")).unwrap();
+    assert_eq!(
+        data.lines().next().unwrap(),
+        "experiment,world,noise,i,j,k,z,set,observed,n_obs,r_min,n_omega,sigma_theta,ahd,l1"
+    );
+    // 3 experiments × 58 × 58 × 3 cuboids of the region of interest.
+    assert_eq!(data.lines().count() - 1, 3 * 58 * 58 * 3);
+    for l in data.lines().skip(1) {
+        let f: Vec<&str> = l.split(',').collect();
+        // Exactly one of AHD (occ) and L1 (empty); unobserved cuboids were never seen by a ray.
+        assert_eq!(f[7] == "occ", !f[13].is_empty());
+        assert_eq!(f[7] == "empty", !f[14].is_empty());
+    }
+    let tests = std::fs::read_to_string(out.join("tests.csv")).unwrap();
+    // 3 experiments × 2 sets × 4 statistics.
+    assert_eq!(tests.lines().count() - 1, 24);
+    for l in tests.lines().skip(1) {
+        let p: f64 = l.rsplit(',').next().unwrap().parse().unwrap();
+        assert!((0.0..=1.0).contains(&p), "{l}");
+    }
+    assert!(std::fs::read_to_string(out.join("table_5_3.md")).unwrap().contains("| U_occ | n_obs |"));
+    let _ = std::fs::remove_dir_all(&out);
+}

@@ -4,3 +4,4 @@
 pub mod plot;
 pub mod stats;
 pub mod study_metrics;
+pub mod study_viewpoints;
