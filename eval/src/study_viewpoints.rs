@@ -4,6 +4,7 @@
 //! (random forests, importance, Spearman, confusion) is issue #4's next step.
 
 use crate::stats::{mann_whitney_less, quantile};
+use rayon::prelude::*;
 use serde::Deserialize;
 use std::io::Write;
 use std::path::Path;
@@ -210,7 +211,7 @@ pub fn tests(rows: &[&Row], experiment: usize, occ: bool) -> Vec<Test> {
 pub fn run(
     cfg: &StudyViewpointsConfig,
     out: &Path,
-    mut progress: impl FnMut(&str, usize, usize),
+    mut progress: impl FnMut(&str, usize, usize) + Send,
 ) -> Result<std::path::PathBuf> {
     let dir = OutDir::create(out, false)?;
     let q = &cfg.metrics;
@@ -241,12 +242,25 @@ pub fn run(
             });
         }
     }
+    // Experiments in parallel (each simulation also uses the pool); collected in plan order.
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let progress = std::sync::Mutex::new(&mut progress);
+    let per: Vec<Result<Vec<Row>>> = plan
+        .par_iter()
+        .enumerate()
+        .map(|(id, p)| {
+            let r = experiment(id, &Plan { seed: p.seed + id as u64, ..p.clone() }, q);
+            let k = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+            if let Ok(mut f) = progress.lock() {
+                (*f)("experiments", k, plan.len());
+            }
+            r
+        })
+        .collect();
     let mut rows = Vec::new();
-    for (id, p) in plan.iter().enumerate() {
-        progress("experiments", id, plan.len());
-        rows.extend(experiment(id, &Plan { seed: p.seed + id as u64, ..p.clone() }, q)?);
+    for r in per {
+        rows.extend(r?);
     }
-    progress("experiments", plan.len(), plan.len());
     write_atomic(&dir.path("dataset.csv"), |f| {
         writeln!(f, "experiment,world,noise,i,j,k,z,set,observed,n_obs,r_min,n_omega,sigma_theta,ahd,l1")?;
         for r in &rows {
