@@ -503,5 +503,17 @@ fn study_viewpoints_quick_dataset_and_tests() {
         assert!((0.0..=1.0).contains(&p), "{l}");
     }
     assert!(std::fs::read_to_string(out.join("table_5_3.md")).unwrap().contains("| U_occ | n_obs |"));
+    let r2: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("r2.json")).unwrap()).unwrap();
+    for set in ["occ", "empty"] {
+        let (train, test) = (r2[set]["train"].as_f64().unwrap(), r2[set]["test"].as_f64().unwrap());
+        assert!(train > test && train > 0.5, "{set}: {train} {test}");
+    }
+    assert!(r2["by_world"]["tree"]["occ"]["test"].is_number());
+    let imp = std::fs::read_to_string(out.join("importance.csv")).unwrap();
+    assert_eq!(imp.lines().count(), 1 + 2 * 4);
+    for f in ["spearman_occ.csv", "spearman_empty.csv", "confusion_occ.csv", "confusion_empty.csv"] {
+        assert!(out.join(f).is_file(), "{f}");
+    }
     let _ = std::fs::remove_dir_all(&out);
 }

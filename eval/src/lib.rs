@@ -1,6 +1,7 @@
 //! sylva-eval: studies and evaluations over the environment — experiments, statistics,
 //! curves, plots and reports. Depends on sylva-env; nothing depends on it but the binary.
 
+pub mod forest;
 pub mod plot;
 pub mod stats;
 pub mod study_metrics;

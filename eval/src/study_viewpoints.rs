@@ -4,6 +4,8 @@
 //! (random forests, importance, Spearman, confusion) is issue #4's next step.
 
 use crate::stats::{mann_whitney_less, quantile};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::Deserialize;
 use std::io::Write;
@@ -25,6 +27,19 @@ pub struct StudyViewpointsConfig {
     pub metrics: QualityConfig,
     pub waypoints: WaypointsConfig,
     pub random: RandomConfig,
+    #[serde(default)]
+    pub predictor: PredictorStudyConfig,
+}
+
+/// The predictor study (thesis §5.3): forest settings and whether z is an input.
+#[derive(Clone, Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PredictorStudyConfig {
+    #[serde(default)]
+    pub forest: crate::forest::ForestConfig,
+    /// Add the cuboid's height z to the four statistics.
+    #[serde(default)]
+    pub with_z: bool,
 }
 
 #[derive(Clone, Debug, Deserialize)]
@@ -176,6 +191,18 @@ fn experiment(id: usize, plan: &Plan, q: &QualityConfig) -> Result<Vec<Row>> {
     Ok(rows)
 }
 
+/// A fitted forest with its test split (inputs, targets, predictions) and R² train / test.
+type Fitted = (crate::forest::Forest, Vec<Vec<f64>>, Vec<f64>, Vec<f64>, f64, f64);
+
+/// World type of a preset name ("tree-sparse-1" → "tree").
+fn world_kind(name: &str) -> String {
+    config::load::<WorldConfig>("worlds", name)
+        .ok()
+        .and_then(|(c, _)| serde_json::to_value(c.asset).ok())
+        .and_then(|v| v.as_str().map(String::from))
+        .unwrap_or_else(|| name.to_string())
+}
+
 /// One row of `tests.csv`.
 pub struct Test {
     pub experiment: usize,
@@ -257,6 +284,7 @@ pub fn run(
             r
         })
         .collect();
+    let progress = progress.into_inner().unwrap();
     let mut rows = Vec::new();
     for r in per {
         rows.extend(r?);
@@ -349,6 +377,130 @@ pub fn run(
         )?;
         table(f)
     })?;
+    // The predictor study: a forest per set, R² on train and test, per world type too,
+    // permutation importance on the test split, Spearman matrices, 10-class confusion.
+    progress("predictor", 0, 1);
+    let fc = &cfg.predictor.forest;
+    let mut feature_names: Vec<&str> = STATISTICS.iter().map(|s| s.0).collect();
+    if cfg.predictor.with_z {
+        feature_names.push("z");
+    }
+    let features = |r: &Row| -> Vec<f64> {
+        let mut v = r.stats.to_vec();
+        if cfg.predictor.with_z {
+            v.push(r.z);
+        }
+        v
+    };
+    let mut r2s = serde_json::Map::new();
+    let mut importance_rows = Vec::new();
+    let mut by_world = serde_json::Map::new();
+    for (set, occ) in [("occ", true), ("empty", false)] {
+        let mut sel: Vec<&Row> = rows.iter().filter(|r| r.observed && r.occ == occ).collect();
+        let fit = |sel: &mut Vec<&Row>, salt: u64| -> Result<Option<Fitted>> {
+            let mut rng = ChaCha8Rng::seed_from_u64(fc.seed ^ salt);
+            for i in (1..sel.len()).rev() {
+                sel.swap(i, rng.random_range(0..=i));
+            }
+            if fc.max_samples > 0 {
+                sel.truncate(fc.max_samples);
+            }
+            let n_train = ((sel.len() as f64) * fc.train_share).round() as usize;
+            if n_train < 10 || sel.len() - n_train < 5 {
+                return Ok(None);
+            }
+            let x: Vec<Vec<f64>> = sel.iter().map(|r| features(r)).collect();
+            let y: Vec<f64> = sel.iter().map(|r| r.quality).collect();
+            let forest = crate::forest::Forest::fit(&x[..n_train], &y[..n_train], fc)?;
+            let train = crate::forest::r2(&y[..n_train], &forest.predict(&x[..n_train])?);
+            let pred = forest.predict(&x[n_train..])?;
+            let test = crate::forest::r2(&y[n_train..], &pred);
+            Ok(Some((forest, x[n_train..].to_vec(), y[n_train..].to_vec(), pred, train, test)))
+        };
+        let total = sel.len();
+        match fit(&mut sel, occ as u64)? {
+            Some((forest, xt, yt, pred, train, test)) => {
+                r2s.insert(set.into(), serde_json::json!({"train": train, "test": test, "samples": sel.len(), "observed": total}));
+                let imp = crate::forest::permutation_importance(&forest, &xt, &yt, fc.permutations, fc.seed)?;
+                for (name, v) in feature_names.iter().zip(&imp) {
+                    importance_rows.push(format!("{set},{name},{v}"));
+                }
+                // 10 equal-width classes over the test targets' range.
+                let (lo, hi) = (quantile(&yt, 0.0), quantile(&yt, 1.0));
+                let class =
+                    |v: f64| if hi > lo { (((v - lo) / (hi - lo) * 10.0) as usize).min(9) } else { 0 };
+                let mut conf = vec![vec![0usize; 10]; 10];
+                for (t, p) in yt.iter().zip(&pred) {
+                    conf[class(*t)][class(*p)] += 1;
+                }
+                write_atomic(&dir.path(&format!("confusion_{set}.csv")), |f| {
+                    writeln!(
+                        f,
+                        "true_class,{}",
+                        (0..10).map(|k| format!("pred_{k}")).collect::<Vec<_>>().join(",")
+                    )?;
+                    for (k, row) in conf.iter().enumerate() {
+                        writeln!(
+                            f,
+                            "{k},{}",
+                            row.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(",")
+                        )?;
+                    }
+                    Ok(())
+                })?;
+            }
+            None => {
+                r2s.insert(
+                    set.into(),
+                    serde_json::json!({"train": null, "test": null, "samples": sel.len(), "observed": total}),
+                );
+            }
+        }
+        // Spearman correlation of the statistics and the quality over the set.
+        let cols: Vec<Vec<f64>> = (0..5)
+            .map(|k| {
+                let v: Vec<f64> = sel.iter().map(|r| if k < 4 { r.stats[k] } else { r.quality }).collect();
+                crate::stats::ranks(&v).0
+            })
+            .collect();
+        write_atomic(&dir.path(&format!("spearman_{set}.csv")), |f| {
+            let names = ["n_obs", "r_min", "n_omega", "sigma_theta", if occ { "ahd" } else { "l1" }];
+            writeln!(f, "variable,{}", names.join(","))?;
+            for (a, name) in names.iter().enumerate() {
+                let v: Vec<String> =
+                    (0..5).map(|b| format!("{:.4}", crate::stats::pearson(&cols[a], &cols[b]))).collect();
+                writeln!(f, "{name},{}", v.join(","))?;
+            }
+            Ok(())
+        })?;
+        // Per world type.
+        let mut kinds: Vec<String> = rows.iter().map(|r| world_kind(&r.world)).collect();
+        kinds.sort();
+        kinds.dedup();
+        for kind in kinds {
+            let mut sub: Vec<&Row> =
+                rows.iter().filter(|r| r.observed && r.occ == occ && world_kind(&r.world) == kind).collect();
+            let entry = by_world.entry(kind.clone()).or_insert_with(|| serde_json::json!({}));
+            entry[set] = match fit(&mut sub, 17 + occ as u64)? {
+                Some((_, _, _, _, train, test)) => {
+                    serde_json::json!({"train": train, "test": test, "samples": sub.len()})
+                }
+                None => serde_json::json!({"train": null, "test": null, "samples": sub.len()}),
+            };
+        }
+    }
+    r2s.insert("by_world".into(), serde_json::Value::Object(by_world));
+    let r2s = serde_json::Value::Object(r2s);
+    sylva_env::export::write_json(&dir.path("r2.json"), &r2s)?;
+    write_atomic(&dir.path("importance.csv"), |f| {
+        writeln!(f, "set,feature,importance")?;
+        for l in &importance_rows {
+            writeln!(f, "{l}")?;
+        }
+        Ok(())
+    })?;
+    progress("predictor", 1, 1);
+
     write_atomic(&dir.path("report.md"), |f| {
         writeln!(f, "# Viewpoint statistics study (thesis chapter 5) — part 1\n")?;
         writeln!(
