@@ -512,7 +512,17 @@ fn study_viewpoints_quick_dataset_and_tests() {
     assert!(r2["by_world"]["tree"]["occ"]["test"].is_number());
     let imp = std::fs::read_to_string(out.join("importance.csv")).unwrap();
     assert_eq!(imp.lines().count(), 1 + 2 * 4);
-    for f in ["spearman_occ.csv", "spearman_empty.csv", "confusion_occ.csv", "confusion_empty.csv"] {
+    for f in [
+        "spearman_occ.csv",
+        "spearman_empty.csv",
+        "confusion_occ.csv",
+        "confusion_empty.csv",
+        "quality_vs_statistics.png",
+        "z_layers.png",
+        "importance.png",
+        "spearman_occ.png",
+        "confusion_empty.png",
+    ] {
         assert!(out.join(f).is_file(), "{f}");
     }
     let _ = std::fs::remove_dir_all(&out);

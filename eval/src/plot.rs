@@ -275,3 +275,50 @@ pub fn matrix(path: &Path, title: &str, labels: &[&str], m: &[Vec<f64>]) -> Resu
     root.present().map_err(err(path))?;
     Ok(())
 }
+
+/// Grouped horizontal-label bar chart: one panel per group, one bar per label.
+pub fn bars(path: &Path, title: &str, groups: &[(String, Vec<(String, f64)>)]) -> Result<()> {
+    init_font();
+    let cols = groups.len().max(1);
+    let root = BitMapBackend::new(path, (cols as u32 * 340, 300)).into_drawing_area();
+    root.fill(&WHITE).map_err(err(path))?;
+    let root = root.titled(title, ("sans-serif", 20)).map_err(err(path))?;
+    for (area, (name, vals)) in root.split_evenly((1, cols)).iter().zip(groups) {
+        let ymax = vals.iter().map(|v| v.1).fold(0.0f64, f64::max).max(1e-9) * 1.15;
+        let ymin = vals.iter().map(|v| v.1).fold(0.0f64, f64::min);
+        let n = vals.len();
+        let mut chart = ChartBuilder::on(area)
+            .caption(name, ("sans-serif", 15))
+            .margin(10)
+            .x_label_area_size(30)
+            .y_label_area_size(44)
+            .build_cartesian_2d(-0.5..n as f64 - 0.5, ymin..ymax)
+            .map_err(err(path))?;
+        let labels: Vec<String> = vals.iter().map(|v| v.0.clone()).collect();
+        chart
+            .configure_mesh()
+            .disable_x_mesh()
+            .x_labels(n)
+            .x_label_formatter(&|x| {
+                let k = x.round();
+                if (x - k).abs() < 1e-6 && k >= 0.0 {
+                    labels.get(k as usize).cloned().unwrap_or_default()
+                } else {
+                    String::new()
+                }
+            })
+            .label_style(("sans-serif", 11))
+            .draw()
+            .map_err(err(path))?;
+        chart
+            .draw_series(vals.iter().enumerate().map(|(k, (_, v))| {
+                Rectangle::new(
+                    [(k as f64 - 0.35, 0.0), (k as f64 + 0.35, *v)],
+                    PALETTE[k % PALETTE.len()].filled(),
+                )
+            }))
+            .map_err(err(path))?;
+    }
+    root.present().map_err(err(path))?;
+    Ok(())
+}

@@ -191,6 +191,121 @@ fn experiment(id: usize, plan: &Plan, q: &QualityConfig) -> Result<Vec<Row>> {
     Ok(rows)
 }
 
+/// Fig 5.2 (quality against each statistic: median and IQR over statistic bins), Fig 5.3
+/// (quality by z layer), Fig 5.5 (importance), Fig 5.6 (Spearman), Fig 5.7 (confusion).
+fn figures(dir: &OutDir, rows: &[Row], _r2: &serde_json::Value, importance: &[String]) -> Result<()> {
+    use crate::plot::{self, Band, PALETTE};
+    let mut panels = Vec::new();
+    for (set, occ) in [("U_occ: AHD", true), ("U_empty: L1", false)] {
+        let sel: Vec<&Row> = rows.iter().filter(|r| r.observed && r.occ == occ).collect();
+        for (si, (stat, _)) in STATISTICS.iter().enumerate() {
+            let vals: Vec<f64> = sel.iter().map(|r| r.stats[si]).collect();
+            // 12 bins at the statistic's quantiles (ties merge bins).
+            let mut edges: Vec<f64> = (0..=12).map(|k| quantile(&vals, k as f64 / 12.0)).collect();
+            edges.dedup();
+            let (mut x, mut mid, mut lo, mut hi) = (vec![], vec![], vec![], vec![]);
+            for w in edges.windows(2) {
+                let last = w[1] == *edges.last().unwrap();
+                let q: Vec<f64> = sel
+                    .iter()
+                    .filter(|r| r.stats[si] >= w[0] && (r.stats[si] < w[1] || last && r.stats[si] <= w[1]))
+                    .map(|r| r.quality)
+                    .collect();
+                if q.is_empty() {
+                    continue;
+                }
+                x.push(0.5 * (w[0] + w[1]));
+                mid.push(quantile(&q, 0.5));
+                lo.push(quantile(&q, 0.25));
+                hi.push(quantile(&q, 0.75));
+            }
+            let band = Band { label: String::new(), x, mid, lo, hi, color: PALETTE[if occ { 0 } else { 1 }] };
+            panels.push((format!("{set} vs {stat}"), stat.to_string(), vec![band]));
+        }
+    }
+    plot::band_grid(
+        &dir.path("quality_vs_statistics.png"),
+        "Quality against the viewpoint statistics (median, IQR)",
+        2,
+        4,
+        &panels,
+    )?;
+    let mut z_panels = Vec::new();
+    for (set, occ) in [("U_occ: AHD", true), ("U_empty: L1", false)] {
+        let mut layers: Vec<f64> = rows.iter().map(|r| r.z).collect();
+        layers.sort_by(|a, b| a.total_cmp(b));
+        layers.dedup();
+        let groups = layers
+            .iter()
+            .map(|&z| {
+                (
+                    format!("z = {z} m"),
+                    rows.iter()
+                        .filter(|r| r.observed && r.occ == occ && r.z == z)
+                        .map(|r| r.quality)
+                        .collect(),
+                )
+            })
+            .collect();
+        z_panels.push((set.to_string(), groups));
+    }
+    plot::histogram_grid(&dir.path("z_layers.png"), "Quality per cuboid layer", 2, &z_panels, 30)?;
+    let imp_groups: Vec<(String, Vec<(String, f64)>)> = ["occ", "empty"]
+        .iter()
+        .map(|set| {
+            let vals = importance
+                .iter()
+                .filter_map(|l| {
+                    let f: Vec<&str> = l.split(',').collect();
+                    (f[0] == *set).then(|| (f[1].to_string(), f[2].parse().unwrap_or(0.0)))
+                })
+                .collect();
+            (format!("U_{set}"), vals)
+        })
+        .collect();
+    plot::bars(&dir.path("importance.png"), "Permutation importance (test split, drop of R²)", &imp_groups)?;
+    for set in ["occ", "empty"] {
+        let read = |name: &str| -> Vec<Vec<f64>> {
+            std::fs::read_to_string(dir.path(name))
+                .unwrap_or_default()
+                .lines()
+                .skip(1)
+                .map(|l| l.split(',').skip(1).map(|v| v.parse().unwrap_or(f64::NAN)).collect())
+                .collect()
+        };
+        let sp = read(&format!("spearman_{set}.csv"));
+        if !sp.is_empty() {
+            let q = if set == "occ" { "AHD" } else { "L1" };
+            plot::matrix(
+                &dir.path(&format!("spearman_{set}.png")),
+                &format!("Spearman, U_{set}"),
+                &["n_obs", "r_min", "n_Ω", "σ_θ", q],
+                &sp,
+            )?;
+        }
+        let conf = read(&format!("confusion_{set}.csv"));
+        if !conf.is_empty() {
+            // Each true class normalized to 1 so that the diagonal reads as recall per class.
+            let norm: Vec<Vec<f64>> = conf
+                .iter()
+                .map(|r| {
+                    let s: f64 = r.iter().sum();
+                    r.iter().map(|v| if s > 0.0 { v / s } else { 0.0 }).collect()
+                })
+                .collect();
+            let labels: Vec<String> = (0..10).map(|k| k.to_string()).collect();
+            let labels: Vec<&str> = labels.iter().map(|s| s.as_str()).collect();
+            plot::matrix(
+                &dir.path(&format!("confusion_{set}.png")),
+                &format!("Confusion, U_{set} (rows: true class, row-normalized)"),
+                &labels,
+                &norm,
+            )?;
+        }
+    }
+    Ok(())
+}
+
 /// A fitted forest with its test split (inputs, targets, predictions) and R² train / test.
 type Fitted = (crate::forest::Forest, Vec<Vec<f64>>, Vec<f64>, Vec<f64>, f64, f64);
 
@@ -500,6 +615,7 @@ pub fn run(
         Ok(())
     })?;
     progress("predictor", 1, 1);
+    figures(&dir, &rows, &r2s, &importance_rows)?;
 
     write_atomic(&dir.path("report.md"), |f| {
         writeln!(f, "# Viewpoint statistics study (thesis chapter 5) — part 1\n")?;
