@@ -49,6 +49,11 @@ enum Cmd {
         #[command(subcommand)]
         what: StudyCmd,
     },
+    /// The map-quality predictor file: train it (runs the viewpoints study) or inspect one.
+    Predictor {
+        #[command(subcommand)]
+        what: PredictorCmd,
+    },
     /// Measure throughput.
     Bench {
         #[command(subcommand)]
@@ -134,6 +139,19 @@ struct MapArgs {
     /// Output array M.npy (M.json is written beside it).
     #[arg(long)]
     out: PathBuf,
+}
+
+#[derive(Subcommand)]
+enum PredictorCmd {
+    /// Run the viewpoints study and write its distilled predictor to FILE.
+    Train {
+        #[arg(long, default_value = "configs/study-viewpoints.toml")]
+        config: String,
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Print a predictor file's settings, provenance and scores.
+    Inspect { file: PathBuf },
 }
 
 #[derive(Subcommand)]
@@ -231,13 +249,71 @@ fn run(cmd: Cmd) -> Result<()> {
                 std::fs::read_to_string(&path).map_err(|e| Error::user_io(std::path::Path::new(&path), e))?;
             let cfg: sylva_eval::study_viewpoints::StudyViewpointsConfig = config::parse(&text, &path)?;
             let pb = bar(1, "study");
-            let dest = sylva_eval::study_viewpoints::run(&cfg, &out, |stage, k, n| {
+            let dest = sylva_eval::study_viewpoints::run(&cfg, &path, &out, |stage, k, n| {
                 pb.set_message(stage.to_string());
                 pb.set_length(n as u64);
                 pb.set_position(k as u64);
             })?;
             pb.finish_and_clear();
             println!("{}", dest.join("report.md").display());
+            Ok(())
+        }
+        Cmd::Predictor { what: PredictorCmd::Inspect { file } } => {
+            let p = sylva_env::predictor::Predictor::load(&file)?;
+            println!(
+                "{} version {}: {}D, cuboid {} × {} m, features {}",
+                p.format,
+                p.version,
+                p.dims,
+                p.cuboid,
+                p.res,
+                p.features.join(", ")
+            );
+            for (set, t) in [("occ (AHD)", &p.occ), ("empty (L1)", &p.empty)] {
+                let bins: Vec<String> = t.edges.iter().map(|e| (e.len() - 1).to_string()).collect();
+                println!(
+                    "  {set:<11} table {} bins ({} cells); R² vs forest {:.3}, R² test {:.3}",
+                    bins.join("×"),
+                    t.values.len(),
+                    t.r2_vs_forest,
+                    t.r2_test
+                );
+            }
+            let v = &p.provenance;
+            println!(
+                "  trained by {} from {} ({} experiments, {} occ / {} empty cuboids; forest R² test {:.3} / {:.3})",
+                v.created_by,
+                v.study_config,
+                v.experiments,
+                v.samples_occ,
+                v.samples_empty,
+                v.forest_r2_test_occ,
+                v.forest_r2_test_empty
+            );
+            Ok(())
+        }
+        Cmd::Predictor { what: PredictorCmd::Train { config: path, out } } => {
+            if out.exists() {
+                return Err(Error::input(format!("--out {}: exists (give a new path)", out.display())));
+            }
+            let text =
+                std::fs::read_to_string(&path).map_err(|e| Error::user_io(std::path::Path::new(&path), e))?;
+            let cfg: sylva_eval::study_viewpoints::StudyViewpointsConfig = config::parse(&text, &path)?;
+            let tmp = std::env::temp_dir().join(format!("sylva-predictor-{}", std::process::id()));
+            let _ = std::fs::remove_dir_all(&tmp);
+            let pb = bar(1, "train");
+            let res = sylva_eval::study_viewpoints::run(&cfg, &path, &tmp, |stage, k, n| {
+                pb.set_message(stage.to_string());
+                pb.set_length(n as u64);
+                pb.set_position(k as u64);
+            });
+            pb.finish_and_clear();
+            let dir = res?;
+            let src = dir.join("predictor.json");
+            let p = sylva_env::predictor::Predictor::load(&src)?;
+            p.save(&out)?;
+            let _ = std::fs::remove_dir_all(&dir);
+            println!("{} (R² test: occ {:.3}, empty {:.3})", out.display(), p.occ.r2_test, p.empty.r2_test);
             Ok(())
         }
         Cmd::Study { what: StudyCmd::Metrics { config: path, out } } => {

@@ -15,6 +15,7 @@ pub mod error;
 pub mod export;
 pub mod grid;
 pub mod io;
+pub mod predictor;
 pub mod quality;
 pub mod robot;
 pub mod scans;

@@ -14,6 +14,7 @@ use sylva_env::config::{self, Validate};
 use sylva_env::error::{Error, Result, check_range};
 use sylva_env::grid::{Grid, MapConfig, decimal_f64};
 use sylva_env::io::{OutDir, write_atomic};
+use sylva_env::predictor::{Predictor, Provenance, Table};
 use sylva_env::quality::{self, CuboidShape, QualityConfig};
 use sylva_env::robot::{Mode, RobotConfig};
 use sylva_env::sensor::LidarConfig;
@@ -32,14 +33,28 @@ pub struct StudyViewpointsConfig {
 }
 
 /// The predictor study (thesis §5.3): forest settings and whether z is an input.
-#[derive(Clone, Debug, Default, Deserialize)]
+#[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PredictorStudyConfig {
     #[serde(default)]
     pub forest: crate::forest::ForestConfig,
-    /// Add the cuboid's height z to the four statistics.
+    /// Add the cuboid's height z to the four statistics (then no predictor file is written:
+    /// the shipped predictor uses the four statistics).
     #[serde(default)]
     pub with_z: bool,
+    /// Quantile bins per feature of the distilled lookup table.
+    #[serde(default = "d_bins")]
+    pub bins: usize,
+}
+
+fn d_bins() -> usize {
+    12
+}
+
+impl Default for PredictorStudyConfig {
+    fn default() -> Self {
+        PredictorStudyConfig { forest: Default::default(), with_z: false, bins: d_bins() }
+    }
 }
 
 #[derive(Clone, Debug, Deserialize)]
@@ -306,6 +321,50 @@ fn figures(dir: &OutDir, rows: &[Row], _r2: &serde_json::Value, importance: &[St
     Ok(())
 }
 
+/// Distil a forest into a lookup table over `bins` quantile bins per feature (edges from the
+/// training inputs; each cell holds the forest's prediction at the cell's centre), and score it
+/// on the test split against the forest and against the truth.
+fn distill(
+    forest: &crate::forest::Forest,
+    xtrain: &[Vec<f64>],
+    xt: &[Vec<f64>],
+    yt: &[f64],
+    forest_pred: &[f64],
+    bins: usize,
+) -> Result<Table> {
+    let d = xtrain[0].len();
+    let edges: Vec<Vec<f64>> = (0..d)
+        .map(|f| {
+            let v: Vec<f64> = xtrain.iter().map(|r| r[f]).collect();
+            let mut e: Vec<f64> = (0..=bins).map(|k| quantile(&v, k as f64 / bins as f64)).collect();
+            e.dedup();
+            if e.len() < 2 {
+                e.push(e[0] + 1.0);
+            }
+            e
+        })
+        .collect();
+    let counts: Vec<usize> = edges.iter().map(|e| e.len() - 1).collect();
+    let total: usize = counts.iter().product();
+    let centres: Vec<Vec<f64>> = (0..total)
+        .map(|mut lin| {
+            let mut x = vec![0.0; d];
+            for f in (0..d).rev() {
+                let b = lin % counts[f];
+                lin /= counts[f];
+                x[f] = 0.5 * (edges[f][b] + edges[f][b + 1]);
+            }
+            x
+        })
+        .collect();
+    let values: Vec<f32> = forest.predict(&centres)?.into_iter().map(|v| v as f32).collect();
+    let mut t = Table { edges, values, r2_vs_forest: 0.0, r2_test: 0.0 };
+    let tp: Vec<f64> = xt.iter().map(|x| t.predict(x) as f64).collect();
+    t.r2_vs_forest = crate::forest::r2(forest_pred, &tp);
+    t.r2_test = crate::forest::r2(yt, &tp);
+    Ok(t)
+}
+
 /// A fitted forest with its test split (inputs, targets, predictions) and R² train / test.
 type Fitted = (crate::forest::Forest, Vec<Vec<f64>>, Vec<f64>, Vec<f64>, f64, f64);
 
@@ -352,6 +411,7 @@ pub fn tests(rows: &[&Row], experiment: usize, occ: bool) -> Vec<Test> {
 /// Run the experiments and write dataset.csv, tests.csv, table_5_3.md and report.md.
 pub fn run(
     cfg: &StudyViewpointsConfig,
+    cfg_label: &str,
     out: &Path,
     mut progress: impl FnMut(&str, usize, usize) + Send,
 ) -> Result<std::path::PathBuf> {
@@ -508,6 +568,7 @@ pub fn run(
         v
     };
     let mut r2s = serde_json::Map::new();
+    let mut tables: Vec<(&str, Table, usize, f64)> = Vec::new();
     let mut importance_rows = Vec::new();
     let mut by_world = serde_json::Map::new();
     for (set, occ) in [("occ", true), ("empty", false)] {
@@ -536,6 +597,16 @@ pub fn run(
         match fit(&mut sel, occ as u64)? {
             Some((forest, xt, yt, pred, train, test)) => {
                 r2s.insert(set.into(), serde_json::json!({"train": train, "test": test, "samples": sel.len(), "observed": total}));
+                if !cfg.predictor.with_z {
+                    let n_train = sel.len() - xt.len();
+                    let xtrain: Vec<Vec<f64>> = sel[..n_train].iter().map(|r| features(r)).collect();
+                    tables.push((
+                        set,
+                        distill(&forest, &xtrain, &xt, &yt, &pred, cfg.predictor.bins)?,
+                        total,
+                        test,
+                    ));
+                }
                 let imp = crate::forest::permutation_importance(&forest, &xt, &yt, fc.permutations, fc.seed)?;
                 for (name, v) in feature_names.iter().zip(&imp) {
                     importance_rows.push(format!("{set},{name},{v}"));
@@ -616,6 +687,28 @@ pub fn run(
     })?;
     progress("predictor", 1, 1);
     figures(&dir, &rows, &r2s, &importance_rows)?;
+    if let [(_, occ, n_occ, f_occ), (_, empty, n_empty, f_empty)] = &tables[..] {
+        let p = Predictor {
+            format: sylva_env::predictor::FORMAT.into(),
+            version: sylva_env::predictor::VERSION,
+            dims: 3,
+            features: sylva_env::predictor::FEATURES.iter().map(|s| s.to_string()).collect(),
+            cuboid: MapConfig::default().cuboid,
+            res: MapConfig::default().res,
+            occ: occ.clone(),
+            empty: empty.clone(),
+            provenance: Provenance {
+                created_by: format!("sylva {} study viewpoints", env!("CARGO_PKG_VERSION")),
+                study_config: cfg_label.to_string(),
+                experiments: plan.len(),
+                samples_occ: *n_occ,
+                samples_empty: *n_empty,
+                forest_r2_test_occ: *f_occ,
+                forest_r2_test_empty: *f_empty,
+            },
+        };
+        p.save(&dir.path("predictor.json"))?;
+    }
 
     write_atomic(&dir.path("report.md"), |f| {
         writeln!(f, "# Viewpoint statistics study (thesis chapter 5) — part 1\n")?;

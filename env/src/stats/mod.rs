@@ -127,6 +127,17 @@ impl<const D: usize> ViewpointStats<D> {
         }
     }
 
+    /// The scan number (1-based, per this grid) that last updated cell `i`; 0 if never.
+    /// Consumers that cache per-cell results recompute a cell when this changed.
+    pub fn last_update(&self, i: usize) -> u32 {
+        self.stamp[i].load(Relaxed)
+    }
+
+    /// Scans integrated so far.
+    pub fn scans(&self) -> u32 {
+        self.epoch
+    }
+
     /// The statistics of cell `i` (eq 5.5: σ_θ = 1 − R/k, 0 when k ≤ 1).
     pub fn get(&self, i: usize) -> CellStats {
         let k = self.n_obs[i].load(Relaxed);

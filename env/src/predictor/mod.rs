@@ -1,0 +1,219 @@
+//! The map-quality predictor as a product (SPEC §8, thesis §5.3): a versioned file holding,
+//! per set (U_occ, U_empty), a lookup table over binned viewpoint statistics distilled from the
+//! random forest of `sylva study viewpoints`, and the predicted-quality heatmap it drives.
+//! A forest of 200 unlimited-depth trees costs tens of µs per cuboid; the table costs a few
+//! binary searches, which the RL environment can afford every step.
+
+use crate::error::{Error, Result};
+use crate::grid::{GridSpec, OccupancyMap};
+use crate::stats::{CellStats, ViewpointStats};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+pub const FORMAT: &str = "sylva-predictor";
+pub const VERSION: u32 = 1;
+/// The inputs, in order (SPEC §8).
+pub const FEATURES: [&str; 4] = ["n_obs", "r_min", "n_omega", "sigma_theta"];
+
+/// A lookup table over binned features: `edges[f]` are the bin edges of feature f (ascending,
+/// bins = edges − 1, values outside fall in the end bins), `values` in C order over the bins.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Table {
+    pub edges: Vec<Vec<f64>>,
+    pub values: Vec<f32>,
+    /// R² of the table against the forest, and of the table against the truth, on the test split.
+    pub r2_vs_forest: f64,
+    pub r2_test: f64,
+}
+
+impl Table {
+    fn bin(edges: &[f64], v: f64) -> usize {
+        let bins = edges.len() - 1;
+        // First edge greater than v, minus one, clamped to the bins.
+        edges[1..bins].partition_point(|&e| e <= v)
+    }
+
+    /// The table's prediction for a feature vector.
+    #[inline]
+    pub fn predict(&self, x: &[f64]) -> f32 {
+        let mut lin = 0;
+        for (f, e) in self.edges.iter().enumerate() {
+            lin = lin * (e.len() - 1) + Self::bin(e, x[f]);
+        }
+        self.values[lin]
+    }
+
+    fn check(&self, file: &str, set: &str) -> Result<()> {
+        let bad = |m: String| Error::input(format!("{file}: `{set}`: {m}"));
+        if self.edges.len() != FEATURES.len() {
+            return Err(bad(format!("{} edge lists, expected {}", self.edges.len(), FEATURES.len())));
+        }
+        let mut cells = 1usize;
+        for (f, e) in self.edges.iter().enumerate() {
+            if e.len() < 2 || e.windows(2).any(|w| w[0] >= w[1]) || e.iter().any(|v| !v.is_finite()) {
+                return Err(bad(format!("edges of `{}` must be ≥ 2 finite ascending values", FEATURES[f])));
+            }
+            cells *= e.len() - 1;
+        }
+        if self.values.len() != cells || self.values.iter().any(|v| !v.is_finite()) {
+            return Err(bad(format!("{} values, expected {cells} finite ones", self.values.len())));
+        }
+        Ok(())
+    }
+}
+
+/// Where a predictor came from.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Provenance {
+    pub created_by: String,
+    pub study_config: String,
+    pub experiments: usize,
+    pub samples_occ: usize,
+    pub samples_empty: usize,
+    pub forest_r2_test_occ: f64,
+    pub forest_r2_test_empty: f64,
+}
+
+/// The predictor file.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Predictor {
+    pub format: String,
+    pub version: u32,
+    /// 2 or 3: the dimension of the statistics it was trained on.
+    pub dims: usize,
+    pub features: Vec<String>,
+    /// Voxels per cuboid side and voxel size (the quality's units).
+    pub cuboid: usize,
+    pub res: f32,
+    /// AHD (metres) predicted in U_occ, L1 in U_empty.
+    pub occ: Table,
+    pub empty: Table,
+    pub provenance: Provenance,
+}
+
+impl Predictor {
+    /// Load and check a predictor file: bad files are one-line input errors.
+    pub fn load(path: &Path) -> Result<Predictor> {
+        let shown = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|e| Error::user_io(path, e))?;
+        let p: Predictor = serde_json::from_str(&text)
+            .map_err(|e| Error::input(format!("{shown}: not a sylva predictor file ({e})")))?;
+        if p.format != FORMAT {
+            return Err(Error::input(format!("{shown}: format `{}`, expected `{FORMAT}`", p.format)));
+        }
+        if p.version != VERSION {
+            return Err(Error::input(format!(
+                "{shown}: predictor version {}, this sylva reads version {VERSION}",
+                p.version
+            )));
+        }
+        if p.features != FEATURES {
+            return Err(Error::input(format!("{shown}: features {:?}, expected {:?}", p.features, FEATURES)));
+        }
+        if !(2..=3).contains(&p.dims) || p.cuboid == 0 || p.res <= 0.0 || !p.res.is_finite() {
+            return Err(Error::input(format!(
+                "{shown}: dims {} / cuboid {} / res {} out of range",
+                p.dims, p.cuboid, p.res
+            )));
+        }
+        p.occ.check(&shown, "occ")?;
+        p.empty.check(&shown, "empty")?;
+        Ok(p)
+    }
+
+    pub fn save(&self, path: &Path) -> Result<()> {
+        crate::export::write_json(path, &serde_json::to_value(self).expect("serializable"))
+    }
+
+    /// Voxels per cuboid.
+    pub fn voxels(&self) -> usize {
+        self.cuboid.pow(self.dims as u32)
+    }
+
+    /// Worst AHD (√D · RES).
+    pub fn worst_ahd(&self) -> f64 {
+        (self.dims as f64).sqrt() * self.cuboid as f64 * crate::grid::decimal_f64(self.res)
+    }
+
+    /// Predicted quality in [0, 1] (1 = best) of a cuboid with statistics `s`, by the U_occ or
+    /// U_empty model: 1 − AHD/(√D·RES), or 1 − L1/N.
+    pub fn quality(&self, s: &CellStats, occupied: bool, max_range: f32) -> f32 {
+        if s.n_obs == 0 {
+            return 0.0;
+        }
+        let r_min = if s.r_min.is_finite() { s.r_min } else { max_range };
+        let x = [s.n_obs as f64, r_min as f64, s.n_omega as f64, s.sigma_theta as f64];
+        let q = if occupied {
+            1.0 - self.occ.predict(&x) as f64 / self.worst_ahd()
+        } else {
+            1.0 - self.empty.predict(&x) as f64 / self.voxels() as f64
+        };
+        q.clamp(0.0, 1.0) as f32
+    }
+}
+
+/// The predicted-quality heatmap of the ground layer (SPEC §8): one value per ground cuboid,
+/// recomputed only for cuboids whose statistics changed since the last update.
+pub struct Heatmap {
+    pub spec: GridSpec<2>,
+    pub values: Vec<f32>,
+    seen: Vec<u32>,
+}
+
+impl Heatmap {
+    pub fn new(stats_spec: &GridSpec<3>) -> Heatmap {
+        let spec = crate::grid::ground_spec(stats_spec);
+        Heatmap { values: vec![0.0; spec.len()], seen: vec![0; spec.len()], spec }
+    }
+
+    /// Bring the heatmap up to date with `stats` and `map` (the map's voxels, aligned with the
+    /// statistics grid, decide U_occ: a voxel with p > `threshold` in the cuboid). Returns the
+    /// number of cuboids recomputed.
+    pub fn update(
+        &mut self,
+        pred: &Predictor,
+        stats: &ViewpointStats<3>,
+        map: &OccupancyMap<3>,
+        threshold: f32,
+        max_range: f32,
+    ) -> usize {
+        let mut changed = 0;
+        let n = (stats.spec.res / map.spec.res).round() as usize;
+        for c in 0..self.spec.len() {
+            let [i, j] = self.spec.unlinear(c);
+            let si = stats.spec.linear([i, j, 0]);
+            let stamp = stats.last_update(si);
+            if stamp == self.seen[c] {
+                continue;
+            }
+            self.seen[c] = stamp;
+            changed += 1;
+            let occupied = cuboid_has(map, [i * n, j * n, 0], n, threshold);
+            self.values[c] = pred.quality(&stats.get(si), occupied, max_range);
+        }
+        changed
+    }
+
+    /// Sum of the heatmap (the `quality` reward's potential).
+    pub fn total(&self) -> f64 {
+        self.values.iter().map(|&v| v as f64).sum()
+    }
+}
+
+/// Whether the n³ block of map voxels starting at `lo` holds a voxel with p > threshold.
+fn cuboid_has(map: &OccupancyMap<3>, lo: [usize; 3], n: usize, threshold: f32) -> bool {
+    let s = map.spec.shape;
+    for i in lo[0]..(lo[0] + n).min(s[0]) {
+        for j in lo[1]..(lo[1] + n).min(s[1]) {
+            for k in lo[2]..(lo[2] + n).min(s[2]) {
+                if map.prob_at([i, j, k]) > threshold {
+                    return true;
+                }
+            }
+        }
+    }
+    false
+}
