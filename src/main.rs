@@ -176,6 +176,15 @@ enum StudyCmd {
 
 #[derive(Subcommand)]
 enum BenchCmd {
+    /// Heatmap inference per ground cuboid with a predictor file, amortized over a drive.
+    Predictor {
+        #[arg(long)]
+        json: bool,
+        #[arg(long, default_value = "predictors/default-3d.json")]
+        predictor: PathBuf,
+        #[arg(long, default_value_t = 300)]
+        scans: usize,
+    },
     /// Per-cuboid microseconds of each quality metric, and a whole-map evaluation.
     Metrics {
         #[arg(long)]
@@ -343,6 +352,10 @@ fn run(cmd: Cmd) -> Result<()> {
         }
         Cmd::Bench { what: BenchCmd::Sim { json, world, scans_3d, scans_2d } } => {
             print_json(&sylva_env::bench::bench_sim(&world, scans_3d.max(1), scans_2d.max(1))?, json);
+            Ok(())
+        }
+        Cmd::Bench { what: BenchCmd::Predictor { json, predictor, scans } } => {
+            print_json(&sylva_env::bench::bench_predictor(&predictor, scans.max(1))?, json);
             Ok(())
         }
         Cmd::Bench { what: BenchCmd::Metrics { json, cuboids } } => {

@@ -533,7 +533,14 @@ fn predictor_train_and_inspect() {
     let dir = tmp("predictor");
     std::fs::create_dir_all(&dir).unwrap();
     let f = dir.join("p.json");
-    let o = sylva(&["predictor", "train", "--config", "configs/study-viewpoints-quick.toml", "--out", f.to_str().unwrap()]);
+    let o = sylva(&[
+        "predictor",
+        "train",
+        "--config",
+        "configs/study-viewpoints-quick.toml",
+        "--out",
+        f.to_str().unwrap(),
+    ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let o = sylva(&["predictor", "inspect", f.to_str().unwrap()]);
     assert!(o.status.success());
@@ -542,8 +549,23 @@ fn predictor_train_and_inspect() {
     // The shipped default loads too.
     assert!(sylva(&["predictor", "inspect", "predictors/default-3d.json"]).status.success());
     std::fs::write(dir.join("bad.json"), "{\"format\": 3}").unwrap();
-    assert_bad(&["predictor", "inspect", dir.join("bad.json").to_str().unwrap()], "not a sylva predictor file", None);
+    assert_bad(
+        &["predictor", "inspect", dir.join("bad.json").to_str().unwrap()],
+        "not a sylva predictor file",
+        None,
+    );
     assert_bad(&["predictor", "inspect", dir.join("none.json").to_str().unwrap()], "none.json", None);
-    assert_bad(&["predictor", "train", "--config", "configs/study-viewpoints-quick.toml", "--out", f.to_str().unwrap()], "exists", None);
+    assert_bad(
+        &[
+            "predictor",
+            "train",
+            "--config",
+            "configs/study-viewpoints-quick.toml",
+            "--out",
+            f.to_str().unwrap(),
+        ],
+        "exists",
+        None,
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }

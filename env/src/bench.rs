@@ -232,3 +232,63 @@ pub fn bench_metrics(n_cuboids: usize) -> Result<MetricsBench> {
         threads: rayon::current_num_threads(),
     })
 }
+
+/// `sylva bench predictor`: heatmap inference cost per ground cuboid, amortized over a drive.
+#[derive(Debug, serde::Serialize)]
+pub struct PredictorBench {
+    /// Mean µs per recomputed cuboid over all incremental updates (a scan every 0.1 m).
+    pub heatmap_us_per_cuboid: f64,
+    /// Mean µs per table lookup alone.
+    pub table_us: f64,
+    pub cuboids_recomputed: usize,
+    pub scans: usize,
+}
+
+pub fn bench_predictor(predictor: &std::path::Path, scans: usize) -> Result<PredictorBench> {
+    use crate::predictor::{Heatmap, Predictor};
+    let p = Predictor::load(predictor)?;
+    let (wc, _) = config::load::<WorldConfig>("worlds", "tree-sparse-1")?;
+    let w = World::build(&wc, None)?;
+    let map_cfg = MapConfig { height: 3.0, ..MapConfig::default() };
+    let lidar = Lidar::new(config::load::<LidarConfig>("lidars", "os1-16")?.0);
+    let mut map = OccupancyMap::<3>::new(map_spec(&w, &map_cfg), &map_cfg);
+    let mut stats = ViewpointStats::<3>::new(stats_spec(&w, &map_cfg), map_cfg.rays_per_task);
+    let mut heat = Heatmap::new(&stats.spec);
+    let goals = random_poses(&w, &map_cfg, &RobotConfig::default(), 2 + scans / 100, 5)?;
+    let mut poses = Vec::new();
+    for leg in goals.windows(2) {
+        let (a, b) = (leg[0], leg[1]);
+        let len = (b.x - a.x).hypot(b.y - a.y);
+        for k in 0..(len / 0.1) as usize {
+            let t = k as f32 * 0.1 / len;
+            poses.push(Pose::new(a.x + t * (b.x - a.x), a.y + t * (b.y - a.y), 0.0));
+        }
+    }
+    poses.truncate(scans);
+    let (mut secs, mut n) = (0.0, 0usize);
+    for (k, pose) in poses.iter().enumerate() {
+        let s = lidar.scan3(&w.scene, pose, pose, k as u64, map_cfg.ground_filter_z);
+        map.integrate(s.origin, &s.points);
+        stats.integrate(s.origin, &s.points);
+        let t = Instant::now();
+        n += heat.update(&p, &stats, &map, map_cfg.display_threshold, lidar.config.max_range);
+        secs += t.elapsed().as_secs_f64();
+    }
+    let cells: Vec<crate::stats::CellStats> =
+        (0..stats.spec.len()).map(|i| stats.get(i)).filter(|s| s.n_obs > 0).collect();
+    let t = Instant::now();
+    let mut sink = 0.0f32;
+    for _ in 0..20 {
+        for s in &cells {
+            sink += p.quality(s, false, 20.0);
+        }
+    }
+    std::hint::black_box(sink);
+    let table_us = 1e6 * t.elapsed().as_secs_f64() / (20 * cells.len().max(1)) as f64;
+    Ok(PredictorBench {
+        heatmap_us_per_cuboid: 1e6 * secs / n.max(1) as f64,
+        table_us,
+        cuboids_recomputed: n,
+        scans: poses.len(),
+    })
+}

@@ -322,8 +322,7 @@ fn figures(dir: &OutDir, rows: &[Row], _r2: &serde_json::Value, importance: &[St
 }
 
 /// Distil a forest into a lookup table over `bins` quantile bins per feature (edges from the
-/// training inputs; each cell holds the forest's prediction at the cell's centre), and score it
-/// on the test split against the forest and against the truth.
+/// training inputs), and score it on the test split against the forest and against the truth.
 fn distill(
     forest: &crate::forest::Forest,
     xtrain: &[Vec<f64>],
@@ -357,8 +356,19 @@ fn distill(
             x
         })
         .collect();
-    let values: Vec<f32> = forest.predict(&centres)?.into_iter().map(|v| v as f32).collect();
-    let mut t = Table { edges, values, r2_vs_forest: 0.0, r2_test: 0.0 };
+    // A cell holds the mean forest prediction over the training samples that fall in it (the
+    // forest's average where the data are), else the prediction at its centre.
+    let centre_pred = forest.predict(&centres)?;
+    let mut t = Table { edges, values: vec![0.0; total], r2_vs_forest: 0.0, r2_test: 0.0 };
+    let train_pred = forest.predict(xtrain)?;
+    let (mut sum, mut cnt) = (vec![0.0f64; total], vec![0usize; total]);
+    for (x, p) in xtrain.iter().zip(&train_pred) {
+        let c = t.cell(x);
+        sum[c] += p;
+        cnt[c] += 1;
+    }
+    t.values =
+        (0..total).map(|c| if cnt[c] > 0 { sum[c] / cnt[c] as f64 } else { centre_pred[c] } as f32).collect();
     let tp: Vec<f64> = xt.iter().map(|x| t.predict(x) as f64).collect();
     t.r2_vs_forest = crate::forest::r2(forest_pred, &tp);
     t.r2_test = crate::forest::r2(yt, &tp);

@@ -198,6 +198,19 @@ impl<const D: usize> OccupancyMap<D> {
         if w >> 16 != 0 { sigmoid(unpack_l(w) as f32 / LOGODDS_SCALE) } else { 0.5 }
     }
 
+    /// The fixed-point log-odds of probability `p` (for `exceeds_at`).
+    pub fn quantize(p: f32) -> i32 {
+        (logit(p) * LOGODDS_SCALE).round() as i32
+    }
+
+    /// Whether the cell was observed with log-odds above `threshold_q` (see `quantize`): the
+    /// cheap form of `prob_at(c) > p`, without a sigmoid.
+    #[inline]
+    pub fn exceeds_at(&self, c: [usize; D], threshold_q: i32) -> bool {
+        let w = self.word(c);
+        w >> 16 != 0 && unpack_l(w) > threshold_q
+    }
+
     /// The same by C-order linear index.
     pub fn logodds(&self, i: usize) -> f32 {
         self.logodds_at(self.spec.unlinear(i))

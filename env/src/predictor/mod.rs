@@ -34,14 +34,20 @@ impl Table {
         edges[1..bins].partition_point(|&e| e <= v)
     }
 
-    /// The table's prediction for a feature vector.
+    /// The cell (C-order index over the bins) of a feature vector.
     #[inline]
-    pub fn predict(&self, x: &[f64]) -> f32 {
+    pub fn cell(&self, x: &[f64]) -> usize {
         let mut lin = 0;
         for (f, e) in self.edges.iter().enumerate() {
             lin = lin * (e.len() - 1) + Self::bin(e, x[f]);
         }
-        self.values[lin]
+        lin
+    }
+
+    /// The table's prediction for a feature vector.
+    #[inline]
+    pub fn predict(&self, x: &[f64]) -> f32 {
+        self.values[self.cell(x)]
     }
 
     fn check(&self, file: &str, set: &str) -> Result<()> {
@@ -182,6 +188,7 @@ impl Heatmap {
     ) -> usize {
         let mut changed = 0;
         let n = (stats.spec.res / map.spec.res).round() as usize;
+        let t = OccupancyMap::<3>::quantize(threshold);
         for c in 0..self.spec.len() {
             let [i, j] = self.spec.unlinear(c);
             let si = stats.spec.linear([i, j, 0]);
@@ -191,7 +198,7 @@ impl Heatmap {
             }
             self.seen[c] = stamp;
             changed += 1;
-            let occupied = cuboid_has(map, [i * n, j * n, 0], n, threshold);
+            let occupied = cuboid_has(map, [i * n, j * n, 0], n, t);
             self.values[c] = pred.quality(&stats.get(si), occupied, max_range);
         }
         changed
@@ -203,13 +210,14 @@ impl Heatmap {
     }
 }
 
-/// Whether the n³ block of map voxels starting at `lo` holds a voxel with p > threshold.
-fn cuboid_has(map: &OccupancyMap<3>, lo: [usize; 3], n: usize, threshold: f32) -> bool {
+/// Whether the n³ block of map voxels starting at `lo` holds a voxel above the quantized
+/// threshold (fixed-point log-odds of p̂).
+fn cuboid_has(map: &OccupancyMap<3>, lo: [usize; 3], n: usize, threshold_q: i32) -> bool {
     let s = map.spec.shape;
     for i in lo[0]..(lo[0] + n).min(s[0]) {
         for j in lo[1]..(lo[1] + n).min(s[1]) {
             for k in lo[2]..(lo[2] + n).min(s[2]) {
-                if map.prob_at([i, j, k]) > threshold {
+                if map.exceeds_at([i, j, k], threshold_q) {
                     return true;
                 }
             }
