@@ -24,6 +24,10 @@ use sylva_env::world::{World, WorldConfig};
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct StudyViewpointsConfig {
+    /// 3 (OS1-16, 3D map and cuboids) or 2 (planar-360, the world sliced at lidar height,
+    /// 10×10-pixel cuboids): the predictor is trained for that dimension.
+    #[serde(default = "d_dims")]
+    pub dims: usize,
     #[serde(default)]
     pub metrics: QualityConfig,
     pub waypoints: WaypointsConfig,
@@ -45,6 +49,10 @@ pub struct PredictorStudyConfig {
     /// Quantile bins per feature of the distilled lookup table.
     #[serde(default = "d_bins")]
     pub bins: usize,
+}
+
+fn d_dims() -> usize {
+    3
 }
 
 fn d_bins() -> usize {
@@ -82,6 +90,7 @@ pub struct RandomConfig {
 impl Validate for StudyViewpointsConfig {
     fn validate(&self, f: &str) -> Result<()> {
         self.metrics.validate(f)?;
+        check_range(f, "dims", self.dims, 2, 3)?;
         if self.waypoints.route.len() < 2 {
             return Err(Error::input(format!("{f}: `waypoints.route` needs at least 2 points")));
         }
@@ -150,7 +159,11 @@ struct Plan {
 
 /// Run one experiment and return its cuboids (region of interest: 1 cuboid from the walls,
 /// the layers below 3 m).
-fn experiment(id: usize, plan: &Plan, q: &QualityConfig) -> Result<Vec<Row>> {
+fn experiment(id: usize, plan: &Plan, q: &QualityConfig, dims: usize) -> Result<Vec<Row>> {
+    if dims == 2 { experiment_d::<2>(id, plan, q) } else { experiment_d::<3>(id, plan, q) }
+}
+
+fn experiment_d<const D: usize>(id: usize, plan: &Plan, q: &QualityConfig) -> Result<Vec<Row>> {
     let Plan { kind, world: name, noise, route, mode, seed } = plan.clone();
     let (wc, _) = config::load::<WorldConfig>("worlds", &name)?;
     let w = World::build(&wc, None)?;
@@ -160,8 +173,9 @@ fn experiment(id: usize, plan: &Plan, q: &QualityConfig) -> Result<Vec<Row>> {
         Route::Waypoints(p) => Route::Waypoints(snap(&w, &map, &robot, &p)?),
         r => r,
     };
+    let lidar = if D == 3 { "os1-16" } else { "planar-360" };
     let sc = SimConfig {
-        lidar: config::load::<LidarConfig>("lidars", "os1-16")?.0,
+        lidar: config::load::<LidarConfig>("lidars", lidar)?.0,
         map: map.clone(),
         robot,
         noise,
@@ -169,39 +183,51 @@ fn experiment(id: usize, plan: &Plan, q: &QualityConfig) -> Result<Vec<Row>> {
         seed,
         keep_scans: false,
     };
-    let mut sim = Sim::<3>::new(&w, sc)?;
+    let mut sim = Sim::<D>::new(&w, sc)?;
     sim.run(&route, |_, _| {})?;
     let rec = sim.map.to_grid();
-    let gtu = w.ground_truth(&sim.map.spec);
-    let gt = Grid { spec: gtu.spec, data: gtu.data.iter().map(|&v| v as f32).collect() };
+    // Ground truth on the map's grid: the 3D shell, or its layer at the lidar height in 2D.
+    let gt_data: Vec<u8> = if D == 3 {
+        let spec3 = sylva_env::sim::map_spec::<3>(&w, &map);
+        w.ground_truth(&spec3).data
+    } else {
+        let spec3 = sylva_env::sim::map_spec::<3>(&w, &map);
+        w.ground_truth_2d(&sylva_env::grid::ground_spec(&spec3), sim.cfg.lidar.height).data
+    };
+    let gt = Grid { spec: rec.spec, data: gt_data.iter().map(|&v| v as f32).collect() };
     let n = map.cuboid;
-    let shape = [n; 3];
+    let shape = [n; D];
     let c = CuboidShape { shape: &shape, res: decimal_f64(map.res) };
-    let counts = sim.stats.spec.shape;
+    let sspec = sim.stats.spec;
     let mut rows = Vec::new();
-    for i in 1..counts[0] - 1 {
-        for j in 1..counts[1] - 1 {
-            for k in 0..counts[2] {
-                let (r, g) = (quality::extract(&rec, [i, j, k], n), quality::extract(&gt, [i, j, k], n));
-                let occ = g.iter().any(|&v| v > 0.5);
-                let observed = quality::is_observed(&r, q.observed_delta);
-                let s = sim.stats.get(sim.stats.spec.linear([i, j, k]));
-                let r_min = if s.r_min.is_finite() { s.r_min as f64 } else { sim.cfg.lidar.max_range as f64 };
-                let quality = if occ { quality::ahd(&r, &g, c, q) } else { quality::l1(&r) };
-                rows.push(Row {
-                    experiment: id,
-                    kind,
-                    world: name.clone(),
-                    noise,
-                    index: [i, j, k],
-                    z: (k as f64 + 0.5) * decimal_f64(map.cuboid_size()),
-                    occ,
-                    observed,
-                    stats: [s.n_obs as f64, r_min, s.n_omega as f64, s.sigma_theta as f64],
-                    quality,
-                });
-            }
+    for ci in 0..sspec.len() {
+        let idx = sspec.unlinear(ci);
+        if idx[0] == 0 || idx[1] == 0 || idx[0] + 1 == sspec.shape[0] || idx[1] + 1 == sspec.shape[1] {
+            continue;
         }
+        let (r, g) = (quality::extract(&rec, idx, n), quality::extract(&gt, idx, n));
+        let occ = g.iter().any(|&v| v > 0.5);
+        let observed = quality::is_observed(&r, q.observed_delta);
+        let s = sim.stats.get(ci);
+        let r_min = if s.r_min.is_finite() { s.r_min as f64 } else { sim.cfg.lidar.max_range as f64 };
+        let quality = if occ { quality::ahd(&r, &g, c, q) } else { quality::l1(&r) };
+        let k = if D == 3 { idx[2] } else { 0 };
+        rows.push(Row {
+            experiment: id,
+            kind,
+            world: name.clone(),
+            noise,
+            index: [idx[0], idx[1], k],
+            z: if D == 3 {
+                (k as f64 + 0.5) * decimal_f64(map.cuboid_size())
+            } else {
+                sim.cfg.lidar.height as f64
+            },
+            occ,
+            observed,
+            stats: [s.n_obs as f64, r_min, s.n_omega as f64, s.sigma_theta as f64],
+            quality,
+        });
     }
     Ok(rows)
 }
@@ -461,7 +487,7 @@ pub fn run(
         .par_iter()
         .enumerate()
         .map(|(id, p)| {
-            let r = experiment(id, &Plan { seed: p.seed + id as u64, ..p.clone() }, q);
+            let r = experiment(id, &Plan { seed: p.seed + id as u64, ..p.clone() }, q, cfg.dims);
             let k = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
             if let Ok(mut f) = progress.lock() {
                 (*f)("experiments", k, plan.len());
@@ -701,7 +727,7 @@ pub fn run(
         let p = Predictor {
             format: sylva_env::predictor::FORMAT.into(),
             version: sylva_env::predictor::VERSION,
-            dims: 3,
+            dims: cfg.dims,
             features: sylva_env::predictor::FEATURES.iter().map(|s| s.to_string()).collect(),
             cuboid: MapConfig::default().cuboid,
             res: MapConfig::default().res,
