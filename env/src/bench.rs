@@ -252,6 +252,7 @@ pub fn bench_predictor(predictor: &std::path::Path, scans: usize) -> Result<Pred
     let map_cfg = MapConfig { height: 3.0, ..MapConfig::default() };
     let lidar = Lidar::new(config::load::<LidarConfig>("lidars", "os1-16")?.0);
     let mut map = OccupancyMap::<3>::new(map_spec(&w, &map_cfg), &map_cfg);
+    map.track_above(map_cfg.cuboid, map_cfg.display_threshold);
     let mut stats = ViewpointStats::<3>::new(stats_spec(&w, &map_cfg), map_cfg.rays_per_task);
     let mut heat = Heatmap::new(&stats.spec);
     let goals = random_poses(&w, &map_cfg, &RobotConfig::default(), 2 + scans / 100, 5)?;

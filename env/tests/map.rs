@@ -95,3 +95,77 @@ fn projection_frontiers_and_inflation() {
 fn hit3(p: [f32; 3]) -> ScanPoint<3> {
     ScanPoint { p, ground: false }
 }
+
+#[test]
+fn any_exceeds_in_matches_a_cell_by_cell_scan() {
+    use rand::{RngExt, SeedableRng};
+    let cfg = MapConfig::default();
+    let spec = GridSpec::new([0.0; 3], 0.1, [23, 19, 17]);
+    let mut m = OccupancyMap::<3>::new(spec, &cfg);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    for _ in 0..40 {
+        let o = [rng.random_range(0.0..2.3), rng.random_range(0.0..1.9), rng.random_range(0.0..1.7)];
+        let pts: Vec<ScanPoint<3>> = (0..30)
+            .map(|_| {
+                hit3([rng.random_range(0.0..2.3), rng.random_range(0.0..1.9), rng.random_range(0.0..1.7)])
+            })
+            .collect();
+        m.integrate(o, &pts);
+    }
+    let t = OccupancyMap::<3>::quantize(0.6);
+    let mut seen = [0usize; 2];
+    for _ in 0..300 {
+        let lo: [usize; 3] = std::array::from_fn(|a| rng.random_range(0..spec.shape[a]));
+        let hi: [usize; 3] = std::array::from_fn(|a| lo[a] + rng.random_range(1..12));
+        let mut want = false;
+        for i in lo[0]..hi[0].min(23) {
+            for j in lo[1]..hi[1].min(19) {
+                for k in lo[2]..hi[2].min(17) {
+                    want |= m.exceeds_at([i, j, k], t);
+                }
+            }
+        }
+        assert_eq!(m.any_exceeds_in(lo, hi, t), want, "{lo:?}..{hi:?}");
+        seen[want as usize] += 1;
+    }
+    assert!(seen[0] > 20 && seen[1] > 20, "{seen:?}");
+}
+
+#[test]
+fn tracked_counts_above_a_threshold_stay_exact() {
+    use rand::{RngExt, SeedableRng};
+    let cfg = MapConfig::default();
+    let spec = GridSpec::new([0.0; 3], 0.1, [24, 20, 10]);
+    let mut m = OccupancyMap::<3>::new(spec, &cfg);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
+    m.track_above(4, 0.6);
+    let t = OccupancyMap::<3>::quantize(0.6);
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+    for scan in 0..60 {
+        let o = [rng.random_range(0.0..2.4), rng.random_range(0.0..2.0), rng.random_range(0.0..1.0)];
+        // Many rays through few voxels: hits rise above 0.6, later misses bring them down.
+        let pts: Vec<ScanPoint<3>> = (0..600)
+            .map(|_| ScanPoint {
+                p: [rng.random_range(0.0..2.4), rng.random_range(0.0..2.0), rng.random_range(0.0..1.0)],
+                ground: rng.random_bool(0.3),
+            })
+            .collect();
+        pool.install(|| m.integrate(o, &pts));
+        for i in 0..6 {
+            for j in 0..5 {
+                for k in 0..3 {
+                    let mut n = 0;
+                    for a in i * 4..i * 4 + 4 {
+                        for b in j * 4..j * 4 + 4 {
+                            for c in k * 4..(k * 4 + 4).min(10) {
+                                n += m.exceeds_at([a, b, c], t) as u32;
+                            }
+                        }
+                    }
+                    assert_eq!(m.above_in([i, j, k], 4, 0.6), Some(n), "scan {scan} cuboid {i},{j},{k}");
+                }
+            }
+        }
+    }
+    assert_eq!(m.above_in([0, 0, 0], 4, 0.8), None, "another threshold is not tracked");
+}

@@ -130,8 +130,27 @@ pub struct OccupancyMap<const D: usize> {
     bricks: [usize; D],
     epoch: u32,
     rays_per_task: usize,
-    /// Scratch list of this scan's hit voxels.
-    hits: Vec<u32>,
+    /// Scratch list of this scan's hit voxels (slot, cuboid of the `above` tracker or 0).
+    hits: Vec<(u32, u32)>,
+    /// Optional per-cuboid count of voxels above a threshold, kept up to date by `integrate`.
+    above: Option<Above<D>>,
+}
+
+/// Per-cuboid counts of voxels with log-odds above a fixed threshold (the predictor's occ/empty
+/// choice needs "does the cuboid hold a voxel with p > 0.8" for every changed cuboid, every
+/// step; scanning its 1000 voxels costs more than the prediction itself).
+struct Above<const D: usize> {
+    side: usize,
+    threshold_q: i32,
+    spec: GridSpec<D>,
+    counts: Vec<AtomicU32>,
+}
+
+impl<const D: usize> Above<D> {
+    #[inline]
+    fn index(&self, c: [usize; D]) -> usize {
+        self.spec.linear(c.map(|v| v / self.side))
+    }
 }
 
 /// log2 of the brick side.
@@ -160,6 +179,7 @@ impl<const D: usize> OccupancyMap<D> {
             epoch: 0,
             rays_per_task: config.rays_per_task,
             hits: Vec::new(),
+            above: None,
             spec,
         }
     }
@@ -209,6 +229,44 @@ impl<const D: usize> OccupancyMap<D> {
     pub fn exceeds_at(&self, c: [usize; D], threshold_q: i32) -> bool {
         let w = self.word(c);
         w >> 16 != 0 && unpack_l(w) > threshold_q
+    }
+
+    /// Whether any observed cell of the box [lo, hi) has log-odds above `threshold_q`. Runs
+    /// along the last axis are contiguous within a brick, so they are scanned as slices.
+    pub fn any_exceeds_in(&self, lo: [usize; D], hi: [usize; D], threshold_q: i32) -> bool {
+        let hi: [usize; D] = std::array::from_fn(|a| hi[a].min(self.spec.shape[a]));
+        if (0..D).any(|a| lo[a] >= hi[a]) {
+            return false;
+        }
+        let mut c = lo;
+        loop {
+            let mut k = lo[D - 1];
+            while k < hi[D - 1] {
+                let end = ((k | (BRICK - 1)) + 1).min(hi[D - 1]);
+                c[D - 1] = k;
+                let start = self.slot(c);
+                for w in &self.cells[start..start + (end - k)] {
+                    let w = w.load(Relaxed);
+                    if w >> 16 != 0 && unpack_l(w) > threshold_q {
+                        return true;
+                    }
+                }
+                k = end;
+            }
+            // Next line: odometer over the other axes.
+            let mut a = D - 1;
+            loop {
+                if a == 0 {
+                    return false;
+                }
+                a -= 1;
+                c[a] += 1;
+                if c[a] < hi[a] {
+                    break;
+                }
+                c[a] = lo[a];
+            }
+        }
     }
 
     /// The same by C-order linear index.
@@ -286,15 +344,89 @@ impl<const D: usize> OccupancyMap<D> {
         w >> 16 != epoch && c.compare_exchange(w, pack(epoch, unpack_l(w)), Relaxed, Relaxed).is_ok()
     }
 
-    /// Apply a miss to slot `i` unless this scan already touched it. A plain store suffices:
-    /// two rays racing on the same voxel read the same word and store the same result, and a
-    /// ray reading after a store sees this scan's stamp and skips.
+    /// Keep, from now on, a count per cuboid of `side` voxels of the voxels with p > `p`
+    /// (decided on the fixed-point log-odds, like `exceeds_at`).
+    pub fn track_above(&mut self, side: usize, p: f32) {
+        let shape = self.spec.shape.map(|n| n.div_ceil(side));
+        let spec = GridSpec::new(self.spec.origin, self.spec.res * side as f32, shape);
+        let t = Self::quantize(p);
+        let counts: Vec<AtomicU32> = (0..spec.len())
+            .map(|ci| {
+                let lo = spec.unlinear(ci).map(|v| v * side);
+                let hi = lo.map(|v| v + side);
+                let mut n = 0;
+                let mut c = lo;
+                // Small odometer over the cuboid.
+                loop {
+                    if (0..D).all(|a| c[a] < self.spec.shape[a]) && self.exceeds_at(c, t) {
+                        n += 1;
+                    }
+                    let mut a = D;
+                    loop {
+                        if a == 0 {
+                            return AtomicU32::new(n);
+                        }
+                        a -= 1;
+                        c[a] += 1;
+                        if c[a] < hi[a] {
+                            break;
+                        }
+                        c[a] = lo[a];
+                    }
+                }
+            })
+            .collect();
+        self.above = Some(Above { side, threshold_q: t, spec, counts });
+    }
+
+    /// With `track_above(side, p)` on: the number of voxels above p in the cuboid of index
+    /// `cuboid` (in units of `side`), if tracking uses that side and threshold.
+    pub fn above_in(&self, cuboid: [usize; D], side: usize, p: f32) -> Option<u32> {
+        let a = self.above.as_ref()?;
+        (a.side == side && a.threshold_q == Self::quantize(p))
+            .then(|| a.counts[a.spec.linear(cuboid)].load(Relaxed))
+    }
+
+    /// Apply a miss to slot `i` (cell `c`) unless this scan already touched it. A plain store
+    /// suffices: two rays racing on the same voxel read the same word and store the same
+    /// result, and a ray reading after a store sees this scan's stamp and skips. Only a miss
+    /// that takes a voxel below the tracked threshold must happen once (it decrements a
+    /// count), so that rare case uses a compare-and-swap.
     #[inline]
-    fn miss(&self, i: usize, epoch: u32) {
-        let c = &self.cells[i];
-        let w = c.load(Relaxed);
+    fn miss<const TRACK: bool>(&self, i: usize, c: [usize; D], epoch: u32) {
+        let cell = &self.cells[i];
+        let w = cell.load(Relaxed);
         if w >> 16 != epoch {
-            c.store(pack(epoch, (unpack_l(w) + self.model.miss).max(self.model.min)), Relaxed);
+            let (old, new) = (unpack_l(w), (unpack_l(w) + self.model.miss).max(self.model.min));
+            // TRACK is a compile-time copy of `above.is_some()`: the untracked hot path keeps
+            // no extra branch.
+            match &self.above {
+                Some(a) if TRACK && old > a.threshold_q && new <= a.threshold_q => {
+                    if cell.compare_exchange(w, pack(epoch, new), Relaxed, Relaxed).is_ok() {
+                        a.counts[a.index(c)].fetch_sub(1, Relaxed);
+                    }
+                }
+                _ => cell.store(pack(epoch, new), Relaxed),
+            }
+        }
+    }
+
+    /// The miss pass of `integrate`: every ray walked, in parallel chunks.
+    fn walk<const TRACK: bool>(&self, origin: [f32; D], points: &[ScanPoint<D>], epoch: u32) {
+        let walk = |chunk: &[ScanPoint<D>]| {
+            for pt in chunk {
+                traverse(&self.spec, origin, pt.p, |_, c, is_end| {
+                    if !is_end || pt.ground {
+                        self.miss::<TRACK>(self.slot(c), c, epoch);
+                    }
+                    true
+                });
+            }
+        };
+        if points.len() > self.rays_per_task {
+            points.par_chunks(self.rays_per_task).for_each(walk);
+        } else {
+            walk(points);
         }
     }
 
@@ -308,32 +440,29 @@ impl<const D: usize> OccupancyMap<D> {
         for pt in points.iter().filter(|p| !p.ground) {
             let c = self.spec.cell_of(pt.p);
             if self.spec.contains_cell(c) {
-                let i = self.slot(c.map(|v| v as usize));
+                let c = c.map(|v| v as usize);
+                let i = self.slot(c);
                 if self.claim(i, epoch) {
-                    hits.push(i as u32);
+                    hits.push((i as u32, self.above.as_ref().map_or(0, |a| a.index(c) as u32)));
                 }
             }
         }
-        let this = &*self;
-        let walk = |chunk: &[ScanPoint<D>]| {
-            for pt in chunk {
-                traverse(&this.spec, origin, pt.p, |_, c, is_end| {
-                    if !is_end || pt.ground {
-                        this.miss(this.slot(c), epoch);
-                    }
-                    true
-                });
-            }
-        };
-        if points.len() > self.rays_per_task {
-            points.par_chunks(self.rays_per_task).for_each(walk);
+        if self.above.is_some() {
+            self.walk::<true>(origin, points, epoch);
         } else {
-            walk(points);
+            self.walk::<false>(origin, points, epoch);
         }
-        for &i in &hits {
+        for &(i, cuboid) in &hits {
             let c = &self.cells[i as usize];
-            let l = (unpack_l(c.load(Relaxed)) + self.model.hit).min(self.model.max);
+            let old = unpack_l(c.load(Relaxed));
+            let l = (old + self.model.hit).min(self.model.max);
             c.store(pack(epoch, l), Relaxed);
+            if let Some(a) = &self.above
+                && old <= a.threshold_q
+                && l > a.threshold_q
+            {
+                a.counts[cuboid as usize].fetch_add(1, Relaxed);
+            }
         }
         self.hits = hits;
     }

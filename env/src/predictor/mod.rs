@@ -176,8 +176,9 @@ impl Heatmap {
     }
 
     /// Bring the heatmap up to date with `stats` and `map` (the map's voxels, aligned with the
-    /// statistics grid, decide U_occ: a voxel with p > `threshold` in the cuboid). Returns the
-    /// number of cuboids recomputed.
+    /// statistics grid, decide U_occ: a voxel with p > `threshold` in the cuboid; O(1) when the
+    /// map tracks that threshold, `OccupancyMap::track_above`). Returns the number of cuboids
+    /// recomputed.
     pub fn update(
         &mut self,
         pred: &Predictor,
@@ -198,7 +199,10 @@ impl Heatmap {
             }
             self.seen[c] = stamp;
             changed += 1;
-            let occupied = cuboid_has(map, [i * n, j * n, 0], n, t);
+            let occupied = match map.above_in([i, j, 0], n, threshold) {
+                Some(count) => count > 0,
+                None => map.any_exceeds_in([i * n, j * n, 0], [(i + 1) * n, (j + 1) * n, n], t),
+            };
             self.values[c] = pred.quality(&stats.get(si), occupied, max_range);
         }
         changed
@@ -208,20 +212,4 @@ impl Heatmap {
     pub fn total(&self) -> f64 {
         self.values.iter().map(|&v| v as f64).sum()
     }
-}
-
-/// Whether the n³ block of map voxels starting at `lo` holds a voxel above the quantized
-/// threshold (fixed-point log-odds of p̂).
-fn cuboid_has(map: &OccupancyMap<3>, lo: [usize; 3], n: usize, threshold_q: i32) -> bool {
-    let s = map.spec.shape;
-    for i in lo[0]..(lo[0] + n).min(s[0]) {
-        for j in lo[1]..(lo[1] + n).min(s[1]) {
-            for k in lo[2]..(lo[2] + n).min(s[2]) {
-                if map.exceeds_at([i, j, k], threshold_q) {
-                    return true;
-                }
-            }
-        }
-    }
-    false
 }
