@@ -11,6 +11,8 @@ use sylva_env::world::{World, WorldConfig};
 /// A table whose prediction falls with n_obs (bins [0, 5), [5, 20), [20, ∞)) and ignores the rest.
 fn table(values: [f32; 3]) -> Table {
     Table {
+        norm_min: vec![0.0; 4],
+        norm_max: vec![1.0; 4],
         edges: vec![vec![0.0, 5.0, 20.0, 1e9], vec![0.0, 100.0], vec![0.0, 33.0], vec![0.0, 1.0]],
         values: values.to_vec(),
         r2_vs_forest: 1.0,

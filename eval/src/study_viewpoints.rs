@@ -385,7 +385,14 @@ fn distill(
     // A cell holds the mean forest prediction over the training samples that fall in it (the
     // forest's average where the data are), else the prediction at its centre.
     let centre_pred = forest.predict(&centres)?;
-    let mut t = Table { edges, values: vec![0.0; total], r2_vs_forest: 0.0, r2_test: 0.0 };
+    let mut t = Table {
+        norm_min: forest.lo.clone(),
+        norm_max: forest.hi.clone(),
+        edges,
+        values: vec![0.0; total],
+        r2_vs_forest: 0.0,
+        r2_test: 0.0,
+    };
     let train_pred = forest.predict(xtrain)?;
     let (mut sum, mut cnt) = (vec![0.0f64; total], vec![0usize; total]);
     for (x, p) in xtrain.iter().zip(&train_pred) {

@@ -20,6 +20,10 @@ pub const FEATURES: [&str; 4] = ["n_obs", "r_min", "n_omega", "sigma_theta"];
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Table {
+    /// The min–max normalization fitted on the training split (the forest's input scaling,
+    /// per feature); the table's edges are in raw units.
+    pub norm_min: Vec<f64>,
+    pub norm_max: Vec<f64>,
     pub edges: Vec<Vec<f64>>,
     pub values: Vec<f32>,
     /// R² of the table against the forest, and of the table against the truth, on the test split.
@@ -52,8 +56,8 @@ impl Table {
 
     fn check(&self, file: &str, set: &str) -> Result<()> {
         let bad = |m: String| Error::input(format!("{file}: `{set}`: {m}"));
-        if self.edges.len() != FEATURES.len() {
-            return Err(bad(format!("{} edge lists, expected {}", self.edges.len(), FEATURES.len())));
+        if self.edges.len() != FEATURES.len() || self.norm_min.len() != FEATURES.len() || self.norm_max.len() != FEATURES.len() {
+            return Err(bad(format!("edges / normalization for {} features, expected {}", self.edges.len(), FEATURES.len())));
         }
         let mut cells = 1usize;
         for (f, e) in self.edges.iter().enumerate() {
