@@ -156,8 +156,8 @@ enum PredictorCmd {
 
 #[derive(Subcommand)]
 enum StudyCmd {
-    /// Chapter 5 (in progress): WAYPOINTS / RANDOM experiments, the per-cuboid dataset of
-    /// viewpoint statistics and quality, the Mann–Whitney tests of Table 5.3.
+    /// Chapter 5: WAYPOINTS / RANDOM experiments, the dataset of viewpoint statistics and
+    /// quality, the Mann–Whitney tests of Table 5.3, the predictor study.
     Viewpoints {
         #[arg(long, default_value = "configs/study-viewpoints.toml")]
         config: String,
@@ -254,15 +254,9 @@ fn run(cmd: Cmd) -> Result<()> {
         Cmd::Map(a) => map(a),
         Cmd::Quality(a) => quality(a),
         Cmd::Study { what: StudyCmd::Viewpoints { config: path, out } } => {
-            let text =
-                std::fs::read_to_string(&path).map_err(|e| Error::user_io(std::path::Path::new(&path), e))?;
-            let cfg: sylva_eval::study_viewpoints::StudyViewpointsConfig = config::parse(&text, &path)?;
+            let cfg: sylva_eval::study_viewpoints::StudyViewpointsConfig = load_config(&path)?;
             let pb = bar(1, "study");
-            let dest = sylva_eval::study_viewpoints::run(&cfg, &path, &out, |stage, k, n| {
-                pb.set_message(stage.to_string());
-                pb.set_length(n as u64);
-                pb.set_position(k as u64);
-            })?;
+            let dest = sylva_eval::study_viewpoints::run(&cfg, &path, &out, on_bar(&pb))?;
             pb.finish_and_clear();
             println!("{}", dest.join("report.md").display());
             Ok(())
@@ -305,17 +299,11 @@ fn run(cmd: Cmd) -> Result<()> {
             if out.exists() {
                 return Err(Error::input(format!("--out {}: exists (give a new path)", out.display())));
             }
-            let text =
-                std::fs::read_to_string(&path).map_err(|e| Error::user_io(std::path::Path::new(&path), e))?;
-            let cfg: sylva_eval::study_viewpoints::StudyViewpointsConfig = config::parse(&text, &path)?;
+            let cfg: sylva_eval::study_viewpoints::StudyViewpointsConfig = load_config(&path)?;
             let tmp = std::env::temp_dir().join(format!("sylva-predictor-{}", std::process::id()));
             let _ = std::fs::remove_dir_all(&tmp);
             let pb = bar(1, "train");
-            let res = sylva_eval::study_viewpoints::run(&cfg, &path, &tmp, |stage, k, n| {
-                pb.set_message(stage.to_string());
-                pb.set_length(n as u64);
-                pb.set_position(k as u64);
-            });
+            let res = sylva_eval::study_viewpoints::run(&cfg, &path, &tmp, on_bar(&pb));
             pb.finish_and_clear();
             let dir = res?;
             let src = dir.join("predictor.json");
@@ -326,26 +314,16 @@ fn run(cmd: Cmd) -> Result<()> {
             Ok(())
         }
         Cmd::Study { what: StudyCmd::Metrics { config: path, out } } => {
-            let text =
-                std::fs::read_to_string(&path).map_err(|e| Error::user_io(std::path::Path::new(&path), e))?;
-            let cfg: sylva_eval::study_metrics::StudyMetricsConfig = config::parse(&text, &path)?;
+            let cfg: sylva_eval::study_metrics::StudyMetricsConfig = load_config(&path)?;
             let pb = bar(1, "study");
-            let dest = sylva_eval::study_metrics::run(&cfg, &out, |stage, k, n| {
-                pb.set_message(stage.to_string());
-                pb.set_length(n as u64);
-                pb.set_position(k as u64);
-            })?;
+            let dest = sylva_eval::study_metrics::run(&cfg, &out, on_bar(&pb))?;
             pb.finish_and_clear();
             println!("{}", dest.join("report.md").display());
             Ok(())
         }
         Cmd::Demo { out, goals } => {
             let pb = bar(goals + 1, "demo");
-            let path = sylva_env::demo::run(&out, goals, |what, k, n| {
-                pb.set_message(format!("demo {what}"));
-                pb.set_length(n as u64);
-                pb.set_position(k as u64);
-            })?;
+            let path = sylva_env::demo::run(&out, goals, on_bar(&pb))?;
             pb.finish_and_clear();
             println!("{}", path.join("demo.md").display());
             Ok(())
@@ -362,6 +340,21 @@ fn run(cmd: Cmd) -> Result<()> {
             print_json(&sylva_env::bench::bench_metrics(cuboids.max(1))?, json);
             Ok(())
         }
+    }
+}
+
+/// Read and validate a TOML config file named on the command line.
+fn load_config<T: serde::de::DeserializeOwned + config::Validate>(path: &str) -> Result<T> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::user_io(std::path::Path::new(path), e))?;
+    config::parse(&text, path)
+}
+
+/// A progress callback `(stage, done, total)` drawing on `pb`.
+fn on_bar(pb: &ProgressBar) -> impl FnMut(&str, usize, usize) + Send + '_ {
+    move |stage, k, n| {
+        pb.set_message(stage.to_string());
+        pb.set_length(n as u64);
+        pb.set_position(k as u64);
     }
 }
 
@@ -519,7 +512,7 @@ fn quality(a: QualityArgs) -> Result<()> {
             for c in &cubs {
                 let m = &c.metrics;
                 let idx: Vec<String> = c.index.iter().map(|v| v.to_string()).collect();
-                let set = if c.set == sylva_env::quality::Set::Occ { "occ" } else { "empty" };
+                let set = c.set.name();
                 writeln!(
                     w,
                     "{},{set},{},{},{},{},{},{},{},{}",

@@ -503,6 +503,8 @@ fn study_viewpoints_quick_dataset_and_tests() {
         assert!((0.0..=1.0).contains(&p), "{l}");
     }
     assert!(std::fs::read_to_string(out.join("table_5_3.md")).unwrap().contains("| U_occ | n_obs |"));
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(report.contains("## Predictor") && report.contains("| U_occ |"), "{report}");
     let r2: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("r2.json")).unwrap()).unwrap();
     for set in ["occ", "empty"] {

@@ -188,14 +188,6 @@ impl<'w, const D: usize> Sim<'w, D> {
         }
     }
 
-    /// Ground projection of the current map (SPEC §3).
-    pub fn projection(&self) -> TernaryGrid
-    where
-        Self: Project,
-    {
-        Project::project(self)
-    }
-
     /// Run a route from the current pose; `progress` is called after each scan with
     /// (scans so far, expected total).
     pub fn run(&mut self, route: &Route, mut progress: impl FnMut(usize, usize)) -> Result<()> {

@@ -1,7 +1,7 @@
-//! `sylva study viewpoints` (thesis chapter 5, SPEC §7–§8), first part: the experiments
-//! (WAYPOINTS driven in husky mode, RANDOM teleports), the per-cuboid dataset of viewpoint
-//! statistics and quality, and the Mann–Whitney tests of Table 5.3. The predictor study
-//! (random forests, importance, Spearman, confusion) is issue #4's next step.
+//! `sylva study viewpoints` (thesis chapter 5, SPEC §7–§8): the experiments (WAYPOINTS driven
+//! in husky mode, RANDOM teleports), the per-cuboid dataset of viewpoint statistics and
+//! quality, the Mann–Whitney tests of Table 5.3, and the predictor study (random forests, R²,
+//! importance, Spearman, confusion) with its distilled predictor file.
 
 use crate::stats::{mann_whitney_less, quantile};
 use rand::{RngExt, SeedableRng};
@@ -754,7 +754,7 @@ pub fn run(
     }
 
     write_atomic(&dir.path("report.md"), |f| {
-        writeln!(f, "# Viewpoint statistics study (thesis chapter 5) — part 1\n")?;
+        writeln!(f, "# Viewpoint statistics study (thesis chapter 5)\n")?;
         writeln!(
             f,
             "{} experiments ({} WAYPOINTS in husky mode along the route {:?} snapped to free space, {} RANDOM with {} teleport goals), {} cuboids in the region of interest, {} observed.\n",
@@ -772,9 +772,47 @@ pub fn run(
             f,
             "\nData: `dataset.csv` (one row per cuboid per experiment), `tests.csv` (one row per experiment, set and statistic).\n"
         )?;
+        writeln!(f, "## Predictor (thesis §5.3)\n")?;
         writeln!(
             f,
-            "Not yet produced (issue #4, next step): the quality-vs-statistic plots (Fig 5.2, 5.3) and the predictor study (R², importance, Spearman, confusion)."
+            "Random forest per set ({} trees, max_features {}, min_samples_leaf {}, unlimited depth), inputs {}, min–max normalization fitted on the {:.0} % training split{}.\n",
+            fc.trees,
+            fc.max_features,
+            fc.min_samples_leaf,
+            feature_names.join(", "),
+            100.0 * fc.train_share,
+            if fc.max_samples > 0 {
+                format!(", at most {} samples per set", fc.max_samples)
+            } else {
+                String::new()
+            }
+        )?;
+        writeln!(
+            f,
+            "| set | samples | R² train | R² test | thesis (train / test) | lookup table: R² vs forest / vs truth |"
+        )?;
+        writeln!(f, "|---|---|---|---|---|---|")?;
+        for (set, th) in [("occ", "0.92 / 0.42"), ("empty", "-")] {
+            let r = &r2s[set];
+            let t = tables
+                .iter()
+                .find(|t| t.0 == set)
+                .map(|t| format!("{:.3} / {:.3}", t.1.r2_vs_forest, t.1.r2_test))
+                .unwrap_or("-".into());
+            let v = |k: &str| r[k].as_f64().map(|x| format!("{x:.3}")).unwrap_or("-".into());
+            writeln!(f, "| U_{set} | {} | {} | {} | {th} | {t} |", r["samples"], v("train"), v("test"))?;
+        }
+        writeln!(
+            f,
+            "\nPer world type: `r2.json`. Permutation importance (test split): `importance.csv`. Spearman: `spearman_<set>.csv`. 10-class confusion: `confusion_<set>.csv`. The distilled predictor: `predictor.json` (`sylva predictor inspect`).\n"
+        )?;
+        writeln!(
+            f,
+            "![quality vs statistics](quality_vs_statistics.png)\n\n![z layers](z_layers.png)\n\n![importance](importance.png)\n"
+        )?;
+        writeln!(
+            f,
+            "![spearman occ](spearman_occ.png) ![spearman empty](spearman_empty.png)\n\n![confusion occ](confusion_occ.png) ![confusion empty](confusion_empty.png)"
         )
     })?;
     dir.commit()

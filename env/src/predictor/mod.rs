@@ -56,8 +56,15 @@ impl Table {
 
     fn check(&self, file: &str, set: &str) -> Result<()> {
         let bad = |m: String| Error::input(format!("{file}: `{set}`: {m}"));
-        if self.edges.len() != FEATURES.len() || self.norm_min.len() != FEATURES.len() || self.norm_max.len() != FEATURES.len() {
-            return Err(bad(format!("edges / normalization for {} features, expected {}", self.edges.len(), FEATURES.len())));
+        if self.edges.len() != FEATURES.len()
+            || self.norm_min.len() != FEATURES.len()
+            || self.norm_max.len() != FEATURES.len()
+        {
+            return Err(bad(format!(
+                "edges / normalization for {} features, expected {}",
+                self.edges.len(),
+                FEATURES.len()
+            )));
         }
         let mut cells = 1usize;
         for (f, e) in self.edges.iter().enumerate() {

@@ -214,6 +214,15 @@ pub enum Set {
     Empty,
 }
 
+impl Set {
+    pub fn name(&self) -> &'static str {
+        match self {
+            Set::Occ => "occ",
+            Set::Empty => "empty",
+        }
+    }
+}
+
 /// The metrics of one cuboid; those that do not apply to its set are `None`.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
 pub struct Metrics {
@@ -407,7 +416,7 @@ pub fn table(cubs: &[CuboidQuality], s: &Summary) -> String {
         let _ = writeln!(out, "{:<14} {:<6} {:<5} {head}", "cuboid", "set", "obs");
         for c in cubs {
             let m = &c.metrics;
-            let set = if c.set == Set::Occ { "occ" } else { "empty" };
+            let set = c.set.name();
             let _ = writeln!(
                 out,
                 "{:<14} {set:<6} {:<5} {} {} {} {} {} {} {}",
