@@ -129,11 +129,10 @@ where
         writeln!(w, "id,kind,model,x,y,yaw,scale_xy,scale_z")?;
         for (id, a) in sim.world.assets.iter().enumerate() {
             let p = a.placement;
-            let kind = serde_json::to_value(a.kind).unwrap();
             writeln!(
                 w,
                 "{id},{},{},{},{},{},{},{}",
-                kind.as_str().unwrap(),
+                a.kind.name(),
                 a.model,
                 p.x,
                 p.y,

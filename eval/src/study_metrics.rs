@@ -152,11 +152,6 @@ fn metric_values(rec: &[f32], gt: &[f32], c: CuboidShape, cfg: &QualityConfig) -
     ]
 }
 
-/// World type of a preset ("rect", "cross", ...).
-fn kind_name(w: &World) -> String {
-    serde_json::to_value(w.config.asset).unwrap().as_str().unwrap().to_string()
-}
-
 /// Sample `k` U_occ cuboids (ground truth, C order) from the region of interest of `world`.
 fn sample_cuboids(world: &World, d: &DegradationConfig, k: usize, rng: &mut ChaCha8Rng) -> Vec<Vec<f32>> {
     let n = d.cuboid;
@@ -208,7 +203,7 @@ pub fn run(
         for cub in sample_cuboids(&w, d, d.cuboids_per_world, &mut rng) {
             cuboids.push((wi, cub));
         }
-        worlds.push(kind_name(&w));
+        worlds.push(w.config.asset.name().to_string());
     }
     let tasks: Vec<(usize, Model)> = (0..cuboids.len()).flat_map(|ci| Model::ALL.map(|m| (ci, m))).collect();
     let done = std::sync::atomic::AtomicUsize::new(0);
@@ -435,7 +430,7 @@ pub fn run(
             let n_rec = r.iter().filter(|&&p| p > q.threshold).count();
             let m = &cq.metrics;
             let v = [m.cov, m.acc, m.ahd, m.kap, m.dkl, m.wd_occ].map(|x| x.unwrap_or(f64::NAN));
-            exp_rows.push((kind_name(&w), *noise, cq.index.clone(), n_rec, v));
+            exp_rows.push((w.config.asset.name().to_string(), *noise, cq.index.clone(), n_rec, v));
         }
     }
     progress("simulate", runs.len(), runs.len());

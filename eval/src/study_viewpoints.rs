@@ -115,6 +115,8 @@ pub struct Row {
     pub experiment: usize,
     pub kind: &'static str,
     pub world: String,
+    /// The world's asset type (`tree`, `rect`, ...).
+    pub world_type: &'static str,
     pub noise: usize,
     pub index: [usize; 3],
     pub z: f64,
@@ -216,6 +218,7 @@ fn experiment_d<const D: usize>(id: usize, plan: &Plan, q: &QualityConfig) -> Re
             experiment: id,
             kind,
             world: name.clone(),
+            world_type: w.config.asset.name(),
             noise,
             index: [idx[0], idx[1], k],
             z: if D == 3 {
@@ -410,15 +413,6 @@ fn distill(
 
 /// A fitted forest with its test split (inputs, targets, predictions) and R² train / test.
 type Fitted = (crate::forest::Forest, Vec<Vec<f64>>, Vec<f64>, Vec<f64>, f64, f64);
-
-/// World type of a preset name ("tree-sparse-1" → "tree").
-fn world_kind(name: &str) -> String {
-    config::load::<WorldConfig>("worlds", name)
-        .ok()
-        .and_then(|(c, _)| serde_json::to_value(c.asset).ok())
-        .and_then(|v| v.as_str().map(String::from))
-        .unwrap_or_else(|| name.to_string())
-}
 
 /// One row of `tests.csv`.
 pub struct Test {
@@ -703,13 +697,13 @@ pub fn run(
             Ok(())
         })?;
         // Per world type.
-        let mut kinds: Vec<String> = rows.iter().map(|r| world_kind(&r.world)).collect();
+        let mut kinds: Vec<&str> = rows.iter().map(|r| r.world_type).collect();
         kinds.sort();
         kinds.dedup();
         for kind in kinds {
             let mut sub: Vec<&Row> =
-                rows.iter().filter(|r| r.observed && r.occ == occ && world_kind(&r.world) == kind).collect();
-            let entry = by_world.entry(kind.clone()).or_insert_with(|| serde_json::json!({}));
+                rows.iter().filter(|r| r.observed && r.occ == occ && r.world_type == kind).collect();
+            let entry = by_world.entry(kind).or_insert_with(|| serde_json::json!({}));
             entry[set] = match fit(&mut sub, 17 + occ as u64)? {
                 Some((_, _, _, _, train, test)) => {
                     serde_json::json!({"train": train, "test": test, "samples": sub.len()})

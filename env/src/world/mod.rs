@@ -31,6 +31,18 @@ pub enum AssetKind {
     Tree,
 }
 
+impl AssetKind {
+    /// The preset name of the kind (`rect`, `cross`, `helicoid`, `tree`).
+    pub fn name(&self) -> &'static str {
+        match self {
+            AssetKind::Rect => "rect",
+            AssetKind::Cross => "cross",
+            AssetKind::Helicoid => "helicoid",
+            AssetKind::Tree => "tree",
+        }
+    }
+}
+
 /// How assets are laid out.
 #[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
 #[serde(rename_all = "lowercase")]
