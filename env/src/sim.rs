@@ -112,6 +112,9 @@ pub struct Sim<'w, const D: usize> {
     localization: [f32; 2],
     /// Control steps driven so far in `husky` mode (a scan every `scan_period` of them).
     ticks: u64,
+    /// The planning grid (`free_space`), computed on the first `run` and kept: the world
+    /// does not change.
+    blocked: Option<std::sync::Arc<Grid<bool, 2>>>,
 }
 
 /// Map grid of a world for a dimension: the window (and for 3D the height), origin aligned to
@@ -153,6 +156,7 @@ impl<'w, const D: usize> Sim<'w, D> {
             rng: ChaCha8Rng::seed_from_u64(cfg.seed),
             localization,
             ticks: 0,
+            blocked: None,
             cfg,
         })
     }
@@ -191,11 +195,19 @@ impl<'w, const D: usize> Sim<'w, D> {
     /// Run a route from the current pose; `progress` is called after each scan with
     /// (scans so far, expected total).
     pub fn run(&mut self, route: &Route, mut progress: impl FnMut(usize, usize)) -> Result<()> {
-        let blocked = free_space(self.world, &self.cfg.map, self.cfg.robot.radius);
+        let blocked = match &self.blocked {
+            Some(b) => b.clone(),
+            None => {
+                let b = std::sync::Arc::new(free_space(self.world, &self.cfg.map, self.cfg.robot.radius));
+                self.blocked = Some(b.clone());
+                b
+            }
+        };
+        let blocked: &Grid<bool, 2> = &blocked;
         let spec = blocked.spec;
         match route {
             Route::Random(n) => {
-                let cells = reachable_cells(&blocked, [self.pose.x, self.pose.y])?;
+                let cells = reachable_cells(blocked, [self.pose.x, self.pose.y])?;
                 let goals: Vec<[f32; 2]> = (0..*n)
                     .map(|_| {
                         let c = spec.unlinear(cells[self.rng.random_range(0..cells.len())]);
@@ -203,7 +215,7 @@ impl<'w, const D: usize> Sim<'w, D> {
                         [p[0], p[1]]
                     })
                     .collect();
-                self.visit(&goals, &blocked, &mut progress)
+                self.visit(&goals, blocked, &mut progress)
             }
             Route::Waypoints(w) => {
                 for (k, p) in w.iter().enumerate() {
@@ -217,7 +229,7 @@ impl<'w, const D: usize> Sim<'w, D> {
                         )));
                     }
                 }
-                self.visit(w, &blocked, &mut progress)
+                self.visit(w, blocked, &mut progress)
             }
             Route::Front(id) | Route::Lat(id) => {
                 let a = self.world.assets.get(*id).ok_or_else(|| {
