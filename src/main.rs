@@ -507,25 +507,13 @@ fn quality(a: QualityArgs) -> Result<()> {
             use std::io::Write;
             let axes = ["i", "j", "k"];
             let dims = gshape.len();
-            writeln!(w, "{},set,observed,cov,acc,ahd,kap,dkl,wd_occ,l1", axes[..dims].join(","))?;
-            let f = |v: Option<f64>| v.map(|x| x.to_string()).unwrap_or_default();
+            let names = sylva_env::quality::Metrics::NAMES;
+            writeln!(w, "{},set,observed,{}", axes[..dims].join(","), names.join(","))?;
             for c in &cubs {
-                let m = &c.metrics;
                 let idx: Vec<String> = c.index.iter().map(|v| v.to_string()).collect();
-                let set = c.set.name();
-                writeln!(
-                    w,
-                    "{},{set},{},{},{},{},{},{},{},{}",
-                    idx.join(","),
-                    c.observed as u8,
-                    f(m.cov),
-                    f(m.acc),
-                    f(m.ahd),
-                    f(m.kap),
-                    f(m.dkl),
-                    f(m.wd_occ),
-                    f(m.l1)
-                )?;
+                let vals: Vec<String> =
+                    c.metrics.values().iter().map(|v| v.map(|x| x.to_string()).unwrap_or_default()).collect();
+                writeln!(w, "{},{},{},{}", idx.join(","), c.set.name(), c.observed as u8, vals.join(","))?;
             }
             Ok(())
         })

@@ -22,6 +22,23 @@ pub fn err<E: std::fmt::Display>(what: &Path) -> impl FnOnce(E) -> Error + '_ {
     move |e| Error::io(format!("plotting {}", what.display()), std::io::Error::other(e.to_string()))
 }
 
+type Chart<'a, 'b> = ChartContext<
+    'a,
+    BitMapBackend<'b>,
+    Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+>;
+
+/// The legend box every figure uses.
+fn legend<'a, 'b: 'a>(chart: &mut Chart<'a, 'b>, path: &Path) -> Result<()> {
+    chart
+        .configure_series_labels()
+        .label_font(("sans-serif", 10))
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(err(path))
+}
+
 /// A line with a shaded band: x, median, low and high quantiles.
 pub struct Band {
     pub label: String,
@@ -111,13 +128,7 @@ pub fn band_grid(
             }
         }
         if bands.iter().any(|b| !b.label.is_empty()) {
-            chart
-                .configure_series_labels()
-                .label_font(("sans-serif", 10))
-                .background_style(WHITE.mix(0.8))
-                .border_style(BLACK)
-                .draw()
-                .map_err(err(path))?;
+            legend(&mut chart, path)?;
         }
     }
     root.present().map_err(err(path))?;
@@ -162,13 +173,7 @@ pub fn pr_grid(path: &Path, title: &str, cols: usize, panels: &[(String, Vec<Ser
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 14, y)], c.stroke_width(2)));
             chart.draw_series(pts.iter().map(|&p| Circle::new(p, 3, c.filled()))).map_err(err(path))?;
         }
-        chart
-            .configure_series_labels()
-            .label_font(("sans-serif", 10))
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()
-            .map_err(err(path))?;
+        legend(&mut chart, path)?;
     }
     root.present().map_err(err(path))?;
     Ok(())
@@ -226,13 +231,7 @@ pub fn histogram_grid(
                 .label(label.clone())
                 .legend(move |(x, y)| Rectangle::new([(x, y - 4), (x + 12, y + 4)], col.mix(0.45).filled()));
         }
-        chart
-            .configure_series_labels()
-            .label_font(("sans-serif", 10))
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()
-            .map_err(err(path))?;
+        legend(&mut chart, path)?;
     }
     root.present().map_err(err(path))?;
     Ok(())

@@ -235,6 +235,16 @@ pub struct Metrics {
     pub l1: Option<f64>,
 }
 
+impl Metrics {
+    /// Column names of `values`, in report order.
+    pub const NAMES: [&'static str; 7] = ["cov", "acc", "ahd", "kap", "dkl", "wd_occ", "l1"];
+
+    /// The seven metrics in `NAMES` order.
+    pub fn values(&self) -> [Option<f64>; 7] {
+        [self.cov, self.acc, self.ahd, self.kap, self.dkl, self.wd_occ, self.l1]
+    }
+}
+
 /// Per-voxel maximum of DKL with the SPEC's margin: ln((1 − m)/m) ≈ 27.631.
 pub fn worst_dkl_per_voxel(m: f64) -> f64 {
     (1.0 - 2.0 * m) * ((1.0 - m) / m).ln()
@@ -407,28 +417,24 @@ pub fn evaluate_arrays(
 pub fn table(cubs: &[CuboidQuality], s: &Summary) -> String {
     use std::fmt::Write;
     let mut out = String::new();
-    let f = |v: Option<f64>| v.map(|x| format!("{x:>9.4}")).unwrap_or_else(|| format!("{:>9}", "-"));
-    let head = format!(
-        "{:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}",
-        "COV", "ACC", "AHD", "KAP", "DKL", "WD_occ", "L1"
-    );
+    let cells = |v: [Option<f64>; 7]| -> String {
+        v.iter()
+            .map(|x| x.map(|x| format!("{x:>9.4}")).unwrap_or_else(|| format!("{:>9}", "-")))
+            .collect::<Vec<_>>()
+            .join(" ")
+    };
+    let head: String =
+        ["COV", "ACC", "AHD", "KAP", "DKL", "WD_occ", "L1"].map(|h| format!("{h:>9}")).join(" ");
     if cubs.len() <= 20 {
         let _ = writeln!(out, "{:<14} {:<6} {:<5} {head}", "cuboid", "set", "obs");
         for c in cubs {
-            let m = &c.metrics;
-            let set = c.set.name();
+            let obs = if c.observed { "yes" } else { "no" };
             let _ = writeln!(
                 out,
-                "{:<14} {set:<6} {:<5} {} {} {} {} {} {} {}",
+                "{:<14} {:<6} {obs:<5} {}",
                 format!("{:?}", c.index),
-                if c.observed { "yes" } else { "no" },
-                f(m.cov),
-                f(m.acc),
-                f(m.ahd),
-                f(m.kap),
-                f(m.dkl),
-                f(m.wd_occ),
-                f(m.l1)
+                c.set.name(),
+                cells(c.metrics.values())
             );
         }
     } else {
@@ -436,22 +442,12 @@ pub fn table(cubs: &[CuboidQuality], s: &Summary) -> String {
         for set in [Set::Occ, Set::Empty] {
             let seen: Vec<&CuboidQuality> = cubs.iter().filter(|c| c.set == set && c.observed).collect();
             let total = cubs.iter().filter(|c| c.set == set).count();
-            let mean = |g: fn(&Metrics) -> Option<f64>| {
-                let v: Vec<f64> = seen.iter().filter_map(|c| g(&c.metrics)).collect();
+            let means: [Option<f64>; 7] = std::array::from_fn(|k| {
+                let v: Vec<f64> = seen.iter().filter_map(|c| c.metrics.values()[k]).collect();
                 (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
-            };
-            let label = format!("{} {}/{}", if set == Set::Occ { "occ" } else { "empty" }, seen.len(), total);
-            let _ = writeln!(
-                out,
-                "{label:<22} {} {} {} {} {} {} {}",
-                f(mean(|m| m.cov)),
-                f(mean(|m| m.acc)),
-                f(mean(|m| m.ahd)),
-                f(mean(|m| m.kap)),
-                f(mean(|m| m.dkl)),
-                f(mean(|m| m.wd_occ)),
-                f(mean(|m| m.l1))
-            );
+            });
+            let label = format!("{} {}/{}", set.name(), seen.len(), total);
+            let _ = writeln!(out, "{label:<22} {}", cells(means));
         }
     }
     let _ = writeln!(
