@@ -6,11 +6,10 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use sylva_env::config;
 use sylva_env::error::{Error, Result};
-use sylva_env::grid::ground_spec;
 use sylva_env::io::OutDir;
 use sylva_env::robot::Mode;
 use sylva_env::sensor::LidarConfig;
-use sylva_env::sim::{Route, Sim, SimConfig, SimFile, map_spec};
+use sylva_env::sim::{Route, Sim, SimConfig, SimFile};
 use sylva_env::world::{World, WorldConfig};
 
 #[derive(Parser)]
@@ -403,15 +402,12 @@ fn simulate(a: SimulateArgs) -> Result<()> {
         let mut sim = Sim::<3>::new(&world, cfg)?;
         sim.run(&route, progress)?;
         pb.set_message("writing");
-        let gt = world.ground_truth(&sim.map.spec);
-        sylva_env::export::write_sim(&sim, &gt, &name, &out.tmp)?
+        sylva_env::export::write_sim(&sim, &sim.ground_truth(), &name, &out.tmp)?
     } else {
         let mut sim = Sim::<2>::new(&world, cfg)?;
         sim.run(&route, progress)?;
         pb.set_message("writing");
-        let s3 = map_spec::<3>(&world, &sim.cfg.map);
-        let gt = world.ground_truth_2d(&ground_spec(&s3), sim.cfg.lidar.height);
-        sylva_env::export::write_sim(&sim, &gt, &name, &out.tmp)?
+        sylva_env::export::write_sim(&sim, &sim.ground_truth(), &name, &out.tmp)?
     };
     pb.finish_and_clear();
     let dest = out.commit()?;

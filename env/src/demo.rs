@@ -5,11 +5,11 @@
 use crate::config;
 use crate::error::Result;
 use crate::export::{self, SimSummary};
-use crate::grid::{GridSpec, ground_spec};
+
 use crate::io::OutDir;
 use crate::robot::{Mode, RobotConfig};
 use crate::sensor::LidarConfig;
-use crate::sim::{Route, Sim, SimConfig, map_spec};
+use crate::sim::{Route, Sim, SimConfig};
 use crate::stats::observed_means;
 use crate::world::{World, WorldConfig};
 use std::io::Write;
@@ -40,14 +40,12 @@ pub fn run(out: &Path, goals: usize, mut progress: impl FnMut(&str, usize, usize
     let route = Route::Random(goals);
     let mut rows: Vec<(SimSummary, f64)> = Vec::new();
 
-    let s3: GridSpec<3> = map_spec(&world, &map);
     let t = Instant::now();
     let mut sim3 = Sim::<3>::new(&world, mk("os1-16")?)?;
     sim3.run(&route, |k, n| progress("3D", k, n))?;
     let secs3 = t.elapsed().as_secs_f64();
     std::fs::create_dir_all(dir.path("3d")).map_err(|e| crate::Error::io("demo", e))?;
-    let gt3 = world.ground_truth(&s3);
-    rows.push((export::write_sim(&sim3, &gt3, DEFAULT_WORLD, &dir.path("3d"))?, secs3));
+    rows.push((export::write_sim(&sim3, &sim3.ground_truth(), DEFAULT_WORLD, &dir.path("3d"))?, secs3));
     drop(sim3);
 
     let t = Instant::now();
@@ -55,8 +53,7 @@ pub fn run(out: &Path, goals: usize, mut progress: impl FnMut(&str, usize, usize
     sim2.run(&route, |k, n| progress("2D", k, n))?;
     let secs2 = t.elapsed().as_secs_f64();
     std::fs::create_dir_all(dir.path("2d")).map_err(|e| crate::Error::io("demo", e))?;
-    let gt2 = world.ground_truth_2d(&ground_spec(&s3), sim2.cfg.lidar.height);
-    rows.push((export::write_sim(&sim2, &gt2, DEFAULT_WORLD, &dir.path("2d"))?, secs2));
+    rows.push((export::write_sim(&sim2, &sim2.ground_truth(), DEFAULT_WORLD, &dir.path("2d"))?, secs2));
 
     // FRONT vs LAT on the single cross (thesis Fig 5.1): the same 13 m, driven in husky mode.
     let (cw, _) = config::load::<WorldConfig>("worlds", "cross-single")?;
@@ -65,7 +62,7 @@ pub fn run(out: &Path, goals: usize, mut progress: impl FnMut(&str, usize, usize
     for (name, route) in [("FRONT", Route::Front(0)), ("LAT", Route::Lat(0))] {
         let mut sim = Sim::<3>::new(&cross, SimConfig { mode: Mode::Husky, noise: 0, ..mk("os1-16")? })?;
         sim.run(&route, |k, n| progress(name, k, n))?;
-        let gt = cross.ground_truth(&sim.map.spec);
+        let gt = sim.ground_truth();
         fig51.push((name, sim.trajectory.len(), observed_means(&sim.stats.occupied_cells(&gt))));
     }
 

@@ -161,6 +161,18 @@ impl<'w, const D: usize> Sim<'w, D> {
         })
     }
 
+    /// The ground truth on this simulation's map grid: the 3D surface shell, or in 2D its
+    /// layer at the lidar height (SPEC §1).
+    pub fn ground_truth(&self) -> Grid<u8, D> {
+        let s3 = map_spec::<3>(self.world, &self.cfg.map);
+        let data = if D == 3 {
+            self.world.ground_truth(&s3).data
+        } else {
+            self.world.ground_truth_2d(&crate::grid::ground_spec(&s3), self.cfg.lidar.height).data
+        };
+        Grid { spec: self.map.spec, data }
+    }
+
     /// Take one scan at the current pose and integrate it into the map and the statistics.
     pub fn scan(&mut self) {
         let est = noisy_pose(&self.pose, self.localization, &mut self.rng);

@@ -188,15 +188,8 @@ fn experiment_d<const D: usize>(id: usize, plan: &Plan, q: &QualityConfig) -> Re
     let mut sim = Sim::<D>::new(&w, sc)?;
     sim.run(&route, |_, _| {})?;
     let rec = sim.map.to_grid();
-    // Ground truth on the map's grid: the 3D shell, or its layer at the lidar height in 2D.
-    let gt_data: Vec<u8> = if D == 3 {
-        let spec3 = sylva_env::sim::map_spec::<3>(&w, &map);
-        w.ground_truth(&spec3).data
-    } else {
-        let spec3 = sylva_env::sim::map_spec::<3>(&w, &map);
-        w.ground_truth_2d(&sylva_env::grid::ground_spec(&spec3), sim.cfg.lidar.height).data
-    };
-    let gt = Grid { spec: rec.spec, data: gt_data.iter().map(|&v| v as f32).collect() };
+    let gtu = sim.ground_truth();
+    let gt = Grid { spec: rec.spec, data: gtu.data.iter().map(|&v| v as f32).collect() };
     let n = map.cuboid;
     let shape = [n; D];
     let c = CuboidShape { shape: &shape, res: decimal_f64(map.res) };
