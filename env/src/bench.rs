@@ -152,6 +152,8 @@ pub struct MetricsBench {
     pub kap_us: f64,
     pub dkl_us: f64,
     pub wd_occ_us: f64,
+    /// WD_occ one cuboid at a time (no batching over SIMD lanes).
+    pub wd_occ_single_us: f64,
     pub l1_us: f64,
     /// Seconds to evaluate every cuboid of a 60 × 60 × 3 m region at 0.1 m (10 800 cuboids).
     pub map_eval_s: f64,
@@ -224,7 +226,14 @@ pub fn bench_metrics(n_cuboids: usize) -> Result<MetricsBench> {
         ahd_us: time(&|r, g| quality::ahd(r, g, c, &cfg)),
         kap_us: time(&|r, g| quality::kap(r, g, &cfg)),
         dkl_us: time(&|r, g| quality::dkl(r, g, &cfg)),
-        wd_occ_us: time(&|r, g| quality::wd_occ(r, g, c, &cfg)),
+        wd_occ_us: {
+            let refs: Vec<(&[f32], &[f32])> =
+                pairs.iter().map(|(r, g)| (r.as_slice(), g.as_slice())).collect();
+            let t = Instant::now();
+            std::hint::black_box(quality::wd_occ_many(&refs, c, &cfg));
+            1e6 * t.elapsed().as_secs_f64() / pairs.len() as f64
+        },
+        wd_occ_single_us: time(&|r, g| quality::wd_occ(r, g, c, &cfg)),
         l1_us: time(&|r, _| quality::l1(r)),
         map_eval_s,
         cuboids: pairs.len(),

@@ -43,6 +43,34 @@ fn one_voxel_off_by_one() {
 }
 
 #[test]
+fn dkl_equals_the_voxel_sum() {
+    // The memo (64 slots, collisions with 1000 distinct values) and the 0/1 fast path against
+    // eq 4.10 written out, for binary and for soft ground truth.
+    let cfg = QualityConfig::default();
+    let m = cfg.margin;
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let direct = |rec: &[f32], gt: &[f32]| -> f64 {
+        rec.iter()
+            .zip(gt)
+            .map(|(&p, &g)| {
+                let (p, g) = ((p as f64).clamp(m, 1.0 - m), (g as f64).clamp(m, 1.0 - m));
+                (1.0 - p) * ((1.0 - p) / (1.0 - g)).ln() + p * (p / g).ln()
+            })
+            .sum()
+    };
+    for distinct in [3usize, 1000] {
+        let rec: Vec<f32> =
+            (0..1000).map(|_| (rng.random_range(0..distinct) as f32 + 0.5) / distinct as f32).collect();
+        let binary: Vec<f32> = (0..1000).map(|_| if rng.random_bool(0.2) { 1.0 } else { 0.0 }).collect();
+        let soft: Vec<f32> = (0..1000).map(|_| rng.random_range(0.0..1.0)).collect();
+        for gt in [&binary, &soft] {
+            let (a, b) = (dkl(&rec, gt, &cfg), direct(&rec, gt));
+            assert!(close(a, b, 1e-9), "{distinct} values: {a} vs {b}");
+        }
+    }
+}
+
+#[test]
 fn far_and_partial_matches() {
     let cfg = QualityConfig::default();
     let c = c2(&[4, 4]);
@@ -126,6 +154,35 @@ fn separable_sinkhorn_equals_dense() {
         assert_eq!(its, itd, "same iterations");
         assert!(close(s, d, 1e-9), "{shape:?}: separable {s} dense {d}");
         assert!(s > 0.0);
+    }
+}
+
+#[test]
+fn batched_sinkhorn_equals_one_at_a_time() {
+    // 11 pairs through 8 lanes: refills, lanes converging at different iterations, idle lanes
+    // at the end; each value must be bit-identical to a lone solve.
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let cfg = SinkhornConfig::default();
+    for shape in [vec![10usize, 10, 10], vec![10, 10], vec![4, 6, 5]] {
+        let n: usize = shape.iter().product();
+        let hists: Vec<(Vec<f64>, Vec<f64>)> = (0..11)
+            .map(|k| {
+                let p = 0.05 + 0.03 * k as f64;
+                let va: Vec<f32> = (0..n)
+                    .map(|_| if rng.random_bool(p) { rng.random_range(0.5..1.0) } else { 0.3 })
+                    .collect();
+                let vb: Vec<f32> = (0..n).map(|_| if rng.random_bool(0.15) { 1.0 } else { 0.0 }).collect();
+                (wd::occ_histogram(&va, cfg.eps), wd::occ_histogram(&vb, cfg.eps))
+            })
+            .collect();
+        let pairs: Vec<(&[f64], &[f64])> = hists.iter().map(|(a, b)| (a.as_slice(), b.as_slice())).collect();
+        let batch = wd::sinkhorn_many(&pairs, &shape, &cfg);
+        let mut iters = std::collections::BTreeSet::new();
+        for (k, (a, b)) in pairs.iter().enumerate() {
+            assert_eq!(batch[k], wd::sinkhorn_separable(a, b, &shape, &cfg), "{shape:?} pair {k}");
+            iters.insert(batch[k].1);
+        }
+        assert!(iters.len() > 1, "pairs should converge at different iterations: {iters:?}");
     }
 }
 

@@ -164,34 +164,61 @@ pub fn kap(rec: &[f32], gt: &[f32], cfg: &QualityConfig) -> f64 {
     (tp + tn - fc) / (n - fc)
 }
 
-/// Sum of the voxel-wise Kullback–Leibler divergences (eq 4.10), p and g clamped to [m, 1−m].
+/// Sum of the voxel-wise Kullback–Leibler divergences (eq 4.10), p and g clamped to [m, 1−m]:
+/// Σ (1 − p) ln((1 − p)/(1 − g)) + p ln(p/g).
 pub fn dkl(rec: &[f32], gt: &[f32], cfg: &QualityConfig) -> f64 {
     let m = cfg.margin;
-    // p ln p + (1 − p) ln(1 − p) and the two ln(g) terms repeat: maps hold few distinct
-    // probabilities (unknown is exactly 0.5, log-odds move in fixed steps) and the ground truth
-    // is 0 or 1. A small direct-mapped memo avoids most of the 4 ln() per voxel.
+    let clamp = |x: f32| (x as f64).clamp(m, 1.0 - m);
+    let (g0, g1) = (clamp(0.0), clamp(1.0));
+    // A non-short-circuiting fold, so that it vectorizes.
+    if !gt.iter().fold(true, |b, &g| b & ((g == 0.0) | (g == 1.0))) {
+        // Soft ground truth: no memo.
+        return rec.iter().zip(gt).map(|(&p, &g)| dkl_term(clamp(p), clamp(g))).sum();
+    }
+    // Terms repeat: maps hold few distinct probabilities (unknown is exactly 0.5, log-odds move
+    // in fixed steps) and the ground truth is 0 or 1. A small direct-mapped memo keyed by p
+    // holds the term for g = 0 and g = 1 side by side, so a voxel costs a lookup, not four ln().
     const SLOTS: usize = 64;
     let mut key = [u32::MAX; SLOTS];
-    let mut val = [(0.0f64, 0.0f64, 0.0f64); SLOTS];
-    let (mut last_g, mut lg, mut lh) = (u32::MAX, 0.0, 0.0);
-    // Four partial sums: one accumulator would chain every voxel on the add latency.
-    let mut sums = [0.0f64; 4];
-    for (k, (&p0, &g0)) in rec.iter().zip(gt).enumerate() {
+    let mut val = [0.0f64; 2 * SLOTS];
+    let mut look = |p0: f32, g: f32| {
         let bits = p0.to_bits();
-        let h = (bits ^ (bits >> 11) ^ (bits >> 19)) as usize % SLOTS;
+        // Multiplicative hashing: the top 6 bits of the product.
+        let h = (bits.wrapping_mul(0x9E37_79B1) >> 26) as usize;
         if key[h] != bits {
-            let c = (p0 as f64).clamp(m, 1.0 - m);
             key[h] = bits;
-            val[h] = (c, c.ln(), (1.0 - c).ln());
+            [val[2 * h], val[2 * h + 1]] = dkl_terms(clamp(p0), g0, g1);
         }
-        let (p, lp, lq) = val[h];
-        if g0.to_bits() != last_g {
-            let g = (g0 as f64).clamp(m, 1.0 - m);
-            (last_g, lg, lh) = (g0.to_bits(), g.ln(), (1.0 - g).ln());
-        }
-        sums[k % 4] += (1.0 - p) * (lq - lh) + p * (lp - lg);
+        // Bit 29 of 1.0f32 is set, of 0.0 clear.
+        val[2 * h + ((g.to_bits() >> 29) & 1) as usize]
+    };
+    // Four partial sums: one accumulator would chain every voxel on the add latency.
+    let (mut s0, mut s1, mut s2, mut s3) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+    let (rc, gc) = (rec.chunks_exact(4), gt.chunks_exact(4));
+    let (rr, gr) = (rc.remainder(), gc.remainder());
+    for (r, g) in rc.zip(gc) {
+        s0 += look(r[0], g[0]);
+        s1 += look(r[1], g[1]);
+        s2 += look(r[2], g[2]);
+        s3 += look(r[3], g[3]);
     }
-    (sums[0] + sums[1]) + (sums[2] + sums[3])
+    for (&r, &g) in rr.iter().zip(gr) {
+        s0 += look(r, g);
+    }
+    (s0 + s1) + (s2 + s3)
+}
+
+/// One voxel's term of DKL (eq 4.10), p and g already clamped.
+fn dkl_term(p: f64, g: f64) -> f64 {
+    (1.0 - p) * ((1.0 - p).ln() - (1.0 - g).ln()) + p * (p.ln() - g.ln())
+}
+
+/// DKL's voxel term for p against g0 and g1. Out of line and cold: the `ln` calls clobber every
+/// vector register, and inlined they made the hot loop keep its sums on the stack.
+#[cold]
+#[inline(never)]
+fn dkl_terms(p: f64, g0: f64, g1: f64) -> [f64; 2] {
+    [dkl_term(p, g0), dkl_term(p, g1)]
 }
 
 /// WD_occ (eq 4.11): Sinkhorn distance between the occupancy histograms (rec → gt).
@@ -199,6 +226,17 @@ pub fn wd_occ(rec: &[f32], gt: &[f32], c: CuboidShape, cfg: &QualityConfig) -> f
     let a = wd::occ_histogram(rec, cfg.sinkhorn.eps);
     let b = wd::occ_histogram(gt, cfg.sinkhorn.eps);
     wd::sinkhorn_separable(&a, &b, c.shape, &cfg.sinkhorn).0
+}
+
+/// `wd_occ` of many (rec, gt) pairs on one thread, batched over SIMD lanes (`wd::sinkhorn_many`);
+/// each value bit-identical to a lone `wd_occ`.
+pub fn wd_occ_many(pairs: &[(&[f32], &[f32])], c: CuboidShape, cfg: &QualityConfig) -> Vec<f64> {
+    let hist: Vec<(Vec<f64>, Vec<f64>)> = pairs
+        .iter()
+        .map(|(r, g)| (wd::occ_histogram(r, cfg.sinkhorn.eps), wd::occ_histogram(g, cfg.sinkhorn.eps)))
+        .collect();
+    let refs: Vec<(&[f64], &[f64])> = hist.iter().map(|(a, b)| (a.as_slice(), b.as_slice())).collect();
+    wd::sinkhorn_many(&refs, c.shape, &cfg.sinkhorn).into_iter().map(|(v, _)| v).collect()
 }
 
 /// L1 norm (eq 4.12): Σ p over the cuboid (for U_empty).
@@ -253,6 +291,21 @@ pub fn worst_dkl_per_voxel(m: f64) -> f64 {
 /// All metrics of one cuboid pair (thesis Algorithm 1): U_occ → COV, ACC, AHD, KAP, DKL, WD_occ;
 /// U_empty → L1; an unobserved cuboid takes the worst value of each (SPEC §5).
 pub fn cuboid_metrics(rec: &[f32], gt: &[f32], c: CuboidShape, cfg: &QualityConfig) -> (Set, bool, Metrics) {
+    let (set, observed, mut m) = metrics_but_wd(rec, gt, c, cfg);
+    if set == Set::Occ {
+        m.wd_occ = Some(wd_occ(wd_rec(rec, observed).as_ref(), gt, c, cfg));
+    }
+    (set, observed, m)
+}
+
+/// The reconstruction WD_occ compares: the cuboid itself, or for an unobserved one the uniform
+/// 0.5 whose distance is the worst value.
+fn wd_rec(rec: &[f32], observed: bool) -> std::borrow::Cow<'_, [f32]> {
+    if observed { rec.into() } else { vec![0.5f32; rec.len()].into() }
+}
+
+/// `cuboid_metrics` without WD_occ (left `None`), which callers with many cuboids batch.
+fn metrics_but_wd(rec: &[f32], gt: &[f32], c: CuboidShape, cfg: &QualityConfig) -> (Set, bool, Metrics) {
     let set = if gt.iter().any(|&g| g > 0.5) { Set::Occ } else { Set::Empty };
     let observed = is_observed(rec, cfg.observed_delta);
     let n = rec.len() as f64;
@@ -263,21 +316,16 @@ pub fn cuboid_metrics(rec: &[f32], gt: &[f32], c: CuboidShape, cfg: &QualityConf
             ahd: Some(ahd(rec, gt, c, cfg)),
             kap: Some(kap(rec, gt, cfg)),
             dkl: Some(dkl(rec, gt, cfg)),
-            wd_occ: Some(wd_occ(rec, gt, c, cfg)),
-            l1: None,
+            ..Default::default()
         },
-        (Set::Occ, false) => {
-            let uniform = vec![0.5f32; rec.len()];
-            Metrics {
-                cov: Some(0.0),
-                acc: Some(0.0),
-                ahd: Some(c.worst_ahd()),
-                kap: Some(-1.0),
-                dkl: Some(worst_dkl_per_voxel(cfg.margin) * n),
-                wd_occ: Some(wd_occ(&uniform, gt, c, cfg)),
-                l1: None,
-            }
-        }
+        (Set::Occ, false) => Metrics {
+            cov: Some(0.0),
+            acc: Some(0.0),
+            ahd: Some(c.worst_ahd()),
+            kap: Some(-1.0),
+            dkl: Some(worst_dkl_per_voxel(cfg.margin) * n),
+            ..Default::default()
+        },
         (Set::Empty, true) => Metrics { l1: Some(l1(rec)), ..Default::default() },
         (Set::Empty, false) => Metrics { l1: Some(n), ..Default::default() },
     };
@@ -343,7 +391,7 @@ pub fn evaluate<const D: usize>(
     let cspec = GridSpec::new(rec.spec.origin, rec.spec.res * n as f32, counts);
     let shape = [n; D];
     let c = CuboidShape { shape: &shape, res: crate::grid::decimal_f64(rec.spec.res) };
-    (0..cspec.len())
+    let mut cubs: Vec<CuboidQuality> = (0..cspec.len())
         .into_par_iter()
         .filter_map(|ci| {
             let idx = cspec.unlinear(ci);
@@ -351,10 +399,28 @@ pub fn evaluate<const D: usize>(
                 return None;
             }
             let (r, g) = (extract(rec, idx, n), extract(gt, idx, n));
-            let (set, observed, metrics) = cuboid_metrics(&r, &g, c, cfg);
+            let (set, observed, metrics) = metrics_but_wd(&r, &g, c, cfg);
             Some(CuboidQuality { index: idx.to_vec(), set, observed, metrics })
         })
-        .collect()
+        .collect();
+    // WD_occ in batches (SIMD lanes, `wd_occ_many`); chunks long enough that lanes rarely idle
+    // at a chunk's end.
+    let mut occ: Vec<&mut CuboidQuality> = cubs.iter_mut().filter(|q| q.set == Set::Occ).collect();
+    occ.par_chunks_mut(64).for_each(|chunk| {
+        let data: Vec<(Vec<f32>, Vec<f32>)> = chunk
+            .iter()
+            .map(|q| {
+                let idx: [usize; D] = std::array::from_fn(|a| q.index[a]);
+                let r = extract(rec, idx, n);
+                (wd_rec(&r, q.observed).into_owned(), extract(gt, idx, n))
+            })
+            .collect();
+        let pairs: Vec<(&[f32], &[f32])> = data.iter().map(|(r, g)| (r.as_slice(), g.as_slice())).collect();
+        for (q, w) in chunk.iter_mut().zip(wd_occ_many(&pairs, c, cfg)) {
+            q.metrics.wd_occ = Some(w);
+        }
+    });
+    cubs
 }
 
 /// Copy cuboid `idx` (n per side) out of a grid, C order.
