@@ -191,6 +191,15 @@ enum BenchCmd {
         #[arg(long, default_value_t = 1000)]
         cuboids: usize,
     },
+    /// Time of one Next-Best-View decision over all candidates within the search range.
+    Nbv {
+        #[arg(long)]
+        json: bool,
+        #[arg(long, default_value = "tree-sparse-1")]
+        world: String,
+        #[arg(long, default_value_t = 5)]
+        repeats: usize,
+    },
     /// Scans per second, 3D (os1-16) and 2D (planar-360), end to end.
     Sim {
         #[arg(long)]
@@ -333,6 +342,10 @@ fn run(cmd: Cmd) -> Result<()> {
         }
         Cmd::Bench { what: BenchCmd::Predictor { json, predictor, scans } } => {
             print_json(&sylva_env::bench::bench_predictor(&predictor, scans.max(1))?, json);
+            Ok(())
+        }
+        Cmd::Bench { what: BenchCmd::Nbv { json, world, repeats } } => {
+            print_json(&sylva_env::bench::bench_nbv(&world, repeats)?, json);
             Ok(())
         }
         Cmd::Bench { what: BenchCmd::Metrics { json, cuboids } } => {

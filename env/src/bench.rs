@@ -302,3 +302,104 @@ pub fn bench_predictor(predictor: &std::path::Path, scans: usize) -> Result<Pred
         scans: poses.len(),
     })
 }
+
+/// `sylva bench nbv`: the time of one NBV decision (costmap, distances, visibility and gains of
+/// every candidate within the search range) in a tree world after a few goals.
+#[derive(Debug, serde::Serialize)]
+pub struct NbvBench {
+    /// Median over `repeats` decisions of `nbv-nobs`, milliseconds.
+    pub decision_ms: f64,
+    /// The same for every NBV policy, by name.
+    pub per_policy_ms: std::collections::BTreeMap<String, f64>,
+    pub candidates: usize,
+    /// Mean cuboids visible from a candidate.
+    pub visible_per_candidate: f64,
+    pub threads: usize,
+    pub world: String,
+}
+
+pub fn bench_nbv(world_name: &str, repeats: usize) -> Result<NbvBench> {
+    use crate::explore::Plan;
+    use crate::policy::{self, PolicyConfig, PolicyKind, Stat};
+    use crate::sim::{Project, Sim, SimConfig};
+    let (wc, _) = config::load::<WorldConfig>("worlds", world_name)?;
+    let w = World::build(&wc, None)?;
+    let map = MapConfig { height: 3.0, ..MapConfig::default() };
+    let cfg = PolicyConfig::default();
+    let sc = SimConfig {
+        lidar: config::load::<LidarConfig>("lidars", "os1-16")?.0,
+        map: map.clone(),
+        robot: RobotConfig::default(),
+        noise: 0,
+        mode: crate::robot::Mode::Teleport,
+        seed: 3,
+        keep_scans: false,
+    };
+    let mut sim = Sim::<3>::new(&w, sc)?;
+    sim.map.track_above(map.cuboid, cfg.occupied_threshold);
+    // A few scans around the start so that the search disc is mostly known.
+    sim.scan();
+    for g in [[4.0, 0.0], [4.0, 4.0], [0.0, 4.0], [-4.0, 0.0], [0.0, -4.0]] {
+        sim.teleport(g);
+    }
+    sim.teleport([0.0, 0.0]);
+    let predictor = crate::predictor::Predictor::builtin(3);
+    let proj = sim.project();
+    let mut per_policy_ms = std::collections::BTreeMap::new();
+    let mut candidates = 0;
+    for stat in [Stat::NObs, Stat::RMin, Stat::NOmega, Stat::Sigma, Stat::Quality] {
+        let mut times = Vec::new();
+        for _ in 0..repeats.max(1) {
+            let t = Instant::now();
+            let plan = Plan::new(&sim, &proj, &cfg).expect("the start is inside the grid");
+            let view = plan.view(&sim, &cfg, Some(&predictor));
+            let d = policy::make::<3>(PolicyKind::Nbv(stat), 0).choose(&view);
+            times.push(1e3 * t.elapsed().as_secs_f64());
+            candidates = d.map_or(0, |d| d.candidates);
+        }
+        times.sort_by(f64::total_cmp);
+        per_policy_ms.insert(PolicyKind::Nbv(stat).name().to_string(), times[times.len() / 2]);
+    }
+    let plan = Plan::new(&sim, &proj, &cfg).expect("inside");
+    let view = plan.view(&sim, &cfg, None);
+    let cands = policy::nbv::candidates(&view);
+    let mut visible = 0usize;
+    let blockers = policy::nbv::blocker_cells(&sim.map, &sim.stats.spec, cfg.occupied_threshold);
+    let tq = OccupancyMap::<3>::quantize(cfg.occupied_threshold);
+    for &i in &cands {
+        let c = view.costmap.spec.centre(view.costmap.spec.unlinear(i));
+        let o = [c[0], c[1], sim.cfg.lidar.height];
+        let mut fast = Vec::new();
+        policy::nbv::for_each_visible(
+            &sim.map,
+            &sim.stats.spec,
+            o,
+            cfg.sensor_range,
+            tq,
+            &blockers,
+            |i, _| fast.push(i),
+        );
+        visible += fast.len();
+        if std::env::var_os("SYLVA_CHECK_VISIBLE").is_some() {
+            let walk =
+                policy::nbv::visible_by_walk(&sim.map, &sim.stats.spec, o, cfg.sensor_range, tq, &blockers);
+            if walk != fast {
+                let (a, b): (std::collections::BTreeSet<_>, std::collections::BTreeSet<_>) =
+                    (walk.iter().collect(), fast.iter().collect());
+                eprintln!(
+                    "candidate {i}: walk-only {:?} fast-only {:?}",
+                    a.difference(&b).collect::<Vec<_>>(),
+                    b.difference(&a).collect::<Vec<_>>()
+                );
+            }
+        }
+    }
+    Ok(NbvBench {
+        decision_ms: per_policy_ms["nbv-nobs"],
+        per_policy_ms,
+        candidates,
+        visible_per_candidate: visible as f64 / cands.len().max(1) as f64,
+        threads: rayon::current_num_threads(),
+        world: world_name.to_string(),
+    })
+}

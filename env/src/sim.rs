@@ -276,12 +276,7 @@ impl<'w, const D: usize> Sim<'w, D> {
         progress(1, total);
         for (k, g) in goals.iter().enumerate() {
             match self.cfg.mode {
-                Mode::Teleport => {
-                    let yaw = (g[1] - self.pose.y).atan2(g[0] - self.pose.x);
-                    self.pose = Pose::new(g[0], g[1], yaw);
-                    self.time += 1.0;
-                    self.scan();
-                }
+                Mode::Teleport => self.teleport(*g),
                 Mode::Husky => {
                     let spec = blocked.spec;
                     let from = crate::grid::projection_cell(&spec, [self.pose.x, self.pose.y]);
@@ -340,8 +335,16 @@ impl<'w, const D: usize> Sim<'w, D> {
         }
     }
 
+    /// Teleport to `goal` (facing the way from the current position) and take one scan.
+    pub fn teleport(&mut self, goal: [f32; 2]) {
+        let yaw = (goal[1] - self.pose.y).atan2(goal[0] - self.pose.x);
+        self.pose = Pose::new(goal[0], goal[1], yaw);
+        self.time += 1.0;
+        self.scan();
+    }
+
     /// Follow a path in `husky` mode: kinematics at `control_hz`, a scan every `scan_period`.
-    fn drive(&mut self, path: Vec<[f32; 2]>) {
+    pub fn drive(&mut self, path: Vec<[f32; 2]>) {
         let r = self.cfg.robot.clone();
         let dt = 1.0 / r.control_hz;
         let per_scan = (r.scan_period * r.control_hz).round().max(1.0) as usize;

@@ -114,8 +114,32 @@ pub struct Predictor {
 impl Predictor {
     /// Load and check a predictor file: bad files are one-line input errors.
     pub fn load(path: &Path) -> Result<Predictor> {
-        let shown = path.display().to_string();
         let text = std::fs::read_to_string(path).map_err(|e| Error::user_io(path, e))?;
+        Self::parse(&text, &path.display().to_string())
+    }
+
+    /// The shipped predictor for `dims` (predictors/default-{2,3}d.json, built into the binary
+    /// so that policies using it work from any directory).
+    pub fn builtin(dims: usize) -> Predictor {
+        let text = if dims == 2 {
+            include_str!("../../../predictors/default-2d.json")
+        } else {
+            include_str!("../../../predictors/default-3d.json")
+        };
+        Self::parse(text, "built-in predictor").expect("the shipped predictors are valid")
+    }
+
+    /// `default-2d` / `default-3d` (built in) or a predictor file.
+    pub fn load_named(name: &str) -> Result<Predictor> {
+        match name {
+            "default-2d" => Ok(Self::builtin(2)),
+            "default-3d" => Ok(Self::builtin(3)),
+            path => Self::load(Path::new(path)),
+        }
+    }
+
+    /// Parse and check predictor JSON; `shown` names it in errors.
+    pub fn parse(text: &str, shown: &str) -> Result<Predictor> {
         let p: Predictor = serde_json::from_str(&text)
             .map_err(|e| Error::input(format!("{shown}: not a sylva predictor file ({e})")))?;
         if p.format != FORMAT {

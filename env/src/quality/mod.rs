@@ -5,8 +5,10 @@
 
 pub mod degrade;
 pub mod edt;
+pub mod tracker;
 pub mod wd;
 
+pub use tracker::QTracker;
 pub use wd::SinkhornConfig;
 
 use crate::error::{Result, check_range};
@@ -306,24 +308,41 @@ fn wd_rec(rec: &[f32], observed: bool) -> std::borrow::Cow<'_, [f32]> {
 
 /// `cuboid_metrics` without WD_occ (left `None`), which callers with many cuboids batch.
 fn metrics_but_wd(rec: &[f32], gt: &[f32], c: CuboidShape, cfg: &QualityConfig) -> (Set, bool, Metrics) {
+    metrics_of(rec, gt, c, cfg, false)
+}
+
+/// Only what Q, Q_AHD and Q_all need (eq 6.5): COV and AHD in U_occ, L1 in U_empty, with the
+/// same worst values for unobserved cuboids; the other metrics `None`.
+pub fn q_metrics(rec: &[f32], gt: &[f32], c: CuboidShape, cfg: &QualityConfig) -> (Set, bool, Metrics) {
+    metrics_of(rec, gt, c, cfg, true)
+}
+
+fn metrics_of(
+    rec: &[f32],
+    gt: &[f32],
+    c: CuboidShape,
+    cfg: &QualityConfig,
+    q_only: bool,
+) -> (Set, bool, Metrics) {
     let set = if gt.iter().any(|&g| g > 0.5) { Set::Occ } else { Set::Empty };
     let observed = is_observed(rec, cfg.observed_delta);
     let n = rec.len() as f64;
+    let unless_q = |f: &dyn Fn() -> f64| if q_only { None } else { Some(f()) };
     let m = match (set, observed) {
         (Set::Occ, true) => Metrics {
             cov: Some(cov(rec, gt, c, cfg)),
-            acc: Some(acc(rec, gt, c, cfg)),
+            acc: unless_q(&|| acc(rec, gt, c, cfg)),
             ahd: Some(ahd(rec, gt, c, cfg)),
-            kap: Some(kap(rec, gt, cfg)),
-            dkl: Some(dkl(rec, gt, cfg)),
+            kap: unless_q(&|| kap(rec, gt, cfg)),
+            dkl: unless_q(&|| dkl(rec, gt, cfg)),
             ..Default::default()
         },
         (Set::Occ, false) => Metrics {
             cov: Some(0.0),
-            acc: Some(0.0),
+            acc: unless_q(&|| 0.0),
             ahd: Some(c.worst_ahd()),
-            kap: Some(-1.0),
-            dkl: Some(worst_dkl_per_voxel(cfg.margin) * n),
+            kap: unless_q(&|| -1.0),
+            dkl: unless_q(&|| worst_dkl_per_voxel(cfg.margin) * n),
             ..Default::default()
         },
         (Set::Empty, true) => Metrics { l1: Some(l1(rec)), ..Default::default() },

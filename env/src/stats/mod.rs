@@ -150,6 +150,26 @@ impl<const D: usize> ViewpointStats<D> {
         }
     }
 
+    /// n_obs of cell `i` (eq 5.1).
+    pub fn n_obs(&self, i: usize) -> u32 {
+        self.n_obs[i].load(Relaxed)
+    }
+
+    /// r_min of cell `i` (eq 5.2; +∞ if never seen).
+    pub fn r_min(&self, i: usize) -> f32 {
+        load_f32(&self.r_min[i])
+    }
+
+    /// The raw Ω bit set of cell `i` (bit s = sector s seen; eq 5.3).
+    pub fn omega_bits(&self, i: usize) -> u32 {
+        self.omega[i].load(Relaxed)
+    }
+
+    /// Σ U of cell `i`: the summed unit vectors towards its viewpoints (eq 5.4).
+    pub fn sum_u(&self, i: usize) -> [f32; D] {
+        std::array::from_fn(|a| load_f32(&self.sum_u[i][a]))
+    }
+
     /// Observed cells (n_obs > 0) with their cell coordinates, in C order.
     pub fn observed(&self) -> Vec<([usize; D], CellStats)> {
         (0..self.spec.len())

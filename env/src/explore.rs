@@ -1,0 +1,219 @@
+//! One exploration run of the NBV-XP experiment (SPEC §9, thesis §6.3.1): a policy picks a goal
+//! on the map it has built so far, the robot goes there (teleport: one scan at the goal; husky:
+//! driven along an A* path through known free space, scanning on the way), and the map's
+//! quality is measured against the ground truth after every goal, until `stop_discovered` of
+//! the ground plane is known or `max_goals` goals.
+
+use crate::error::{Error, Result, check_range};
+use crate::grid::{Cell, Grid, GridSpec, TernaryGrid};
+use crate::policy::{Costmap, Policy, PolicyConfig, View};
+use crate::predictor::Predictor;
+use crate::quality::{QTracker, QualityConfig};
+use crate::robot::{Mode, planner};
+use crate::sim::{Project, Sim, SimConfig};
+use crate::world::World;
+use serde::{Deserialize, Serialize};
+use std::time::Instant;
+
+/// Stopping rule of a run (SPEC §9 defaults: 70 % discovered or 100 goals).
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ExploreConfig {
+    pub stop_discovered: f64,
+    pub max_goals: usize,
+}
+
+impl Default for ExploreConfig {
+    fn default() -> Self {
+        ExploreConfig { stop_discovered: 0.7, max_goals: 100 }
+    }
+}
+
+impl crate::config::Validate for ExploreConfig {
+    fn validate(&self, f: &str) -> Result<()> {
+        check_range(f, "explore.stop_discovered", self.stop_discovered, 0.01, 1.0)?;
+        check_range(f, "explore.max_goals", self.max_goals, 1, 100_000)
+    }
+}
+
+/// The state after one goal (step 0: after the first scan at the start).
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct StepRow {
+    pub step: usize,
+    /// Share of the region of interest's ground cells known.
+    pub discovered: f64,
+    pub q: f64,
+    pub q_ahd: f64,
+    pub q_all: f64,
+    /// Distance travelled so far, metres.
+    pub path_m: f64,
+    /// Time of this step's decision (costmap, distances, policy), milliseconds.
+    pub decision_ms: f64,
+    pub goal_x: f32,
+    pub goal_y: f32,
+    pub candidates: usize,
+}
+
+/// Ground-plane spec of a statistics grid (its first two axes).
+pub fn ground_of<const D: usize>(g: &GridSpec<D>) -> GridSpec<2> {
+    GridSpec::new([g.origin[0], g.origin[1]], g.res, [g.shape[0], g.shape[1]])
+}
+
+/// The region of interest's cuboids: all but the outer ring (the walls), SPEC §1.
+pub fn roi_cuboid<const D: usize>(counts: [usize; D]) -> impl Fn(&[usize; D]) -> bool {
+    move |c| c[0] >= 1 && c[1] >= 1 && c[0] + 1 < counts[0] && c[1] + 1 < counts[1]
+}
+
+/// Run `policy` in `world` from its start until the stopping rule; `gt` is the ground truth on
+/// the simulation's map grid (share it between runs of one world).
+#[allow(clippy::too_many_arguments)]
+pub fn explore<const D: usize>(
+    world: &World,
+    sim_cfg: SimConfig,
+    policy: &mut dyn Policy<D>,
+    policy_cfg: &PolicyConfig,
+    explore_cfg: &ExploreConfig,
+    quality_cfg: &QualityConfig,
+    predictor: Option<&Predictor>,
+    gt: &Grid<f32, D>,
+) -> Result<Vec<StepRow>>
+where
+    for<'w> Sim<'w, D>: Project,
+{
+    let mut sim = Sim::<D>::new(world, sim_cfg)?;
+    if gt.spec.shape != sim.map.spec.shape {
+        return Err(Error::input("ground truth and map grids differ"));
+    }
+    let n = sim.cfg.map.cuboid;
+    sim.map.track_above(n, policy_cfg.occupied_threshold);
+    let counts = sim.stats.spec.shape;
+    let mut tracker = QTracker::<D>::new(
+        counts,
+        n,
+        crate::grid::decimal_f64(sim.cfg.map.res),
+        quality_cfg.clone(),
+        roi_cuboid(counts),
+    );
+    let roi = crate::export::roi(world.half());
+
+    sim.scan();
+    let mut rows = Vec::new();
+    let mut path_m = 0.0f64;
+    let mut last = [sim.pose.x, sim.pose.y];
+    let mut counted = 0;
+    let mut measure =
+        |sim: &Sim<D>, step: usize, proj: &TernaryGrid, ms: f64, goal: [f32; 2], cands: usize| {
+            for t in &sim.trajectory[counted..] {
+                let p = [t.truth.x, t.truth.y];
+                path_m += crate::robot::husky::dist(last, p) as f64;
+                last = p;
+            }
+            counted = sim.trajectory.len();
+            let s = tracker.update(&sim.map, &sim.stats, gt);
+            StepRow {
+                step,
+                discovered: proj.discovered_ratio(roi),
+                q: s.q,
+                q_ahd: s.q_ahd,
+                q_all: s.q_all,
+                path_m,
+                decision_ms: ms,
+                goal_x: goal[0],
+                goal_y: goal[1],
+                candidates: cands,
+            }
+        };
+    let mut proj = sim.project();
+    rows.push(measure(&sim, 0, &proj, 0.0, [sim.pose.x, sim.pose.y], 0));
+    for step in 1..=explore_cfg.max_goals {
+        if rows.last().is_some_and(|r: &StepRow| r.discovered >= explore_cfg.stop_discovered) {
+            break;
+        }
+        let t0 = Instant::now();
+        let Some(plan) = Plan::new(&sim, &proj, policy_cfg) else { break };
+        let view = plan.view(&sim, policy_cfg, predictor);
+        let decision = policy.choose(&view);
+        let ms = 1e3 * t0.elapsed().as_secs_f64();
+        let Some(d) = decision else { break };
+        match sim.cfg.mode {
+            Mode::Teleport => sim.teleport(d.goal),
+            Mode::Husky => {
+                let robot = [sim.pose.x, sim.pose.y];
+                let path = fine_path(&proj, &plan.blocked, robot, d.goal).unwrap_or_else(|| {
+                    // Through the 1 m cells' centres when the fine grid has no path.
+                    let (cm, from) = (&plan.costmap, plan.robot_cell);
+                    let cells = cm.path(from, d.cell).unwrap_or_else(|| vec![from, d.cell]);
+                    cells.iter().map(|&c| cm.spec.centre(c)).collect()
+                });
+                sim.drive(path);
+            }
+        }
+        proj = sim.project();
+        rows.push(measure(&sim, step, &proj, ms, d.goal, d.candidates));
+    }
+    Ok(rows)
+}
+
+/// The planning state of one decision: the inflated obstacles, the 1 m costmap and the
+/// breadth-first distances from the robot's cell.
+pub struct Plan {
+    pub blocked: Grid<bool, 2>,
+    pub costmap: Costmap,
+    pub robot_cell: crate::grid::Cell2,
+    pub dist: Vec<u32>,
+}
+
+impl Plan {
+    /// Plan from the current pose on the map's ground projection `proj`; `None` if the robot
+    /// is outside the grid.
+    pub fn new<const D: usize>(sim: &Sim<D>, proj: &TernaryGrid, cfg: &PolicyConfig) -> Option<Plan> {
+        let blocked = proj.inflate(sim.cfg.robot.radius);
+        let costmap = Costmap::from_projection(proj, &blocked, ground_of(&sim.stats.spec), cfg.min_known);
+        let robot_cell = costmap.cell_at([sim.pose.x, sim.pose.y])?;
+        let dist = costmap.bfs(robot_cell);
+        Some(Plan { blocked, costmap, robot_cell, dist })
+    }
+
+    /// What a policy sees from this plan.
+    pub fn view<'a, const D: usize>(
+        &'a self,
+        sim: &'a Sim<D>,
+        cfg: &'a PolicyConfig,
+        predictor: Option<&'a Predictor>,
+    ) -> View<'a, D> {
+        View {
+            costmap: &self.costmap,
+            dist: &self.dist,
+            robot_cell: self.robot_cell,
+            robot: [sim.pose.x, sim.pose.y],
+            sensor_z: sim.cfg.lidar.height,
+            map: &sim.map,
+            stats: &sim.stats,
+            predictor,
+            cfg,
+        }
+    }
+}
+
+/// An A* path on the map's ground projection through known free cells clear of the inflated
+/// obstacles, from `from` to `to` (metres, both included).
+pub fn fine_path(
+    proj: &TernaryGrid,
+    blocked: &Grid<bool, 2>,
+    from: [f32; 2],
+    to: [f32; 2],
+) -> Option<Vec<[f32; 2]>> {
+    let spec = proj.spec;
+    let (a, b) = (crate::grid::projection_cell(&spec, from)?, crate::grid::projection_cell(&spec, to)?);
+    let mut no_go = Grid::from_fn(spec, |i| blocked.data[i] || proj.data[i] == Cell::Unknown);
+    *no_go.get_mut(a) = false;
+    let cells = planner::astar(&no_go, a, b)?;
+    let mut pts: Vec<[f32; 2]> = std::iter::once(from)
+        .chain(cells.iter().skip(1).map(|&c| {
+            let p = spec.centre(c);
+            [p[0], p[1]]
+        }))
+        .collect();
+    *pts.last_mut().unwrap() = to;
+    Some(pts)
+}

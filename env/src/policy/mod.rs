@@ -1,0 +1,232 @@
+//! Goal selection for exploration (SPEC §9, thesis §6.2): the four viewpoint-statistics
+//! Next-Best-View policies (eq 6.1–6.4), `nbv-quality` (gain = increase of predicted quality,
+//! the thesis's proposed combination, §6.3.2), and the frontier / random baselines. All of them
+//! choose a cell of the 1 m costmap, the ground projection of the statistics grid G.
+
+pub mod costmap;
+pub mod nbv;
+
+pub use costmap::{Costmap, path_to_actions};
+pub use nbv::Stat;
+
+use crate::error::{Error, Result, check_range};
+use crate::grid::{Cell, Cell2, OccupancyMap};
+use crate::predictor::Predictor;
+use crate::stats::ViewpointStats;
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+/// How E[I] aggregates the per-cuboid gains (eq 6.2: the mean; the authors' code: the sum).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Aggregate {
+    Mean,
+    Sum,
+}
+
+/// The r_min gain: eq 6.1's surprisal |log ŝ − log s₀|, or the authors' code's linear s₀ − ŝ.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RminGain {
+    Surprisal,
+    Linear,
+}
+
+/// Policy constants (SPEC §9 defaults).
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PolicyConfig {
+    /// Candidates lie within this distance of the robot, metres; also the cost normalizer.
+    pub search_range: f32,
+    /// Cuboids farther than this from a candidate are not visible, metres.
+    pub sensor_range: f32,
+    /// α of eq 6.3.
+    pub alpha: f64,
+    /// Statistics are clamped to at least this before the log of eq 6.1.
+    pub clamp: f64,
+    pub aggregate: Aggregate,
+    pub r_min_gain: RminGain,
+    /// A voxel with p above this blocks visibility (and marks a cuboid U_occ for the predictor).
+    pub occupied_threshold: f32,
+    /// A 1 m costmap cell is known when at least this share of its map cells is.
+    pub min_known: f64,
+    /// `nbv-quality`'s predictor: `default-2d`, `default-3d` (built in) or a file.
+    pub predictor: Option<String>,
+}
+
+impl Default for PolicyConfig {
+    fn default() -> Self {
+        PolicyConfig {
+            search_range: 10.0,
+            sensor_range: 20.0,
+            alpha: 2.0,
+            clamp: 1e-3,
+            aggregate: Aggregate::Mean,
+            r_min_gain: RminGain::Surprisal,
+            occupied_threshold: 0.8,
+            min_known: 0.5,
+            predictor: None,
+        }
+    }
+}
+
+impl crate::config::Validate for PolicyConfig {
+    fn validate(&self, f: &str) -> Result<()> {
+        check_range(f, "policy.search_range", self.search_range, 1.0, 1000.0)?;
+        check_range(f, "policy.sensor_range", self.sensor_range, 0.5, 1000.0)?;
+        check_range(f, "policy.alpha", self.alpha, 0.0, 1e6)?;
+        check_range(f, "policy.clamp", self.clamp, 1e-12, 1.0)?;
+        check_range(f, "policy.occupied_threshold", self.occupied_threshold, 0.5, 0.999)?;
+        check_range(f, "policy.min_known", self.min_known, 0.0, 1.0)
+    }
+}
+
+/// The policies of SPEC §9, by their CLI names.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize)]
+pub enum PolicyKind {
+    Nbv(Stat),
+    ClosestFrontier,
+    RandomFrontier,
+    RandomFree,
+}
+
+impl PolicyKind {
+    /// Every policy, in report order: the four statistics policies, nbv-quality, baselines.
+    pub const ALL: [PolicyKind; 8] = [
+        PolicyKind::Nbv(Stat::NObs),
+        PolicyKind::Nbv(Stat::RMin),
+        PolicyKind::Nbv(Stat::NOmega),
+        PolicyKind::Nbv(Stat::Sigma),
+        PolicyKind::Nbv(Stat::Quality),
+        PolicyKind::ClosestFrontier,
+        PolicyKind::RandomFrontier,
+        PolicyKind::RandomFree,
+    ];
+
+    pub fn name(&self) -> &'static str {
+        match self {
+            PolicyKind::Nbv(Stat::NObs) => "nbv-nobs",
+            PolicyKind::Nbv(Stat::RMin) => "nbv-rmin",
+            PolicyKind::Nbv(Stat::NOmega) => "nbv-nomega",
+            PolicyKind::Nbv(Stat::Sigma) => "nbv-sigma",
+            PolicyKind::Nbv(Stat::Quality) => "nbv-quality",
+            PolicyKind::ClosestFrontier => "closest-frontier",
+            PolicyKind::RandomFrontier => "random-frontier",
+            PolicyKind::RandomFree => "random-free",
+        }
+    }
+
+    /// A policy name, or an error listing the allowed ones.
+    pub fn parse(s: &str) -> Result<PolicyKind> {
+        Self::ALL.iter().copied().find(|k| k.name() == s).ok_or_else(|| {
+            Error::input(format!(
+                "unknown policy `{s}`: allowed all, {}",
+                Self::ALL.map(|k| k.name()).join(", ")
+            ))
+        })
+    }
+
+    /// `all` or a comma-separated list of names.
+    pub fn parse_list(s: &str) -> Result<Vec<PolicyKind>> {
+        if s == "all" {
+            return Ok(Self::ALL.to_vec());
+        }
+        let mut out = Vec::new();
+        for name in s.split(',').map(str::trim).filter(|n| !n.is_empty()) {
+            let k = Self::parse(name)?;
+            if !out.contains(&k) {
+                out.push(k);
+            }
+        }
+        if out.is_empty() {
+            return Err(Error::input("--policies: empty list"));
+        }
+        Ok(out)
+    }
+
+    /// Whether this is one of the thesis's baselines (not a statistics-based NBV policy).
+    pub fn is_baseline(&self) -> bool {
+        !matches!(self, PolicyKind::Nbv(_))
+    }
+}
+
+/// What a policy sees when it decides: the planning grid and distances, the robot, the map and
+/// the statistics (for visibility and gains), and the predictor for `nbv-quality`.
+pub struct View<'a, const D: usize> {
+    pub costmap: &'a Costmap,
+    /// BFS steps from the robot's cell (`u32::MAX`: unreachable), per costmap cell.
+    pub dist: &'a [u32],
+    pub robot_cell: Cell2,
+    /// The robot's position and the lidar's origin height (3D).
+    pub robot: [f32; 2],
+    pub sensor_z: f32,
+    pub map: &'a OccupancyMap<D>,
+    pub stats: &'a ViewpointStats<D>,
+    pub predictor: Option<&'a Predictor>,
+    pub cfg: &'a PolicyConfig,
+}
+
+impl<const D: usize> View<'_, D> {
+    /// Reachable cells of the costmap other than the robot's, whose state passes `keep`.
+    fn reachable(&self, keep: impl Fn(usize) -> bool) -> Vec<usize> {
+        let here = self.costmap.spec.linear(self.robot_cell);
+        (0..self.dist.len()).filter(|&i| i != here && self.dist[i] != u32::MAX && keep(i)).collect()
+    }
+}
+
+/// A chosen goal.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Decision {
+    pub cell: Cell2,
+    /// The cell's centre, metres.
+    pub goal: [f32; 2],
+    /// E[U] of the goal (NBV policies), else 0.
+    pub utility: f64,
+    /// How many goals the policy chose among.
+    pub candidates: usize,
+}
+
+/// Goal selection: the `Policy` trait every exploration policy implements.
+pub trait Policy<const D: usize>: Send {
+    fn kind(&self) -> PolicyKind;
+    /// The next goal, or `None` when the policy has none left (nothing reachable).
+    fn choose(&mut self, view: &View<'_, D>) -> Option<Decision>;
+}
+
+/// The policy `kind`, its random choices seeded by `seed`.
+pub fn make<const D: usize>(kind: PolicyKind, seed: u64) -> Box<dyn Policy<D>> {
+    match kind {
+        PolicyKind::Nbv(stat) => Box::new(nbv::Nbv { stat }),
+        _ => Box::new(Baseline { kind, rng: ChaCha8Rng::seed_from_u64(seed) }),
+    }
+}
+
+/// `closest-frontier`, `random-frontier`, `random-free` (SPEC §9).
+struct Baseline {
+    kind: PolicyKind,
+    rng: ChaCha8Rng,
+}
+
+impl<const D: usize> Policy<D> for Baseline {
+    fn kind(&self) -> PolicyKind {
+        self.kind
+    }
+
+    fn choose(&mut self, view: &View<'_, D>) -> Option<Decision> {
+        let cm = view.costmap;
+        let cells = match self.kind {
+            PolicyKind::RandomFree => view.reachable(|i| cm.cells[i] == Cell::Free),
+            _ => view.reachable(|i| cm.is_frontier(i)),
+        };
+        if cells.is_empty() {
+            return None;
+        }
+        let pick = match self.kind {
+            // Nearest by path length; ties by cell index (deterministic).
+            PolicyKind::ClosestFrontier => *cells.iter().min_by_key(|&&i| (view.dist[i], i)).unwrap(),
+            _ => cells[self.rng.random_range(0..cells.len())],
+        };
+        Some(cm.decision(pick, 0.0, cells.len()))
+    }
+}

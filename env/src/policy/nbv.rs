@@ -1,0 +1,476 @@
+//! The viewpoint-statistics Next-Best-View policies (SPEC §9, thesis §6.2.2–6.2.3): visibility
+//! of the cuboids of G from a candidate, the predicted state Ĝ, the surprisal gains (eq 6.1),
+//! E[I] (eq 6.2) and E[U] = E[I] − α·cost (eq 6.3–6.4).
+
+use super::{Aggregate, Decision, Policy, PolicyKind, RminGain, View};
+use crate::grid::{GridSpec, OccupancyMap, traverse};
+use crate::stats::{CellStats, SECTORS, ViewpointStats, sector};
+use rayon::prelude::*;
+use serde::Serialize;
+
+/// Which gain a policy uses.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize)]
+pub enum Stat {
+    NObs,
+    RMin,
+    NOmega,
+    Sigma,
+    /// The increase of predicted quality (all four statistics through the predictor).
+    Quality,
+}
+
+/// A statistics NBV policy (stateless: the same view gives the same goal).
+pub struct Nbv {
+    pub stat: Stat,
+}
+
+impl<const D: usize> Policy<D> for Nbv {
+    fn kind(&self) -> PolicyKind {
+        PolicyKind::Nbv(self.stat)
+    }
+
+    fn choose(&mut self, view: &View<'_, D>) -> Option<Decision> {
+        let scored = score_candidates(view, self.stat);
+        // argmax E[U]; ties by cell index, so the choice is deterministic.
+        let best = scored.iter().copied().max_by(|a, b| a.1.total_cmp(&b.1).then(b.0.cmp(&a.0)))?;
+        Some(view.costmap.decision(best.0, best.1, scored.len()))
+    }
+}
+
+/// The candidates of a view (SPEC §9): reachable costmap cells within `search_range` of the
+/// robot whose 8 neighbours are free, other than the robot's own cell.
+pub fn candidates<const D: usize>(view: &View<'_, D>) -> Vec<usize> {
+    let cm = view.costmap;
+    let r2 = view.cfg.search_range * view.cfg.search_range;
+    view.reachable(|i| {
+        let c = cm.spec.centre(cm.spec.unlinear(i));
+        let (dx, dy) = (c[0] - view.robot[0], c[1] - view.robot[1]);
+        dx * dx + dy * dy <= r2 && cm.is_candidate(i)
+    })
+}
+
+/// (candidate, E[U]) for every candidate, in candidate order; candidates are scored in
+/// parallel (each is independent, so the result does not depend on the thread count).
+pub fn score_candidates<const D: usize>(view: &View<'_, D>, stat: Stat) -> Vec<(usize, f64)> {
+    let cands = candidates(view);
+    let blockers = blocker_cells(view.map, &view.stats.spec, view.cfg.occupied_threshold);
+    cands
+        .par_iter()
+        .map(|&i| {
+            let c = view.costmap.spec.centre(view.costmap.spec.unlinear(i));
+            let cost = view.dist[i] as f64 * view.costmap.spec.res as f64 / view.cfg.search_range as f64;
+            (i, expected_gain(view, stat, [c[0], c[1]], &blockers) - view.cfg.alpha * cost)
+        })
+        .collect()
+}
+
+/// The sensor origin at ground position `p`: the lidar height in 3D.
+fn origin<const D: usize>(p: [f32; 2], z: f32) -> [f32; D] {
+    std::array::from_fn(|a| if a < 2 { p[a] } else { z })
+}
+
+/// E[I(a_T)] (eq 6.2) for a move to ground position `t`: the gains of every cuboid visible
+/// from the sensor at `t`, averaged (or summed, `Aggregate::Sum`). `blockers` is
+/// `blocker_cells` of the view.
+pub fn expected_gain<const D: usize>(view: &View<'_, D>, stat: Stat, t: [f32; 2], blockers: &[bool]) -> f64 {
+    let o: [f32; D] = origin(t, view.sensor_z);
+    let (mut total, mut n) = (0.0, 0usize);
+    let tq = OccupancyMap::<D>::quantize(view.cfg.occupied_threshold);
+    for_each_visible(view.map, &view.stats.spec, o, view.cfg.sensor_range, tq, blockers, |i, centre| {
+        total += gain(view, stat, i, centre, o, blockers[i]);
+        n += 1;
+    });
+    match view.cfg.aggregate {
+        Aggregate::Sum => total,
+        Aggregate::Mean if n == 0 => 0.0,
+        Aggregate::Mean => total / n as f64,
+    }
+}
+
+/// Visit every cell of the statistics grid `g` visible from `o` (SPEC §9): its centre within
+/// `range`, and no map voxel with quantized log-odds above `tq` (`OccupancyMap::quantize` of
+/// the threshold; `blockers` = `blocker_cells` for it) on the segment from `o` to the centre
+/// before the cell itself (a cuboid's own surface does not hide it).
+///
+/// Only cells holding such a voxel can block, and there are few, so instead of walking G
+/// along every segment (≈ 20 cells each, thousands of segments per candidate) the blocking
+/// cells in range are bucketed by the azimuth interval their footprint covers as seen from `o`;
+/// a segment is tested (box clip, then the shared exact traversal through the map's voxels)
+/// only against the cells of its azimuth's bucket that are nearer than its end. Equal to
+/// `visible_by_walk` (tested).
+pub fn for_each_visible<const D: usize>(
+    map: &OccupancyMap<D>,
+    g: &GridSpec<D>,
+    o: [f32; D],
+    range: f32,
+    tq: i32,
+    blockers: &[bool],
+    mut visit: impl FnMut(usize, [f32; D]),
+) {
+    let shadows = Shadows::new(g, o, range, blockers);
+    for_each_in_range(g, o, range, |i, _, centre, d2| {
+        let [dx, dy] = [centre[0] - o[0], centre[1] - o[1]];
+        let open = if dx.abs() < 1e-6 && dy.abs() < 1e-6 {
+            // Straight above or below the sensor: no azimuth; walk.
+            clear(map, g, o, centre, tq, blockers)
+        } else {
+            let b = bucket(diamond(dx, dy));
+            let bucket = &shadows.cells[shadows.start[b]..shadows.start[b + 1]];
+            shadows.everywhere.iter().chain(bucket).all(|&bx| !shadows.hides(map, o, centre, d2, bx, i, tq))
+        };
+        if open {
+            visit(i, centre);
+        }
+    });
+}
+
+/// The same visibility by walking G along every segment (the reference for the tests).
+pub fn visible_by_walk<const D: usize>(
+    map: &OccupancyMap<D>,
+    g: &GridSpec<D>,
+    o: [f32; D],
+    range: f32,
+    tq: i32,
+    blockers: &[bool],
+) -> Vec<usize> {
+    let mut out = Vec::new();
+    for_each_in_range(g, o, range, |i, _, centre, _| {
+        if clear(map, g, o, centre, tq, blockers) {
+            out.push(i);
+        }
+    });
+    out
+}
+
+/// Cells of `g` whose centre lies within `range` of `o`, in C order: (linear, cell, centre, d²).
+fn for_each_in_range<const D: usize>(
+    g: &GridSpec<D>,
+    o: [f32; D],
+    range: f32,
+    mut f: impl FnMut(usize, [usize; D], [f32; D], f32),
+) {
+    let r_cells = (range / g.res).ceil() as i64 + 1;
+    let oc = g.cell_of(o);
+    let lo: [usize; D] = std::array::from_fn(|a| if a < 2 { (oc[a] - r_cells).max(0) as usize } else { 0 });
+    let hi: [usize; D] = std::array::from_fn(|a| {
+        if a < 2 { ((oc[a] + r_cells + 1).max(0) as usize).min(g.shape[a]) } else { g.shape[a] }
+    });
+    if (0..D).any(|a| lo[a] >= hi[a]) {
+        return;
+    }
+    let mut c = lo;
+    loop {
+        let centre = g.centre(c);
+        let d2: f32 = (0..D).map(|a| (centre[a] - o[a]).powi(2)).sum();
+        if d2 <= range * range {
+            f(g.linear(c), c, centre, d2);
+        }
+        let mut a = D;
+        loop {
+            if a == 0 {
+                return;
+            }
+            a -= 1;
+            c[a] += 1;
+            if c[a] < hi[a] {
+                break;
+            }
+            c[a] = lo[a];
+        }
+    }
+}
+
+/// Angular buckets of `Shadows` (over the pseudo-angle's [0, 4)).
+const BUCKETS: usize = 512;
+
+/// A monotone stand-in for atan2(dy, dx) in [0, 4) (the "diamond angle"): no trigonometry, and
+/// bucketing by it keeps angular intervals intact.
+fn diamond(dx: f32, dy: f32) -> f32 {
+    if dy >= 0.0 {
+        if dx >= 0.0 { dy / (dx + dy) } else { 1.0 - dx / (-dx + dy) }
+    } else if dx < 0.0 {
+        2.0 - dy / (-dx - dy)
+    } else {
+        3.0 + dx / (dx - dy)
+    }
+}
+
+fn bucket(a: f32) -> usize {
+    ((a * (BUCKETS as f32 / 4.0)) as usize).min(BUCKETS - 1)
+}
+
+/// The blocking cells in range of a sensor origin, by the azimuth buckets they cover.
+struct Shadows<const D: usize> {
+    /// CSR: cells of bucket b are cells[start[b]..start[b + 1]], as indices into `boxes`.
+    start: Vec<usize>,
+    cells: Vec<u32>,
+    /// Cells whose footprint holds the origin: they may cross any azimuth.
+    everywhere: Vec<u32>,
+    /// (linear cell, box low corner) of each blocking cell in range.
+    boxes: Vec<(usize, [f32; D])>,
+    res: f32,
+}
+
+impl<const D: usize> Shadows<D> {
+    fn new(g: &GridSpec<D>, o: [f32; D], range: f32, blockers: &[bool]) -> Shadows<D> {
+        let mut boxes = Vec::new();
+        let mut spans: Vec<(u32, usize, usize)> = Vec::new();
+        let mut everywhere = Vec::new();
+        for (i, _) in blockers.iter().enumerate().filter(|(_, b)| **b) {
+            let (lo, hi) = cell_box(g, g.unlinear(i));
+            if min_dist2(o, lo, hi) > range * range {
+                continue;
+            }
+            let id = boxes.len() as u32;
+            boxes.push((i, lo));
+            if (lo[0]..=hi[0]).contains(&o[0]) && (lo[1]..=hi[1]).contains(&o[1]) {
+                everywhere.push(id);
+                continue;
+            }
+            // The corners' pseudo-angles around the first: the footprint subtends < 180°.
+            let corners = [[lo[0], lo[1]], [hi[0], lo[1]], [lo[0], hi[1]], [hi[0], hi[1]]];
+            let base = diamond(corners[0][0] - o[0], corners[0][1] - o[1]);
+            let (mut a0, mut a1) = (0.0f32, 0.0f32);
+            for k in &corners[1..] {
+                let mut d = diamond(k[0] - o[0], k[1] - o[1]) - base;
+                if d > 2.0 {
+                    d -= 4.0;
+                } else if d <= -2.0 {
+                    d += 4.0;
+                }
+                (a0, a1) = (a0.min(d), a1.max(d));
+            }
+            // One bucket of margin each side against rounding at bucket edges.
+            let b0 = bucket((base + a0).rem_euclid(4.0)) + BUCKETS - 1;
+            let n = ((a1 - a0) * (BUCKETS as f32 / 4.0)).ceil() as usize + 3;
+            spans.push((id, b0, n.min(BUCKETS)));
+        }
+        let mut start = vec![0usize; BUCKETS + 1];
+        for &(_, b0, n) in &spans {
+            for k in 0..n {
+                start[(b0 + k) % BUCKETS + 1] += 1;
+            }
+        }
+        for b in 0..BUCKETS {
+            start[b + 1] += start[b];
+        }
+        let mut fill = start.clone();
+        let mut cells = vec![0u32; start[BUCKETS]];
+        for &(i, b0, n) in &spans {
+            for k in 0..n {
+                let b = (b0 + k) % BUCKETS;
+                cells[fill[b]] = i;
+                fill[b] += 1;
+            }
+        }
+        Shadows { start, cells, everywhere, boxes, res: g.res }
+    }
+
+    /// Whether blocking box `b` holds a blocking voxel on the segment o → e (|o − e|² = d2),
+    /// unless it is the box of cell `target`.
+    fn hides(
+        &self,
+        map: &OccupancyMap<D>,
+        o: [f32; D],
+        e: [f32; D],
+        d2: f32,
+        b: u32,
+        target: usize,
+        tq: i32,
+    ) -> bool {
+        let (cell, lo) = self.boxes[b as usize];
+        let hi = lo.map(|v| v + self.res);
+        if cell == target || min_dist2(o, lo, hi) > d2 {
+            return false;
+        }
+        blocked_in_box(map, o, e, lo, hi, tq)
+    }
+}
+
+/// The box of cell `c` of `g`.
+fn cell_box<const D: usize>(g: &GridSpec<D>, c: [usize; D]) -> ([f32; D], [f32; D]) {
+    let lo: [f32; D] = std::array::from_fn(|a| g.origin[a] + c[a] as f32 * g.res);
+    (lo, lo.map(|v| v + g.res))
+}
+
+/// Squared distance from `p` to the box [lo, hi].
+fn min_dist2<const D: usize>(p: [f32; D], lo: [f32; D], hi: [f32; D]) -> f32 {
+    (0..D).map(|a| (lo[a] - p[a]).max(p[a] - hi[a]).max(0.0).powi(2)).sum()
+}
+
+/// Whether the part of segment o → e inside the box [lo, hi] (slab clipping) crosses a map voxel
+/// above `tq` (the shared exact traversal).
+fn blocked_in_box<const D: usize>(
+    map: &OccupancyMap<D>,
+    o: [f32; D],
+    e: [f32; D],
+    lo: [f32; D],
+    hi: [f32; D],
+    tq: i32,
+) -> bool {
+    let (mut t0, mut t1) = (0.0f32, 1.0f32);
+    for a in 0..D {
+        let d = e[a] - o[a];
+        if d.abs() < 1e-12 {
+            if o[a] < lo[a] || o[a] > hi[a] {
+                return false;
+            }
+            continue;
+        }
+        let (ta, tb) = ((lo[a] - o[a]) / d, (hi[a] - o[a]) / d);
+        t0 = t0.max(ta.min(tb));
+        t1 = t1.min(ta.max(tb));
+    }
+    // Only a segment through the box's interior: touching an edge or corner does not cross it
+    // (the walk through G decides such ties one way or the other).
+    if t1 - t0 <= 1e-6 {
+        return false;
+    }
+    let p = |t: f32| -> [f32; D] { std::array::from_fn(|a| o[a] + t * (e[a] - o[a])) };
+    let mut hit = false;
+    traverse(&map.spec, p(t0), p(t1), |_, v, _| {
+        hit = map.exceeds_at(v, tq);
+        !hit
+    });
+    hit
+}
+
+/// Per cell of the statistics grid `g`: whether it holds a map voxel with p > `threshold`
+/// (from the map's per-cuboid counts when it tracks them, else by scanning the voxels).
+pub fn blocker_cells<const D: usize>(map: &OccupancyMap<D>, g: &GridSpec<D>, threshold: f32) -> Vec<bool> {
+    let side = (g.res / map.spec.res).round() as usize;
+    let tq = OccupancyMap::<D>::quantize(threshold);
+    (0..g.len())
+        .map(|i| {
+            let c = g.unlinear(i);
+            match map.above_in(c, side, threshold) {
+                Some(n) => n > 0,
+                None => map.any_exceeds_in(c.map(|v| v * side), c.map(|v| (v + 1) * side), tq),
+            }
+        })
+        .collect()
+}
+
+/// Whether the segment `o → e` crosses no voxel above `tq` in the G cells before `e`'s cell.
+fn clear<const D: usize>(
+    map: &OccupancyMap<D>,
+    g: &GridSpec<D>,
+    o: [f32; D],
+    e: [f32; D],
+    tq: i32,
+    blockers: &[bool],
+) -> bool {
+    let mut open = true;
+    traverse(g, o, e, |i, c, is_end| {
+        if is_end || !blockers[i] {
+            return true;
+        }
+        let (lo, hi) = cell_box(g, c);
+        open = !blocked_in_box(map, o, e, lo, hi, tq);
+        open
+    });
+    open
+}
+
+/// Sectors on the shorter arc from sector `a` to sector `b` (both included), as bits.
+pub fn arc_bits(a: u32, b: u32) -> u32 {
+    let fwd = (b + SECTORS - a) % SECTORS;
+    let (start, len) = if fwd <= SECTORS / 2 { (a, fwd) } else { (b, SECTORS - fwd) };
+    (0..=len).fold(0u32, |m, k| m | 1 << ((start + k) % SECTORS))
+}
+
+/// Eq 6.1 for a statistic that should grow: log ŝ − log s₀ if ŝ > s₀, else 0 (both clamped).
+fn surprisal_up(s_hat: f64, s0: f64, clamp: f64) -> f64 {
+    if s_hat > s0 { s_hat.max(clamp).ln() - s0.max(clamp).ln() } else { 0.0 }
+}
+
+/// The predicted statistics Ĝ of cell `i` (centre `c`) after one observation from `o`, the
+/// robot having moved from its current position (n_Ω also gains the sectors swept on the way).
+pub fn predicted<const D: usize>(
+    stats: &ViewpointStats<D>,
+    i: usize,
+    c: [f32; D],
+    o: [f32; D],
+    robot: [f32; 2],
+    max_range: f32,
+) -> (CellStats, CellStats) {
+    let s0 = stats.get(i);
+    let mut v = [0.0f32; D];
+    for a in 0..D {
+        v[a] = o[a] - c[a];
+    }
+    let r = v.iter().map(|x| x * x).sum::<f32>().sqrt();
+    let r0 = if s0.r_min.is_finite() { s0.r_min } else { max_range };
+    let arc = arc_bits(sector(robot[0] - c[0], robot[1] - c[1]), sector(v[0], v[1]));
+    let k = s0.n_obs + 1;
+    let hat = CellStats {
+        n_obs: k,
+        r_min: r0.min(r),
+        n_omega: (stats.omega_bits(i) | arc).count_ones(),
+        sigma_theta: predicted_sigma(stats, i, c, o, k),
+    };
+    (CellStats { r_min: r0, ..s0 }, hat)
+}
+
+/// σ_θ of cell `i` (centre `c`) with one more viewpoint `o`, `k` observations in all (eq 5.5).
+fn predicted_sigma<const D: usize>(
+    stats: &ViewpointStats<D>,
+    i: usize,
+    c: [f32; D],
+    o: [f32; D],
+    k: u32,
+) -> f32 {
+    if k <= 1 {
+        return 0.0;
+    }
+    let v: [f32; D] = std::array::from_fn(|a| o[a] - c[a]);
+    let r = v.iter().map(|x| x * x).sum::<f32>().sqrt();
+    let sum = stats.sum_u(i);
+    let len = (0..D).map(|a| (sum[a] + if r > 0.0 { v[a] / r } else { 0.0 }).powi(2)).sum::<f32>().sqrt();
+    (1.0 - len / k as f32).max(0.0)
+}
+
+/// The gain g of cell `i` (centre `c`) for a scan from `o` (eq 6.1, or Δ predicted quality).
+/// `occupied`: the cuboid holds a voxel above the threshold (U_occ for the predictor).
+fn gain<const D: usize>(
+    view: &View<'_, D>,
+    stat: Stat,
+    i: usize,
+    c: [f32; D],
+    o: [f32; D],
+    occupied: bool,
+) -> f64 {
+    let cfg = view.cfg;
+    let st = view.stats;
+    let dist = || (0..D).map(|a| (o[a] - c[a]).powi(2)).sum::<f32>().sqrt();
+    match stat {
+        // Only what each statistic needs: n_Ω's sectors cost two atan2.
+        Stat::NObs => {
+            let k = st.n_obs(i) as f64;
+            surprisal_up(k + 1.0, k, cfg.clamp)
+        }
+        Stat::NOmega => {
+            let (s0, hat) = predicted(st, i, c, o, view.robot, cfg.sensor_range);
+            surprisal_up(hat.n_omega as f64, s0.n_omega as f64, cfg.clamp)
+        }
+        Stat::Sigma => {
+            let k = st.n_obs(i);
+            surprisal_up(predicted_sigma(st, i, c, o, k + 1) as f64, st.get(i).sigma_theta as f64, cfg.clamp)
+        }
+        Stat::RMin => {
+            let r0 = st.r_min(i);
+            let b = if r0.is_finite() { r0 } else { cfg.sensor_range } as f64;
+            let a = b.min(dist() as f64);
+            match cfg.r_min_gain {
+                _ if a >= b => 0.0,
+                RminGain::Surprisal => (a.max(cfg.clamp).ln() - b.max(cfg.clamp).ln()).abs(),
+                RminGain::Linear => b - a,
+            }
+        }
+        Stat::Quality => {
+            let Some(p) = view.predictor else { return 0.0 };
+            let (s0, hat) = predicted(st, i, c, o, view.robot, cfg.sensor_range);
+            (p.quality(&hat, occupied, cfg.sensor_range) - p.quality(&s0, occupied, cfg.sensor_range)) as f64
+        }
+    }
+}
