@@ -40,6 +40,8 @@ enum Cmd {
         #[arg(long, default_value_t = 40)]
         goals: usize,
     },
+    /// Compare exploration policies on the same worlds and seeds (NBV-XP, thesis §6.3).
+    Eval(EvalArgs),
     /// Map quality per cuboid (COV, ACC, AHD, KAP, DKL, WD_occ, L1) and Q of a reconstruction
     /// against its ground truth.
     Quality(QualityArgs),
@@ -171,6 +173,41 @@ enum StudyCmd {
         #[arg(long)]
         out: PathBuf,
     },
+}
+
+#[derive(clap::Args)]
+struct EvalArgs {
+    /// Experiment config (default: the built-in configs/eval-nbv.toml).
+    #[arg(long)]
+    config: Option<String>,
+    #[arg(long)]
+    out: PathBuf,
+    /// Asset types, comma-separated: rect,cross,helicoid,tree.
+    #[arg(long)]
+    worlds: Option<String>,
+    /// sparse or dense.
+    #[arg(long)]
+    sparsity: Option<String>,
+    /// Spatial distributions (world seeds), comma-separated.
+    #[arg(long)]
+    seeds: Option<String>,
+    /// Localization-noise levels, comma-separated (0, 1, 2).
+    #[arg(long)]
+    noise: Option<String>,
+    #[arg(long)]
+    runs: Option<usize>,
+    /// all, or policy names comma-separated.
+    #[arg(long)]
+    policies: Option<String>,
+    /// teleport or husky.
+    #[arg(long)]
+    mode: Option<String>,
+    /// 2 or 3.
+    #[arg(long)]
+    dims: Option<usize>,
+    /// Stop a run after this many goals.
+    #[arg(long)]
+    max_goals: Option<usize>,
 }
 
 #[derive(Subcommand)]
@@ -329,9 +366,26 @@ fn run(cmd: Cmd) -> Result<()> {
             println!("{}", dest.join("report.md").display());
             Ok(())
         }
+        Cmd::Eval(a) => {
+            let (cfg, label) = eval_config(&a)?;
+            let pb = bar(1, "eval");
+            let dest = sylva_eval::nbv::run(&cfg, &label, &a.out, |k, n| {
+                pb.set_length(n as u64);
+                pb.set_position(k as u64);
+            })?;
+            pb.finish_and_clear();
+            println!("{}", dest.join("report.md").display());
+            Ok(())
+        }
         Cmd::Demo { out, goals } => {
             let pb = bar(goals + 1, "demo");
-            let path = sylva_env::demo::run(&out, goals, on_bar(&pb))?;
+            let path = sylva_env::demo::run(&out, goals, on_bar(&pb), |dir| {
+                pb.set_message("policies");
+                sylva_eval::nbv::demo_section(&dir.join("nbv"), |k, n| {
+                    pb.set_length(n as u64);
+                    pb.set_position(k as u64);
+                })
+            })?;
             pb.finish_and_clear();
             println!("{}", path.join("demo.md").display());
             Ok(())
@@ -359,6 +413,55 @@ fn run(cmd: Cmd) -> Result<()> {
 fn load_config<T: serde::de::DeserializeOwned + config::Validate>(path: &str) -> Result<T> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::user_io(std::path::Path::new(path), e))?;
     config::parse(&text, path)
+}
+
+/// The eval config with the command line's overrides applied, validated again.
+fn eval_config(a: &EvalArgs) -> Result<(sylva_eval::nbv::EvalNbvConfig, String)> {
+    use config::Validate;
+    let (mut cfg, label) = sylva_eval::nbv::EvalNbvConfig::load(a.config.as_deref())?;
+    let list = |flag: &str, v: &str| -> Vec<String> {
+        let _ = flag;
+        v.split(',').map(|s| s.trim().to_string()).filter(|s| !s.is_empty()).collect()
+    };
+    let nums = |flag: &str, v: &str| -> Result<Vec<u64>> {
+        list(flag, v)
+            .iter()
+            .map(|s| {
+                s.parse::<u64>()
+                    .map_err(|_| Error::input(format!("--{flag} `{v}`: expected comma-separated integers")))
+            })
+            .collect()
+    };
+    if let Some(v) = &a.worlds {
+        cfg.worlds = list("worlds", v);
+    }
+    if let Some(v) = &a.sparsity {
+        cfg.sparsity = v.clone();
+    }
+    if let Some(v) = &a.seeds {
+        cfg.seeds = nums("seeds", v)?;
+    }
+    if let Some(v) = &a.noise {
+        cfg.noise = nums("noise", v)?.into_iter().map(|z| z as usize).collect();
+    }
+    if let Some(v) = a.runs {
+        cfg.runs = v;
+    }
+    if let Some(v) = &a.policies {
+        cfg.policies = list("policies", v);
+    }
+    if let Some(v) = &a.mode {
+        cfg.mode = v.parse().map_err(|_| Error::input(format!("--mode `{v}`: allowed teleport, husky")))?;
+    }
+    if let Some(v) = a.dims {
+        cfg.dims = v;
+    }
+    if let Some(v) = a.max_goals {
+        cfg.explore.max_goals = v;
+    }
+    let shown = format!("{label} with command-line overrides");
+    cfg.validate(&shown)?;
+    Ok((cfg, label))
 }
 
 /// A progress callback `(stage, done, total)` drawing on `pb`.

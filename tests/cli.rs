@@ -256,6 +256,8 @@ fn demo_writes_a_report_and_prints_its_path() {
     let printed = String::from_utf8_lossy(&o.stdout).trim().to_string();
     assert!(Path::new(&printed).is_file(), "printed {printed}");
     assert!(out.join("3d/topview.png").is_file() && out.join("2d/topview.png").is_file());
+    assert!(out.join("nbv/curves_tree.png").is_file() && out.join("nbv/summary.csv").is_file());
+    assert!(std::fs::read_to_string(&printed).unwrap().contains("| closest-frontier | tree | 1 |"));
     // Running it again replaces the earlier report.
     assert!(sylva(&["demo", "--goals", "2", "--out", out.to_str().unwrap()]).status.success());
     let _ = std::fs::remove_dir_all(&out);
@@ -570,4 +572,47 @@ fn predictor_train_and_inspect() {
         None,
     );
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn eval_nbv_quick_writes_steps_summary_curves_and_report() {
+    let out = tmp("eval");
+    let o = sylva(&[
+        "eval",
+        "--config",
+        "configs/eval-nbv-quick.toml",
+        "--max-goals",
+        "4",
+        "--policies",
+        "nbv-nobs,closest-frontier,random-free",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let summary = std::fs::read_to_string(out.join("summary.csv")).unwrap();
+    let lines: Vec<&str> = summary.lines().collect();
+    assert_eq!(lines[0], "policy,world,runs,q_auc,final_q,goals_to_70,decision_ms");
+    assert_eq!(lines.len(), 4, "{summary}");
+    assert!(lines[1].starts_with("nbv-nobs,tree,1,"));
+    let steps = std::fs::read_to_string(out.join("steps.csv")).unwrap();
+    assert!(
+        steps.starts_with("policy,world,seed,noise,run,step,discovered,q,q_ahd,q_all,path_m,decision_ms\n")
+    );
+    // The start and up to 4 goals per policy.
+    let n = steps.lines().count() - 1;
+    assert!((3..=15).contains(&n), "{n} step rows");
+    for row in steps.lines().skip(1) {
+        let f: Vec<f64> = row.split(',').skip(5).map(|v| v.parse().unwrap()).collect();
+        assert!((0.0..=1.0).contains(&f[1]) && (0.0..=1.0).contains(&f[2]), "{row}");
+    }
+    assert!(out.join("curves_tree.png").is_file() && out.join("report.md").is_file());
+    let _ = std::fs::remove_dir_all(&out);
+    // Bad input: one line, exit 2, nothing written.
+    let bad = tmp("eval-bad");
+    let b = bad.to_str().unwrap();
+    assert_bad(&["eval", "--policies", "nbv-foo", "--out", b], "unknown policy `nbv-foo`", Some(&bad));
+    assert_bad(&["eval", "--noise", "0,5", "--out", b], "noise level 5", Some(&bad));
+    assert_bad(&["eval", "--worlds", "pine", "--out", b], "unknown asset `pine`", Some(&bad));
+    assert_bad(&["eval", "--seeds", "x", "--out", b], "--seeds", Some(&bad));
+    assert_bad(&["eval", "--config", "nope.toml", "--out", b], "nope.toml", Some(&bad));
 }

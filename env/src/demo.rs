@@ -19,7 +19,15 @@ use std::time::Instant;
 pub const DEFAULT_WORLD: &str = "tree-sparse-1";
 
 /// Run the demo into `out` (replacing an earlier demo report there).
-pub fn run(out: &Path, goals: usize, mut progress: impl FnMut(&str, usize, usize)) -> Result<PathBuf> {
+///
+/// `extra(dir)` runs last with the staging folder: it may write there (e.g. a policy
+/// comparison, which lives in a crate above this one) and returns markdown for the report.
+pub fn run(
+    out: &Path,
+    goals: usize,
+    mut progress: impl FnMut(&str, usize, usize),
+    extra: impl FnOnce(&Path) -> Result<String>,
+) -> Result<PathBuf> {
     let marker = out.join("demo.md");
     let replace = out.is_dir() && marker.is_file();
     let dir = OutDir::create(out, replace)?;
@@ -66,6 +74,7 @@ pub fn run(out: &Path, goals: usize, mut progress: impl FnMut(&str, usize, usize
         fig51.push((name, sim.trajectory.len(), observed_means(&sim.stats.occupied_cells(&gt))));
     }
 
+    let extra_md = extra(&dir.tmp)?;
     crate::io::write_atomic(&dir.path("demo.md"), |w| {
         writeln!(w, "# sylva demo\n")?;
         writeln!(
@@ -118,8 +127,9 @@ pub fn run(out: &Path, goals: usize, mut progress: impl FnMut(&str, usize, usize
         writeln!(w, "\n{verdict}; n_obs ratio LAT/FRONT = {:.2}.\n", l[0] / f[0].max(1e-9))?;
         writeln!(
             w,
-            "Each folder holds the full `simulate` output (map.npy, gt.npy, stats.csv, map.ply, ...)."
-        )
+            "Each folder holds the full `simulate` output (map.npy, gt.npy, stats.csv, map.ply, ...).\n"
+        )?;
+        w.write_all(extra_md.as_bytes())
     })?;
     dir.commit()
 }

@@ -2,6 +2,7 @@
 //! curves, plots and reports. Depends on sylva-env; nothing depends on it but the binary.
 
 pub mod forest;
+pub mod nbv;
 pub mod plot;
 pub mod stats;
 pub mod study_metrics;

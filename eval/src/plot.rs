@@ -49,13 +49,16 @@ pub struct Band {
     pub color: RGBColor,
 }
 
-pub const PALETTE: [RGBColor; 6] = [
+pub const PALETTE: [RGBColor; 9] = [
     RGBColor(31, 119, 180),
     RGBColor(214, 39, 40),
     RGBColor(44, 160, 44),
     RGBColor(148, 103, 189),
     RGBColor(255, 127, 14),
     RGBColor(23, 190, 207),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
 ];
 
 fn range_of<'a>(it: impl Iterator<Item = &'a f64>) -> (f64, f64) {
@@ -82,8 +85,21 @@ pub fn band_grid(
     cols: usize,
     panels: &[(String, String, Vec<Band>)],
 ) -> Result<()> {
+    band_grid_sized(path, title, rows, cols, (260, 190), panels)
+}
+
+/// `band_grid` with panels of `panel` pixels (width, height).
+pub fn band_grid_sized(
+    path: &Path,
+    title: &str,
+    rows: usize,
+    cols: usize,
+    panel: (u32, u32),
+    panels: &[(String, String, Vec<Band>)],
+) -> Result<()> {
     init_font();
-    let root = BitMapBackend::new(path, (cols as u32 * 260, rows as u32 * 190 + 40)).into_drawing_area();
+    let root =
+        BitMapBackend::new(path, (cols as u32 * panel.0, rows as u32 * panel.1 + 40)).into_drawing_area();
     root.fill(&WHITE).map_err(err(path))?;
     let root = root.titled(title, ("sans-serif", 22)).map_err(err(path))?;
     for (area, (name, xlabel, bands)) in root.split_evenly((rows, cols)).iter().zip(panels) {

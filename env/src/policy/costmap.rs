@@ -15,8 +15,11 @@ pub struct Costmap {
 
 impl Costmap {
     /// Coarsen the map's ground projection `fine` (with `blocked`, its obstacles inflated by the
-    /// robot radius) onto `spec`, whose cells are whole blocks of fine cells: lethal if any fine
-    /// cell is blocked, else free if at least `min_known` of them are known, else unknown.
+    /// robot radius) onto `spec`, whose cells are whole blocks of fine cells: lethal if the robot
+    /// could not stand at the cell's centre (its fine cell is blocked), else free if at least
+    /// `min_known` of its fine cells are known, else unknown. (Lethal when any fine cell is
+    /// blocked would close every cell a trunk's inflation touches, and could leave a robot that
+    /// just found a trunk beside it without one free neighbour.)
     pub fn from_projection(
         fine: &TernaryGrid,
         blocked: &Grid<bool, 2>,
@@ -27,15 +30,18 @@ impl Costmap {
         let cells = (0..spec.len())
             .map(|ci| {
                 let [i, j] = spec.unlinear(ci);
-                let (mut known, mut total, mut lethal) = (0usize, 0usize, false);
+                let (mut known, mut total) = (0usize, 0usize);
                 for a in i * k..((i + 1) * k).min(fine.spec.shape[0]) {
                     for b in j * k..((j + 1) * k).min(fine.spec.shape[1]) {
                         total += 1;
-                        lethal |= *blocked.get([a, b]);
                         known += (*fine.get([a, b]) != Cell::Unknown) as usize;
                     }
                 }
-                if lethal {
+                let centre = [
+                    (i * k + k / 2).min(fine.spec.shape[0] - 1),
+                    (j * k + k / 2).min(fine.spec.shape[1] - 1),
+                ];
+                if *blocked.get(centre) {
                     Cell::Occupied
                 } else if total > 0 && known as f64 >= min_known * total as f64 {
                     Cell::Free

@@ -38,15 +38,18 @@ impl<const D: usize> Policy<D> for Nbv {
 }
 
 /// The candidates of a view (SPEC §9): reachable costmap cells within `search_range` of the
-/// robot whose 8 neighbours are free, other than the robot's own cell.
+/// robot whose 8 neighbours are free, other than the robot's own cell. When none lies within
+/// range (the robot stands at the edge of what it knows), every reachable such cell is one,
+/// so that a run does not end while known free space remains.
 pub fn candidates<const D: usize>(view: &View<'_, D>) -> Vec<usize> {
     let cm = view.costmap;
     let r2 = view.cfg.search_range * view.cfg.search_range;
-    view.reachable(|i| {
+    let near = view.reachable(|i| {
         let c = cm.spec.centre(cm.spec.unlinear(i));
         let (dx, dy) = (c[0] - view.robot[0], c[1] - view.robot[1]);
         dx * dx + dy * dy <= r2 && cm.is_candidate(i)
-    })
+    });
+    if near.is_empty() { view.reachable(|i| cm.is_candidate(i)) } else { near }
 }
 
 /// (candidate, E[U]) for every candidate, in candidate order; candidates are scored in
@@ -268,6 +271,7 @@ impl<const D: usize> Shadows<D> {
 
     /// Whether blocking box `b` holds a blocking voxel on the segment o → e (|o − e|² = d2),
     /// unless it is the box of cell `target`.
+    #[allow(clippy::too_many_arguments)]
     fn hides(
         &self,
         map: &OccupancyMap<D>,

@@ -140,7 +140,7 @@ impl Predictor {
 
     /// Parse and check predictor JSON; `shown` names it in errors.
     pub fn parse(text: &str, shown: &str) -> Result<Predictor> {
-        let p: Predictor = serde_json::from_str(&text)
+        let p: Predictor = serde_json::from_str(text)
             .map_err(|e| Error::input(format!("{shown}: not a sylva predictor file ({e})")))?;
         if p.format != FORMAT {
             return Err(Error::input(format!("{shown}: format `{}`, expected `{FORMAT}`", p.format)));
@@ -160,8 +160,8 @@ impl Predictor {
                 p.dims, p.cuboid, p.res
             )));
         }
-        p.occ.check(&shown, "occ")?;
-        p.empty.check(&shown, "empty")?;
+        p.occ.check(shown, "occ")?;
+        p.empty.check(shown, "empty")?;
         Ok(p)
     }
 
