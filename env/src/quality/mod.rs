@@ -444,12 +444,16 @@ pub fn evaluate<const D: usize>(
 
 /// Copy cuboid `idx` (n per side) out of a grid, C order.
 pub fn extract<const D: usize>(g: &Grid<f32, D>, idx: [usize; D], n: usize) -> Vec<f32> {
+    extract_with(idx, n, |c| g.data[g.spec.linear(c)])
+}
+
+/// The values `get(cell)` of cuboid `idx` (n cells per side), C order.
+pub fn extract_with<const D: usize>(idx: [usize; D], n: usize, get: impl Fn([usize; D]) -> f32) -> Vec<f32> {
     let total = n.pow(D as u32);
     let mut out = Vec::with_capacity(total);
     let mut local = [0usize; D];
     for _ in 0..total {
-        let c: [usize; D] = std::array::from_fn(|a| idx[a] * n + local[a]);
-        out.push(g.data[g.spec.linear(c)]);
+        out.push(get(std::array::from_fn(|a| idx[a] * n + local[a])));
         for a in (0..D).rev() {
             local[a] += 1;
             if local[a] < n {

@@ -65,18 +65,5 @@ impl<const D: usize> QTracker<D> {
 
 /// The occupancy probabilities of cuboid `idx` (n voxels per side) of a map, C order.
 pub fn map_cuboid<const D: usize>(map: &OccupancyMap<D>, idx: [usize; D], n: usize) -> Vec<f32> {
-    let total = n.pow(D as u32);
-    let mut out = Vec::with_capacity(total);
-    let mut local = [0usize; D];
-    for _ in 0..total {
-        out.push(map.prob_at(std::array::from_fn(|a| idx[a] * n + local[a])));
-        for a in (0..D).rev() {
-            local[a] += 1;
-            if local[a] < n {
-                break;
-            }
-            local[a] = 0;
-        }
-    }
-    out
+    super::extract_with(idx, n, |c| map.prob_at(c))
 }
