@@ -419,12 +419,11 @@ fn load_config<T: serde::de::DeserializeOwned + config::Validate>(path: &str) ->
 fn eval_config(a: &EvalArgs) -> Result<(sylva_eval::nbv::EvalNbvConfig, String)> {
     use config::Validate;
     let (mut cfg, label) = sylva_eval::nbv::EvalNbvConfig::load(a.config.as_deref())?;
-    let list = |flag: &str, v: &str| -> Vec<String> {
-        let _ = flag;
+    let list = |v: &str| -> Vec<String> {
         v.split(',').map(|s| s.trim().to_string()).filter(|s| !s.is_empty()).collect()
     };
     let nums = |flag: &str, v: &str| -> Result<Vec<u64>> {
-        list(flag, v)
+        list(v)
             .iter()
             .map(|s| {
                 s.parse::<u64>()
@@ -433,7 +432,7 @@ fn eval_config(a: &EvalArgs) -> Result<(sylva_eval::nbv::EvalNbvConfig, String)>
             .collect()
     };
     if let Some(v) = &a.worlds {
-        cfg.worlds = list("worlds", v);
+        cfg.worlds = list(v);
     }
     if let Some(v) = &a.sparsity {
         cfg.sparsity = v.clone();
@@ -448,7 +447,7 @@ fn eval_config(a: &EvalArgs) -> Result<(sylva_eval::nbv::EvalNbvConfig, String)>
         cfg.runs = v;
     }
     if let Some(v) = &a.policies {
-        cfg.policies = list("policies", v);
+        cfg.policies = list(v);
     }
     if let Some(v) = &a.mode {
         cfg.mode = v.parse().map_err(|_| Error::input(format!("--mode `{v}`: allowed teleport, husky")))?;

@@ -175,11 +175,10 @@ pub fn run(
         .collect::<Result<_>>()?;
 
     let mut jobs = Vec::new();
-    for (wi, &(asset, seed)) in world_keys.iter().enumerate() {
+    for &(asset, seed) in &world_keys {
         for &noise in &cfg.noise {
             for run in 0..cfg.runs {
                 for &policy in &kinds {
-                    let _ = wi;
                     jobs.push(Job { policy, asset, seed, noise, run });
                 }
             }
