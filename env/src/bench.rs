@@ -369,7 +369,6 @@ pub fn bench_nbv(world_name: &str, repeats: usize) -> Result<NbvBench> {
     for &i in &cands {
         let c = view.costmap.spec.centre(view.costmap.spec.unlinear(i));
         let o = [c[0], c[1], sim.cfg.lidar.height];
-        let mut fast = Vec::new();
         policy::nbv::for_each_visible(
             &sim.map,
             &sim.stats.spec,
@@ -377,22 +376,8 @@ pub fn bench_nbv(world_name: &str, repeats: usize) -> Result<NbvBench> {
             cfg.sensor_range,
             tq,
             &blockers,
-            |i, _| fast.push(i),
+            |_, _| visible += 1,
         );
-        visible += fast.len();
-        if std::env::var_os("SYLVA_CHECK_VISIBLE").is_some() {
-            let walk =
-                policy::nbv::visible_by_walk(&sim.map, &sim.stats.spec, o, cfg.sensor_range, tq, &blockers);
-            if walk != fast {
-                let (a, b): (std::collections::BTreeSet<_>, std::collections::BTreeSet<_>) =
-                    (walk.iter().collect(), fast.iter().collect());
-                eprintln!(
-                    "candidate {i}: walk-only {:?} fast-only {:?}",
-                    a.difference(&b).collect::<Vec<_>>(),
-                    b.difference(&a).collect::<Vec<_>>()
-                );
-            }
-        }
     }
     Ok(NbvBench {
         decision_ms: per_policy_ms["nbv-nobs"],

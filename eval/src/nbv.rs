@@ -126,6 +126,8 @@ impl EvalNbvConfig {
 /// One run of the grid.
 #[derive(Clone, Debug)]
 struct Job {
+    /// Index into the world list (`world_keys`).
+    world: usize,
     policy: PolicyKind,
     asset: usize,
     seed: u64,
@@ -175,11 +177,11 @@ pub fn run(
         .collect::<Result<_>>()?;
 
     let mut jobs = Vec::new();
-    for &(asset, seed) in &world_keys {
+    for (world, &(asset, seed)) in world_keys.iter().enumerate() {
         for &noise in &cfg.noise {
             for run in 0..cfg.runs {
                 for &policy in &kinds {
-                    jobs.push(Job { policy, asset, seed, noise, run });
+                    jobs.push(Job { world, policy, asset, seed, noise, run });
                 }
             }
         }
@@ -189,8 +191,7 @@ pub fn run(
     let results: Vec<Vec<StepRow>> = jobs
         .par_iter()
         .map(|j| -> Result<Vec<StepRow>> {
-            let wi = world_keys.iter().position(|&k| k == (j.asset, j.seed)).expect("world");
-            let (w, gt) = &*worlds[wi];
+            let (w, gt) = &*worlds[j.world];
             // The same simulation seed for every policy of a (world, noise, run).
             let sim_seed = cfg.seed
                 ^ (j.seed << 32)
@@ -382,6 +383,8 @@ fn curves(
     results: &[Vec<StepRow>],
 ) -> Result<()> {
     let xs = x_grid(cfg.explore.stop_discovered);
+    let runs_per_policy =
+        jobs.iter().filter(|j| j.asset == asset && Some(&j.policy) == kinds.first()).count();
     let bands: Vec<Band> = kinds
         .iter()
         .enumerate()
@@ -405,10 +408,7 @@ fn curves(
         .collect();
     plot::band_grid_sized(
         path,
-        &format!(
-            "Q against discovered ground ({world}, {} runs per policy)",
-            bands.first().map_or(0, |_| jobs.len() / kinds.len().max(1) / cfg.worlds.len().max(1))
-        ),
+        &format!("Q against discovered ground ({world}, {runs_per_policy} runs per policy)"),
         1,
         1,
         (720, 480),

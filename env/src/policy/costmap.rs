@@ -107,8 +107,8 @@ impl Costmap {
 
     /// A shortest 8-connected path of free cells from `from` to `to` (both included).
     pub fn path(&self, from: Cell2, to: Cell2) -> Option<Vec<Cell2>> {
-        let blocked = Grid { spec: self.spec, data: self.cells.iter().map(|&c| c != Cell::Free).collect() };
-        let mut blocked = blocked;
+        let mut blocked =
+            Grid { spec: self.spec, data: self.cells.iter().map(|&c| c != Cell::Free).collect() };
         *blocked.get_mut(from) = false;
         crate::robot::planner::astar(&blocked, from, to)
     }
