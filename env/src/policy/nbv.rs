@@ -57,12 +57,19 @@ pub fn candidates<const D: usize>(view: &View<'_, D>) -> Vec<usize> {
 pub fn score_candidates<const D: usize>(view: &View<'_, D>, stat: Stat) -> Vec<(usize, f64)> {
     let cands = candidates(view);
     let blockers = blocker_cells(view.map, &view.stats.spec, view.cfg.occupied_threshold);
+    // The sector of the robot seen from each cuboid is the same for every candidate.
+    let robot_sectors =
+        if matches!(stat, Stat::NOmega | Stat::Quality) { robot_sectors(view) } else { Vec::new() };
     cands
         .par_iter()
         .map(|&i| {
             let c = view.costmap.spec.centre(view.costmap.spec.unlinear(i));
             let cost = view.dist[i] as f64 * view.costmap.spec.res as f64 / view.cfg.search_range as f64;
-            (i, expected_gain(view, stat, [c[0], c[1]], &blockers) - view.cfg.alpha * cost)
+            (
+                i,
+                expected_gain_with(view, stat, [c[0], c[1]], &blockers, &robot_sectors)
+                    - view.cfg.alpha * cost,
+            )
         })
         .collect()
 }
@@ -75,12 +82,40 @@ fn origin<const D: usize>(p: [f32; 2], z: f32) -> [f32; D] {
 /// E[I(a_T)] (eq 6.2) for a move to ground position `t`: the gains of every cuboid visible
 /// from the sensor at `t`, averaged (or summed, `Aggregate::Sum`). `blockers` is
 /// `blocker_cells` of the view.
-pub fn expected_gain<const D: usize>(view: &View<'_, D>, stat: Stat, t: [f32; 2], blockers: &[bool]) -> f64 {
+pub fn expected_gain<const D: usize>(
+    view: &View<'_, D>,
+    stat: Stat,
+    t: [f32; 2],
+    blockers: &[Blocker<D>],
+) -> f64 {
+    expected_gain_with(view, stat, t, blockers, &[])
+}
+
+/// Ω sector of the robot seen from every cell of the statistics grid (eq 5.3).
+fn robot_sectors<const D: usize>(view: &View<'_, D>) -> Vec<u8> {
+    let g = &view.stats.spec;
+    (0..g.len())
+        .map(|i| {
+            let c = g.centre(g.unlinear(i));
+            sector(view.robot[0] - c[0], view.robot[1] - c[1]) as u8
+        })
+        .collect()
+}
+
+/// `expected_gain` with the robot's sector per cell precomputed (`robot_sectors`; empty: computed
+/// per cell).
+fn expected_gain_with<const D: usize>(
+    view: &View<'_, D>,
+    stat: Stat,
+    t: [f32; 2],
+    blockers: &[Blocker<D>],
+    robot_sectors: &[u8],
+) -> f64 {
     let o: [f32; D] = origin(t, view.sensor_z);
     let (mut total, mut n) = (0.0, 0usize);
     let tq = OccupancyMap::<D>::quantize(view.cfg.occupied_threshold);
     for_each_visible(view.map, &view.stats.spec, o, view.cfg.sensor_range, tq, blockers, |i, centre| {
-        total += gain(view, stat, i, centre, o, blockers[i]);
+        total += gain(view, stat, i, centre, o, blockers[i].is_some(), robot_sectors);
         n += 1;
     });
     match view.cfg.aggregate {
@@ -107,10 +142,10 @@ pub fn for_each_visible<const D: usize>(
     o: [f32; D],
     range: f32,
     tq: i32,
-    blockers: &[bool],
+    blockers: &[Blocker<D>],
     mut visit: impl FnMut(usize, [f32; D]),
 ) {
-    let shadows = Shadows::new(g, o, range, blockers);
+    let shadows = Shadows::new(o, range, blockers);
     for_each_in_range(g, o, range, |i, _, centre, d2| {
         let [dx, dy] = [centre[0] - o[0], centre[1] - o[1]];
         let open = if dx.abs() < 1e-6 && dy.abs() < 1e-6 {
@@ -134,7 +169,7 @@ pub fn visible_by_walk<const D: usize>(
     o: [f32; D],
     range: f32,
     tq: i32,
-    blockers: &[bool],
+    blockers: &[Blocker<D>],
 ) -> Vec<usize> {
     let mut out = Vec::new();
     for_each_in_range(g, o, range, |i, _, centre, _| {
@@ -209,23 +244,21 @@ struct Shadows<const D: usize> {
     cells: Vec<u32>,
     /// Cells whose footprint holds the origin: they may cross any azimuth.
     everywhere: Vec<u32>,
-    /// (linear cell, box low corner) of each blocking cell in range.
-    boxes: Vec<(usize, [f32; D])>,
-    res: f32,
+    /// (linear cell, blocking box) of each blocking cell in range.
+    boxes: Vec<(usize, [f32; D], [f32; D])>,
 }
 
 impl<const D: usize> Shadows<D> {
-    fn new(g: &GridSpec<D>, o: [f32; D], range: f32, blockers: &[bool]) -> Shadows<D> {
+    fn new(o: [f32; D], range: f32, blockers: &[Blocker<D>]) -> Shadows<D> {
         let mut boxes = Vec::new();
         let mut spans: Vec<(u32, usize, usize)> = Vec::new();
         let mut everywhere = Vec::new();
-        for (i, _) in blockers.iter().enumerate().filter(|(_, b)| **b) {
-            let (lo, hi) = cell_box(g, g.unlinear(i));
+        for (i, &(lo, hi)) in blockers.iter().enumerate().filter_map(|(i, b)| b.as_ref().map(|b| (i, b))) {
             if min_dist2(o, lo, hi) > range * range {
                 continue;
             }
             let id = boxes.len() as u32;
-            boxes.push((i, lo));
+            boxes.push((i, lo, hi));
             if (lo[0]..=hi[0]).contains(&o[0]) && (lo[1]..=hi[1]).contains(&o[1]) {
                 everywhere.push(id);
                 continue;
@@ -266,7 +299,7 @@ impl<const D: usize> Shadows<D> {
                 fill[b] += 1;
             }
         }
-        Shadows { start, cells, everywhere, boxes, res: g.res }
+        Shadows { start, cells, everywhere, boxes }
     }
 
     /// Whether blocking box `b` holds a blocking voxel on the segment o → e (|o − e|² = d2),
@@ -282,19 +315,12 @@ impl<const D: usize> Shadows<D> {
         target: usize,
         tq: i32,
     ) -> bool {
-        let (cell, lo) = self.boxes[b as usize];
-        let hi = lo.map(|v| v + self.res);
+        let (cell, lo, hi) = self.boxes[b as usize];
         if cell == target || min_dist2(o, lo, hi) > d2 {
             return false;
         }
         blocked_in_box(map, o, e, lo, hi, tq)
     }
-}
-
-/// The box of cell `c` of `g`.
-fn cell_box<const D: usize>(g: &GridSpec<D>, c: [usize; D]) -> ([f32; D], [f32; D]) {
-    let lo: [f32; D] = std::array::from_fn(|a| g.origin[a] + c[a] as f32 * g.res);
-    (lo, lo.map(|v| v + g.res))
 }
 
 /// Squared distance from `p` to the box [lo, hi].
@@ -339,17 +365,57 @@ fn blocked_in_box<const D: usize>(
     hit
 }
 
-/// Per cell of the statistics grid `g`: whether it holds a map voxel with p > `threshold`
-/// (from the map's per-cuboid counts when it tracks them, else by scanning the voxels).
-pub fn blocker_cells<const D: usize>(map: &OccupancyMap<D>, g: &GridSpec<D>, threshold: f32) -> Vec<bool> {
+/// Of one cell of the statistics grid: the tight box (metres) of its map voxels with p above
+/// the threshold, `None` if it has none. Only these boxes can hide anything.
+pub type Blocker<const D: usize> = Option<([f32; D], [f32; D])>;
+
+/// `Blocker` of every cell of the statistics grid `g` (once per decision). Cells without such a
+/// voxel are found from the map's per-cuboid counts when it tracks them; a blocking cell's box
+/// is usually far smaller than the cell (a trunk), so most segments through the cell miss it
+/// without a voxel walk.
+pub fn blocker_cells<const D: usize>(
+    map: &OccupancyMap<D>,
+    g: &GridSpec<D>,
+    threshold: f32,
+) -> Vec<Blocker<D>> {
     let side = (g.res / map.spec.res).round() as usize;
     let tq = OccupancyMap::<D>::quantize(threshold);
     (0..g.len())
+        .into_par_iter()
         .map(|i| {
             let c = g.unlinear(i);
-            match map.above_in(c, side, threshold) {
+            let (lo, hi) = (c.map(|v| v * side), c.map(|v| (v + 1) * side));
+            let any = match map.above_in(c, side, threshold) {
                 Some(n) => n > 0,
-                None => map.any_exceeds_in(c.map(|v| v * side), c.map(|v| (v + 1) * side), tq),
+                None => map.any_exceeds_in(lo, hi, tq),
+            };
+            if !any {
+                return None;
+            }
+            let hi: [usize; D] = std::array::from_fn(|a| hi[a].min(map.spec.shape[a]));
+            let (mut vmin, mut vmax) = ([usize::MAX; D], [0usize; D]);
+            let mut v = lo;
+            loop {
+                if map.exceeds_at(v, tq) {
+                    for a in 0..D {
+                        (vmin[a], vmax[a]) = (vmin[a].min(v[a]), vmax[a].max(v[a]));
+                    }
+                }
+                let mut a = D;
+                loop {
+                    if a == 0 {
+                        let r = map.spec.res;
+                        let b0 = std::array::from_fn(|a| map.spec.origin[a] + vmin[a] as f32 * r);
+                        let b1 = std::array::from_fn(|a| map.spec.origin[a] + (vmax[a] + 1) as f32 * r);
+                        return (vmin[0] != usize::MAX).then_some((b0, b1));
+                    }
+                    a -= 1;
+                    v[a] += 1;
+                    if v[a] < hi[a] {
+                        break;
+                    }
+                    v[a] = lo[a];
+                }
             }
         })
         .collect()
@@ -362,14 +428,11 @@ fn clear<const D: usize>(
     o: [f32; D],
     e: [f32; D],
     tq: i32,
-    blockers: &[bool],
+    blockers: &[Blocker<D>],
 ) -> bool {
     let mut open = true;
-    traverse(g, o, e, |i, c, is_end| {
-        if is_end || !blockers[i] {
-            return true;
-        }
-        let (lo, hi) = cell_box(g, c);
+    traverse(g, o, e, |i, _, is_end| {
+        let Some((lo, hi)) = blockers[i].filter(|_| !is_end) else { return true };
         open = !blocked_in_box(map, o, e, lo, hi, tq);
         open
     });
@@ -398,6 +461,18 @@ pub fn predicted<const D: usize>(
     robot: [f32; 2],
     max_range: f32,
 ) -> (CellStats, CellStats) {
+    predicted_from(stats, i, c, o, sector(robot[0] - c[0], robot[1] - c[1]), max_range)
+}
+
+/// `predicted` with the robot's sector seen from the cell given.
+fn predicted_from<const D: usize>(
+    stats: &ViewpointStats<D>,
+    i: usize,
+    c: [f32; D],
+    o: [f32; D],
+    robot_sector: u32,
+    max_range: f32,
+) -> (CellStats, CellStats) {
     let s0 = stats.get(i);
     let mut v = [0.0f32; D];
     for a in 0..D {
@@ -405,7 +480,7 @@ pub fn predicted<const D: usize>(
     }
     let r = v.iter().map(|x| x * x).sum::<f32>().sqrt();
     let r0 = if s0.r_min.is_finite() { s0.r_min } else { max_range };
-    let arc = arc_bits(sector(robot[0] - c[0], robot[1] - c[1]), sector(v[0], v[1]));
+    let arc = arc_bits(robot_sector, sector(v[0], v[1]));
     let k = s0.n_obs + 1;
     let hat = CellStats {
         n_obs: k,
@@ -443,7 +518,12 @@ fn gain<const D: usize>(
     c: [f32; D],
     o: [f32; D],
     occupied: bool,
+    robot_sectors: &[u8],
 ) -> f64 {
+    // Only n_Ω and the quality need the robot's sector (an atan2 unless precomputed).
+    let robot_sector = || {
+        robot_sectors.get(i).map_or_else(|| sector(view.robot[0] - c[0], view.robot[1] - c[1]), |&s| s as u32)
+    };
     let cfg = view.cfg;
     let st = view.stats;
     let dist = || (0..D).map(|a| (o[a] - c[a]).powi(2)).sum::<f32>().sqrt();
@@ -454,7 +534,7 @@ fn gain<const D: usize>(
             surprisal_up(k + 1.0, k, cfg.clamp)
         }
         Stat::NOmega => {
-            let (s0, hat) = predicted(st, i, c, o, view.robot, cfg.sensor_range);
+            let (s0, hat) = predicted_from(st, i, c, o, robot_sector(), cfg.sensor_range);
             surprisal_up(hat.n_omega as f64, s0.n_omega as f64, cfg.clamp)
         }
         Stat::Sigma => {
@@ -473,7 +553,7 @@ fn gain<const D: usize>(
         }
         Stat::Quality => {
             let Some(p) = view.predictor else { return 0.0 };
-            let (s0, hat) = predicted(st, i, c, o, view.robot, cfg.sensor_range);
+            let (s0, hat) = predicted_from(st, i, c, o, robot_sector(), cfg.sensor_range);
             (p.quality(&hat, occupied, cfg.sensor_range) - p.quality(&s0, occupied, cfg.sensor_range)) as f64
         }
     }
