@@ -210,3 +210,21 @@ fn a_seeded_run_is_reproducible_for_any_thread_count_and_q_is_incremental() {
         assert!(s.observed > 100 && s.q > 0.0);
     }
 }
+
+#[test]
+fn husky_mode_drives_a_planned_path_to_each_goal() {
+    let w = world("tree-sparse-1");
+    let (pc, qc) = (PolicyConfig::default(), QualityConfig::default());
+    let ec = ExploreConfig { max_goals: 2, ..ExploreConfig::default() };
+    let gt = Sim::<3>::new(&w, sim_cfg(2)).unwrap().ground_truth();
+    let gt = sylva_env::grid::Grid { spec: gt.spec, data: gt.data.iter().map(|&v| v as f32).collect() };
+    let cfg = SimConfig { mode: Mode::Husky, ..sim_cfg(2) };
+    let mut p = policy::make::<3>(PolicyKind::ClosestFrontier, 1);
+    let rows = explore(&w, cfg, p.as_mut(), &pc, &ec, &qc, None, &gt).unwrap();
+    assert_eq!(rows.len(), 3);
+    for r in &rows[1..] {
+        // Driven along a planned path: the distance grows with every goal.
+        assert!(r.path_m > 0.5, "{r:?}");
+    }
+    assert!(rows[2].discovered >= rows[0].discovered && rows[2].path_m > rows[1].path_m);
+}
