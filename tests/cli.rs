@@ -595,9 +595,9 @@ fn eval_nbv_quick_writes_steps_summary_curves_and_report() {
     assert_eq!(lines.len(), 4, "{summary}");
     assert!(lines[1].starts_with("nbv-nobs,tree,1,"));
     let steps = std::fs::read_to_string(out.join("steps.csv")).unwrap();
-    assert!(
-        steps.starts_with("policy,world,seed,noise,run,step,discovered,q,q_ahd,q_all,path_m,decision_ms\n")
-    );
+    assert!(steps.starts_with(
+        "policy,world,seed,noise,run,step,discovered,q,q_ahd,q_all,path_m,decision_ms,q_minmax\n"
+    ));
     // The start and up to 4 goals per policy.
     let n = steps.lines().count() - 1;
     assert!((3..=15).contains(&n), "{n} step rows");

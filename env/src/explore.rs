@@ -45,6 +45,8 @@ pub struct StepRow {
     pub q: f64,
     pub q_ahd: f64,
     pub q_all: f64,
+    /// Q with the thesis's min–max normalization (`quality::q_minmax`).
+    pub q_minmax: f64,
     /// Distance travelled so far, metres.
     pub path_m: f64,
     /// Time of this step's decision (costmap, distances, policy), milliseconds.
@@ -116,6 +118,7 @@ where
                 q: s.q,
                 q_ahd: s.q_ahd,
                 q_all: s.q_all,
+                q_minmax: tracker.q_minmax(),
                 path_m,
                 decision_ms: ms,
                 goal_x: goal[0],

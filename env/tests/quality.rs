@@ -289,3 +289,23 @@ fn edt_matches_brute_force() {
         }
     }
 }
+
+#[test]
+fn q_minmax_normalizes_by_the_observed_extremes() {
+    let cub = |set: Set, observed: bool, cov: Option<f64>, l1: Option<f64>| CuboidQuality {
+        index: vec![0, 0],
+        set,
+        observed,
+        metrics: Metrics { cov, l1, ..Default::default() },
+    };
+    let cubs = vec![
+        cub(Set::Occ, true, Some(0.2), None),
+        cub(Set::Occ, true, Some(0.5), None),
+        cub(Set::Occ, true, Some(1.0), None),
+        cub(Set::Occ, false, Some(0.0), None),
+        cub(Set::Empty, true, None, Some(10.0)),
+        cub(Set::Empty, true, None, Some(30.0)),
+    ];
+    // COV → 0, 0.375, 1; L1 → 1 − 0, 1 − 1; the unobserved cuboid does not count.
+    assert!((q_minmax(&cubs) - (0.0 + 0.375 + 1.0 + 1.0 + 0.0) / 5.0).abs() < 1e-12);
+}

@@ -248,12 +248,12 @@ fn sim_config(cfg: &EvalNbvConfig, lidar: &LidarConfig, noise: usize, seed: u64)
 
 fn write_steps(path: &Path, cfg: &EvalNbvConfig, jobs: &[Job], results: &[Vec<StepRow>]) -> Result<()> {
     write_atomic(path, |w| {
-        writeln!(w, "policy,world,seed,noise,run,step,discovered,q,q_ahd,q_all,path_m,decision_ms")?;
+        writeln!(w, "policy,world,seed,noise,run,step,discovered,q,q_ahd,q_all,path_m,decision_ms,q_minmax")?;
         for (j, rows) in jobs.iter().zip(results) {
             for r in rows {
                 writeln!(
                     w,
-                    "{},{},{},{},{},{},{:.6},{:.6},{:.6},{:.6},{:.3},{:.3}",
+                    "{},{},{},{},{},{},{:.6},{:.6},{:.6},{:.6},{:.3},{:.3},{:.6}",
                     j.policy.name(),
                     cfg.worlds[j.asset],
                     j.seed,
@@ -265,7 +265,8 @@ fn write_steps(path: &Path, cfg: &EvalNbvConfig, jobs: &[Job], results: &[Vec<St
                     r.q_ahd,
                     r.q_all,
                     r.path_m,
-                    r.decision_ms
+                    r.decision_ms,
+                    r.q_minmax
                 )?;
             }
         }
@@ -282,24 +283,34 @@ fn x_grid(stop: f64) -> Vec<f64> {
 /// Q of a run at discovered ratio x: linear between its steps, flat before the first and
 /// after the last (a run that stops early keeps its final Q).
 fn q_at(rows: &[StepRow], x: f64) -> f64 {
+    value_at(rows, x, |r| r.q)
+}
+
+/// `q_at` for any per-step value.
+fn value_at(rows: &[StepRow], x: f64, q: fn(&StepRow) -> f64) -> f64 {
     let first = rows.first().expect("a run has its first scan");
     if x <= first.discovered {
-        return first.q;
+        return q(first);
     }
     for w in rows.windows(2) {
         let (a, b) = (&w[0], &w[1]);
         if x <= b.discovered && b.discovered > a.discovered {
-            return a.q + (b.q - a.q) * (x - a.discovered) / (b.discovered - a.discovered);
+            return q(a) + (q(b) - q(a)) * (x - a.discovered) / (b.discovered - a.discovered);
         }
     }
-    rows.last().unwrap().q
+    q(rows.last().unwrap())
 }
 
 /// `q_auc` (issue #5): the area under Q against the discovered ratio on [0, stop], divided by
 /// `stop` (trapezoids on the resampled curve).
 pub fn q_auc(rows: &[StepRow], stop: f64) -> f64 {
+    auc(rows, stop, |r| r.q)
+}
+
+/// `q_auc` of any per-step value.
+fn auc(rows: &[StepRow], stop: f64, q: fn(&StepRow) -> f64) -> f64 {
     let xs = x_grid(stop);
-    let ys: Vec<f64> = xs.iter().map(|&x| q_at(rows, x)).collect();
+    let ys: Vec<f64> = xs.iter().map(|&x| value_at(rows, x, q)).collect();
     let area: f64 = xs.windows(2).zip(ys.windows(2)).map(|(x, y)| (x[1] - x[0]) * (y[0] + y[1]) / 2.0).sum();
     area / stop
 }
@@ -317,6 +328,8 @@ pub struct SummaryRow {
     /// How many runs got there.
     pub reached: usize,
     pub decision_ms: f64,
+    /// `q_auc` of the thesis's min–max normalized Q (report only).
+    pub q_auc_minmax: f64,
 }
 
 fn summarize(
@@ -347,6 +360,7 @@ fn summarize(
                 world: world.clone(),
                 runs: runs.len(),
                 q_auc: runs.iter().map(|r| q_auc(r, stop)).sum::<f64>() / n,
+                q_auc_minmax: runs.iter().map(|r| auc(r, stop, |s| s.q_minmax)).sum::<f64>() / n,
                 final_q: runs.iter().map(|r| r.last().unwrap().q).sum::<f64>() / n,
                 goals_to_70: (!reached.is_empty())
                     .then(|| reached.iter().sum::<f64>() / reached.len() as f64),
@@ -450,8 +464,11 @@ fn report(cfg: &EvalNbvConfig, label: &str, kinds: &[PolicyKind], rows: &[Summar
         );
     }
     let _ = writeln!(s, "\n## Statistics-based NBV against the baselines (thesis Fig 6.2)\n");
-    let _ = writeln!(s, "| world | best NBV (q_auc) | best baseline (q_auc) | mean NBV − mean baseline |");
-    let _ = writeln!(s, "|---|---|---|---|");
+    let _ = writeln!(
+        s,
+        "| world | best NBV (q_auc) | best baseline (q_auc) | mean NBV − mean baseline | the same with the thesis's min–max Q |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|");
     let stat_policies: BTreeMap<&str, bool> = kinds.iter().map(|k| (k.name(), k.is_baseline())).collect();
     for w in &cfg.worlds {
         let here: Vec<&SummaryRow> = rows.iter().filter(|r| &r.world == w).collect();
@@ -465,10 +482,17 @@ fn report(cfg: &EvalNbvConfig, label: &str, kinds: &[PolicyKind], rows: &[Summar
         let best = |v: &[&&SummaryRow]| {
             v.iter().max_by(|a, b| a.q_auc.total_cmp(&b.q_auc)).map(|r| (r.policy.clone(), r.q_auc)).unwrap()
         };
-        let mean = |v: &[&&SummaryRow]| v.iter().map(|r| r.q_auc).sum::<f64>() / v.len() as f64;
+        let mean = |v: &[&&SummaryRow], f: fn(&SummaryRow) -> f64| {
+            v.iter().map(|r| f(r)).sum::<f64>() / v.len() as f64
+        };
         let (bn, bq) = best(&nbv);
         let (bb, bbq) = best(&base);
-        let _ = writeln!(s, "| {w} | {bn} ({bq:.4}) | {bb} ({bbq:.4}) | {:+.4} |", mean(&nbv) - mean(&base));
+        let _ = writeln!(
+            s,
+            "| {w} | {bn} ({bq:.4}) | {bb} ({bbq:.4}) | {:+.4} | {:+.4} |",
+            mean(&nbv, |r| r.q_auc) - mean(&base, |r| r.q_auc),
+            mean(&nbv, |r| r.q_auc_minmax) - mean(&base, |r| r.q_auc_minmax)
+        );
     }
     let _ = writeln!(
         s,

@@ -375,6 +375,31 @@ pub struct Summary {
     pub observed: usize,
 }
 
+/// Q as the thesis writes eq 6.5: COV and L1 normalized by their minimum and maximum over the
+/// observed cuboids of each set (not SPEC §5's fixed bounds, which keep Q comparable across
+/// maps). A set whose values are all equal normalizes to 0 (COV) and 1 − 0 (L1). Reported
+/// beside Q to study how the normalization changes policy comparisons.
+pub fn q_minmax(cuboids: &[CuboidQuality]) -> f64 {
+    let obs: Vec<&CuboidQuality> = cuboids.iter().filter(|c| c.observed).collect();
+    let range = |set: Set, get: fn(&Metrics) -> Option<f64>| {
+        obs.iter()
+            .filter(|c| c.set == set)
+            .filter_map(|c| get(&c.metrics))
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)))
+    };
+    let (c0, c1) = range(Set::Occ, |m| m.cov);
+    let (l0, l1) = range(Set::Empty, |m| m.l1);
+    let norm = |v: f64, lo: f64, hi: f64| if hi > lo { (v - lo) / (hi - lo) } else { 0.0 };
+    let total: f64 = obs
+        .iter()
+        .map(|c| match c.set {
+            Set::Occ => norm(c.metrics.cov.unwrap_or(0.0), c0, c1),
+            Set::Empty => 1.0 - norm(c.metrics.l1.unwrap_or(0.0), l0, l1),
+        })
+        .sum();
+    if obs.is_empty() { 0.0 } else { total / obs.len() as f64 }
+}
+
 /// Q, Q_AHD, Q_all of `cuboids`, each of `n_voxels` voxels and worst AHD `worst_ahd`.
 pub fn summarize(cuboids: &[CuboidQuality], n_voxels: usize, worst_ahd: f64) -> Summary {
     let term = |c: &CuboidQuality, use_ahd: bool| match c.set {

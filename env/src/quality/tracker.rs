@@ -61,6 +61,11 @@ impl<const D: usize> QTracker<D> {
         });
         summarize(&self.cubs, c.len(), c.worst_ahd())
     }
+
+    /// `quality::q_minmax` (the thesis's min–max normalized Q) of the cuboids as last updated.
+    pub fn q_minmax(&self) -> f64 {
+        super::q_minmax(&self.cubs)
+    }
 }
 
 /// The occupancy probabilities of cuboid `idx` (n voxels per side) of a map, C order.
