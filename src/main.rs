@@ -497,7 +497,7 @@ fn simulate(a: SimulateArgs) -> Result<()> {
     let route: Route = a.route.parse()?;
     let mode: Mode = a.mode.parse().map_err(Error::input)?;
     let out = OutDir::create(&a.out, false)?;
-    let world = World::build(&wc, a.seed)?;
+    let world = std::sync::Arc::new(World::build(&wc, a.seed)?);
     let cfg = SimConfig {
         lidar,
         map: file.map,

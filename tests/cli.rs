@@ -596,7 +596,7 @@ fn eval_nbv_quick_writes_steps_summary_curves_and_report() {
     assert!(lines[1].starts_with("nbv-nobs,tree,1,"));
     let steps = std::fs::read_to_string(out.join("steps.csv")).unwrap();
     assert!(steps.starts_with(
-        "policy,world,seed,noise,run,step,discovered,q,q_ahd,q_all,path_m,decision_ms,q_minmax\n"
+        "policy,world,seed,noise,run,step,discovered,q,q_ahd,q_all,path_m,decision_ms,q_minmax,q_occ,n_occ,q_empty,n_empty\n"
     ));
     // The start and up to 4 goals per policy.
     let n = steps.lines().count() - 1;

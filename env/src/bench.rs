@@ -99,7 +99,7 @@ fn run<const D: usize>(world: &World, lidar: &Lidar, map_cfg: &MapConfig, poses:
 /// Measure on `world` (a preset name or path) with the default lidars and map.
 pub fn bench_sim(world: &str, scans_3d: usize, scans_2d: usize) -> Result<SimBench> {
     let (wc, _) = config::load::<WorldConfig>("worlds", world)?;
-    let w = World::build(&wc, None)?;
+    let w = std::sync::Arc::new(World::build(&wc, None)?);
     let map_cfg = MapConfig::default();
     let robot = RobotConfig::default();
     let l3 = Lidar::new(config::load::<LidarConfig>("lidars", "os1-16")?.0);
@@ -168,7 +168,7 @@ pub struct MetricsBench {
 pub fn bench_metrics(n_cuboids: usize) -> Result<MetricsBench> {
     use crate::quality::{self, CuboidShape, QualityConfig};
     let (wc, _) = config::load::<WorldConfig>("worlds", "tree-dense-1")?;
-    let w = World::build(&wc, None)?;
+    let w = std::sync::Arc::new(World::build(&wc, None)?);
     let map_cfg = MapConfig { height: 3.0, ..MapConfig::default() };
     let lidar = Lidar::new(config::load::<LidarConfig>("lidars", "os1-16")?.0);
     let spec = map_spec::<3>(&w, &map_cfg);
@@ -257,7 +257,7 @@ pub fn bench_predictor(predictor: &std::path::Path, scans: usize) -> Result<Pred
     use crate::predictor::{Heatmap, Predictor};
     let p = Predictor::load(predictor)?;
     let (wc, _) = config::load::<WorldConfig>("worlds", "tree-sparse-1")?;
-    let w = World::build(&wc, None)?;
+    let w = std::sync::Arc::new(World::build(&wc, None)?);
     let map_cfg = MapConfig { height: 3.0, ..MapConfig::default() };
     let lidar = Lidar::new(config::load::<LidarConfig>("lidars", "os1-16")?.0);
     let mut map = OccupancyMap::<3>::new(map_spec(&w, &map_cfg), &map_cfg);
@@ -323,7 +323,7 @@ pub fn bench_nbv(world_name: &str, repeats: usize) -> Result<NbvBench> {
     use crate::policy::{self, PolicyConfig, PolicyKind, Stat};
     use crate::sim::{Project, Sim, SimConfig};
     let (wc, _) = config::load::<WorldConfig>("worlds", world_name)?;
-    let w = World::build(&wc, None)?;
+    let w = std::sync::Arc::new(World::build(&wc, None)?);
     let map = MapConfig { height: 3.0, ..MapConfig::default() };
     let cfg = PolicyConfig::default();
     let sc = SimConfig {

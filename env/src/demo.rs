@@ -32,7 +32,7 @@ pub fn run(
     let replace = out.is_dir() && marker.is_file();
     let dir = OutDir::create(out, replace)?;
     let (wc, _) = config::load::<WorldConfig>("worlds", DEFAULT_WORLD)?;
-    let world = World::build(&wc, None)?;
+    let world = std::sync::Arc::new(World::build(&wc, None)?);
     let map = crate::grid::MapConfig::default();
     let mk = |lidar: &str| -> Result<SimConfig> {
         Ok(SimConfig {
@@ -65,7 +65,7 @@ pub fn run(
 
     // FRONT vs LAT on the single cross (thesis Fig 5.1): the same 13 m, driven in husky mode.
     let (cw, _) = config::load::<WorldConfig>("worlds", "cross-single")?;
-    let cross = World::build(&cw, None)?;
+    let cross = std::sync::Arc::new(World::build(&cw, None)?);
     let mut fig51 = Vec::new();
     for (name, route) in [("FRONT", Route::Front(0)), ("LAT", Route::Lat(0))] {
         let mut sim = Sim::<3>::new(&cross, SimConfig { mode: Mode::Husky, noise: 0, ..mk("os1-16")? })?;

@@ -47,6 +47,12 @@ pub struct StepRow {
     pub q_all: f64,
     /// Q with the thesis's min–max normalization (`quality::q_minmax`).
     pub q_minmax: f64,
+    /// Q's parts (`quality::Summary`): mean COV over the observed U_occ cuboids, mean
+    /// 1 − L1/N over the observed U_empty ones, and their numbers.
+    pub q_occ: f64,
+    pub n_occ: usize,
+    pub q_empty: f64,
+    pub n_empty: usize,
     /// Distance travelled so far, metres.
     pub path_m: f64,
     /// Time of this step's decision (costmap, distances, policy), milliseconds.
@@ -70,7 +76,7 @@ pub fn roi_cuboid<const D: usize>(counts: [usize; D]) -> impl Fn(&[usize; D]) ->
 /// the simulation's map grid (share it between runs of one world).
 #[allow(clippy::too_many_arguments)]
 pub fn explore<const D: usize>(
-    world: &World,
+    world: &std::sync::Arc<World>,
     sim_cfg: SimConfig,
     policy: &mut dyn Policy<D>,
     policy_cfg: &PolicyConfig,
@@ -80,7 +86,7 @@ pub fn explore<const D: usize>(
     gt: &Grid<f32, D>,
 ) -> Result<Vec<StepRow>>
 where
-    for<'w> Sim<'w, D>: Project,
+    Sim<D>: Project,
 {
     let mut sim = Sim::<D>::new(world, sim_cfg)?;
     if gt.spec.shape != sim.map.spec.shape {
@@ -119,6 +125,10 @@ where
                 q_ahd: s.q_ahd,
                 q_all: s.q_all,
                 q_minmax: tracker.q_minmax(),
+                q_occ: s.q_occ,
+                n_occ: s.n_occ,
+                q_empty: s.q_empty,
+                n_empty: s.n_empty,
                 path_m,
                 decision_ms: ms,
                 goal_x: goal[0],

@@ -87,13 +87,13 @@ pub struct SimSummary {
 
 /// Write every `simulate` output into the folder `dir` (see README: simulate).
 pub fn write_sim<const D: usize>(
-    sim: &Sim<'_, D>,
+    sim: &Sim<D>,
     gt: &Grid<u8, D>,
     world_name: &str,
     dir: &Path,
 ) -> Result<SimSummary>
 where
-    for<'a> Sim<'a, D>: Project,
+    Sim<D>: Project,
 {
     let spec = sim.map.spec;
     let cfg = &sim.cfg.map;

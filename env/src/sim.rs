@@ -11,6 +11,7 @@ use crate::world::World;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
+use std::sync::Arc;
 
 /// What a simulation needs besides the world.
 #[derive(Clone, Debug)]
@@ -95,8 +96,8 @@ pub fn read_waypoints(path: &str) -> Result<Vec<[f32; 2]>> {
 }
 
 /// A running simulation in `D` dimensions (2 or 3).
-pub struct Sim<'w, const D: usize> {
-    pub world: &'w World,
+pub struct Sim<const D: usize> {
+    pub world: Arc<World>,
     pub cfg: SimConfig,
     pub lidar: Lidar,
     pub map: OccupancyMap<D>,
@@ -114,7 +115,7 @@ pub struct Sim<'w, const D: usize> {
     ticks: u64,
     /// The planning grid (`free_space`), computed on the first `run` and kept: the world
     /// does not change.
-    blocked: Option<std::sync::Arc<Grid<bool, 2>>>,
+    blocked: Option<Arc<Grid<bool, 2>>>,
 }
 
 /// Map grid of a world for a dimension: the window (and for 3D the height), origin aligned to
@@ -130,8 +131,9 @@ pub fn stats_spec<const D: usize>(world: &World, map: &MapConfig) -> GridSpec<D>
     GridSpec::new(std::array::from_fn(|a| s3.origin[a]), s3.res, std::array::from_fn(|a| s3.shape[a]))
 }
 
-impl<'w, const D: usize> Sim<'w, D> {
-    pub fn new(world: &'w World, cfg: SimConfig) -> Result<Self> {
+impl<const D: usize> Sim<D> {
+    /// A simulation in `world` (shared: the world never changes).
+    pub fn new(world: &Arc<World>, cfg: SimConfig) -> Result<Self> {
         assert!(D == 2 || D == 3);
         if D == 2 && !cfg.lidar.planar {
             return Err(Error::input(format!(
@@ -144,7 +146,7 @@ impl<'w, const D: usize> Sim<'w, D> {
         let stats = ViewpointStats::new(stats_spec(world, &cfg.map), cfg.map.rays_per_task);
         let c = &world.config;
         Ok(Sim {
-            world,
+            world: world.clone(),
             lidar: Lidar::new(cfg.lidar.clone()),
             map,
             stats,
@@ -164,7 +166,7 @@ impl<'w, const D: usize> Sim<'w, D> {
     /// The ground truth on this simulation's map grid: the 3D surface shell, or in 2D its
     /// layer at the lidar height (SPEC §1).
     pub fn ground_truth(&self) -> Grid<u8, D> {
-        let s3 = map_spec::<3>(self.world, &self.cfg.map);
+        let s3 = map_spec::<3>(&self.world, &self.cfg.map);
         let data = if D == 3 {
             self.world.ground_truth(&s3).data
         } else {
@@ -210,7 +212,7 @@ impl<'w, const D: usize> Sim<'w, D> {
         let blocked = match &self.blocked {
             Some(b) => b.clone(),
             None => {
-                let b = std::sync::Arc::new(free_space(self.world, &self.cfg.map, self.cfg.robot.radius));
+                let b = Arc::new(free_space(&self.world, &self.cfg.map, self.cfg.robot.radius));
                 self.blocked = Some(b.clone());
                 b
             }
@@ -374,13 +376,13 @@ pub trait Project {
     fn project(&self) -> TernaryGrid;
 }
 
-impl Project for Sim<'_, 3> {
+impl Project for Sim<3> {
     fn project(&self) -> TernaryGrid {
         TernaryGrid::from_map3(&self.map, &self.cfg.map)
     }
 }
 
-impl Project for Sim<'_, 2> {
+impl Project for Sim<2> {
     fn project(&self) -> TernaryGrid {
         TernaryGrid::from_map2(&self.map)
     }

@@ -100,8 +100,8 @@ fn never_seen_cuboids_have_the_clamped_surprisal_gain() {
     assert_eq!(hat.sigma_theta, 0.0, "one viewpoint");
 }
 
-fn world(name: &str) -> World {
-    World::build(&config::load::<WorldConfig>("worlds", name).unwrap().0, None).unwrap()
+fn world(name: &str) -> std::sync::Arc<World> {
+    std::sync::Arc::new(World::build(&config::load::<WorldConfig>("worlds", name).unwrap().0, None).unwrap())
 }
 
 fn sim_cfg(seed: u64) -> SimConfig {

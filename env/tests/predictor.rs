@@ -86,7 +86,9 @@ fn file_round_trip_and_bad_files() {
 
 #[test]
 fn incremental_heatmap_equals_a_full_recomputation() {
-    let w = World::build(&config::load::<WorldConfig>("worlds", "tree-sparse-1").unwrap().0, None).unwrap();
+    let w = std::sync::Arc::new(
+        World::build(&config::load::<WorldConfig>("worlds", "tree-sparse-1").unwrap().0, None).unwrap(),
+    );
     let cfg = SimConfig {
         lidar: config::load::<LidarConfig>("lidars", "os1-16").unwrap().0,
         map: MapConfig { height: 3.0, ..MapConfig::default() },

@@ -259,6 +259,9 @@ fn evaluate_and_q_on_a_2d_map() {
     assert!(close(s.q_all, (1.0 + 0.502) / 4.0, 1e-9));
     assert!(close(s.q_ahd, (1.0 + 0.502) / 2.0, 1e-9), "AHD 0 gives 1");
     assert_eq!((s.cuboids, s.observed), (4, 2));
+    // Q's parts: one observed U_occ cuboid (COV 1), one observed U_empty (1 − 0.498).
+    assert_eq!((s.n_occ, s.n_empty), (1, 1));
+    assert!(close(s.q_occ, 1.0, 1e-12) && close(s.q_empty, 0.502, 1e-9));
     // A region of interest keeps only some cuboids.
     assert_eq!(evaluate(&rec, &gt, 10, &cfg, |c| c[0] == 0).len(), 2);
 }

@@ -9,8 +9,8 @@ use sylva_env::sim::{Route, Sim, SimConfig};
 use sylva_env::stats::observed_means;
 use sylva_env::world::{World, WorldConfig};
 
-fn world(name: &str) -> World {
-    World::build(&config::load::<WorldConfig>("worlds", name).unwrap().0, None).unwrap()
+fn world(name: &str) -> std::sync::Arc<World> {
+    std::sync::Arc::new(World::build(&config::load::<WorldConfig>("worlds", name).unwrap().0, None).unwrap())
 }
 
 fn cfg(lidar: &str, mode: Mode, noise: usize, seed: u64) -> SimConfig {
@@ -26,7 +26,7 @@ fn cfg(lidar: &str, mode: Mode, noise: usize, seed: u64) -> SimConfig {
 }
 
 /// Means of (n_obs, n_Ω, σ_θ) over the asset's observed cuboids, and their count.
-fn asset_stats(w: &World, route: Route) -> ([f64; 3], usize) {
+fn asset_stats(w: &std::sync::Arc<World>, route: Route) -> ([f64; 3], usize) {
     let mut sim = Sim::<3>::new(w, cfg("os1-16", Mode::Teleport, 0, 1)).unwrap();
     sim.run(&route, |_, _| {}).unwrap();
     let gt = w.ground_truth(&sim.map.spec);
@@ -49,7 +49,7 @@ fn lat_sees_the_cross_from_more_directions_than_front() {
 }
 
 /// The bits of a finished simulation's map and statistics.
-fn fingerprint<const D: usize>(w: &World, lidar: &str, mode: Mode) -> (Vec<u32>, Vec<u32>) {
+fn fingerprint<const D: usize>(w: &std::sync::Arc<World>, lidar: &str, mode: Mode) -> (Vec<u32>, Vec<u32>) {
     let mut sim = Sim::<D>::new(w, cfg(lidar, mode, 2, 5)).unwrap();
     sim.run(&Route::Random(4), |_, _| {}).unwrap();
     let st: Vec<u32> = (0..sim.stats.spec.len())
@@ -61,7 +61,7 @@ fn fingerprint<const D: usize>(w: &World, lidar: &str, mode: Mode) -> (Vec<u32>,
     (sim.map.probabilities().iter().map(|v| v.to_bits()).collect(), st)
 }
 
-fn run_bytes(w: &World, threads: usize, dims: usize, mode: Mode) -> (Vec<u32>, Vec<u32>) {
+fn run_bytes(w: &std::sync::Arc<World>, threads: usize, dims: usize, mode: Mode) -> (Vec<u32>, Vec<u32>) {
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
     pool.install(|| {
         if dims == 3 { fingerprint::<3>(w, "os1-16", mode) } else { fingerprint::<2>(w, "planar-360", mode) }

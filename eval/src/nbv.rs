@@ -160,12 +160,12 @@ pub fn run(
     // Worlds and their ground truth, once each.
     let world_keys: Vec<(usize, u64)> =
         (0..cfg.worlds.len()).flat_map(|a| cfg.seeds.iter().map(move |&s| (a, s))).collect();
-    let worlds: Vec<Arc<(World, GroundTruth)>> = world_keys
+    let worlds: Vec<Arc<(Arc<World>, GroundTruth)>> = world_keys
         .par_iter()
-        .map(|&(a, s)| -> Result<Arc<(World, GroundTruth)>> {
+        .map(|&(a, s)| -> Result<Arc<(Arc<World>, GroundTruth)>> {
             let (wc, _) =
                 config::load::<WorldConfig>("worlds", &format!("{}-{}-1", cfg.worlds[a], cfg.sparsity))?;
-            let w = World::build(&wc, Some(s))?;
+            let w = Arc::new(World::build(&wc, Some(s))?);
             let sc = sim_config(cfg, &lidar, 0, 0);
             let gt = if cfg.dims == 3 {
                 GroundTruth::D3(to_f32(Sim::<3>::new(&w, sc)?.ground_truth()))
@@ -248,12 +248,15 @@ fn sim_config(cfg: &EvalNbvConfig, lidar: &LidarConfig, noise: usize, seed: u64)
 
 fn write_steps(path: &Path, cfg: &EvalNbvConfig, jobs: &[Job], results: &[Vec<StepRow>]) -> Result<()> {
     write_atomic(path, |w| {
-        writeln!(w, "policy,world,seed,noise,run,step,discovered,q,q_ahd,q_all,path_m,decision_ms,q_minmax")?;
+        writeln!(
+            w,
+            "policy,world,seed,noise,run,step,discovered,q,q_ahd,q_all,path_m,decision_ms,q_minmax,q_occ,n_occ,q_empty,n_empty"
+        )?;
         for (j, rows) in jobs.iter().zip(results) {
             for r in rows {
                 writeln!(
                     w,
-                    "{},{},{},{},{},{},{:.6},{:.6},{:.6},{:.6},{:.3},{:.3},{:.6}",
+                    "{},{},{},{},{},{},{:.6},{:.6},{:.6},{:.6},{:.3},{:.3},{:.6},{:.6},{},{:.6},{}",
                     j.policy.name(),
                     cfg.worlds[j.asset],
                     j.seed,
@@ -266,7 +269,11 @@ fn write_steps(path: &Path, cfg: &EvalNbvConfig, jobs: &[Job], results: &[Vec<St
                     r.q_all,
                     r.path_m,
                     r.decision_ms,
-                    r.q_minmax
+                    r.q_minmax,
+                    r.q_occ,
+                    r.n_occ,
+                    r.q_empty,
+                    r.n_empty
                 )?;
             }
         }
@@ -330,6 +337,12 @@ pub struct SummaryRow {
     pub decision_ms: f64,
     /// `q_auc` of the thesis's min–max normalized Q (report only).
     pub q_auc_minmax: f64,
+    /// `q_auc` of Q's two parts, mean COV over the observed U_occ cuboids and mean 1 − L1/N
+    /// over the observed U_empty ones (report only).
+    pub q_auc_occ: f64,
+    pub q_auc_empty: f64,
+    /// Mean share of U_occ among the observed cuboids at the end of a run.
+    pub occ_share: f64,
 }
 
 fn summarize(
@@ -361,6 +374,13 @@ fn summarize(
                 runs: runs.len(),
                 q_auc: runs.iter().map(|r| q_auc(r, stop)).sum::<f64>() / n,
                 q_auc_minmax: runs.iter().map(|r| auc(r, stop, |s| s.q_minmax)).sum::<f64>() / n,
+                q_auc_occ: runs.iter().map(|r| auc(r, stop, |s| s.q_occ)).sum::<f64>() / n,
+                q_auc_empty: runs.iter().map(|r| auc(r, stop, |s| s.q_empty)).sum::<f64>() / n,
+                occ_share: runs
+                    .iter()
+                    .map(|r| r.last().map_or(0.0, |s| s.n_occ as f64 / (s.n_occ + s.n_empty).max(1) as f64))
+                    .sum::<f64>()
+                    / n,
                 final_q: runs.iter().map(|r| r.last().unwrap().q).sum::<f64>() / n,
                 goals_to_70: (!reached.is_empty())
                     .then(|| reached.iter().sum::<f64>() / reached.len() as f64),
@@ -466,9 +486,9 @@ fn report(cfg: &EvalNbvConfig, label: &str, kinds: &[PolicyKind], rows: &[Summar
     let _ = writeln!(s, "\n## Statistics-based NBV against the baselines (thesis Fig 6.2)\n");
     let _ = writeln!(
         s,
-        "| world | best NBV (q_auc) | best baseline (q_auc) | mean NBV − mean baseline | the same with the thesis's min–max Q |"
+        "| world | best NBV (q_auc) | best baseline (q_auc) | mean NBV − mean baseline | the same with the thesis's min–max Q | U_occ part (mean COV): NBV, baseline | U_empty part (1 − L1/N): NBV, baseline | observed U_occ share |"
     );
-    let _ = writeln!(s, "|---|---|---|---|---|");
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|");
     let stat_policies: BTreeMap<&str, bool> = kinds.iter().map(|k| (k.name(), k.is_baseline())).collect();
     for w in &cfg.worlds {
         let here: Vec<&SummaryRow> = rows.iter().filter(|r| &r.world == w).collect();
@@ -489,9 +509,14 @@ fn report(cfg: &EvalNbvConfig, label: &str, kinds: &[PolicyKind], rows: &[Summar
         let (bb, bbq) = best(&base);
         let _ = writeln!(
             s,
-            "| {w} | {bn} ({bq:.4}) | {bb} ({bbq:.4}) | {:+.4} | {:+.4} |",
+            "| {w} | {bn} ({bq:.4}) | {bb} ({bbq:.4}) | {:+.4} | {:+.4} | {:.4}, {:.4} | {:.4}, {:.4} | {:.1} % |",
             mean(&nbv, |r| r.q_auc) - mean(&base, |r| r.q_auc),
-            mean(&nbv, |r| r.q_auc_minmax) - mean(&base, |r| r.q_auc_minmax)
+            mean(&nbv, |r| r.q_auc_minmax) - mean(&base, |r| r.q_auc_minmax),
+            mean(&nbv, |r| r.q_auc_occ),
+            mean(&base, |r| r.q_auc_occ),
+            mean(&nbv, |r| r.q_auc_empty),
+            mean(&base, |r| r.q_auc_empty),
+            100.0 * here.iter().map(|r| r.occ_share).sum::<f64>() / here.len() as f64,
         );
     }
     let _ = writeln!(

@@ -197,7 +197,7 @@ pub fn run(
     let mut cuboids: Vec<(usize, Vec<f32>)> = Vec::new();
     for (wi, name) in d.worlds.iter().enumerate() {
         let (wc, _) = config::load::<WorldConfig>("worlds", name)?;
-        let w = World::build(&wc, None)?;
+        let w = std::sync::Arc::new(World::build(&wc, None)?);
         let mut rng = ChaCha8Rng::seed_from_u64(d.seed);
         rng.set_stream(wi as u64);
         for cub in sample_cuboids(&w, d, d.cuboids_per_world, &mut rng) {
@@ -405,7 +405,7 @@ pub fn run(
     for (k, (wname, noise)) in runs.iter().enumerate() {
         progress("simulate", k, runs.len());
         let (wc, _) = config::load::<WorldConfig>("worlds", wname)?;
-        let w = World::build(&wc, None)?;
+        let w = std::sync::Arc::new(World::build(&wc, None)?);
         let map = MapConfig { res: d.res, cuboid: n, height: 3.0, ..MapConfig::default() };
         let sc = SimConfig {
             lidar: config::load::<LidarConfig>("lidars", "os1-16")?.0,

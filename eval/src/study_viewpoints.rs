@@ -168,7 +168,7 @@ fn experiment(id: usize, plan: &Plan, q: &QualityConfig, dims: usize) -> Result<
 fn experiment_d<const D: usize>(id: usize, plan: &Plan, q: &QualityConfig) -> Result<Vec<Row>> {
     let Plan { kind, world: name, noise, route, mode, seed } = plan.clone();
     let (wc, _) = config::load::<WorldConfig>("worlds", &name)?;
-    let w = World::build(&wc, None)?;
+    let w = std::sync::Arc::new(World::build(&wc, None)?);
     let map = MapConfig { height: 3.0, ..MapConfig::default() };
     let robot = RobotConfig::default();
     let route = match route {

@@ -373,6 +373,12 @@ pub struct Summary {
     pub q_all: f64,
     pub cuboids: usize,
     pub observed: usize,
+    /// Mean COV over the observed U_occ cuboids (Q's occupied part) and their number.
+    pub q_occ: f64,
+    pub n_occ: usize,
+    /// Mean 1 − L1/N over the observed U_empty cuboids (Q's empty part) and their number.
+    pub q_empty: f64,
+    pub n_empty: usize,
 }
 
 /// Q as the thesis writes eq 6.5: COV and L1 normalized by their minimum and maximum over the
@@ -410,7 +416,13 @@ pub fn summarize(cuboids: &[CuboidQuality], n_voxels: usize, worst_ahd: f64) -> 
     let obs: Vec<&CuboidQuality> = cuboids.iter().filter(|c| c.observed).collect();
     let mean =
         |it: &mut dyn Iterator<Item = f64>, n: usize| if n == 0 { 0.0 } else { it.sum::<f64>() / n as f64 };
+    let (occ, empty): (Vec<&CuboidQuality>, Vec<&CuboidQuality>) =
+        obs.iter().partition(|c| c.set == Set::Occ);
     Summary {
+        q_occ: mean(&mut occ.iter().map(|c| term(c, false)), occ.len()),
+        n_occ: occ.len(),
+        q_empty: mean(&mut empty.iter().map(|c| term(c, false)), empty.len()),
+        n_empty: empty.len(),
         q: mean(&mut obs.iter().map(|c| term(c, false)), obs.len()),
         q_ahd: mean(&mut obs.iter().map(|c| term(c, true)), obs.len()),
         q_all: mean(&mut cuboids.iter().map(|c| term(c, false)), cuboids.len()),
