@@ -228,6 +228,24 @@ enum BenchCmd {
         #[arg(long, default_value_t = 1000)]
         cuboids: usize,
     },
+    /// RL env steps per second: N envs stepped in parallel under random allowed actions.
+    Env {
+        #[arg(long)]
+        json: bool,
+        /// `coverage` or `quality`, or a task preset / file (`quality-2d`, my-task.toml).
+        #[arg(long, default_value = "quality")]
+        task: String,
+        /// `2d` or `3d` (with a task kind).
+        #[arg(long, default_value = "2d")]
+        dim: String,
+        #[arg(long, default_value_t = 64)]
+        envs: usize,
+        /// Env steps to time (over all envs).
+        #[arg(long, default_value_t = 20_000)]
+        steps: usize,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
     /// Time of one Next-Best-View decision over all candidates within the search range.
     Nbv {
         #[arg(long)]
@@ -400,6 +418,11 @@ fn run(cmd: Cmd) -> Result<()> {
         }
         Cmd::Bench { what: BenchCmd::Nbv { json, world, repeats } } => {
             print_json(&sylva_env::bench::bench_nbv(&world, repeats)?, json);
+            Ok(())
+        }
+        Cmd::Bench { what: BenchCmd::Env { json, task, dim, envs, steps, seed } } => {
+            let name = task_name(&task, &dim)?;
+            print_json(&sylva_env::bench::bench_env(&name, envs.max(1), steps.max(1), seed)?, json);
             Ok(())
         }
         Cmd::Bench { what: BenchCmd::Metrics { json, cuboids } } => {
@@ -635,4 +658,16 @@ fn quality(a: QualityArgs) -> Result<()> {
     }
     print!("{}", sylva_env::quality::table(&cubs, &sum));
     Ok(())
+}
+
+/// A task preset from `--task KIND --dim 2d|3d`, or `--task` a preset name / file as is.
+fn task_name(task: &str, dim: &str) -> sylva_env::Result<String> {
+    if task == "coverage" || task == "quality" {
+        match dim {
+            "2d" | "3d" => Ok(format!("{task}-{dim}")),
+            _ => Err(sylva_env::Error::input(format!("--dim {dim}: allowed 2d, 3d"))),
+        }
+    } else {
+        Ok(task.to_string())
+    }
 }

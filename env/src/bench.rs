@@ -388,3 +388,75 @@ pub fn bench_nbv(world_name: &str, repeats: usize) -> Result<NbvBench> {
         world: world_name.to_string(),
     })
 }
+
+/// `sylva bench env`: vectorised env steps per second under random allowed actions (episodes
+/// reset automatically, their resets counted in the time).
+#[derive(Debug, serde::Serialize)]
+pub struct EnvBench {
+    pub steps_per_s: f64,
+    pub task: String,
+    pub envs: usize,
+    pub threads: usize,
+    pub steps: usize,
+    /// Episodes that ended during the measured steps.
+    pub episodes_ended: usize,
+    /// Mean scans per env step.
+    pub scans_per_step: f64,
+}
+
+pub fn bench_env(task: &str, envs: usize, steps: usize, seed: u64) -> Result<EnvBench> {
+    use crate::task::{AnyEnv, AutoReset, TaskShared, VecEnv};
+    use rand::{RngExt, SeedableRng};
+    let (cfg, _) = crate::task::load(task)?;
+    let shared = TaskShared::new(cfg)?;
+    let list = (0..envs).map(|_| AnyEnv::new(shared.clone())).collect::<Result<Vec<_>>>()?;
+    let mut venv = VecEnv::new(list, AutoReset::NextStep)?;
+    let mut masks: Vec<[bool; 9]> = venv.reset(seed)?.iter().map(|i| i.action_mask).collect();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut act = |masks: &[[bool; 9]]| -> Vec<usize> {
+        masks
+            .iter()
+            .map(|m| {
+                let ok: Vec<usize> = (0..9).filter(|&a| m[a]).collect();
+                ok[rng.random_range(0..ok.len())]
+            })
+            .collect()
+    };
+    // Scans of each env's current episode.
+    let scans = |v: &VecEnv<AnyEnv>| -> Vec<usize> {
+        v.envs
+            .iter()
+            .map(|e| match e {
+                AnyEnv::D2(x) => x.ep.as_ref().map_or(0, |e| e.sim.trajectory.len()),
+                AnyEnv::D3(x) => x.ep.as_ref().map_or(0, |e| e.sim.trajectory.len()),
+            })
+            .collect()
+    };
+    // Warm-up: a few steps (first allocations, caches).
+    for _ in 0..5 {
+        let s = venv.step(&act(&masks))?;
+        masks = s.infos.iter().map(|i| i.action_mask).collect();
+    }
+    let rounds = steps.div_ceil(envs).max(1);
+    let (mut ended, mut scanned) = (0usize, 0usize);
+    let t = Instant::now();
+    for _ in 0..rounds {
+        let before = scans(&venv);
+        let s = venv.step(&act(&masks))?;
+        // A reset episode's scans are all new (its first scan belongs to the reset).
+        scanned += scans(&venv).iter().zip(&before).map(|(&a, &b)| if a >= b { a - b } else { a }).sum::<usize>();
+        ended += s.terminated.iter().zip(&s.truncated).filter(|(a, b)| **a || **b).count();
+        masks = s.infos.iter().map(|i| i.action_mask).collect();
+    }
+    let secs = t.elapsed().as_secs_f64();
+    let n = rounds * envs;
+    Ok(EnvBench {
+        steps_per_s: n as f64 / secs,
+        task: task.to_string(),
+        envs,
+        threads: rayon::current_num_threads(),
+        steps: n,
+        episodes_ended: ended,
+        scans_per_step: scanned as f64 / n as f64,
+    })
+}

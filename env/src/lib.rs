@@ -24,6 +24,7 @@ pub mod scans;
 pub mod sensor;
 pub mod sim;
 pub mod stats;
+pub mod task;
 pub mod world;
 
 pub use error::{Error, Result};

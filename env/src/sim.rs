@@ -107,7 +107,7 @@ pub struct Sim<const D: usize> {
     pub trajectory: Vec<TrajectoryRow>,
     /// Every scan's points (map frame, 3D) and origin, if `keep_scans`.
     pub scans: Vec<Scan<3>>,
-    /// Returned points integrated so far.
+    /// Points integrated so far (clearing rays of `max_range_clears` included).
     pub points: usize,
     rng: ChaCha8Rng,
     localization: [f32; 2],
@@ -181,17 +181,11 @@ impl<const D: usize> Sim<D> {
         let seed: u64 = self.rng.random();
         let scan = self.lidar.scan3(&self.world.scene, &self.pose, &est, seed, self.cfg.map.ground_filter_z);
         let origin: [f32; D] = std::array::from_fn(|a| scan.origin[a]);
-        let points: Vec<ScanPoint<D>> = if D == 3 {
-            scan.points
-                .iter()
-                .map(|p| ScanPoint { p: std::array::from_fn(|a| p.p[a]), ground: p.ground })
-                .collect()
-        } else {
-            scan.points
-                .iter()
-                .map(|p| ScanPoint { p: std::array::from_fn(|a| p.p[a]), ground: false })
-                .collect()
-        };
+        let points: Vec<ScanPoint<D>> = scan
+            .points
+            .iter()
+            .map(|p| ScanPoint { p: std::array::from_fn(|a| p.p[a]), ground: p.ground })
+            .collect();
         self.points += points.len();
         self.map.integrate(origin, &points);
         self.stats.integrate(origin, &points);

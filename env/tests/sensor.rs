@@ -68,8 +68,8 @@ fn os1_16_geometry_and_ranges_on_a_flat_ground() {
     for &v in &r[..512] {
         assert!((v - want).abs() < 1e-4, "{v} vs {want}");
     }
-    // Horizontal-ish upward channels see the walls beyond 20 m: no return (NaN).
-    assert!(r[15 * 512..].iter().all(|v| v.is_nan()));
+    // Horizontal-ish upward channels see the walls beyond 20 m: no return (+∞).
+    assert!(r[15 * 512..].iter().all(|&v| v == f32::INFINITY));
     let scan = lidar.scan3(&scene, &pose, &pose, 0, 0.15);
     assert!(scan.points.iter().filter(|p| p.p[2] < 0.15).all(|p| p.ground));
     assert!(scan.points.iter().all(|p| (p.p[2] < 0.15) == p.ground));

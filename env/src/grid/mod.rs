@@ -7,7 +7,7 @@ mod projection;
 mod traversal;
 
 pub use map::{LOGODDS_SCALE, MapConfig, OccupancyMap, ScanPoint, SensorModel, logit, sigmoid};
-pub use projection::{Cell, NEIGHBOURS8, TernaryGrid, cell_at as projection_cell};
+pub use projection::{Cell, NEIGHBOURS8, TernaryGrid, cell_at as projection_cell, ground_band, ground_cell};
 pub use traversal::traverse;
 
 /// Geometry of a dense axis-aligned grid: min corner, cell size, cells per axis.

@@ -24,40 +24,18 @@ impl TernaryGrid {
     /// unknown otherwise.
     pub fn from_map3(map: &OccupancyMap<3>, cfg: &MapConfig) -> Self {
         let spec = ground_spec(&map.spec);
-        let nz = map.spec.shape[2];
-        let layer = |z: f32| (((z - map.spec.origin[2]) / map.spec.res).round().max(0.0) as usize).min(nz);
-        let (k_band, k_top) = (layer(cfg.band_min), layer(cfg.robot_height));
+        let band = ground_band(map, cfg);
         Grid::from_fn(spec, |c| {
             let [i, j] = spec.unlinear(c);
-            let mut known = false;
-            for k in 0..k_top {
-                if map.is_known_at([i, j, k]) {
-                    known = true;
-                    if k >= k_band && map.logodds_at([i, j, k]) > 0.0 {
-                        return Cell::Occupied;
-                    }
-                }
-            }
-            if known { Cell::Free } else { Cell::Unknown }
+            ground_cell(map, i, j, band)
         })
     }
 
     /// A 2D map is its own projection.
     pub fn from_map2(map: &OccupancyMap<2>) -> Self {
-        Grid::from_fn(map.spec, |i| {
-            let c = map.spec.unlinear(i);
-            if !map.is_known_at(c) {
-                Cell::Unknown
-            } else {
-                let l = map.logodds_at(c);
-                if l > 0.0 {
-                    Cell::Occupied
-                } else if l < 0.0 {
-                    Cell::Free
-                } else {
-                    Cell::Unknown
-                }
-            }
+        Grid::from_fn(map.spec, |c| {
+            let [i, j] = map.spec.unlinear(c);
+            ground_cell(map, i, j, [0, 0])
         })
     }
 
@@ -129,6 +107,50 @@ impl TernaryGrid {
         }
         if total == 0 { 0.0 } else { known as f64 / total as f64 }
     }
+}
+
+/// The layers [band_min, robot_height) of a 3D map's obstacle band and the top of its known
+/// test, `[k_band, k_top)` (SPEC §3); unused in 2D.
+pub fn ground_band<const D: usize>(map: &OccupancyMap<D>, cfg: &MapConfig) -> [usize; 2] {
+    if D < 3 {
+        return [0, 0];
+    }
+    let nz = map.spec.shape[2];
+    let layer = |z: f32| (((z - map.spec.origin[2]) / map.spec.res).round().max(0.0) as usize).min(nz);
+    [layer(cfg.band_min), layer(cfg.robot_height)]
+}
+
+/// The ground projection's state of cell (i, j) of a map (SPEC §3): in 3D, occupied if a voxel
+/// of the column in layers `band` is occupied (log-odds > 0), free if any voxel below the top
+/// of the band is known; in 2D the pixel's own state (a known pixel at log-odds 0 is unknown).
+/// The one rule of `TernaryGrid::from_map3`/`from_map2` and of the RL env's incremental view.
+#[inline]
+pub fn ground_cell<const D: usize>(map: &OccupancyMap<D>, i: usize, j: usize, band: [usize; 2]) -> Cell {
+    if D == 2 {
+        let c: [usize; D] = std::array::from_fn(|a| [i, j][a]);
+        if !map.is_known_at(c) {
+            return Cell::Unknown;
+        }
+        let l = map.logodds_at(c);
+        return if l > 0.0 {
+            Cell::Occupied
+        } else if l < 0.0 {
+            Cell::Free
+        } else {
+            Cell::Unknown
+        };
+    }
+    let mut known = false;
+    for k in 0..band[1] {
+        let c: [usize; D] = std::array::from_fn(|a| [i, j, k][a]);
+        if map.is_known_at(c) {
+            known = true;
+            if k >= band[0] && map.logodds_at(c) > 0.0 {
+                return Cell::Occupied;
+            }
+        }
+    }
+    if known { Cell::Free } else { Cell::Unknown }
 }
 
 /// Cell of a point in a 2D spec, if inside.

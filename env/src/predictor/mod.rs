@@ -205,8 +205,13 @@ pub struct Heatmap {
 }
 
 impl Heatmap {
-    pub fn new(stats_spec: &GridSpec<3>) -> Heatmap {
-        let spec = crate::grid::ground_spec(stats_spec);
+    /// The heatmap of a statistics grid's ground layer (2D: the grid itself).
+    pub fn new<const D: usize>(stats_spec: &GridSpec<D>) -> Heatmap {
+        let spec = GridSpec::new(
+            [stats_spec.origin[0], stats_spec.origin[1]],
+            stats_spec.res,
+            [stats_spec.shape[0], stats_spec.shape[1]],
+        );
         Heatmap { values: vec![0.0; spec.len()], seen: vec![0; spec.len()], spec }
     }
 
@@ -214,29 +219,30 @@ impl Heatmap {
     /// statistics grid, decide U_occ: a voxel with p > `threshold` in the cuboid; O(1) when the
     /// map tracks that threshold, `OccupancyMap::track_above`). Returns the number of cuboids
     /// recomputed.
-    pub fn update(
+    pub fn update<const D: usize>(
         &mut self,
         pred: &Predictor,
-        stats: &ViewpointStats<3>,
-        map: &OccupancyMap<3>,
+        stats: &ViewpointStats<D>,
+        map: &OccupancyMap<D>,
         threshold: f32,
         max_range: f32,
     ) -> usize {
         let mut changed = 0;
         let n = (stats.spec.res / map.spec.res).round() as usize;
-        let t = OccupancyMap::<3>::quantize(threshold);
+        let t = OccupancyMap::<D>::quantize(threshold);
         for c in 0..self.spec.len() {
             let [i, j] = self.spec.unlinear(c);
-            let si = stats.spec.linear([i, j, 0]);
+            let cub: [usize; D] = std::array::from_fn(|a| [i, j, 0][a]);
+            let si = stats.spec.linear(cub);
             let stamp = stats.last_update(si);
             if stamp == self.seen[c] {
                 continue;
             }
             self.seen[c] = stamp;
             changed += 1;
-            let occupied = match map.above_in([i, j, 0], n, threshold) {
+            let occupied = match map.above_in(cub, n, threshold) {
                 Some(count) => count > 0,
-                None => map.any_exceeds_in([i * n, j * n, 0], [(i + 1) * n, (j + 1) * n, n], t),
+                None => map.any_exceeds_in(cub.map(|v| v * n), cub.map(|v| (v + 1) * n), t),
             };
             self.values[c] = pred.quality(&stats.get(si), occupied, max_range);
         }

@@ -38,6 +38,13 @@ pub struct LidarConfig {
     pub planar: bool,
     #[serde(default)]
     pub range_noise: RangeNoise,
+    /// A beam with no return within `max_range` clears the map up to `max_range` (misses all
+    /// the way, end voxel included, and the statistics updated like any ray), as 2D laser
+    /// mappers treat max-range readings (gmapping's `maxUrange`, costmap_2d's clearing). Off by
+    /// default: SPEC §2 says such a ray updates nothing, which in 3D the ground returns make up
+    /// for but in a 2D world leaves open space unknown forever (README, "Choices").
+    #[serde(default)]
+    pub max_range_clears: bool,
 }
 
 impl crate::config::Validate for LidarConfig {
@@ -99,8 +106,9 @@ impl Lidar {
         self.dirs.len()
     }
 
-    /// Cast every beam from the true pose and return noisy ranges (NaN: no return), in beam
-    /// order. `seed` fixes the noise of this scan.
+    /// Cast every beam from the true pose and return noisy ranges in beam order: +∞ where
+    /// nothing lies within the max range, NaN where the surface is closer than the min range.
+    /// `seed` fixes the noise of this scan.
     pub fn ranges(&self, scene: &Scene, truth: &Pose, seed: u64) -> Vec<f32> {
         let cfg = &self.config;
         let origin = [truth.x, truth.y, truth.z + cfg.height];
@@ -113,7 +121,8 @@ impl Lidar {
                     let w = [c * d[0] - s * d[1], s * d[0] + c * d[1], d[2]];
                     match scene.cast(origin, w, cfg.max_range) {
                         Some(r0) if r0 > cfg.min_range => cfg.range_noise.apply(r0, cfg.min_range, &mut rng),
-                        _ => f32::NAN,
+                        Some(_) => f32::NAN,
+                        None => f32::INFINITY,
                     }
                 })
                 .collect::<Vec<f32>>()
@@ -127,23 +136,28 @@ impl Lidar {
         }
     }
 
-    /// Points (map frame, placed with the estimated pose) of a 3D scan.
+    /// Points (map frame, placed with the estimated pose) of a 3D scan. A clearing ray
+    /// (`max_range_clears`) is a point at the max range flagged like a ground return: misses
+    /// only.
     pub fn scan3(&self, scene: &Scene, truth: &Pose, est: &Pose, seed: u64, ground_z: f32) -> Scan<3> {
         let ranges = self.ranges(scene, truth, seed);
         let origin = [est.x, est.y, est.z + self.config.height];
         let (s, c) = est.yaw.sin_cos();
+        let clears = self.config.max_range_clears;
         let points = self
             .dirs
             .iter()
             .zip(&ranges)
-            .filter(|(_, r)| !r.is_nan())
+            .filter(|(_, r)| r.is_finite() || (clears && **r == f32::INFINITY))
             .map(|(d, &r)| {
+                let clearing = r == f32::INFINITY;
+                let r = if clearing { self.config.max_range } else { r };
                 let p = [
                     origin[0] + r * (c * d[0] - s * d[1]),
                     origin[1] + r * (s * d[0] + c * d[1]),
                     origin[2] + r * d[2],
                 ];
-                ScanPoint { p, ground: p[2] < ground_z }
+                ScanPoint { p, ground: clearing || p[2] < ground_z }
             })
             .collect();
         Scan { origin, points }

@@ -4,7 +4,7 @@
 
 use super::Mesh;
 use parry3d::math::Vec3;
-use parry3d::query::{Ray, RayCast};
+use parry3d::query::{PointQuery, Ray, RayCast};
 use parry3d::shape::TriMesh;
 
 pub struct Scene {
@@ -55,5 +55,19 @@ impl Scene {
             }
         }
         hit.then_some(t)
+    }
+
+    /// Whether a robot of `radius` standing at `p` is clear of the walls and of every asset
+    /// surface, tested at the heights `zs` (the robot's body).
+    pub fn clear_of(&self, p: [f32; 2], radius: f32, zs: &[f32]) -> bool {
+        if p[0].abs() > self.half - radius || p[1].abs() > self.half - radius {
+            return false;
+        }
+        match &self.assets {
+            None => true,
+            Some(m) => zs.iter().all(|&z| {
+                m.project_local_point_with_max_dist(Vec3::new(p[0], p[1], z), false, radius).is_none()
+            }),
+        }
     }
 }

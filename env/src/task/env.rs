@@ -1,0 +1,580 @@
+//! The exploration env of SPEC §10: a robot on the 1 m ground cells of a procedural world, its
+//! lidar building the map and the viewpoint statistics, the predicted-quality heatmap as the
+//! `quality` reward and newly discovered ground as the `coverage` reward.
+//!
+//! The 1 m view (unknown / free / lethal, as `policy::Costmap` defines it) and the discovered
+//! ratio are kept incrementally: after a step only the ground cells whose statistics a ray
+//! touched are recomputed (the statistics grid is the cuboid grid, walked along the same rays as
+//! the map, so its per-cell stamps name every cell whose map pixels may have changed). Tests
+//! check it against the full projection.
+
+use super::{BoxSpace, Discrete, Env, Info, N_ACTIONS, ResetOptions, TaskConfig, TaskKind, Transition};
+use crate::config;
+use crate::error::{Error, Result};
+use crate::grid::{Cell, Grid, GridSpec, NEIGHBOURS8, OccupancyMap, ground_band, ground_cell};
+use crate::predictor::{Heatmap, Predictor};
+use crate::robot::Mode;
+use crate::sensor::LidarConfig;
+use crate::sim::{Sim, SimConfig};
+use crate::stats::ViewpointStats;
+use crate::world::{World, WorldConfig};
+use std::sync::Arc;
+
+/// Heights (m) at which a move's samples are tested against the world's true obstacles.
+const BODY_Z: [f32; 3] = [0.15, 0.45, 0.75];
+
+/// Everything an env needs that does not change between episodes; shared by a VecEnv's envs.
+pub struct TaskShared {
+    pub cfg: TaskConfig,
+    pub lidar: LidarConfig,
+    pub worlds: Vec<WorldConfig>,
+    pub predictor: Predictor,
+}
+
+impl TaskShared {
+    pub fn new(cfg: TaskConfig) -> Result<Arc<TaskShared>> {
+        let lidar = config::load::<LidarConfig>("lidars", &cfg.lidar)?.0;
+        if (cfg.dims == 2) != lidar.planar {
+            return Err(Error::input(format!(
+                "task `lidar` = `{}`: a {}D task needs a {} lidar",
+                cfg.lidar,
+                cfg.dims,
+                if cfg.dims == 2 { "planar" } else { "3D (non-planar)" }
+            )));
+        }
+        let worlds = cfg
+            .worlds
+            .iter()
+            .map(|w| Ok(config::load::<WorldConfig>("worlds", &format!("{w}-{}-1", cfg.sparsity))?.0))
+            .collect::<Result<Vec<_>>>()?;
+        let predictor = match &cfg.predictor {
+            Some(name) => Predictor::load_named(name)?,
+            None => Predictor::builtin(cfg.dims),
+        };
+        if predictor.dims != cfg.dims {
+            return Err(Error::input(format!(
+                "task `predictor`: a {}D predictor for a {}D task",
+                predictor.dims, cfg.dims
+            )));
+        }
+        Ok(Arc::new(TaskShared { cfg, lidar, worlds, predictor }))
+    }
+}
+
+/// The 1 m ground view, kept up to date incrementally.
+pub struct GroundView {
+    pub spec: GridSpec<2>,
+    /// Per 1 m cell: `Occupied` = lethal (the robot cannot stand at its centre), `Free` (at
+    /// least `min_known` of its map cells known), else `Unknown` — `policy::Costmap`'s rule.
+    pub cells: Vec<Cell>,
+    /// The map's ground projection (SPEC §3), cached.
+    pub fine: Grid<Cell, 2>,
+    known: Vec<u32>,
+    occupied: Vec<u32>,
+    seen: Vec<u32>,
+    mark: Vec<u32>,
+    epoch: u32,
+    k: usize,
+    band: [usize; 2],
+    disk: Vec<(i64, i64)>,
+    /// How many rings of 1 m cells an occupied map cell's inflation reaches.
+    reach: i64,
+    min_known: f64,
+    /// Known map cells in the region of interest (all but the outer ring of 1 m cells).
+    roi_known: u64,
+    roi_total: u64,
+}
+
+impl GroundView {
+    fn new<const D: usize>(map: &OccupancyMap<D>, stats: &ViewpointStats<D>, cfg: &TaskConfig) -> Self {
+        let spec = GridSpec::new([stats.spec.origin[0], stats.spec.origin[1]], stats.spec.res, [
+            stats.spec.shape[0],
+            stats.spec.shape[1],
+        ]);
+        let fine_spec = GridSpec::new([map.spec.origin[0], map.spec.origin[1]], map.spec.res, [
+            map.spec.shape[0],
+            map.spec.shape[1],
+        ]);
+        let k = (spec.res / fine_spec.res).round() as usize;
+        let r = cfg.robot.radius / fine_spec.res;
+        let ri = r.floor() as i64;
+        // The same offsets as `TernaryGrid::inflate`.
+        let disk = (-ri..=ri)
+            .flat_map(|di| (-ri..=ri).map(move |dj| (di, dj)))
+            .filter(|&(di, dj)| ((di * di + dj * dj) as f32) <= r * r + 1e-4)
+            .collect();
+        let [nx, ny] = spec.shape;
+        let roi_cells = nx.saturating_sub(2) * ny.saturating_sub(2);
+        GroundView {
+            spec,
+            cells: vec![Cell::Unknown; spec.len()],
+            fine: Grid::filled(fine_spec, Cell::Unknown),
+            known: vec![0; spec.len()],
+            occupied: vec![0; spec.len()],
+            seen: vec![0; spec.len()],
+            mark: vec![0; spec.len()],
+            epoch: 0,
+            k,
+            band: ground_band(map, &cfg.map),
+            disk,
+            reach: ri / k as i64 + 1,
+            min_known: cfg.policy.min_known,
+            roi_known: 0,
+            roi_total: (roi_cells * k * k) as u64,
+        }
+    }
+
+    fn in_roi(&self, c: [usize; 2]) -> bool {
+        let [nx, ny] = self.spec.shape;
+        c[0] >= 1 && c[1] >= 1 && c[0] + 1 < nx && c[1] + 1 < ny
+    }
+
+    /// Recompute the cells whose statistics changed since the last update.
+    fn update<const D: usize>(&mut self, map: &OccupancyMap<D>, stats: &ViewpointStats<D>) {
+        self.epoch += 1;
+        let (k, [fx, fy]) = (self.k, self.fine.spec.shape);
+        let mut dirty = Vec::new();
+        for c in 0..self.spec.len() {
+            let [i, j] = self.spec.unlinear(c);
+            let sc: [usize; D] = std::array::from_fn(|a| [i, j, 0][a]);
+            let stamp = stats.last_update(stats.spec.linear(sc));
+            if stamp == self.seen[c] {
+                continue;
+            }
+            self.seen[c] = stamp;
+            let (mut known, mut occupied) = (0u32, 0u32);
+            for a in i * k..((i + 1) * k).min(fx) {
+                for b in j * k..((j + 1) * k).min(fy) {
+                    let v = ground_cell(map, a, b, self.band);
+                    self.fine.data[a * fy + b] = v;
+                    known += (v != Cell::Unknown) as u32;
+                    occupied += (v == Cell::Occupied) as u32;
+                }
+            }
+            if self.in_roi([i, j]) {
+                self.roi_known = self.roi_known - self.known[c] as u64 + known as u64;
+            }
+            self.known[c] = known;
+            self.occupied[c] = occupied;
+            let [nx, ny] = self.spec.shape.map(|v| v as i64);
+            for di in -self.reach..=self.reach {
+                for dj in -self.reach..=self.reach {
+                    let (a, b) = (i as i64 + di, j as i64 + dj);
+                    if a >= 0 && b >= 0 && a < nx && b < ny {
+                        let n = (a * ny + b) as usize;
+                        if self.mark[n] != self.epoch {
+                            self.mark[n] = self.epoch;
+                            dirty.push(n);
+                        }
+                    }
+                }
+            }
+        }
+        for c in dirty {
+            self.cells[c] = self.state(c);
+        }
+    }
+
+    fn state(&self, c: usize) -> Cell {
+        let [i, j] = self.spec.unlinear(c);
+        let k = self.k;
+        let [fx, fy] = self.fine.spec.shape;
+        let centre = [(i * k + k / 2).min(fx - 1) as i64, (j * k + k / 2).min(fy - 1) as i64];
+        // Lethal needs an occupied map cell nearby: skip the disk where none is.
+        let [nx, ny] = self.spec.shape.map(|v| v as i64);
+        let mut near = false;
+        for di in -self.reach..=self.reach {
+            for dj in -self.reach..=self.reach {
+                let (a, b) = (i as i64 + di, j as i64 + dj);
+                near |= a >= 0 && b >= 0 && a < nx && b < ny && self.occupied[(a * ny + b) as usize] > 0;
+            }
+        }
+        if near {
+            let lethal = self.disk.iter().any(|&(di, dj)| {
+                let (a, b) = (centre[0] + di, centre[1] + dj);
+                a >= 0
+                    && b >= 0
+                    && a < fx as i64
+                    && b < fy as i64
+                    && self.fine.data[(a * fy as i64 + b) as usize] == Cell::Occupied
+            });
+            if lethal {
+                return Cell::Occupied;
+            }
+        }
+        let total = (((i + 1) * k).min(fx) - i * k) * (((j + 1) * k).min(fy) - j * k);
+        if total > 0 && self.known[c] as f64 >= self.min_known * total as f64 { Cell::Free } else { Cell::Unknown }
+    }
+
+    /// Share of the region of interest's ground known (equals
+    /// `TernaryGrid::discovered_ratio` over `export::roi`).
+    pub fn discovered(&self) -> f64 {
+        if self.roi_total == 0 { 0.0 } else { self.roi_known as f64 / self.roi_total as f64 }
+    }
+
+    /// Known map cells of the region of interest.
+    pub fn roi_known(&self) -> u64 {
+        self.roi_known
+    }
+}
+
+/// One episode's state.
+pub struct Episode<const D: usize> {
+    pub sim: Sim<D>,
+    pub heat: Heatmap,
+    pub view: GroundView,
+    pub cell: [usize; 2],
+    pub step: usize,
+    pub done: bool,
+    pub ret: f64,
+    pub asset: usize,
+    pub world_seed: u64,
+    /// The robot's cells, one per step (the start first).
+    pub trail: Vec<[usize; 2]>,
+    pub collision: bool,
+}
+
+/// The exploration env in `D` dimensions (2 or 3).
+pub struct ExploreEnv<const D: usize> {
+    pub shared: Arc<TaskShared>,
+    /// Episodes started; `reset(None)` derives the next seed from the last one and this.
+    episodes: u64,
+    last_seed: u64,
+    pub ep: Option<Episode<D>>,
+}
+
+/// A SplitMix64 step: well-mixed seeds from counters.
+pub(crate) fn mix(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+impl<const D: usize> ExploreEnv<D> {
+    pub fn new(shared: Arc<TaskShared>) -> Result<Self> {
+        if shared.cfg.dims != D {
+            return Err(Error::input(format!("a {}D task in a {D}D env", shared.cfg.dims)));
+        }
+        Ok(ExploreEnv { shared, episodes: 0, last_seed: 0, ep: None })
+    }
+
+    pub fn cfg(&self) -> &TaskConfig {
+        &self.shared.cfg
+    }
+
+    fn spec(&self) -> GridSpec<2> {
+        match &self.ep {
+            Some(e) => e.view.spec,
+            None => {
+                let w = &self.shared.worlds[0];
+                let n = (w.size / self.shared.cfg.map.cuboid_size()).round() as usize;
+                GridSpec::new([-w.size / 2.0; 2], self.shared.cfg.map.cuboid_size(), [n, n])
+            }
+        }
+    }
+
+    fn info(&self) -> Info {
+        let e = self.ep.as_ref().expect("an episode");
+        Info {
+            action_mask: self.action_mask(),
+            discovered: e.view.discovered(),
+            heatmap_total: e.heat.total(),
+            collision: e.collision,
+            step: e.step,
+            cell: e.cell,
+            position: [e.sim.pose.x, e.sim.pose.y],
+            asset: e.asset,
+            world_seed: e.world_seed,
+            episode_return: e.ret,
+        }
+    }
+
+    /// The target cell of move `a` (1..=8) from the robot's cell, if inside the grid.
+    fn target(&self, a: usize) -> Option<[usize; 2]> {
+        let e = self.ep.as_ref()?;
+        let (di, dj) = NEIGHBOURS8[a - 1];
+        let (x, y) = (e.cell[0] as i64 + di, e.cell[1] as i64 + dj);
+        let [nx, ny] = e.view.spec.shape.map(|v| v as i64);
+        (x >= 0 && y >= 0 && x < nx && y < ny).then_some([x as usize, y as usize])
+    }
+
+    /// Stay, and every move into a known free 1 m cell.
+    pub fn action_mask(&self) -> [bool; N_ACTIONS] {
+        let mut m = [false; N_ACTIONS];
+        m[0] = true;
+        if let Some(e) = &self.ep {
+            for a in 1..N_ACTIONS {
+                m[a] = self.target(a).is_some_and(|t| e.view.cells[e.view.spec.linear(t)] == Cell::Free);
+            }
+        }
+        m
+    }
+
+    fn refresh(&mut self) {
+        let pred = &self.shared.predictor;
+        let cfg = &self.shared.cfg;
+        let e = self.ep.as_mut().expect("an episode");
+        e.view.update(&e.sim.map, &e.sim.stats);
+        e.heat.update(pred, &e.sim.stats, &e.sim.map, cfg.policy.occupied_threshold, self.shared.lidar.max_range);
+    }
+
+    /// Write the observation (C × H × W, row = x index, column = y index).
+    pub fn observe(&self, out: &mut [f32]) {
+        let e = self.ep.as_ref().expect("an episode");
+        let n = e.view.spec.len();
+        assert_eq!(out.len(), self.shared.cfg.channels() * n, "observation buffer size");
+        out[..n].copy_from_slice(&e.heat.values);
+        for (o, c) in out[n..2 * n].iter_mut().zip(&e.view.cells) {
+            *o = match c {
+                Cell::Free => 0.0,
+                Cell::Unknown => 0.5,
+                Cell::Occupied => 1.0,
+            };
+        }
+        out[2 * n..3 * n].fill(0.0);
+        out[2 * n + e.view.spec.linear(e.cell)] = 1.0;
+        if self.shared.cfg.observation.stat_channels {
+            let stats = &e.sim.stats;
+            let ln_max = (1.0 + self.shared.cfg.observation.n_obs_max).ln();
+            let range = self.shared.lidar.max_range;
+            for c in 0..n {
+                let [i, j] = e.view.spec.unlinear(c);
+                let sc: [usize; D] = std::array::from_fn(|a| [i, j, 0][a]);
+                let s = stats.get(stats.spec.linear(sc));
+                out[3 * n + c] = ((1.0 + s.n_obs as f32).ln() / ln_max).min(1.0);
+                out[4 * n + c] = if s.r_min.is_finite() { (s.r_min / range).min(1.0) } else { 1.0 };
+                out[5 * n + c] = s.n_omega as f32 / 32.0;
+                out[6 * n + c] = s.sigma_theta.clamp(0.0, 1.0);
+            }
+        }
+    }
+
+    /// The robot at `p` is clear of the world's true obstacles.
+    fn clear(&self, p: [f32; 2]) -> bool {
+        let e = self.ep.as_ref().expect("an episode");
+        e.sim.world.scene.clear_of(p, self.shared.cfg.robot.radius, &BODY_Z)
+    }
+
+    /// The task's measure of the current state (its increase is the reward).
+    fn measure(&self) -> f64 {
+        let e = self.ep.as_ref().expect("an episode");
+        match self.shared.cfg.task {
+            TaskKind::Quality => e.heat.total(),
+            TaskKind::Coverage => {
+                let r = e.view.fine.spec.res as f64;
+                e.view.roi_known() as f64 * r * r
+            }
+        }
+    }
+}
+
+impl<const D: usize> Env for ExploreEnv<D> {
+    fn action_space(&self) -> Discrete {
+        Discrete { n: N_ACTIONS }
+    }
+
+    fn observation_space(&self) -> BoxSpace {
+        let s = self.spec();
+        BoxSpace { shape: vec![self.shared.cfg.channels(), s.shape[0], s.shape[1]], low: 0.0, high: 1.0 }
+    }
+
+    fn reset_into(&mut self, seed: Option<u64>, options: &ResetOptions, obs: &mut [f32]) -> Result<Info> {
+        let seed = seed.unwrap_or_else(|| mix(self.last_seed ^ mix(self.episodes)));
+        self.episodes += 1;
+        self.last_seed = seed;
+        let sh = self.shared.clone();
+        let cfg = &sh.cfg;
+        let asset = match options.asset {
+            Some(a) if a < sh.worlds.len() => a,
+            Some(a) => {
+                return Err(Error::input(format!(
+                    "reset option asset = {a} (allowed 0..{}: {:?})",
+                    sh.worlds.len(),
+                    cfg.worlds
+                )));
+            }
+            None => (mix(seed ^ 0xA55E7) % sh.worlds.len() as u64) as usize,
+        };
+        // A placement seed whose cluster process fails to place every asset is skipped for the
+        // next one derived from the episode seed (deterministic).
+        let (world_seed, world) = match options.world_seed {
+            Some(s) => (s, World::build(&sh.worlds[asset], Some(s))?),
+            None => {
+                let mut tries = (0..64u64).map(|k| mix(seed ^ 0x5EED ^ mix(k)));
+                loop {
+                    let Some(s) = tries.next() else {
+                        return Err(Error::input(format!(
+                            "no placement of world `{}` succeeded for episode seed {seed}",
+                            cfg.worlds[asset]
+                        )));
+                    };
+                    if let Ok(w) = World::build(&sh.worlds[asset], Some(s)) {
+                        break (s, w);
+                    }
+                }
+            }
+        };
+        let world = Arc::new(world);
+        let sim_cfg = SimConfig {
+            lidar: sh.lidar.clone(),
+            map: cfg.map.clone(),
+            robot: cfg.robot.clone(),
+            noise: cfg.noise,
+            mode: cfg.control,
+            seed: mix(seed ^ 0x51A),
+            keep_scans: false,
+        };
+        let mut sim = Sim::<D>::new(&world, sim_cfg)?;
+        sim.map.track_above(cfg.map.cuboid, cfg.policy.occupied_threshold);
+        let heat = Heatmap::new(&sim.stats.spec);
+        let view = GroundView::new(&sim.map, &sim.stats, cfg);
+        let cell = crate::grid::projection_cell(&view.spec, [sim.pose.x, sim.pose.y])
+            .ok_or_else(|| Error::input("the world's start lies outside its grid"))?;
+        // Start at the cell's centre, so that every step moves between centres.
+        let c = view.spec.centre(cell);
+        sim.pose.x = c[0];
+        sim.pose.y = c[1];
+        sim.scan();
+        self.ep = Some(Episode {
+            sim,
+            heat,
+            view,
+            cell,
+            step: 0,
+            done: false,
+            ret: 0.0,
+            asset,
+            world_seed,
+            trail: vec![cell],
+            collision: false,
+        });
+        self.refresh();
+        self.observe(obs);
+        Ok(self.info())
+    }
+
+    fn step_into(&mut self, action: usize, obs: &mut [f32]) -> Result<Transition> {
+        if action >= N_ACTIONS {
+            return Err(Error::input(format!("action {action} is out of range (allowed 0..{N_ACTIONS})")));
+        }
+        match &self.ep {
+            None => return Err(Error::input("step before reset")),
+            Some(e) if e.done => return Err(Error::input("step after the episode ended: call reset")),
+            _ => {}
+        }
+        let before = self.measure();
+        let allowed = self.action_mask()[action];
+        let target = if action == 0 { None } else { self.target(action) };
+        let sh = self.shared.clone();
+        let cfg = &sh.cfg;
+        // The move's samples, every `teleport_step` along the segment between cell centres.
+        let mut collision = !allowed;
+        let mut samples = Vec::new();
+        if let (true, Some(t)) = (allowed, target) {
+            let e = self.ep.as_ref().unwrap();
+            let from = [e.sim.pose.x, e.sim.pose.y];
+            let to = e.view.spec.centre(t);
+            let len = crate::robot::husky::dist(from, to);
+            let n = (len / cfg.robot.teleport_step).ceil().max(1.0) as usize;
+            samples = (1..=n)
+                .map(|s| {
+                    let f = s as f32 / n as f32;
+                    [from[0] + f * (to[0] - from[0]), from[1] + f * (to[1] - from[1])]
+                })
+                .collect();
+            collision = !samples.iter().all(|&p| self.clear(p));
+        }
+        {
+            let e = self.ep.as_mut().unwrap();
+            e.collision = collision;
+            match (collision, target) {
+                (false, Some(t)) if action != 0 => {
+                    match cfg.control {
+                        Mode::Teleport => samples.iter().for_each(|&p| e.sim.teleport(p)),
+                        Mode::Husky => {
+                            let from = [e.sim.pose.x, e.sim.pose.y];
+                            e.sim.drive(vec![from, *samples.last().unwrap()]);
+                        }
+                    }
+                    e.cell = crate::grid::projection_cell(&e.view.spec, [e.sim.pose.x, e.sim.pose.y]).unwrap_or(t);
+                }
+                // Standing still (a stay or a refused move), the lidar scans once.
+                _ => e.sim.scan(),
+            }
+            e.step += 1;
+            let c = e.cell;
+            e.trail.push(c);
+        }
+        self.refresh();
+        let r = &cfg.reward;
+        let mut reward = r.scale * (self.measure() - before);
+        if action == 0 {
+            reward -= r.stay_penalty;
+        }
+        if collision {
+            reward -= r.collision_penalty;
+        }
+        let e = self.ep.as_mut().unwrap();
+        e.ret += reward;
+        let terminated = e.view.discovered() >= cfg.stop_discovered;
+        let truncated = !terminated && e.step >= cfg.max_steps;
+        e.done = terminated || truncated;
+        self.observe(obs);
+        Ok(Transition { reward, terminated, truncated, info: self.info() })
+    }
+
+    fn render(&self) -> image::RgbImage {
+        super::render::render(self)
+    }
+}
+
+/// An env of either dimension, chosen by the task's `dims`.
+pub enum AnyEnv {
+    D2(ExploreEnv<2>),
+    D3(ExploreEnv<3>),
+}
+
+impl AnyEnv {
+    pub fn new(shared: Arc<TaskShared>) -> Result<AnyEnv> {
+        Ok(if shared.cfg.dims == 2 {
+            AnyEnv::D2(ExploreEnv::new(shared)?)
+        } else {
+            AnyEnv::D3(ExploreEnv::new(shared)?)
+        })
+    }
+
+    pub fn shared(&self) -> &Arc<TaskShared> {
+        match self {
+            AnyEnv::D2(e) => &e.shared,
+            AnyEnv::D3(e) => &e.shared,
+        }
+    }
+}
+
+macro_rules! each {
+    ($s:expr, $e:ident => $body:expr) => {
+        match $s {
+            AnyEnv::D2($e) => $body,
+            AnyEnv::D3($e) => $body,
+        }
+    };
+}
+
+impl Env for AnyEnv {
+    fn action_space(&self) -> Discrete {
+        each!(self, e => e.action_space())
+    }
+    fn observation_space(&self) -> BoxSpace {
+        each!(self, e => e.observation_space())
+    }
+    fn reset_into(&mut self, seed: Option<u64>, options: &ResetOptions, obs: &mut [f32]) -> Result<Info> {
+        each!(self, e => e.reset_into(seed, options, obs))
+    }
+    fn step_into(&mut self, action: usize, obs: &mut [f32]) -> Result<Transition> {
+        each!(self, e => e.step_into(action, obs))
+    }
+    fn render(&self) -> image::RgbImage {
+        each!(self, e => e.render())
+    }
+}

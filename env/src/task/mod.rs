@@ -1,0 +1,250 @@
+//! The reinforcement-learning environment (SPEC §10, thesis §6.4.3), shaped like Gymnasium ≥ 1.0:
+//! an [`Env`] trait (`reset`, `step`, spaces, `render`), the exploration env [`ExploreEnv`] in 2D
+//! and 3D with the `coverage` and `quality` tasks, a vectorised [`VecEnv`] stepped with rayon,
+//! and step policies that run the goal policies of #5 (and `random`) in the same env.
+
+mod env;
+mod render;
+mod spaces;
+mod step_policy;
+mod vec_env;
+
+pub use env::{AnyEnv, Episode, ExploreEnv, GroundView, TaskShared};
+pub use spaces::{BoxSpace, Discrete};
+pub use step_policy::{StepPolicy, StepPolicyKind, make_step_policy};
+pub use vec_env::{AutoReset, VecEnv, VecStep, derive_seed};
+
+use crate::config::Validate;
+use crate::error::{Error, Result, check_range};
+use crate::grid::MapConfig;
+use crate::policy::PolicyConfig;
+use crate::robot::{Mode, RobotConfig};
+use serde::{Deserialize, Serialize};
+
+/// The 9 actions (SPEC §10): 0 = stay, 1 + k = move to the neighbouring ground cell
+/// `grid::NEIGHBOURS8[k]`.
+pub const N_ACTIONS: usize = 9;
+
+/// What the reward measures (SPEC §10).
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum TaskKind {
+    /// Newly discovered ground, in m² (= 1 m ground cells).
+    Coverage,
+    /// Increase of the predicted-quality heatmap's total.
+    Quality,
+}
+
+impl TaskKind {
+    pub fn name(&self) -> &'static str {
+        match self {
+            TaskKind::Coverage => "coverage",
+            TaskKind::Quality => "quality",
+        }
+    }
+}
+
+/// Reward constants: `scale` × the task's measure, minus the penalties.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct RewardConfig {
+    pub scale: f64,
+    /// Subtracted when the action is `stay`.
+    pub stay_penalty: f64,
+    /// Subtracted when a move is refused (into an occupied, inflated or unknown cell, or the
+    /// world's true obstacles): the robot does not move.
+    pub collision_penalty: f64,
+}
+
+impl Default for RewardConfig {
+    fn default() -> Self {
+        RewardConfig { scale: 1.0, stay_penalty: 0.1, collision_penalty: 1.0 }
+    }
+}
+
+/// Observation options (SPEC §10).
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct ObservationConfig {
+    /// Add one channel per viewpoint statistic: ln(1 + n_obs)/ln(1 + n_obs_max), r_min over the
+    /// max range, n_Ω/32, σ_θ.
+    pub stat_channels: bool,
+    pub n_obs_max: f32,
+}
+
+impl Default for ObservationConfig {
+    fn default() -> Self {
+        ObservationConfig { stat_channels: false, n_obs_max: 1000.0 }
+    }
+}
+
+/// A task preset (configs/tasks/*.toml).
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct TaskConfig {
+    pub task: TaskKind,
+    pub dims: usize,
+    /// `teleport` (a scan every `robot.teleport_step` along the move) or `husky`.
+    #[serde(default = "d_control")]
+    pub control: Mode,
+    /// World assets an episode draws from (its seed picks one and the placement).
+    #[serde(default = "d_worlds")]
+    pub worlds: Vec<String>,
+    #[serde(default = "d_sparsity")]
+    pub sparsity: String,
+    pub lidar: String,
+    /// Localization noise level (SPEC §2, 0–2).
+    #[serde(default)]
+    pub noise: usize,
+    pub max_steps: usize,
+    /// Terminated once this share of the ground plane's region of interest is discovered.
+    #[serde(default = "d_stop")]
+    pub stop_discovered: f64,
+    /// The heatmap's predictor: `default-2d`, `default-3d` or a file.
+    #[serde(default)]
+    pub predictor: Option<String>,
+    #[serde(default)]
+    pub reward: RewardConfig,
+    #[serde(default)]
+    pub observation: ObservationConfig,
+    #[serde(default)]
+    pub map: MapConfig,
+    #[serde(default)]
+    pub robot: RobotConfig,
+    /// The baselines' constants (and the 1 m grid's `min_known`).
+    #[serde(default)]
+    pub policy: PolicyConfig,
+}
+
+fn d_control() -> Mode {
+    Mode::Teleport
+}
+fn d_worlds() -> Vec<String> {
+    ["rect", "cross", "helicoid", "tree"].map(String::from).to_vec()
+}
+fn d_sparsity() -> String {
+    "sparse".into()
+}
+fn d_stop() -> f64 {
+    0.7
+}
+
+impl Validate for TaskConfig {
+    fn validate(&self, f: &str) -> Result<()> {
+        if self.dims != 2 && self.dims != 3 {
+            return Err(Error::input(format!("{f}: `dims` = {} (allowed: 2, 3)", self.dims)));
+        }
+        if self.worlds.is_empty() {
+            return Err(Error::input(format!("{f}: `worlds` is empty (allowed: rect, cross, helicoid, tree)")));
+        }
+        for w in &self.worlds {
+            let name = format!("{w}-{}-1", self.sparsity);
+            if crate::config::preset_text("worlds", &name).is_none() {
+                return Err(Error::input(format!(
+                    "{f}: `worlds` / `sparsity`: no world preset `{name}` (allowed assets: rect, cross, helicoid, tree; sparsity: sparse, dense)"
+                )));
+            }
+        }
+        if crate::config::preset_text("lidars", &self.lidar).is_none() && !crate::config::is_path(&self.lidar) {
+            return Err(Error::input(format!(
+                "{f}: `lidar` = `{}` (allowed: {})",
+                self.lidar,
+                crate::config::preset_names("lidars").join(", ")
+            )));
+        }
+        check_range(f, "noise", self.noise, 0, self.robot.localization.len().saturating_sub(1))?;
+        check_range(f, "max_steps", self.max_steps, 1, 1_000_000)?;
+        check_range(f, "stop_discovered", self.stop_discovered, 0.01, 1.0)?;
+        check_range(f, "reward.scale", self.reward.scale, 0.0, 1e9)?;
+        check_range(f, "reward.stay_penalty", self.reward.stay_penalty, 0.0, 1e9)?;
+        check_range(f, "reward.collision_penalty", self.reward.collision_penalty, 0.0, 1e9)?;
+        check_range(f, "observation.n_obs_max", self.observation.n_obs_max, 1.0, 1e9)?;
+        self.map.validate(f)?;
+        self.robot.validate(f)?;
+        self.policy.validate(f)
+    }
+}
+
+impl TaskConfig {
+    /// The preset name of a task and dimension: `quality-2d`, `coverage-3d`, ...
+    pub fn preset_name(&self) -> String {
+        format!("{}-{}d", self.task.name(), self.dims)
+    }
+
+    /// Observation channels: heatmap, occupancy, robot, and the four statistics if asked.
+    pub fn channels(&self) -> usize {
+        3 + if self.observation.stat_channels { 4 } else { 0 }
+    }
+}
+
+/// What `reset` and `step` report besides the observation (Gymnasium's `info`).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Info {
+    /// Which of the 9 actions are allowed: stay, and moves into known free, non-lethal cells.
+    pub action_mask: [bool; N_ACTIONS],
+    /// Share of the region of interest's ground known (SPEC §3).
+    pub discovered: f64,
+    /// Sum of the predicted-quality heatmap.
+    pub heatmap_total: f64,
+    /// The last action was refused (the robot did not move).
+    pub collision: bool,
+    /// Steps taken in this episode.
+    pub step: usize,
+    /// The robot's ground cell and position (metres).
+    pub cell: [usize; 2],
+    pub position: [f32; 2],
+    /// Index into `TaskConfig::worlds` and the placement seed of this episode's world.
+    pub asset: usize,
+    pub world_seed: u64,
+    pub episode_return: f64,
+}
+
+/// The outcome of one step (Gymnasium's 5-tuple, the observation written by the caller's
+/// buffer or returned beside it).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Transition {
+    pub reward: f64,
+    pub terminated: bool,
+    pub truncated: bool,
+    pub info: Info,
+}
+
+/// Options of `reset` (Gymnasium's `options`).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ResetOptions {
+    /// Force the world asset (index into `TaskConfig::worlds`) instead of drawing it.
+    pub asset: Option<usize>,
+    /// Force the placement seed instead of deriving it from the episode seed.
+    pub world_seed: Option<u64>,
+}
+
+/// A Gymnasium-shaped environment. `reset_into`/`step_into` write the observation into a
+/// caller's buffer (the vectorised env's contiguous one); `reset`/`step` allocate it.
+pub trait Env: Send {
+    fn action_space(&self) -> Discrete;
+    fn observation_space(&self) -> BoxSpace;
+    /// Start an episode; `None` continues the env's own seed sequence.
+    fn reset_into(&mut self, seed: Option<u64>, options: &ResetOptions, obs: &mut [f32]) -> Result<Info>;
+    /// Take `action` (an error if out of range or before `reset` / after the episode ended).
+    fn step_into(&mut self, action: usize, obs: &mut [f32]) -> Result<Transition>;
+    /// RGB picture: map, heatmap, robot and trajectory.
+    fn render(&self) -> image::RgbImage;
+
+    fn reset(&mut self, seed: Option<u64>, options: &ResetOptions) -> Result<(Vec<f32>, Info)> {
+        let mut obs = vec![0.0; self.observation_space().len()];
+        let info = self.reset_into(seed, options, &mut obs)?;
+        Ok((obs, info))
+    }
+
+    /// Gymnasium's `(obs, reward, terminated, truncated, info)`.
+    fn step(&mut self, action: usize) -> Result<(Vec<f32>, f64, bool, bool, Info)> {
+        let mut obs = vec![0.0; self.observation_space().len()];
+        let t = self.step_into(action, &mut obs)?;
+        Ok((obs, t.reward, t.terminated, t.truncated, t.info))
+    }
+}
+
+/// Load a task preset (`quality-2d`, ...) or file.
+pub fn load(arg: &str) -> Result<(TaskConfig, String)> {
+    crate::config::load::<TaskConfig>("tasks", arg)
+}

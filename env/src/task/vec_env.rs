@@ -1,0 +1,154 @@
+//! N envs stepped in parallel (rayon), observations in one contiguous f32 buffer
+//! (N × C × H × W), with Gymnasium's autoreset modes. Each env owns its randomness (its episode
+//! seeds derive from the VecEnv's seed and its index), so results do not depend on the thread
+//! count.
+
+use super::{Env, Info, ResetOptions, Transition};
+use crate::error::{Error, Result};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// When a finished env starts its next episode (Gymnasium ≥ 1.0 `AutoresetMode`).
+#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum AutoReset {
+    /// The step that ends an episode returns its last observation; the next `step` resets that
+    /// env (its action is ignored) and returns the first observation, reward 0, not done.
+    #[default]
+    NextStep,
+    /// The step that ends an episode resets the env at once: the buffer holds the new episode's
+    /// first observation, `final_obs`/`final_info` the ended one's.
+    SameStep,
+}
+
+/// The seed of episode `episode` of env `index` under VecEnv seed `seed`.
+pub fn derive_seed(seed: u64, index: usize, episode: u64) -> u64 {
+    super::env::mix(super::env::mix(seed ^ super::env::mix(index as u64)) ^ episode)
+}
+
+/// What one vectorised step returns besides the observation buffer.
+#[derive(Clone, Debug, Default)]
+pub struct VecStep {
+    pub rewards: Vec<f64>,
+    pub terminated: Vec<bool>,
+    pub truncated: Vec<bool>,
+    pub infos: Vec<Info>,
+    /// SAME_STEP only: the ended episodes' last observation (C×H×W each) and info.
+    pub final_obs: Vec<Option<Vec<f32>>>,
+    pub final_info: Vec<Option<Info>>,
+}
+
+pub struct VecEnv<E: Env> {
+    pub envs: Vec<E>,
+    pub mode: AutoReset,
+    /// N × C × H × W.
+    pub obs: Vec<f32>,
+    seed: u64,
+    episodes: Vec<u64>,
+    needs_reset: Vec<bool>,
+    obs_len: usize,
+}
+
+impl<E: Env> VecEnv<E> {
+    pub fn new(envs: Vec<E>, mode: AutoReset) -> Result<Self> {
+        let Some(first) = envs.first() else { return Err(Error::input("a VecEnv needs at least one env")) };
+        let obs_len = first.observation_space().len();
+        if envs.iter().any(|e| e.observation_space().len() != obs_len) {
+            return Err(Error::input("the envs of a VecEnv must share their observation space"));
+        }
+        let n = envs.len();
+        Ok(VecEnv {
+            obs: vec![0.0; n * obs_len],
+            envs,
+            mode,
+            seed: 0,
+            episodes: vec![0; n],
+            needs_reset: vec![false; n],
+            obs_len,
+        })
+    }
+
+    pub fn len(&self) -> usize {
+        self.envs.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.envs.is_empty()
+    }
+
+    pub fn obs_len(&self) -> usize {
+        self.obs_len
+    }
+
+    /// The observation of env `i`.
+    pub fn obs_of(&self, i: usize) -> &[f32] {
+        &self.obs[i * self.obs_len..(i + 1) * self.obs_len]
+    }
+
+    /// Reset every env: env `i` starts episode 0 of `derive_seed(seed, i, 0)`.
+    pub fn reset(&mut self, seed: u64) -> Result<Vec<Info>> {
+        self.seed = seed;
+        self.episodes.fill(0);
+        self.needs_reset.fill(false);
+        let n = self.obs_len;
+        self.envs
+            .par_iter_mut()
+            .zip(self.obs.par_chunks_mut(n))
+            .enumerate()
+            .map(|(i, (e, o))| e.reset_into(Some(derive_seed(seed, i, 0)), &ResetOptions::default(), o))
+            .collect()
+    }
+
+    /// Step every env with its action.
+    pub fn step(&mut self, actions: &[usize]) -> Result<VecStep> {
+        if actions.len() != self.envs.len() {
+            return Err(Error::input(format!("{} actions for {} envs", actions.len(), self.envs.len())));
+        }
+        let (n, seed, mode) = (self.obs_len, self.seed, self.mode);
+        type Out = (f64, bool, bool, Info, Option<Vec<f32>>, Option<Info>);
+        let outs: Vec<Out> = self
+            .envs
+            .par_iter_mut()
+            .zip(self.obs.par_chunks_mut(n))
+            .zip(self.episodes.par_iter_mut().zip(self.needs_reset.par_iter_mut()))
+            .zip(actions.par_iter())
+            .enumerate()
+            .map(|(i, (((e, o), (ep, reset)), &a))| -> Result<Out> {
+                let fresh = |e: &mut E, o: &mut [f32], ep: &mut u64| {
+                    *ep += 1;
+                    e.reset_into(Some(derive_seed(seed, i, *ep)), &ResetOptions::default(), o)
+                };
+                if *reset {
+                    *reset = false;
+                    let info = fresh(e, o, ep)?;
+                    return Ok((0.0, false, false, info, None, None));
+                }
+                let Transition { reward, terminated, truncated, info } = e.step_into(a, o)?;
+                if !(terminated || truncated) {
+                    return Ok((reward, false, false, info, None, None));
+                }
+                match mode {
+                    AutoReset::NextStep => {
+                        *reset = true;
+                        Ok((reward, terminated, truncated, info, None, None))
+                    }
+                    AutoReset::SameStep => {
+                        let last = o.to_vec();
+                        let first = fresh(e, o, ep)?;
+                        Ok((reward, terminated, truncated, first, Some(last), Some(info)))
+                    }
+                }
+            })
+            .collect::<Result<_>>()?;
+        let mut s = VecStep::default();
+        for (r, te, tr, info, fo, fi) in outs {
+            s.rewards.push(r);
+            s.terminated.push(te);
+            s.truncated.push(tr);
+            s.infos.push(info);
+            s.final_obs.push(fo);
+            s.final_info.push(fi);
+        }
+        Ok(s)
+    }
+}
