@@ -208,6 +208,16 @@ struct EvalArgs {
     /// Stop a run after this many goals.
     #[arg(long)]
     max_goals: Option<usize>,
+    /// Run policies in the RL env instead: a task preset (coverage-2d, quality-2d,
+    /// coverage-3d, quality-3d) or a task file. `--seeds` are then episode seeds.
+    #[arg(long)]
+    task: Option<String>,
+    /// With --task: episodes per seed.
+    #[arg(long, default_value_t = 1)]
+    episodes_per_seed: usize,
+    /// With --task: override the task's max_steps.
+    #[arg(long)]
+    max_steps: Option<usize>,
 }
 
 #[derive(Subcommand)]
@@ -384,6 +394,17 @@ fn run(cmd: Cmd) -> Result<()> {
             println!("{}", dest.join("report.md").display());
             Ok(())
         }
+        Cmd::Eval(a) if a.task.is_some() => {
+            let ev = task_eval(&a)?;
+            let pb = bar(1, "eval");
+            let dest = sylva_eval::task::run(&ev, &a.out, |k, n| {
+                pb.set_length(n as u64);
+                pb.set_position(k as u64);
+            })?;
+            pb.finish_and_clear();
+            println!("{}", dest.join("report.md").display());
+            Ok(())
+        }
         Cmd::Eval(a) => {
             let (cfg, label) = eval_config(&a)?;
             let pb = bar(1, "eval");
@@ -439,6 +460,53 @@ fn load_config<T: serde::de::DeserializeOwned + config::Validate>(path: &str) ->
 }
 
 /// The eval config with the command line's overrides applied, validated again.
+/// `sylva eval --task`: the task, its overrides, seeds and step policies.
+fn task_eval(a: &EvalArgs) -> Result<sylva_eval::task::TaskEval> {
+    use config::Validate;
+    let name = a.task.as_deref().unwrap_or_default();
+    let (mut cfg, label) = sylva_env::task::load(name)?;
+    for (flag, set) in [
+        ("--config", a.config.is_some()),
+        ("--worlds", a.worlds.is_some()),
+        ("--sparsity", a.sparsity.is_some()),
+        ("--noise", a.noise.is_some()),
+        ("--runs", a.runs.is_some()),
+        ("--mode", a.mode.is_some()),
+        ("--dims", a.dims.is_some()),
+        ("--max-goals", a.max_goals.is_some()),
+    ] {
+        if set {
+            return Err(Error::input(format!(
+                "{flag} does not apply with --task (allowed there: --seeds, --policies, --episodes-per-seed, --max-steps; the task file holds the rest)"
+            )));
+        }
+    }
+    if let Some(v) = a.max_steps {
+        cfg.max_steps = v;
+    }
+    cfg.validate(&label)?;
+    let seeds: Vec<u64> = match &a.seeds {
+        Some(v) => v
+            .split(',')
+            .map(str::trim)
+            .filter(|s| !s.is_empty())
+            .map(|s| {
+                s.parse::<u64>()
+                    .map_err(|_| Error::input(format!("--seeds `{v}`: expected comma-separated integers")))
+            })
+            .collect::<Result<_>>()?,
+        None => vec![1, 2, 3],
+    };
+    if seeds.is_empty() {
+        return Err(Error::input("--seeds: empty list"));
+    }
+    if a.episodes_per_seed == 0 {
+        return Err(Error::input("--episodes-per-seed 0: must be at least 1"));
+    }
+    let policies = sylva_env::task::StepPolicyKind::parse_list(a.policies.as_deref().unwrap_or("all"))?;
+    Ok(sylva_eval::task::TaskEval { cfg, label, seeds, policies, episodes_per_seed: a.episodes_per_seed })
+}
+
 fn eval_config(a: &EvalArgs) -> Result<(sylva_eval::nbv::EvalNbvConfig, String)> {
     use config::Validate;
     let (mut cfg, label) = sylva_eval::nbv::EvalNbvConfig::load(a.config.as_deref())?;

@@ -444,7 +444,8 @@ pub fn bench_env(task: &str, envs: usize, steps: usize, seed: u64) -> Result<Env
         let before = scans(&venv);
         let s = venv.step(&act(&masks))?;
         // A reset episode's scans are all new (its first scan belongs to the reset).
-        scanned += scans(&venv).iter().zip(&before).map(|(&a, &b)| if a >= b { a - b } else { a }).sum::<usize>();
+        scanned +=
+            scans(&venv).iter().zip(&before).map(|(&a, &b)| if a >= b { a - b } else { a }).sum::<usize>();
         ended += s.terminated.iter().zip(&s.truncated).filter(|(a, b)| **a || **b).count();
         masks = s.infos.iter().map(|i| i.action_mask).collect();
     }

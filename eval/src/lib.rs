@@ -7,3 +7,4 @@ pub mod plot;
 pub mod stats;
 pub mod study_metrics;
 pub mod study_viewpoints;
+pub mod task;

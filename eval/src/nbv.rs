@@ -282,7 +282,7 @@ fn write_steps(path: &Path, cfg: &EvalNbvConfig, jobs: &[Job], results: &[Vec<St
 }
 
 /// The discovered-ratio grid the curves are resampled on, [0, stop].
-fn x_grid(stop: f64) -> Vec<f64> {
+pub fn x_grid(stop: f64) -> Vec<f64> {
     let n = 140;
     (0..=n).map(|k| stop * k as f64 / n as f64).collect()
 }
@@ -295,14 +295,20 @@ fn q_at(rows: &[StepRow], x: f64) -> f64 {
 
 /// `q_at` for any per-step value.
 fn value_at(rows: &[StepRow], x: f64, q: fn(&StepRow) -> f64) -> f64 {
+    value_at_by(rows, x, |r| r.discovered, q)
+}
+
+/// The value `q` of a run at discovered ratio x (`disc` of each row): linear between rows, flat
+/// before the first and after the last.
+pub fn value_at_by<T>(rows: &[T], x: f64, disc: impl Fn(&T) -> f64, q: impl Fn(&T) -> f64) -> f64 {
     let first = rows.first().expect("a run has its first scan");
-    if x <= first.discovered {
+    if x <= disc(first) {
         return q(first);
     }
     for w in rows.windows(2) {
         let (a, b) = (&w[0], &w[1]);
-        if x <= b.discovered && b.discovered > a.discovered {
-            return q(a) + (q(b) - q(a)) * (x - a.discovered) / (b.discovered - a.discovered);
+        if x <= disc(b) && disc(b) > disc(a) {
+            return q(a) + (q(b) - q(a)) * (x - disc(a)) / (disc(b) - disc(a));
         }
     }
     q(rows.last().unwrap())
@@ -316,8 +322,18 @@ pub fn q_auc(rows: &[StepRow], stop: f64) -> f64 {
 
 /// `q_auc` of any per-step value.
 fn auc(rows: &[StepRow], stop: f64, q: fn(&StepRow) -> f64) -> f64 {
+    auc_by(rows, stop, |r| r.discovered, q)
+}
+
+/// The area under `q` against `disc` on [0, stop], divided by `stop`, for any row type.
+pub fn auc_by<T>(
+    rows: &[T],
+    stop: f64,
+    disc: impl Fn(&T) -> f64 + Copy,
+    q: impl Fn(&T) -> f64 + Copy,
+) -> f64 {
     let xs = x_grid(stop);
-    let ys: Vec<f64> = xs.iter().map(|&x| value_at(rows, x, q)).collect();
+    let ys: Vec<f64> = xs.iter().map(|&x| value_at_by(rows, x, disc, q)).collect();
     let area: f64 = xs.windows(2).zip(ys.windows(2)).map(|(x, y)| (x[1] - x[0]) * (y[0] + y[1]) / 2.0).sum();
     area / stop
 }

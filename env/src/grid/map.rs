@@ -129,6 +129,8 @@ pub struct OccupancyMap<const D: usize> {
     cells: Vec<AtomicU32>,
     bricks: [usize; D],
     epoch: u32,
+    /// Scans integrated (never wraps in practice, unlike the 16-bit stamps).
+    scans: u32,
     rays_per_task: usize,
     /// Scratch list of this scan's hit voxels (slot, cuboid of the `above` tracker or 0).
     hits: Vec<(u32, u32)>,
@@ -144,6 +146,10 @@ struct Above<const D: usize> {
     threshold_q: i32,
     spec: GridSpec<D>,
     counts: Vec<AtomicU32>,
+    /// Per cuboid, the scan (`OccupancyMap::scans`) that last changed the state of one of its
+    /// voxels: unknown to known, or the sign of the log-odds (occupied at p > 0.5, SPEC §3).
+    /// What a ground projection of the cuboid depends on changes only then.
+    changed: Vec<AtomicU32>,
 }
 
 impl<const D: usize> Above<D> {
@@ -153,9 +159,12 @@ impl<const D: usize> Above<D> {
     }
 }
 
-/// log2 of the brick side.
-const BRICK_BITS: usize = 3;
-const BRICK: usize = 1 << BRICK_BITS;
+/// log2 of the brick side: 8³ bricks in 3D. A 2D map is small enough (a 60 m window at 0.1 m
+/// is 1.4 MB, 352 pages) that plain C order costs no TLB misses, and then the traversal's
+/// running linear index is the storage slot (no slot arithmetic per pixel).
+const fn brick_bits(d: usize) -> usize {
+    if d == 2 { 0 } else { 3 }
+}
 
 #[inline]
 fn pack(stamp: u32, l: i32) -> u32 {
@@ -169,14 +178,15 @@ fn unpack_l(w: u32) -> i32 {
 
 impl<const D: usize> OccupancyMap<D> {
     pub fn new(spec: GridSpec<D>, config: &MapConfig) -> Self {
-        let bricks = spec.shape.map(|n| n.div_ceil(BRICK));
-        let slots = bricks.iter().product::<usize>() << (BRICK_BITS * D);
+        let bricks = spec.shape.map(|n| n.div_ceil(1 << brick_bits(D)));
+        let slots = bricks.iter().product::<usize>() << (brick_bits(D) * D);
         assert!(slots < u32::MAX as usize, "grid too large for u32 indices");
         OccupancyMap {
             model: SensorModel::from_config(config),
             cells: std::iter::repeat_with(|| AtomicU32::new(0)).take(slots).collect(),
             bricks,
             epoch: 0,
+            scans: 0,
             rays_per_task: config.rays_per_task,
             hits: Vec::new(),
             above: None,
@@ -189,10 +199,10 @@ impl<const D: usize> OccupancyMap<D> {
     fn slot(&self, c: [usize; D]) -> usize {
         let (mut b, mut l) = (0, 0);
         for a in 0..D {
-            b = b * self.bricks[a] + (c[a] >> BRICK_BITS);
-            l = (l << BRICK_BITS) | (c[a] & (BRICK - 1));
+            b = b * self.bricks[a] + (c[a] >> brick_bits(D));
+            l = (l << brick_bits(D)) | (c[a] & ((1 << brick_bits(D)) - 1));
         }
-        (b << (BRICK_BITS * D)) | l
+        (b << (brick_bits(D) * D)) | l
     }
 
     #[inline]
@@ -242,7 +252,11 @@ impl<const D: usize> OccupancyMap<D> {
         loop {
             let mut k = lo[D - 1];
             while k < hi[D - 1] {
-                let end = ((k | (BRICK - 1)) + 1).min(hi[D - 1]);
+                let end = if brick_bits(D) == 0 {
+                    hi[D - 1]
+                } else {
+                    ((k | ((1 << brick_bits(D)) - 1)) + 1).min(hi[D - 1])
+                };
                 c[D - 1] = k;
                 let start = self.slot(c);
                 for w in &self.cells[start..start + (end - k)] {
@@ -376,7 +390,19 @@ impl<const D: usize> OccupancyMap<D> {
                 }
             })
             .collect();
-        self.above = Some(Above { side, threshold_q: t, spec, counts });
+        let changed = (0..spec.len()).map(|_| AtomicU32::new(self.scans)).collect();
+        self.above = Some(Above { side, threshold_q: t, spec, counts, changed });
+    }
+
+    /// With `track_above` on: the scan count (`scans`) when a voxel of cuboid `cuboid` (in
+    /// units of the tracked side) last changed state — unknown to known, or across p = 0.5.
+    pub fn changed_in(&self, cuboid: [usize; D]) -> Option<u32> {
+        self.above.as_ref().map(|a| a.changed[a.spec.linear(cuboid)].load(Relaxed))
+    }
+
+    /// Scans integrated so far.
+    pub fn scans(&self) -> u32 {
+        self.scans
     }
 
     /// With `track_above(side, p)` on: the number of voxels above p in the cuboid of index
@@ -392,22 +418,40 @@ impl<const D: usize> OccupancyMap<D> {
     /// result, and a ray reading after a store sees this scan's stamp and skips. Only a miss
     /// that takes a voxel below the tracked threshold must happen once (it decrements a
     /// count), so that rare case uses a compare-and-swap.
-    #[inline]
+    #[inline(always)]
     fn miss<const TRACK: bool>(&self, i: usize, c: [usize; D], epoch: u32) {
         let cell = &self.cells[i];
         let w = cell.load(Relaxed);
         if w >> 16 != epoch {
             let (old, new) = (unpack_l(w), (unpack_l(w) + self.model.miss).max(self.model.min));
             // TRACK is a compile-time copy of `above.is_some()`: the untracked hot path keeps
-            // no extra branch.
-            match &self.above {
-                Some(a) if TRACK && old > a.threshold_q && new <= a.threshold_q => {
-                    if cell.compare_exchange(w, pack(epoch, new), Relaxed, Relaxed).is_ok() {
-                        a.counts[a.index(c)].fetch_sub(1, Relaxed);
-                    }
-                }
-                _ => cell.store(pack(epoch, new), Relaxed),
+            // no extra branch, the tracked one a single test before the common store.
+            if TRACK
+                && let Some(a) = &self.above
+                && (w >> 16 == 0 || (old > 0 && new <= 0) || (old > a.threshold_q && new <= a.threshold_q))
+            {
+                self.miss_tracked(a, w, new, c, epoch);
+                return;
             }
+            cell.store(pack(epoch, new), Relaxed);
+        }
+    }
+
+    /// The tracked cuboid's bookkeeping of a miss that changed a voxel's state (first seen,
+    /// across p = 0.5, or across the tracked threshold); out of line to keep `miss` small.
+    #[cold]
+    #[inline(never)]
+    fn miss_tracked(&self, a: &Above<D>, w: u32, new: i32, c: [usize; D], epoch: u32) {
+        let (cell, old, k) = (&self.cells[self.slot(c)], unpack_l(w), a.index(c));
+        if w >> 16 == 0 || (old > 0) != (new > 0) {
+            a.changed[k].store(self.scans, Relaxed);
+        }
+        if old > a.threshold_q && new <= a.threshold_q {
+            if cell.compare_exchange(w, pack(epoch, new), Relaxed, Relaxed).is_ok() {
+                a.counts[k].fetch_sub(1, Relaxed);
+            }
+        } else {
+            cell.store(pack(epoch, new), Relaxed);
         }
     }
 
@@ -415,9 +459,10 @@ impl<const D: usize> OccupancyMap<D> {
     fn walk<const TRACK: bool>(&self, origin: [f32; D], points: &[ScanPoint<D>], epoch: u32) {
         let walk = |chunk: &[ScanPoint<D>]| {
             for pt in chunk {
-                traverse(&self.spec, origin, pt.p, |_, c, is_end| {
+                traverse(&self.spec, origin, pt.p, |lin, c, is_end| {
                     if !is_end || pt.ground {
-                        self.miss::<TRACK>(self.slot(c), c, epoch);
+                        let i = if brick_bits(D) == 0 { lin } else { self.slot(c) };
+                        self.miss::<TRACK>(i, c, epoch);
                     }
                     true
                 });
@@ -434,6 +479,7 @@ impl<const D: usize> OccupancyMap<D> {
     /// traversal). Rays are walked in parallel on the current rayon pool.
     pub fn integrate(&mut self, origin: [f32; D], points: &[ScanPoint<D>]) {
         self.next_epoch();
+        self.scans += 1;
         let epoch = self.epoch;
         let mut hits = std::mem::take(&mut self.hits);
         hits.clear();
@@ -457,11 +503,14 @@ impl<const D: usize> OccupancyMap<D> {
             let old = unpack_l(c.load(Relaxed));
             let l = (old + self.model.hit).min(self.model.max);
             c.store(pack(epoch, l), Relaxed);
-            if let Some(a) = &self.above
-                && old <= a.threshold_q
-                && l > a.threshold_q
-            {
-                a.counts[cuboid as usize].fetch_add(1, Relaxed);
+            if let Some(a) = &self.above {
+                // `claim` kept the old log-odds: 0 for a voxel never updated.
+                if old <= 0 && l > 0 {
+                    a.changed[cuboid as usize].store(self.scans, Relaxed);
+                }
+                if old <= a.threshold_q && l > a.threshold_q {
+                    a.counts[cuboid as usize].fetch_add(1, Relaxed);
+                }
             }
         }
         self.hits = hits;

@@ -3,10 +3,10 @@
 //! `quality` reward and newly discovered ground as the `coverage` reward.
 //!
 //! The 1 m view (unknown / free / lethal, as `policy::Costmap` defines it) and the discovered
-//! ratio are kept incrementally: after a step only the ground cells whose statistics a ray
-//! touched are recomputed (the statistics grid is the cuboid grid, walked along the same rays as
-//! the map, so its per-cell stamps name every cell whose map pixels may have changed). Tests
-//! check it against the full projection.
+//! ratio are kept incrementally: after a step only the ground cells where a map voxel changed
+//! state (unknown to known, or across p = 0.5; the map stamps its cuboids when that happens)
+//! are recomputed, with their neighbours for the inflation. Tests check it against the full
+//! projection.
 
 use super::{BoxSpace, Discrete, Env, Info, N_ACTIONS, ResetOptions, TaskConfig, TaskKind, Transition};
 use crate::config;
@@ -87,14 +87,16 @@ pub struct GroundView {
 
 impl GroundView {
     fn new<const D: usize>(map: &OccupancyMap<D>, stats: &ViewpointStats<D>, cfg: &TaskConfig) -> Self {
-        let spec = GridSpec::new([stats.spec.origin[0], stats.spec.origin[1]], stats.spec.res, [
-            stats.spec.shape[0],
-            stats.spec.shape[1],
-        ]);
-        let fine_spec = GridSpec::new([map.spec.origin[0], map.spec.origin[1]], map.spec.res, [
-            map.spec.shape[0],
-            map.spec.shape[1],
-        ]);
+        let spec = GridSpec::new(
+            [stats.spec.origin[0], stats.spec.origin[1]],
+            stats.spec.res,
+            [stats.spec.shape[0], stats.spec.shape[1]],
+        );
+        let fine_spec = GridSpec::new(
+            [map.spec.origin[0], map.spec.origin[1]],
+            map.spec.res,
+            [map.spec.shape[0], map.spec.shape[1]],
+        );
         let k = (spec.res / fine_spec.res).round() as usize;
         let r = cfg.robot.radius / fine_spec.res;
         let ri = r.floor() as i64;
@@ -111,7 +113,7 @@ impl GroundView {
             fine: Grid::filled(fine_spec, Cell::Unknown),
             known: vec![0; spec.len()],
             occupied: vec![0; spec.len()],
-            seen: vec![0; spec.len()],
+            seen: vec![u32::MAX; spec.len()],
             mark: vec![0; spec.len()],
             epoch: 0,
             k,
@@ -129,15 +131,15 @@ impl GroundView {
         c[0] >= 1 && c[1] >= 1 && c[0] + 1 < nx && c[1] + 1 < ny
     }
 
-    /// Recompute the cells whose statistics changed since the last update.
-    fn update<const D: usize>(&mut self, map: &OccupancyMap<D>, stats: &ViewpointStats<D>) {
+    /// Recompute the cells where a map voxel changed state since the last update.
+    fn update<const D: usize>(&mut self, map: &OccupancyMap<D>) {
         self.epoch += 1;
         let (k, [fx, fy]) = (self.k, self.fine.spec.shape);
         let mut dirty = Vec::new();
         for c in 0..self.spec.len() {
             let [i, j] = self.spec.unlinear(c);
             let sc: [usize; D] = std::array::from_fn(|a| [i, j, 0][a]);
-            let stamp = stats.last_update(stats.spec.linear(sc));
+            let stamp = map.changed_in(sc).expect("the env's map tracks its cuboids");
             if stamp == self.seen[c] {
                 continue;
             }
@@ -203,7 +205,11 @@ impl GroundView {
             }
         }
         let total = (((i + 1) * k).min(fx) - i * k) * (((j + 1) * k).min(fy) - j * k);
-        if total > 0 && self.known[c] as f64 >= self.min_known * total as f64 { Cell::Free } else { Cell::Unknown }
+        if total > 0 && self.known[c] as f64 >= self.min_known * total as f64 {
+            Cell::Free
+        } else {
+            Cell::Unknown
+        }
     }
 
     /// Share of the region of interest's ground known (equals
@@ -315,8 +321,14 @@ impl<const D: usize> ExploreEnv<D> {
         let pred = &self.shared.predictor;
         let cfg = &self.shared.cfg;
         let e = self.ep.as_mut().expect("an episode");
-        e.view.update(&e.sim.map, &e.sim.stats);
-        e.heat.update(pred, &e.sim.stats, &e.sim.map, cfg.policy.occupied_threshold, self.shared.lidar.max_range);
+        e.view.update(&e.sim.map);
+        e.heat.update(
+            pred,
+            &e.sim.stats,
+            &e.sim.map,
+            cfg.policy.occupied_threshold,
+            self.shared.lidar.max_range,
+        );
     }
 
     /// Write the observation (C × H × W, row = x index, column = y index).
@@ -362,7 +374,7 @@ impl<const D: usize> ExploreEnv<D> {
         match self.shared.cfg.task {
             TaskKind::Quality => e.heat.total(),
             TaskKind::Coverage => {
-                let r = e.view.fine.spec.res as f64;
+                let r = crate::grid::decimal_f64(e.view.fine.spec.res);
                 e.view.roi_known() as f64 * r * r
             }
         }
@@ -497,7 +509,8 @@ impl<const D: usize> Env for ExploreEnv<D> {
                             e.sim.drive(vec![from, *samples.last().unwrap()]);
                         }
                     }
-                    e.cell = crate::grid::projection_cell(&e.view.spec, [e.sim.pose.x, e.sim.pose.y]).unwrap_or(t);
+                    e.cell =
+                        crate::grid::projection_cell(&e.view.spec, [e.sim.pose.x, e.sim.pose.y]).unwrap_or(t);
                 }
                 // Standing still (a stay or a refused move), the lidar scans once.
                 _ => e.sim.scan(),

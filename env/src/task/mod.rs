@@ -135,7 +135,9 @@ impl Validate for TaskConfig {
             return Err(Error::input(format!("{f}: `dims` = {} (allowed: 2, 3)", self.dims)));
         }
         if self.worlds.is_empty() {
-            return Err(Error::input(format!("{f}: `worlds` is empty (allowed: rect, cross, helicoid, tree)")));
+            return Err(Error::input(format!(
+                "{f}: `worlds` is empty (allowed: rect, cross, helicoid, tree)"
+            )));
         }
         for w in &self.worlds {
             let name = format!("{w}-{}-1", self.sparsity);
@@ -145,7 +147,8 @@ impl Validate for TaskConfig {
                 )));
             }
         }
-        if crate::config::preset_text("lidars", &self.lidar).is_none() && !crate::config::is_path(&self.lidar) {
+        if crate::config::preset_text("lidars", &self.lidar).is_none() && !crate::config::is_path(&self.lidar)
+        {
             return Err(Error::input(format!(
                 "{f}: `lidar` = `{}` (allowed: {})",
                 self.lidar,

@@ -41,7 +41,8 @@ impl StepPolicyKind {
     /// `all` (every goal policy and `random`) or a comma-separated list.
     pub fn parse_list(s: &str) -> Result<Vec<StepPolicyKind>> {
         if s == "all" {
-            let mut v: Vec<StepPolicyKind> = PolicyKind::ALL.iter().map(|&k| StepPolicyKind::Goal(k)).collect();
+            let mut v: Vec<StepPolicyKind> =
+                PolicyKind::ALL.iter().map(|&k| StepPolicyKind::Goal(k)).collect();
             v.push(StepPolicyKind::Random);
             return Ok(v);
         }

@@ -1,0 +1,242 @@
+//! The RL env (issue #6): spaces, reproducibility, terminated vs truncated, autoreset, the
+//! incremental 1 m view against the full projection, step policies, invariants under random
+//! actions.
+
+use proptest::prelude::*;
+use std::sync::Arc;
+use sylva_env::grid::Cell;
+use sylva_env::policy::{Costmap, PolicyKind};
+use sylva_env::sim::Project;
+use sylva_env::task::{
+    AutoReset, Env, ExploreEnv, ResetOptions, StepPolicyKind, TaskConfig, TaskShared, VecEnv, load,
+    make_step_policy,
+};
+
+fn shared(name: &str, edit: impl FnOnce(&mut TaskConfig)) -> Arc<TaskShared> {
+    let (mut cfg, _) = load(name).unwrap();
+    edit(&mut cfg);
+    TaskShared::new(cfg).unwrap()
+}
+
+fn env2(edit: impl FnOnce(&mut TaskConfig)) -> ExploreEnv<2> {
+    ExploreEnv::<2>::new(shared("quality-2d", edit)).unwrap()
+}
+
+/// The env's incremental view equals the full ground projection and `policy::Costmap`.
+fn check_view<const D: usize>(env: &ExploreEnv<D>)
+where
+    sylva_env::sim::Sim<D>: Project,
+{
+    let e = env.ep.as_ref().unwrap();
+    let proj = e.sim.project();
+    assert!(proj.data == e.view.fine.data, "cached projection differs");
+    let blocked = proj.inflate(env.cfg().robot.radius);
+    let cm = Costmap::from_projection(&proj, &blocked, e.view.spec, env.cfg().policy.min_known);
+    assert_eq!(cm.cells, e.view.cells, "1 m view differs from the costmap");
+    let roi = sylva_env::export::roi(e.sim.world.half());
+    assert!((proj.discovered_ratio(roi) - e.view.discovered()).abs() < 1e-12);
+}
+
+#[test]
+fn spaces_contain_what_the_env_returns_and_the_view_is_the_projection() {
+    let mut env = env2(|c| c.observation.stat_channels = true);
+    let (obs, info) = env.reset(Some(7), &ResetOptions::default()).unwrap();
+    let space = env.observation_space();
+    assert_eq!(space.shape, vec![7, 60, 60]);
+    assert!(space.contains(&obs));
+    assert!(info.action_mask[0], "stay is always allowed");
+    // The robot channel is one-hot at the robot's cell.
+    let robot = &obs[2 * 3600..3 * 3600];
+    assert_eq!(robot.iter().sum::<f32>(), 1.0);
+    assert_eq!(robot[info.cell[0] * 60 + info.cell[1]], 1.0);
+    check_view(&env);
+    let mut policy = make_step_policy::<2>(StepPolicyKind::Goal(PolicyKind::RandomFrontier), 3);
+    for _ in 0..25 {
+        let a = policy.act(&env);
+        assert!(env.action_mask()[a], "a step policy picks allowed actions only");
+        let (obs, r, _, _, info) = env.step(a).unwrap();
+        assert!(space.contains(&obs) && env.action_space().contains(a) && r.is_finite());
+        assert!(!info.collision, "allowed moves in known free space do not collide");
+    }
+    check_view(&env);
+    let img = env.render();
+    assert_eq!((img.width(), img.height()), (2 * 600 + 8, 600));
+    // Out-of-range actions are errors, not panics.
+    assert!(env.step(9).is_err());
+}
+
+#[test]
+fn the_3d_view_is_the_projection_too() {
+    let sh = shared("coverage-3d", |c| c.worlds = vec!["tree".into()]);
+    let mut env = ExploreEnv::<3>::new(sh).unwrap();
+    env.reset(Some(2), &ResetOptions::default()).unwrap();
+    let mut policy = make_step_policy::<3>(StepPolicyKind::Goal(PolicyKind::ClosestFrontier), 1);
+    for _ in 0..6 {
+        let a = policy.act(&env);
+        env.step(a).unwrap();
+    }
+    check_view(&env);
+    assert!(env.observation_space().contains(&{
+        let mut o = vec![0.0; env.observation_space().len()];
+        env.observe(&mut o);
+        o
+    }));
+}
+
+#[test]
+fn the_same_seed_reproduces_an_episode() {
+    let run = |seed: u64| {
+        let mut env = env2(|_| {});
+        let (obs0, _) = env.reset(Some(seed), &ResetOptions::default()).unwrap();
+        let mut policy = make_step_policy::<2>(StepPolicyKind::Random, 5);
+        let mut trace = vec![obs0.iter().map(|v| v.to_bits()).collect::<Vec<u32>>()];
+        let mut rewards = Vec::new();
+        for _ in 0..20 {
+            let a = policy.act(&env);
+            let (obs, r, _, _, _) = env.step(a).unwrap();
+            trace.push(obs.iter().map(|v| v.to_bits()).collect());
+            rewards.push(r.to_bits());
+        }
+        (trace, rewards)
+    };
+    let (a, b, c) = (run(11), run(11), run(12));
+    assert!(a == b, "same seed, same episode");
+    assert!(a.0[0] != c.0[0] || a.1 != c.1, "another seed, another episode");
+}
+
+#[test]
+fn terminated_and_truncated() {
+    // max_steps = 3 and an unreachable ratio: truncated at step 3, never terminated.
+    let mut env = env2(|c| {
+        c.max_steps = 3;
+        c.stop_discovered = 1.0;
+    });
+    env.reset(Some(1), &ResetOptions::default()).unwrap();
+    for k in 1..=3 {
+        let (_, _, te, tr, info) = env.step(0).unwrap();
+        assert_eq!(info.step, k);
+        assert!(!te);
+        assert_eq!(tr, k == 3);
+    }
+    assert!(env.step(0).is_err(), "stepping a finished episode is an error");
+    // A ratio already reached by the first scan: terminated on the first step, not truncated.
+    let mut env = env2(|c| c.stop_discovered = 0.01);
+    let (_, info) = env.reset(Some(1), &ResetOptions::default()).unwrap();
+    assert!(info.discovered >= 0.01);
+    let (_, _, te, tr, _) = env.step(0).unwrap();
+    assert!(te && !tr);
+}
+
+#[test]
+fn rewards_are_the_task_measure_minus_penalties() {
+    let mut env = env2(|c| {
+        c.reward.stay_penalty = 0.25;
+        c.reward.collision_penalty = 2.0;
+    });
+    let (_, info) = env.reset(Some(3), &ResetOptions::default()).unwrap();
+    // Quality: the reward is the increase of the heatmap total, minus the stay penalty.
+    let (_, r, _, _, after) = env.step(0).unwrap();
+    assert!((r - (after.heatmap_total - info.heatmap_total - 0.25)).abs() < 1e-9);
+    // A masked move is refused: the robot stays and pays the collision penalty.
+    if let Some(a) = (1..9).find(|&a| !after.action_mask[a]) {
+        let (_, r, _, _, i) = env.step(a).unwrap();
+        assert!(i.collision && i.cell == after.cell);
+        assert!((r - (i.heatmap_total - after.heatmap_total - 2.0)).abs() < 1e-9);
+    }
+    // Coverage: newly discovered m² times the scale.
+    let mut env = ExploreEnv::<2>::new(shared("coverage-2d", |c| c.reward.scale = 1.0)).unwrap();
+    let (_, i0) = env.reset(Some(3), &ResetOptions::default()).unwrap();
+    let a = (1..9).find(|&a| i0.action_mask[a]).expect("a free neighbour at the start");
+    let (_, r, _, _, i1) = env.step(a).unwrap();
+    let roi_m2 = 58.0 * 58.0;
+    assert!((r - (i1.discovered - i0.discovered) * roi_m2).abs() < 1e-6, "{r}");
+}
+
+#[test]
+fn autoreset_next_step_and_same_step() {
+    let mk = |mode| {
+        let sh = shared("quality-2d", |c| c.max_steps = 2);
+        let envs = (0..3).map(|_| ExploreEnv::<2>::new(sh.clone()).unwrap()).collect();
+        VecEnv::new(envs, mode).unwrap()
+    };
+    // NEXT_STEP: the step that ends returns the last observation; the next one resets.
+    let mut v = mk(AutoReset::NextStep);
+    v.reset(4).unwrap();
+    let first: Vec<f32> = v.obs_of(1).to_vec();
+    v.step(&[0, 0, 0]).unwrap();
+    let s = v.step(&[0, 0, 0]).unwrap();
+    assert!(s.truncated.iter().all(|&t| t) && s.infos.iter().all(|i| i.step == 2));
+    let s = v.step(&[5, 5, 5]).unwrap();
+    assert!(s.infos.iter().all(|i| i.step == 0), "reset, action ignored");
+    assert!(s.rewards.iter().all(|&r| r == 0.0) && !s.truncated[0] && !s.terminated[0]);
+    assert!(v.obs_of(1) != first.as_slice(), "episode 1 of env 1 is another world than episode 0");
+    // SAME_STEP: the ending step returns the next episode's first observation, and the final one.
+    let mut w = mk(AutoReset::SameStep);
+    w.reset(4).unwrap();
+    w.step(&[0, 0, 0]).unwrap();
+    let s = w.step(&[0, 0, 0]).unwrap();
+    assert!(s.truncated.iter().all(|&t| t));
+    assert!(s.infos.iter().all(|i| i.step == 0) && s.final_info.iter().all(|i| i.unwrap().step == 2));
+    assert!(s.final_obs.iter().all(|o| o.as_ref().unwrap().len() == w.obs_len()));
+    // The new episodes are those NEXT_STEP starts one step later.
+    let s2 = v.step(&[0, 0, 0]).unwrap();
+    assert!(s2.infos.iter().all(|i| i.step == 1));
+    let mut next = mk(AutoReset::NextStep);
+    next.reset(4).unwrap();
+    for _ in 0..3 {
+        next.step(&[0, 0, 0]).unwrap();
+    }
+    assert_eq!(next.obs, w.obs, "SAME_STEP's fresh observation = NEXT_STEP's after its reset step");
+}
+
+#[test]
+fn a_vec_env_gives_the_same_results_for_any_thread_count() {
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        pool.install(|| {
+            let sh = shared("quality-2d", |c| c.max_steps = 6);
+            let envs = (0..4).map(|_| ExploreEnv::<2>::new(sh.clone()).unwrap()).collect();
+            let mut v = VecEnv::new(envs, AutoReset::NextStep).unwrap();
+            let mut infos = v.reset(9).unwrap();
+            let mut rewards = Vec::new();
+            for t in 0..10 {
+                let acts: Vec<usize> = infos
+                    .iter()
+                    .enumerate()
+                    .map(|(i, info)| (0..9).filter(|&a| info.action_mask[a]).nth((i + t) % 2).unwrap_or(0))
+                    .collect();
+                let s = v.step(&acts).unwrap();
+                rewards.extend(s.rewards.iter().map(|r| r.to_bits()));
+                infos = s.infos;
+            }
+            (v.obs.iter().map(|x| x.to_bits()).collect::<Vec<_>>(), rewards)
+        })
+    };
+    assert!(run(1) == run(2));
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 6, ..ProptestConfig::default() })]
+
+    /// Random actions, masked or not: no panic, discovered never decreases, rewards finite, the
+    /// robot never inside an obstacle (clear of the world's true surfaces by its radius).
+    #[test]
+    fn invariants_under_random_actions(seed in 0u64..1000, actions in prop::collection::vec(0usize..9, 40)) {
+        let mut env = env2(|c| c.max_steps = 40);
+        let (_, mut last) = env.reset(Some(seed), &ResetOptions::default()).unwrap();
+        for a in actions {
+            let (obs, r, te, tr, info) = env.step(a).unwrap();
+            prop_assert!(r.is_finite());
+            prop_assert!(info.discovered >= last.discovered - 1e-12);
+            prop_assert!(env.observation_space().contains(&obs));
+            let e = env.ep.as_ref().unwrap();
+            prop_assert!(e.sim.world.scene.clear_of(info.position, env.cfg().robot.radius, &[0.45]));
+            let c = e.view.cells[e.view.spec.linear(info.cell)];
+            prop_assert!(c != Cell::Unknown || info.step == 0 || info.cell == last.cell);
+            last = info;
+            if te || tr {
+                break;
+            }
+        }
+    }
+}
