@@ -146,16 +146,20 @@ struct Above<const D: usize> {
     threshold_q: i32,
     spec: GridSpec<D>,
     counts: Vec<AtomicU32>,
-    /// Per cuboid, the scan (`OccupancyMap::scans`) that last changed the state of one of its
-    /// voxels: unknown to known, or the sign of the log-odds (occupied at p > 0.5, SPEC §3).
-    /// What a ground projection of the cuboid depends on changes only then.
+    /// Per cuboid, the scan (`OccupancyMap::scans`) that last took one of its voxels across
+    /// p = 0.5 (occupied for the projection, SPEC §3), either way. With the voxels first seen
+    /// (which every ray through the cuboid may cause, and the statistics stamps already
+    /// bound), this is all a ground projection of the cuboid depends on.
     changed: Vec<AtomicU32>,
+    /// ⌈2³²/side⌉: `(v·magic) >> 32` = v / side exactly for v < 2¹⁶ and side ≤ 2¹⁶ (the
+    /// hot miss path must not divide).
+    magic: u64,
 }
 
 impl<const D: usize> Above<D> {
     #[inline]
     fn index(&self, c: [usize; D]) -> usize {
-        self.spec.linear(c.map(|v| v / self.side))
+        self.spec.linear(c.map(|v| ((v as u64 * self.magic) >> 32) as usize))
     }
 }
 
@@ -391,11 +395,13 @@ impl<const D: usize> OccupancyMap<D> {
             })
             .collect();
         let changed = (0..spec.len()).map(|_| AtomicU32::new(self.scans)).collect();
-        self.above = Some(Above { side, threshold_q: t, spec, counts, changed });
+        assert!(self.spec.shape.iter().all(|&n| n < 1 << 16), "tracked maps are under 2^16 cells a side");
+        let magic = (1u64 << 32).div_ceil(side as u64);
+        self.above = Some(Above { side, threshold_q: t, spec, counts, changed, magic });
     }
 
     /// With `track_above` on: the scan count (`scans`) when a voxel of cuboid `cuboid` (in
-    /// units of the tracked side) last changed state — unknown to known, or across p = 0.5.
+    /// units of the tracked side) last crossed p = 0.5, either way.
     pub fn changed_in(&self, cuboid: [usize; D]) -> Option<u32> {
         self.above.as_ref().map(|a| a.changed[a.spec.linear(cuboid)].load(Relaxed))
     }
@@ -425,32 +431,23 @@ impl<const D: usize> OccupancyMap<D> {
         if w >> 16 != epoch {
             let (old, new) = (unpack_l(w), (unpack_l(w) + self.model.miss).max(self.model.min));
             // TRACK is a compile-time copy of `above.is_some()`: the untracked hot path keeps
-            // no extra branch, the tracked one a single test before the common store.
+            // no extra branch. Everything stays inline: a call in the walk's loop would make
+            // the compiler keep the traversal's state in memory across it (2× slower).
+            // Both events below start from an occupied voxel: free space skips them at once.
             if TRACK
+                && old > 0
                 && let Some(a) = &self.above
-                && (w >> 16 == 0 || (old > 0 && new <= 0) || (old > a.threshold_q && new <= a.threshold_q))
             {
-                self.miss_tracked(a, w, new, c, epoch);
-                return;
+                if new <= 0 {
+                    a.changed[a.index(c)].store(self.scans, Relaxed);
+                }
+                if old > a.threshold_q && new <= a.threshold_q {
+                    if cell.compare_exchange(w, pack(epoch, new), Relaxed, Relaxed).is_ok() {
+                        a.counts[a.index(c)].fetch_sub(1, Relaxed);
+                    }
+                    return;
+                }
             }
-            cell.store(pack(epoch, new), Relaxed);
-        }
-    }
-
-    /// The tracked cuboid's bookkeeping of a miss that changed a voxel's state (first seen,
-    /// across p = 0.5, or across the tracked threshold); out of line to keep `miss` small.
-    #[cold]
-    #[inline(never)]
-    fn miss_tracked(&self, a: &Above<D>, w: u32, new: i32, c: [usize; D], epoch: u32) {
-        let (cell, old, k) = (&self.cells[self.slot(c)], unpack_l(w), a.index(c));
-        if w >> 16 == 0 || (old > 0) != (new > 0) {
-            a.changed[k].store(self.scans, Relaxed);
-        }
-        if old > a.threshold_q && new <= a.threshold_q {
-            if cell.compare_exchange(w, pack(epoch, new), Relaxed, Relaxed).is_ok() {
-                a.counts[k].fetch_sub(1, Relaxed);
-            }
-        } else {
             cell.store(pack(epoch, new), Relaxed);
         }
     }
