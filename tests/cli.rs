@@ -616,3 +616,89 @@ fn eval_nbv_quick_writes_steps_summary_curves_and_report() {
     assert_bad(&["eval", "--seeds", "x", "--out", b], "--seeds", Some(&bad));
     assert_bad(&["eval", "--config", "nope.toml", "--out", b], "nope.toml", Some(&bad));
 }
+
+#[test]
+fn eval_task_runs_policies_in_the_rl_env() {
+    let out = tmp("eval-task");
+    let args = [
+        "eval",
+        "--task",
+        "coverage-2d",
+        "--seeds",
+        "1",
+        "--max-steps",
+        "12",
+        "--policies",
+        "random,closest-frontier",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    let o = sylva(&args);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let summary = std::fs::read_to_string(out.join("summary.csv")).unwrap();
+    let lines: Vec<&str> = summary.lines().collect();
+    assert_eq!(lines[0], "policy,task,episodes,return_mean,coverage_auc,q_auc,steps_to_70");
+    assert_eq!(lines.len(), 3, "{summary}");
+    assert!(
+        lines[1].starts_with("random,coverage-2d,1,")
+            && lines[2].starts_with("closest-frontier,coverage-2d,1,")
+    );
+    let episodes = std::fs::read_to_string(out.join("episodes.csv")).unwrap();
+    assert!(
+        episodes.starts_with("policy,task,seed,episode,world,steps,return,coverage_auc,q_auc,steps_to_70,")
+    );
+    for row in episodes.lines().skip(1) {
+        let f: Vec<&str> = row.split(',').collect();
+        // 12 steps at most, coverage_auc a ratio.
+        assert!(f[5].parse::<usize>().unwrap() <= 12, "{row}");
+        assert!((0.0..=1.0).contains(&f[7].parse::<f64>().unwrap()), "{row}");
+    }
+    // Both policies saw the same episode: the same world.
+    let worlds: Vec<&str> = episodes.lines().skip(1).map(|r| r.split(',').nth(4).unwrap()).collect();
+    assert_eq!(worlds[0], worlds[1]);
+    let steps = std::fs::read_to_string(out.join("steps.csv")).unwrap();
+    assert!(
+        steps.starts_with("policy,seed,episode,step,action,reward,discovered,q,heatmap_total,collision\n")
+    );
+    assert!(out.join("curves.png").is_file() && out.join("report.md").is_file());
+    // Reproducible: a second run gives the same episodes.
+    let again = tmp("eval-task-2");
+    let mut args2 = args;
+    args2[10] = again.to_str().unwrap();
+    assert!(sylva(&args2).status.success());
+    assert_eq!(std::fs::read_to_string(again.join("episodes.csv")).unwrap(), episodes);
+    let _ = std::fs::remove_dir_all(&out);
+    let _ = std::fs::remove_dir_all(&again);
+    let bad = tmp("eval-task-bad");
+    let b = bad.to_str().unwrap();
+    assert_bad(&["eval", "--task", "swim-2d", "--out", b], "swim-2d", Some(&bad));
+    assert_bad(
+        &["eval", "--task", "coverage-2d", "--noise", "1", "--out", b],
+        "--noise does not apply",
+        Some(&bad),
+    );
+    assert_bad(
+        &["eval", "--task", "coverage-2d", "--policies", "nbv-foo", "--out", b],
+        "nbv-foo",
+        Some(&bad),
+    );
+    assert_bad(
+        &["eval", "--task", "coverage-2d", "--episodes-per-seed", "0", "--out", b],
+        "--episodes-per-seed",
+        Some(&bad),
+    );
+}
+
+#[test]
+fn bench_env_reports_json() {
+    let o = sylva(&[
+        "bench", "env", "--task", "coverage", "--dim", "2d", "--envs", "2", "--steps", "6", "--json",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(v["steps_per_s"].as_f64().unwrap() > 0.0);
+    assert_eq!(v["task"], "coverage-2d");
+    assert_eq!(v["envs"], 2);
+    assert!(v["scans_per_step"].as_f64().unwrap() >= 1.0);
+    assert_bad(&["bench", "env", "--dim", "4d", "--json"], "--dim", None);
+}
