@@ -256,6 +256,27 @@ enum BenchCmd {
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
+    /// MCTS throughput (simulations per second) on a random-weight dense MuZero network.
+    Mcts {
+        #[arg(long)]
+        json: bool,
+        /// Searches run side by side (one network call per simulation step for all of them).
+        #[arg(long, default_value_t = 64)]
+        batch: usize,
+        /// Simulations per search.
+        #[arg(long, default_value_t = 50)]
+        sims: usize,
+        #[arg(long, default_value_t = 9)]
+        actions: usize,
+        /// `mlpN`: representation, dynamics and prediction N units wide.
+        #[arg(long, default_value = "mlp64")]
+        net: String,
+        /// Gumbel MuZero root (sequential halving) instead of pUCT.
+        #[arg(long)]
+        gumbel: bool,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
     /// Time of one Next-Best-View decision over all candidates within the search range.
     Nbv {
         #[arg(long)]
@@ -444,6 +465,10 @@ fn run(cmd: Cmd) -> Result<()> {
         Cmd::Bench { what: BenchCmd::Env { json, task, dim, envs, steps, seed } } => {
             let name = task_name(&task, &dim)?;
             print_json(&sylva_env::bench::bench_env(&name, envs.max(1), steps.max(1), seed)?, json);
+            Ok(())
+        }
+        Cmd::Bench { what: BenchCmd::Mcts { json, batch, sims, actions, net, gumbel, seed } } => {
+            print_json(&sylva_agent::bench::bench_mcts(batch, sims, actions, &net, gumbel, seed)?, json);
             Ok(())
         }
         Cmd::Bench { what: BenchCmd::Metrics { json, cuboids } } => {
