@@ -123,7 +123,9 @@ pub fn scale_rows(h: &mut [f32], width: usize) {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Heads {
     pub actions: usize,
+    /// Value support.
     pub support: Support,
+    pub reward_support: Support,
     pub dyn1: Dense,
     pub dyn2: Dense,
     pub reward: Dense,
@@ -164,7 +166,25 @@ impl Heads {
         policy: Dense,
         value: Dense,
     ) -> Self {
-        Heads { actions, support, dyn1, dyn2, reward, pred1, policy, value, scratch: Vec::new() }
+        Heads {
+            actions,
+            support,
+            reward_support: support,
+            dyn1,
+            dyn2,
+            reward,
+            pred1,
+            policy,
+            value,
+            scratch: Vec::new(),
+        }
+    }
+
+    /// A reward support other than the value's.
+    pub fn with_reward_support(mut self, s: Support) -> Self {
+        assert_eq!(self.reward.out, s.bins(), "reward head width");
+        self.reward_support = s;
+        self
     }
 
     /// Random weights: latent `hidden`, every hidden layer `units` wide.
@@ -208,11 +228,11 @@ impl Heads {
         self.dyn1.forward_onehot(s, actions, self.actions, &mut sc.x, true);
         self.dyn2.forward(&sc.x, batch, out.hidden, false);
         scale_rows(out.hidden, h);
-        let bins = self.support.bins();
+        let bins = self.reward_support.bins();
         sc.bins.resize(batch * bins, 0.0);
         self.reward.forward(&sc.x, batch, &mut sc.bins, false);
         for (r, v) in out.reward.iter_mut().enumerate() {
-            *v = self.support.decode_logits_f32(&sc.bins[r * bins..(r + 1) * bins]);
+            *v = self.reward_support.decode_logits_f32(&sc.bins[r * bins..(r + 1) * bins]);
         }
         self.predict_rows(out.hidden, sc, out.logits, out.value);
     }

@@ -7,8 +7,11 @@
 
 pub mod bench;
 pub mod dense;
+pub mod learner;
 pub mod mcts;
 pub mod model;
+pub mod net;
+pub mod replay;
 pub mod support;
 
 pub use mcts::{Search, SearchConfig, SearchResult};

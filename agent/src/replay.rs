@@ -1,0 +1,255 @@
+//! Self-play games, their training targets (n-step values, unrolled rewards and policies) and
+//! a bounded prioritized replay buffer (Schaul et al. 2016, as MuZero uses it: priority
+//! |ν − z|^α, importance weights (N·P)^−β normalised by their max).
+
+use rand::{Rng, RngExt};
+use serde::{Deserialize, Serialize};
+use std::collections::VecDeque;
+
+/// One episode as self-play recorded it. Observations are quantised to u8 (values in [0, 1],
+/// steps of 1/255) to keep the buffer small: a 3 × 60 × 60 frame is 10.8 kB.
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
+pub struct Game {
+    /// Values per observation.
+    pub frame_len: usize,
+    pub actions_n: usize,
+    /// frames[t] for t = 0..len (the observation before action t).
+    pub frames: Vec<u8>,
+    pub actions: Vec<u8>,
+    pub rewards: Vec<f32>,
+    /// Search policy targets, len × actions_n.
+    pub policies: Vec<f32>,
+    /// Search root values.
+    pub root_values: Vec<f32>,
+    /// Action masks per step (bit a = action a allowed).
+    pub masks: Vec<u32>,
+    /// Ended by `terminated` (absorbing, values 0 beyond) rather than truncated.
+    pub terminated: bool,
+    /// Priority of each position.
+    pub priorities: Vec<f32>,
+}
+
+impl Game {
+    pub fn new(frame_len: usize, actions_n: usize) -> Self {
+        Game { frame_len, actions_n, ..Default::default() }
+    }
+
+    pub fn len(&self) -> usize {
+        self.actions.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.actions.is_empty()
+    }
+
+    /// Record one step: the observation the search saw, its outputs, the action and reward.
+    #[allow(clippy::too_many_arguments)]
+    pub fn push(
+        &mut self,
+        obs: &[f32],
+        mask: &[bool],
+        policy: &[f32],
+        root_value: f32,
+        action: usize,
+        reward: f32,
+    ) {
+        debug_assert_eq!(obs.len(), self.frame_len);
+        self.frames.extend(obs.iter().map(|&v| (v.clamp(0.0, 1.0) * 255.0).round() as u8));
+        self.masks.push(mask.iter().enumerate().fold(0u32, |m, (a, &ok)| m | ((ok as u32) << a)));
+        self.policies.extend_from_slice(policy);
+        self.root_values.push(root_value);
+        self.actions.push(action as u8);
+        self.rewards.push(reward);
+    }
+
+    /// Observation t as f32 into `out`.
+    pub fn frame(&self, t: usize, out: &mut [f32]) {
+        let f = &self.frames[t * self.frame_len..(t + 1) * self.frame_len];
+        out.iter_mut().zip(f).for_each(|(o, &v)| *o = v as f32 / 255.0);
+    }
+
+    pub fn mask(&self, t: usize) -> Vec<bool> {
+        (0..self.actions_n).map(|a| self.masks[t] >> a & 1 == 1).collect()
+    }
+
+    /// The network input at position t: for each of the last `frames` slots (oldest first) the
+    /// observation's channels then one plane holding (a + 1)/A of the action that led to it
+    /// (0 for the episode's first frame); slots before the episode start are zeros.
+    pub fn stacked(&self, t: usize, frames: usize, out: &mut [f32]) {
+        let plane = self.frame_len;
+        let hw = out.len() / frames - plane;
+        debug_assert_eq!(out.len(), frames * (plane + hw));
+        out.fill(0.0);
+        for slot in 0..frames {
+            let back = frames - 1 - slot;
+            if back > t {
+                continue;
+            }
+            let j = t - back;
+            let o = &mut out[slot * (plane + hw)..(slot + 1) * (plane + hw)];
+            self.frame(j, &mut o[..plane]);
+            if j > 0 {
+                let v = (self.actions[j - 1] as f32 + 1.0) / self.actions_n as f32;
+                o[plane..].fill(v);
+            }
+        }
+    }
+
+    /// The n-step value target at position t (MuZero: Σ γ^i u_{t+i+1} + γ^n ν_{t+n}) with
+    /// `values` as the bootstrap ν (the search's root values, or fresh ones from reanalyse).
+    /// Beyond a terminated game's end values are 0; beyond a truncated one's the last root
+    /// value stands in for the unseen final state's.
+    pub fn value_target(&self, t: usize, n: usize, discount: f64, values: &dyn Fn(usize) -> f64) -> f64 {
+        let len = self.len();
+        if t >= len {
+            return if self.terminated || len == 0 { 0.0 } else { values(len - 1) };
+        }
+        let mut z = 0.0;
+        let mut g = 1.0;
+        for i in 0..n {
+            if t + i >= len {
+                if !self.terminated {
+                    z += g * values(len - 1);
+                }
+                return z;
+            }
+            z += g * self.rewards[t + i] as f64;
+            g *= discount;
+        }
+        if t + n < len {
+            z += g * values(t + n);
+        } else if !self.terminated {
+            z += g * values(len - 1);
+        }
+        z
+    }
+}
+
+/// Where a sample comes from: (game id, position), with its importance weight.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Sampled {
+    pub game: u64,
+    pub t: usize,
+    pub weight: f32,
+}
+
+/// A bounded buffer of games, prioritised by position. `capacity` bounds the positions held:
+/// the oldest games go first.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct Replay {
+    pub capacity: usize,
+    pub alpha: f64,
+    pub beta: f64,
+    games: VecDeque<(u64, Game)>,
+    next_id: u64,
+    positions: usize,
+}
+
+impl Replay {
+    pub fn new(capacity: usize, alpha: f64, beta: f64) -> Self {
+        Replay { capacity, alpha, beta, games: VecDeque::new(), next_id: 0, positions: 0 }
+    }
+
+    /// Positions held.
+    pub fn positions(&self) -> usize {
+        self.positions
+    }
+
+    pub fn games(&self) -> usize {
+        self.games.len()
+    }
+
+    /// Bytes of game data held (frames, targets, priorities).
+    pub fn bytes(&self) -> usize {
+        self.games
+            .iter()
+            .map(|(_, g)| {
+                g.frames.len()
+                    + 4 * (g.rewards.len()
+                        + g.policies.len()
+                        + g.root_values.len()
+                        + g.masks.len()
+                        + g.priorities.len())
+                    + g.actions.len()
+            })
+            .sum()
+    }
+
+    /// Add a finished game with initial priorities |ν_t − z_t| (n-step targets from its own
+    /// root values), dropping the oldest games beyond `capacity`.
+    pub fn push(&mut self, mut game: Game, n: usize, discount: f64) {
+        if game.is_empty() {
+            return;
+        }
+        let rv = game.root_values.clone();
+        game.priorities = (0..game.len())
+            .map(|t| {
+                let z = game.value_target(t, n, discount, &|i| rv[i] as f64);
+                ((rv[t] as f64 - z).abs() + 1e-6) as f32
+            })
+            .collect();
+        self.positions += game.len();
+        self.games.push_back((self.next_id, game));
+        self.next_id += 1;
+        while self.positions > self.capacity && self.games.len() > 1 {
+            let (_, g) = self.games.pop_front().unwrap();
+            self.positions -= g.len();
+        }
+    }
+
+    pub fn game(&self, id: u64) -> Option<&Game> {
+        let first = self.games.front()?.0;
+        self.games.get(id.checked_sub(first)? as usize).map(|(_, g)| g)
+    }
+
+    /// Draw `n` positions with probability ∝ priority^α; weights (N·P)^−β / max.
+    pub fn sample(&self, n: usize, rng: &mut impl Rng) -> Vec<Sampled> {
+        let total: f64 =
+            self.games.iter().flat_map(|(_, g)| &g.priorities).map(|&p| (p as f64).powf(self.alpha)).sum();
+        let mut u: Vec<(f64, usize)> = (0..n).map(|i| (rng.random::<f64>() * total, i)).collect();
+        u.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let mut out = vec![Sampled { game: 0, t: 0, weight: 0.0 }; n];
+        let mut acc = 0.0;
+        let mut k = 0;
+        let mut last = None;
+        'games: for (id, g) in &self.games {
+            for (t, &p) in g.priorities.iter().enumerate() {
+                let pa = (p as f64).powf(self.alpha);
+                acc += pa;
+                last = Some((*id, t, pa));
+                while k < n && u[k].0 < acc {
+                    let w = (self.positions as f64 * pa / total).powf(-self.beta);
+                    out[u[k].1] = Sampled { game: *id, t, weight: w as f32 };
+                    k += 1;
+                }
+                if k == n {
+                    break 'games;
+                }
+            }
+        }
+        // Rounding at the very top: the last position takes what is left.
+        if let Some((id, t, pa)) = last {
+            while k < n {
+                let w = (self.positions as f64 * pa / total).powf(-self.beta);
+                out[u[k].1] = Sampled { game: id, t, weight: w as f32 };
+                k += 1;
+            }
+        }
+        let max = out.iter().map(|s| s.weight).fold(0.0f32, f32::max).max(1e-12);
+        out.iter_mut().for_each(|s| s.weight /= max);
+        out
+    }
+
+    /// New priorities after a training step (games evicted meanwhile are skipped).
+    pub fn update_priorities(&mut self, samples: &[Sampled], priorities: &[f32]) {
+        let Some(first) = self.games.front().map(|g| g.0) else { return };
+        for (s, &p) in samples.iter().zip(priorities) {
+            if let Some(i) = s.game.checked_sub(first)
+                && let Some((_, g)) = self.games.get_mut(i as usize)
+                && s.t < g.priorities.len()
+            {
+                g.priorities[s.t] = p.max(1e-6);
+            }
+        }
+    }
+}
