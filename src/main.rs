@@ -42,6 +42,22 @@ enum Cmd {
     },
     /// Compare exploration policies on the same worlds and seeds (NBV-XP, thesis §6.3).
     Eval(EvalArgs),
+    /// Train a MuZero agent in the RL env (self-play + learner); logs to TensorBoard and CSV.
+    Train {
+        /// Training config: a file, a preset name (smoke, coverage-2d, quality-2d) or
+        /// configs/train/<name>.toml.
+        #[arg(long)]
+        config: String,
+        /// Run folder (must not exist, or be empty).
+        #[arg(long)]
+        out: PathBuf,
+        /// Override the config's seed.
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Override the config's learner_steps.
+        #[arg(long)]
+        steps: Option<u64>,
+    },
     /// Map quality per cuboid (COV, ACC, AHD, KAP, DKL, WD_occ, L1) and Q of a reconstruction
     /// against its ground truth.
     Quality(QualityArgs),
@@ -413,6 +429,31 @@ fn run(cmd: Cmd) -> Result<()> {
             let dest = sylva_eval::study_metrics::run(&cfg, &out, on_bar(&pb))?;
             pb.finish_and_clear();
             println!("{}", dest.join("report.md").display());
+            Ok(())
+        }
+        Cmd::Train { config, out, seed, steps } => {
+            use config::Validate;
+            let (mut cfg, label) = sylva_train::load_config(&config)?;
+            if let Some(s) = seed {
+                cfg.seed = s;
+            }
+            if let Some(n) = steps {
+                cfg.learner_steps = n;
+            }
+            cfg.validate(&label)?;
+            let pb = ProgressBar::new(cfg.learner_steps);
+            pb.set_style(
+                ProgressStyle::with_template("train [{bar:30}] {pos}/{len} {elapsed}<{eta} {msg}")
+                    .unwrap()
+                    .progress_chars("=> "),
+            );
+            let dir = sylva_train::train(&cfg, &out, |k, _, row| {
+                pb.set_position(k);
+                let v = &row.values;
+                pb.set_message(format!("loss {:.3} return {:.2} env {:.0}/s", v[0], v[4], v[9]));
+            })?;
+            pb.finish_and_clear();
+            println!("{}", dir.metrics().display());
             Ok(())
         }
         Cmd::Eval(a) if a.task.is_some() => {

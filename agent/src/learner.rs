@@ -14,7 +14,7 @@ use burn::optim::decay::WeightDecayConfig;
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::activation::log_softmax;
 use burn::tensor::{Device, Tensor};
-use rand::RngExt;
+use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use sylva_env::config::Validate;
@@ -128,8 +128,7 @@ pub struct Learner {
 impl Learner {
     pub fn new(cfg: LearnerConfig, net_cfg: NetConfig, io: IoSpec, seed: u64) -> Result<Self> {
         let device = Device::flex().autodiff();
-        device.seed(seed);
-        let net = MuZeroNet::new(&net_cfg, &io, &device)?;
+        let net = MuZeroNet::new(&net_cfg, &io, &device, &mut ChaCha8Rng::seed_from_u64(seed ^ 0x4E_E7))?;
         let mut adam = AdamConfig::new();
         if cfg.weight_decay > 0.0 {
             adam = adam.with_weight_decay(Some(WeightDecayConfig::new(cfg.weight_decay as f32)));

@@ -10,11 +10,13 @@
 
 use crate::dense::{Dense, Heads};
 use crate::support::Support;
-use burn::module::Module;
+use burn::module::{Module, Param};
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::{Linear, LinearConfig};
 use burn::tensor::activation::relu;
 use burn::tensor::{Device, Tensor, TensorData};
+use rand::RngExt;
+use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use sylva_env::config::Validate;
 use sylva_env::error::{Error, Result, check_range};
@@ -128,17 +130,37 @@ pub fn scale_latent(s: Tensor<2>) -> Tensor<2> {
 }
 
 impl MuZeroNet {
-    /// Fresh weights (burn's default initializers, seeded through the device).
-    pub fn new(cfg: &NetConfig, io: &IoSpec, device: &Device) -> Result<Self> {
+    /// Fresh weights: burn's default scheme (uniform ±1/√fan_in for weights and biases), drawn
+    /// from `rng` — burn's own generator is one per process, so concurrent runs would share it.
+    pub fn new(cfg: &NetConfig, io: &IoSpec, device: &Device, rng: &mut ChaCha8Rng) -> Result<Self> {
         let [c, h, w] = cfg.encoded(io)?;
+        let mut uniform = |n: usize, fan_in: usize| -> Vec<f32> {
+            let k = 1.0 / (fan_in as f32).sqrt();
+            (0..n).map(|_| rng.random_range(-k..k)).collect()
+        };
         let mut convs = Vec::new();
         let mut cin = cfg.input_planes(io);
         for [ch, k] in &cfg.conv {
-            convs.push(Conv2dConfig::new([cin, *ch], [*k, *k]).with_stride([*k, *k]).init(device));
+            let mut conv = Conv2dConfig::new([cin, *ch], [*k, *k]).with_stride([*k, *k]).init(device);
+            let fan_in = cin * k * k;
+            let wv = uniform(ch * fan_in, fan_in);
+            conv.weight =
+                Param::from_tensor(Tensor::from_data(TensorData::new(wv, [*ch, cin, *k, *k]), device));
+            conv.bias = Some(Param::from_tensor(Tensor::from_data(
+                TensorData::new(uniform(*ch, fan_in), [*ch]),
+                device,
+            )));
+            convs.push(conv);
             cin = *ch;
         }
         let (v_bins, r_bins) = (2 * cfg.value_support + 1, 2 * cfg.reward_support + 1);
-        let lin = |i: usize, o: usize| LinearConfig::new(i, o).init(device);
+        let mut lin = |i: usize, o: usize| {
+            let mut l = LinearConfig::new(i, o).init(device);
+            l.weight =
+                Param::from_tensor(Tensor::from_data(TensorData::new(uniform(i * o, i), [i, o]), device));
+            l.bias = Some(Param::from_tensor(Tensor::from_data(TensorData::new(uniform(o, i), [o]), device)));
+            l
+        };
         Ok(MuZeroNet {
             convs,
             repr_out: lin(c * h * w, cfg.latent),

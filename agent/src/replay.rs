@@ -42,8 +42,28 @@ impl Game {
         self.actions.is_empty()
     }
 
-    /// Record one step: the observation the search saw, its outputs, the action and reward.
-    #[allow(clippy::too_many_arguments)]
+    /// Record observation t (before action t; after the last action, optionally the final one).
+    pub fn push_frame(&mut self, obs: &[f32]) {
+        debug_assert_eq!(obs.len(), self.frame_len);
+        self.frames.extend(obs.iter().map(|&v| (v.clamp(0.0, 1.0) * 255.0).round() as u8));
+    }
+
+    /// Frames recorded.
+    pub fn frames_len(&self) -> usize {
+        self.frames.len() / self.frame_len.max(1)
+    }
+
+    /// Record step t after its frame: the search's outputs, the action and the reward.
+    pub fn push_step(&mut self, mask: &[bool], policy: &[f32], root_value: f32, action: usize, reward: f32) {
+        debug_assert!(self.frames_len() > self.len(), "push_frame before push_step");
+        self.masks.push(mask.iter().enumerate().fold(0u32, |m, (a, &ok)| m | ((ok as u32) << a)));
+        self.policies.extend_from_slice(policy);
+        self.root_values.push(root_value);
+        self.actions.push(action as u8);
+        self.rewards.push(reward);
+    }
+
+    /// `push_frame` then `push_step`.
     pub fn push(
         &mut self,
         obs: &[f32],
@@ -53,13 +73,8 @@ impl Game {
         action: usize,
         reward: f32,
     ) {
-        debug_assert_eq!(obs.len(), self.frame_len);
-        self.frames.extend(obs.iter().map(|&v| (v.clamp(0.0, 1.0) * 255.0).round() as u8));
-        self.masks.push(mask.iter().enumerate().fold(0u32, |m, (a, &ok)| m | ((ok as u32) << a)));
-        self.policies.extend_from_slice(policy);
-        self.root_values.push(root_value);
-        self.actions.push(action as u8);
-        self.rewards.push(reward);
+        self.push_frame(obs);
+        self.push_step(mask, policy, root_value, action, reward);
     }
 
     /// Observation t as f32 into `out`.

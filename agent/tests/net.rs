@@ -55,7 +55,7 @@ fn dense_heads_equal_the_burn_network() {
         // Latents are min–max scaled.
         let row = &out.hidden[i * 16..(i + 1) * 16];
         assert!(row.iter().all(|&x| (0.0..=1.0 + 1e-6).contains(&x)));
-        assert!(row.iter().any(|&x| x == 0.0) && row.iter().any(|&x| (x - 1.0).abs() < 1e-6));
+        assert!(row.contains(&0.0) && row.iter().any(|&x| (x - 1.0).abs() < 1e-6));
     }
     // Recurrent: burn g + f against the dense heads.
     let actions: Vec<u8> = (0..n as u8).map(|i| (i * 2) % 9).collect();

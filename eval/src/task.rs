@@ -9,11 +9,7 @@ use serde::Serialize;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use sylva_env::error::Result;
-use sylva_env::explore::roi_cuboid;
-use sylva_env::grid::Grid;
 use sylva_env::io::{OutDir, write_atomic};
-use sylva_env::quality::{QTracker, QualityConfig};
-use sylva_env::sim::Sim;
 use sylva_env::task::{
     Env, ExploreEnv, ResetOptions, StepPolicyKind, TaskConfig, TaskShared, derive_seed, make_step_policy,
 };
@@ -80,14 +76,7 @@ fn run_episode<const D: usize>(
     let info = env.reset_into(Some(seed), &ResetOptions::default(), &mut obs)?;
     let world = format!("{}-{:016x}", cfg.worlds[info.asset], info.world_seed);
     let mut policy = make_step_policy::<D>(kind, seed ^ 0x9071C7);
-    let (gt, mut tracker) = {
-        let sim: &Sim<D> = &env.ep.as_ref().unwrap().sim;
-        let g = sim.ground_truth();
-        let gt = Grid { spec: g.spec, data: g.data.iter().map(|&v| v as f32).collect::<Vec<f32>>() };
-        let counts = sim.stats.spec.shape;
-        let res = sylva_env::grid::decimal_f64(sim.cfg.map.res);
-        (gt, QTracker::<D>::new(counts, cfg.map.cuboid, res, QualityConfig::default(), roi_cuboid(counts)))
-    };
+    let (gt, mut tracker) = env.q_tracker().expect("reset");
     let mut q_now = |env: &ExploreEnv<D>| {
         let sim = &env.ep.as_ref().unwrap().sim;
         tracker.update(&sim.map, &sim.stats, &gt).q

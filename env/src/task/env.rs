@@ -11,8 +11,10 @@
 use super::{BoxSpace, Discrete, Env, Info, N_ACTIONS, ResetOptions, TaskConfig, TaskKind, Transition};
 use crate::config;
 use crate::error::{Error, Result};
+use crate::explore::roi_cuboid;
 use crate::grid::{Cell, Grid, GridSpec, NEIGHBOURS8, OccupancyMap, ground_band, ground_cell};
 use crate::predictor::{Heatmap, Predictor};
+use crate::quality::{QTracker, QualityConfig};
 use crate::robot::Mode;
 use crate::sensor::LidarConfig;
 use crate::sim::{Sim, SimConfig};
@@ -270,6 +272,25 @@ pub(crate) fn mix(mut z: u64) -> u64 {
 }
 
 impl<const D: usize> ExploreEnv<D> {
+    /// The current episode's ground truth (0/1 floats on the map grid) and a Q tracker over
+    /// its region of interest (SPEC §7, eq 6.5): what evaluation measures and the agent never
+    /// sees. None before the first reset.
+    pub fn q_tracker(&self) -> Option<(Grid<f32, D>, QTracker<D>)> {
+        let sim = &self.ep.as_ref()?.sim;
+        let g = sim.ground_truth();
+        let gt = Grid { spec: g.spec, data: g.data.iter().map(|&v| v as f32).collect::<Vec<f32>>() };
+        let counts = sim.stats.spec.shape;
+        let res = crate::grid::decimal_f64(sim.cfg.map.res);
+        let t = QTracker::<D>::new(
+            counts,
+            self.shared.cfg.map.cuboid,
+            res,
+            QualityConfig::default(),
+            roi_cuboid(counts),
+        );
+        Some((gt, t))
+    }
+
     pub fn new(shared: Arc<TaskShared>) -> Result<Self> {
         if shared.cfg.dims != D {
             return Err(Error::input(format!("a {}D task in a {D}D env", shared.cfg.dims)));
@@ -560,6 +581,15 @@ pub enum AnyEnv {
     D3(ExploreEnv<3>),
 }
 
+macro_rules! each {
+    ($s:expr, $e:ident => $body:expr) => {
+        match $s {
+            AnyEnv::D2($e) => $body,
+            AnyEnv::D3($e) => $body,
+        }
+    };
+}
+
 impl AnyEnv {
     pub fn new(shared: Arc<TaskShared>) -> Result<AnyEnv> {
         Ok(if shared.cfg.dims == 2 {
@@ -575,15 +605,16 @@ impl AnyEnv {
             AnyEnv::D3(e) => &e.shared,
         }
     }
-}
 
-macro_rules! each {
-    ($s:expr, $e:ident => $body:expr) => {
-        match $s {
-            AnyEnv::D2($e) => $body,
-            AnyEnv::D3($e) => $body,
-        }
-    };
+    /// Q (eq 6.5) of the current episode's map against the ground truth, measured now (None
+    /// before the first reset).
+    pub fn measure_q(&self) -> Option<f64> {
+        each!(self, e => {
+            let (gt, mut t) = e.q_tracker()?;
+            let sim = &e.ep.as_ref()?.sim;
+            Some(t.update(&sim.map, &sim.stats, &gt).q)
+        })
+    }
 }
 
 impl Env for AnyEnv {

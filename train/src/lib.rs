@@ -1,0 +1,409 @@
+//! `sylva train`: MuZero self-play on the RL env (a `VecEnv` stepped in parallel, one batched
+//! search per step for all envs) feeding a bounded prioritised replay buffer, and the learner.
+//! Self-play and learning alternate in one loop at a fixed ratio (`env_steps_per_update`), so a
+//! seed and config give the same run on any thread count; logs go to TensorBoard event files,
+//! `metrics.csv` and the resolved configs.
+
+pub mod tb;
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+use sylva_agent::learner::{Learner, LearnerConfig, Losses};
+use sylva_agent::mcts::{Search, SearchConfig};
+use sylva_agent::net::{IoSpec, NetConfig};
+use sylva_agent::replay::{Game, Replay};
+use sylva_env::config::{self, Validate};
+use sylva_env::error::{Error, Result, check_range};
+use sylva_env::task::{AnyEnv, AutoReset, Env, TaskConfig, TaskShared, VecEnv};
+
+/// A training run (configs/train/*.toml).
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct TrainConfig {
+    /// Task preset (coverage-2d, …) or file.
+    pub task: String,
+    /// Override of the task's `max_steps` (short episodes for smoke runs).
+    #[serde(default)]
+    pub max_steps: Option<usize>,
+    #[serde(default = "d_seed")]
+    pub seed: u64,
+    /// Envs stepped together (the search's batch).
+    #[serde(default = "d_envs")]
+    pub envs: usize,
+    /// Gradient steps of the whole run.
+    pub learner_steps: u64,
+    /// Env steps (over all envs) per gradient step once training has started.
+    #[serde(default = "d_ratio")]
+    pub env_steps_per_update: f64,
+    /// Replay positions before the first gradient step.
+    #[serde(default = "d_warmup")]
+    pub warmup_positions: usize,
+    /// Gradient steps between rows of metrics.csv / TensorBoard points.
+    #[serde(default = "d_log")]
+    pub log_every: u64,
+    /// pUCT visit-count temperature by learner step: [[from_step, T], …] (the paper's
+    /// 1 → 0.5 → 0.25); ignored by the Gumbel root, whose noise explores.
+    #[serde(default = "d_temperature")]
+    pub temperature: Vec<[f64; 2]>,
+    #[serde(default)]
+    pub search: SearchConfig,
+    #[serde(default)]
+    pub net: NetConfig,
+    #[serde(default)]
+    pub learner: LearnerConfig,
+}
+
+fn d_seed() -> u64 {
+    1
+}
+fn d_envs() -> usize {
+    16
+}
+fn d_ratio() -> f64 {
+    4.0
+}
+fn d_warmup() -> usize {
+    500
+}
+fn d_log() -> u64 {
+    10
+}
+fn d_temperature() -> Vec<[f64; 2]> {
+    vec![[0.0, 1.0], [5000.0, 0.5], [10000.0, 0.25]]
+}
+
+impl Validate for TrainConfig {
+    fn validate(&self, file: &str) -> Result<()> {
+        check_range(file, "envs", self.envs, 1, 4096)?;
+        check_range(file, "learner_steps", self.learner_steps, 1, 1 << 40)?;
+        check_range(file, "env_steps_per_update", self.env_steps_per_update, 1e-3, 1e6)?;
+        check_range(file, "warmup_positions", self.warmup_positions, 1, 100_000_000)?;
+        check_range(file, "log_every", self.log_every, 1, 1 << 40)?;
+        if let Some(m) = self.max_steps {
+            check_range(file, "max_steps", m, 1, 1_000_000)?;
+        }
+        if self.temperature.is_empty() || self.temperature.iter().any(|[s, t]| *s < 0.0 || *t < 0.0) {
+            return Err(Error::input(format!(
+                "{file}: `temperature` must be a non-empty list of [from_step ≥ 0, T ≥ 0]"
+            )));
+        }
+        if self.warmup_positions > self.learner.replay_capacity {
+            return Err(Error::input(format!(
+                "{file}: `warmup_positions` = {} exceeds `learner.replay_capacity` = {}",
+                self.warmup_positions, self.learner.replay_capacity
+            )));
+        }
+        self.search.validate(file)?;
+        self.net.validate(file)?;
+        self.learner.validate(file)
+    }
+}
+
+impl TrainConfig {
+    /// The temperature at learner step `step`.
+    pub fn temperature_at(&self, step: u64) -> f64 {
+        self.temperature.iter().filter(|[s, _]| *s <= step as f64).map(|[_, t]| *t).next_back().unwrap_or(1.0)
+    }
+}
+
+/// Load a training config: a file, a preset name (`smoke`) or `configs/train/<name>.toml`
+/// (read from the embedded presets when the file is not there).
+pub fn load_config(arg: &str) -> Result<(TrainConfig, String)> {
+    if Path::new(arg).is_file() || !config::is_path(arg) {
+        return config::load::<TrainConfig>("train", arg);
+    }
+    let name = arg.strip_prefix("configs/train/").and_then(|n| n.strip_suffix(".toml"));
+    match name.and_then(|n| config::preset_text("train", n)) {
+        Some(text) => Ok((config::parse(text, arg)?, arg.to_string())),
+        None => config::load::<TrainConfig>("train", arg),
+    }
+}
+
+/// The task with the run's overrides, validated.
+pub fn task_config(cfg: &TrainConfig) -> Result<(TaskConfig, String)> {
+    let (mut task, label) = sylva_env::task::load(&cfg.task)?;
+    if let Some(m) = cfg.max_steps {
+        task.max_steps = m;
+    }
+    task.validate(&label)?;
+    Ok((task, label))
+}
+
+/// The columns of metrics.csv (the TensorBoard tags, after `step`, `env_steps`, `time_s`).
+pub const METRICS: [&str; 10] = [
+    "loss/total",
+    "loss/value",
+    "loss/policy",
+    "loss/reward",
+    "episode/return",
+    "episode/coverage",
+    "episode/q",
+    "episode/count",
+    "speed/sims_per_s",
+    "speed/env_steps_per_s",
+];
+
+/// One metrics row.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct Row {
+    pub step: u64,
+    pub env_steps: u64,
+    pub time_s: f64,
+    /// Values in `METRICS` order; NaN where nothing was measured (no episode ended).
+    pub values: [f64; 10],
+}
+
+/// What a finished episode reports.
+#[derive(Clone, Copy, Debug, Default)]
+struct EpisodeStats {
+    ret: f64,
+    coverage: f64,
+    q: f64,
+}
+
+/// Self-play: the envs, the games in progress and the search.
+struct SelfPlay {
+    venv: VecEnv<AnyEnv>,
+    games: Vec<Game>,
+    /// The env's next step is its reset (NEXT_STEP autoreset) after an ended episode.
+    resetting: Vec<bool>,
+    masks: Vec<[bool; 9]>,
+    search: Search,
+    frames: usize,
+    frame_len: usize,
+    input_len: usize,
+    stacked: Vec<f32>,
+    sims: u64,
+    search_secs: f64,
+}
+
+impl SelfPlay {
+    fn new(task: TaskConfig, cfg: &TrainConfig, io: IoSpec) -> Result<Self> {
+        let shared = TaskShared::new(task)?;
+        let envs = (0..cfg.envs).map(|_| AnyEnv::new(shared.clone())).collect::<Result<Vec<_>>>()?;
+        let mut venv = VecEnv::new(envs, AutoReset::NextStep)?;
+        let infos = venv.reset(cfg.seed)?;
+        let frame_len = io.channels * io.height * io.width;
+        let input_len = cfg.net.input_planes(&io) * io.height * io.width;
+        let mut games: Vec<Game> = (0..cfg.envs).map(|_| Game::new(frame_len, io.actions)).collect();
+        for (i, g) in games.iter_mut().enumerate() {
+            g.push_frame(&venv.obs[i * frame_len..(i + 1) * frame_len]);
+        }
+        Ok(SelfPlay {
+            masks: infos.iter().map(|i| i.action_mask).collect(),
+            venv,
+            games,
+            resetting: vec![false; cfg.envs],
+            search: Search::new(cfg.search.clone(), cfg.envs, cfg.net.latent, io.actions),
+            frames: cfg.net.frames,
+            frame_len,
+            input_len,
+            stacked: vec![0.0; cfg.envs * input_len],
+            sims: 0,
+            search_secs: 0.0,
+        })
+    }
+
+    /// One step of every env: search, act, record; returns the games that ended.
+    fn step(
+        &mut self,
+        model: &mut sylva_agent::learner::AgentModel,
+        temperature: f64,
+        rng: &mut ChaCha8Rng,
+    ) -> Result<Vec<(Game, EpisodeStats)>> {
+        let (n, a_n) = (self.games.len(), 9);
+        for (i, g) in self.games.iter().enumerate() {
+            let out = &mut self.stacked[i * self.input_len..(i + 1) * self.input_len];
+            match g.frames_len() {
+                // Resetting (its action is ignored): nothing to stack.
+                0 => out.fill(0.0),
+                f => g.stacked(f - 1, self.frames, out),
+            }
+        }
+        let masks: Vec<bool> = self.masks.iter().flat_map(|m| m.iter().copied()).collect();
+        let t0 = Instant::now();
+        let res = self.search.run(model, &self.stacked, &masks, true, temperature, rng);
+        self.search_secs += t0.elapsed().as_secs_f64();
+        self.sims += (n * self.search.cfg.simulations) as u64;
+        let step = self.venv.step(&res.action)?;
+        let mut ended = Vec::new();
+        for i in 0..n {
+            let obs = &self.venv.obs[i * self.frame_len..(i + 1) * self.frame_len];
+            if self.resetting[i] {
+                // This step was the reset: a new game from its first observation.
+                self.resetting[i] = false;
+                self.games[i] = Game::new(self.frame_len, a_n);
+                self.games[i].push_frame(obs);
+            } else {
+                let g = &mut self.games[i];
+                g.push_step(
+                    &masks[i * a_n..(i + 1) * a_n],
+                    &res.policy[i * a_n..(i + 1) * a_n],
+                    res.value[i],
+                    res.action[i],
+                    step.rewards[i] as f32,
+                );
+                g.push_frame(obs);
+                if step.terminated[i] || step.truncated[i] {
+                    g.terminated = step.terminated[i];
+                    let info = &step.infos[i];
+                    let q = self.venv.envs[i].measure_q().unwrap_or(f64::NAN);
+                    let stats = EpisodeStats { ret: info.episode_return, coverage: info.discovered, q };
+                    ended.push((std::mem::replace(g, Game::new(self.frame_len, a_n)), stats));
+                    self.resetting[i] = true;
+                }
+            }
+            self.masks[i] = step.infos[i].action_mask;
+        }
+        Ok(ended)
+    }
+}
+
+/// Where a run writes.
+pub struct RunDir {
+    pub root: PathBuf,
+}
+
+impl RunDir {
+    pub fn metrics(&self) -> PathBuf {
+        self.root.join("metrics.csv")
+    }
+    pub fn tb(&self) -> PathBuf {
+        self.root.join("tb")
+    }
+}
+
+/// Write `text` to `path` atomically (temp file, then rename).
+fn write_file(path: &Path, text: &str) -> Result<()> {
+    sylva_env::io::write_atomic(path, |w| w.write_all(text.as_bytes()))
+}
+
+/// Train from scratch into `out` (which must not exist or be empty). `progress(step, total,
+/// row)` is called after every logged row.
+pub fn train(cfg: &TrainConfig, out: &Path, mut progress: impl FnMut(u64, u64, &Row)) -> Result<RunDir> {
+    let (task, task_label) = task_config(cfg)?;
+    if out.exists() && out.read_dir().map(|mut d| d.next().is_some()).unwrap_or(true) {
+        return Err(Error::input(format!(
+            "--out {}: exists and is not empty (choose a new run folder)",
+            out.display()
+        )));
+    }
+    let shared = TaskShared::new(task.clone())?;
+    let probe = AnyEnv::new(shared)?;
+    let space = probe.observation_space();
+    let [c, h, w] = [space.shape[0], space.shape[1], space.shape[2]];
+    let io = IoSpec { channels: c, height: h, width: w, actions: probe.action_space().n };
+    cfg.net.encoded(&io)?;
+    std::fs::create_dir_all(out).map_err(|e| Error::user_io(out, e))?;
+    let dir = RunDir { root: out.to_path_buf() };
+    let resolved = toml::to_string(cfg).map_err(|e| Error::input(format!("config: {e}")))?;
+    write_file(&out.join("config.toml"), &resolved)?;
+    let task_text = toml::to_string(&task).map_err(|e| Error::input(format!("{task_label}: {e}")))?;
+    write_file(&out.join("task.toml"), &task_text)?;
+
+    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+    let mut learner = Learner::new(cfg.learner.clone(), cfg.net.clone(), io, cfg.seed)?;
+    let mut replay =
+        Replay::new(cfg.learner.replay_capacity, cfg.learner.priority_alpha, cfg.learner.priority_beta);
+    let mut sp = SelfPlay::new(task, cfg, io)?;
+    let mut tbw = tb::EventWriter::create(&dir.tb())?;
+    let mut csv = String::from("step,env_steps,time_s");
+    for m in METRICS {
+        csv.push(',');
+        csv.push_str(m);
+    }
+    csv.push('\n');
+    write_file(&dir.metrics(), &csv)?;
+    let mut metrics_file = std::fs::OpenOptions::new()
+        .append(true)
+        .open(dir.metrics())
+        .map_err(|e| Error::user_io(&dir.metrics(), e))?;
+
+    let t0 = Instant::now();
+    let mut model = learner.inference();
+    let (mut env_steps, mut trained_from) = (0u64, None::<u64>);
+    let mut window: Vec<Losses> = Vec::new();
+    let mut episodes: Vec<EpisodeStats> = Vec::new();
+    let search_cfg = cfg.search.clone();
+    while learner.steps < cfg.learner_steps {
+        let temp = cfg.temperature_at(learner.steps);
+        for (game, stats) in sp.step(&mut model, temp, &mut rng)? {
+            replay.push(game, cfg.learner.td_steps, cfg.learner.discount);
+            episodes.push(stats);
+        }
+        env_steps += cfg.envs as u64;
+        if trained_from.is_none() && replay.positions() >= cfg.warmup_positions {
+            trained_from = Some(env_steps);
+        }
+        let Some(from) = trained_from else { continue };
+        let due = ((env_steps - from) as f64 / cfg.env_steps_per_update).floor() as u64 + 1;
+        let mut updated = false;
+        while learner.steps < due.min(cfg.learner_steps) {
+            let re = (cfg.learner.reanalyse_fraction > 0.0).then_some(&search_cfg);
+            window.push(learner.train_step(&mut replay, re, &mut rng));
+            updated = true;
+            if learner.steps % cfg.log_every == 0 || learner.steps == cfg.learner_steps {
+                let row = make_row(&learner, env_steps, t0.elapsed().as_secs_f64(), &window, &episodes, &sp);
+                write_row(&mut tbw, &mut metrics_file, &dir, &row)?;
+                progress(learner.steps, cfg.learner_steps, &row);
+                window.clear();
+                episodes.clear();
+            }
+        }
+        if updated {
+            model = learner.inference();
+        }
+    }
+    tbw.flush()?;
+    Ok(dir)
+}
+
+fn mean(v: impl Iterator<Item = f64>) -> f64 {
+    let (s, n) = v.fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
+    if n == 0 { f64::NAN } else { s / n as f64 }
+}
+
+fn make_row(
+    learner: &Learner,
+    env_steps: u64,
+    time_s: f64,
+    window: &[Losses],
+    eps: &[EpisodeStats],
+    sp: &SelfPlay,
+) -> Row {
+    Row {
+        step: learner.steps,
+        env_steps,
+        time_s,
+        values: [
+            mean(window.iter().map(|l| l.total)),
+            mean(window.iter().map(|l| l.value)),
+            mean(window.iter().map(|l| l.policy)),
+            mean(window.iter().map(|l| l.reward)),
+            mean(eps.iter().map(|e| e.ret)),
+            mean(eps.iter().map(|e| e.coverage)),
+            mean(eps.iter().map(|e| e.q)),
+            eps.len() as f64,
+            sp.sims as f64 / sp.search_secs.max(1e-9),
+            env_steps as f64 / time_s.max(1e-9),
+        ],
+    }
+}
+
+fn write_row(tbw: &mut tb::EventWriter, f: &mut std::fs::File, dir: &RunDir, row: &Row) -> Result<()> {
+    let mut line = format!("{},{},{:.3}", row.step, row.env_steps, row.time_s);
+    for (tag, &v) in METRICS.iter().zip(&row.values) {
+        line.push(',');
+        if v.is_finite() {
+            line.push_str(&format!("{v}"));
+            tbw.scalar(tag, row.step, v as f32)?;
+        }
+    }
+    line.push('\n');
+    f.write_all(line.as_bytes()).map_err(|e| Error::io(dir.metrics().display().to_string(), e))?;
+    tbw.flush()
+}

@@ -1,0 +1,103 @@
+//! The smoke training run end to end: outputs, TensorBoard records, falling loss, determinism.
+
+use std::path::PathBuf;
+use sylva_train::{METRICS, TrainConfig, load_config, tb, train};
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("sylva-train-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn smoke() -> TrainConfig {
+    load_config("smoke").unwrap().0
+}
+
+/// metrics.csv without the wall-clock columns (time_s and the speeds).
+fn deterministic_part(csv: &str) -> Vec<Vec<String>> {
+    csv.lines()
+        .map(|l| {
+            l.split(',')
+                .enumerate()
+                .filter(|(i, _)| *i != 2 && *i < 3 + METRICS.len() - 2)
+                .map(|(_, v)| v.to_string())
+                .collect()
+        })
+        .collect()
+}
+
+#[test]
+fn smoke_run_writes_logs_and_lowers_the_loss() {
+    let out = tmp("smoke");
+    let cfg = TrainConfig { learner_steps: 80, ..smoke() };
+    let dir = train(&cfg, &out, |_, _, _| {}).unwrap();
+    let csv = std::fs::read_to_string(dir.metrics()).unwrap();
+    let header = format!("step,env_steps,time_s,{}", METRICS.join(","));
+    assert_eq!(csv.lines().next().unwrap(), header);
+    let rows: Vec<Vec<f64>> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|v| v.parse::<f64>().unwrap_or(f64::NAN)).collect())
+        .collect();
+    assert_eq!(rows.len(), 8);
+    assert_eq!(rows.last().unwrap()[0], 80.0);
+    let (first, last) = (rows[0][3], rows.last().unwrap()[3]);
+    assert!(last < 0.8 * first, "loss/total {first} → {last}");
+    // Some episode ended and was measured: coverage and Q are ratios.
+    let ep: Vec<&Vec<f64>> = rows.iter().filter(|r| r[10] >= 1.0).collect();
+    assert!(!ep.is_empty());
+    assert!(ep.iter().all(|r| (0.0..=1.0).contains(&r[8]) && (0.0..=1.0).contains(&r[9])));
+    // TensorBoard: every record's CRCs check, the scalars are the CSV's.
+    let events: Vec<_> = std::fs::read_dir(dir.tb()).unwrap().flatten().collect();
+    assert_eq!(events.len(), 1);
+    assert!(events[0].file_name().to_string_lossy().starts_with("events.out.tfevents."));
+    let scalars = tb::read_scalars(&events[0].path()).unwrap();
+    for tag in METRICS {
+        assert!(scalars.iter().any(|(t, _, _)| t == tag), "{tag} missing");
+    }
+    let loss: Vec<(u64, f32)> =
+        scalars.iter().filter(|(t, _, _)| t == "loss/total").map(|(_, s, v)| (*s, *v)).collect();
+    assert_eq!(loss.len(), 8);
+    assert_eq!(loss[0], (10, rows[0][3] as f32));
+    // The resolved configs read back.
+    let text = std::fs::read_to_string(out.join("config.toml")).unwrap();
+    let back: TrainConfig = toml::from_str(&text).unwrap();
+    assert_eq!(back, cfg);
+    assert!(out.join("task.toml").is_file());
+    // A run folder that is not empty is refused.
+    let err = train(&cfg, &out, |_, _, _| {}).err().unwrap();
+    assert!(err.to_string().contains("not empty"), "{err}");
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn the_same_seed_gives_the_same_run_on_any_thread_count() {
+    let cfg = TrainConfig { learner_steps: 30, ..smoke() };
+    let run = |threads: usize, name: &str| {
+        let out = tmp(name);
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        let dir = pool.install(|| train(&cfg, &out, |_, _, _| {})).unwrap();
+        let csv = std::fs::read_to_string(dir.metrics()).unwrap();
+        let _ = std::fs::remove_dir_all(&out);
+        deterministic_part(&csv)
+    };
+    let a = run(1, "t1");
+    assert_eq!(a, run(2, "t2"));
+    assert_eq!(a, run(2, "t2b"));
+}
+
+#[test]
+fn bad_configs_name_the_key() {
+    let bad = |text: &str, needle: &str| {
+        let e = sylva_env::config::parse::<TrainConfig>(text, "t.toml").err().unwrap().to_string();
+        assert!(e.contains(needle), "{e}");
+        assert_eq!(e.lines().count(), 1);
+    };
+    bad("task = \"coverage-2d\"\nlearner_steps = 10\nbogus = 1\n", "bogus");
+    bad("task = \"coverage-2d\"\nlearner_steps = 0\n", "learner_steps");
+    bad("task = \"coverage-2d\"\nlearner_steps = 5\n[search]\nsimulations = 0\n", "search.simulations");
+    bad("task = \"coverage-2d\"\nlearner_steps = 5\n[learner]\nlr = 2.0\n", "learner.lr");
+    bad("task = \"coverage-2d\"\nlearner_steps = 5\n[net]\nframes = 0\n", "net.frames");
+    let e = load_config("nope").err().unwrap().to_string();
+    assert!(e.contains("unknown train preset `nope`"), "{e}");
+}
