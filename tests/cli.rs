@@ -702,3 +702,38 @@ fn bench_env_reports_json() {
     assert!(v["scans_per_step"].as_f64().unwrap() >= 1.0);
     assert_bad(&["bench", "env", "--dim", "4d", "--json"], "--dim", None);
 }
+
+#[test]
+fn train_smoke_and_bench_mcts() {
+    let out = tmp("train");
+    let o = sylva(&[
+        "train",
+        "--config",
+        "configs/train/smoke.toml",
+        "--steps",
+        "20",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(String::from_utf8_lossy(&o.stdout).trim(), out.join("metrics.csv").to_str().unwrap());
+    let csv = std::fs::read_to_string(out.join("metrics.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 3, "{csv}");
+    assert!(csv.lines().nth(2).unwrap().starts_with("20,"));
+    assert!(out.join("config.toml").is_file() && out.join("task.toml").is_file() && out.join("tb").is_dir());
+    // The run folder is not empty now: refused, nothing changed.
+    assert_bad(&["train", "--config", "smoke", "--out", out.to_str().unwrap()], "not empty", None);
+    assert_eq!(std::fs::read_to_string(out.join("metrics.csv")).unwrap(), csv);
+    let _ = std::fs::remove_dir_all(&out);
+    let bad = tmp("train-bad");
+    let b = bad.to_str().unwrap();
+    assert_bad(&["train", "--config", "nope", "--out", b], "unknown train preset `nope`", Some(&bad));
+    assert_bad(&["train", "--config", "smoke", "--steps", "0", "--out", b], "learner_steps", Some(&bad));
+    let o = sylva(&["bench", "mcts", "--batch", "4", "--sims", "8", "--gumbel", "--json"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(v["sims_per_s"].as_f64().unwrap() > 0.0);
+    assert_eq!(v["gumbel"], true);
+    assert_bad(&["bench", "mcts", "--net", "cnn", "--json"], "--net", None);
+    assert_bad(&["bench", "mcts", "--actions", "99", "--json"], "--actions", None);
+}

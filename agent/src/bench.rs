@@ -25,6 +25,10 @@ pub struct MctsBench {
     pub search_ms: f64,
     /// Share of the search's time spent in network calls.
     pub network_share: f64,
+    /// One batched recurrent call (g + f) on the dense inference path, and the same network
+    /// run by burn (flex, no autodiff): why the search uses the former.
+    pub dense_recurrent_us: f64,
+    pub burn_recurrent_us: f64,
 }
 
 /// Parse `mlpN` (N hidden units everywhere).
@@ -74,6 +78,7 @@ pub fn bench_mcts(
     let total: f64 = times.iter().sum();
     let net_secs = model.secs;
     times.sort_by(f64::total_cmp);
+    let (dense_recurrent_us, burn_recurrent_us) = recurrent_costs(batch, units, actions, seed)?;
     Ok(MctsBench {
         sims_per_s: (batch * sims * times.len()) as f64 / total,
         batch,
@@ -85,7 +90,62 @@ pub fn bench_mcts(
         searches: times.len(),
         search_ms: times[times.len() / 2] * 1e3,
         network_share: net_secs / total,
+        dense_recurrent_us,
+        burn_recurrent_us,
     })
+}
+
+/// Median µs of one batched g + f call: dense path vs burn, same sizes.
+fn recurrent_costs(batch: usize, units: usize, actions: usize, seed: u64) -> Result<(f64, f64)> {
+    use crate::net::{IoSpec, MuZeroNet, NetConfig, tensor2};
+    use burn::tensor::Device;
+    let cfg =
+        NetConfig { frames: 1, conv: vec![], latent: units, units, value_support: 10, reward_support: 10 };
+    let io = IoSpec { channels: 1, height: 1, width: 1, actions };
+    let device = Device::flex();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let net = MuZeroNet::new(&cfg, &io, &device, &mut rng)?;
+    let mut heads = net.heads(&cfg, actions);
+    let s: Vec<f32> = (0..batch * units).map(|_| rng.random_range(0.0..1.0)).collect();
+    let acts: Vec<u8> = (0..batch).map(|i| (i % actions) as u8).collect();
+    let mut onehot = vec![0.0f32; batch * actions];
+    for (i, &a) in acts.iter().enumerate() {
+        onehot[i * actions + a as usize] = 1.0;
+    }
+    let median = |mut f: Box<dyn FnMut() + '_>| {
+        let mut t = Vec::new();
+        for _ in 0..200 {
+            let t0 = Instant::now();
+            f();
+            t.push(t0.elapsed().as_secs_f64() * 1e6);
+        }
+        t.sort_by(f64::total_cmp);
+        t[t.len() / 2]
+    };
+    let mut out = crate::Inference::default();
+    let dense = median(Box::new(|| heads.recurrent(&s, &acts, &mut out)));
+    let burn = median(Box::new(|| {
+        let (s2, r) = net.dynamics(
+            tensor2(s.clone(), batch, units, &device),
+            tensor2(onehot.clone(), batch, actions, &device),
+        );
+        let p = net.predict(s2.clone());
+        // Read everything back and decode the categorical heads, as the search must.
+        let (_s, r, _p, v) = (
+            crate::net::to_vec(s2),
+            crate::net::to_vec(r),
+            crate::net::to_vec(p.policy),
+            crate::net::to_vec(p.value),
+        );
+        let sup = crate::support::Support::new(10);
+        let mut acc = 0.0f32;
+        for i in 0..batch {
+            acc += sup.decode_logits_f32(&r[i * 21..(i + 1) * 21])
+                + sup.decode_logits_f32(&v[i * 21..(i + 1) * 21]);
+        }
+        std::hint::black_box(acc);
+    }));
+    Ok((dense, burn))
 }
 
 /// Times the model's calls.

@@ -1,9 +1,9 @@
 //! The search's inference path for the vector part of the network (dynamics and prediction):
-//! plain dense layers over flat f32 rows. Hand-rolled because a search calls a ~64-unit MLP
-//! once per simulation step on a batch of 64 rows, where burn's per-op dispatch (tens of µs
-//! per op) would cost more than the arithmetic (see README, "MuZero on CPU"). The weights are
-//! copied from the burn modules (`net::MuZeroNet::heads`), and tests check that both give the
-//! same outputs.
+//! plain dense layers over flat f32 rows, allocation-free once warm. Measured against burn
+//! (flex) on the same network, decoding included (`sylva bench mcts`: `dense_recurrent_us`,
+//! `burn_recurrent_us`): 16 µs vs 24 µs per g + f call at the self-play batch of 16 rows, about
+//! equal at 64 rows. The weights are copied from the burn modules (`net::MuZeroNet::heads`), and
+//! tests check that both give the same outputs.
 
 use crate::model::{Inference, Model};
 use crate::support::Support;
@@ -288,31 +288,18 @@ struct OutRows<'a> {
     logits: &'a mut [f32],
 }
 
-/// An all-dense MuZero model (representation = one dense layer + scaling): the network of
-/// `sylva bench mcts --net mlpN`, with random weights.
-pub struct MlpModel {
-    pub obs_len: usize,
-    pub repr: Dense,
+/// The representation h as the search sees it: a batch of network inputs to latents.
+pub trait Encoder {
+    fn encode(&mut self, obs: &[f32], batch: usize, hidden: &mut [f32]);
+}
+
+/// A model for the search: an encoder for h, dense heads for g and f.
+pub struct SearchModel<E> {
+    pub encoder: E,
     pub heads: Heads,
 }
 
-impl MlpModel {
-    pub fn random(
-        obs_len: usize,
-        units: usize,
-        actions: usize,
-        support: Support,
-        rng: &mut impl Rng,
-    ) -> Self {
-        MlpModel {
-            obs_len,
-            repr: Dense::random(obs_len, units, rng),
-            heads: Heads::random(units, units, actions, support, rng),
-        }
-    }
-}
-
-impl Model for MlpModel {
+impl<E: Encoder> Model for SearchModel<E> {
     fn hidden_size(&self) -> usize {
         self.heads.hidden_size()
     }
@@ -322,8 +309,7 @@ impl Model for MlpModel {
     fn initial(&mut self, obs: &[f32], batch: usize, out: &mut Inference) {
         let h = self.hidden_size();
         out.resize(batch, h, self.heads.actions);
-        self.repr.forward(obs, batch, &mut out.hidden, false);
-        scale_rows(&mut out.hidden[..batch * h], h);
+        self.encoder.encode(obs, batch, &mut out.hidden[..batch * h]);
         out.reward[..batch].fill(0.0);
         let hidden = std::mem::take(&mut out.hidden);
         self.heads.predict(&hidden, batch, out);
@@ -331,5 +317,33 @@ impl Model for MlpModel {
     }
     fn recurrent(&mut self, hidden: &[f32], actions: &[u8], out: &mut Inference) {
         self.heads.recurrent(hidden, actions, out);
+    }
+}
+
+/// h as one dense layer + scaling: the network of `sylva bench mcts --net mlpN`.
+pub struct DenseEncoder(pub Dense);
+
+impl Encoder for DenseEncoder {
+    fn encode(&mut self, obs: &[f32], batch: usize, hidden: &mut [f32]) {
+        self.0.forward(obs, batch, hidden, false);
+        scale_rows(hidden, self.0.out);
+    }
+}
+
+/// An all-dense MuZero model with random weights.
+pub type MlpModel = SearchModel<DenseEncoder>;
+
+impl MlpModel {
+    pub fn random(
+        obs_len: usize,
+        units: usize,
+        actions: usize,
+        support: Support,
+        rng: &mut impl Rng,
+    ) -> Self {
+        SearchModel {
+            encoder: DenseEncoder(Dense::random(obs_len, units, rng)),
+            heads: Heads::random(units, units, actions, support, rng),
+        }
     }
 }

@@ -3,7 +3,7 @@
 //! and the latent's gradient halved at each dynamics step, as in the paper's pseudocode), Adam
 //! with L2 weight decay; and the inference model the search uses.
 
-use crate::dense::Heads;
+use crate::dense::{Encoder, SearchModel};
 use crate::mcts::{Search, SearchConfig};
 use crate::model::{Inference, Model};
 use crate::net::{IoSpec, MuZeroNet, NetConfig, tensor2, tensor4, to_vec};
@@ -148,12 +148,13 @@ impl Learner {
 
     /// The search's model with the current weights (no autodiff).
     pub fn inference(&self) -> AgentModel {
-        AgentModel {
-            repr: self.net.valid(),
-            device: self.device.clone().inner(),
+        SearchModel {
+            encoder: BurnEncoder {
+                net: self.net.valid(),
+                device: self.device.clone().inner(),
+                shape: [self.net_cfg.input_planes(&self.io), self.io.height, self.io.width],
+            },
             heads: self.net.heads(&self.net_cfg, self.io.actions),
-            io: self.io,
-            planes: self.net_cfg.input_planes(&self.io),
         }
     }
 
@@ -349,37 +350,21 @@ impl Learner {
     }
 }
 
-/// The model the search runs: h in burn (no autodiff; one call per env step for the batch),
-/// g and f as dense layers.
-pub struct AgentModel {
-    pub repr: MuZeroNet,
+/// h in burn (no autodiff; one call per env step for the whole batch).
+pub struct BurnEncoder {
+    pub net: MuZeroNet,
     pub device: Device,
-    pub heads: Heads,
-    pub io: IoSpec,
-    pub planes: usize,
+    /// [planes, height, width] of one input.
+    pub shape: [usize; 3],
 }
 
-impl Model for AgentModel {
-    fn hidden_size(&self) -> usize {
-        self.heads.hidden_size()
-    }
-    fn actions(&self) -> usize {
-        self.heads.actions
-    }
-    fn initial(&mut self, obs: &[f32], batch: usize, out: &mut Inference) {
-        let h = self.hidden_size();
-        out.resize(batch, h, self.heads.actions);
-        let x = tensor4(
-            obs[..batch * self.planes * self.io.height * self.io.width].to_vec(),
-            [batch, self.planes, self.io.height, self.io.width],
-            &self.device,
-        );
-        let s = to_vec(self.repr.represent(x));
-        out.hidden[..batch * h].copy_from_slice(&s);
-        out.reward[..batch].fill(0.0);
-        self.heads.predict(&s, batch, out);
-    }
-    fn recurrent(&mut self, hidden: &[f32], actions: &[u8], out: &mut Inference) {
-        self.heads.recurrent(hidden, actions, out);
+impl Encoder for BurnEncoder {
+    fn encode(&mut self, obs: &[f32], batch: usize, hidden: &mut [f32]) {
+        let [p, h, w] = self.shape;
+        let x = tensor4(obs[..batch * p * h * w].to_vec(), [batch, p, h, w], &self.device);
+        hidden.copy_from_slice(&to_vec(self.net.represent(x)));
     }
 }
+
+/// The model the search runs: h in burn, g and f as dense layers.
+pub type AgentModel = SearchModel<BurnEncoder>;

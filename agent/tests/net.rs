@@ -26,7 +26,7 @@ fn dense_heads_equal_the_burn_network() {
     let learner = Learner::new(LearnerConfig::default(), tiny(), IO, 3).unwrap();
     let mut model = learner.inference();
     let dev = learner.device.clone().inner();
-    let net = &learner.inference().repr;
+    let net = &learner.inference().encoder.net;
     let n = 5;
     let len = tiny().input_planes(&IO) * 12 * 12;
     let mut rng = ChaCha8Rng::seed_from_u64(1);

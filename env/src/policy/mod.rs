@@ -132,17 +132,7 @@ impl PolicyKind {
         if s == "all" {
             return Ok(Self::ALL.to_vec());
         }
-        let mut out = Vec::new();
-        for name in s.split(',').map(str::trim).filter(|n| !n.is_empty()) {
-            let k = Self::parse(name)?;
-            if !out.contains(&k) {
-                out.push(k);
-            }
-        }
-        if out.is_empty() {
-            return Err(Error::input("--policies: empty list"));
-        }
-        Ok(out)
+        parse_names(s, Self::parse)
     }
 
     /// Whether this is one of the thesis's baselines (not a statistics-based NBV policy).
@@ -229,4 +219,19 @@ impl<const D: usize> Policy<D> for Baseline {
         };
         Some(cm.decision(pick, 0.0, cells.len()))
     }
+}
+
+/// A comma-separated `--policies` list parsed by `parse`, duplicates dropped, order kept.
+pub fn parse_names<T: PartialEq>(s: &str, parse: impl Fn(&str) -> Result<T>) -> Result<Vec<T>> {
+    let mut out = Vec::new();
+    for name in s.split(',').map(str::trim).filter(|n| !n.is_empty()) {
+        let k = parse(name)?;
+        if !out.contains(&k) {
+            out.push(k);
+        }
+    }
+    if out.is_empty() {
+        return Err(Error::input("--policies: empty list"));
+    }
+    Ok(out)
 }

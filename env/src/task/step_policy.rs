@@ -46,17 +46,7 @@ impl StepPolicyKind {
             v.push(StepPolicyKind::Random);
             return Ok(v);
         }
-        let mut out = Vec::new();
-        for name in s.split(',').map(str::trim).filter(|n| !n.is_empty()) {
-            let k = Self::parse(name)?;
-            if !out.contains(&k) {
-                out.push(k);
-            }
-        }
-        if out.is_empty() {
-            return Err(Error::input("--policies: empty list"));
-        }
-        Ok(out)
+        policy::parse_names(s, Self::parse)
     }
 }
 
