@@ -45,12 +45,15 @@ enum Cmd {
     /// Train a MuZero agent in the RL env (self-play + learner); logs to TensorBoard and CSV.
     Train {
         /// Training config: a file, a preset name (smoke, coverage-2d, quality-2d) or
-        /// configs/train/<name>.toml.
+        /// configs/train/<name>.toml. With --resume, default: the run's config.toml.
         #[arg(long)]
-        config: String,
-        /// Run folder (must not exist, or be empty).
+        config: Option<String>,
+        /// Run folder (must not exist, or be empty, unless --resume).
         #[arg(long)]
         out: PathBuf,
+        /// Continue the run's newest valid checkpoint.
+        #[arg(long)]
+        resume: bool,
         /// Override the config's seed.
         #[arg(long)]
         seed: Option<u64>,
@@ -431,8 +434,19 @@ fn run(cmd: Cmd) -> Result<()> {
             println!("{}", dest.join("report.md").display());
             Ok(())
         }
-        Cmd::Train { config, out, seed, steps } => {
+        Cmd::Train { config, out, resume, seed, steps } => {
             use config::Validate;
+            let config = match (config, resume) {
+                (Some(c), _) => c,
+                (None, true) => out.join("config.toml").display().to_string(),
+                (None, false) => return Err(Error::input("--config is required (unless --resume)")),
+            };
+            if resume && !out.join("config.toml").is_file() {
+                return Err(Error::input(format!(
+                    "--resume: {} is not a run folder (no config.toml)",
+                    out.display()
+                )));
+            }
             let (mut cfg, label) = sylva_train::load_config(&config)?;
             if let Some(s) = seed {
                 cfg.seed = s;
@@ -447,11 +461,26 @@ fn run(cmd: Cmd) -> Result<()> {
                     .unwrap()
                     .progress_chars("=> "),
             );
-            let dir = sylva_train::train(&cfg, &out, |k, _, row| {
+            let show = |k: u64, _: u64, row: &sylva_train::Row| {
                 pb.set_position(k);
                 let v = &row.values;
                 pb.set_message(format!("loss {:.3} return {:.2} env {:.0}/s", v[0], v[4], v[9]));
-            })?;
+            };
+            let dir = if resume {
+                sylva_train::resume(
+                    &cfg,
+                    &out,
+                    |n| {
+                        pb.set_position(n);
+                        // Also when stderr is not a terminal (a hidden bar prints nothing).
+                        pb.suspend(|| eprintln!("resumed from step {n}"));
+                    },
+                    |w| pb.suspend(|| eprintln!("{w}")),
+                    show,
+                )?
+            } else {
+                sylva_train::train(&cfg, &out, show)?
+            };
             pb.finish_and_clear();
             println!("{}", dir.metrics().display());
             Ok(())

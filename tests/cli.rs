@@ -737,3 +737,68 @@ fn train_smoke_and_bench_mcts() {
     assert_bad(&["bench", "mcts", "--net", "cnn", "--json"], "--net", None);
     assert_bad(&["bench", "mcts", "--actions", "99", "--json"], "--actions", None);
 }
+
+#[test]
+fn train_killed_and_resumed_matches_an_uninterrupted_run() {
+    let cfg = tmp("kill-cfg.toml");
+    let text = std::fs::read_to_string("configs/train/smoke.toml").unwrap();
+    std::fs::write(&cfg, text.replace("log_every = 10", "log_every = 10\ncheckpoint_every = 20")).unwrap();
+    let (a, b) = (tmp("kill-a"), tmp("kill-b"));
+    let c = cfg.to_str().unwrap();
+    let args = |out: &Path| -> Vec<String> {
+        ["--threads", "1", "train", "--config", c, "--steps", "120", "--out", out.to_str().unwrap()]
+            .iter()
+            .map(|s| s.to_string())
+            .collect()
+    };
+    // Kill -9 as soon as a first checkpoint exists (or whenever the run is further along).
+    let mut child = Command::new(env!("CARGO_BIN_EXE_sylva")).args(args(&a)).spawn().unwrap();
+    let t0 = std::time::Instant::now();
+    while !a
+        .join("checkpoints")
+        .read_dir()
+        .is_ok_and(|mut d| d.any(|e| e.is_ok_and(|e| e.file_name().to_string_lossy().starts_with("step-"))))
+    {
+        if child.try_wait().unwrap().is_some() || t0.elapsed().as_secs() > 120 {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    child.kill().unwrap(); // SIGKILL
+    child.wait().unwrap();
+    let mut resume = args(&a);
+    resume.push("--resume".into());
+    let o = Command::new(env!("CARGO_BIN_EXE_sylva")).args(&resume).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("resumed from step "),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let o = Command::new(env!("CARGO_BIN_EXE_sylva")).args(args(&b)).output().unwrap();
+    assert!(o.status.success());
+    // Same rows (wall-clock columns aside).
+    let strip = |p: &Path| -> Vec<String> {
+        std::fs::read_to_string(p.join("metrics.csv"))
+            .unwrap()
+            .lines()
+            .map(|l| {
+                l.split(',')
+                    .enumerate()
+                    .filter(|(i, _)| *i != 2 && *i < 11)
+                    .map(|(_, v)| v)
+                    .collect::<Vec<_>>()
+                    .join(",")
+            })
+            .collect()
+    };
+    assert_eq!(strip(&a), strip(&b));
+    // --resume without a checkpoint, or of a folder that is no run: exit 2, one line.
+    let e = tmp("kill-empty");
+    std::fs::create_dir_all(&e).unwrap();
+    assert_bad(&["train", "--out", e.to_str().unwrap(), "--resume"], "not a run folder", None);
+    for d in [a, b, e] {
+        let _ = std::fs::remove_dir_all(d);
+    }
+    let _ = std::fs::remove_file(cfg);
+}

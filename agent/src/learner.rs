@@ -87,7 +87,7 @@ impl Validate for LearnerConfig {
 }
 
 /// Loss components of one step (means over the batch).
-#[derive(Clone, Copy, Debug, Default, Serialize, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, PartialEq)]
 pub struct Losses {
     pub total: f64,
     pub value: f64,

@@ -194,6 +194,25 @@ impl MuZeroNet {
         Prediction { policy: self.policy.forward(y.clone()), value: self.value.forward(y) }
     }
 
+    /// Every parameter, in a fixed order (convs, then the dense layers): for comparisons.
+    pub fn flat_weights(&self) -> Vec<f32> {
+        let mut v = Vec::new();
+        for c in &self.convs {
+            v.extend(to_vec(c.weight.val()));
+            if let Some(b) = &c.bias {
+                v.extend(to_vec(b.val()));
+            }
+        }
+        for l in
+            [&self.repr_out, &self.dyn1, &self.dyn2, &self.reward, &self.pred1, &self.policy, &self.value]
+        {
+            let d = dense(l);
+            v.extend(d.w);
+            v.extend(d.b);
+        }
+        v
+    }
+
     /// g and f as dense layers for the search (weights copied).
     pub fn heads(&self, cfg: &NetConfig, actions: usize) -> Heads {
         Heads::new(

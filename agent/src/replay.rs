@@ -268,3 +268,154 @@ impl Replay {
         }
     }
 }
+
+/// A small binary codec for games and the replay buffer (checkpoints): little-endian counts and
+/// raw arrays. Hand-written because a buffer holds hundreds of MB of u8 frames, which a text
+/// format would multiply; integrity is checked by the checkpoint's CRCs.
+pub mod codec {
+    use super::{Game, Replay};
+    use std::io::{self, Read, Write};
+
+    const MAGIC: &[u8; 8] = b"SYLVARB1";
+
+    fn u64w(w: &mut impl Write, v: u64) -> io::Result<()> {
+        w.write_all(&v.to_le_bytes())
+    }
+    fn u64r(r: &mut impl Read) -> io::Result<u64> {
+        let mut b = [0u8; 8];
+        r.read_exact(&mut b)?;
+        Ok(u64::from_le_bytes(b))
+    }
+    fn bad(what: &str) -> io::Error {
+        io::Error::new(io::ErrorKind::InvalidData, what.to_string())
+    }
+    /// A length read back, bounded so that a corrupted count cannot allocate without limit.
+    fn len_r(r: &mut impl Read, max: u64) -> io::Result<usize> {
+        let n = u64r(r)?;
+        if n > max {
+            return Err(bad("length out of range"));
+        }
+        Ok(n as usize)
+    }
+    fn f32s_w(w: &mut impl Write, v: &[f32]) -> io::Result<()> {
+        u64w(w, v.len() as u64)?;
+        let bytes: Vec<u8> = v.iter().flat_map(|x| x.to_le_bytes()).collect();
+        w.write_all(&bytes)
+    }
+    fn f32s_r(r: &mut impl Read) -> io::Result<Vec<f32>> {
+        let n = len_r(r, 1 << 34)?;
+        let mut b = vec![0u8; n * 4];
+        r.read_exact(&mut b)?;
+        Ok(b.chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().unwrap())).collect())
+    }
+    fn u8s_w(w: &mut impl Write, v: &[u8]) -> io::Result<()> {
+        u64w(w, v.len() as u64)?;
+        w.write_all(v)
+    }
+    fn u8s_r(r: &mut impl Read) -> io::Result<Vec<u8>> {
+        let n = len_r(r, 1 << 36)?;
+        let mut b = vec![0u8; n];
+        r.read_exact(&mut b)?;
+        Ok(b)
+    }
+
+    pub fn write_game(w: &mut impl Write, g: &Game) -> io::Result<()> {
+        u64w(w, g.frame_len as u64)?;
+        u64w(w, g.actions_n as u64)?;
+        u64w(w, g.terminated as u64)?;
+        u8s_w(w, &g.frames)?;
+        u8s_w(w, &g.actions)?;
+        f32s_w(w, &g.rewards)?;
+        f32s_w(w, &g.policies)?;
+        f32s_w(w, &g.root_values)?;
+        let masks: Vec<f32> = g.masks.iter().map(|&m| m as f32).collect();
+        f32s_w(w, &masks)?;
+        f32s_w(w, &g.priorities)
+    }
+
+    pub fn read_game(r: &mut impl Read) -> io::Result<Game> {
+        let frame_len = len_r(r, 1 << 30)?;
+        let actions_n = len_r(r, 64)?;
+        let terminated = u64r(r)? == 1;
+        let g = Game {
+            frame_len,
+            actions_n,
+            terminated,
+            frames: u8s_r(r)?,
+            actions: u8s_r(r)?,
+            rewards: f32s_r(r)?,
+            policies: f32s_r(r)?,
+            root_values: f32s_r(r)?,
+            masks: f32s_r(r)?.into_iter().map(|m| m as u32).collect(),
+            priorities: f32s_r(r)?,
+        };
+        let n = g.actions.len();
+        let frames = g.frames.len() / frame_len.max(1);
+        if g.rewards.len() != n
+            || g.root_values.len() != n
+            || g.masks.len() != n
+            || g.policies.len() != n * actions_n
+            || !(n..=n + 1).contains(&frames)
+            || g.frames.len() != frames * frame_len
+            || !(g.priorities.is_empty() || g.priorities.len() == n)
+        {
+            return Err(bad("inconsistent game"));
+        }
+        Ok(g)
+    }
+
+    pub fn write_games(w: &mut impl Write, games: &[Game]) -> io::Result<()> {
+        w.write_all(MAGIC)?;
+        u64w(w, games.len() as u64)?;
+        games.iter().try_for_each(|g| write_game(w, g))
+    }
+
+    pub fn read_games(r: &mut impl Read) -> io::Result<Vec<Game>> {
+        let mut m = [0u8; 8];
+        r.read_exact(&mut m)?;
+        if &m != MAGIC {
+            return Err(bad("not a sylva games file"));
+        }
+        let n = len_r(r, 1 << 24)?;
+        (0..n).map(|_| read_game(r)).collect()
+    }
+
+    pub fn write_replay(w: &mut impl Write, rb: &Replay) -> io::Result<()> {
+        w.write_all(MAGIC)?;
+        u64w(w, rb.capacity as u64)?;
+        w.write_all(&rb.alpha.to_le_bytes())?;
+        w.write_all(&rb.beta.to_le_bytes())?;
+        u64w(w, rb.next_id)?;
+        u64w(w, rb.games.len() as u64)?;
+        for (id, g) in &rb.games {
+            u64w(w, *id)?;
+            write_game(w, g)?;
+        }
+        Ok(())
+    }
+
+    pub fn read_replay(r: &mut impl Read) -> io::Result<Replay> {
+        let mut m = [0u8; 8];
+        r.read_exact(&mut m)?;
+        if &m != MAGIC {
+            return Err(bad("not a sylva replay file"));
+        }
+        let capacity = len_r(r, 1 << 40)?;
+        let alpha = f64::from_bits(u64r(r)?);
+        let beta = f64::from_bits(u64r(r)?);
+        let next_id = u64r(r)?;
+        let n = len_r(r, 1 << 24)?;
+        let mut rb = Replay::new(capacity, alpha, beta);
+        rb.next_id = next_id;
+        for _ in 0..n {
+            let id = u64r(r)?;
+            let g = read_game(r)?;
+            if g.priorities.len() != g.len() {
+                return Err(bad("game without priorities"));
+            }
+            rb.positions += g.len();
+            rb.games.push_back((id, g));
+        }
+        Ok(rb)
+    }
+}

@@ -4,6 +4,7 @@
 //! seed and config give the same run on any thread count; logs go to TensorBoard event files,
 //! `metrics.csv` and the resolved configs.
 
+pub mod checkpoint;
 pub mod tb;
 
 use rand::SeedableRng;
@@ -45,6 +46,12 @@ pub struct TrainConfig {
     /// Gradient steps between rows of metrics.csv / TensorBoard points.
     #[serde(default = "d_log")]
     pub log_every: u64,
+    /// Learner steps between checkpoints (and at the end of the run).
+    #[serde(default = "d_ckpt")]
+    pub checkpoint_every: u64,
+    /// Checkpoints kept (the oldest are deleted).
+    #[serde(default = "d_keep")]
+    pub keep_checkpoints: usize,
     /// pUCT visit-count temperature by learner step: [[from_step, T], …] (the paper's
     /// 1 → 0.5 → 0.25); ignored by the Gumbel root, whose noise explores.
     #[serde(default = "d_temperature")]
@@ -72,6 +79,12 @@ fn d_warmup() -> usize {
 fn d_log() -> u64 {
     10
 }
+fn d_ckpt() -> u64 {
+    1000
+}
+fn d_keep() -> usize {
+    3
+}
 fn d_temperature() -> Vec<[f64; 2]> {
     vec![[0.0, 1.0], [5000.0, 0.5], [10000.0, 0.25]]
 }
@@ -83,6 +96,8 @@ impl Validate for TrainConfig {
         check_range(file, "env_steps_per_update", self.env_steps_per_update, 1e-3, 1e6)?;
         check_range(file, "warmup_positions", self.warmup_positions, 1, 100_000_000)?;
         check_range(file, "log_every", self.log_every, 1, 1 << 40)?;
+        check_range(file, "checkpoint_every", self.checkpoint_every, 1, 1 << 40)?;
+        check_range(file, "keep_checkpoints", self.keep_checkpoints, 1, 1000)?;
         if let Some(m) = self.max_steps {
             check_range(file, "max_steps", m, 1, 1_000_000)?;
         }
@@ -158,11 +173,11 @@ pub struct Row {
 }
 
 /// What a finished episode reports.
-#[derive(Clone, Copy, Debug, Default)]
-struct EpisodeStats {
-    ret: f64,
-    coverage: f64,
-    q: f64,
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, PartialEq)]
+pub struct EpisodeStats {
+    pub ret: f64,
+    pub coverage: f64,
+    pub q: f64,
 }
 
 /// Self-play: the envs, the games in progress and the search.
@@ -284,82 +299,162 @@ fn write_file(path: &Path, text: &str) -> Result<()> {
 
 /// Train from scratch into `out` (which must not exist or be empty). `progress(step, total,
 /// row)` is called after every logged row.
-pub fn train(cfg: &TrainConfig, out: &Path, mut progress: impl FnMut(u64, u64, &Row)) -> Result<RunDir> {
-    let (task, task_label) = task_config(cfg)?;
+pub fn train(cfg: &TrainConfig, out: &Path, progress: impl FnMut(u64, u64, &Row)) -> Result<RunDir> {
     if out.exists() && out.read_dir().map(|mut d| d.next().is_some()).unwrap_or(true) {
         return Err(Error::input(format!(
-            "--out {}: exists and is not empty (choose a new run folder)",
+            "--out {}: exists and is not empty (choose a new run folder, or --resume it)",
             out.display()
         )));
     }
-    let shared = TaskShared::new(task.clone())?;
-    let probe = AnyEnv::new(shared)?;
-    let space = probe.observation_space();
-    let [c, h, w] = [space.shape[0], space.shape[1], space.shape[2]];
-    let io = IoSpec { channels: c, height: h, width: w, actions: probe.action_space().n };
-    cfg.net.encoded(&io)?;
-    std::fs::create_dir_all(out).map_err(|e| Error::user_io(out, e))?;
-    let dir = RunDir { root: out.to_path_buf() };
-    let resolved = toml::to_string(cfg).map_err(|e| Error::input(format!("config: {e}")))?;
-    write_file(&out.join("config.toml"), &resolved)?;
-    let task_text = toml::to_string(&task).map_err(|e| Error::input(format!("{task_label}: {e}")))?;
-    write_file(&out.join("task.toml"), &task_text)?;
+    let mut t = Trainer::new(cfg, out)?;
+    t.run(progress)?;
+    Ok(t.dir)
+}
 
-    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
-    let mut learner = Learner::new(cfg.learner.clone(), cfg.net.clone(), io, cfg.seed)?;
-    let mut replay =
-        Replay::new(cfg.learner.replay_capacity, cfg.learner.priority_alpha, cfg.learner.priority_beta);
-    let mut sp = SelfPlay::new(task, cfg, io)?;
-    let mut tbw = tb::EventWriter::create(&dir.tb())?;
-    let mut csv = String::from("step,env_steps,time_s");
-    for m in METRICS {
-        csv.push(',');
-        csv.push_str(m);
+/// Continue the newest valid checkpoint of `out` (say which with `said(step)`), up to
+/// `cfg.learner_steps`.
+pub fn resume(
+    cfg: &TrainConfig,
+    out: &Path,
+    said: impl FnOnce(u64),
+    warn: impl FnMut(&str),
+    progress: impl FnMut(u64, u64, &Row),
+) -> Result<RunDir> {
+    let mut t = Trainer::new(cfg, out)?;
+    let step = checkpoint::load_newest(&mut t, warn)?;
+    said(step);
+    t.run(progress)?;
+    Ok(t.dir)
+}
+
+/// Everything a run holds; a checkpoint saves all of it.
+pub struct Trainer {
+    pub cfg: TrainConfig,
+    pub dir: RunDir,
+    pub io: IoSpec,
+    pub learner: Learner,
+    pub replay: Replay,
+    sp: SelfPlay,
+    pub rng: ChaCha8Rng,
+    pub env_steps: u64,
+    pub trained_from: Option<u64>,
+    window: Vec<Losses>,
+    episodes: Vec<EpisodeStats>,
+    /// Training time before this process (resumed runs).
+    pub time_before: f64,
+    started: Instant,
+}
+
+impl Trainer {
+    /// A fresh run in `out`: writes the resolved configs and the metrics header.
+    fn new(cfg: &TrainConfig, out: &Path) -> Result<Self> {
+        let (task, task_label) = task_config(cfg)?;
+        let shared = TaskShared::new(task.clone())?;
+        let probe = AnyEnv::new(shared)?;
+        let space = probe.observation_space();
+        let [c, h, w] = [space.shape[0], space.shape[1], space.shape[2]];
+        let io = IoSpec { channels: c, height: h, width: w, actions: probe.action_space().n };
+        cfg.net.encoded(&io)?;
+        let learner = Learner::new(cfg.learner.clone(), cfg.net.clone(), io, cfg.seed)?;
+        let sp = SelfPlay::new(task.clone(), cfg, io)?;
+        std::fs::create_dir_all(out).map_err(|e| Error::user_io(out, e))?;
+        let dir = RunDir { root: out.to_path_buf() };
+        let resolved = toml::to_string(cfg).map_err(|e| Error::input(format!("config: {e}")))?;
+        write_file(&out.join("config.toml"), &resolved)?;
+        let task_text = toml::to_string(&task).map_err(|e| Error::input(format!("{task_label}: {e}")))?;
+        write_file(&out.join("task.toml"), &task_text)?;
+        if !dir.metrics().exists() {
+            write_file(&dir.metrics(), &format!("step,env_steps,time_s,{}\n", METRICS.join(",")))?;
+        }
+        Ok(Trainer {
+            cfg: cfg.clone(),
+            io,
+            learner,
+            replay: Replay::new(
+                cfg.learner.replay_capacity,
+                cfg.learner.priority_alpha,
+                cfg.learner.priority_beta,
+            ),
+            sp,
+            rng: ChaCha8Rng::seed_from_u64(cfg.seed),
+            env_steps: 0,
+            trained_from: None,
+            window: Vec::new(),
+            episodes: Vec::new(),
+            time_before: 0.0,
+            started: Instant::now(),
+            dir,
+        })
     }
-    csv.push('\n');
-    write_file(&dir.metrics(), &csv)?;
-    let mut metrics_file = std::fs::OpenOptions::new()
-        .append(true)
-        .open(dir.metrics())
-        .map_err(|e| Error::user_io(&dir.metrics(), e))?;
 
-    let t0 = Instant::now();
-    let mut model = learner.inference();
-    let (mut env_steps, mut trained_from) = (0u64, None::<u64>);
-    let mut window: Vec<Losses> = Vec::new();
-    let mut episodes: Vec<EpisodeStats> = Vec::new();
-    let search_cfg = cfg.search.clone();
-    while learner.steps < cfg.learner_steps {
-        let temp = cfg.temperature_at(learner.steps);
-        for (game, stats) in sp.step(&mut model, temp, &mut rng)? {
-            replay.push(game, cfg.learner.td_steps, cfg.learner.discount);
-            episodes.push(stats);
+    fn time_s(&self) -> f64 {
+        self.time_before + self.started.elapsed().as_secs_f64()
+    }
+
+    fn run(&mut self, mut progress: impl FnMut(u64, u64, &Row)) -> Result<()> {
+        let cfg = self.cfg.clone();
+        let mut tbw = tb::EventWriter::create(&self.dir.tb())?;
+        if self.learner.steps > 0 {
+            // TensorBoard drops what an earlier process logged after this step.
+            tbw.restart(self.learner.steps)?;
         }
-        env_steps += cfg.envs as u64;
-        if trained_from.is_none() && replay.positions() >= cfg.warmup_positions {
-            trained_from = Some(env_steps);
-        }
-        let Some(from) = trained_from else { continue };
-        let due = ((env_steps - from) as f64 / cfg.env_steps_per_update).floor() as u64 + 1;
-        let mut updated = false;
-        while learner.steps < due.min(cfg.learner_steps) {
-            let re = (cfg.learner.reanalyse_fraction > 0.0).then_some(&search_cfg);
-            window.push(learner.train_step(&mut replay, re, &mut rng));
-            updated = true;
-            if learner.steps % cfg.log_every == 0 || learner.steps == cfg.learner_steps {
-                let row = make_row(&learner, env_steps, t0.elapsed().as_secs_f64(), &window, &episodes, &sp);
-                write_row(&mut tbw, &mut metrics_file, &dir, &row)?;
-                progress(learner.steps, cfg.learner_steps, &row);
-                window.clear();
-                episodes.clear();
+        let metrics = self.dir.metrics();
+        let mut metrics_file = std::fs::OpenOptions::new()
+            .append(true)
+            .open(&metrics)
+            .map_err(|e| Error::user_io(&metrics, e))?;
+        let mut model = self.learner.inference();
+        let search_cfg = cfg.search.clone();
+        let mut next_ckpt = (self.learner.steps / cfg.checkpoint_every + 1) * cfg.checkpoint_every;
+        // Each pass: the gradient steps now due, then one self-play step. Training first means
+        // a run stopped at `learner_steps` and resumed with more continues in the same order
+        // as one that never stopped.
+        loop {
+            if let Some(from) = self.trained_from {
+                let due = ((self.env_steps - from) as f64 / cfg.env_steps_per_update).floor() as u64 + 1;
+                let mut updated = false;
+                while self.learner.steps < due.min(cfg.learner_steps) {
+                    let re = (cfg.learner.reanalyse_fraction > 0.0).then_some(&search_cfg);
+                    self.window.push(self.learner.train_step(&mut self.replay, re, &mut self.rng));
+                    updated = true;
+                    if self.learner.steps % cfg.log_every == 0 || self.learner.steps == cfg.learner_steps {
+                        let row = make_row(
+                            &self.learner,
+                            self.env_steps,
+                            self.time_s(),
+                            &self.window,
+                            &self.episodes,
+                            &self.sp,
+                        );
+                        write_row(&mut tbw, &mut metrics_file, &self.dir, &row)?;
+                        progress(self.learner.steps, cfg.learner_steps, &row);
+                        self.window.clear();
+                        self.episodes.clear();
+                    }
+                }
+                if updated {
+                    model = self.learner.inference();
+                    if self.learner.steps >= next_ckpt || self.learner.steps == cfg.learner_steps {
+                        checkpoint::save(self)?;
+                        next_ckpt = (self.learner.steps / cfg.checkpoint_every + 1) * cfg.checkpoint_every;
+                    }
+                }
+            }
+            if self.learner.steps >= cfg.learner_steps {
+                break;
+            }
+            let temp = cfg.temperature_at(self.learner.steps);
+            for (game, stats) in self.sp.step(&mut model, temp, &mut self.rng)? {
+                self.replay.push(game, cfg.learner.td_steps, cfg.learner.discount);
+                self.episodes.push(stats);
+            }
+            self.env_steps += cfg.envs as u64;
+            if self.trained_from.is_none() && self.replay.positions() >= cfg.warmup_positions {
+                self.trained_from = Some(self.env_steps);
             }
         }
-        if updated {
-            model = learner.inference();
-        }
+        tbw.flush()
     }
-    tbw.flush()?;
-    Ok(dir)
 }
 
 fn mean(v: impl Iterator<Item = f64>) -> f64 {

@@ -71,6 +71,13 @@ impl EventWriter {
         self.out.write_all(&buf).map_err(io)
     }
 
+    /// A `SessionLog { status: START }` at `step`: TensorBoard then drops the points an earlier
+    /// process logged after it (a resumed run).
+    pub fn restart(&mut self, step: u64) -> Result<()> {
+        let e = event(wall_time(), step, |e| bytes_field(6, &[0x08, 0x01], e));
+        self.record(&e)
+    }
+
     /// One scalar: `Summary { value { tag = 1, simple_value = 2 } }`.
     pub fn scalar(&mut self, tag: &str, step: u64, value: f32) -> Result<()> {
         let mut v = Vec::new();

@@ -101,3 +101,70 @@ fn bad_configs_name_the_key() {
     let e = load_config("nope").err().unwrap().to_string();
     assert!(e.contains("unknown train preset `nope`"), "{e}");
 }
+
+fn ckpt_cfg() -> TrainConfig {
+    TrainConfig { checkpoint_every: 20, keep_checkpoints: 2, ..smoke() }
+}
+
+fn weights(dir: &std::path::Path, cfg: &TrainConfig) -> Vec<f32> {
+    use burn::module::Module;
+    let meta = sylva_train::checkpoint::read_meta(dir).unwrap();
+    let device = burn::tensor::Device::flex();
+    let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0);
+    let net = sylva_agent::net::MuZeroNet::new(&cfg.net, &meta.io, &device, &mut rng).unwrap();
+    net.try_load_file(dir.join("model.bpk")).unwrap().flat_weights()
+}
+
+#[test]
+fn resume_is_exact_and_damaged_checkpoints_fall_back() {
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+    pool.install(|| {
+        let (a, b) = (tmp("resume-a"), tmp("resume-b"));
+        let half = TrainConfig { learner_steps: 40, ..ckpt_cfg() };
+        let full = TrainConfig { learner_steps: 80, ..ckpt_cfg() };
+        train(&half, &a, |_, _, _| {}).unwrap();
+        // Keeps the last 2: the one near 20 and the final one at 40.
+        let kept: Vec<u64> = sylva_train::checkpoint::list(&a).iter().map(|c| c.0).collect();
+        assert_eq!(kept.len(), 2);
+        assert_eq!(kept[0], 40);
+        let mut said = None;
+        sylva_train::resume(&full, &a, |n| said = Some(n), |w| panic!("{w}"), |_, _, _| {}).unwrap();
+        assert_eq!(said, Some(40));
+        train(&full, &b, |_, _, _| {}).unwrap();
+        let ca = std::fs::read_to_string(a.join("metrics.csv")).unwrap();
+        let cb = std::fs::read_to_string(b.join("metrics.csv")).unwrap();
+        assert_eq!(deterministic_part(&ca), deterministic_part(&cb));
+        let (wa, wb) =
+            (weights(&a.join("checkpoints/step-80"), &full), weights(&b.join("checkpoints/step-80"), &full));
+        assert_eq!(wa.len(), wb.len());
+        assert!(wa == wb, "weights differ after resume");
+        // Damage the newest checkpoint: resume warns and continues from the previous one.
+        let newest = sylva_train::checkpoint::list(&a)[0].1.clone();
+        let f = newest.join("replay.bin");
+        let mut bytes = std::fs::read(&f).unwrap();
+        let k = bytes.len() / 2;
+        bytes[k] ^= 0xff;
+        std::fs::write(&f, bytes).unwrap();
+        let mut warned = Vec::new();
+        let mut said = None;
+        let more = TrainConfig { learner_steps: 90, ..ckpt_cfg() };
+        sylva_train::resume(&more, &a, |n| said = Some(n), |w| warned.push(w.to_string()), |_, _, _| {})
+            .unwrap();
+        assert_eq!(warned.len(), 1, "{warned:?}");
+        assert!(warned[0].contains("checksum"), "{warned:?}");
+        assert!(said.unwrap() < 80);
+        // Another network: a one-line error naming what differs.
+        let mut other = more.clone();
+        other.net.latent = 48;
+        let e = sylva_train::resume(&other, &a, |_| {}, |_| {}, |_, _, _| {}).err().unwrap().to_string();
+        assert!(e.contains("[net]") && e.lines().count() == 1, "{e}");
+        // No checkpoint at all: an error.
+        let c = tmp("resume-c");
+        std::fs::create_dir_all(&c).unwrap();
+        let e = sylva_train::resume(&more, &c, |_| {}, |_| {}, |_, _, _| {}).err().unwrap().to_string();
+        assert!(e.contains("no checkpoint"), "{e}");
+        for d in [a, b, c] {
+            let _ = std::fs::remove_dir_all(d);
+        }
+    });
+}

@@ -99,6 +99,45 @@ impl<E: Env> VecEnv<E> {
             .collect()
     }
 
+    /// Where every env is: the VecEnv seed, each env's episode index and whether its next step
+    /// is a reset. With each current episode's actions this is all a checkpoint needs: envs are
+    /// deterministic given their seeds and actions.
+    pub fn state(&self) -> (u64, Vec<u64>, Vec<bool>) {
+        (self.seed, self.episodes.clone(), self.needs_reset.clone())
+    }
+
+    /// Rebuild a saved state: env `i` restarts episode `episodes[i]` and replays `actions[i]`
+    /// (in parallel). Returns each env's latest info.
+    pub fn restore(
+        &mut self,
+        seed: u64,
+        episodes: &[u64],
+        needs_reset: &[bool],
+        actions: &[Vec<usize>],
+    ) -> Result<Vec<Info>> {
+        let n = self.envs.len();
+        if episodes.len() != n || needs_reset.len() != n || actions.len() != n {
+            return Err(Error::input(format!("saved state is for {} envs, not {n}", episodes.len())));
+        }
+        self.seed = seed;
+        self.episodes.copy_from_slice(episodes);
+        self.needs_reset.copy_from_slice(needs_reset);
+        let len = self.obs_len;
+        self.envs
+            .par_iter_mut()
+            .zip(self.obs.par_chunks_mut(len))
+            .enumerate()
+            .map(|(i, (e, o))| {
+                let mut info =
+                    e.reset_into(Some(derive_seed(seed, i, episodes[i])), &ResetOptions::default(), o)?;
+                for &a in &actions[i] {
+                    info = e.step_into(a, o)?.info;
+                }
+                Ok(info)
+            })
+            .collect()
+    }
+
     /// Step every env with its action.
     pub fn step(&mut self, actions: &[usize]) -> Result<VecStep> {
         if actions.len() != self.envs.len() {

@@ -1,0 +1,275 @@
+//! Checkpoints: `runs/NAME/checkpoints/step-<N>/` with the weights (`model.bpk`), Adam's state
+//! (`optim.bpk`), the replay buffer with its priorities (`replay.bin`), the games in progress
+//! (`games.bin`) and `meta.json` (counters, the loop's RNG state, where every env is, the
+//! configs that must match, and a CRC-32C of each file). Written into a temporary folder and
+//! renamed, so a crash mid-write leaves the previous checkpoint intact; the last
+//! `keep_checkpoints` are kept.
+//!
+//! Envs are not serialised: an env is deterministic given its episode seed and actions, so a
+//! resume restarts each env's current episode and replays the actions its game in progress
+//! recorded. With the RNG and the replay buffer restored, a resumed run continues exactly as
+//! the uninterrupted one would have (tested).
+
+use super::{EpisodeStats, Trainer, write_file};
+use burn::module::Module;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::io::{BufReader, BufWriter, Write};
+use std::path::{Path, PathBuf};
+use sylva_agent::learner::Losses;
+use sylva_agent::net::{IoSpec, NetConfig};
+use sylva_agent::replay::codec;
+use sylva_env::error::{Error, Result};
+
+/// Bumped when the checkpoint layout changes.
+pub const VERSION: u32 = 1;
+
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Meta {
+    pub step: u64,
+    pub version: u32,
+    pub sylva: String,
+    pub env_steps: u64,
+    pub trained_from: Option<u64>,
+    pub time_s: f64,
+    pub task: String,
+    pub envs: usize,
+    pub net: NetConfig,
+    pub io: IoSpec,
+    rng_seed: String,
+    rng_stream: u64,
+    rng_word_pos: String,
+    venv_seed: u64,
+    episodes: Vec<u64>,
+    needs_reset: Vec<bool>,
+    resetting: Vec<bool>,
+    masks: Vec<Vec<bool>>,
+    window: Vec<Losses>,
+    episode_stats: Vec<EpisodeStats>,
+    /// CRC-32C of each file of the checkpoint.
+    pub files: BTreeMap<String, u32>,
+}
+
+const FILES: [&str; 4] = ["model.bpk", "optim.bpk", "replay.bin", "games.bin"];
+
+fn io_err(p: &Path) -> impl Fn(std::io::Error) -> Error + '_ {
+    move |e| Error::io(p.display().to_string(), e)
+}
+
+fn crc_of(p: &Path) -> Result<u32> {
+    Ok(crc32c::crc32c(&std::fs::read(p).map_err(io_err(p))?))
+}
+
+/// The checkpoint folders of a run, newest first.
+pub fn list(root: &Path) -> Vec<(u64, PathBuf)> {
+    let mut v: Vec<(u64, PathBuf)> = std::fs::read_dir(root.join("checkpoints"))
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter_map(|e| {
+            let name = e.file_name().to_string_lossy().into_owned();
+            name.strip_prefix("step-")?.parse::<u64>().ok().map(|n| (n, e.path()))
+        })
+        .collect();
+    v.sort_by(|a, b| b.0.cmp(&a.0));
+    v
+}
+
+/// Write a checkpoint of `t` at its current learner step.
+pub fn save(t: &Trainer) -> Result<PathBuf> {
+    let step = t.learner.steps;
+    let root = t.dir.root.join("checkpoints");
+    std::fs::create_dir_all(&root).map_err(io_err(&root))?;
+    let tmp = root.join(format!(".tmp-step-{step}"));
+    let _ = std::fs::remove_dir_all(&tmp);
+    std::fs::create_dir_all(&tmp).map_err(io_err(&tmp))?;
+    let rec = |e: burn::store::RecordError| Error::input(format!("{}: {e}", tmp.display()));
+    t.learner.net.clone().save_file(tmp.join("model.bpk")).map_err(rec)?;
+    t.learner.optim.save(tmp.join("optim.bpk")).map_err(rec)?;
+    let write_bin =
+        |name: &str, f: &dyn Fn(&mut BufWriter<std::fs::File>) -> std::io::Result<()>| -> Result<()> {
+            let p = tmp.join(name);
+            let mut w = BufWriter::new(std::fs::File::create(&p).map_err(io_err(&p))?);
+            f(&mut w).and_then(|_| w.flush()).map_err(io_err(&p))
+        };
+    write_bin("replay.bin", &|w| codec::write_replay(w, &t.replay))?;
+    write_bin("games.bin", &|w| codec::write_games(w, &t.sp.games))?;
+    let mut files = BTreeMap::new();
+    for f in FILES {
+        files.insert(f.to_string(), crc_of(&tmp.join(f))?);
+    }
+    let (venv_seed, episodes, needs_reset) = t.sp.venv.state();
+    let meta = Meta {
+        step,
+        version: VERSION,
+        sylva: env!("CARGO_PKG_VERSION").to_string(),
+        env_steps: t.env_steps,
+        trained_from: t.trained_from,
+        time_s: t.time_s(),
+        task: t.cfg.task.clone(),
+        envs: t.cfg.envs,
+        net: t.cfg.net.clone(),
+        io: t.io,
+        rng_seed: t.rng.get_seed().iter().map(|b| format!("{b:02x}")).collect(),
+        rng_stream: t.rng.get_stream(),
+        rng_word_pos: t.rng.get_word_pos().to_string(),
+        venv_seed,
+        episodes,
+        needs_reset,
+        resetting: t.sp.resetting.clone(),
+        masks: t.sp.masks.iter().map(|m| m.to_vec()).collect(),
+        window: t.window.clone(),
+        episode_stats: t.episodes.clone(),
+        files,
+    };
+    let text = serde_json::to_string_pretty(&meta).map_err(|e| Error::input(format!("meta.json: {e}")))?;
+    write_file(&tmp.join("meta.json"), &text)?;
+    let dest = root.join(format!("step-{step}"));
+    let _ = std::fs::remove_dir_all(&dest);
+    std::fs::rename(&tmp, &dest).map_err(io_err(&dest))?;
+    for (_, old) in list(&t.dir.root).into_iter().skip(t.cfg.keep_checkpoints) {
+        let _ = std::fs::remove_dir_all(old);
+    }
+    Ok(dest)
+}
+
+/// Why a checkpoint cannot be used.
+enum Refused {
+    /// Damaged or incomplete: the previous one may do.
+    Corrupt(String),
+    /// From another configuration or version: an error.
+    Mismatch(String),
+}
+
+/// Read and check `meta.json` and the files' CRCs.
+pub fn read_meta(dir: &Path) -> std::result::Result<Meta, String> {
+    let p = dir.join("meta.json");
+    let text = std::fs::read_to_string(&p).map_err(|e| format!("{}: {e}", p.display()))?;
+    let meta: Meta = serde_json::from_str(&text).map_err(|e| format!("{}: {e}", p.display()))?;
+    for f in FILES {
+        let got = crc_of(&dir.join(f)).map_err(|e| e.to_string())?;
+        if meta.files.get(f) != Some(&got) {
+            return Err(format!("{}: checksum mismatch", dir.join(f).display()));
+        }
+    }
+    Ok(meta)
+}
+
+fn load(t: &mut Trainer, dir: &Path) -> std::result::Result<u64, Refused> {
+    let meta = read_meta(dir).map_err(Refused::Corrupt)?;
+    let differs = |what: &str, ckpt: String, now: String| {
+        Refused::Mismatch(format!("{}: checkpoint {what} is {ckpt}, the config's is {now}", dir.display()))
+    };
+    if meta.version != VERSION {
+        return Err(differs("format version", meta.version.to_string(), VERSION.to_string()));
+    }
+    if meta.net != t.cfg.net {
+        return Err(differs("[net]", format!("{:?}", meta.net), format!("{:?}", t.cfg.net)));
+    }
+    if meta.io != t.io {
+        return Err(differs("observation/action spec", format!("{:?}", meta.io), format!("{:?}", t.io)));
+    }
+    if meta.envs != t.cfg.envs || meta.task != t.cfg.task {
+        return Err(differs(
+            "task/envs",
+            format!("{} × {}", meta.task, meta.envs),
+            format!("{} × {}", t.cfg.task, t.cfg.envs),
+        ));
+    }
+    let corrupt = |what: &str, e: String| Refused::Corrupt(format!("{}: {e}", dir.join(what).display()));
+    let net = t
+        .learner
+        .net
+        .clone()
+        .try_load_file(dir.join("model.bpk"))
+        .map_err(|e| corrupt("model.bpk", e.to_string()))?;
+    let optim = std::mem::replace(&mut t.learner.optim, burn::optim::AdamConfig::new().init());
+    let optim = optim.load(dir.join("optim.bpk")).map_err(|e| corrupt("optim.bpk", e.to_string()))?;
+    let open = |name: &str| -> std::result::Result<BufReader<std::fs::File>, Refused> {
+        std::fs::File::open(dir.join(name)).map(BufReader::new).map_err(|e| corrupt(name, e.to_string()))
+    };
+    let replay =
+        codec::read_replay(&mut open("replay.bin")?).map_err(|e| corrupt("replay.bin", e.to_string()))?;
+    let games =
+        codec::read_games(&mut open("games.bin")?).map_err(|e| corrupt("games.bin", e.to_string()))?;
+    let seed_bytes: Vec<u8> = (0..meta.rng_seed.len() / 2)
+        .filter_map(|i| u8::from_str_radix(&meta.rng_seed[2 * i..2 * i + 2], 16).ok())
+        .collect();
+    let seed: [u8; 32] = seed_bytes.try_into().map_err(|_| corrupt("meta.json", "bad rng_seed".into()))?;
+    let word_pos: u128 =
+        meta.rng_word_pos.parse().map_err(|_| corrupt("meta.json", "bad rng_word_pos".into()))?;
+    let n = t.cfg.envs;
+    if games.len() != n
+        || meta.masks.len() != n
+        || meta.resetting.len() != n
+        || meta.masks.iter().any(|m| m.len() != 9)
+    {
+        return Err(corrupt("games.bin", format!("{} games for {n} envs", games.len())));
+    }
+    // Everything read: now change the trainer.
+    let actions: Vec<Vec<usize>> =
+        games.iter().map(|g| g.actions.iter().map(|&a| a as usize).collect()).collect();
+    t.sp.venv
+        .restore(meta.venv_seed, &meta.episodes, &meta.needs_reset, &actions)
+        .map_err(|e| corrupt("meta.json", e.to_string()))?;
+    t.sp.games = games;
+    t.sp.resetting = meta.resetting;
+    t.sp.masks = meta.masks.iter().map(|m| std::array::from_fn(|a| m[a])).collect();
+    t.learner.net = net;
+    t.learner.optim = optim;
+    t.learner.steps = meta.step;
+    t.replay = replay;
+    let mut rng = <ChaCha8Rng as rand::SeedableRng>::from_seed(seed);
+    rng.set_stream(meta.rng_stream);
+    rng.set_word_pos(word_pos);
+    t.rng = rng;
+    t.env_steps = meta.env_steps;
+    t.trained_from = meta.trained_from;
+    t.window = meta.window;
+    t.episodes = meta.episode_stats;
+    t.time_before = meta.time_s;
+    Ok(meta.step)
+}
+
+/// Load the newest valid checkpoint into `t`; a damaged one is skipped with `warn` (the
+/// previous one is tried), one from another configuration is an error. metrics.csv loses the
+/// rows logged after the checkpoint.
+pub fn load_newest(t: &mut Trainer, mut warn: impl FnMut(&str)) -> Result<u64> {
+    let all = list(&t.dir.root);
+    if all.is_empty() {
+        return Err(Error::input(format!(
+            "--resume: no checkpoint in {} (start the run without --resume)",
+            t.dir.root.join("checkpoints").display()
+        )));
+    }
+    for (_, dir) in &all {
+        match load(t, dir) {
+            Ok(step) => {
+                truncate_metrics(&t.dir.metrics(), step)?;
+                return Ok(step);
+            }
+            Err(Refused::Mismatch(m)) => return Err(Error::input(m)),
+            Err(Refused::Corrupt(m)) => warn(&format!("warning: skipping damaged checkpoint ({m})")),
+        }
+    }
+    Err(Error::input(format!(
+        "--resume: no valid checkpoint in {}",
+        t.dir.root.join("checkpoints").display()
+    )))
+}
+
+/// Keep the header and the rows up to `step`.
+fn truncate_metrics(p: &Path, step: u64) -> Result<()> {
+    let text = std::fs::read_to_string(p).map_err(io_err(p))?;
+    let kept: Vec<&str> = text
+        .lines()
+        .enumerate()
+        .filter(|(i, l)| {
+            *i == 0 || l.split(',').next().and_then(|s| s.parse::<u64>().ok()).is_some_and(|s| s <= step)
+        })
+        .map(|(_, l)| l)
+        .collect();
+    write_file(p, &(kept.join("\n") + "\n"))
+}
