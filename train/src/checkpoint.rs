@@ -73,7 +73,7 @@ pub fn list(root: &Path) -> Vec<(u64, PathBuf)> {
             name.strip_prefix("step-")?.parse::<u64>().ok().map(|n| (n, e.path()))
         })
         .collect();
-    v.sort_by(|a, b| b.0.cmp(&a.0));
+    v.sort_by_key(|c| std::cmp::Reverse(c.0));
     v
 }
 
