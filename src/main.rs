@@ -61,6 +61,16 @@ enum Cmd {
         #[arg(long)]
         steps: Option<u64>,
     },
+    /// Export a run's checkpoint as an inference-only policy folder (for `muzero:PATH`).
+    Export {
+        /// The run folder (runs/NAME).
+        run: PathBuf,
+        /// Checkpoint step (default: the newest valid one).
+        #[arg(long)]
+        step: Option<u64>,
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Map quality per cuboid (COV, ACC, AHD, KAP, DKL, WD_occ, L1) and Q of a reconstruction
     /// against its ground truth.
     Quality(QualityArgs),
@@ -234,6 +244,9 @@ struct EvalArgs {
     /// With --task: episodes per seed.
     #[arg(long, default_value_t = 1)]
     episodes_per_seed: usize,
+    /// With --task: simulations per search of `muzero:PATH` policies (default: the policy's)
+    #[arg(long)]
+    sims: Option<usize>,
     /// With --task: override the task's max_steps.
     #[arg(long)]
     max_steps: Option<usize>,
@@ -485,6 +498,11 @@ fn run(cmd: Cmd) -> Result<()> {
             println!("{}", dir.metrics().display());
             Ok(())
         }
+        Cmd::Export { run, step, out } => {
+            let dir = sylva_train::export::export(&run, step, &out)?;
+            println!("{}", dir.display());
+            Ok(())
+        }
         Cmd::Eval(a) if a.task.is_some() => {
             let ev = task_eval(&a)?;
             let pb = bar(1, "eval");
@@ -598,7 +616,10 @@ fn task_eval(a: &EvalArgs) -> Result<sylva_eval::task::TaskEval> {
     if a.episodes_per_seed == 0 {
         return Err(Error::input("--episodes-per-seed 0: must be at least 1"));
     }
-    let policies = sylva_env::task::StepPolicyKind::parse_list(a.policies.as_deref().unwrap_or("all"))?;
+    if a.sims == Some(0) {
+        return Err(Error::input("--sims 0: must be at least 1"));
+    }
+    let policies = sylva_eval::task::parse_policies(a.policies.as_deref().unwrap_or("all"), a.sims)?;
     Ok(sylva_eval::task::TaskEval { cfg, label, seeds, policies, episodes_per_seed: a.episodes_per_seed })
 }
 

@@ -11,6 +11,7 @@ pub mod learner;
 pub mod mcts;
 pub mod model;
 pub mod net;
+pub mod policy;
 pub mod replay;
 pub mod support;
 

@@ -8,6 +8,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 use std::io::Write;
 use std::path::{Path, PathBuf};
+use sylva_agent::policy::{Player, PolicySpec};
 use sylva_env::error::Result;
 use sylva_env::io::{OutDir, write_atomic};
 use sylva_env::task::{
@@ -44,13 +45,52 @@ pub struct EpisodeRow {
     pub terminated: bool,
 }
 
+/// A policy `sylva eval --task` can run: a step policy of #5/#6 or an exported MuZero policy
+/// (`muzero:PATH`, searched with `sims` simulations or the policy's own setting).
+#[derive(Clone, Debug, PartialEq)]
+pub enum EvalPolicy {
+    Step(StepPolicyKind),
+    MuZero { path: PathBuf, sims: Option<usize> },
+}
+
+impl EvalPolicy {
+    pub fn name(&self) -> String {
+        match self {
+            EvalPolicy::Step(k) => k.name().to_string(),
+            EvalPolicy::MuZero { path, .. } => format!("muzero:{}", path.display()),
+        }
+    }
+}
+
+/// `all` (every step policy) or a comma-separated list of names and `muzero:PATH`s; each
+/// policy folder is checked now (one-line errors).
+pub fn parse_policies(list: &str, sims: Option<usize>) -> Result<Vec<EvalPolicy>> {
+    if list == "all" {
+        return Ok(StepPolicyKind::parse_list("all")?.into_iter().map(EvalPolicy::Step).collect());
+    }
+    sylva_env::policy::parse_names(list, |name| match name.strip_prefix("muzero:") {
+        Some(path) => {
+            let path = PathBuf::from(path);
+            PolicySpec::read(&path)?;
+            Ok(EvalPolicy::MuZero { path, sims })
+        }
+        None => StepPolicyKind::parse(name).map(EvalPolicy::Step),
+    })
+}
+
 /// What to run.
 pub struct TaskEval {
     pub cfg: TaskConfig,
     pub label: String,
     pub seeds: Vec<u64>,
-    pub policies: Vec<StepPolicyKind>,
+    pub policies: Vec<EvalPolicy>,
     pub episodes_per_seed: usize,
+}
+
+/// What picks the actions of one episode.
+enum Actor<const D: usize> {
+    Step(Box<dyn sylva_env::task::StepPolicy<D>>),
+    MuZero(Box<Player>),
 }
 
 /// The seed of episode `e` of seed `s`: `s` itself for the first.
@@ -67,7 +107,7 @@ pub fn coverage_auc(recs: &[StepRec], max_steps: usize) -> f64 {
 
 fn run_episode<const D: usize>(
     shared: &std::sync::Arc<TaskShared>,
-    kind: StepPolicyKind,
+    kind: &EvalPolicy,
     seed: u64,
 ) -> Result<(Vec<StepRec>, String, bool)> {
     let cfg = &shared.cfg;
@@ -75,7 +115,15 @@ fn run_episode<const D: usize>(
     let mut obs = vec![0.0f32; env.observation_space().len()];
     let info = env.reset_into(Some(seed), &ResetOptions::default(), &mut obs)?;
     let world = format!("{}-{:016x}", cfg.worlds[info.asset], info.world_seed);
-    let mut policy = make_step_policy::<D>(kind, seed ^ 0x9071C7);
+    let mut actor = match kind {
+        EvalPolicy::Step(k) => Actor::Step(make_step_policy::<D>(*k, seed ^ 0x9071C7)),
+        EvalPolicy::MuZero { path, sims } => {
+            let mut p = Player::load(path, *sims)?;
+            p.reset(&obs)?;
+            Actor::MuZero(Box::new(p))
+        }
+    };
+    let mut mask = info.action_mask;
     let (gt, mut tracker) = env.q_tracker().expect("reset");
     let mut q_now = |env: &ExploreEnv<D>| {
         let sim = &env.ep.as_ref().unwrap().sim;
@@ -91,8 +139,15 @@ fn run_episode<const D: usize>(
         collision: false,
     }];
     loop {
-        let a = policy.act(&env);
+        let a = match &mut actor {
+            Actor::Step(p) => p.act(&env),
+            Actor::MuZero(p) => p.act(&mask),
+        };
         let t = env.step_into(a, &mut obs)?;
+        mask = t.info.action_mask;
+        if let Actor::MuZero(p) = &mut actor {
+            p.observe(&obs);
+        }
         recs.push(StepRec {
             step: t.info.step,
             action: a,
@@ -112,10 +167,10 @@ fn run_episode<const D: usize>(
 pub fn run(ev: &TaskEval, out: &Path, progress: impl Fn(usize, usize) + Sync) -> Result<PathBuf> {
     let shared = TaskShared::new(ev.cfg.clone())?;
     let dir = OutDir::create(out, false)?;
-    let jobs: Vec<(StepPolicyKind, u64, usize)> = ev
+    let jobs: Vec<(&EvalPolicy, u64, usize)> = ev
         .policies
         .iter()
-        .flat_map(|&p| ev.seeds.iter().flat_map(move |&s| (0..ev.episodes_per_seed).map(move |e| (p, s, e))))
+        .flat_map(|p| ev.seeds.iter().flat_map(move |&s| (0..ev.episodes_per_seed).map(move |e| (p, s, e))))
         .collect();
     let done = std::sync::atomic::AtomicUsize::new(0);
     let results: Vec<(Vec<StepRec>, String, bool)> = jobs
@@ -138,7 +193,7 @@ pub fn run(ev: &TaskEval, out: &Path, progress: impl Fn(usize, usize) + Sync) ->
         .map(|(&(p, s, e), (recs, world, terminated))| {
             let last = recs.last().unwrap();
             EpisodeRow {
-                policy: p.name().to_string(),
+                policy: p.name(),
                 seed: s,
                 episode: e,
                 world: world.clone(),
@@ -240,7 +295,7 @@ fn summarize(ev: &TaskEval, episodes: &[EpisodeRow]) -> Vec<SummaryRow> {
             let n = mine.len().max(1) as f64;
             let reached: Vec<f64> = mine.iter().filter_map(|r| r.steps_to_70.map(|s| s as f64)).collect();
             SummaryRow {
-                policy: p.name().to_string(),
+                policy: p.name(),
                 episodes: mine.len(),
                 return_mean: mine.iter().map(|r| r.ret).sum::<f64>() / n,
                 coverage_auc: mine.iter().map(|r| r.coverage_auc).sum::<f64>() / n,
@@ -256,7 +311,7 @@ fn summarize(ev: &TaskEval, episodes: &[EpisodeRow]) -> Vec<SummaryRow> {
 fn curves(
     path: &Path,
     ev: &TaskEval,
-    jobs: &[(StepPolicyKind, u64, usize)],
+    jobs: &[(&EvalPolicy, u64, usize)],
     results: &[(Vec<StepRec>, String, bool)],
 ) -> Result<()> {
     let steps: Vec<f64> = (0..=ev.cfg.max_steps).map(|s| s as f64).collect();
@@ -272,7 +327,7 @@ fn curves(
     let (mut cov, mut qual) = (Vec::new(), Vec::new());
     for (k, p) in ev.policies.iter().enumerate() {
         let runs: Vec<&Vec<StepRec>> =
-            jobs.iter().zip(results).filter(|(j, _)| j.0 == *p).map(|(_, r)| &r.0).collect();
+            jobs.iter().zip(results).filter(|(j, _)| j.0 == p).map(|(_, r)| &r.0).collect();
         let color = plot::PALETTE[k % plot::PALETTE.len()];
         let at_step: Vec<Vec<f64>> = steps
             .iter()
@@ -282,12 +337,12 @@ fn curves(
                     .collect()
             })
             .collect();
-        cov.push(band(p.name(), color, &steps, at_step));
+        cov.push(band(&p.name(), color, &steps, at_step));
         let at_x: Vec<Vec<f64>> = xs
             .iter()
             .map(|&x| runs.iter().map(|r| value_at_by(r, x, |s| s.discovered, |s| s.q)).collect())
             .collect();
-        qual.push(band(p.name(), color, &xs, at_x));
+        qual.push(band(&p.name(), color, &xs, at_x));
     }
     plot::band_grid_sized(
         path,

@@ -5,6 +5,7 @@
 //! `metrics.csv` and the resolved configs.
 
 pub mod checkpoint;
+pub mod export;
 pub mod tb;
 
 use rand::SeedableRng;

@@ -1,0 +1,142 @@
+//! Exported policies (`sylva export`): an inference-only folder — `model.bpk` (weights) and
+//! `policy.json` (format version, network config, observation/action spec, search settings,
+//! the task and its config, provenance) — and the player that runs one in an env (`muzero:PATH`
+//! in `sylva eval`): frame stacking, a noise-free search, the most valuable action.
+
+use crate::dense::SearchModel;
+use crate::learner::BurnEncoder;
+use crate::mcts::{Search, SearchConfig};
+use crate::net::{IoSpec, MuZeroNet, NetConfig};
+use crate::replay::Game;
+use burn::module::Module;
+use burn::tensor::Device;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+use sylva_env::error::{Error, Result};
+
+/// Bumped when the folder layout changes.
+pub const FORMAT_VERSION: u32 = 1;
+
+/// Where a policy came from.
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
+pub struct Provenance {
+    pub commit: String,
+    pub run: String,
+    pub learner_steps: u64,
+    pub env_steps: u64,
+    pub training_time_s: f64,
+    /// Means over the training episodes of the run's last logged rows.
+    pub train_episodes: serde_json::Value,
+    /// Evaluation numbers, when measured (e.g. by the shipped policies' evaluation).
+    #[serde(default)]
+    pub eval: serde_json::Value,
+}
+
+/// `policy.json`.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PolicySpec {
+    pub format: String,
+    pub version: u32,
+    pub task: String,
+    /// The resolved task config (TOML text), so the policy runs where it was trained.
+    pub task_config: String,
+    pub net: NetConfig,
+    pub io: IoSpec,
+    pub search: SearchConfig,
+    pub provenance: Provenance,
+}
+
+impl PolicySpec {
+    pub fn read(dir: &Path) -> Result<PolicySpec> {
+        let p = dir.join("policy.json");
+        if !dir.is_dir() {
+            return Err(Error::input(format!("policy folder {} does not exist", dir.display())));
+        }
+        let text = std::fs::read_to_string(&p).map_err(|e| Error::user_io(&p, e))?;
+        let spec: PolicySpec =
+            serde_json::from_str(&text).map_err(|e| Error::input(format!("{}: {e}", p.display())))?;
+        if spec.format != "sylva-policy" || spec.version != FORMAT_VERSION {
+            return Err(Error::input(format!(
+                "{}: format `{}` v{}, this sylva reads `sylva-policy` v{FORMAT_VERSION}",
+                p.display(),
+                spec.format,
+                spec.version
+            )));
+        }
+        Ok(spec)
+    }
+}
+
+/// A loaded policy playing one env at a time.
+pub struct Player {
+    pub spec: PolicySpec,
+    model: SearchModel<BurnEncoder>,
+    search: Search,
+    game: Game,
+    stacked: Vec<f32>,
+    rng: ChaCha8Rng,
+}
+
+impl Player {
+    /// Load `dir`; `sims` overrides the search budget.
+    pub fn load(dir: &Path, sims: Option<usize>) -> Result<Player> {
+        let mut spec = PolicySpec::read(dir)?;
+        if let Some(s) = sims {
+            spec.search.simulations = s;
+        }
+        let device = Device::flex();
+        let net = MuZeroNet::new(&spec.net, &spec.io, &device, &mut ChaCha8Rng::seed_from_u64(0))?;
+        let p = dir.join("model.bpk");
+        let net = net.try_load_file(&p).map_err(|e| {
+            Error::input(format!("{}: {e} (weights do not fit the network of policy.json)", p.display()))
+        })?;
+        let heads = net.heads(&spec.net, spec.io.actions);
+        let io = spec.io;
+        let planes = spec.net.input_planes(&io);
+        let model = SearchModel { encoder: BurnEncoder { net, device, shape: [planes, io.height, io.width] }, heads };
+        let search = Search::new(spec.search.clone(), 1, spec.net.latent, io.actions);
+        Ok(Player {
+            game: Game::new(io.channels * io.height * io.width, io.actions),
+            stacked: vec![0.0; planes * io.height * io.width],
+            rng: ChaCha8Rng::seed_from_u64(0),
+            model,
+            search,
+            spec,
+        })
+    }
+
+    /// A new episode from its first observation.
+    pub fn reset(&mut self, obs: &[f32]) -> Result<()> {
+        let io = self.spec.io;
+        if obs.len() != io.channels * io.height * io.width {
+            return Err(Error::input(format!(
+                "the env's observations have {} values, the policy's {} ({} × {} × {})",
+                obs.len(),
+                io.channels * io.height * io.width,
+                io.channels,
+                io.height,
+                io.width
+            )));
+        }
+        self.game = Game::new(obs.len(), io.actions);
+        self.game.push_frame(obs);
+        Ok(())
+    }
+
+    /// The action for the current observation (searched without noise, the final action as
+    /// the search picks it at temperature 0); then call `observe` with the next observation.
+    pub fn act(&mut self, mask: &[bool]) -> usize {
+        let t = self.game.frames_len() - 1;
+        self.game.stacked(t, self.spec.net.frames, &mut self.stacked);
+        let r = self.search.run(&mut self.model, &self.stacked, mask, false, 0.0, &mut self.rng);
+        self.game.push_step(mask, &r.policy, r.value[0], r.action[0], 0.0);
+        r.action[0]
+    }
+
+    pub fn observe(&mut self, obs: &[f32]) {
+        self.game.push_frame(obs);
+    }
+}
