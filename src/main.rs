@@ -529,10 +529,20 @@ fn run(cmd: Cmd) -> Result<()> {
             let pb = bar(goals + 1, "demo");
             let path = sylva_env::demo::run(&out, goals, on_bar(&pb), |dir| {
                 pb.set_message("policies");
-                sylva_eval::nbv::demo_section(&dir.join("nbv"), |k, n| {
+                let progress = |k: usize, n: usize| {
                     pb.set_length(n as u64);
                     pb.set_position(k as u64);
-                })
+                };
+                let nbv = sylva_eval::nbv::demo_section(&dir.join("nbv"), progress)?;
+                pb.set_message("learned");
+                // The shipped policies: from the working folder, else from the source tree.
+                let mut shipped = PathBuf::from("policies");
+                if !shipped.is_dir() {
+                    shipped = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/policies"));
+                }
+                let learned =
+                    sylva_eval::task::demo_section(&dir.join("tasks"), &shipped, &[101, 102], progress)?;
+                Ok(format!("{nbv}\n{learned}"))
             })?;
             pb.finish_and_clear();
             println!("{}", path.join("demo.md").display());

@@ -811,7 +811,8 @@ fn export_and_evaluate_a_trained_policy() {
     let pol = tmp("exp-pol");
     let o = sylva(&["export", run.to_str().unwrap(), "--out", pol.to_str().unwrap()]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let spec: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(pol.join("policy.json")).unwrap()).unwrap();
+    let spec: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(pol.join("policy.json")).unwrap()).unwrap();
     assert_eq!(spec["format"], "sylva-policy");
     assert_eq!(spec["task"], "coverage-2d");
     assert_eq!(spec["provenance"]["learner_steps"], 20);
@@ -819,22 +820,56 @@ fn export_and_evaluate_a_trained_policy() {
     let ev = tmp("exp-eval");
     let name = format!("muzero:{},random", pol.display());
     let o = sylva(&[
-        "eval", "--task", "coverage-2d", "--seeds", "5", "--max-steps", "8", "--policies", &name, "--sims", "4", "--out",
+        "eval",
+        "--task",
+        "coverage-2d",
+        "--seeds",
+        "5",
+        "--max-steps",
+        "8",
+        "--policies",
+        &name,
+        "--sims",
+        "4",
+        "--out",
         ev.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let summary = std::fs::read_to_string(ev.join("summary.csv")).unwrap();
-    assert!(summary.lines().nth(1).unwrap().starts_with(&format!("muzero:{},coverage-2d,1,", pol.display())), "{summary}");
+    assert!(
+        summary.lines().nth(1).unwrap().starts_with(&format!("muzero:{},coverage-2d,1,", pol.display())),
+        "{summary}"
+    );
     // Bad input: one line, exit 2.
     let b = tmp("exp-bad");
     assert_bad(&["export", ev.to_str().unwrap(), "--out", b.to_str().unwrap()], "not a run folder", Some(&b));
-    assert_bad(&["export", run.to_str().unwrap(), "--step", "7", "--out", b.to_str().unwrap()], "no such checkpoint", Some(&b));
-    assert_bad(&["eval", "--task", "coverage-2d", "--policies", "muzero:/nowhere/x", "--out", b.to_str().unwrap()], "does not exist", Some(&b));
+    assert_bad(
+        &["export", run.to_str().unwrap(), "--step", "7", "--out", b.to_str().unwrap()],
+        "no such checkpoint",
+        Some(&b),
+    );
+    assert_bad(
+        &["eval", "--task", "coverage-2d", "--policies", "muzero:/nowhere/x", "--out", b.to_str().unwrap()],
+        "does not exist",
+        Some(&b),
+    );
     // A policy whose weights do not fit its network config.
     let text = std::fs::read_to_string(pol.join("policy.json")).unwrap();
     std::fs::write(pol.join("policy.json"), text.replace("\"latent\": 32", "\"latent\": 40")).unwrap();
     assert_bad(
-        &["eval", "--task", "coverage-2d", "--seeds", "5", "--max-steps", "4", "--policies", &name, "--out", b.to_str().unwrap()],
+        &[
+            "eval",
+            "--task",
+            "coverage-2d",
+            "--seeds",
+            "5",
+            "--max-steps",
+            "4",
+            "--policies",
+            &name,
+            "--out",
+            b.to_str().unwrap(),
+        ],
         "weights do not fit",
         Some(&b),
     );

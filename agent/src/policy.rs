@@ -96,7 +96,8 @@ impl Player {
         let heads = net.heads(&spec.net, spec.io.actions);
         let io = spec.io;
         let planes = spec.net.input_planes(&io);
-        let model = SearchModel { encoder: BurnEncoder { net, device, shape: [planes, io.height, io.width] }, heads };
+        let model =
+            SearchModel { encoder: BurnEncoder { net, device, shape: [planes, io.height, io.width] }, heads };
         let search = Search::new(spec.search.clone(), 1, spec.net.latent, io.actions);
         Ok(Player {
             game: Game::new(io.channels * io.height * io.width, io.actions),

@@ -396,3 +396,57 @@ fn report(ev: &TaskEval, rows: &[SummaryRow]) -> String {
     s += "\n![curves](curves.png)\n";
     s
 }
+
+/// The demo's learned-versus-baseline section: for each task with a shipped policy under
+/// `policies/<task>`, the policy beside `closest-frontier` and `nbv-nobs` on held-out seeds
+/// (`seeds`; training never uses them), each task's folder under `out`; markdown for the report.
+pub fn demo_section(
+    out: &Path,
+    policies: &Path,
+    seeds: &[u64],
+    progress: impl Fn(usize, usize) + Sync,
+) -> Result<String> {
+    let mut md = String::from("## Learned policies against the baselines (RL env, `sylva eval --task`)\n\n");
+    for task in ["coverage-2d", "quality-2d"] {
+        let pol = policies.join(task);
+        if !pol.join("policy.json").is_file() {
+            md += &format!(
+                "- `{task}`: no shipped policy at `{}` (train and export one: README, `sylva train`).\n",
+                pol.display()
+            );
+            continue;
+        }
+        let (cfg, label) = sylva_env::task::load(task)?;
+        let ev = TaskEval {
+            cfg,
+            label,
+            seeds: seeds.to_vec(),
+            policies: vec![
+                EvalPolicy::MuZero { path: pol.clone(), sims: None },
+                EvalPolicy::Step(StepPolicyKind::parse("closest-frontier")?),
+                EvalPolicy::Step(StepPolicyKind::parse("nbv-nobs")?),
+            ],
+            episodes_per_seed: 1,
+        };
+        let t = std::time::Instant::now();
+        run(&ev, &out.join(task), &progress)?;
+        let summary = std::fs::read_to_string(out.join(task).join("summary.csv"))
+            .map_err(|e| sylva_env::error::Error::io(format!("reading {task} summary"), e))?;
+        md += &format!(
+            "### `{task}`: `{}` beside two baselines, seeds {:?} ({:.1} s)\n\n![curves]({}/{task}/curves.png)\n\n",
+            pol.display(),
+            seeds,
+            t.elapsed().as_secs_f64(),
+            out.file_name().map_or("tasks".into(), |n| n.to_string_lossy().into_owned())
+        );
+        let mut lines = summary.lines();
+        if let Some(h) = lines.next() {
+            md += &format!("| {} |\n|{}\n", h.replace(',', " | "), "---|".repeat(h.split(',').count()));
+        }
+        for l in lines {
+            md += &format!("| {} |\n", l.replace(',', " | "));
+        }
+        md += "\n";
+    }
+    Ok(md)
+}

@@ -21,7 +21,11 @@ pub fn export(run: &Path, step: Option<u64>, out: &Path) -> Result<PathBuf> {
         Some(n) => {
             let (_, d) = all.iter().find(|c| c.0 == n).ok_or_else(|| {
                 let have: Vec<String> = all.iter().map(|c| c.0.to_string()).collect();
-                Error::input(format!("--step {n}: no such checkpoint in {} (have: {})", run.display(), have.join(", ")))
+                Error::input(format!(
+                    "--step {n}: no such checkpoint in {} (have: {})",
+                    run.display(),
+                    have.join(", ")
+                ))
             })?;
             let m = checkpoint::read_meta(d).map_err(|e| Error::input(format!("--step {n}: {e}")))?;
             (d.clone(), m)
@@ -75,7 +79,11 @@ fn train_episodes(metrics: &Path, step: u64) -> serde_json::Value {
     let last = &rows[rows.len().saturating_sub(10)..];
     let mean = |i: usize| {
         let v: Vec<f64> = last.iter().filter_map(|r| r.get(i).copied()).filter(|x| x.is_finite()).collect();
-        if v.is_empty() { serde_json::Value::Null } else { serde_json::json!(v.iter().sum::<f64>() / v.len() as f64) }
+        if v.is_empty() {
+            serde_json::Value::Null
+        } else {
+            serde_json::json!(v.iter().sum::<f64>() / v.len() as f64)
+        }
     };
     serde_json::json!({"rows": last.len(), "return": mean(r), "coverage": mean(c), "q": mean(q)})
 }

@@ -418,7 +418,9 @@ impl Trainer {
                     let re = (cfg.learner.reanalyse_fraction > 0.0).then_some(&search_cfg);
                     self.window.push(self.learner.train_step(&mut self.replay, re, &mut self.rng));
                     updated = true;
-                    if self.learner.steps.is_multiple_of(cfg.log_every) || self.learner.steps == cfg.learner_steps {
+                    if self.learner.steps.is_multiple_of(cfg.log_every)
+                        || self.learner.steps == cfg.learner_steps
+                    {
                         let row = make_row(
                             &self.learner,
                             self.env_steps,
