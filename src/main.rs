@@ -495,6 +495,7 @@ fn run(cmd: Cmd) -> Result<()> {
                 sylva_train::train(&cfg, &out, show)?
             };
             pb.finish_and_clear();
+            sylva_eval::training::curves(&dir.metrics())?;
             println!("{}", dir.metrics().display());
             Ok(())
         }

@@ -8,3 +8,4 @@ pub mod stats;
 pub mod study_metrics;
 pub mod study_viewpoints;
 pub mod task;
+pub mod training;

@@ -65,7 +65,14 @@ pub fn make_step_policy<const D: usize>(kind: StepPolicyKind, seed: u64) -> Box<
     match kind {
         StepPolicyKind::Random => Box::new(RandomStep { rng }),
         StepPolicyKind::Goal(k) => {
-            Box::new(GoalStep { goal: policy::make(k, seed ^ 0x60A1), kind: k, queue: VecDeque::new(), rng })
+            Box::new(GoalStep {
+            goal: policy::make(k, seed ^ 0x60A1),
+            kind: k,
+            queue: VecDeque::new(),
+            rng,
+            refused: Default::default(),
+            last: None,
+        })
         }
     }
 }
@@ -96,6 +103,11 @@ struct GoalStep<const D: usize> {
     kind: PolicyKind,
     queue: VecDeque<u8>,
     rng: ChaCha8Rng,
+    /// Moves the env refused this episode (the world's true obstacles, which the map may not
+    /// show yet), by (cell, action): never tried again, or a plan through such a move would
+    /// repeat it until the episode ends.
+    refused: std::collections::HashSet<([usize; 2], u8)>,
+    last: Option<([usize; 2], u8)>,
 }
 
 impl<const D: usize> StepPolicy<D> for GoalStep<D> {
@@ -104,7 +116,33 @@ impl<const D: usize> StepPolicy<D> for GoalStep<D> {
     }
 
     fn act(&mut self, env: &ExploreEnv<D>) -> usize {
-        let mask = env.action_mask();
+        let a = self.choose(env);
+        self.last = env.ep.as_ref().map(|e| (e.cell, a as u8));
+        a
+    }
+
+    fn reset(&mut self) {
+        self.queue.clear();
+        self.refused.clear();
+        self.last = None;
+    }
+}
+
+impl<const D: usize> GoalStep<D> {
+    fn choose(&mut self, env: &ExploreEnv<D>) -> usize {
+        let e = env.ep.as_ref().expect("an episode");
+        if e.collision
+            && let Some(last) = self.last
+        {
+            self.refused.insert(last);
+            self.queue.clear();
+        }
+        let mut mask = env.action_mask();
+        for a in 1..N_ACTIONS {
+            if self.refused.contains(&(e.cell, a as u8)) {
+                mask[a] = false;
+            }
+        }
         if let Some(&a) = self.queue.front()
             && mask[a as usize]
         {
@@ -112,7 +150,6 @@ impl<const D: usize> StepPolicy<D> for GoalStep<D> {
             return a as usize;
         }
         self.queue.clear();
-        let e = env.ep.as_ref().expect("an episode");
         let cfg = &env.shared.cfg.policy;
         if let Some(plan) = Plan::new(&e.sim, &e.view.fine, cfg) {
             let view = plan.view(&e.sim, cfg, Some(&env.shared.predictor));
@@ -130,9 +167,5 @@ impl<const D: usize> StepPolicy<D> for GoalStep<D> {
                 random_allowed(&mask, &mut self.rng)
             }
         }
-    }
-
-    fn reset(&mut self) {
-        self.queue.clear();
     }
 }
