@@ -252,6 +252,10 @@ pub struct Episode<const D: usize> {
     /// The robot's cells, one per step (the start first).
     pub trail: Vec<[usize; 2]>,
     pub collision: bool,
+    /// Moves refused this episode, by (cell, action): the world's true obstacles block them
+    /// though the map shows free space. The mask leaves them out from then on (a refused move
+    /// changes nothing, so a policy that picked it once would pick it forever).
+    pub refused: std::collections::HashSet<([usize; 2], u8)>,
 }
 
 /// The exploration env in `D` dimensions (2 or 3).
@@ -344,7 +348,8 @@ impl<const D: usize> ExploreEnv<D> {
         m[0] = true;
         if let Some(e) = &self.ep {
             for a in 1..N_ACTIONS {
-                m[a] = self.target(a).is_some_and(|t| e.view.cells[e.view.spec.linear(t)] == Cell::Free);
+                m[a] = !e.refused.contains(&(e.cell, a as u8))
+                    && self.target(a).is_some_and(|t| e.view.cells[e.view.spec.linear(t)] == Cell::Free);
             }
         }
         m
@@ -493,6 +498,7 @@ impl<const D: usize> Env for ExploreEnv<D> {
             world_seed,
             trail: vec![cell],
             collision: false,
+            refused: Default::default(),
         });
         self.refresh();
         self.observe(obs);
@@ -533,6 +539,9 @@ impl<const D: usize> Env for ExploreEnv<D> {
         {
             let e = self.ep.as_mut().unwrap();
             e.collision = collision;
+            if collision && action != 0 {
+                e.refused.insert((e.cell, action as u8));
+            }
             match (collision, target) {
                 (false, Some(t)) if action != 0 => {
                     match cfg.control {
