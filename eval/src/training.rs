@@ -27,12 +27,10 @@ pub fn curves(metrics: &Path) -> Result<PathBuf> {
         .iter()
         .map(|&name| {
             let c = header.iter().position(|h| *h == name);
-            let (x, y): (Vec<f64>, Vec<f64>) = rows
-                .iter()
-                .filter_map(|r| Some((r[0], *r.get(c?)?)))
-                .filter(|(_, v)| v.is_finite())
-                .unzip();
-            let band = Band { label: name.into(), x, mid: y.clone(), lo: y.clone(), hi: y, color: plot::PALETTE[0] };
+            let (x, y): (Vec<f64>, Vec<f64>) =
+                rows.iter().filter_map(|r| Some((r[0], *r.get(c?)?))).filter(|(_, v)| v.is_finite()).unzip();
+            let band =
+                Band { label: name.into(), x, mid: y.clone(), lo: y.clone(), hi: y, color: plot::PALETTE[0] };
             (name.to_string(), "learner step".to_string(), vec![band])
         })
         .collect();

@@ -64,16 +64,14 @@ pub fn make_step_policy<const D: usize>(kind: StepPolicyKind, seed: u64) -> Box<
     let rng = ChaCha8Rng::seed_from_u64(seed);
     match kind {
         StepPolicyKind::Random => Box::new(RandomStep { rng }),
-        StepPolicyKind::Goal(k) => {
-            Box::new(GoalStep {
+        StepPolicyKind::Goal(k) => Box::new(GoalStep {
             goal: policy::make(k, seed ^ 0x60A1),
             kind: k,
             queue: VecDeque::new(),
             rng,
             refused: Default::default(),
             last: None,
-        })
-        }
+        }),
     }
 }
 
