@@ -64,14 +64,9 @@ pub fn make_step_policy<const D: usize>(kind: StepPolicyKind, seed: u64) -> Box<
     let rng = ChaCha8Rng::seed_from_u64(seed);
     match kind {
         StepPolicyKind::Random => Box::new(RandomStep { rng }),
-        StepPolicyKind::Goal(k) => Box::new(GoalStep {
-            goal: policy::make(k, seed ^ 0x60A1),
-            kind: k,
-            queue: VecDeque::new(),
-            rng,
-            refused: Default::default(),
-            last: None,
-        }),
+        StepPolicyKind::Goal(k) => {
+            Box::new(GoalStep { goal: policy::make(k, seed ^ 0x60A1), kind: k, queue: VecDeque::new(), rng })
+        }
     }
 }
 
@@ -101,11 +96,6 @@ struct GoalStep<const D: usize> {
     kind: PolicyKind,
     queue: VecDeque<u8>,
     rng: ChaCha8Rng,
-    /// Moves the env refused this episode (the world's true obstacles, which the map may not
-    /// show yet), by (cell, action): never tried again, or a plan through such a move would
-    /// repeat it until the episode ends.
-    refused: std::collections::HashSet<([usize; 2], u8)>,
-    last: Option<([usize; 2], u8)>,
 }
 
 impl<const D: usize> StepPolicy<D> for GoalStep<D> {
@@ -113,34 +103,19 @@ impl<const D: usize> StepPolicy<D> for GoalStep<D> {
         StepPolicyKind::Goal(self.kind)
     }
 
-    fn act(&mut self, env: &ExploreEnv<D>) -> usize {
-        let a = self.choose(env);
-        self.last = env.ep.as_ref().map(|e| (e.cell, a as u8));
-        a
-    }
-
     fn reset(&mut self) {
         self.queue.clear();
-        self.refused.clear();
-        self.last = None;
     }
-}
 
-impl<const D: usize> GoalStep<D> {
-    fn choose(&mut self, env: &ExploreEnv<D>) -> usize {
+    fn act(&mut self, env: &ExploreEnv<D>) -> usize {
         let e = env.ep.as_ref().expect("an episode");
-        if e.collision
-            && let Some(last) = self.last
-        {
-            self.refused.insert(last);
+        if e.collision {
+            // The last move was refused: the robot did not move, the rest of the plan is stale.
             self.queue.clear();
         }
-        let mut mask = env.action_mask();
-        for a in 1..N_ACTIONS {
-            if self.refused.contains(&(e.cell, a as u8)) {
-                mask[a] = false;
-            }
-        }
+        // The env's mask also leaves out moves it refused earlier from this cell, so a plan
+        // through one is dropped here and replanned.
+        let mask = env.action_mask();
         if let Some(&a) = self.queue.front()
             && mask[a as usize]
         {
