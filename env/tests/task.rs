@@ -233,6 +233,11 @@ proptest! {
             prop_assert!(e.sim.world.scene.clear_of(info.position, env.cfg().robot.radius, &[0.45]));
             let c = e.view.cells[e.view.spec.linear(info.cell)];
             prop_assert!(c != Cell::Unknown || info.step == 0 || info.cell == last.cell);
+            // A refused move is masked from then on, from the same cell.
+            if info.collision && a != 0 {
+                prop_assert_eq!(info.cell, last.cell);
+                prop_assert!(!info.action_mask[a]);
+            }
             last = info;
             if te || tr {
                 break;
