@@ -276,7 +276,7 @@ pub mod codec {
     use super::{Game, Replay};
     use std::io::{self, Read, Write};
 
-    const MAGIC: &[u8; 8] = b"SYLVARB1";
+    const MAGIC: &[u8; 8] = b"SYLVARB2";
 
     fn u64w(w: &mut impl Write, v: u64) -> io::Result<()> {
         w.write_all(&v.to_le_bytes())
@@ -308,6 +308,17 @@ pub mod codec {
         r.read_exact(&mut b)?;
         Ok(b.chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().unwrap())).collect())
     }
+    fn u32s_w(w: &mut impl Write, v: &[u32]) -> io::Result<()> {
+        u64w(w, v.len() as u64)?;
+        let bytes: Vec<u8> = v.iter().flat_map(|x| x.to_le_bytes()).collect();
+        w.write_all(&bytes)
+    }
+    fn u32s_r(r: &mut impl Read) -> io::Result<Vec<u32>> {
+        let n = len_r(r, 1 << 34)?;
+        let mut b = vec![0u8; n * 4];
+        r.read_exact(&mut b)?;
+        Ok(b.chunks_exact(4).map(|c| u32::from_le_bytes(c.try_into().unwrap())).collect())
+    }
     fn u8s_w(w: &mut impl Write, v: &[u8]) -> io::Result<()> {
         u64w(w, v.len() as u64)?;
         w.write_all(v)
@@ -328,8 +339,7 @@ pub mod codec {
         f32s_w(w, &g.rewards)?;
         f32s_w(w, &g.policies)?;
         f32s_w(w, &g.root_values)?;
-        let masks: Vec<f32> = g.masks.iter().map(|&m| m as f32).collect();
-        f32s_w(w, &masks)?;
+        u32s_w(w, &g.masks)?;
         f32s_w(w, &g.priorities)
     }
 
@@ -346,7 +356,7 @@ pub mod codec {
             rewards: f32s_r(r)?,
             policies: f32s_r(r)?,
             root_values: f32s_r(r)?,
-            masks: f32s_r(r)?.into_iter().map(|m| m as u32).collect(),
+            masks: u32s_r(r)?,
             priorities: f32s_r(r)?,
         };
         let n = g.actions.len();

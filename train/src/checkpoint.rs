@@ -23,7 +23,7 @@ use sylva_agent::replay::codec;
 use sylva_env::error::{Error, Result};
 
 /// Bumped when the checkpoint layout changes.
-pub const VERSION: u32 = 1;
+pub const VERSION: u32 = 2;
 
 #[derive(Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -198,8 +198,7 @@ struct SelfPlay {
 }
 
 impl SelfPlay {
-    fn new(task: TaskConfig, cfg: &TrainConfig, io: IoSpec) -> Result<Self> {
-        let shared = TaskShared::new(task)?;
+    fn new(shared: std::sync::Arc<TaskShared>, cfg: &TrainConfig, io: IoSpec) -> Result<Self> {
         let envs = (0..cfg.envs).map(|_| AnyEnv::new(shared.clone())).collect::<Result<Vec<_>>>()?;
         let mut venv = VecEnv::new(envs, AutoReset::NextStep)?;
         let infos = venv.reset(cfg.seed)?;
@@ -350,14 +349,15 @@ impl Trainer {
     /// A fresh run in `out`: writes the resolved configs and the metrics header.
     fn new(cfg: &TrainConfig, out: &Path) -> Result<Self> {
         let (task, task_label) = task_config(cfg)?;
+        // One TaskShared (worlds, predictor) for the probe and every env.
         let shared = TaskShared::new(task.clone())?;
-        let probe = AnyEnv::new(shared)?;
+        let probe = AnyEnv::new(shared.clone())?;
         let space = probe.observation_space();
         let [c, h, w] = [space.shape[0], space.shape[1], space.shape[2]];
         let io = IoSpec { channels: c, height: h, width: w, actions: probe.action_space().n };
         cfg.net.encoded(&io)?;
         let learner = Learner::new(cfg.learner.clone(), cfg.net.clone(), io, cfg.seed)?;
-        let sp = SelfPlay::new(task.clone(), cfg, io)?;
+        let sp = SelfPlay::new(shared, cfg, io)?;
         std::fs::create_dir_all(out).map_err(|e| Error::user_io(out, e))?;
         let dir = RunDir { root: out.to_path_buf() };
         let resolved = toml::to_string(cfg).map_err(|e| Error::input(format!("config: {e}")))?;
