@@ -163,11 +163,12 @@ impl<const D: usize> Above<D> {
     }
 }
 
-/// log2 of the brick side: 8³ bricks in 3D. A 2D map is small enough (a 60 m window at 0.1 m
-/// is 1.4 MB, 352 pages) that plain C order costs no TLB misses, and then the traversal's
-/// running linear index is the storage slot (no slot arithmetic per pixel).
+/// log2 of the brick side: 8³ bricks in 3D, 4×4 in 2D (one 64-byte cache line). The walk is
+/// bound by cache misses on the map: in plain C order a ray stepping across rows touches a new
+/// line per pixel, and adjacent rays far from the robot share none; 4×4 bricks halve the lines
+/// a ray touches and let neighbouring rays reuse them (`bench env` quality-2d: 1.27×).
 const fn brick_bits(d: usize) -> usize {
-    if d == 2 { 0 } else { 3 }
+    if d == 2 { 2 } else { 3 }
 }
 
 #[inline]
