@@ -332,6 +332,12 @@ enum BenchCmd {
 }
 
 fn main() -> ExitCode {
+    // `sylva … | head` must end quietly, like other Unix tools, not panic inside println!.
+    #[cfg(unix)]
+    // SAFETY: called first, before any thread exists; SIG_DFL is a valid disposition.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let cli = match Cli::try_parse() {
         Ok(c) => c,
         Err(e) => {
