@@ -360,6 +360,8 @@ fn main() -> ExitCode {
         eprintln!("error: --threads {n}: must be at least 1");
         return ExitCode::from(2);
     }
+    // Every command computes with subnormals flushed, on all threads (see sylva_agent::fp).
+    sylva_agent::fp::flush_denormals();
     match run(cli.cmd) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

@@ -127,6 +127,7 @@ pub struct Learner {
 
 impl Learner {
     pub fn new(cfg: LearnerConfig, net_cfg: NetConfig, io: IoSpec, seed: u64) -> Result<Self> {
+        crate::fp::flush_denormals();
         let device = Device::flex().autodiff();
         let net = MuZeroNet::new(&net_cfg, &io, &device, &mut ChaCha8Rng::seed_from_u64(seed ^ 0x4E_E7))?;
         let mut adam = AdamConfig::new();

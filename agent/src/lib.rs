@@ -7,6 +7,7 @@
 
 pub mod bench;
 pub mod dense;
+pub mod fp;
 pub mod learner;
 pub mod mcts;
 pub mod model;

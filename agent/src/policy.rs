@@ -83,6 +83,7 @@ pub struct Player {
 impl Player {
     /// Load `dir`; `sims` overrides the search budget.
     pub fn load(dir: &Path, sims: Option<usize>) -> Result<Player> {
+        crate::fp::flush_denormals();
         let mut spec = PolicySpec::read(dir)?;
         if let Some(s) = sims {
             spec.search.simulations = s;

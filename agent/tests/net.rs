@@ -180,3 +180,15 @@ fn value_targets_by_hand() {
     g.stacked(1, 2, &mut out);
     assert_eq!(out, vec![0.0, 0.0, 0.0, 0.5]);
 }
+
+#[cfg(any(target_arch = "x86_64", target_arch = "aarch64"))]
+#[test]
+fn subnormals_are_flushed_on_every_pool_thread() {
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+    pool.install(|| {
+        assert!(!rayon::broadcast(|_| sylva_agent::fp::flushing_here()).iter().any(|&f| f));
+        sylva_agent::fp::flush_denormals();
+        assert!(sylva_agent::fp::flushing_here());
+        assert!(rayon::broadcast(|_| sylva_agent::fp::flushing_here()).iter().all(|&f| f));
+    });
+}
