@@ -429,31 +429,28 @@ impl<const D: usize> OccupancyMap<D> {
     fn miss<const TRACK: bool>(&self, i: usize, c: [usize; D], epoch: u32) {
         let cell = &self.cells[i];
         let w = cell.load(Relaxed);
-        let fresh = w >> 16 != epoch;
-        let (old, new) = (unpack_l(w), (unpack_l(w) + self.model.miss).max(self.model.min));
-        // TRACK is a compile-time copy of `above.is_some()`: the untracked hot path keeps
-        // no extra branch. Everything stays inline: a call in the walk's loop would make
-        // the compiler keep the traversal's state in memory across it (2× slower).
-        // Both events below start from an occupied voxel: free space skips them at once.
-        if TRACK
-            && fresh
-            && old > 0
-            && let Some(a) = &self.above
-        {
-            if new <= 0 {
-                a.changed[a.index(c)].store(self.scans, Relaxed);
-            }
-            if old > a.threshold_q && new <= a.threshold_q {
-                if cell.compare_exchange(w, pack(epoch, new), Relaxed, Relaxed).is_ok() {
-                    a.counts[a.index(c)].fetch_sub(1, Relaxed);
+        if w >> 16 != epoch {
+            let (old, new) = (unpack_l(w), (unpack_l(w) + self.model.miss).max(self.model.min));
+            // TRACK is a compile-time copy of `above.is_some()`: the untracked hot path keeps
+            // no extra branch. Everything stays inline: a call in the walk's loop would make
+            // the compiler keep the traversal's state in memory across it (2× slower).
+            // Both events below start from an occupied voxel: free space skips them at once.
+            if TRACK
+                && old > 0
+                && let Some(a) = &self.above
+            {
+                if new <= 0 {
+                    a.changed[a.index(c)].store(self.scans, Relaxed);
                 }
-                return;
+                if old > a.threshold_q && new <= a.threshold_q {
+                    if cell.compare_exchange(w, pack(epoch, new), Relaxed, Relaxed).is_ok() {
+                        a.counts[a.index(c)].fetch_sub(1, Relaxed);
+                    }
+                    return;
+                }
             }
+            cell.store(pack(epoch, new), Relaxed);
         }
-        // A select, not a branch: whether a ray before this one reached the voxel is
-        // unpredictable near the robot. Storing the word back unchanged is harmless: within a
-        // scan a voxel only ever goes from its old word to this scan's one.
-        cell.store(if fresh { pack(epoch, new) } else { w }, Relaxed);
     }
 
     /// The miss pass of `integrate`: every ray walked, in parallel chunks.
