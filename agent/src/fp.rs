@@ -3,7 +3,7 @@
 //! Training drives the weights of idle units (and Adam's second moments) towards zero until they
 //! are subnormal, and on x86 every multiply-add with a subnormal operand takes a microcode
 //! assist of ~100 cycles: measured here, 30 % of the coverage-2d network's weights were
-//! subnormal after 16,000 learner steps and search and learning had slowed 3–5×. PyTorch
+//! subnormal after 16,000 learner steps, the search had slowed ~5× and learning ~2×. PyTorch
 //! (`set_flush_denormal`) and TensorFlow (by default on CPU) flush them the same way.
 
 /// Treat subnormal inputs as zero and flush subnormal results to zero (x86-64 MXCSR DAZ + FTZ;

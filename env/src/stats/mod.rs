@@ -84,32 +84,22 @@ impl<const D: usize> ViewpointStats<D> {
         self.epoch += 1;
         let epoch = self.epoch;
         let this = &*self;
-        // Claiming a cell takes a compare-and-swap only when rays run on several threads: a
-        // locked instruction per newly seen cell is a tenth of a 2D scan's statistics pass.
-        let walk = |chunk: &[ScanPoint<D>], shared: bool| {
+        let walk = |chunk: &[ScanPoint<D>]| {
             for pt in chunk {
                 traverse(&this.spec, origin, pt.p, |i, c, _| {
                     let s = &this.stamp[i];
                     let old = s.load(Relaxed);
-                    if old != epoch {
-                        let claimed = if shared {
-                            s.compare_exchange(old, epoch, Relaxed, Relaxed).is_ok()
-                        } else {
-                            s.store(epoch, Relaxed);
-                            true
-                        };
-                        if claimed {
-                            this.observe(i, this.spec.centre(c), origin);
-                        }
+                    if old != epoch && s.compare_exchange(old, epoch, Relaxed, Relaxed).is_ok() {
+                        this.observe(i, this.spec.centre(c), origin);
                     }
                     true
                 });
             }
         };
         if points.len() > self.rays_per_task {
-            points.par_chunks(self.rays_per_task).for_each(|chunk| walk(chunk, true));
+            points.par_chunks(self.rays_per_task).for_each(walk);
         } else {
-            walk(points, false);
+            walk(points);
         }
     }
 
