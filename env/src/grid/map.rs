@@ -166,7 +166,8 @@ impl<const D: usize> Above<D> {
 /// log2 of the brick side: 8³ bricks in 3D, 4×4 in 2D (one 64-byte cache line). The walk is
 /// bound by cache misses on the map: in plain C order a ray stepping across rows touches a new
 /// line per pixel, and adjacent rays far from the robot share none; 4×4 bricks halve the lines
-/// a ray touches and let neighbouring rays reuse them (`bench env` quality-2d: 1.16×, median of 7 alternated runs).
+/// a ray touches and let neighbouring rays reuse them (`bench env` quality-2d: 1.16×, median of
+/// 7 alternated runs).
 const fn brick_bits(d: usize) -> usize {
     if d == 2 { 2 } else { 3 }
 }
