@@ -297,20 +297,9 @@ pub mod codec {
         }
         Ok(n as usize)
     }
-    fn f32s_w(w: &mut impl Write, v: &[f32]) -> io::Result<()> {
+    fn u32s_w(w: &mut impl Write, v: impl ExactSizeIterator<Item = u32>) -> io::Result<()> {
         u64w(w, v.len() as u64)?;
-        let bytes: Vec<u8> = v.iter().flat_map(|x| x.to_le_bytes()).collect();
-        w.write_all(&bytes)
-    }
-    fn f32s_r(r: &mut impl Read) -> io::Result<Vec<f32>> {
-        let n = len_r(r, 1 << 34)?;
-        let mut b = vec![0u8; n * 4];
-        r.read_exact(&mut b)?;
-        Ok(b.chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().unwrap())).collect())
-    }
-    fn u32s_w(w: &mut impl Write, v: &[u32]) -> io::Result<()> {
-        u64w(w, v.len() as u64)?;
-        let bytes: Vec<u8> = v.iter().flat_map(|x| x.to_le_bytes()).collect();
+        let bytes: Vec<u8> = v.flat_map(u32::to_le_bytes).collect();
         w.write_all(&bytes)
     }
     fn u32s_r(r: &mut impl Read) -> io::Result<Vec<u32>> {
@@ -318,6 +307,13 @@ pub mod codec {
         let mut b = vec![0u8; n * 4];
         r.read_exact(&mut b)?;
         Ok(b.chunks_exact(4).map(|c| u32::from_le_bytes(c.try_into().unwrap())).collect())
+    }
+    // f32s as their bit patterns: the same little-endian bytes.
+    fn f32s_w(w: &mut impl Write, v: &[f32]) -> io::Result<()> {
+        u32s_w(w, v.iter().map(|x| x.to_bits()))
+    }
+    fn f32s_r(r: &mut impl Read) -> io::Result<Vec<f32>> {
+        Ok(u32s_r(r)?.into_iter().map(f32::from_bits).collect())
     }
     fn u8s_w(w: &mut impl Write, v: &[u8]) -> io::Result<()> {
         u64w(w, v.len() as u64)?;
@@ -339,7 +335,7 @@ pub mod codec {
         f32s_w(w, &g.rewards)?;
         f32s_w(w, &g.policies)?;
         f32s_w(w, &g.root_values)?;
-        u32s_w(w, &g.masks)?;
+        u32s_w(w, g.masks.iter().copied())?;
         f32s_w(w, &g.priorities)
     }
 
