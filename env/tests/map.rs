@@ -169,3 +169,59 @@ fn tracked_counts_above_a_threshold_stay_exact() {
     }
     assert_eq!(m.above_in([0, 0, 0], 4, 0.8), None, "another threshold is not tracked");
 }
+
+/// Random scans (hits, ground returns, rays leaving the grid) into two maps, one walking every
+/// scan sequentially through the scratch marks, the other in parallel chunks: the same map,
+/// counts and change stamps after every scan.
+fn sequential_and_parallel_walks_agree<const D: usize>(spec: GridSpec<D>, seed: u64) {
+    use rand::{RngExt, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let seq_cfg = MapConfig { rays_per_task: 1 << 20, ..MapConfig::default() };
+    let par_cfg = MapConfig { rays_per_task: 7, ..MapConfig::default() };
+    let (mut seq, mut par) = (OccupancyMap::<D>::new(spec, &seq_cfg), OccupancyMap::<D>::new(spec, &par_cfg));
+    seq.track_above(4, 0.6);
+    par.track_above(4, 0.6);
+    let hi = spec.max_corner();
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+    let cuboids = GridSpec::new(spec.origin, spec.res * 4.0, spec.shape.map(|n| n.div_ceil(4)));
+    for scan in 0..40 {
+        let o: [f32; D] = std::array::from_fn(|a| rng.random_range(spec.origin[a]..hi[a]));
+        // Endpoints up to 30 % beyond the grid on each side; a small spot gets many hits.
+        let pts: Vec<ScanPoint<D>> = (0..300)
+            .map(|k| {
+                let p = std::array::from_fn(|a| {
+                    let w = hi[a] - spec.origin[a];
+                    if k % 3 == 0 {
+                        spec.origin[a] + 0.3 * w
+                    } else {
+                        rng.random_range(-0.3 * w..1.3 * w) + spec.origin[a]
+                    }
+                });
+                ScanPoint { p, ground: rng.random_bool(0.3) }
+            })
+            .collect();
+        seq.integrate(o, &pts);
+        pool.install(|| par.integrate(o, &pts));
+        for i in 0..spec.len() {
+            let c = spec.unlinear(i);
+            assert_eq!(seq.is_known_at(c), par.is_known_at(c), "scan {scan} cell {c:?}");
+            assert_eq!(seq.logodds_at(c), par.logodds_at(c), "scan {scan} cell {c:?}");
+        }
+        for i in 0..cuboids.len() {
+            let q = cuboids.unlinear(i);
+            assert_eq!(seq.above_in(q, 4, 0.6), par.above_in(q, 4, 0.6), "scan {scan} cuboid {q:?}");
+            assert_eq!(seq.changed_in(q), par.changed_in(q), "scan {scan} cuboid {q:?}");
+        }
+    }
+    assert!(seq.known_count() > spec.len() / 4, "the scans reached the grid");
+}
+
+#[test]
+fn sequential_and_parallel_walks_agree_2d() {
+    sequential_and_parallel_walks_agree(GridSpec::new([-1.0, 2.0], 0.1, [37, 29]), 5);
+}
+
+#[test]
+fn sequential_and_parallel_walks_agree_3d() {
+    sequential_and_parallel_walks_agree(GridSpec::new([0.0, -1.0, 0.0], 0.1, [19, 23, 9]), 6);
+}

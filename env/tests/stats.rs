@@ -82,3 +82,31 @@ fn a_cell_counts_once_per_scan_and_rays_through_it_count() {
     // r_min is measured to the cell centre.
     assert!((st.get(2).r_min - 4.5).abs() < 1e-6);
 }
+
+/// The sequential walk (scratch marks, then one observation per cell in index order) and the
+/// parallel one (first ray per cell observes) give the same statistics, bit for bit.
+#[test]
+fn sequential_and_parallel_walks_agree() {
+    use rand::{RngExt, SeedableRng};
+    let spec = GridSpec::new([-3.0, 1.0], 1.0, [13, 11]);
+    let (mut seq, mut par) = (ViewpointStats::<2>::new(spec, 1 << 20), ViewpointStats::<2>::new(spec, 5));
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+    for scan in 0..30 {
+        let o = [rng.random_range(-3.0..10.0), rng.random_range(1.0..12.0)];
+        let pts: Vec<ScanPoint<2>> = (0..200)
+            .map(|_| ScanPoint {
+                p: [rng.random_range(-8.0..15.0), rng.random_range(-4.0..17.0)],
+                ground: false,
+            })
+            .collect();
+        seq.integrate(o, &pts);
+        pool.install(|| par.integrate(o, &pts));
+        for i in 0..spec.len() {
+            assert_eq!(seq.get(i), par.get(i), "scan {scan} cell {i}");
+            assert_eq!(seq.sum_u(i), par.sum_u(i), "scan {scan} cell {i}");
+            assert_eq!(seq.last_update(i), par.last_update(i), "scan {scan} cell {i}");
+        }
+    }
+    assert!(seq.total_observations() > 1000);
+}

@@ -1,6 +1,6 @@
 //! Log-odds occupancy map with the OctoMap sensor model (SPEC §3, thesis §3.1.1).
 
-use super::{Grid, GridSpec, traverse};
+use super::{Grid, GridSpec, traverse, with_marks};
 use crate::error::{Result, check_range};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -209,6 +209,19 @@ impl<const D: usize> OccupancyMap<D> {
             l = (l << brick_bits(D)) | (c[a] & ((1 << brick_bits(D)) - 1));
         }
         (b << (brick_bits(D) * D)) | l
+    }
+
+    /// The cell of a storage slot (the inverse of `slot`; off the hot path: it divides).
+    fn unslot(&self, i: usize) -> [usize; D] {
+        let bb = brick_bits(D);
+        let (mut b, mut l) = (i >> (bb * D), i);
+        let mut c = [0; D];
+        for a in (0..D).rev() {
+            c[a] = ((b % self.bricks[a]) << bb) | (l & ((1 << bb) - 1));
+            b /= self.bricks[a];
+            l >>= bb;
+        }
+        c
     }
 
     #[inline]
@@ -427,7 +440,7 @@ impl<const D: usize> OccupancyMap<D> {
     /// that takes a voxel below the tracked threshold must happen once (it decrements a
     /// count), so that rare case uses a compare-and-swap.
     #[inline(always)]
-    fn miss<const TRACK: bool>(&self, i: usize, c: [usize; D], epoch: u32) {
+    fn miss<const TRACK: bool>(&self, i: usize, epoch: u32) {
         let cell = &self.cells[i];
         let w = cell.load(Relaxed);
         if w >> 16 != epoch {
@@ -440,6 +453,7 @@ impl<const D: usize> OccupancyMap<D> {
                 && old > 0
                 && let Some(a) = &self.above
             {
+                let c = self.unslot(i);
                 if new <= 0 {
                     a.changed[a.index(c)].store(self.scans, Relaxed);
                 }
@@ -454,23 +468,73 @@ impl<const D: usize> OccupancyMap<D> {
         }
     }
 
-    /// The miss pass of `integrate`: every ray walked, in parallel chunks.
-    fn walk<const TRACK: bool>(&self, origin: [f32; D], points: &[ScanPoint<D>], epoch: u32) {
-        let walk = |chunk: &[ScanPoint<D>]| {
+    /// The miss pass of `integrate`. A scan small enough for one task (a 2D lidar) marks the
+    /// crossed voxels in the thread's scratch and then applies the misses in storage order
+    /// (`with_marks` says why); a larger one (3D) walks its rays in parallel chunks, each
+    /// visit updating the voxel at once. Both apply the same miss to the same voxels.
+    fn walk<const TRACK: bool>(&mut self, origin: [f32; D], points: &[ScanPoint<D>], epoch: u32) {
+        if points.len() <= self.rays_per_task {
+            with_marks(self.cells.len(), |marks| {
+                for pt in points {
+                    traverse(&self.spec, origin, pt.p, |_, c, is_end| {
+                        if !is_end || pt.ground {
+                            marks[self.slot(c)] = 1;
+                        }
+                        true
+                    });
+                }
+                self.drain_misses::<TRACK>(marks, epoch);
+            });
+            return;
+        }
+        points.par_chunks(self.rays_per_task).for_each(|chunk| {
             for pt in chunk {
-                traverse(&self.spec, origin, pt.p, |lin, c, is_end| {
+                traverse(&self.spec, origin, pt.p, |_, c, is_end| {
                     if !is_end || pt.ground {
-                        let i = if brick_bits(D) == 0 { lin } else { self.slot(c) };
-                        self.miss::<TRACK>(i, c, epoch);
+                        self.miss::<TRACK>(self.slot(c), epoch);
                     }
                     true
                 });
             }
-        };
-        if points.len() > self.rays_per_task {
-            points.par_chunks(self.rays_per_task).for_each(walk);
-        } else {
-            walk(points);
+        });
+    }
+
+    /// Apply a miss to every marked slot this scan has not touched (the hits), and clear the
+    /// marks. Eight slots at a time without branches (the compiler vectorizes it): which of a
+    /// group's slots are marked is data, and a mispredicted branch per voxel cost more than
+    /// the update (4.4 ns per voxel with one). A group holding an occupied voxel under
+    /// tracking takes the exact path of `miss`.
+    fn drain_misses<const TRACK: bool>(&mut self, marks: &mut [u8], epoch: u32) {
+        const G: usize = 8;
+        let (miss, min) = (self.model.miss, self.model.min);
+        debug_assert_eq!(self.cells.len() % G, 0, "bricks hold a multiple of 8 slots");
+        for (g, chunk) in marks.chunks_exact_mut(G).enumerate() {
+            if u64::from_le_bytes(chunk.try_into().expect("8 bytes")) == 0 {
+                continue;
+            }
+            let base = g * G;
+            let group: &mut [AtomicU32] = &mut self.cells[base..base + G];
+            // Lane masks (all ones = apply): marked, and not a hit of this scan.
+            let mut out = [0u32; G];
+            let mut occupied = 0u32;
+            for k in 0..G {
+                let w = *group[k].get_mut();
+                let fresh = (chunk[k] as u32).wrapping_neg() & (((w >> 16) != epoch) as u32).wrapping_neg();
+                let l = unpack_l(w);
+                occupied |= fresh & (l > 0) as u32;
+                let new = pack(epoch, (l + miss).max(min));
+                out[k] = (new & fresh) | (w & !fresh);
+            }
+            if TRACK && occupied != 0 {
+                for k in (0..G).filter(|&k| chunk[k] != 0) {
+                    self.miss::<true>(base + k, epoch);
+                }
+            } else {
+                for k in 0..G {
+                    *group[k].get_mut() = out[k];
+                }
+            }
+            chunk.fill(0);
         }
     }
 

@@ -162,3 +162,57 @@ pub type Cell2 = [usize; 2];
 pub fn ground_spec(spec: &GridSpec<3>) -> GridSpec<2> {
     GridSpec::new([spec.origin[0], spec.origin[1]], spec.res, [spec.shape[0], spec.shape[1]])
 }
+
+thread_local! {
+    /// See [`with_marks`]. All zero between calls.
+    static MARKS: std::cell::RefCell<Vec<u8>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// Run `f` with this thread's scratch set of `n` indices (one byte each, all 0 on entry), and
+/// return it to all-zero by draining it with [`drain_marks`] inside `f`.
+///
+/// Why: a sequential scan (a 2D lidar, 360 rays) walks ~90,000 cells, most of them shared with
+/// the neighbouring rays near the robot and, far out, on map cache lines that are cold (each
+/// of the 32 envs a thread steps has its own map). Marking the crossed cells here (one L2-
+/// resident store per visit, no load) and then applying the updates in storage order turns the
+/// scattered read-modify-writes into one forward pass the prefetcher follows. The scratch is
+/// per thread, not per map, so it stays in cache from one env to the next.
+pub(crate) fn with_marks<R>(n: usize, f: impl FnOnce(&mut [u8]) -> R) -> R {
+    MARKS.with_borrow_mut(|marks| {
+        if marks.len() < n {
+            marks.resize(n, 0);
+        }
+        let marks = &mut marks[..n];
+        let r = f(marks);
+        debug_assert!(marks.iter().all(|&m| m == 0), "marks left set");
+        r
+    })
+}
+
+/// Call `f(i)` for every set index of `marks`, in increasing order, and clear it.
+#[inline]
+pub(crate) fn drain_marks(marks: &mut [u8], mut f: impl FnMut(usize)) {
+    let marks_len = marks.len();
+    let mut words = marks.chunks_exact_mut(8);
+    for (w, chunk) in (&mut words).enumerate() {
+        // Little-endian on every target: byte k is bits 8k..8k + 8.
+        let mut v = u64::from_le_bytes(chunk.try_into().expect("8 bytes"));
+        if v == 0 {
+            continue;
+        }
+        chunk.fill(0);
+        while v != 0 {
+            let k = v.trailing_zeros() / 8;
+            f(w * 8 + k as usize);
+            v &= !(0xff << (8 * k));
+        }
+    }
+    let rest = words.into_remainder();
+    let base = marks_len - rest.len();
+    for (k, m) in rest.iter_mut().enumerate() {
+        if *m != 0 {
+            *m = 0;
+            f(base + k);
+        }
+    }
+}

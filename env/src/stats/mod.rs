@@ -1,6 +1,6 @@
 //! Viewpoint statistics per cuboid (SPEC §7, thesis §5.2.1, eq 5.1–5.5), 2D and 3D.
 
-use crate::grid::{GridSpec, ScanPoint, traverse};
+use crate::grid::{GridSpec, ScanPoint, drain_marks, traverse, with_marks};
 use rayon::prelude::*;
 use serde::Serialize;
 use std::sync::atomic::{AtomicU32, Ordering::Relaxed};
@@ -79,12 +79,30 @@ impl<const D: usize> ViewpointStats<D> {
         }
     }
 
-    /// Update with one scan: the rays from `origin` to every returned point.
+    /// Update with one scan: the rays from `origin` to every returned point. A scan small
+    /// enough for one task (a 2D lidar) marks the crossed cells and then observes each once,
+    /// in index order (`grid::with_marks`); a larger one walks its rays in parallel chunks,
+    /// the first ray to reach a cell (per-cell stamp) observing it. Same result either way.
     pub fn integrate(&mut self, origin: [f32; D], points: &[ScanPoint<D>]) {
         self.epoch += 1;
         let epoch = self.epoch;
         let this = &*self;
-        let walk = |chunk: &[ScanPoint<D>]| {
+        if points.len() <= self.rays_per_task {
+            with_marks(self.spec.len(), |marks| {
+                for pt in points {
+                    traverse(&this.spec, origin, pt.p, |i, _, _| {
+                        marks[i] = 1;
+                        true
+                    });
+                }
+                drain_marks(marks, |i| {
+                    this.stamp[i].store(epoch, Relaxed);
+                    this.observe(i, this.spec.centre(this.spec.unlinear(i)), origin);
+                });
+            });
+            return;
+        }
+        points.par_chunks(self.rays_per_task).for_each(|chunk| {
             for pt in chunk {
                 traverse(&this.spec, origin, pt.p, |i, c, _| {
                     let s = &this.stamp[i];
@@ -95,12 +113,7 @@ impl<const D: usize> ViewpointStats<D> {
                     true
                 });
             }
-        };
-        if points.len() > self.rays_per_task {
-            points.par_chunks(self.rays_per_task).for_each(walk);
-        } else {
-            walk(points);
-        }
+        });
     }
 
     /// Eq 5.1–5.4 for one (cell, viewpoint) pair; the caller owns cell `i` for this scan.
