@@ -114,9 +114,9 @@ pub struct ScanPoint<const D: usize> {
 /// Dense log-odds grid. Each voxel is updated at most once per scan, a hit winning over a miss
 /// (OctoMap's discretized insert).
 ///
-/// A voxel is one 32-bit word: the scan stamp (high 16 bits: the last scan that touched it, 0 =
-/// never observed) and the fixed-point log-odds (low 16 bits), so deduplication and the update
-/// are one memory access. Within a scan the first ray to reach a voxel applies that scan's
+/// A voxel is one 32-bit word: the scan stamp (high 16 bits: 0 = never observed, else a scan
+/// that updated it; equal to the current scan's stamp iff this scan already did) and the
+/// fixed-point log-odds (low 16 bits), so deduplication and the update are one memory access. Within a scan the first ray to reach a voxel applies that scan's
 /// update; the update does not depend on which ray it is, so the map is the same for any thread
 /// count. (OctoMap uses float log-odds in an octree; a dense fixed-point
 /// grid trades memory, 4 bytes per voxel, for speed.)
@@ -136,7 +136,15 @@ pub struct OccupancyMap<const D: usize> {
     hits: Vec<(u32, u32)>,
     /// Optional per-cuboid count of voxels above a threshold, kept up to date by `integrate`.
     above: Option<Above<D>>,
+    /// One bit per group of `GROUP` slots: every voxel of the group is known and at the
+    /// clamping minimum, so a miss changes nothing there and the sequential drain skips the
+    /// group without reading it (free space already mapped: most of what a 2D scan crosses).
+    /// Set by the drain, cleared by any hit in the group (the only update that raises a voxel).
+    settled: Vec<u64>,
 }
+
+/// Slots per group of the sequential drain (and per `settled` bit).
+const GROUP: usize = 8;
 
 /// Per-cuboid counts of voxels with log-odds above a fixed threshold (the predictor's occ/empty
 /// choice needs "does the cuboid hold a voxel with p > 0.8" for every changed cuboid, every
@@ -196,6 +204,7 @@ impl<const D: usize> OccupancyMap<D> {
             rays_per_task: config.rays_per_task,
             hits: Vec::new(),
             above: None,
+            settled: vec![0; (slots / GROUP).div_ceil(64)],
             spec,
         }
     }
@@ -352,7 +361,7 @@ impl<const D: usize> OccupancyMap<D> {
 
     /// Bytes held by the map (for the memory budget).
     pub fn heap_bytes(&self) -> usize {
-        self.cells.len() * 4
+        self.cells.len() * 4 + self.settled.len() * 8
     }
 
     fn next_epoch(&mut self) {
@@ -502,14 +511,21 @@ impl<const D: usize> OccupancyMap<D> {
     /// Apply a miss to every marked slot this scan has not touched (the hits), and clear the
     /// marks. Eight slots at a time without branches (the compiler vectorizes it): which of a
     /// group's slots are marked is data, and a mispredicted branch per voxel cost more than
-    /// the update (4.4 ns per voxel with one). A group holding an occupied voxel under
-    /// tracking takes the exact path of `miss`.
+    /// the update (the drain took 2× as long with one). A group holding an occupied voxel
+    /// under tracking takes the exact path of `miss`; a settled group is skipped unread (its
+    /// misses change nothing; its voxels keep an older stamp, which is all the stamp needs).
     fn drain_misses<const TRACK: bool>(&mut self, marks: &mut [u8], epoch: u32) {
-        const G: usize = 8;
+        const G: usize = GROUP;
         let (miss, min) = (self.model.miss, self.model.min);
         debug_assert_eq!(self.cells.len() % G, 0, "bricks hold a multiple of 8 slots");
         for (g, chunk) in marks.chunks_exact_mut(G).enumerate() {
-            if u64::from_le_bytes(chunk.try_into().expect("8 bytes")) == 0 {
+            let m: [u8; G] = chunk.try_into().expect("8 bytes");
+            if u64::from_le_bytes(m) == 0 {
+                continue;
+            }
+            chunk.fill(0);
+            let settled = &mut self.settled[g / 64];
+            if *settled & (1 << (g % 64)) != 0 {
                 continue;
             }
             let base = g * G;
@@ -519,22 +535,24 @@ impl<const D: usize> OccupancyMap<D> {
             let mut occupied = 0u32;
             for k in 0..G {
                 let w = *group[k].get_mut();
-                let fresh = (chunk[k] as u32).wrapping_neg() & (((w >> 16) != epoch) as u32).wrapping_neg();
+                let fresh = (m[k] as u32).wrapping_neg() & (((w >> 16) != epoch) as u32).wrapping_neg();
                 let l = unpack_l(w);
                 occupied |= fresh & (l > 0) as u32;
                 let new = pack(epoch, (l + miss).max(min));
                 out[k] = (new & fresh) | (w & !fresh);
             }
             if TRACK && occupied != 0 {
-                for k in (0..G).filter(|&k| chunk[k] != 0) {
+                for k in (0..G).filter(|&k| m[k] != 0) {
                     self.miss::<true>(base + k, epoch);
                 }
-            } else {
-                for k in 0..G {
-                    *group[k].get_mut() = out[k];
-                }
+                continue;
             }
-            chunk.fill(0);
+            let mut at_min = true;
+            for k in 0..G {
+                *group[k].get_mut() = out[k];
+                at_min &= out[k] >> 16 != 0 && unpack_l(out[k]) == min;
+            }
+            *settled |= (at_min as u64) << (g % 64);
         }
     }
 
@@ -562,6 +580,8 @@ impl<const D: usize> OccupancyMap<D> {
             self.walk::<false>(origin, points, epoch);
         }
         for &(i, cuboid) in &hits {
+            let g = i as usize / GROUP;
+            self.settled[g / 64] &= !(1 << (g % 64));
             let c = &self.cells[i as usize];
             let old = unpack_l(c.load(Relaxed));
             let l = (old + self.model.hit).min(self.model.max);
