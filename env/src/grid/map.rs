@@ -443,13 +443,14 @@ impl<const D: usize> OccupancyMap<D> {
             .then(|| a.counts[a.spec.linear(cuboid)].load(Relaxed))
     }
 
-    /// Apply a miss to slot `i` (cell `c`) unless this scan already touched it. A plain store
+    /// Apply a miss to slot `i` (its cell given by `cell_of`, called only on the tracked
+    /// occupied path) unless this scan already touched it. A plain store
     /// suffices: two rays racing on the same voxel read the same word and store the same
     /// result, and a ray reading after a store sees this scan's stamp and skips. Only a miss
     /// that takes a voxel below the tracked threshold must happen once (it decrements a
     /// count), so that rare case uses a compare-and-swap.
     #[inline(always)]
-    fn miss<const TRACK: bool>(&self, i: usize, epoch: u32) {
+    fn miss<const TRACK: bool>(&self, i: usize, cell_of: impl FnOnce() -> [usize; D], epoch: u32) {
         let cell = &self.cells[i];
         let w = cell.load(Relaxed);
         if w >> 16 != epoch {
@@ -462,7 +463,7 @@ impl<const D: usize> OccupancyMap<D> {
                 && old > 0
                 && let Some(a) = &self.above
             {
-                let c = self.unslot(i);
+                let c = cell_of();
                 if new <= 0 {
                     a.changed[a.index(c)].store(self.scans, Relaxed);
                 }
@@ -500,7 +501,7 @@ impl<const D: usize> OccupancyMap<D> {
             for pt in chunk {
                 traverse(&self.spec, origin, pt.p, |_, c, is_end| {
                     if !is_end || pt.ground {
-                        self.miss::<TRACK>(self.slot(c), epoch);
+                        self.miss::<TRACK>(self.slot(c), || c, epoch);
                     }
                     true
                 });
@@ -543,7 +544,7 @@ impl<const D: usize> OccupancyMap<D> {
             }
             if TRACK && occupied != 0 {
                 for k in (0..G).filter(|&k| m[k] != 0) {
-                    self.miss::<true>(base + k, epoch);
+                    self.miss::<true>(base + k, || self.unslot(base + k), epoch);
                 }
                 continue;
             }
