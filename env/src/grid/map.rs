@@ -1,6 +1,6 @@
 //! Log-odds occupancy map with the OctoMap sensor model (SPEC §3, thesis §3.1.1).
 
-use super::{Grid, GridSpec, traverse, with_marks};
+use super::{Grid, GridSpec, marks_fit, traverse, with_marks};
 use crate::error::{Result, check_range};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -478,12 +478,13 @@ impl<const D: usize> OccupancyMap<D> {
         }
     }
 
-    /// The miss pass of `integrate`. A scan small enough for one task (a 2D lidar) marks the
-    /// crossed voxels in the thread's scratch and then applies the misses in storage order
-    /// (`with_marks` says why); a larger one (3D) walks its rays in parallel chunks, each
+    /// The miss pass of `integrate`. A scan small enough for one task (a 2D lidar) on a map
+    /// small enough for the scratch (`marks_fit`: a 2D map) marks the crossed voxels in the
+    /// thread's scratch and then applies the misses in storage order
+    /// (`with_marks` says why); otherwise rays are walked in parallel chunks (a 3D scan), each
     /// visit updating the voxel at once. Both apply the same miss to the same voxels.
     fn walk<const TRACK: bool>(&mut self, origin: [f32; D], points: &[ScanPoint<D>], epoch: u32) {
-        if points.len() <= self.rays_per_task {
+        if points.len() <= self.rays_per_task && marks_fit(self.cells.len()) {
             with_marks(self.cells.len(), |marks| {
                 for pt in points {
                     traverse(&self.spec, origin, pt.p, |_, c, is_end| {
@@ -497,7 +498,7 @@ impl<const D: usize> OccupancyMap<D> {
             });
             return;
         }
-        points.par_chunks(self.rays_per_task).for_each(|chunk| {
+        let walk = |chunk: &[ScanPoint<D>]| {
             for pt in chunk {
                 traverse(&self.spec, origin, pt.p, |_, c, is_end| {
                     if !is_end || pt.ground {
@@ -506,7 +507,12 @@ impl<const D: usize> OccupancyMap<D> {
                     true
                 });
             }
-        });
+        };
+        if points.len() > self.rays_per_task {
+            points.par_chunks(self.rays_per_task).for_each(walk);
+        } else {
+            walk(points);
+        }
     }
 
     /// Apply a miss to every marked slot this scan has not touched (the hits), and clear the

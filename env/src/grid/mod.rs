@@ -168,25 +168,30 @@ thread_local! {
     static MARKS: std::cell::RefCell<Vec<u8>> = const { std::cell::RefCell::new(Vec::new()) };
 }
 
-/// Run `f` with this thread's scratch set of `n` indices (one byte each, all 0 on entry), and
-/// return it to all-zero by draining it with [`drain_marks`] inside `f`.
+/// Run `f` with this thread's scratch set of `n` indices (one byte each, all 0 on entry); `f`
+/// must leave it all 0 again (drain it: [`drain_marks`], or the map's own drain).
 ///
-/// Why: a sequential scan (a 2D lidar, 360 rays) walks ~90,000 cells, most of them shared with
-/// the neighbouring rays near the robot and, far out, on map cache lines that are cold (each
-/// of the 32 envs a thread steps has its own map). Marking the crossed cells here (one L2-
-/// resident store per visit, no load) and then applying the updates in storage order turns the
-/// scattered read-modify-writes into one forward pass the prefetcher follows. The scratch is
-/// per thread, not per map, so it stays in cache from one env to the next.
+/// Why: a sequential scan (a 2D lidar, 360 rays) walks ~90,000 cells, many of them shared by
+/// neighbouring rays near the robot, and far out on map cache lines that are cold (each of the
+/// 32 envs a thread steps has its own map). Marking the crossed cells here (a store per visit,
+/// no load) and then updating each marked cell once, in storage order, replaces scattered
+/// read-modify-writes by one forward pass, which the map's drain also vectorizes and uses to
+/// skip free space that no miss can change (`bench env` quality-2d: 1.15× for the split, 1.39×
+/// with the skip; medians of alternated runs). Per thread, not per map, so it stays in cache
+/// from one env to the next.
 pub(crate) fn with_marks<R>(n: usize, f: impl FnOnce(&mut [u8]) -> R) -> R {
     MARKS.with_borrow_mut(|marks| {
         if marks.len() < n {
             marks.resize(n, 0);
         }
-        let marks = &mut marks[..n];
-        let r = f(marks);
-        debug_assert!(marks.iter().all(|&m| m == 0), "marks left set");
-        r
+        f(&mut marks[..n])
     })
+}
+
+/// Whether a scratch set of `n` indices is small enough to keep per thread (a 2D map, any
+/// statistics grid); a 3D map's voxels are walked without it.
+pub(crate) fn marks_fit(n: usize) -> bool {
+    n <= 1 << 22
 }
 
 /// Call `f(i)` for every set index of `marks`, in increasing order, and clear it.

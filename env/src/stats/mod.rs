@@ -1,6 +1,6 @@
 //! Viewpoint statistics per cuboid (SPEC §7, thesis §5.2.1, eq 5.1–5.5), 2D and 3D.
 
-use crate::grid::{GridSpec, ScanPoint, drain_marks, traverse, with_marks};
+use crate::grid::{GridSpec, ScanPoint, drain_marks, marks_fit, traverse, with_marks};
 use rayon::prelude::*;
 use serde::Serialize;
 use std::sync::atomic::{AtomicU32, Ordering::Relaxed};
@@ -87,7 +87,7 @@ impl<const D: usize> ViewpointStats<D> {
         self.epoch += 1;
         let epoch = self.epoch;
         let this = &*self;
-        if points.len() <= self.rays_per_task {
+        if points.len() <= self.rays_per_task && marks_fit(self.spec.len()) {
             with_marks(self.spec.len(), |marks| {
                 for pt in points {
                     traverse(&this.spec, origin, pt.p, |i, _, _| {
