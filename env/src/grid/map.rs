@@ -116,10 +116,11 @@ pub struct ScanPoint<const D: usize> {
 ///
 /// A voxel is one 32-bit word: the scan stamp (high 16 bits: 0 = never observed, else a scan
 /// that updated it; equal to the current scan's stamp iff this scan already did) and the
-/// fixed-point log-odds (low 16 bits), so deduplication and the update are one memory access. Within a scan the first ray to reach a voxel applies that scan's
-/// update; the update does not depend on which ray it is, so the map is the same for any thread
-/// count. (OctoMap uses float log-odds in an octree; a dense fixed-point
-/// grid trades memory, 4 bytes per voxel, for speed.)
+/// fixed-point log-odds (low 16 bits), so deduplication and the update are one memory access.
+/// Within a scan the first ray to reach a voxel applies that scan's update; the update does
+/// not depend on which ray it is, so the map is the same for any thread count. (OctoMap uses
+/// float log-odds in an octree; a dense fixed-point grid trades memory, 4 bytes per voxel, for
+/// speed.)
 pub struct OccupancyMap<const D: usize> {
     pub spec: GridSpec<D>,
     pub model: SensorModel,
@@ -564,7 +565,7 @@ impl<const D: usize> OccupancyMap<D> {
     }
 
     /// Integrate one scan taken from `origin` (OctoMap `insertPointCloud` semantics, exact
-    /// traversal). Rays are walked in parallel on the current rayon pool.
+    /// traversal). Large scans are walked in parallel on the current rayon pool (see `walk`).
     pub fn integrate(&mut self, origin: [f32; D], points: &[ScanPoint<D>]) {
         self.next_epoch();
         self.scans += 1;
