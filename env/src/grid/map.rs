@@ -522,6 +522,8 @@ impl<const D: usize> OccupancyMap<D> {
     /// the update (the drain took 2× as long with one). A group holding an occupied voxel
     /// under tracking takes the exact path of `miss`; a settled group is skipped unread (its
     /// misses change nothing; its voxels keep an older stamp, which is all the stamp needs).
+    /// The group loop is written out, not shared with `grid::drain_marks` through a closure:
+    /// that form measured 4–6 % slower end to end (8 of 9 alternated `bench env` pairs).
     fn drain_misses<const TRACK: bool>(&mut self, marks: &mut [u8], epoch: u32) {
         const G: usize = GROUP;
         let (miss, min) = (self.model.miss, self.model.min);
