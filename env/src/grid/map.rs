@@ -176,7 +176,8 @@ impl<const D: usize> Above<D> {
 /// bound by cache misses on the map: in plain C order a ray stepping across rows touches a new
 /// line per pixel, and adjacent rays far from the robot share none; 4×4 bricks halve the lines
 /// a ray touches and let neighbouring rays reuse them (`bench env` quality-2d: 1.16×, median of
-/// 7 alternated runs).
+/// 7 alternated runs, measured when the 2D walk still updated the map per visit; its drain now
+/// reads the map in groups of 8 slots, half a brick).
 const fn brick_bits(d: usize) -> usize {
     if d == 2 { 2 } else { 3 }
 }
@@ -444,12 +445,12 @@ impl<const D: usize> OccupancyMap<D> {
             .then(|| a.counts[a.spec.linear(cuboid)].load(Relaxed))
     }
 
-    /// Apply a miss to slot `i` (its cell given by `cell_of`, called only on the tracked
-    /// occupied path) unless this scan already touched it. A plain store
-    /// suffices: two rays racing on the same voxel read the same word and store the same
-    /// result, and a ray reading after a store sees this scan's stamp and skips. Only a miss
-    /// that takes a voxel below the tracked threshold must happen once (it decrements a
-    /// count), so that rare case uses a compare-and-swap.
+    /// Apply a miss to slot `i` unless this scan already touched it (`cell_of` gives its cell,
+    /// called only on the tracked occupied path). A plain store suffices: two rays racing on
+    /// the same voxel read the same word and store the same result, and a ray reading after a
+    /// store sees this scan's stamp and skips. Only a miss that takes a voxel below the tracked
+    /// threshold must happen once (it decrements a count), so that rare case uses a
+    /// compare-and-swap.
     #[inline(always)]
     fn miss<const TRACK: bool>(&self, i: usize, cell_of: impl FnOnce() -> [usize; D], epoch: u32) {
         let cell = &self.cells[i];
