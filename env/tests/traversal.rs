@@ -3,7 +3,7 @@
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::collections::BTreeSet;
-use sylva_env::grid::{GridSpec, traverse};
+use sylva_env::grid::{GridSpec, traverse, traverse_skipping};
 
 fn walk<const D: usize>(spec: &GridSpec<D>, o: [f32; D], e: [f32; D]) -> (Vec<[usize; D]>, Vec<bool>) {
     let (mut cells, mut ends) = (Vec::new(), Vec::new());
@@ -159,4 +159,69 @@ fn near_edge_crossing_follows_the_geometry() {
     assert!(cells.contains(&[112, 21, 22]));
     assert!(!cells.contains(&[113, 22, 22]));
     assert_eq!(cells, reference(&spec, o, e));
+}
+
+/// `traverse_skipping` against `traverse` with the skipped blocks' cells filtered out: the
+/// same cells (linear index, cell, is_end) in the same order, for random blocks skipped.
+fn check_skipping<const D: usize>(spec: GridSpec<D>, lattice: bool, n: usize, seed: u64) {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let size = spec.shape[0] as f32 * spec.res;
+    let mut mixed = 0;
+    for k in 0..n {
+        let bits = 1 + (k % 3) as u32;
+        let share = [0.0, 0.5, 0.9, 1.0][k % 4];
+        let blocks = spec.shape.map(|s| s.div_ceil(1 << bits));
+        let skip_set: Vec<bool> = (0..blocks.iter().product()).map(|_| rng.random_bool(share)).collect();
+        let skip = |b: [usize; D]| {
+            let mut i = 0;
+            for a in 0..D {
+                i = i * blocks[a] + b[a];
+            }
+            skip_set[i]
+        };
+        // On the lattice of cell corners and centres the walk meets exact ties.
+        let point = |rng: &mut ChaCha8Rng| -> [f32; D] {
+            std::array::from_fn(|a| {
+                if lattice {
+                    spec.origin[a]
+                        + rng.random_range(-4..2 * spec.shape[a] as i32 + 8) as f32 * spec.res / 2.0
+                } else {
+                    spec.origin[a] + rng.random_range(-0.2 * size..1.2 * size)
+                }
+            })
+        };
+        let (o, e) = (point(&mut rng), point(&mut rng));
+        let (mut want, mut all) = (Vec::new(), 0);
+        traverse(&spec, o, e, |lin, c, end| {
+            all += 1;
+            if !skip(c.map(|v| v >> bits)) {
+                want.push((lin, c, end));
+            }
+            true
+        });
+        let mut got = Vec::new();
+        traverse_skipping(&spec, o, e, bits, skip, |lin, c, end| {
+            got.push((lin, c, end));
+            true
+        });
+        assert_eq!(got, want, "segment {o:?} -> {e:?}, blocks of {} cells, {share} skipped", 1 << bits);
+        // Walks that skip some blocks and visit others.
+        mixed += (!want.is_empty() && want.len() < all) as usize;
+    }
+    assert!(mixed > n / 6, "too few walks both skipped and visited: {mixed} of {n}");
+}
+
+#[test]
+fn skipping_walk_visits_the_walks_cells_outside_skipped_blocks_2d() {
+    let spec = GridSpec::new([-3.0, 0.5], 0.1, [60, 44]);
+    check_skipping(spec, false, 4000, 4);
+    // Cells of a binary size: segments between lattice points meet exact ties.
+    check_skipping(GridSpec::new([-3.0, 0.5], 0.25, [60, 44]), true, 4000, 5);
+}
+
+#[test]
+fn skipping_walk_visits_the_walks_cells_outside_skipped_blocks_3d() {
+    let spec = GridSpec::new([0.0, -1.0, 0.2], 0.1, [40, 36, 20]);
+    check_skipping(spec, false, 2000, 6);
+    check_skipping(GridSpec::new([0.0, -1.0, 0.25], 0.5, [40, 36, 20]), true, 2000, 7);
 }

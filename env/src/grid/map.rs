@@ -1,6 +1,6 @@
 //! Log-odds occupancy map with the OctoMap sensor model (SPEC §3, thesis §3.1.1).
 
-use super::{Grid, GridSpec, marks_fit, traverse, with_marks};
+use super::{Grid, GridSpec, marks_fit, traverse, traverse_skipping, with_marks};
 use crate::error::{Result, check_range};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -172,15 +172,14 @@ impl<const D: usize> Above<D> {
     }
 }
 
-/// log2 of the brick side: 8³ bricks in 3D, 4×4 in 2D (one 64-byte cache line). The walk is
-/// bound by cache misses on the map: in plain C order a ray stepping across rows touches a new
-/// line per pixel, and adjacent rays far from the robot share none; 4×4 bricks halve the lines
-/// a ray touches and let neighbouring rays reuse them (`bench env` quality-2d: 1.16×, median of
-/// 7 alternated runs, measured when the 2D walk still updated the map per visit; its drain now
-/// reads the map in groups of 8 slots, half a brick).
-const fn brick_bits(d: usize) -> usize {
-    if d == 2 { 2 } else { 3 }
-}
+/// log2 of the brick side: 8³ bricks in 3D, 8×8 in 2D. The per-visit walk is bound by cache
+/// misses on the map: in plain C order a ray stepping across rows touches a new line per
+/// pixel, and adjacent rays far from the robot share none; 4×4 bricks (one 64-byte line)
+/// halved the lines a ray touches (`bench env` quality-2d: 1.16×, median of 7 alternated runs,
+/// when the 2D walk still updated the map per visit). The 2D walk now marks bytes (an 8×8
+/// brick of marks is one line) and skips settled bricks whole (`traverse_skipping`): 8×8
+/// bricks are the blocks it skips.
+const BRICK_BITS: usize = 3;
 
 #[inline]
 fn pack(stamp: u32, l: i32) -> u32 {
@@ -194,8 +193,8 @@ fn unpack_l(w: u32) -> i32 {
 
 impl<const D: usize> OccupancyMap<D> {
     pub fn new(spec: GridSpec<D>, config: &MapConfig) -> Self {
-        let bricks = spec.shape.map(|n| n.div_ceil(1 << brick_bits(D)));
-        let slots = bricks.iter().product::<usize>() << (brick_bits(D) * D);
+        let bricks = spec.shape.map(|n| n.div_ceil(1 << BRICK_BITS));
+        let slots = bricks.iter().product::<usize>() << (BRICK_BITS * D);
         assert!(slots < u32::MAX as usize, "grid too large for u32 indices");
         OccupancyMap {
             model: SensorModel::from_config(config),
@@ -216,15 +215,30 @@ impl<const D: usize> OccupancyMap<D> {
     fn slot(&self, c: [usize; D]) -> usize {
         let (mut b, mut l) = (0, 0);
         for a in 0..D {
-            b = b * self.bricks[a] + (c[a] >> brick_bits(D));
-            l = (l << brick_bits(D)) | (c[a] & ((1 << brick_bits(D)) - 1));
+            b = b * self.bricks[a] + (c[a] >> BRICK_BITS);
+            l = (l << BRICK_BITS) | (c[a] & ((1 << BRICK_BITS) - 1));
         }
-        (b << (brick_bits(D) * D)) | l
+        (b << (BRICK_BITS * D)) | l
+    }
+
+    /// Whether every group of brick `b` (brick coordinates) is settled: a walk may then cross
+    /// it without marking (the drain would skip its marks anyway).
+    #[inline]
+    fn brick_settled(&self, b: [usize; D]) -> bool {
+        let mut k = 0;
+        for a in 0..D {
+            k = k * self.bricks[a] + b[a];
+        }
+        // A brick's groups are consecutive bits within one word (8 in 2D, 64 in 3D).
+        let per = (1 << (BRICK_BITS * D)) / GROUP;
+        let g = k * per;
+        let mask = if per >= 64 { u64::MAX } else { (1u64 << per) - 1 };
+        (self.settled[g / 64] >> (g % 64)) & mask == mask
     }
 
     /// The cell of a storage slot (the inverse of `slot`; off the hot path: it divides).
     fn unslot(&self, i: usize) -> [usize; D] {
-        let bb = brick_bits(D);
+        let bb = BRICK_BITS;
         let (mut b, mut l) = (i >> (bb * D), i);
         let mut c = [0; D];
         for a in (0..D).rev() {
@@ -282,11 +296,7 @@ impl<const D: usize> OccupancyMap<D> {
         loop {
             let mut k = lo[D - 1];
             while k < hi[D - 1] {
-                let end = if brick_bits(D) == 0 {
-                    hi[D - 1]
-                } else {
-                    ((k | ((1 << brick_bits(D)) - 1)) + 1).min(hi[D - 1])
-                };
+                let end = ((k | ((1 << BRICK_BITS) - 1)) + 1).min(hi[D - 1]);
                 c[D - 1] = k;
                 let start = self.slot(c);
                 for w in &self.cells[start..start + (end - k)] {
@@ -488,13 +498,21 @@ impl<const D: usize> OccupancyMap<D> {
     fn walk<const TRACK: bool>(&mut self, origin: [f32; D], points: &[ScanPoint<D>], epoch: u32) {
         if points.len() <= self.rays_per_task && marks_fit(self.cells.len()) {
             with_marks(self.cells.len(), |marks| {
+                let settled = |b: [usize; D]| self.brick_settled(b);
                 for pt in points {
-                    traverse(&self.spec, origin, pt.p, |_, c, is_end| {
-                        if !is_end || pt.ground {
-                            marks[self.slot(c)] = 1;
-                        }
-                        true
-                    });
+                    traverse_skipping(
+                        &self.spec,
+                        origin,
+                        pt.p,
+                        BRICK_BITS as u32,
+                        settled,
+                        |_, c, is_end| {
+                            if !is_end || pt.ground {
+                                marks[self.slot(c)] = 1;
+                            }
+                            true
+                        },
+                    );
                 }
                 self.drain_misses::<TRACK>(marks, epoch);
             });

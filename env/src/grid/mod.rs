@@ -8,7 +8,7 @@ mod traversal;
 
 pub use map::{LOGODDS_SCALE, MapConfig, OccupancyMap, ScanPoint, SensorModel, logit, sigmoid};
 pub use projection::{Cell, NEIGHBOURS8, TernaryGrid, cell_at as projection_cell, ground_band, ground_cell};
-pub use traversal::traverse;
+pub use traversal::{traverse, traverse_skipping};
 
 /// Geometry of a dense axis-aligned grid: min corner, cell size, cells per axis.
 /// Linear indices are C order (last axis fastest), matching `.npy` files with axes x, y(, z).

@@ -11,7 +11,10 @@ use super::GridSpec;
 ///
 /// The walk takes exactly Σ|Δcell| unit steps (one axis at a time), so it always terminates in
 /// the end cell even when rounding picks the wrong axis at a near-tie; every visited cell shares
-/// a face with the previous one.
+/// a face with the previous one. The order of the steps is the merge, by segment parameter t
+/// (lowest axis first on ties), of each axis's boundary crossings, and t at a boundary is a
+/// fixed function of that boundary (`Walk::t`): so `traverse_skipping` can jump over whole
+/// blocks and land exactly where this walk would be.
 #[inline]
 pub fn traverse<const D: usize>(
     spec: &GridSpec<D>,
@@ -19,111 +22,251 @@ pub fn traverse<const D: usize>(
     e: [f32; D],
     mut visit: impl FnMut(usize, [usize; D], bool) -> bool,
 ) {
-    let mut d = [0.0f32; D];
-    for a in 0..D {
-        d[a] = e[a] - o[a];
-    }
-    // Clip to the grid box (slab method), in the segment's own parameter t ∈ [0, 1].
-    let (mut t0, mut t1) = (0.0f32, 1.0f32);
-    let hi = spec.max_corner();
-    for a in 0..D {
-        if d[a] == 0.0 {
-            if o[a] < spec.origin[a] || o[a] >= hi[a] {
-                return;
-            }
-        } else {
-            let inv = 1.0 / d[a];
-            let (mut ta, mut tb) = ((spec.origin[a] - o[a]) * inv, (hi[a] - o[a]) * inv);
-            if ta > tb {
-                std::mem::swap(&mut ta, &mut tb);
-            }
-            t0 = t0.max(ta);
-            t1 = t1.min(tb);
-        }
-    }
-    if t0 > t1 {
+    let Some(mut w) = Walk::new(spec, o, e) else { return };
+    if !visit(w.lin, w.cur, w.total == 0 && w.end_inside) {
         return;
     }
-    let end_cell = spec.cell_of(e);
-    let end_inside = spec.contains_cell(end_cell);
-    let clamp = |c: [i64; D]| {
-        let mut r = [0usize; D];
-        for a in 0..D {
-            r[a] = c[a].clamp(0, spec.shape[a] as i64 - 1) as usize;
-        }
-        r
-    };
-    let start = if t0 == 0.0 { spec.cell_of(o) } else { spec.cell_of(lerp(o, d, t0)) };
-    if t0 == 0.0 && !spec.contains_cell(start) {
-        // `o` on the max face exactly: outside by the half-open convention.
-        if (0..D).any(|a| start[a] >= spec.shape[a] as i64 && d[a] >= 0.0) {
+    while w.total > 0 {
+        w.advance();
+        if !visit(w.lin, w.cur, w.total == 0 && w.end_inside) {
             return;
         }
     }
-    let start = clamp(start);
-    let end = if end_inside { end_cell.map(|v| v as usize) } else { clamp(spec.cell_of(lerp(o, d, t1))) };
+}
 
-    let strides = spec.strides();
-    let mut cur = start;
-    let mut lin = spec.linear(cur);
-    let mut remaining = [0usize; D];
-    let mut step = [0i64; D];
-    // Boundary parameters in f64: summed over hundreds of steps, f32 drifts by tens of µm
-    // and picks the wrong neighbour where a ray passes within that distance of an edge.
-    let mut t_max = [f64::INFINITY; D];
-    let mut t_delta = [f64::INFINITY; D];
-    let mut total = 0usize;
-    for a in 0..D {
-        let diff = end[a] as i64 - start[a] as i64;
-        remaining[a] = diff.unsigned_abs() as usize;
-        total += remaining[a];
-        if diff != 0 {
-            step[a] = diff.signum();
-            if d[a] != 0.0 {
-                let next = if step[a] > 0 { start[a] + 1 } else { start[a] };
-                let boundary = spec.origin[a] as f64 + next as f64 * spec.res as f64;
-                t_max[a] = (boundary - o[a] as f64) / d[a] as f64;
-                t_delta[a] = spec.res as f64 / (d[a] as f64).abs();
-            } else {
-                t_max[a] = 0.0; // rounding only: step this axis first
-                t_delta[a] = 0.0;
+/// `traverse`, but blocks of 2^`block_bits` cells a side (aligned to the grid) for which
+/// `skip(block)` holds are crossed in one jump without visiting their cells. Every other cell
+/// is visited exactly as `traverse` visits it (same cells, same order); `is_end` is reported
+/// only if the end cell lies in a visited block. For updates that would change nothing in the
+/// skipped blocks (the map's settled free space): a 2D scan crosses mostly those.
+#[inline]
+pub fn traverse_skipping<const D: usize>(
+    spec: &GridSpec<D>,
+    o: [f32; D],
+    e: [f32; D],
+    block_bits: u32,
+    skip: impl Fn([usize; D]) -> bool,
+    mut visit: impl FnMut(usize, [usize; D], bool) -> bool,
+) {
+    let Some(mut w) = Walk::new(spec, o, e) else { return };
+    let side = 1usize << block_bits;
+    loop {
+        let mut block = w.cur.map(|c| c >> block_bits);
+        if skip(block) {
+            // Walk the blocks (the same merge of boundary crossings, on every 2^block_bits-th
+            // boundary) until one is not skipped. Per axis: the unit steps from the current
+            // cell to its next block boundary, and t there (∞ past the walk's end).
+            let mut steps = [0usize; D];
+            let mut t = [f64::INFINITY; D];
+            for a in 0..D {
+                let within = w.cur[a] & (side - 1);
+                steps[a] = if w.step[a] > 0 { side - within } else { within + 1 };
+                if w.step[a] != 0 && steps[a] <= w.remaining[a] {
+                    t[a] = w.t_max[a] + (steps[a] - 1) as f64 * w.t_delta[a];
+                }
+            }
+            let (exit, exit_t) = loop {
+                let mut x = 0;
+                for a in 1..D {
+                    x = if t[a] < t[x] { a } else { x };
+                }
+                if t[x] == f64::INFINITY {
+                    return; // the walk ends in a skipped block
+                }
+                block[x] = (block[x] as i64 + w.step[x]) as usize;
+                if !skip(block) {
+                    break (x, t[x]);
+                }
+                steps[x] += side;
+                t[x] = if steps[x] <= w.remaining[x] {
+                    t[x] + side as f64 * w.t_delta[x]
+                } else {
+                    f64::INFINITY
+                };
+            };
+            // Into the block: the exit axis's steps, then the other axes' boundaries that come
+            // before it (counted from an estimate, settled by exact comparisons).
+            w.step_axis(exit, steps[exit]);
+            for a in 0..D {
+                let before = |t: f64| t < exit_t || (t == exit_t && a < exit);
+                if a == exit || !before(w.t_max[a]) {
+                    continue;
+                }
+                let (t, dt, left) = (w.t_max[a], w.t_delta[a], w.remaining[a]);
+                let mut n = if dt > 0.0 { (((exit_t - t) / dt) as usize + 1).clamp(1, left) } else { left };
+                while n < left && before(t + n as f64 * dt) {
+                    n += 1;
+                }
+                while n > 1 && !before(t + (n - 1) as f64 * dt) {
+                    n -= 1;
+                }
+                w.step_axis(a, n);
+            }
+        }
+        if !visit(w.lin, w.cur, w.total == 0 && w.end_inside) {
+            return;
+        }
+        loop {
+            if w.total == 0 {
+                return;
+            }
+            let a = w.advance();
+            if w.cur[a] & (side - 1) == if w.step[a] > 0 { 0 } else { side - 1 } {
+                break; // a new block: skip it or visit its first cell
+            }
+            if !visit(w.lin, w.cur, w.total == 0 && w.end_inside) {
+                return;
             }
         }
     }
-    // An axis with no steps left never wins the minimum again.
-    for a in 0..D {
-        if remaining[a] == 0 {
-            t_max[a] = f64::INFINITY;
+}
+
+/// The state of one walk: the current cell, the steps left per axis and the next boundary of
+/// each axis with its segment parameter.
+struct Walk<const D: usize> {
+    cur: [usize; D],
+    lin: usize,
+    step: [i64; D],
+    signed_stride: [i64; D],
+    remaining: [usize; D],
+    total: usize,
+    end_inside: bool,
+    /// t at each axis's next boundary (∞ once the axis has no steps left) and between two of
+    /// its boundaries. Both are multiples of a power of two small enough that every sum the
+    /// walk forms is exact (`quantum`): t after n steps is the same summed one step at a time
+    /// or jumped at once.
+    t_max: [f64; D],
+    t_delta: [f64; D],
+}
+
+impl<const D: usize> Walk<D> {
+    #[inline(always)]
+    fn new(spec: &GridSpec<D>, o: [f32; D], e: [f32; D]) -> Option<Self> {
+        let mut d = [0.0f32; D];
+        for a in 0..D {
+            d[a] = e[a] - o[a];
         }
+        // Clip to the grid box (slab method), in the segment's own parameter t ∈ [0, 1].
+        let (mut t0, mut t1) = (0.0f32, 1.0f32);
+        let hi = spec.max_corner();
+        for a in 0..D {
+            if d[a] == 0.0 {
+                if o[a] < spec.origin[a] || o[a] >= hi[a] {
+                    return None;
+                }
+            } else {
+                let inv = 1.0 / d[a];
+                let (mut ta, mut tb) = ((spec.origin[a] - o[a]) * inv, (hi[a] - o[a]) * inv);
+                if ta > tb {
+                    std::mem::swap(&mut ta, &mut tb);
+                }
+                t0 = t0.max(ta);
+                t1 = t1.min(tb);
+            }
+        }
+        if t0 > t1 {
+            return None;
+        }
+        let end_cell = spec.cell_of(e);
+        let end_inside = spec.contains_cell(end_cell);
+        let clamp = |c: [i64; D]| {
+            let mut r = [0usize; D];
+            for a in 0..D {
+                r[a] = c[a].clamp(0, spec.shape[a] as i64 - 1) as usize;
+            }
+            r
+        };
+        let start = if t0 == 0.0 { spec.cell_of(o) } else { spec.cell_of(lerp(o, d, t0)) };
+        if t0 == 0.0 && !spec.contains_cell(start) {
+            // `o` on the max face exactly: outside by the half-open convention.
+            if (0..D).any(|a| start[a] >= spec.shape[a] as i64 && d[a] >= 0.0) {
+                return None;
+            }
+        }
+        let start = clamp(start);
+        let end = if end_inside { end_cell.map(|v| v as usize) } else { clamp(spec.cell_of(lerp(o, d, t1))) };
+        let strides = spec.strides();
+        let mut w = Walk {
+            cur: start,
+            lin: spec.linear(start),
+            step: [0; D],
+            signed_stride: [0; D],
+            remaining: [0; D],
+            total: 0,
+            end_inside,
+            t_max: [f64::INFINITY; D],
+            t_delta: [0.0; D],
+        };
+        for a in 0..D {
+            let diff = end[a] as i64 - start[a] as i64;
+            w.remaining[a] = diff.unsigned_abs() as usize;
+            w.total += w.remaining[a];
+            if diff != 0 {
+                w.step[a] = diff.signum();
+                w.signed_stride[a] = w.step[a] * strides[a] as i64;
+                // In f64 and without rounding in the sums: in f32, or rounded at each of
+                // hundreds of steps, t drifts by tens of µm and picks the wrong neighbour
+                // where a ray passes within that distance of an edge.
+                if d[a] != 0.0 {
+                    let next = if w.step[a] > 0 { start[a] + 1 } else { start[a] };
+                    let boundary = spec.origin[a] as f64 + next as f64 * spec.res as f64;
+                    let first = (boundary - o[a] as f64) / d[a] as f64;
+                    let delta = spec.res as f64 / (d[a] as f64).abs();
+                    let q = quantum(first.abs() + w.remaining[a] as f64 * delta);
+                    // Truncated, not rounded: `round` is a library call on baseline x86-64.
+                    w.t_max[a] = ((first / q) as i64) as f64 * q;
+                    w.t_delta[a] = ((delta / q) as i64) as f64 * q;
+                } else {
+                    w.t_max[a] = 0.0; // rounding only: step this axis first
+                }
+            }
+        }
+        Some(w)
     }
-    if !visit(lin, cur, total == 0 && end_inside) {
-        return;
-    }
-    let signed_stride: [i64; D] = std::array::from_fn(|a| step[a] * strides[a] as i64);
-    while total > 0 {
-        // The axis whose next boundary comes first (lowest axis on ties). Written with selects
-        // rather than branches: which axis steps next is data-dependent, and a mispredicted
-        // branch per voxel would cost more than the whole step.
+
+    /// One unit step along the axis whose next boundary comes first (lowest axis on ties);
+    /// returns that axis. Written with selects rather than branches: which axis steps next is
+    /// data-dependent, and a mispredicted branch per voxel would cost more than the step.
+    #[inline(always)]
+    fn advance(&mut self) -> usize {
         let mut best = 0usize;
-        let mut best_t = t_max[0];
+        let mut best_t = self.t_max[0];
         for b in 1..D {
-            let less = t_max[b] < best_t;
-            best_t = if less { t_max[b] } else { best_t };
+            let less = self.t_max[b] < best_t;
+            best_t = if less { self.t_max[b] } else { best_t };
             best = if less { b } else { best };
         }
         for a in 0..D {
             let sel = a == best;
-            cur[a] = (cur[a] as i64 + if sel { step[a] } else { 0 }) as usize;
-            lin = (lin as i64 + if sel { signed_stride[a] } else { 0 }) as usize;
-            remaining[a] -= sel as usize;
-            let next = if remaining[a] == 0 { f64::INFINITY } else { t_max[a] + t_delta[a] };
-            t_max[a] = if sel { next } else { t_max[a] };
+            self.cur[a] = (self.cur[a] as i64 + if sel { self.step[a] } else { 0 }) as usize;
+            self.lin = (self.lin as i64 + if sel { self.signed_stride[a] } else { 0 }) as usize;
+            self.remaining[a] -= sel as usize;
+            let next = if self.remaining[a] == 0 { f64::INFINITY } else { self.t_max[a] + self.t_delta[a] };
+            self.t_max[a] = if sel { next } else { self.t_max[a] };
         }
-        total -= 1;
-        if !visit(lin, cur, total == 0 && end_inside) {
-            return;
-        }
+        self.total -= 1;
+        best
     }
+
+    /// `n` unit steps along axis `a` (within its remaining steps).
+    #[inline(always)]
+    fn step_axis(&mut self, a: usize, n: usize) {
+        self.cur[a] = (self.cur[a] as i64 + n as i64 * self.step[a]) as usize;
+        self.lin = (self.lin as i64 + n as i64 * self.signed_stride[a]) as usize;
+        self.remaining[a] -= n;
+        self.total -= n;
+        self.t_max[a] =
+            if self.remaining[a] == 0 { f64::INFINITY } else { self.t_max[a] + n as f64 * self.t_delta[a] };
+    }
+}
+
+/// The power of two q for which sums of multiples of q up to `bound` in magnitude are exact in
+/// f64 (below 2⁵³·q): the walk's t values are rounded to it, 2⁻⁵² of the largest t an axis
+/// reaches.
+#[inline]
+fn quantum(bound: f64) -> f64 {
+    let e = ((2.0 * bound).to_bits() >> 52) as i64 - 1023; // 2·bound ∈ [2^e, 2^(e+1))
+    f64::from_bits(((e + 1 - 52 + 1023).max(1) as u64) << 52)
 }
 
 #[inline]
