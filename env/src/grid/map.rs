@@ -497,7 +497,10 @@ impl<const D: usize> OccupancyMap<D> {
     /// visit updating the voxel at once. Both apply the same miss to the same voxels.
     fn walk<const TRACK: bool>(&mut self, origin: [f32; D], points: &[ScanPoint<D>], epoch: u32) {
         if points.len() <= self.rays_per_task && marks_fit(self.cells.len()) {
-            with_marks(self.cells.len(), |marks| {
+            let slots = self.cells.len();
+            with_marks(slots + (slots >> (BRICK_BITS * D)), |scratch| {
+                // The voxels' marks, then one per brick: the drain visits marked bricks only.
+                let (marks, bricks) = scratch.split_at_mut(slots);
                 let settled = |b: [usize; D]| self.brick_settled(b);
                 for pt in points {
                     traverse_skipping(
@@ -508,13 +511,15 @@ impl<const D: usize> OccupancyMap<D> {
                         settled,
                         |_, c, is_end| {
                             if !is_end || pt.ground {
-                                marks[self.slot(c)] = 1;
+                                let i = self.slot(c);
+                                marks[i] = 1;
+                                bricks[i >> (BRICK_BITS * D)] = 1;
                             }
                             true
                         },
                     );
                 }
-                self.drain_misses::<TRACK>(marks, epoch);
+                self.drain_misses::<TRACK>(marks, bricks, epoch);
             });
             return;
         }
@@ -543,12 +548,15 @@ impl<const D: usize> OccupancyMap<D> {
     /// misses change nothing; its voxels keep an older stamp, which is all the stamp needs).
     /// The group loop is written out, not shared with `grid::drain_marks` through a closure:
     /// that form measured 4–6 % slower end to end (8 of 9 alternated `bench env` pairs).
-    fn drain_misses<const TRACK: bool>(&mut self, marks: &mut [u8], epoch: u32) {
+    fn drain_misses<const TRACK: bool>(&mut self, marks: &mut [u8], bricks: &mut [u8], epoch: u32) {
         const G: usize = GROUP;
         let (miss, min) = (self.model.miss, self.model.min);
+        let per = (1 << (BRICK_BITS * D)) / G;
         debug_assert_eq!(self.cells.len() % G, 0, "bricks hold a multiple of 8 slots");
-        for (g, chunk) in marks.chunks_exact_mut(G).enumerate() {
-            let m: [u8; G] = chunk.try_into().expect("8 bytes");
+        let marked = (0..bricks.len()).filter(|&b| std::mem::take(&mut bricks[b]) != 0);
+        for g in marked.flat_map(|b| b * per..(b + 1) * per) {
+            let chunk = &mut marks[g * G..(g + 1) * G];
+            let m: [u8; G] = (&*chunk).try_into().expect("8 bytes");
             if u64::from_le_bytes(m) == 0 {
                 continue;
             }
