@@ -66,6 +66,25 @@ fn spaces_contain_what_the_env_returns_and_the_view_is_the_projection() {
 }
 
 #[test]
+fn the_view_stays_the_projection_along_random_episodes() {
+    // Random allowed moves over an episode of the clearing 2D lidar: voxels first seen by rays
+    // without a return, obstacles appearing and clearing; the view must follow all of them.
+    use rand::{RngExt, SeedableRng};
+    let mut env = env2(|c| c.stop_discovered = 1.0);
+    for seed in [3u64, 11] {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let (_, mut info) = env.reset(Some(seed), &ResetOptions::default()).unwrap();
+        for step in 0..120 {
+            let ok: Vec<usize> = (0..9).filter(|&a| info.action_mask[a]).collect();
+            info = env.step(ok[rng.random_range(0..ok.len())]).unwrap().4;
+            if step % 8 == 0 {
+                check_view(&env);
+            }
+        }
+    }
+}
+
+#[test]
 fn the_3d_view_is_the_projection_too() {
     let sh = shared("coverage-3d", |c| c.worlds = vec!["tree".into()]);
     let mut env = ExploreEnv::<3>::new(sh).unwrap();

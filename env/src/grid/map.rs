@@ -155,10 +155,9 @@ struct Above<const D: usize> {
     threshold_q: i32,
     spec: GridSpec<D>,
     counts: Vec<AtomicU32>,
-    /// Per cuboid, the scan (`OccupancyMap::scans`) that last took one of its voxels across
-    /// p = 0.5 (occupied for the projection, SPEC §3), either way. With the voxels first seen
-    /// (which every ray through the cuboid may cause, and the statistics stamps already
-    /// bound), this is all a ground projection of the cuboid depends on.
+    /// Per cuboid, the scan (`OccupancyMap::scans`) that last observed one of its voxels for
+    /// the first time or took one across p = 0.5 (occupied for the projection, SPEC §3),
+    /// either way, or to exactly 0.5: all a ground projection of the cuboid depends on.
     changed: Vec<AtomicU32>,
     /// ⌈2³²/side⌉: `(v·magic) >> 32` = v / side exactly for v < 2¹⁶ and side ≤ 2¹⁶ (the
     /// hot miss path must not divide).
@@ -401,6 +400,8 @@ impl<const D: usize> OccupancyMap<D> {
     /// Keep, from now on, a count per cuboid of `side` voxels of the voxels with p > `p`
     /// (decided on the fixed-point log-odds, like `exceeds_at`).
     pub fn track_above(&mut self, side: usize, p: f32) {
+        // `miss` looks for threshold crossings among voxels at p ≥ 0.5 only.
+        assert!(p >= 0.5, "tracked thresholds are p ≥ 0.5");
         let shape = self.spec.shape.map(|n| n.div_ceil(side));
         let spec = GridSpec::new(self.spec.origin, self.spec.res * side as f32, shape);
         let t = Self::quantize(p);
@@ -437,7 +438,8 @@ impl<const D: usize> OccupancyMap<D> {
     }
 
     /// With `track_above` on: the scan count (`scans`) when a voxel of cuboid `cuboid` (in
-    /// units of the tracked side) last crossed p = 0.5, either way.
+    /// units of the tracked side) was last seen for the first time or changed side of
+    /// p = 0.5 (the projection's unknown / free / occupied state of a voxel, SPEC §3).
     pub fn changed_in(&self, cuboid: [usize; D]) -> Option<u32> {
         self.above.as_ref().map(|a| a.changed[a.spec.linear(cuboid)].load(Relaxed))
     }
@@ -470,9 +472,10 @@ impl<const D: usize> OccupancyMap<D> {
             // TRACK is a compile-time copy of `above.is_some()`: the untracked hot path keeps
             // no extra branch. Everything stays inline: a call in the walk's loop would make
             // the compiler keep the traversal's state in memory across it (2× slower).
-            // Both events below start from an occupied voxel: free space skips them at once.
+            // The events below start from a voxel at p ≥ 0.5 (occupied, or never seen: its
+            // log-odds are 0; the tracked threshold is ≥ 0.5): free space skips them at once.
             if TRACK
-                && old > 0
+                && old >= 0
                 && let Some(a) = &self.above
             {
                 let c = cell_of();
@@ -569,12 +572,13 @@ impl<const D: usize> OccupancyMap<D> {
             let group: &mut [AtomicU32] = &mut self.cells[base..base + G];
             // Lane masks (all ones = apply): marked, and not a hit of this scan.
             let mut out = [0u32; G];
+            // Voxels at p ≥ 0.5 (occupied or never seen) take `miss`'s tracked path.
             let mut occupied = 0u32;
             for k in 0..G {
                 let w = *group[k].get_mut();
                 let fresh = (m[k] as u32).wrapping_neg() & (((w >> 16) != epoch) as u32).wrapping_neg();
                 let l = unpack_l(w);
-                occupied |= fresh & (l > 0) as u32;
+                occupied |= fresh & (l >= 0) as u32;
                 let new = pack(epoch, (l + miss).max(min));
                 out[k] = (new & fresh) | (w & !fresh);
             }
@@ -625,7 +629,7 @@ impl<const D: usize> OccupancyMap<D> {
             c.store(pack(epoch, l), Relaxed);
             if let Some(a) = &self.above {
                 // `claim` kept the old log-odds: 0 for a voxel never updated.
-                if old <= 0 && l > 0 {
+                if (old > 0) != (l > 0) || (old < 0) != (l < 0) {
                     a.changed[cuboid as usize].store(self.scans, Relaxed);
                 }
                 if old <= a.threshold_q && l > a.threshold_q {

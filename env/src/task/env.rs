@@ -3,10 +3,10 @@
 //! `quality` reward and newly discovered ground as the `coverage` reward.
 //!
 //! The 1 m view (unknown / free / lethal, as `policy::Costmap` defines it) and the discovered
-//! ratio are kept incrementally: after a step only the ground cells where a map voxel crossed
-//! p = 0.5 (the map stamps its cuboids when that happens) or, while not every map cell of
-//! theirs is known, that a ray passed (the statistics stamps) are recomputed, with their
-//! neighbours for the inflation. Tests check it against the full projection.
+//! ratio are kept incrementally: after a step only the ground cells where a map voxel was seen
+//! for the first time or changed side of p = 0.5 (the map stamps its cuboids when that
+//! happens) are recomputed, with their neighbours for the inflation. Tests check it against
+//! the full projection.
 
 use super::{BoxSpace, Discrete, Env, Info, N_ACTIONS, ResetOptions, TaskConfig, TaskKind, Transition};
 use crate::config;
@@ -74,7 +74,6 @@ pub struct GroundView {
     known: Vec<u32>,
     occupied: Vec<u32>,
     seen: Vec<u32>,
-    seen_touch: Vec<u32>,
     mark: Vec<u32>,
     epoch: u32,
     k: usize,
@@ -117,7 +116,6 @@ impl GroundView {
             known: vec![0; spec.len()],
             occupied: vec![0; spec.len()],
             seen: vec![u32::MAX; spec.len()],
-            seen_touch: vec![u32::MAX; spec.len()],
             mark: vec![0; spec.len()],
             epoch: 0,
             k,
@@ -136,22 +134,18 @@ impl GroundView {
     }
 
     /// Recompute the cells where a map voxel changed state since the last update.
-    fn update<const D: usize>(&mut self, map: &OccupancyMap<D>, stats: &ViewpointStats<D>) {
+    fn update<const D: usize>(&mut self, map: &OccupancyMap<D>) {
         self.epoch += 1;
         let (k, [fx, fy]) = (self.k, self.fine.spec.shape);
         let mut dirty = Vec::new();
         for c in 0..self.spec.len() {
             let [i, j] = self.spec.unlinear(c);
             let sc: [usize; D] = std::array::from_fn(|a| [i, j, 0][a]);
-            let crossed = map.changed_in(sc).expect("the env's map tracks its cuboids");
-            let touched = stats.last_update(stats.spec.linear(sc));
-            // Recompute where a voxel crossed p = 0.5, or where a ray passed (it may have seen
-            // voxels for the first time) unless every map cell is known already.
-            let full = self.known[c] as usize == self.cell_len(i, j);
-            if crossed == self.seen[c] && (touched == self.seen_touch[c] || full) {
+            let changed = map.changed_in(sc).expect("the env's map tracks its cuboids");
+            if changed == self.seen[c] {
                 continue;
             }
-            (self.seen[c], self.seen_touch[c]) = (crossed, touched);
+            self.seen[c] = changed;
             let (mut known, mut occupied) = (0u32, 0u32);
             for a in i * k..((i + 1) * k).min(fx) {
                 for b in j * k..((j + 1) * k).min(fy) {
@@ -359,7 +353,7 @@ impl<const D: usize> ExploreEnv<D> {
         let pred = &self.shared.predictor;
         let cfg = &self.shared.cfg;
         let e = self.ep.as_mut().expect("an episode");
-        e.view.update(&e.sim.map, &e.sim.stats);
+        e.view.update(&e.sim.map);
         e.heat.update(
             pred,
             &e.sim.stats,
