@@ -172,13 +172,8 @@ fn check_skipping<const D: usize>(spec: GridSpec<D>, lattice: bool, n: usize, se
         let share = [0.0, 0.5, 0.9, 1.0][k % 4];
         let blocks = spec.shape.map(|s| s.div_ceil(1 << bits));
         let skip_set: Vec<bool> = (0..blocks.iter().product()).map(|_| rng.random_bool(share)).collect();
-        let skip = |b: [usize; D]| {
-            let mut i = 0;
-            for a in 0..D {
-                i = i * blocks[a] + b[a];
-            }
-            skip_set[i]
-        };
+        let block_index = |b: [usize; D]| (0..D).fold(0, |i, a| i * blocks[a] + b[a]);
+        let skip = |i: usize| skip_set[i];
         // On the lattice of cell corners and centres the walk meets exact ties.
         let point = |rng: &mut ChaCha8Rng| -> [f32; D] {
             std::array::from_fn(|a| {
@@ -194,7 +189,7 @@ fn check_skipping<const D: usize>(spec: GridSpec<D>, lattice: bool, n: usize, se
         let (mut want, mut all) = (Vec::new(), 0);
         traverse(&spec, o, e, |lin, c, end| {
             all += 1;
-            if !skip(c.map(|v| v >> bits)) {
+            if !skip(block_index(c.map(|v| v >> bits))) {
                 want.push((lin, c, end));
             }
             true

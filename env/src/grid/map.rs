@@ -141,7 +141,7 @@ pub struct OccupancyMap<const D: usize> {
     /// clamping minimum, so a miss changes nothing there and the sequential drain skips the
     /// group without reading it (free space already mapped: most of what a 2D scan crosses).
     /// Set by the drain, cleared by any hit in the group (the only update that raises a voxel).
-    settled: Vec<u64>,
+    settled: Vec<u8>,
 }
 
 /// Slots per group of the sequential drain (and per `settled` bit).
@@ -204,7 +204,7 @@ impl<const D: usize> OccupancyMap<D> {
             rays_per_task: config.rays_per_task,
             hits: Vec::new(),
             above: None,
-            settled: vec![0; (slots / GROUP).div_ceil(64)],
+            settled: vec![0; (slots / GROUP).div_ceil(8)],
             spec,
         }
     }
@@ -220,19 +220,14 @@ impl<const D: usize> OccupancyMap<D> {
         (b << (BRICK_BITS * D)) | l
     }
 
-    /// Whether every group of brick `b` (brick coordinates) is settled: a walk may then cross
-    /// it without marking (the drain would skip its marks anyway).
+    /// Whether every group of brick `b` (C-order brick index) is settled: a walk may then
+    /// cross it without marking (the drain would skip its marks anyway).
     #[inline]
-    fn brick_settled(&self, b: [usize; D]) -> bool {
-        let mut k = 0;
-        for a in 0..D {
-            k = k * self.bricks[a] + b[a];
-        }
-        // A brick's groups are consecutive bits within one word (8 in 2D, 64 in 3D).
-        let per = (1 << (BRICK_BITS * D)) / GROUP;
-        let g = k * per;
-        let mask = if per >= 64 { u64::MAX } else { (1u64 << per) - 1 };
-        (self.settled[g / 64] >> (g % 64)) & mask == mask
+    fn brick_settled(&self, b: usize) -> bool {
+        // A brick's groups are whole bytes of `settled`: one in 2D, eight in 3D.
+        const BYTES: [usize; 2] = [(1 << (BRICK_BITS * 2)) / GROUP / 8, (1 << (BRICK_BITS * 3)) / GROUP / 8];
+        let n = BYTES[D - 2];
+        self.settled[b * n..(b + 1) * n].iter().all(|&v| v == u8::MAX)
     }
 
     /// The cell of a storage slot (the inverse of `slot`; off the hot path: it divides).
@@ -372,7 +367,7 @@ impl<const D: usize> OccupancyMap<D> {
 
     /// Bytes held by the map (for the memory budget).
     pub fn heap_bytes(&self) -> usize {
-        self.cells.len() * 4 + self.settled.len() * 8
+        self.cells.len() * 4 + self.settled.len()
     }
 
     fn next_epoch(&mut self) {
@@ -504,7 +499,7 @@ impl<const D: usize> OccupancyMap<D> {
             with_marks(slots + (slots >> (BRICK_BITS * D)), |scratch| {
                 // The voxels' marks, then one per brick: the drain visits marked bricks only.
                 let (marks, bricks) = scratch.split_at_mut(slots);
-                let settled = |b: [usize; D]| self.brick_settled(b);
+                let settled = |b: usize| self.brick_settled(b);
                 for pt in points {
                     traverse_skipping(
                         &self.spec,
@@ -564,8 +559,8 @@ impl<const D: usize> OccupancyMap<D> {
                 continue;
             }
             chunk.fill(0);
-            let settled = &mut self.settled[g / 64];
-            if *settled & (1 << (g % 64)) != 0 {
+            let settled = &mut self.settled[g / 8];
+            if *settled & (1 << (g % 8)) != 0 {
                 continue;
             }
             let base = g * G;
@@ -593,7 +588,7 @@ impl<const D: usize> OccupancyMap<D> {
                 *group[k].get_mut() = out[k];
                 at_min &= out[k] >> 16 != 0 && unpack_l(out[k]) == min;
             }
-            *settled |= (at_min as u64) << (g % 64);
+            *settled |= (at_min as u8) << (g % 8);
         }
     }
 
@@ -622,7 +617,7 @@ impl<const D: usize> OccupancyMap<D> {
         }
         for &(i, cuboid) in &hits {
             let g = i as usize / GROUP;
-            self.settled[g / 64] &= !(1 << (g % 64));
+            self.settled[g / 8] &= !(1 << (g % 8));
             let c = &self.cells[i as usize];
             let old = unpack_l(c.load(Relaxed));
             let l = (old + self.model.hit).min(self.model.max);

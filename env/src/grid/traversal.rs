@@ -35,7 +35,7 @@ pub fn traverse<const D: usize>(
 }
 
 /// `traverse`, but blocks of 2^`block_bits` cells a side (aligned to the grid) for which
-/// `skip(block)` holds are crossed in one jump without visiting their cells. Every other cell
+/// `skip(block)` holds (`block`: C-order index in the grid of blocks) are crossed in one jump without visiting their cells. Every other cell
 /// is visited exactly as `traverse` visits it (same cells, same order); `is_end` is reported
 /// only if the end cell lies in a visited block. For updates that would change nothing in the
 /// skipped blocks (the map's settled free space): a 2D scan crosses mostly those.
@@ -45,13 +45,20 @@ pub fn traverse_skipping<const D: usize>(
     o: [f32; D],
     e: [f32; D],
     block_bits: u32,
-    skip: impl Fn([usize; D]) -> bool,
+    skip: impl Fn(usize) -> bool,
     mut visit: impl FnMut(usize, [usize; D], bool) -> bool,
 ) {
     let Some(mut w) = Walk::new(spec, o, e) else { return };
     let side = 1usize << block_bits;
+    let mut stride = [0i64; D];
+    let mut n = 1;
+    for a in (0..D).rev() {
+        stride[a] = n as i64;
+        n *= spec.shape[a].div_ceil(side);
+    }
+    let block_of = |c: [usize; D]| (0..D).map(|a| (c[a] >> block_bits) * stride[a] as usize).sum::<usize>();
     loop {
-        let mut block = w.cur.map(|c| c >> block_bits);
+        let mut block = block_of(w.cur);
         if skip(block) {
             // Walk the blocks (the same merge of boundary crossings, on every 2^block_bits-th
             // boundary) until one is not skipped. Per axis: the unit steps from the current
@@ -73,7 +80,7 @@ pub fn traverse_skipping<const D: usize>(
                 if t[x] == f64::INFINITY {
                     return; // the walk ends in a skipped block
                 }
-                block[x] = (block[x] as i64 + w.step[x]) as usize;
+                block = (block as i64 + w.step[x] * stride[x]) as usize;
                 if !skip(block) {
                     break (x, t[x]);
                 }
