@@ -171,14 +171,16 @@ impl<const D: usize> Above<D> {
     }
 }
 
-/// log2 of the brick side: 8³ bricks in 3D, 8×8 in 2D. The per-visit walk is bound by cache
-/// misses on the map: in plain C order a ray stepping across rows touches a new line per
+/// log2 of the brick side: 8³ bricks in 3D, 16×16 in 2D. The per-visit walk (3D) is bound by
+/// cache misses on the map: in plain C order a ray stepping across rows touches a new line per
 /// pixel, and adjacent rays far from the robot share none; 4×4 bricks (one 64-byte line)
-/// halved the lines a ray touches (`bench env` quality-2d: 1.16×, median of 7 alternated runs,
-/// when the 2D walk still updated the map per visit). The 2D walk now marks bytes (an 8×8
-/// brick of marks is one line) and skips settled bricks whole (`traverse_skipping`): 8×8
-/// bricks are the blocks it skips.
-const BRICK_BITS: usize = 3;
+/// halved the lines a 2D ray touched (`bench env` quality-2d: 1.16×, median of 7 alternated
+/// runs, when the 2D walk still updated the map per visit). The 2D walk now marks bytes and
+/// skips settled bricks whole (`traverse_skipping`), so the brick is also the block it skips:
+/// 16×16 measured faster than 8×8 (7 of 9 alternated `bench env` pairs, ~5 %).
+const fn brick_bits(d: usize) -> usize {
+    if d == 2 { 4 } else { 3 }
+}
 
 #[inline]
 fn pack(stamp: u32, l: i32) -> u32 {
@@ -192,8 +194,8 @@ fn unpack_l(w: u32) -> i32 {
 
 impl<const D: usize> OccupancyMap<D> {
     pub fn new(spec: GridSpec<D>, config: &MapConfig) -> Self {
-        let bricks = spec.shape.map(|n| n.div_ceil(1 << BRICK_BITS));
-        let slots = bricks.iter().product::<usize>() << (BRICK_BITS * D);
+        let bricks = spec.shape.map(|n| n.div_ceil(1 << brick_bits(D)));
+        let slots = bricks.iter().product::<usize>() << (brick_bits(D) * D);
         assert!(slots < u32::MAX as usize, "grid too large for u32 indices");
         OccupancyMap {
             model: SensorModel::from_config(config),
@@ -214,10 +216,10 @@ impl<const D: usize> OccupancyMap<D> {
     fn slot(&self, c: [usize; D]) -> usize {
         let (mut b, mut l) = (0, 0);
         for a in 0..D {
-            b = b * self.bricks[a] + (c[a] >> BRICK_BITS);
-            l = (l << BRICK_BITS) | (c[a] & ((1 << BRICK_BITS) - 1));
+            b = b * self.bricks[a] + (c[a] >> brick_bits(D));
+            l = (l << brick_bits(D)) | (c[a] & ((1 << brick_bits(D)) - 1));
         }
-        (b << (BRICK_BITS * D)) | l
+        (b << (brick_bits(D) * D)) | l
     }
 
     /// Whether every group of brick `b` (C-order brick index) is settled: a walk may then
@@ -225,14 +227,15 @@ impl<const D: usize> OccupancyMap<D> {
     #[inline]
     fn brick_settled(&self, b: usize) -> bool {
         // A brick's groups are whole bytes of `settled`: one in 2D, eight in 3D.
-        const BYTES: [usize; 2] = [(1 << (BRICK_BITS * 2)) / GROUP / 8, (1 << (BRICK_BITS * 3)) / GROUP / 8];
+        const BYTES: [usize; 2] =
+            [(1 << (brick_bits(2) * 2)) / GROUP / 8, (1 << (brick_bits(3) * 3)) / GROUP / 8];
         let n = BYTES[D - 2];
         self.settled[b * n..(b + 1) * n].iter().all(|&v| v == u8::MAX)
     }
 
     /// The cell of a storage slot (the inverse of `slot`; off the hot path: it divides).
     fn unslot(&self, i: usize) -> [usize; D] {
-        let bb = BRICK_BITS;
+        let bb = brick_bits(D);
         let (mut b, mut l) = (i >> (bb * D), i);
         let mut c = [0; D];
         for a in (0..D).rev() {
@@ -290,7 +293,7 @@ impl<const D: usize> OccupancyMap<D> {
         loop {
             let mut k = lo[D - 1];
             while k < hi[D - 1] {
-                let end = ((k | ((1 << BRICK_BITS) - 1)) + 1).min(hi[D - 1]);
+                let end = ((k | ((1 << brick_bits(D)) - 1)) + 1).min(hi[D - 1]);
                 c[D - 1] = k;
                 let start = self.slot(c);
                 for w in &self.cells[start..start + (end - k)] {
@@ -496,7 +499,7 @@ impl<const D: usize> OccupancyMap<D> {
     fn walk<const TRACK: bool>(&mut self, origin: [f32; D], points: &[ScanPoint<D>], epoch: u32) {
         if points.len() <= self.rays_per_task && marks_fit(self.cells.len()) {
             let slots = self.cells.len();
-            with_marks(slots + (slots >> (BRICK_BITS * D)), |scratch| {
+            with_marks(slots + (slots >> (brick_bits(D) * D)), |scratch| {
                 // The voxels' marks, then one per brick: the drain visits marked bricks only.
                 let (marks, bricks) = scratch.split_at_mut(slots);
                 let settled = |b: usize| self.brick_settled(b);
@@ -505,13 +508,13 @@ impl<const D: usize> OccupancyMap<D> {
                         &self.spec,
                         origin,
                         pt.p,
-                        BRICK_BITS as u32,
+                        brick_bits(D) as u32,
                         settled,
                         |_, c, is_end| {
                             if !is_end || pt.ground {
                                 let i = self.slot(c);
                                 marks[i] = 1;
-                                bricks[i >> (BRICK_BITS * D)] = 1;
+                                bricks[i >> (brick_bits(D) * D)] = 1;
                             }
                             true
                         },
@@ -549,7 +552,7 @@ impl<const D: usize> OccupancyMap<D> {
     fn drain_misses<const TRACK: bool>(&mut self, marks: &mut [u8], bricks: &mut [u8], epoch: u32) {
         const G: usize = GROUP;
         let (miss, min) = (self.model.miss, self.model.min);
-        let per = (1 << (BRICK_BITS * D)) / G;
+        let per = (1 << (brick_bits(D) * D)) / G;
         debug_assert_eq!(self.cells.len() % G, 0, "bricks hold a multiple of 8 slots");
         let marked = (0..bricks.len()).filter(|&b| std::mem::take(&mut bricks[b]) != 0);
         for g in marked.flat_map(|b| b * per..(b + 1) * per) {
