@@ -218,7 +218,7 @@ fn sequential_and_parallel_walks_agree<const D: usize>(spec: GridSpec<D>, seed: 
 
 #[test]
 fn sequential_and_parallel_walks_agree_2d() {
-    sequential_and_parallel_walks_agree(GridSpec::new([-1.0, 2.0], 0.1, [37, 29]), 5);
+    sequential_and_parallel_walks_agree(GridSpec::new([-1.0, 2.0], 0.1, [70, 53]), 5);
 }
 
 #[test]
