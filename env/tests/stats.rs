@@ -1,7 +1,7 @@
 //! Viewpoint statistics on hand-made viewpoint sets (eq 5.1–5.5).
 
 use sylva_env::grid::{GridSpec, ScanPoint};
-use sylva_env::stats::{ViewpointStats, sector};
+use sylva_env::stats::{ViewpointStats, sector, sector_by_atan2f};
 
 /// A single 1 m cell at [0, 1)³ (centre C = (0.5, 0.5, 0.5)); each viewpoint is one scan with
 /// one ray ending at C.
@@ -109,4 +109,33 @@ fn sequential_and_parallel_walks_agree() {
         }
     }
     assert!(seq.total_observations() > 1000);
+}
+
+#[test]
+fn the_fast_sector_equals_the_atan2f_formula() {
+    use rand::{RngExt, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+    let mut check = |dx: f32, dy: f32| assert_eq!(sector(dx, dy), sector_by_atan2f(dx, dy), "({dx}, {dy})");
+    for _ in 0..400_000 {
+        let (dx, dy) = (rng.random_range(-30.0f32..30.0), rng.random_range(-30.0f32..30.0));
+        check(dx, dy);
+        // Cell-centre offsets on the 1 m and 0.1 m lattices: exact diagonals and axes.
+        check((dx.round() + 0.5).round(), dy.round());
+        check((dx * 10.0).round() / 10.0, (dy * 10.0).round() / 10.0);
+    }
+    // At and around every sector boundary, at several ranges.
+    for k in 0..32 {
+        let phi = -std::f64::consts::PI + k as f64 * std::f64::consts::TAU / 32.0;
+        for r in [0.05f64, 1.0, 7.3, 25.0] {
+            for eps in [0.0, 1e-7, -1e-7, 1e-6, -1e-6, 3e-5, -3e-5, 1e-4, -1e-4] {
+                let a = phi + eps;
+                check((r * a.cos()) as f32, (r * a.sin()) as f32);
+            }
+        }
+    }
+    for (dx, dy) in
+        [(0.0, 0.0), (-0.0, 0.0), (0.0, -0.0), (-0.0, -0.0), (-1.0, -0.0), (-1.0, 0.0), (1e-30, -1e-30)]
+    {
+        check(dx, dy);
+    }
 }

@@ -10,6 +10,14 @@ pub use map::{LOGODDS_SCALE, MapConfig, OccupancyMap, ScanPoint, SensorModel, lo
 pub use projection::{Cell, NEIGHBOURS8, TernaryGrid, cell_at as projection_cell, ground_band, ground_cell};
 pub use traversal::{traverse, traverse_skipping};
 
+/// `x.floor() as i64`, without the library call `floor` is on baseline x86-64 (the walks call
+/// it per ray). Exact: truncation, one down for negative non-integers.
+#[inline(always)]
+pub fn floor_i64(x: f64) -> i64 {
+    let t = x as i64;
+    t.saturating_sub((x < t as f64) as i64)
+}
+
 /// Geometry of a dense axis-aligned grid: min corner, cell size, cells per axis.
 /// Linear indices are C order (last axis fastest), matching `.npy` files with axes x, y(, z).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -62,7 +70,7 @@ impl<const D: usize> GridSpec<D> {
     pub fn cell_of(&self, p: [f32; D]) -> [i64; D] {
         let mut c = [0; D];
         for a in 0..D {
-            c[a] = ((p[a] as f64 - self.origin[a] as f64) / self.res as f64).floor() as i64;
+            c[a] = floor_i64((p[a] as f64 - self.origin[a] as f64) / self.res as f64);
         }
         c
     }

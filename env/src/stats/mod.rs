@@ -56,12 +56,49 @@ fn load_f32(a: &AtomicU32) -> f32 {
     f32::from_bits(a.load(Relaxed))
 }
 
-/// Ω sector of the viewpoint O seen from C (eq 5.3): ⌊(θ + π)·m/2π⌋ mod m.
+/// Ω sector of the viewpoint O seen from C (eq 5.3): ⌊(θ + π)·m/2π⌋ mod m, with θ = `atan2f`.
+///
+/// `atan2f` is a library call and the statistics take one per observed cell per scan. Without
+/// it: in the octant of (dx, dy), the ratio of the smaller to the larger |component| against
+/// tan(kπ/16) gives the sector by symmetry, wherever the direction is more than ~10⁻⁴ rad from
+/// a sector boundary, where the `atan2f` formula (off by ~10⁻⁶ rad at most) cannot disagree;
+/// nearer (axes and exact diagonals from cell centres, ~10⁻⁴ of directions) the formula itself
+/// decides. Same result as the formula everywhere (tests check both). For m = 32 only.
 #[inline]
 pub fn sector(dx: f32, dy: f32) -> u32 {
+    const _: () = assert!(SECTORS == 32, "the octant split assumes 4 sectors per octant");
+    // tan(kπ/16), k = 1, 2, 3.
+    const TAN: [f64; 3] = [0.198_912_367_379_658, 0.414_213_562_373_095, 0.668_178_637_919_299];
+    const MARGIN: f64 = 1e-4;
+    let (x, y) = (dx as f64, dy as f64);
+    let (ax, ay) = (x.abs(), y.abs());
+    let (lo, hi) = if ax < ay { (ax, ay) } else { (ay, ax) };
+    let m = MARGIN * hi;
+    let mut n = 0u32; // boundaries below: the angle from the nearer axis is in (nπ/16, (n+1)π/16)
+    let mut near = lo <= m || hi - lo <= m; // the axis or the diagonal (also (0, 0))
+    for t in TAN {
+        let d = lo - hi * t;
+        near |= d.abs() <= m;
+        n += (d > 0.0) as u32;
+    }
+    if near {
+        return sector_by_atan2f(dx, dy);
+    }
+    // n counts from the x axis (a = angle from it, in sectors: n < a < n + 1) or the y axis.
+    let n = if ax >= ay { n } else { 7 - n };
+    match (x >= 0.0, y >= 0.0) {
+        (true, true) => 16 + n,
+        (false, true) => 31 - n,
+        (false, false) => n,
+        (true, false) => 15 - n,
+    }
+}
+
+/// The sector formula of eq 5.3 with `atan2f` (what `sector` equals).
+pub fn sector_by_atan2f(dx: f32, dy: f32) -> u32 {
     let theta = dy.atan2(dx);
-    let s = ((theta + std::f32::consts::PI) * SECTORS as f32 / std::f32::consts::TAU).floor();
-    (s as i64).rem_euclid(SECTORS as i64) as u32
+    let s = (theta + std::f32::consts::PI) * SECTORS as f32 / std::f32::consts::TAU;
+    crate::grid::floor_i64(s as f64).rem_euclid(SECTORS as i64) as u32
 }
 
 impl<const D: usize> ViewpointStats<D> {
