@@ -115,7 +115,7 @@ fn sequential_and_parallel_walks_agree() {
 fn the_fast_sector_equals_the_atan2f_formula() {
     use rand::{RngExt, SeedableRng};
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
-    let mut check = |dx: f32, dy: f32| assert_eq!(sector(dx, dy), sector_by_atan2f(dx, dy), "({dx}, {dy})");
+    let check = |dx: f32, dy: f32| assert_eq!(sector(dx, dy), sector_by_atan2f(dx, dy), "({dx}, {dy})");
     for _ in 0..400_000 {
         let (dx, dy) = (rng.random_range(-30.0f32..30.0), rng.random_range(-30.0f32..30.0));
         check(dx, dy);
