@@ -478,7 +478,12 @@ impl<const D: usize> OccupancyMap<D> {
             {
                 let c = cell_of();
                 if new <= 0 {
-                    a.changed[a.index(c)].store(self.scans, Relaxed);
+                    // Read first: threads walking a 3D scan would otherwise fight over the
+                    // line with a store per voxel seen for the first time.
+                    let changed = &a.changed[a.index(c)];
+                    if changed.load(Relaxed) != self.scans {
+                        changed.store(self.scans, Relaxed);
+                    }
                 }
                 if old > a.threshold_q && new <= a.threshold_q {
                     if cell.compare_exchange(w, pack(epoch, new), Relaxed, Relaxed).is_ok() {
