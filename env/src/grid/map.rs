@@ -139,8 +139,9 @@ pub struct OccupancyMap<const D: usize> {
     above: Option<Above<D>>,
     /// One bit per group of `GROUP` slots: every voxel of the group is known and at the
     /// clamping minimum, so a miss changes nothing there and the sequential drain skips the
-    /// group without reading it (free space already mapped: most of what a 2D scan crosses).
-    /// Set by the drain, cleared by any hit in the group (the only update that raises a voxel).
+    /// group without reading it (free space already mapped: most of what a 2D scan crosses);
+    /// the sequential walk jumps over a brick whose groups all are. Set by the drain, cleared
+    /// by any hit in the group (the only update that raises a voxel); constant during a walk.
     settled: Vec<u8>,
 }
 
@@ -497,10 +498,11 @@ impl<const D: usize> OccupancyMap<D> {
     }
 
     /// The miss pass of `integrate`. A scan small enough for one task (a 2D lidar) on a map
-    /// small enough for the scratch (`marks_fit`: a 2D map) marks the crossed voxels in the
-    /// thread's scratch and then applies the misses in storage order
-    /// (`with_marks` says why); otherwise rays are walked in parallel chunks (a 3D scan), each
-    /// visit updating the voxel at once. Both apply the same miss to the same voxels.
+    /// small enough for the scratch (`marks_fit`: a 2D map) marks the crossed voxels and their
+    /// bricks in the thread's scratch, jumping over settled bricks, and then applies the misses
+    /// in storage order (`with_marks` says why); otherwise rays are walked in parallel chunks
+    /// (a 3D scan), each visit updating the voxel at once. Both apply the same miss to the
+    /// same voxels.
     fn walk<const TRACK: bool>(&mut self, origin: [f32; D], points: &[ScanPoint<D>], epoch: u32) {
         if points.len() <= self.rays_per_task && marks_fit(self.cells.len()) {
             let slots = self.cells.len();
@@ -547,9 +549,9 @@ impl<const D: usize> OccupancyMap<D> {
     }
 
     /// Apply a miss to every marked slot this scan has not touched (the hits), and clear the
-    /// marks. Eight slots at a time without branches (the compiler vectorizes it): which of a
+    /// marks; only bricks marked in `bricks` are read (and cleared). Eight slots at a time without branches (the compiler vectorizes it): which of a
     /// group's slots are marked is data, and a mispredicted branch per voxel cost more than
-    /// the update (the drain took 2× as long with one). A group holding an occupied voxel
+    /// the update (the drain took 2× as long with one). A group holding a voxel at p ≥ 0.5
     /// under tracking takes the exact path of `miss`; a settled group is skipped unread (its
     /// misses change nothing; its voxels keep an older stamp, which is all the stamp needs).
     /// The group loop is written out, not shared with `grid::drain_marks` through a closure:

@@ -12,9 +12,9 @@ use super::GridSpec;
 /// The walk takes exactly Σ|Δcell| unit steps (one axis at a time), so it always terminates in
 /// the end cell even when rounding picks the wrong axis at a near-tie; every visited cell shares
 /// a face with the previous one. The order of the steps is the merge, by segment parameter t
-/// (lowest axis first on ties), of each axis's boundary crossings, and t at a boundary is a
-/// fixed function of that boundary (`Walk::t`): so `traverse_skipping` can jump over whole
-/// blocks and land exactly where this walk would be.
+/// (lowest axis first on ties), of each axis's boundary crossings, and t at an axis's n-th
+/// boundary is the same whether summed step by step or jumped at once (`Walk::t_max`): so
+/// `traverse_skipping` can jump over whole blocks and land exactly where this walk would be.
 #[inline]
 pub fn traverse<const D: usize>(
     spec: &GridSpec<D>,
@@ -35,9 +35,10 @@ pub fn traverse<const D: usize>(
 }
 
 /// `traverse`, but blocks of 2^`block_bits` cells a side (aligned to the grid) for which
-/// `skip(block)` holds (`block`: C-order index in the grid of blocks) are crossed in one jump without visiting their cells. Every other cell
-/// is visited exactly as `traverse` visits it (same cells, same order); `is_end` is reported
-/// only if the end cell lies in a visited block. For updates that would change nothing in the
+/// `skip(block)` holds (`block`: C-order index in the grid of blocks) are crossed without
+/// visiting their cells, one block boundary per step. Every other cell is visited exactly as
+/// `traverse` visits it (same cells, same order); `is_end` is reported only if the end cell
+/// lies in a visited block. For updates that would change nothing in the
 /// skipped blocks (the map's settled free space): a 2D scan crosses mostly those.
 #[inline]
 pub fn traverse_skipping<const D: usize>(
