@@ -457,7 +457,7 @@ impl<const D: usize> OccupancyMap<D> {
     }
 
     /// Apply a miss to slot `i` unless this scan already touched it (`cell_of` gives its cell,
-    /// called only on the tracked occupied path). A plain store suffices: two rays racing on
+    /// called only on the tracked path of a voxel at p ≥ 0.5). A plain store suffices: two rays racing on
     /// the same voxel read the same word and store the same result, and a ray reading after a
     /// store sees this scan's stamp and skips. Only a miss that takes a voxel below the tracked
     /// threshold must happen once (it decrements a count), so that rare case uses a
