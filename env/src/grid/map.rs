@@ -227,10 +227,8 @@ impl<const D: usize> OccupancyMap<D> {
     /// cross it without marking (the drain would skip its marks anyway).
     #[inline]
     fn brick_settled(&self, b: usize) -> bool {
-        // A brick's groups are whole bytes of `settled`: one in 2D, eight in 3D.
-        const BYTES: [usize; 2] =
-            [(1 << (brick_bits(2) * 2)) / GROUP / 8, (1 << (brick_bits(3) * 3)) / GROUP / 8];
-        let n = BYTES[D - 2];
+        // A brick's groups are whole bytes of `settled`: 4 in 2D, 8 in 3D.
+        let n = (1 << (brick_bits(D) * D)) / GROUP / 8;
         self.settled[b * n..(b + 1) * n].iter().all(|&v| v == u8::MAX)
     }
 

@@ -192,7 +192,10 @@ pub(crate) fn with_marks<R>(n: usize, f: impl FnOnce(&mut [u8]) -> R) -> R {
         if marks.len() < n {
             marks.resize(n, 0);
         }
-        f(&mut marks[..n])
+        let marks = &mut marks[..n];
+        let r = f(marks);
+        debug_assert!(marks.iter().all(|&m| m == 0), "marks left set");
+        r
     })
 }
 
