@@ -229,20 +229,31 @@ impl<const D: usize> OccupancyMap<D> {
     fn brick_settled(&self, b: usize) -> bool {
         // A brick's groups are whole bytes of `settled`: 4 in 2D, 8 in 3D.
         let n = (1 << (brick_bits(D) * D)) / GROUP / 8;
-        self.settled[b * n..(b + 1) * n].iter().all(|&v| v == u8::MAX)
+        let bytes = &self.settled[b * n..(b + 1) * n];
+        // One load and compare (the walk asks this at every brick it crosses).
+        match n {
+            4 => u32::from_ne_bytes(bytes.try_into().expect("4 bytes")) == u32::MAX,
+            8 => u64::from_ne_bytes(bytes.try_into().expect("8 bytes")) == u64::MAX,
+            _ => bytes.iter().all(|&v| v == u8::MAX),
+        }
     }
 
-    /// The cell of a storage slot (the inverse of `slot`; off the hot path: it divides).
-    fn unslot(&self, i: usize) -> [usize; D] {
-        let bb = brick_bits(D);
-        let (mut b, mut l) = (i >> (bb * D), i);
+    /// The first cell of brick `b` (C-order brick index; off the hot path: it divides).
+    fn brick_corner(&self, mut b: usize) -> [usize; D] {
         let mut c = [0; D];
         for a in (0..D).rev() {
-            c[a] = ((b % self.bricks[a]) << bb) | (l & ((1 << bb) - 1));
+            c[a] = (b % self.bricks[a]) << brick_bits(D);
             b /= self.bricks[a];
-            l >>= bb;
         }
         c
+    }
+
+    /// The cell of a storage slot in the brick whose first cell is `corner` (the inverse of
+    /// `slot`, without dividing).
+    #[inline]
+    fn unslot_in(corner: [usize; D], i: usize) -> [usize; D] {
+        let bb = brick_bits(D);
+        std::array::from_fn(|a| corner[a] | ((i >> (bb * (D - 1 - a))) & ((1 << bb) - 1)))
     }
 
     #[inline]
@@ -559,44 +570,51 @@ impl<const D: usize> OccupancyMap<D> {
         let (miss, min) = (self.model.miss, self.model.min);
         let per = (1 << (brick_bits(D) * D)) / G;
         debug_assert_eq!(self.cells.len() % G, 0, "bricks hold a multiple of 8 slots");
-        let marked = (0..bricks.len()).filter(|&b| std::mem::take(&mut bricks[b]) != 0);
-        for g in marked.flat_map(|b| b * per..(b + 1) * per) {
-            let chunk = &mut marks[g * G..(g + 1) * G];
-            let m: [u8; G] = (&*chunk).try_into().expect("8 bytes");
-            if u64::from_le_bytes(m) == 0 {
+        for b in 0..bricks.len() {
+            if std::mem::take(&mut bricks[b]) == 0 {
                 continue;
             }
-            chunk.fill(0);
-            let settled = &mut self.settled[g / 8];
-            if *settled & (1 << (g % 8)) != 0 {
-                continue;
-            }
-            let base = g * G;
-            let group: &mut [AtomicU32] = &mut self.cells[base..base + G];
-            // Lane masks (all ones = apply): marked, and not a hit of this scan.
-            let mut out = [0u32; G];
-            // Voxels at p ≥ 0.5 (occupied or never seen) take `miss`'s tracked path.
-            let mut occupied = 0u32;
-            for k in 0..G {
-                let w = *group[k].get_mut();
-                let fresh = (m[k] as u32).wrapping_neg() & (((w >> 16) != epoch) as u32).wrapping_neg();
-                let l = unpack_l(w);
-                occupied |= fresh & (l >= 0) as u32;
-                let new = pack(epoch, (l + miss).max(min));
-                out[k] = (new & fresh) | (w & !fresh);
-            }
-            if TRACK && occupied != 0 {
-                for k in (0..G).filter(|&k| m[k] != 0) {
-                    self.miss::<true>(base + k, || self.unslot(base + k), epoch);
+            // The brick's first cell, for the tracked path (computed at most once per brick).
+            let mut corner = None;
+            for g in b * per..(b + 1) * per {
+                let chunk = &mut marks[g * G..(g + 1) * G];
+                let m: [u8; G] = (&*chunk).try_into().expect("8 bytes");
+                if u64::from_le_bytes(m) == 0 {
+                    continue;
                 }
-                continue;
+                chunk.fill(0);
+                let settled = &mut self.settled[g / 8];
+                if *settled & (1 << (g % 8)) != 0 {
+                    continue;
+                }
+                let base = g * G;
+                let group: &mut [AtomicU32] = &mut self.cells[base..base + G];
+                // Lane masks (all ones = apply): marked, and not a hit of this scan.
+                let mut out = [0u32; G];
+                // Voxels at p ≥ 0.5 (occupied or never seen) take `miss`'s tracked path.
+                let mut occupied = 0u32;
+                for k in 0..G {
+                    let w = *group[k].get_mut();
+                    let fresh = (m[k] as u32).wrapping_neg() & (((w >> 16) != epoch) as u32).wrapping_neg();
+                    let l = unpack_l(w);
+                    occupied |= fresh & (l >= 0) as u32;
+                    let new = pack(epoch, (l + miss).max(min));
+                    out[k] = (new & fresh) | (w & !fresh);
+                }
+                if TRACK && occupied != 0 {
+                    let corner = *corner.get_or_insert_with(|| self.brick_corner(b));
+                    for k in (0..G).filter(|&k| m[k] != 0) {
+                        self.miss::<true>(base + k, || Self::unslot_in(corner, base + k), epoch);
+                    }
+                    continue;
+                }
+                let mut at_min = true;
+                for k in 0..G {
+                    *group[k].get_mut() = out[k];
+                    at_min &= out[k] >> 16 != 0 && unpack_l(out[k]) == min;
+                }
+                *settled |= (at_min as u8) << (g % 8);
             }
-            let mut at_min = true;
-            for k in 0..G {
-                *group[k].get_mut() = out[k];
-                at_min &= out[k] >> 16 != 0 && unpack_l(out[k]) == min;
-            }
-            *settled |= (at_min as u8) << (g % 8);
         }
     }
 
