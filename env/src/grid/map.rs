@@ -135,6 +135,8 @@ pub struct OccupancyMap<const D: usize> {
     rays_per_task: usize,
     /// Scratch list of this scan's hit voxels (slot, cuboid of the `above` tracker or 0).
     hits: Vec<(u32, u32)>,
+    /// Scratch list of the drain: (group, its eight marks) of the marked, unsettled groups.
+    live: Vec<(u32, u64)>,
     /// Optional per-cuboid count of voxels above a threshold, kept up to date by `integrate`.
     above: Option<Above<D>>,
     /// One bit per group of `GROUP` slots: every voxel of the group is known and at the
@@ -183,6 +185,21 @@ const fn brick_bits(d: usize) -> usize {
     if d == 2 { 4 } else { 3 }
 }
 
+/// How many listed groups ahead the drain asks for map lines.
+const PREFETCH_AHEAD: usize = 8;
+
+/// Ask for the cache line holding `v` (a hint; nothing off x86-64).
+#[inline(always)]
+fn prefetch<T>(v: &T) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: a prefetch has no architectural effect; SSE is baseline on x86-64.
+    unsafe {
+        std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(v as *const T as *const i8)
+    };
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = v;
+}
+
 #[inline]
 fn pack(stamp: u32, l: i32) -> u32 {
     (stamp << 16) | (l as i16 as u16 as u32)
@@ -206,6 +223,7 @@ impl<const D: usize> OccupancyMap<D> {
             scans: 0,
             rays_per_task: config.rays_per_task,
             hits: Vec::new(),
+            live: Vec::new(),
             above: None,
             settled: vec![0; (slots / GROUP).div_ceil(8)],
             spec,
@@ -558,64 +576,80 @@ impl<const D: usize> OccupancyMap<D> {
     }
 
     /// Apply a miss to every marked slot this scan has not touched (the hits), and clear the
-    /// marks; only bricks marked in `bricks` are read (and cleared). Eight slots at a time without branches (the compiler vectorizes it): which of a
-    /// group's slots are marked is data, and a mispredicted branch per voxel cost more than
-    /// the update (the drain took 2× as long with one). A group holding a voxel at p ≥ 0.5
-    /// under tracking takes the exact path of `miss`; a settled group is skipped unread (its
-    /// misses change nothing; its voxels keep an older stamp, which is all the stamp needs).
-    /// The group loop is written out, not shared with `grid::drain_marks` through a closure:
-    /// that form measured 4–6 % slower end to end (8 of 9 alternated `bench env` pairs).
+    /// marks; only bricks marked in `bricks` are read (and cleared). Two passes: the first
+    /// lists, without branches, the groups of eight slots that are marked and not settled (a
+    /// settled group's misses change nothing; its voxels keep an older stamp, which is all the
+    /// stamp needs); the second updates each listed group's slots at once, also without
+    /// branches (the compiler vectorizes it). Which groups are marked or settled is data: with
+    /// a branch on each, every misprediction also held back the next group's map load, the
+    /// drain's main cost (the maps of a thread's envs do not fit its cache). A group holding a
+    /// voxel at p ≥ 0.5 under tracking takes the exact path of `miss`. The group update is
+    /// written out, not shared with `grid::drain_marks` through a closure: that form measured
+    /// 4–6 % slower end to end (8 of 9 alternated `bench env` pairs).
     fn drain_misses<const TRACK: bool>(&mut self, marks: &mut [u8], bricks: &mut [u8], epoch: u32) {
         const G: usize = GROUP;
         let (miss, min) = (self.model.miss, self.model.min);
-        let per = (1 << (brick_bits(D) * D)) / G;
+        let brick = 1 << (brick_bits(D) * D);
+        let per = brick / G;
         debug_assert_eq!(self.cells.len() % G, 0, "bricks hold a multiple of 8 slots");
+        let mut live = std::mem::take(&mut self.live);
+        let mut n = 0;
         for b in 0..bricks.len() {
             if std::mem::take(&mut bricks[b]) == 0 {
                 continue;
             }
-            // The brick's first cell, for the tracked path (computed at most once per brick).
-            let mut corner = None;
-            for g in b * per..(b + 1) * per {
-                let chunk = &mut marks[g * G..(g + 1) * G];
-                let m: [u8; G] = (&*chunk).try_into().expect("8 bytes");
-                if u64::from_le_bytes(m) == 0 {
-                    continue;
-                }
-                chunk.fill(0);
-                let settled = &mut self.settled[g / 8];
-                if *settled & (1 << (g % 8)) != 0 {
-                    continue;
-                }
-                let base = g * G;
-                let group: &mut [AtomicU32] = &mut self.cells[base..base + G];
-                // Lane masks (all ones = apply): marked, and not a hit of this scan.
-                let mut out = [0u32; G];
-                // Voxels at p ≥ 0.5 (occupied or never seen) take `miss`'s tracked path.
-                let mut occupied = 0u32;
-                for k in 0..G {
-                    let w = *group[k].get_mut();
-                    let fresh = (m[k] as u32).wrapping_neg() & (((w >> 16) != epoch) as u32).wrapping_neg();
-                    let l = unpack_l(w);
-                    occupied |= fresh & (l >= 0) as u32;
-                    let new = pack(epoch, (l + miss).max(min));
-                    out[k] = (new & fresh) | (w & !fresh);
-                }
-                if TRACK && occupied != 0 {
-                    let corner = *corner.get_or_insert_with(|| self.brick_corner(b));
-                    for k in (0..G).filter(|&k| m[k] != 0) {
-                        self.miss::<true>(base + k, || Self::unslot_in(corner, base + k), epoch);
-                    }
-                    continue;
-                }
-                let mut at_min = true;
-                for k in 0..G {
-                    *group[k].get_mut() = out[k];
-                    at_min &= out[k] >> 16 != 0 && unpack_l(out[k]) == min;
-                }
-                *settled |= (at_min as u8) << (g % 8);
+            if live.len() < n + per {
+                live.resize(n + per, (0, 0));
             }
+            let brick_marks = &mut marks[b * brick..(b + 1) * brick];
+            for (k, chunk) in brick_marks.chunks_exact(G).enumerate() {
+                let g = b * per + k;
+                let m = u64::from_le_bytes(chunk.try_into().expect("8 bytes"));
+                live[n] = (g as u32, m);
+                n += (m != 0 && self.settled[g / 8] & (1 << (g % 8)) == 0) as usize;
+            }
+            brick_marks.fill(0);
         }
+        // The brick and first cell of the last tracked group (the corner divides).
+        let mut corner = (usize::MAX, [0; D]);
+        for j in 0..n {
+            // The listed groups' map lines are mostly not in cache: ask for them ahead.
+            if let Some(&(ahead, _)) = live[..n].get(j + PREFETCH_AHEAD) {
+                prefetch(&self.cells[ahead as usize * G]);
+            }
+            let (g, m) = (live[j].0 as usize, live[j].1.to_le_bytes());
+            let base = g * G;
+            let group: &mut [AtomicU32] = &mut self.cells[base..base + G];
+            // Lane masks (all ones = apply): marked, and not a hit of this scan.
+            let mut out = [0u32; G];
+            // Voxels at p ≥ 0.5 (occupied or never seen) take `miss`'s tracked path.
+            let mut occupied = 0u32;
+            for k in 0..G {
+                let w = *group[k].get_mut();
+                let fresh = (m[k] as u32).wrapping_neg() & (((w >> 16) != epoch) as u32).wrapping_neg();
+                let l = unpack_l(w);
+                occupied |= fresh & (l >= 0) as u32;
+                let new = pack(epoch, (l + miss).max(min));
+                out[k] = (new & fresh) | (w & !fresh);
+            }
+            if TRACK && occupied != 0 {
+                let b = g / per;
+                if corner.0 != b {
+                    corner = (b, self.brick_corner(b));
+                }
+                for k in (0..G).filter(|&k| m[k] != 0) {
+                    self.miss::<true>(base + k, || Self::unslot_in(corner.1, base + k), epoch);
+                }
+                continue;
+            }
+            let mut at_min = true;
+            for k in 0..G {
+                *group[k].get_mut() = out[k];
+                at_min &= out[k] >> 16 != 0 && unpack_l(out[k]) == min;
+            }
+            self.settled[g / 8] |= (at_min as u8) << (g % 8);
+        }
+        self.live = live;
     }
 
     /// Integrate one scan taken from `origin` (OctoMap `insertPointCloud` semantics, exact
