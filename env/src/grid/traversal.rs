@@ -220,10 +220,10 @@ impl<const D: usize> Walk<D> {
                     let boundary = spec.origin[a] as f64 + next as f64 * spec.res as f64;
                     let first = (boundary - o[a] as f64) / d[a] as f64;
                     let delta = spec.res as f64 / (d[a] as f64).abs();
-                    let q = quantum(first.abs() + w.remaining[a] as f64 * delta);
+                    let (q, inv_q) = quantum(first.abs() + w.remaining[a] as f64 * delta);
                     // Truncated, not rounded: `round` is a library call on baseline x86-64.
-                    w.t_max[a] = ((first / q) as i64) as f64 * q;
-                    w.t_delta[a] = ((delta / q) as i64) as f64 * q;
+                    w.t_max[a] = ((first * inv_q) as i64) as f64 * q;
+                    w.t_delta[a] = ((delta * inv_q) as i64) as f64 * q;
                 } else {
                     w.t_max[a] = 0.0; // rounding only: step this axis first
                 }
@@ -270,11 +270,13 @@ impl<const D: usize> Walk<D> {
 
 /// The power of two q for which sums of multiples of q up to `bound` in magnitude are exact in
 /// f64 (below 2⁵³·q): the walk's t values are rounded to it, 2⁻⁵² of the largest t an axis
-/// reaches.
+/// reaches. Also 1/q (a power of two too: x·(1/q) is x/q exactly, without a division).
 #[inline]
-fn quantum(bound: f64) -> f64 {
+fn quantum(bound: f64) -> (f64, f64) {
     let e = ((2.0 * bound).to_bits() >> 52) as i64 - 1023; // 2·bound ∈ [2^e, 2^(e+1))
-    f64::from_bits(((e + 1 - 52 + 1023).max(1) as u64) << 52)
+    // q = 2^k with k = e − 51 ≥ −1022 (normal, so 1/q = 2^−k is normal too while k ≤ 1023).
+    let k = (e - 51).clamp(-1022, 1023);
+    (f64::from_bits(((k + 1023) as u64) << 52), f64::from_bits(((1023 - k) as u64) << 52))
 }
 
 #[inline]

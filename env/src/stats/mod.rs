@@ -132,10 +132,17 @@ impl<const D: usize> ViewpointStats<D> {
                         true
                     });
                 }
-                drain_marks(marks, |i| {
-                    this.stamp[i].store(epoch, Relaxed);
-                    this.observe(i, this.spec.centre(this.spec.unlinear(i)), origin);
-                });
+                // Row by row (last axis), so a cell's coordinates come without dividing.
+                let n_last = this.spec.shape[D - 1];
+                for (row, marks) in marks.chunks_exact_mut(n_last).enumerate() {
+                    let mut c = this.spec.unlinear(row * n_last);
+                    drain_marks(marks, |k| {
+                        let i = row * n_last + k;
+                        c[D - 1] = k;
+                        this.stamp[i].store(epoch, Relaxed);
+                        this.observe(i, this.spec.centre(c), origin);
+                    });
+                }
             });
             return;
         }
