@@ -230,8 +230,9 @@ impl Heatmap {
         let mut changed = 0;
         let n = (stats.spec.res / map.spec.res).round() as usize;
         let t = OccupancyMap::<D>::quantize(threshold);
-        for c in 0..self.spec.len() {
-            let [i, j] = self.spec.unlinear(c);
+        let [nx, ny] = self.spec.shape;
+        // Nested, not `unlinear` per cell: that divides, for every cell, every step.
+        for (c, (i, j)) in (0..nx).flat_map(|i| (0..ny).map(move |j| (i, j))).enumerate() {
             let cub: [usize; D] = std::array::from_fn(|a| [i, j, 0][a]);
             let si = stats.spec.linear(cub);
             let stamp = stats.last_update(si);

@@ -138,8 +138,9 @@ impl GroundView {
         self.epoch += 1;
         let (k, [fx, fy]) = (self.k, self.fine.spec.shape);
         let mut dirty = Vec::new();
-        for c in 0..self.spec.len() {
-            let [i, j] = self.spec.unlinear(c);
+        let [nx, ny] = self.spec.shape;
+        // Nested, not `unlinear` per cell: that divides, for every cell, every step.
+        for (c, (i, j)) in (0..nx).flat_map(|i| (0..ny).map(move |j| (i, j))).enumerate() {
             let sc: [usize; D] = std::array::from_fn(|a| [i, j, 0][a]);
             let changed = map.changed_in(sc).expect("the env's map tracks its cuboids");
             if changed == self.seen[c] {
