@@ -121,3 +121,27 @@ fn helicoid_occludes_vertically_and_2d_slice_matches_3d_layer() {
     }
     assert!(gt2.data.iter().any(|&v| v != 0));
 }
+
+#[test]
+fn horizontal_rays_hit_the_same_through_the_slice_as_through_the_whole_mesh() {
+    use rand::{RngExt, SeedableRng};
+    for name in ["tree-dense-1", "helicoid-sparse-1", "cross-dense-1"] {
+        // `sliced` builds its slice at the lidar height; `whole` at a height with no triangle,
+        // so its casts at the lidar height use the whole mesh.
+        let (sliced, whole) = (world(name, Some(3)), world(name, Some(3)));
+        let z = 0.42;
+        assert_eq!(whole.scene.cast([0.0, 0.0, -50.0], [1.0, 0.0, 0.0], 1.0), None);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let h = sliced.half();
+        let mut hits = 0;
+        for _ in 0..20_000 {
+            let o = [rng.random_range(-h..h), rng.random_range(-h..h), z];
+            let a: f32 = rng.random_range(0.0..std::f32::consts::TAU);
+            let d = [a.cos(), a.sin(), 0.0];
+            let (s, w) = (sliced.scene.cast(o, d, 20.0), whole.scene.cast(o, d, 20.0));
+            assert_eq!(s.map(f32::to_bits), w.map(f32::to_bits), "{name}: ray from {o:?} along {d:?}");
+            hits += s.is_some_and(|r| r < 20.0 && (o[0] + r * d[0]).abs() < h - 1e-3) as usize;
+        }
+        assert!(hits > 1000, "{name}: only {hits} rays hit an asset or the walls");
+    }
+}

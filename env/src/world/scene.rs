@@ -1,14 +1,27 @@
 //! The ray-casting scene: all assets in one parry3d `TriMesh` (its BVH does the culling), plus
 //! the ground plane and the four walls, which are the inside of an axis-aligned box and are
-//! intersected in closed form.
+//! intersected in closed form. A planar lidar's horizontal rays are cast against the triangles
+//! that reach its height only (`Scene::slice`).
 
 use super::Mesh;
 use parry3d::math::Vec3;
 use parry3d::query::{PointQuery, Ray, RayCast};
 use parry3d::shape::TriMesh;
+use std::sync::OnceLock;
+
+/// Height margin of a slice: triangles within it of the plane are kept too, so that no hit the
+/// full mesh reports (parry's tests have tolerances) can be missing from the slice.
+const SLICE_MARGIN: f32 = 1e-3;
 
 pub struct Scene {
     assets: Option<TriMesh>,
+    /// The triangles of `assets` that reach z (± `SLICE_MARGIN`), for the first height a
+    /// horizontal ray was cast at (z's bits; `None`: no triangle there). A horizontal ray can
+    /// only hit those, and the closest hit among them is the closest in the whole mesh, so a
+    /// cast against the slice returns exactly what the full mesh would, with a smaller BVH to
+    /// descend (a 2D lidar casts 360 rays per scan at one height; most of a tree's triangles
+    /// are above it).
+    slice: OnceLock<(u32, Option<TriMesh>)>,
     /// Walls at x, y = ±half; the ground at z = 0.
     half: f32,
     wall_height: f32,
@@ -20,7 +33,25 @@ impl Scene {
             let v = mesh.vertices.iter().map(|p| Vec3::from(*p)).collect();
             TriMesh::new(v, mesh.triangles.clone()).expect("asset mesh is valid")
         });
-        Scene { assets, half, wall_height }
+        Scene { assets, half, wall_height, slice: OnceLock::new() }
+    }
+
+    /// The triangles a ray from height `z` along a horizontal direction can hit: the slice at
+    /// `z` if that is the slice's height, else the whole mesh.
+    fn assets_at(&self, z: f32) -> Option<&TriMesh> {
+        let full = self.assets.as_ref()?;
+        let (zb, slice) = self.slice.get_or_init(|| {
+            let v = full.vertices();
+            let near = |t: &[u32; 3]| {
+                let zs = t.map(|i| v[i as usize].z);
+                zs.iter().any(|&w| w <= z + SLICE_MARGIN) && zs.iter().any(|&w| w >= z - SLICE_MARGIN)
+            };
+            let tris: Vec<[u32; 3]> = full.indices().iter().filter(|t| near(t)).copied().collect();
+            let mesh = (!tris.is_empty())
+                .then(|| TriMesh::new(v.to_vec(), tris).expect("a subset of a valid mesh is valid"));
+            (z.to_bits(), mesh)
+        });
+        if *zb == z.to_bits() { slice.as_ref() } else { Some(full) }
     }
 
     /// Distance along the unit direction `d` from `o` to the first surface, if within `max`.
@@ -48,7 +79,8 @@ impl Scene {
             t = tw;
             hit = true;
         }
-        if let Some(m) = &self.assets {
+        let assets = if d[2] == 0.0 { self.assets_at(o[2]) } else { self.assets.as_ref() };
+        if let Some(m) = assets {
             let ray = Ray::new(Vec3::from(o), Vec3::from(d));
             if let Some(ta) = m.cast_local_ray(&ray, t, true) {
                 return Some(ta);
