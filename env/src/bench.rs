@@ -402,6 +402,9 @@ pub struct EnvBench {
     pub episodes_ended: usize,
     /// Mean scans per env step.
     pub scans_per_step: f64,
+    /// Mean rays per scan that the 2D map walk left out as crossing settled free space only
+    /// (0 in 3D).
+    pub rays_culled_per_scan: f64,
 }
 
 pub fn bench_env(task: &str, envs: usize, steps: usize, seed: u64) -> Result<EnvBench> {
@@ -422,13 +425,17 @@ pub fn bench_env(task: &str, envs: usize, steps: usize, seed: u64) -> Result<Env
             })
             .collect()
     };
-    // Scans of each env's current episode.
-    let scans = |v: &VecEnv<AnyEnv>| -> Vec<usize> {
+    // Scans of each env's current episode, and rays its map walk left out.
+    let scans = |v: &VecEnv<AnyEnv>| -> Vec<(usize, u64)> {
         v.envs
             .iter()
             .map(|e| match e {
-                AnyEnv::D2(x) => x.ep.as_ref().map_or(0, |e| e.sim.trajectory.len()),
-                AnyEnv::D3(x) => x.ep.as_ref().map_or(0, |e| e.sim.trajectory.len()),
+                AnyEnv::D2(x) => {
+                    x.ep.as_ref().map_or((0, 0), |e| (e.sim.trajectory.len(), e.sim.map.rays_culled()))
+                }
+                AnyEnv::D3(x) => {
+                    x.ep.as_ref().map_or((0, 0), |e| (e.sim.trajectory.len(), e.sim.map.rays_culled()))
+                }
             })
             .collect()
     };
@@ -438,14 +445,17 @@ pub fn bench_env(task: &str, envs: usize, steps: usize, seed: u64) -> Result<Env
         masks = s.infos.iter().map(|i| i.action_mask).collect();
     }
     let rounds = steps.div_ceil(envs).max(1);
-    let (mut ended, mut scanned) = (0usize, 0usize);
+    let (mut ended, mut scanned, mut culled) = (0usize, 0usize, 0u64);
     let t = Instant::now();
     for _ in 0..rounds {
         let before = scans(&venv);
         let s = venv.step(&act(&masks))?;
         // A reset episode's scans are all new (its first scan belongs to the reset).
-        scanned +=
-            scans(&venv).iter().zip(&before).map(|(&a, &b)| if a >= b { a - b } else { a }).sum::<usize>();
+        for (&(a, ca), &(b, cb)) in scans(&venv).iter().zip(&before) {
+            let reset = a < b;
+            scanned += if reset { a } else { a - b };
+            culled += if reset { ca } else { ca - cb };
+        }
         ended += s.terminated.iter().zip(&s.truncated).filter(|(a, b)| **a || **b).count();
         masks = s.infos.iter().map(|i| i.action_mask).collect();
     }
@@ -459,5 +469,6 @@ pub fn bench_env(task: &str, envs: usize, steps: usize, seed: u64) -> Result<Env
         steps: n,
         episodes_ended: ended,
         scans_per_step: scanned as f64 / n as f64,
+        rays_culled_per_scan: culled as f64 / scanned.max(1) as f64,
     })
 }

@@ -225,3 +225,57 @@ fn sequential_and_parallel_walks_agree_2d() {
 fn sequential_and_parallel_walks_agree_3d() {
     sequential_and_parallel_walks_agree(GridSpec::new([0.0, -1.0, 0.0], 0.1, [19, 23, 9]), 6);
 }
+
+/// Lidar-like 2D scans (360 rays from near the centre, most of them clearing to the max range,
+/// some ending on two obstacles): the sequential walk leaves out the rays crossing settled
+/// free space only, the parallel one walks every ray; the maps stay the same, and rays were
+/// left out.
+#[test]
+fn clear_rays_left_out_change_nothing() {
+    use rand::{RngExt, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+    let spec = GridSpec::new([-12.0, -10.0], 0.1, [240, 200]);
+    let seq_cfg = MapConfig { rays_per_task: 1 << 20, ..MapConfig::default() };
+    let par_cfg = MapConfig { rays_per_task: 16, ..MapConfig::default() };
+    let (mut seq, mut par) = (OccupancyMap::<2>::new(spec, &seq_cfg), OccupancyMap::<2>::new(spec, &par_cfg));
+    seq.track_above(10, 0.8);
+    par.track_above(10, 0.8);
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+    // Two discs the rays stop at.
+    let discs = [([3.0f32, 1.0f32], 0.6f32), ([-4.0, -3.0], 1.0)];
+    for scan in 0..40 {
+        // Origins on a lattice of cell corners and centres too (exact ties in the walk).
+        let o = if scan % 3 == 0 {
+            [rng.random_range(-10..10) as f32 * 0.05, rng.random_range(-10..10) as f32 * 0.05]
+        } else {
+            [rng.random_range(-1.5..1.5), rng.random_range(-1.5..1.5)]
+        };
+        let pts: Vec<ScanPoint<2>> = (0..360)
+            .map(|k| {
+                let a = k as f32 * std::f32::consts::TAU / 360.0 + 0.01 * scan as f32;
+                let d = [a.cos(), a.sin()];
+                let mut r = 6.0f32;
+                for (c, rad) in discs {
+                    // Ray–disc intersection (nearest root).
+                    let (fx, fy) = (o[0] - c[0], o[1] - c[1]);
+                    let b = fx * d[0] + fy * d[1];
+                    let disc = b * b - (fx * fx + fy * fy - rad * rad);
+                    if disc >= 0.0 && -b - disc.sqrt() > 0.0 {
+                        r = r.min(-b - disc.sqrt());
+                    }
+                }
+                let clearing = r == 6.0;
+                ScanPoint { p: [o[0] + r * d[0], o[1] + r * d[1]], ground: clearing }
+            })
+            .collect();
+        seq.integrate(o, &pts);
+        pool.install(|| par.integrate(o, &pts));
+        for i in 0..spec.len() {
+            let c = spec.unlinear(i);
+            assert_eq!(seq.is_known_at(c), par.is_known_at(c), "scan {scan} cell {c:?}");
+            assert_eq!(seq.logodds_at(c), par.logodds_at(c), "scan {scan} cell {c:?}");
+        }
+    }
+    assert_eq!(par.rays_culled(), 0, "the parallel walk leaves nothing out");
+    assert!(seq.rays_culled() > 1000, "only {} rays left out", seq.rays_culled());
+}
