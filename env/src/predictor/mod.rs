@@ -34,8 +34,10 @@ pub struct Table {
 impl Table {
     fn bin(edges: &[f64], v: f64) -> usize {
         let bins = edges.len() - 1;
-        // First edge greater than v, minus one, clamped to the bins.
-        edges[1..bins].partition_point(|&e| e <= v)
+        // First edge greater than v, minus one, clamped to the bins: the number of inner
+        // edges ≤ v, as the edges ascend (`check`). Counted without branches (a dozen edges:
+        // cheaper than a binary search's unpredictable ones, and the same bin).
+        edges[1..bins].iter().map(|&e| (e <= v) as usize).sum()
     }
 
     /// The cell (C-order index over the bins) of a feature vector.
@@ -182,15 +184,36 @@ impl Predictor {
     /// Predicted quality in [0, 1] (1 = best) of a cuboid with statistics `s`, by the U_occ or
     /// U_empty model: 1 − AHD/(√D·RES), or 1 − L1/N.
     pub fn quality(&self, s: &CellStats, occupied: bool, max_range: f32) -> f32 {
+        self.scorer(max_range).quality(s, occupied)
+    }
+
+    /// `quality` with its constants worked out once (for scoring many cuboids).
+    pub fn scorer(&self, max_range: f32) -> Scorer<'_> {
+        Scorer { pred: self, worst_ahd: self.worst_ahd(), voxels: self.voxels() as f64, max_range }
+    }
+}
+
+/// [`Predictor::quality`] for one sensor range, its normalizers computed once.
+pub struct Scorer<'a> {
+    pred: &'a Predictor,
+    worst_ahd: f64,
+    voxels: f64,
+    max_range: f32,
+}
+
+impl Scorer<'_> {
+    /// See [`Predictor::quality`].
+    #[inline]
+    pub fn quality(&self, s: &CellStats, occupied: bool) -> f32 {
         if s.n_obs == 0 {
             return 0.0;
         }
-        let r_min = if s.r_min.is_finite() { s.r_min } else { max_range };
+        let r_min = if s.r_min.is_finite() { s.r_min } else { self.max_range };
         let x = [s.n_obs as f64, r_min as f64, s.n_omega as f64, s.sigma_theta as f64];
         let q = if occupied {
-            1.0 - self.occ.predict(&x) as f64 / self.worst_ahd()
+            1.0 - self.pred.occ.predict(&x) as f64 / self.worst_ahd
         } else {
-            1.0 - self.empty.predict(&x) as f64 / self.voxels() as f64
+            1.0 - self.pred.empty.predict(&x) as f64 / self.voxels
         };
         q.clamp(0.0, 1.0) as f32
     }
@@ -230,6 +253,7 @@ impl Heatmap {
         let mut changed = 0;
         let n = (stats.spec.res / map.spec.res).round() as usize;
         let t = OccupancyMap::<D>::quantize(threshold);
+        let scorer = pred.scorer(max_range);
         let [nx, ny] = self.spec.shape;
         // Nested, not `unlinear` per cell: that divides, for every cell, every step.
         for (c, (i, j)) in (0..nx).flat_map(|i| (0..ny).map(move |j| (i, j))).enumerate() {
@@ -245,7 +269,7 @@ impl Heatmap {
                 Some(count) => count > 0,
                 None => map.any_exceeds_in(cub.map(|v| v * n), cub.map(|v| (v + 1) * n), t),
             };
-            self.values[c] = pred.quality(&stats.get(si), occupied, max_range);
+            self.values[c] = scorer.quality(&stats.get(si), occupied);
         }
         changed
     }
