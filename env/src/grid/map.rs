@@ -288,6 +288,14 @@ impl<const D: usize> OccupancyMap<D> {
         unpack_l(self.word(c)) as f32 / LOGODDS_SCALE
     }
 
+    /// The fixed-point log-odds of a cell (`LOGODDS_SCALE` per unit), `None` if never
+    /// observed: both of `is_known_at` and `logodds_at` from one read.
+    #[inline]
+    pub fn observed_at(&self, c: [usize; D]) -> Option<i32> {
+        let w = self.word(c);
+        (w >> 16 != 0).then(|| unpack_l(w))
+    }
+
     #[inline]
     pub fn is_known_at(&self, c: [usize; D]) -> bool {
         self.word(c) >> 16 != 0
@@ -436,6 +444,9 @@ impl<const D: usize> OccupancyMap<D> {
         let t = Self::quantize(p);
         let counts: Vec<AtomicU32> = (0..spec.len())
             .map(|ci| {
+                if self.scans == 0 {
+                    return AtomicU32::new(0); // a new map: no voxel observed (an env's reset)
+                }
                 let lo = spec.unlinear(ci).map(|v| v * side);
                 let hi = lo.map(|v| v + side);
                 let mut n = 0;

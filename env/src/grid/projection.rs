@@ -128,24 +128,18 @@ pub fn ground_band<const D: usize>(map: &OccupancyMap<D>, cfg: &MapConfig) -> [u
 pub fn ground_cell<const D: usize>(map: &OccupancyMap<D>, i: usize, j: usize, band: [usize; 2]) -> Cell {
     if D == 2 {
         let c: [usize; D] = std::array::from_fn(|a| [i, j][a]);
-        if !map.is_known_at(c) {
-            return Cell::Unknown;
-        }
-        let l = map.logodds_at(c);
-        return if l > 0.0 {
-            Cell::Occupied
-        } else if l < 0.0 {
-            Cell::Free
-        } else {
-            Cell::Unknown
+        return match map.observed_at(c) {
+            Some(l) if l > 0 => Cell::Occupied,
+            Some(l) if l < 0 => Cell::Free,
+            _ => Cell::Unknown,
         };
     }
     let mut known = false;
     for k in 0..band[1] {
         let c: [usize; D] = std::array::from_fn(|a| [i, j, k][a]);
-        if map.is_known_at(c) {
+        if let Some(l) = map.observed_at(c) {
             known = true;
-            if k >= band[0] && map.logodds_at(c) > 0.0 {
+            if k >= band[0] && l > 0 {
                 return Cell::Occupied;
             }
         }
