@@ -723,30 +723,17 @@ impl<const D: usize> OccupancyMap<D> {
     }
 }
 
-/// Which rays of a 2D scan cross settled bricks only, found without walking them: for every
-/// brick that is not settled near the scan, its angular extent seen from the origin (by
-/// pseudo-angle, a monotone stand-in for the angle without trigonometry) and its distance; a
-/// ray is clear if no such brick lies in its direction within its length. Such a ray's walk
-/// would mark nothing (`traverse_skipping` skips every brick it crosses), so leaving it out
-/// changes nothing; in the 2D tasks ~45 % of the rays are clear (no return within the max
-/// range, through free space already mapped), and walking one brick at a time was most of
-/// their cost. Conservative: bricks are widened by `MARGIN` (far above the walk's own rounding,
-/// ~1e-6 m) and their pseudo-angle ranges by `SLACK`, so a ray near a brick is walked.
-struct ClearRays {
-    /// Per pseudo-angle bin, the squared distance from the origin to the nearest brick that
-    /// is not settled and covers the bin (∞: none).
-    near2: Vec<f32>,
-    /// No culling: a brick that is not settled touches the origin.
-    off: bool,
-}
+/// Which rays of a 2D scan cross settled bricks only, found without walking them: a
+/// [`Fan`](super::fan::Fan) of the bricks near the scan that are not settled; a ray is clear
+/// if none lies in its direction within its length. Such a ray's walk would mark nothing
+/// (`traverse_skipping` skips every brick it crosses), so leaving it out changes nothing; in
+/// the 2D tasks ~40 % of the rays are clear (no return within the max range, through free space
+/// already mapped), and walking them one brick at a time was most of their cost.
+struct ClearRays(super::fan::Fan);
 
 impl ClearRays {
-    const BINS: usize = 1024;
-    const MARGIN: f32 = 1e-3;
-    const SLACK: f32 = 1e-4;
-
     fn new<const D: usize>(map: &OccupancyMap<D>, origin: [f32; D], points: &[ScanPoint<D>]) -> Self {
-        let mut near2 = vec![f32::INFINITY; Self::BINS];
+        let mut fan = super::fan::Fan::new();
         let (mut lo, mut hi) = ([origin[0], origin[1]], [origin[0], origin[1]]);
         let mut reach2 = 0.0f32;
         for p in points {
@@ -763,72 +750,22 @@ impl ClearRays {
             let b = |v: f32| ((v - map.spec.origin[a]) / side).floor() as i64;
             (b(lo[a]) - 1).max(0) as usize..((b(hi[a]) + 2).max(0) as usize).min(map.bricks[a])
         };
-        let bin = |p: f32| ((p * (Self::BINS / 4) as f32) as i64).clamp(0, Self::BINS as i64 - 1) as usize;
         for bx in range(0) {
             for by in range(1) {
-                if map.brick_settled(bx * map.bricks[1] + by) {
-                    continue;
-                }
-                // The widened brick relative to the origin.
-                let x0 = map.spec.origin[0] + bx as f32 * side - origin[0] - Self::MARGIN;
-                let y0 = map.spec.origin[1] + by as f32 * side - origin[1] - Self::MARGIN;
-                let (x1, y1) = (x0 + side + 2.0 * Self::MARGIN, y0 + side + 2.0 * Self::MARGIN);
-                let dx = (x0.max(0.0) + (-x1).max(0.0)).max(0.0);
-                let dy = (y0.max(0.0) + (-y1).max(0.0)).max(0.0);
-                if dx == 0.0 && dy == 0.0 {
-                    return ClearRays { near2, off: true };
-                }
-                let d2 = dx * dx + dy * dy;
-                if d2 > reach2 {
-                    continue; // beyond every ray of the scan
-                }
-                let mut mark = |a: f32, b: f32| {
-                    for v in &mut near2[bin(a - Self::SLACK)..=bin(b + Self::SLACK)] {
-                        // Not `f32::min` (its NaN rule keeps the loop scalar): no NaN here.
-                        *v = if d2 < *v { d2 } else { *v };
-                    }
-                };
-                let corners = [[x0, y0], [x1, y0], [x0, y1], [x1, y1]];
-                if x1 > 0.0 && y0 <= 0.0 && y1 >= 0.0 {
-                    // Across the +x axis, where the pseudo-angle wraps from 4 to 0.
-                    mark(0.0, pseudo_angle(x0.max(0.0), y1));
-                    mark(pseudo_angle(x0.max(0.0), y0), 4.0);
-                } else {
-                    let pa = corners.map(|[x, y]| pseudo_angle(x, y));
-                    let (a, b) = pa.iter().fold((4.0f32, 0.0f32), |(a, b), &p| (a.min(p), b.max(p)));
-                    mark(a, b);
-                    // Slack across the wrap: a brick just above or below the +x axis.
-                    if a - Self::SLACK < 0.0 || b + Self::SLACK >= 4.0 {
-                        mark(0.0, 0.0);
-                        mark(4.0, 4.0);
-                    }
+                if !map.brick_settled(bx * map.bricks[1] + by) {
+                    let x0 = map.spec.origin[0] + bx as f32 * side - origin[0];
+                    let y0 = map.spec.origin[1] + by as f32 * side - origin[1];
+                    fan.add_box([x0, y0], [x0 + side, y0 + side], reach2);
                 }
             }
         }
-        ClearRays { near2, off: false }
+        ClearRays(fan)
     }
 
     /// Whether the ray `o → e` crosses settled bricks only.
     #[inline]
     fn clear<const D: usize>(&self, o: [f32; D], e: [f32; D]) -> bool {
         let (x, y) = (e[0] - o[0], e[1] - o[1]);
-        if self.off || (x == 0.0 && y == 0.0) {
-            return false;
-        }
-        let bin = ((pseudo_angle(x, y) * (Self::BINS / 4) as f32) as usize).min(Self::BINS - 1);
-        x * x + y * y < self.near2[bin]
-    }
-}
-
-/// A monotone stand-in for the angle of (x, y) ≠ 0 in [0, 2π): the "diamond angle" in [0, 4),
-/// 0 along +x, 1 along +y, 2 along −x, 3 along −y.
-#[inline]
-fn pseudo_angle(x: f32, y: f32) -> f32 {
-    if y >= 0.0 {
-        if x >= 0.0 { y / (x + y) } else { 1.0 - x / (y - x) }
-    } else if x < 0.0 {
-        2.0 - y / (-x - y)
-    } else {
-        3.0 + x / (x - y)
+        self.0.clear(x, y, x * x + y * y)
     }
 }

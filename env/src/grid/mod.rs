@@ -2,6 +2,7 @@
 //! traversal, the log-odds occupancy map, and the ground projection with its costmap and
 //! frontiers (SPEC §3).
 
+pub mod fan;
 mod map;
 mod projection;
 mod traversal;
