@@ -122,6 +122,8 @@ fn helicoid_occludes_vertically_and_2d_slice_matches_3d_layer() {
     assert!(gt2.data.iter().any(|&v| v != 0));
 }
 
+/// The slice (and the fan of its assets' boxes, which lets a beam pointing at no asset skip
+/// the mesh) give every horizontal ray the same hit as the whole mesh, bit for bit.
 #[test]
 fn horizontal_rays_hit_the_same_through_the_slice_as_through_the_whole_mesh() {
     use rand::{RngExt, SeedableRng};
@@ -133,15 +135,22 @@ fn horizontal_rays_hit_the_same_through_the_slice_as_through_the_whole_mesh() {
         assert_eq!(whole.scene.cast([0.0, 0.0, -50.0], [1.0, 0.0, 0.0], 1.0), None);
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
         let h = sliced.half();
-        let mut hits = 0;
-        for _ in 0..20_000 {
+        let (mut hits, mut skipped) = (0, 0);
+        for _ in 0..200 {
             let o = [rng.random_range(-h..h), rng.random_range(-h..h), z];
-            let a: f32 = rng.random_range(0.0..std::f32::consts::TAU);
-            let d = [a.cos(), a.sin(), 0.0];
-            let (s, w) = (sliced.scene.cast(o, d, 20.0), whole.scene.cast(o, d, 20.0));
-            assert_eq!(s.map(f32::to_bits), w.map(f32::to_bits), "{name}: ray from {o:?} along {d:?}");
-            hits += s.is_some_and(|r| r < 20.0 && (o[0] + r * d[0]).abs() < h - 1e-3) as usize;
+            let fan = sliced.scene.fan(o, 20.0).expect("a slice at the lidar height");
+            for _ in 0..100 {
+                let a: f32 = rng.random_range(0.0..std::f32::consts::TAU);
+                let d = [a.cos(), a.sin(), 0.0];
+                let w = whole.scene.cast(o, d, 20.0);
+                for s in [sliced.scene.cast(o, d, 20.0), sliced.scene.cast_with(Some(&fan), o, d, 20.0)] {
+                    assert_eq!(s.map(f32::to_bits), w.map(f32::to_bits), "{name}: ray from {o:?} along {d:?}");
+                }
+                hits += w.is_some_and(|r| r < 20.0 && (o[0] + r * d[0]).abs() < h - 1e-3) as usize;
+                skipped += fan.clear(d[0], d[1], 400.0) as usize;
+            }
         }
         assert!(hits > 1000, "{name}: only {hits} rays hit an asset or the walls");
+        assert!(skipped > 1000, "{name}: only {skipped} rays skipped the mesh");
     }
 }

@@ -113,13 +113,15 @@ impl Lidar {
         let cfg = &self.config;
         let origin = [truth.x, truth.y, truth.z + cfg.height];
         let (s, c) = truth.yaw.sin_cos();
+        // A planar lidar's beams skip the asset mesh where they point at no asset.
+        let fan = if cfg.planar { scene.fan(origin, cfg.max_range) } else { None };
         let cast_chunk = |(chunk, dirs): (usize, &[[f32; 3]])| {
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
             rng.set_stream(chunk as u64);
             dirs.iter()
                 .map(|d| {
                     let w = [c * d[0] - s * d[1], s * d[0] + c * d[1], d[2]];
-                    match scene.cast(origin, w, cfg.max_range) {
+                    match scene.cast_with(fan.as_ref(), origin, w, cfg.max_range) {
                         Some(r0) if r0 > cfg.min_range => cfg.range_noise.apply(r0, cfg.min_range, &mut rng),
                         Some(_) => f32::NAN,
                         None => f32::INFINITY,

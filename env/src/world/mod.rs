@@ -223,7 +223,9 @@ impl World {
                 triangles: start..world_mesh.triangles.len(),
             });
         }
-        let scene = Scene::new(&world_mesh, config.size / 2.0 - config.wall_inset, config.wall_height);
+        let parts = assets.iter().map(|a| a.triangles.clone()).collect();
+        let scene =
+            Scene::with_parts(&world_mesh, parts, config.size / 2.0 - config.wall_inset, config.wall_height);
         Ok(World { config: config.clone(), seed, assets, mesh: world_mesh, scene })
     }
 

@@ -1,9 +1,11 @@
 //! The ray-casting scene: all assets in one parry3d `TriMesh` (its BVH does the culling), plus
 //! the ground plane and the four walls, which are the inside of an axis-aligned box and are
 //! intersected in closed form. A planar lidar's horizontal rays are cast against the triangles
-//! that reach its height only (`Scene::slice`).
+//! that reach its height only (`Scene::slice`), and only for beams pointing at an asset
+//! (`Scene::fan`).
 
 use super::Mesh;
+use crate::grid::fan::Fan;
 use parry3d::math::Vec3;
 use parry3d::query::{PointQuery, Ray, RayCast};
 use parry3d::shape::TriMesh;
@@ -21,42 +23,105 @@ pub struct Scene {
     /// cast against the slice returns exactly what the full mesh would, with a smaller BVH to
     /// descend (a 2D lidar casts 360 rays per scan at one height; most of a tree's triangles
     /// are above it).
-    slice: OnceLock<(u32, Option<TriMesh>)>,
+    slice: OnceLock<Slice>,
+    /// Triangle ranges of the assets (one per asset; the slice keeps a box per asset).
+    parts: Vec<std::ops::Range<usize>>,
     /// Walls at x, y = ±half; the ground at z = 0.
     half: f32,
     wall_height: f32,
 }
 
+/// The triangles of the asset mesh that reach one height (see `Scene::slice`).
+struct Slice {
+    /// The height's bits.
+    z: u32,
+    /// `None`: no triangle there.
+    mesh: Option<TriMesh>,
+    /// Per asset with triangles in the slice, the xy bounding box of those triangles.
+    boxes: Vec<([f32; 2], [f32; 2])>,
+}
+
 impl Scene {
+    /// A scene whose assets are all of `mesh` (one part).
     pub fn new(mesh: &Mesh, half: f32, wall_height: f32) -> Self {
+        Self::with_parts(mesh, vec![0..mesh.triangles.len()], half, wall_height)
+    }
+
+    /// A scene whose assets are the triangle ranges `parts` of `mesh` (a world's assets).
+    pub fn with_parts(mesh: &Mesh, parts: Vec<std::ops::Range<usize>>, half: f32, wall_height: f32) -> Self {
         let assets = (!mesh.triangles.is_empty()).then(|| {
             let v = mesh.vertices.iter().map(|p| Vec3::from(*p)).collect();
             TriMesh::new(v, mesh.triangles.clone()).expect("asset mesh is valid")
         });
-        Scene { assets, half, wall_height, slice: OnceLock::new() }
+        Scene { assets, half, wall_height, slice: OnceLock::new(), parts }
+    }
+
+    /// The slice, built at `z` on the first call.
+    fn slice(&self, full: &TriMesh, z: f32) -> &Slice {
+        self.slice.get_or_init(|| {
+            let v = full.vertices();
+            let near = |t: &[u32; 3]| {
+                let zs = t.map(|i| v[i as usize].z);
+                zs.iter().any(|&w| w <= z + SLICE_MARGIN) && zs.iter().any(|&w| w >= z - SLICE_MARGIN)
+            };
+            let all = full.indices();
+            let mut tris = Vec::new();
+            let mut boxes = Vec::new();
+            for part in &self.parts {
+                let (mut lo, mut hi) = ([f32::INFINITY; 2], [f32::NEG_INFINITY; 2]);
+                let before = tris.len();
+                for t in all[part.clone()].iter().filter(|t| near(t)) {
+                    tris.push(*t);
+                    for &i in t {
+                        for a in 0..2 {
+                            lo[a] = lo[a].min(v[i as usize][a]);
+                            hi[a] = hi[a].max(v[i as usize][a]);
+                        }
+                    }
+                }
+                if tris.len() > before {
+                    boxes.push((lo, hi));
+                }
+            }
+            let mesh = (!tris.is_empty())
+                .then(|| TriMesh::new(v.to_vec(), tris).expect("a subset of a valid mesh is valid"));
+            Slice { z: z.to_bits(), mesh, boxes }
+        })
     }
 
     /// The triangles a ray from height `z` along a horizontal direction can hit: the slice at
     /// `z` if that is the slice's height, else the whole mesh.
     fn assets_at(&self, z: f32) -> Option<&TriMesh> {
         let full = self.assets.as_ref()?;
-        let (zb, slice) = self.slice.get_or_init(|| {
-            let v = full.vertices();
-            let near = |t: &[u32; 3]| {
-                let zs = t.map(|i| v[i as usize].z);
-                zs.iter().any(|&w| w <= z + SLICE_MARGIN) && zs.iter().any(|&w| w >= z - SLICE_MARGIN)
-            };
-            let tris: Vec<[u32; 3]> = full.indices().iter().filter(|t| near(t)).copied().collect();
-            let mesh = (!tris.is_empty())
-                .then(|| TriMesh::new(v.to_vec(), tris).expect("a subset of a valid mesh is valid"));
-            (z.to_bits(), mesh)
-        });
-        if *zb == z.to_bits() { slice.as_ref() } else { Some(full) }
+        let slice = self.slice(full, z);
+        if slice.z == z.to_bits() { slice.mesh.as_ref() } else { Some(full) }
+    }
+
+    /// For horizontal rays from `o` of length up to `max`: the directions in which an asset of
+    /// the slice at `o`'s height lies within `max` (`None`: no such slice, nothing to skip).
+    /// For `cast_with` from the same origin: a beam pointing at no asset skips the mesh.
+    pub fn fan(&self, o: [f32; 3], max: f32) -> Option<Fan> {
+        let slice = self.slice(self.assets.as_ref()?, o[2]);
+        if slice.z != o[2].to_bits() {
+            return None;
+        }
+        let mut fan = Fan::new();
+        for (lo, hi) in &slice.boxes {
+            fan.add_box([lo[0] - o[0], lo[1] - o[1]], [hi[0] - o[0], hi[1] - o[1]], max * max);
+        }
+        Some(fan)
     }
 
     /// Distance along the unit direction `d` from `o` to the first surface, if within `max`.
     #[inline]
     pub fn cast(&self, o: [f32; 3], d: [f32; 3], max: f32) -> Option<f32> {
+        self.cast_with(None, o, d, max)
+    }
+
+    /// `cast`, with `fan` = `self.fan(o, max')` for this `o` and some `max'` ≥ `max` (or
+    /// `None`): the same result, the asset mesh skipped where the fan shows no asset.
+    #[inline]
+    pub fn cast_with(&self, fan: Option<&Fan>, o: [f32; 3], d: [f32; 3], max: f32) -> Option<f32> {
         let mut t = max;
         let mut hit = false;
         if d[2] < 0.0 {
@@ -79,7 +144,13 @@ impl Scene {
             t = tw;
             hit = true;
         }
-        let assets = if d[2] == 0.0 { self.assets_at(o[2]) } else { self.assets.as_ref() };
+        let assets = if d[2] != 0.0 {
+            self.assets.as_ref()
+        } else if fan.is_some_and(|f| f.clear(d[0], d[1], max * max)) {
+            None
+        } else {
+            self.assets_at(o[2])
+        };
         if let Some(m) = assets {
             let ray = Ray::new(Vec3::from(o), Vec3::from(d));
             if let Some(ta) = m.cast_local_ray(&ray, t, true) {
