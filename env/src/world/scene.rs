@@ -11,21 +11,30 @@ use parry3d::query::{PointQuery, Ray, RayCast};
 use parry3d::shape::TriMesh;
 use std::sync::OnceLock;
 
-/// Height margin of a slice: triangles within it of the plane are kept too, so that no hit the
-/// full mesh reports (parry's tests have tolerances) can be missing from the slice.
+/// Height margin of a slice or band: triangles within it of the heights are kept too, so that
+/// no hit or contact the full mesh reports (parry's tests have tolerances) can be missing.
 const SLICE_MARGIN: f32 = 1e-3;
 
+/// The scene's meshes are built when first needed: a 2D task casts horizontal rays at one
+/// height and tests the robot's body in a band of heights, so its episodes never need the BVH
+/// of the whole mesh (most of a tree's triangles are above the band), whose build was most of
+/// a reset.
 pub struct Scene {
-    assets: Option<TriMesh>,
-    /// The triangles of `assets` that reach z (± `SLICE_MARGIN`), for the first height a
-    /// horizontal ray was cast at (z's bits; `None`: no triangle there). A horizontal ray can
-    /// only hit those, and the closest hit among them is the closest in the whole mesh, so a
-    /// cast against the slice returns exactly what the full mesh would, with a smaller BVH to
-    /// descend (a 2D lidar casts 360 rays per scan at one height; most of a tree's triangles
-    /// are above it).
-    slice: OnceLock<Slice>,
+    vertices: Vec<Vec3>,
+    triangles: Vec<[u32; 3]>,
     /// Triangle ranges of the assets (one per asset; the slice keeps a box per asset).
     parts: Vec<std::ops::Range<usize>>,
+    /// All assets in one mesh (`None`: no triangle).
+    full: OnceLock<Option<TriMesh>>,
+    /// The triangles that reach z (± `SLICE_MARGIN`), for the first height a horizontal ray
+    /// was cast at. A horizontal ray can only hit those, and the closest hit among them is the
+    /// closest in the whole mesh, so a cast against the slice returns exactly what the full
+    /// mesh would, with a smaller BVH to descend (a 2D lidar casts 360 rays per scan at one
+    /// height).
+    slice: OnceLock<Slice>,
+    /// The triangles within the heights [lo, hi] (bits) of the first `clear_of` (its test
+    /// heights ± the radius): only those can lie within the radius of a tested point.
+    band: OnceLock<(u32, u32, Option<TriMesh>)>,
     /// Walls at x, y = ±half; the ground at z = 0.
     half: f32,
     wall_height: f32,
@@ -49,59 +58,69 @@ impl Scene {
 
     /// A scene whose assets are the triangle ranges `parts` of `mesh` (a world's assets).
     pub fn with_parts(mesh: &Mesh, parts: Vec<std::ops::Range<usize>>, half: f32, wall_height: f32) -> Self {
-        let assets = (!mesh.triangles.is_empty()).then(|| {
-            let v = mesh.vertices.iter().map(|p| Vec3::from(*p)).collect();
-            TriMesh::new(v, mesh.triangles.clone()).expect("asset mesh is valid")
-        });
-        Scene { assets, half, wall_height, slice: OnceLock::new(), parts }
+        Scene {
+            vertices: mesh.vertices.iter().map(|p| Vec3::from(*p)).collect(),
+            triangles: mesh.triangles.clone(),
+            parts,
+            full: OnceLock::new(),
+            slice: OnceLock::new(),
+            band: OnceLock::new(),
+            half,
+            wall_height,
+        }
+    }
+
+    /// A mesh of some of the triangles (`None` if none).
+    fn mesh_of(&self, tris: Vec<[u32; 3]>) -> Option<TriMesh> {
+        (!tris.is_empty()).then(|| TriMesh::new(self.vertices.clone(), tris).expect("asset mesh is valid"))
+    }
+
+    fn full(&self) -> Option<&TriMesh> {
+        self.full.get_or_init(|| self.mesh_of(self.triangles.clone())).as_ref()
+    }
+
+    /// Whether triangle `t` reaches into the heights [lo, hi] (± `SLICE_MARGIN`).
+    fn spans(&self, t: &[u32; 3], lo: f32, hi: f32) -> bool {
+        let zs = t.map(|i| self.vertices[i as usize].z);
+        zs.iter().any(|&w| w <= hi + SLICE_MARGIN) && zs.iter().any(|&w| w >= lo - SLICE_MARGIN)
     }
 
     /// The slice, built at `z` on the first call.
-    fn slice(&self, full: &TriMesh, z: f32) -> &Slice {
+    fn slice(&self, z: f32) -> &Slice {
         self.slice.get_or_init(|| {
-            let v = full.vertices();
-            let near = |t: &[u32; 3]| {
-                let zs = t.map(|i| v[i as usize].z);
-                zs.iter().any(|&w| w <= z + SLICE_MARGIN) && zs.iter().any(|&w| w >= z - SLICE_MARGIN)
-            };
-            let all = full.indices();
             let mut tris = Vec::new();
             let mut boxes = Vec::new();
             for part in &self.parts {
                 let (mut lo, mut hi) = ([f32::INFINITY; 2], [f32::NEG_INFINITY; 2]);
                 let before = tris.len();
-                for t in all[part.clone()].iter().filter(|t| near(t)) {
+                for t in self.triangles[part.clone()].iter().filter(|t| self.spans(t, z, z)) {
                     tris.push(*t);
                     for &i in t {
-                        for a in 0..2 {
-                            lo[a] = lo[a].min(v[i as usize][a]);
-                            hi[a] = hi[a].max(v[i as usize][a]);
-                        }
+                        let v = self.vertices[i as usize];
+                        lo = [lo[0].min(v.x), lo[1].min(v.y)];
+                        hi = [hi[0].max(v.x), hi[1].max(v.y)];
                     }
                 }
                 if tris.len() > before {
                     boxes.push((lo, hi));
                 }
             }
-            let mesh = (!tris.is_empty())
-                .then(|| TriMesh::new(v.to_vec(), tris).expect("a subset of a valid mesh is valid"));
-            Slice { z: z.to_bits(), mesh, boxes }
+            Slice { z: z.to_bits(), mesh: self.mesh_of(tris), boxes }
         })
     }
 
     /// The triangles a ray from height `z` along a horizontal direction can hit: the slice at
     /// `z` if that is the slice's height, else the whole mesh.
     fn assets_at(&self, z: f32) -> Option<&TriMesh> {
-        let full = self.assets.as_ref()?;
-        let slice = self.slice(full, z);
-        if slice.z == z.to_bits() { slice.mesh.as_ref() } else { Some(full) }
+        let slice = self.slice(z);
+        if slice.z == z.to_bits() { slice.mesh.as_ref() } else { self.full() }
     }
 
     /// For horizontal rays from `o` of length up to `max`: the directions in which an asset of
     /// the slice at `o`'s height lies within `max` (`None`: no such slice, nothing to skip).
     /// For `cast_with` from the same origin: a beam pointing at no asset skips the mesh.
     pub fn fan(&self, o: [f32; 3], max: f32) -> Option<Fan> {
-        let slice = self.slice(self.assets.as_ref()?, o[2]);
+        let slice = self.slice(o[2]);
         if slice.z != o[2].to_bits() {
             return None;
         }
@@ -145,7 +164,7 @@ impl Scene {
             hit = true;
         }
         let assets = if d[2] != 0.0 {
-            self.assets.as_ref()
+            self.full()
         } else if fan.is_some_and(|f| f.clear(d[0], d[1], max * max)) {
             None
         } else {
@@ -166,7 +185,14 @@ impl Scene {
         if p[0].abs() > self.half - radius || p[1].abs() > self.half - radius {
             return false;
         }
-        match &self.assets {
+        let lo = zs.iter().fold(f32::INFINITY, |a, &z| a.min(z)) - radius;
+        let hi = zs.iter().fold(f32::NEG_INFINITY, |a, &z| a.max(z)) + radius;
+        let (blo, bhi, band) = self.band.get_or_init(|| {
+            let tris = self.triangles.iter().filter(|t| self.spans(t, lo, hi)).copied().collect();
+            (lo.to_bits(), hi.to_bits(), self.mesh_of(tris))
+        });
+        let mesh = if (*blo, *bhi) == (lo.to_bits(), hi.to_bits()) { band.as_ref() } else { self.full() };
+        match mesh {
             None => true,
             Some(m) => zs.iter().all(|&z| {
                 m.project_local_point_with_max_dist(Vec3::new(p[0], p[1], z), false, radius).is_none()
