@@ -560,7 +560,9 @@ impl<const D: usize> OccupancyMap<D> {
                 let settled = |b: usize| self.brick_settled(b);
                 let clear = (D == 2).then(|| ClearRays::new(self, origin, points));
                 for pt in points {
-                    if clear.as_ref().is_some_and(|c| c.clear(origin, pt.p)) {
+                    // Only misses-only rays are tested: a return ends on a surface, in a
+                    // brick that is not settled (walking it anyway is always exact).
+                    if pt.ground && clear.as_ref().is_some_and(|c| c.clear(origin, pt.p)) {
                         culled += 1;
                         continue;
                     }
