@@ -144,7 +144,11 @@ fn horizontal_rays_hit_the_same_through_the_slice_as_through_the_whole_mesh() {
                 let d = [a.cos(), a.sin(), 0.0];
                 let w = whole.scene.cast(o, d, 20.0);
                 for s in [sliced.scene.cast(o, d, 20.0), sliced.scene.cast_with(Some(&fan), o, d, 20.0)] {
-                    assert_eq!(s.map(f32::to_bits), w.map(f32::to_bits), "{name}: ray from {o:?} along {d:?}");
+                    assert_eq!(
+                        s.map(f32::to_bits),
+                        w.map(f32::to_bits),
+                        "{name}: ray from {o:?} along {d:?}"
+                    );
                 }
                 hits += w.is_some_and(|r| r < 20.0 && (o[0] + r * d[0]).abs() < h - 1e-3) as usize;
                 skipped += fan.clear(d[0], d[1], 400.0) as usize;

@@ -37,7 +37,15 @@ impl Fan {
         let (x1, y1) = (hi[0] + Self::MARGIN, hi[1] + Self::MARGIN);
         // Distances to the box per axis (0 inside its range). Plain compares, not
         // `f32::max` (its NaN rule costs extra instructions): no NaN here.
-        let gap = |a0: f32, a1: f32| if a0 > 0.0 { a0 } else if a1 < 0.0 { -a1 } else { 0.0 };
+        let gap = |a0: f32, a1: f32| {
+            if a0 > 0.0 {
+                a0
+            } else if a1 < 0.0 {
+                -a1
+            } else {
+                0.0
+            }
+        };
         let (dx, dy) = (gap(x0, x1), gap(y0, y1));
         if dx == 0.0 && dy == 0.0 {
             self.all = true;
@@ -61,8 +69,9 @@ impl Fan {
         } else {
             // A convex set off the wrap: its angles span those of its corners.
             let pa = [[x0, y0], [x1, y0], [x0, y1], [x1, y1]].map(|[x, y]| pseudo_angle(x, y));
-            let (a, b) =
-                pa.iter().fold((4.0f32, 0.0f32), |(a, b), &p| (if p < a { p } else { a }, if p > b { p } else { b }));
+            let (a, b) = pa
+                .iter()
+                .fold((4.0f32, 0.0f32), |(a, b), &p| (if p < a { p } else { a }, if p > b { p } else { b }));
             mark(a, b);
             // Slack across the wrap: a box just above or below the +x axis.
             if a - Self::SLACK < 0.0 || b + Self::SLACK >= 4.0 {

@@ -53,7 +53,7 @@ struct Slice {
 impl Scene {
     /// A scene whose assets are all of `mesh` (one part).
     pub fn new(mesh: &Mesh, half: f32, wall_height: f32) -> Self {
-        Self::with_parts(mesh, vec![0..mesh.triangles.len()], half, wall_height)
+        Self::with_parts(mesh, std::iter::once(0..mesh.triangles.len()).collect(), half, wall_height)
     }
 
     /// A scene whose assets are the triangle ranges `parts` of `mesh` (a world's assets).
