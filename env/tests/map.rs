@@ -170,6 +170,29 @@ fn tracked_counts_above_a_threshold_stay_exact() {
     assert_eq!(m.above_in([0, 0, 0], 4, 0.8), None, "another threshold is not tracked");
 }
 
+/// Two maps tracking cuboids of `side` voxels above `p` hold the same voxels, counts and change
+/// stamps.
+fn assert_same_maps<const D: usize>(
+    seq: &OccupancyMap<D>,
+    par: &OccupancyMap<D>,
+    side: usize,
+    p: f32,
+    scan: usize,
+) {
+    let spec = seq.spec;
+    for i in 0..spec.len() {
+        let c = spec.unlinear(i);
+        assert_eq!(seq.is_known_at(c), par.is_known_at(c), "scan {scan} cell {c:?}");
+        assert_eq!(seq.logodds_at(c), par.logodds_at(c), "scan {scan} cell {c:?}");
+    }
+    let cuboids = GridSpec::new(spec.origin, spec.res * side as f32, spec.shape.map(|n| n.div_ceil(side)));
+    for i in 0..cuboids.len() {
+        let q = cuboids.unlinear(i);
+        assert_eq!(seq.above_in(q, side, p), par.above_in(q, side, p), "scan {scan} cuboid {q:?}");
+        assert_eq!(seq.changed_in(q), par.changed_in(q), "scan {scan} cuboid {q:?}");
+    }
+}
+
 /// Random scans (hits, ground returns, rays leaving the grid) into two maps, one walking every
 /// scan sequentially through the scratch marks, the other in parallel chunks: the same map,
 /// counts and change stamps after every scan.
@@ -183,7 +206,6 @@ fn sequential_and_parallel_walks_agree<const D: usize>(spec: GridSpec<D>, seed: 
     par.track_above(4, 0.6);
     let hi = spec.max_corner();
     let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
-    let cuboids = GridSpec::new(spec.origin, spec.res * 4.0, spec.shape.map(|n| n.div_ceil(4)));
     for scan in 0..40 {
         let o: [f32; D] = std::array::from_fn(|a| rng.random_range(spec.origin[a]..hi[a]));
         // Endpoints up to 30 % beyond the grid on each side; a small spot gets many hits.
@@ -202,16 +224,7 @@ fn sequential_and_parallel_walks_agree<const D: usize>(spec: GridSpec<D>, seed: 
             .collect();
         seq.integrate(o, &pts);
         pool.install(|| par.integrate(o, &pts));
-        for i in 0..spec.len() {
-            let c = spec.unlinear(i);
-            assert_eq!(seq.is_known_at(c), par.is_known_at(c), "scan {scan} cell {c:?}");
-            assert_eq!(seq.logodds_at(c), par.logodds_at(c), "scan {scan} cell {c:?}");
-        }
-        for i in 0..cuboids.len() {
-            let q = cuboids.unlinear(i);
-            assert_eq!(seq.above_in(q, 4, 0.6), par.above_in(q, 4, 0.6), "scan {scan} cuboid {q:?}");
-            assert_eq!(seq.changed_in(q), par.changed_in(q), "scan {scan} cuboid {q:?}");
-        }
+        assert_same_maps(&seq, &par, 4, 0.6, scan);
     }
     assert!(seq.known_count() > spec.len() / 4, "the scans reached the grid");
 }
@@ -228,8 +241,8 @@ fn sequential_and_parallel_walks_agree_3d() {
 
 /// Lidar-like 2D scans (360 rays from near the centre, most of them clearing to the max range,
 /// some ending on two obstacles): the sequential walk leaves out the rays crossing settled
-/// free space only, the parallel one walks every ray; the maps stay the same, and rays were
-/// left out.
+/// free space only, the parallel one walks every ray; the maps, tracked counts and change
+/// stamps stay the same, and rays were left out.
 #[test]
 fn clear_rays_left_out_change_nothing() {
     use rand::{RngExt, SeedableRng};
@@ -270,11 +283,7 @@ fn clear_rays_left_out_change_nothing() {
             .collect();
         seq.integrate(o, &pts);
         pool.install(|| par.integrate(o, &pts));
-        for i in 0..spec.len() {
-            let c = spec.unlinear(i);
-            assert_eq!(seq.is_known_at(c), par.is_known_at(c), "scan {scan} cell {c:?}");
-            assert_eq!(seq.logodds_at(c), par.logodds_at(c), "scan {scan} cell {c:?}");
-        }
+        assert_same_maps(&seq, &par, 10, 0.8, scan);
     }
     assert_eq!(par.rays_culled(), 0, "the parallel walk leaves nothing out");
     assert!(seq.rays_culled() > 1000, "only {} rays left out", seq.rays_culled());
