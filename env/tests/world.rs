@@ -158,3 +158,26 @@ fn horizontal_rays_hit_the_same_through_the_slice_as_through_the_whole_mesh() {
         assert!(skipped > 1000, "{name}: only {skipped} rays skipped the mesh");
     }
 }
+
+/// The robot's body tested against the band of heights it can touch gives the same answer as
+/// against the whole mesh.
+#[test]
+fn body_clearance_is_the_same_through_the_band_as_through_the_whole_mesh() {
+    use rand::{RngExt, SeedableRng};
+    let zs = [0.15, 0.45, 0.75];
+    for name in ["tree-dense-1", "helicoid-dense-1"] {
+        // `banded` builds its band for `zs`; `whole` for other heights, so `zs` use the whole mesh.
+        let (banded, whole) = (world(name, Some(4)), world(name, Some(4)));
+        whole.scene.clear_of([0.0, 0.0], 0.4, &[5.0]);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        let h = banded.half();
+        let mut blocked = 0;
+        for _ in 0..20_000 {
+            let p = [rng.random_range(-h..h), rng.random_range(-h..h)];
+            let b = banded.scene.clear_of(p, 0.4, &zs);
+            assert_eq!(b, whole.scene.clear_of(p, 0.4, &zs), "{name}: robot at {p:?}");
+            blocked += !b as usize;
+        }
+        assert!(blocked > 500, "{name}: only {blocked} positions blocked");
+    }
+}

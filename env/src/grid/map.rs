@@ -558,7 +558,8 @@ impl<const D: usize> OccupancyMap<D> {
                 // The voxels' marks, then one per brick: the drain visits marked bricks only.
                 let (marks, bricks) = scratch.split_at_mut(slots);
                 let settled = |b: usize| self.brick_settled(b);
-                let clear = (D == 2).then(|| ClearRays::new(self, origin, points));
+                let clear =
+                    (D == 2 && points.iter().any(|p| p.ground)).then(|| ClearRays::new(self, origin, points));
                 for pt in points {
                     // Only misses-only rays are tested: a return ends on a surface, in a
                     // brick that is not settled (walking it anyway is always exact).
