@@ -17,7 +17,7 @@ impl Fan {
     const BINS: usize = 1024;
     /// Widening of every box, metres: far above the rounding of anything tested against it
     /// (~1e-6 m at 30 m in f32).
-    pub const MARGIN: f32 = 1e-3;
+    const MARGIN: f32 = 1e-3;
     /// Widening of every box's range of pseudo-angles (their f32 rounding is ~1e-7).
     const SLACK: f32 = 1e-4;
 

@@ -17,8 +17,8 @@ const SLICE_MARGIN: f32 = 1e-3;
 
 /// The scene's meshes are built when first needed: a 2D task casts horizontal rays at one
 /// height and tests the robot's body in a band of heights, so its episodes never need the BVH
-/// of the whole mesh (most of a tree's triangles are above the band), whose build was most of
-/// a reset.
+/// of the whole mesh (most of a tree's triangles are above the band), whose build was ~3 % of
+/// a 2D step (about half of what resets cost).
 pub struct Scene {
     vertices: Vec<Vec3>,
     triangles: Vec<[u32; 3]>,
