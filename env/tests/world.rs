@@ -42,7 +42,7 @@ fn placement_rules_hold_and_the_seed_reproduces() {
             }
         }
         let again = world(name, None);
-        assert_eq!(again.mesh.vertices, w.mesh.vertices);
+        assert_eq!(again.mesh().vertices, w.mesh().vertices);
         let other = world(name, Some(99));
         assert_ne!(other.assets[0].placement, w.assets[0].placement);
     }

@@ -187,11 +187,16 @@ pub struct World {
     pub config: WorldConfig,
     pub seed: u64,
     pub assets: Vec<Asset>,
-    pub mesh: Mesh,
+    /// Ray casting; it owns the merged mesh (`mesh`).
     pub scene: Scene,
 }
 
 impl World {
+    /// The assets' merged mesh.
+    pub fn mesh(&self) -> &Mesh {
+        self.scene.mesh()
+    }
+
     /// Build the world of `config`, placement drawn with `seed` (default: its distribution).
     pub fn build(config: &WorldConfig, seed: Option<u64>) -> Result<World> {
         let seed = seed.unwrap_or(config.distribution);
@@ -225,8 +230,8 @@ impl World {
         }
         let parts = assets.iter().map(|a| a.triangles.clone()).collect();
         let scene =
-            Scene::with_parts(&world_mesh, parts, config.size / 2.0 - config.wall_inset, config.wall_height);
-        Ok(World { config: config.clone(), seed, assets, mesh: world_mesh, scene })
+            Scene::with_parts(world_mesh, parts, config.size / 2.0 - config.wall_inset, config.wall_height);
+        Ok(World { config: config.clone(), seed, assets, scene })
     }
 
     /// Half side of the window.
@@ -246,8 +251,8 @@ impl World {
     /// both sides of a boundary, so no surface can fall between two voxels; a face lying
     /// exactly on a boundary (only axis-aligned assets, e.g. the `-single` worlds) marks both.
     pub fn ground_truth(&self, spec: &GridSpec<3>) -> Grid<u8, 3> {
-        let tris = &self.mesh.triangles;
-        let verts = &self.mesh.vertices;
+        let tris = &self.mesh().triangles;
+        let verts = &self.mesh().vertices;
         let marked: Vec<Vec<u32>> = tris
             .par_chunks(1024)
             .map(|chunk| {

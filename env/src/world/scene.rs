@@ -20,8 +20,8 @@ const SLICE_MARGIN: f32 = 1e-3;
 /// of the whole mesh (most of a tree's triangles are above the band), whose build was ~3 % of
 /// a 2D step (about half of what resets cost).
 pub struct Scene {
-    vertices: Vec<Vec3>,
-    triangles: Vec<[u32; 3]>,
+    /// The world's asset mesh (the scene owns it; `World::mesh` lends it).
+    mesh: Mesh,
     /// Triangle ranges of the assets (one per asset; the slice keeps a box per asset).
     parts: Vec<std::ops::Range<usize>>,
     /// All assets in one mesh (`None`: no triangle).
@@ -53,14 +53,13 @@ struct Slice {
 impl Scene {
     /// A scene whose assets are all of `mesh` (one part).
     pub fn new(mesh: &Mesh, half: f32, wall_height: f32) -> Self {
-        Self::with_parts(mesh, std::iter::once(0..mesh.triangles.len()).collect(), half, wall_height)
+        Self::with_parts(mesh.clone(), std::iter::once(0..mesh.triangles.len()).collect(), half, wall_height)
     }
 
     /// A scene whose assets are the triangle ranges `parts` of `mesh` (a world's assets).
-    pub fn with_parts(mesh: &Mesh, parts: Vec<std::ops::Range<usize>>, half: f32, wall_height: f32) -> Self {
+    pub fn with_parts(mesh: Mesh, parts: Vec<std::ops::Range<usize>>, half: f32, wall_height: f32) -> Self {
         Scene {
-            vertices: mesh.vertices.iter().map(|p| Vec3::from(*p)).collect(),
-            triangles: mesh.triangles.clone(),
+            mesh,
             parts,
             full: OnceLock::new(),
             slice: OnceLock::new(),
@@ -70,18 +69,24 @@ impl Scene {
         }
     }
 
+    /// The asset mesh.
+    pub fn mesh(&self) -> &Mesh {
+        &self.mesh
+    }
+
     /// A mesh of some of the triangles (`None` if none).
     fn mesh_of(&self, tris: Vec<[u32; 3]>) -> Option<TriMesh> {
-        (!tris.is_empty()).then(|| TriMesh::new(self.vertices.clone(), tris).expect("asset mesh is valid"))
+        let v = || self.mesh.vertices.iter().map(|p| Vec3::from(*p)).collect();
+        (!tris.is_empty()).then(|| TriMesh::new(v(), tris).expect("asset mesh is valid"))
     }
 
     fn full(&self) -> Option<&TriMesh> {
-        self.full.get_or_init(|| self.mesh_of(self.triangles.clone())).as_ref()
+        self.full.get_or_init(|| self.mesh_of(self.mesh.triangles.clone())).as_ref()
     }
 
     /// Whether triangle `t` reaches into the heights [lo, hi] (± `SLICE_MARGIN`).
     fn spans(&self, t: &[u32; 3], lo: f32, hi: f32) -> bool {
-        let zs = t.map(|i| self.vertices[i as usize].z);
+        let zs = t.map(|i| self.mesh.vertices[i as usize][2]);
         zs.iter().any(|&w| w <= hi + SLICE_MARGIN) && zs.iter().any(|&w| w >= lo - SLICE_MARGIN)
     }
 
@@ -93,12 +98,12 @@ impl Scene {
             for part in &self.parts {
                 let (mut lo, mut hi) = ([f32::INFINITY; 2], [f32::NEG_INFINITY; 2]);
                 let before = tris.len();
-                for t in self.triangles[part.clone()].iter().filter(|t| self.spans(t, z, z)) {
+                for t in self.mesh.triangles[part.clone()].iter().filter(|t| self.spans(t, z, z)) {
                     tris.push(*t);
                     for &i in t {
-                        let v = self.vertices[i as usize];
-                        lo = [lo[0].min(v.x), lo[1].min(v.y)];
-                        hi = [hi[0].max(v.x), hi[1].max(v.y)];
+                        let v = self.mesh.vertices[i as usize];
+                        lo = [lo[0].min(v[0]), lo[1].min(v[1])];
+                        hi = [hi[0].max(v[0]), hi[1].max(v[1])];
                     }
                 }
                 if tris.len() > before {
@@ -188,7 +193,7 @@ impl Scene {
         let lo = zs.iter().fold(f32::INFINITY, |a, &z| a.min(z)) - radius;
         let hi = zs.iter().fold(f32::NEG_INFINITY, |a, &z| a.max(z)) + radius;
         let (blo, bhi, band) = self.band.get_or_init(|| {
-            let tris = self.triangles.iter().filter(|t| self.spans(t, lo, hi)).copied().collect();
+            let tris = self.mesh.triangles.iter().filter(|t| self.spans(t, lo, hi)).copied().collect();
             (lo.to_bits(), hi.to_bits(), self.mesh_of(tris))
         });
         let mesh = if (*blo, *bhi) == (lo.to_bits(), hi.to_bits()) { band.as_ref() } else { self.full() };
