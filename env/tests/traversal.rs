@@ -166,7 +166,7 @@ fn near_edge_crossing_follows_the_geometry() {
 fn check_skipping<const D: usize>(spec: GridSpec<D>, lattice: bool, n: usize, seed: u64) {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let size = spec.shape[0] as f32 * spec.res;
-    let mut mixed = 0;
+    let (mut mixed, mut heads) = (0, 0);
     for k in 0..n {
         let bits = 1 + (k % 3) as u32;
         let share = [0.0, 0.5, 0.9, 1.0][k % 4];
@@ -195,15 +195,45 @@ fn check_skipping<const D: usize>(spec: GridSpec<D>, lattice: bool, n: usize, se
             true
         });
         let mut got = Vec::new();
-        traverse_skipping(&spec, o, e, bits, skip, |lin, c, end| {
+        traverse_skipping(&spec, o, e, bits, 0.0, skip, |lin, c, end| {
             got.push((lin, c, end));
             true
         });
         assert_eq!(got, want, "segment {o:?} -> {e:?}, blocks of {} cells, {share} skipped", 1 << bits);
+        // Started at a head before which the segment crosses skipped blocks only: the nearest
+        // point of a visited block, less a margin, or anywhere before that.
+        let len = (0..D).map(|a| (e[a] - o[a]).powi(2)).sum::<f32>().sqrt();
+        let side = spec.res * (1 << bits) as f32;
+        let near = (0..skip_set.len())
+            .filter(|&b| !skip_set[b])
+            .map(|b| {
+                let mut rest = b;
+                let mut d2 = 0.0f32;
+                for a in (0..D).rev() {
+                    let lo = spec.origin[a] + (rest % blocks[a]) as f32 * side;
+                    rest /= blocks[a];
+                    let gap = (lo - o[a]).max(o[a] - (lo + side)).max(0.0);
+                    d2 += gap * gap;
+                }
+                d2.sqrt()
+            })
+            .fold(f32::INFINITY, f32::min);
+        if len > 0.0 && near > 1e-3 {
+            let full = ((near - 1e-3) / len).min(1.0) as f64;
+            let head = [full, full * rng.random_range(0.0..1.0)][k % 2];
+            heads += (head > 0.0) as usize;
+            let mut got = Vec::new();
+            traverse_skipping(&spec, o, e, bits, head, skip, |lin, c, end| {
+                got.push((lin, c, end));
+                true
+            });
+            assert_eq!(got, want, "segment {o:?} -> {e:?} from t = {head}, blocks of {} cells", 1 << bits);
+        }
         // Walks that skip some blocks and visit others.
         mixed += (!want.is_empty() && want.len() < all) as usize;
     }
     assert!(mixed > n / 6, "too few walks both skipped and visited: {mixed} of {n}");
+    assert!(heads > n / 4, "too few walks started past their head: {heads} of {n}");
 }
 
 #[test]

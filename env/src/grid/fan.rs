@@ -85,10 +85,17 @@ impl Fan {
     /// reaches no box (false for a zero direction).
     #[inline]
     pub fn clear(&self, x: f32, y: f32, len2: f32) -> bool {
+        len2 < self.near2(x, y)
+    }
+
+    /// The squared distance along the ray from the origin in direction (x, y) (not normalized)
+    /// within which it reaches no box: ∞ if it reaches none, 0 for a zero direction.
+    #[inline]
+    pub fn near2(&self, x: f32, y: f32) -> f32 {
         if self.all || (x == 0.0 && y == 0.0) {
-            return false;
+            return 0.0;
         }
-        len2 < self.near2[Self::bin(pseudo_angle(x, y))]
+        self.near2[Self::bin(pseudo_angle(x, y))]
     }
 }
 

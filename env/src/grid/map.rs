@@ -132,7 +132,7 @@ pub struct OccupancyMap<const D: usize> {
     epoch: u32,
     /// Scans integrated (never wraps in practice, unlike the 16-bit stamps).
     scans: u32,
-    /// Rays the 2D walk left out as crossing settled bricks only (`ClearRays`), ever.
+    /// Rays the 2D walk left out as crossing settled bricks only (`Unsettled`), ever.
     rays_culled: u64,
     rays_per_task: usize,
     /// Scratch list of this scan's hit voxels (slot, cuboid of the `above` tracker or 0).
@@ -176,15 +176,17 @@ impl<const D: usize> Above<D> {
     }
 }
 
-/// log2 of the brick side: 8³ bricks in 3D, 16×16 in 2D. The per-visit walk (3D) is bound by
+/// log2 of the brick side, per dimension: 8³ bricks in 3D, 8×8 in 2D. The per-visit walk (3D) is bound by
 /// cache misses on the map: in plain C order a ray stepping across rows touches a new line per
 /// pixel, and adjacent rays far from the robot share none; 4×4 bricks (one 64-byte line)
 /// halved the lines a 2D ray touched (`bench env` quality-2d: 1.16×, median of 7 alternated
 /// runs, when the 2D walk still updated the map per visit). The 2D walk now marks bytes and
 /// skips settled bricks whole (`traverse_skipping`), so the brick is also the block it skips:
-/// 16×16 measured faster than 8×8 (7 of 9 alternated `bench env` pairs, ~5 %).
-const fn brick_bits(d: usize) -> usize {
-    if d == 2 { 4 } else { 3 }
+/// 16×16 measured ~5 % faster than 8×8 while rays crossed the settled space near the robot
+/// brick by brick; since they start past it (`Unsettled::head`), 8×8 is ~1.5 % faster (it
+/// skips more of the bricks that are not settled; 4 + 4 alternated pairs).
+const fn brick_bits(_d: usize) -> usize {
+    3
 }
 
 /// How many listed groups ahead the drain asks for map lines.
@@ -248,11 +250,12 @@ impl<const D: usize> OccupancyMap<D> {
     /// cross it without marking (the drain would skip its marks anyway).
     #[inline]
     fn brick_settled(&self, b: usize) -> bool {
-        // A brick's groups are whole bytes of `settled`: 4 in 2D, 8 in 3D.
+        // A brick's groups are whole bytes of `settled`: 1 in 2D, 8 in 3D.
         let n = (1 << (brick_bits(D) * D)) / GROUP / 8;
         let bytes = &self.settled[b * n..(b + 1) * n];
         // One load and compare (the walk asks this at every brick it crosses).
         match n {
+            1 => bytes[0] == u8::MAX,
             4 => u32::from_ne_bytes(bytes.try_into().expect("4 bytes")) == u32::MAX,
             8 => u64::from_ne_bytes(bytes.try_into().expect("8 bytes")) == u64::MAX,
             _ => bytes.iter().all(|&v| v == u8::MAX),
@@ -490,7 +493,7 @@ impl<const D: usize> OccupancyMap<D> {
     }
 
     /// Rays of 2D scans that were not walked because they cross settled bricks only (where
-    /// their misses would change nothing; see `ClearRays`), since the map was made.
+    /// their misses would change nothing; see `Unsettled`), since the map was made.
     pub fn rays_culled(&self) -> u64 {
         self.rays_culled
     }
@@ -558,12 +561,12 @@ impl<const D: usize> OccupancyMap<D> {
                 // The voxels' marks, then one per brick: the drain visits marked bricks only.
                 let (marks, bricks) = scratch.split_at_mut(slots);
                 let settled = |b: usize| self.brick_settled(b);
-                let clear =
-                    (D == 2 && points.iter().any(|p| p.ground)).then(|| ClearRays::new(self, origin, points));
+                let near = (D == 2).then(|| Unsettled::new(self, origin, points));
                 for pt in points {
-                    // Only misses-only rays are tested: a return ends on a surface, in a
-                    // brick that is not settled (walking it anyway is always exact).
-                    if pt.ground && clear.as_ref().is_some_and(|c| c.clear(origin, pt.p)) {
+                    let head = near.as_ref().map_or(0.0, |n| n.head(origin, pt.p));
+                    // Settled bricks all the way: the walk would mark nothing (a return's
+                    // own cell is never marked; its hit is applied apart).
+                    if head >= 1.0 {
                         culled += 1;
                         continue;
                     }
@@ -572,6 +575,7 @@ impl<const D: usize> OccupancyMap<D> {
                         origin,
                         pt.p,
                         brick_bits(D) as u32,
+                        head,
                         settled,
                         |_, c, is_end| {
                             if !is_end || pt.ground {
@@ -726,15 +730,16 @@ impl<const D: usize> OccupancyMap<D> {
     }
 }
 
-/// Which rays of a 2D scan cross settled bricks only, found without walking them: a
-/// [`Fan`](super::fan::Fan) of the bricks near the scan that are not settled; a ray is clear
-/// if none lies in its direction within its length. Such a ray's walk would mark nothing
-/// (`traverse_skipping` skips every brick it crosses), so leaving it out changes nothing; in
-/// the 2D tasks ~40 % of the rays are clear (no return within the max range, through free space
-/// already mapped), and walking them one brick at a time was most of their cost.
-struct ClearRays(super::fan::Fan);
+/// Where the rays of a 2D scan first come near a brick that is not settled, found without
+/// walking them: a [`Fan`](super::fan::Fan) of those bricks near the scan. Up to there a ray's
+/// walk crosses settled bricks only, so `traverse_skipping` may start there (`head`); a ray
+/// reaching none within its length is clear and its walk would mark nothing. In the 2D tasks
+/// ~40 % of the rays are clear (no return within the max range, through free space already
+/// mapped), and the others begin with metres of settled free space: walking those one brick
+/// at a time was most of their cost.
+struct Unsettled(super::fan::Fan);
 
-impl ClearRays {
+impl Unsettled {
     fn new<const D: usize>(map: &OccupancyMap<D>, origin: [f32; D], points: &[ScanPoint<D>]) -> Self {
         let mut fan = super::fan::Fan::new();
         let (mut lo, mut hi) = ([origin[0], origin[1]], [origin[0], origin[1]]);
@@ -762,13 +767,20 @@ impl ClearRays {
                 }
             }
         }
-        ClearRays(fan)
+        Unsettled(fan)
     }
 
-    /// Whether the ray `o → e` crosses settled bricks only.
+    /// The segment parameter t ∈ [0, 1] of the ray `o → e` before which it crosses settled
+    /// bricks only (1: all of it). The fan's boxes are widened by a millimetre; the ray stops
+    /// another one short of them, both far above the walk's rounding.
     #[inline]
-    fn clear<const D: usize>(&self, o: [f32; D], e: [f32; D]) -> bool {
+    fn head<const D: usize>(&self, o: [f32; D], e: [f32; D]) -> f64 {
         let (x, y) = (e[0] - o[0], e[1] - o[1]);
-        self.0.clear(x, y, x * x + y * y)
+        let len2 = x * x + y * y;
+        let near2 = self.0.near2(x, y);
+        if len2 < near2 {
+            return 1.0;
+        }
+        (((near2.sqrt() - 1e-3) / len2.sqrt()) as f64).max(0.0)
     }
 }

@@ -40,16 +40,34 @@ pub fn traverse<const D: usize>(
 /// `traverse` visits it (same cells, same order); `is_end` is reported only if the end cell
 /// lies in a visited block. For updates that would change nothing in the
 /// skipped blocks (the map's settled free space): a 2D scan crosses mostly those.
+///
+/// `head` ∈ [0, 1] is a segment parameter (o + t·(e − o)) before which, the caller knows, the
+/// walk crosses skipped blocks only: the walk starts from there, past every cell boundary
+/// below it at once (counted per axis, as `Walk::t_max` allows), and visits the same cells
+/// as from `o`. With `head` = 0 it starts at `o`.
 #[inline]
 pub fn traverse_skipping<const D: usize>(
     spec: &GridSpec<D>,
     o: [f32; D],
     e: [f32; D],
     block_bits: u32,
+    head: f64,
     skip: impl Fn(usize) -> bool,
     mut visit: impl FnMut(usize, [usize; D], bool) -> bool,
 ) {
     let Some(mut w) = Walk::new(spec, o, e) else { return };
+    if head > 0.0 {
+        // t < head in units: t < x, x ≥ 0, is t ≤ ⌊x⌋ unless x is an integer (saturating:
+        // past every boundary). Not `ceil`: a library call on baseline x86-64.
+        let x = head * w.per_t;
+        let limit = x as i64;
+        for a in 0..D {
+            let n = w.boundaries_before(a, limit, (limit as f64) < x);
+            if n > 0 {
+                w.step_axis(a, n);
+            }
+        }
+    }
     let side = 1usize << block_bits;
     let mut stride = [0i64; D];
     let mut n = 1;
@@ -65,12 +83,12 @@ pub fn traverse_skipping<const D: usize>(
             // boundary) until one is not skipped. Per axis: the unit steps from the current
             // cell to its next block boundary, and t there (∞ past the walk's end).
             let mut steps = [0usize; D];
-            let mut t = [f64::INFINITY; D];
+            let mut t = [NEVER; D];
             for a in 0..D {
                 let within = w.cur[a] & (side - 1);
                 steps[a] = if w.step[a] > 0 { side - within } else { within + 1 };
                 if w.step[a] != 0 && steps[a] <= w.remaining[a] {
-                    t[a] = w.t_max[a] + (steps[a] - 1) as f64 * w.t_delta[a];
+                    t[a] = w.t_max[a] + (steps[a] - 1) as i64 * w.t_delta[a];
                 }
             }
             let (exit, exit_t) = loop {
@@ -78,7 +96,7 @@ pub fn traverse_skipping<const D: usize>(
                 for a in 1..D {
                     x = if t[a] < t[x] { a } else { x };
                 }
-                if t[x] == f64::INFINITY {
+                if t[x] == NEVER {
                     return; // the walk ends in a skipped block
                 }
                 block = (block as i64 + w.step[x] * stride[x]) as usize;
@@ -86,29 +104,16 @@ pub fn traverse_skipping<const D: usize>(
                     break (x, t[x]);
                 }
                 steps[x] += side;
-                t[x] = if steps[x] <= w.remaining[x] {
-                    t[x] + side as f64 * w.t_delta[x]
-                } else {
-                    f64::INFINITY
-                };
+                t[x] = if steps[x] <= w.remaining[x] { t[x] + side as i64 * w.t_delta[x] } else { NEVER };
             };
             // Into the block: the exit axis's steps, then the other axes' boundaries that come
             // before it (counted from an estimate, settled by exact comparisons).
             w.step_axis(exit, steps[exit]);
             for a in 0..D {
-                let before = |t: f64| t < exit_t || (t == exit_t && a < exit);
-                if a == exit || !before(w.t_max[a]) {
-                    continue;
+                let n = if a == exit { 0 } else { w.boundaries_before(a, exit_t, a < exit) };
+                if n > 0 {
+                    w.step_axis(a, n);
                 }
-                let (t, dt, left) = (w.t_max[a], w.t_delta[a], w.remaining[a]);
-                let mut n = if dt > 0.0 { (((exit_t - t) / dt) as usize + 1).clamp(1, left) } else { left };
-                while n < left && before(t + n as f64 * dt) {
-                    n += 1;
-                }
-                while n > 1 && !before(t + (n - 1) as f64 * dt) {
-                    n -= 1;
-                }
-                w.step_axis(a, n);
             }
         }
         if !visit(w.lin, w.cur, w.total == 0 && w.end_inside) {
@@ -139,13 +144,18 @@ struct Walk<const D: usize> {
     remaining: [usize; D],
     total: usize,
     end_inside: bool,
-    /// t at each axis's next boundary (∞ once the axis has no steps left) and between two of
-    /// its boundaries. Both are multiples of a power of two small enough that every sum the
-    /// walk forms is exact (`quantum`): t after n steps is the same summed one step at a time
-    /// or jumped at once.
-    t_max: [f64; D],
-    t_delta: [f64; D],
+    /// t at each axis's next boundary (`NEVER` once the axis has no steps left) and between two
+    /// of its boundaries, as integers in units of `quantum_inv`: exact, so t after n steps is the
+    /// same summed one step at a time or jumped at once, and a step's compare and add are
+    /// integer ones (f64 ones made the walk's chain of dependent steps ~2× longer).
+    t_max: [i64; D],
+    t_delta: [i64; D],
+    /// 1 / the unit of `t_max` (a power of two).
+    per_t: f64,
 }
+
+/// `t_max` of an axis without steps left: after every boundary.
+const NEVER: i64 = i64::MAX;
 
 impl<const D: usize> Walk<D> {
     #[inline(always)]
@@ -202,9 +212,12 @@ impl<const D: usize> Walk<D> {
             remaining: [0; D],
             total: 0,
             end_inside,
-            t_max: [f64::INFINITY; D],
-            t_delta: [0.0; D],
+            t_max: [NEVER; D],
+            t_delta: [0; D],
+            per_t: 1.0,
         };
+        // Per axis: t at its first boundary and between two, and the largest t it reaches.
+        let (mut first, mut delta, mut bound) = ([0.0f64; D], [0.0f64; D], 0.0f64);
         for a in 0..D {
             let diff = end[a] as i64 - start[a] as i64;
             w.remaining[a] = diff.unsigned_abs() as usize;
@@ -218,15 +231,21 @@ impl<const D: usize> Walk<D> {
                 if d[a] != 0.0 {
                     let next = if w.step[a] > 0 { start[a] + 1 } else { start[a] };
                     let boundary = spec.origin[a] as f64 + next as f64 * spec.res as f64;
-                    let first = (boundary - o[a] as f64) / d[a] as f64;
-                    let delta = spec.res as f64 / (d[a] as f64).abs();
-                    let (q, inv_q) = quantum(first.abs() + w.remaining[a] as f64 * delta);
-                    // Truncated, not rounded: `round` is a library call on baseline x86-64.
-                    w.t_max[a] = ((first * inv_q) as i64) as f64 * q;
-                    w.t_delta[a] = ((delta * inv_q) as i64) as f64 * q;
-                } else {
-                    w.t_max[a] = 0.0; // rounding only: step this axis first
+                    first[a] = (boundary - o[a] as f64) / d[a] as f64;
+                    delta[a] = spec.res as f64 / (d[a] as f64).abs();
+                    bound = bound.max(first[a].abs() + w.remaining[a] as f64 * delta[a]);
                 }
+            }
+        }
+        // One unit for all axes, so that they compare as integers: 2⁻⁵² of the largest t.
+        let inv_q = quantum_inv(bound);
+        w.per_t = inv_q;
+        for a in 0..D {
+            if w.remaining[a] != 0 {
+                // Truncated, not rounded: `round` is a library call on baseline x86-64. An
+                // axis stepped for rounding only (d = 0) steps first, at t = 0.
+                w.t_max[a] = (first[a] * inv_q) as i64;
+                w.t_delta[a] = (delta[a] * inv_q) as i64;
             }
         }
         Some(w)
@@ -249,11 +268,32 @@ impl<const D: usize> Walk<D> {
             self.cur[a] = (self.cur[a] as i64 + if sel { self.step[a] } else { 0 }) as usize;
             self.lin = (self.lin as i64 + if sel { self.signed_stride[a] } else { 0 }) as usize;
             self.remaining[a] -= sel as usize;
-            let next = if self.remaining[a] == 0 { f64::INFINITY } else { self.t_max[a] + self.t_delta[a] };
+            let next = if self.remaining[a] == 0 { NEVER } else { self.t_max[a] + self.t_delta[a] };
             self.t_max[a] = if sel { next } else { self.t_max[a] };
         }
         self.total -= 1;
         best
+    }
+
+    /// How many of axis `a`'s remaining boundaries come before t = `limit` (also those at it
+    /// if `at_too`): estimated from the spacing, settled by exact comparisons.
+    #[inline(always)]
+    fn boundaries_before(&self, a: usize, limit: i64, at_too: bool) -> usize {
+        let before = |t: i64| t < limit || (at_too && t == limit);
+        let (t, dt, left) = (self.t_max[a], self.t_delta[a], self.remaining[a]);
+        if left == 0 || !before(t) {
+            return 0;
+        }
+        // dt = 0: an axis stepped for rounding only, all its boundaries at t = 0.
+        let mut n =
+            if dt > 0 { (((limit - t) as f64 / dt as f64) as usize + 1).clamp(1, left) } else { left };
+        while n < left && before(t + n as i64 * dt) {
+            n += 1;
+        }
+        while n > 1 && !before(t + (n - 1) as i64 * dt) {
+            n -= 1;
+        }
+        n
     }
 
     /// `n` unit steps along axis `a` (within its remaining steps).
@@ -264,19 +304,20 @@ impl<const D: usize> Walk<D> {
         self.remaining[a] -= n;
         self.total -= n;
         self.t_max[a] =
-            if self.remaining[a] == 0 { f64::INFINITY } else { self.t_max[a] + n as f64 * self.t_delta[a] };
+            if self.remaining[a] == 0 { NEVER } else { self.t_max[a] + n as i64 * self.t_delta[a] };
     }
 }
 
-/// The power of two q for which sums of multiples of q up to `bound` in magnitude are exact in
-/// f64 (below 2⁵³·q): the walk's t values are rounded to it, 2⁻⁵² of the largest t an axis
-/// reaches. Also 1/q (a power of two too: x·(1/q) is x/q exactly, without a division).
+/// 1/q for the power of two q for which multiples of q up to `bound` in magnitude are below
+/// 2⁵³·q (exact in f64, and as integers counted in q): the walk's t values are rounded to q,
+/// 2⁻⁵² of the largest t it reaches. A power of two too, so x·(1/q) is x/q exactly, without a
+/// division.
 #[inline]
-fn quantum(bound: f64) -> (f64, f64) {
+fn quantum_inv(bound: f64) -> f64 {
     let e = ((2.0 * bound).to_bits() >> 52) as i64 - 1023; // 2·bound ∈ [2^e, 2^(e+1))
     // q = 2^k with k = e − 51 ≥ −1022 (normal, so 1/q = 2^−k is normal too while k ≤ 1023).
     let k = (e - 51).clamp(-1022, 1023);
-    (f64::from_bits(((k + 1023) as u64) << 52), f64::from_bits(((1023 - k) as u64) << 52))
+    f64::from_bits(((1023 - k) as u64) << 52)
 }
 
 #[inline]
