@@ -240,11 +240,12 @@ fn sequential_and_parallel_walks_agree_3d() {
 }
 
 /// Lidar-like 2D scans (360 rays from near the centre, most of them clearing to the max range,
-/// some ending on two obstacles): the sequential walk leaves out the rays crossing settled
-/// free space only, the parallel one walks every ray; the maps, tracked counts and change
-/// stamps stay the same, and rays were left out.
+/// some ending on two obstacles): the sequential walk starts each ray where it first nears a
+/// brick that is not settled and leaves out the rays crossing settled free space only, the
+/// parallel one walks every ray from its origin; the maps, tracked counts and change stamps
+/// stay the same, and rays were left out.
 #[test]
-fn clear_rays_left_out_change_nothing() {
+fn rays_started_late_or_left_out_change_nothing() {
     use rand::{RngExt, SeedableRng};
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
     let spec = GridSpec::new([-12.0, -10.0], 0.1, [240, 200]);
