@@ -758,12 +758,20 @@ impl Unsettled {
             let b = |v: f32| ((v - map.spec.origin[a]) / side).floor() as i64;
             (b(lo[a]) - 1).max(0) as usize..((b(hi[a]) + 2).max(0) as usize).min(map.bricks[a])
         };
-        for bx in range(0) {
-            for by in range(1) {
-                if !map.brick_settled(bx * map.bricks[1] + by) {
+        // One box per 2 × 2 bricks with any brick not settled: a quarter of the boxes (the
+        // fan's cost is per box: 1.8 % fewer instructions per step, callgrind), each ray's
+        // head at most a group earlier, and as many rays left out (`bench env`).
+        let (rx, ry) = (range(0), range(1));
+        let (rx, ry) = (rx.start & !1..rx.end, ry.start & !1..ry.end);
+        for bx in rx.step_by(2) {
+            for by in ry.clone().step_by(2) {
+                let open = |x: usize, y: usize| {
+                    x < map.bricks[0] && y < map.bricks[1] && !map.brick_settled(x * map.bricks[1] + y)
+                };
+                if open(bx, by) || open(bx, by + 1) || open(bx + 1, by) || open(bx + 1, by + 1) {
                     let x0 = map.spec.origin[0] + bx as f32 * side - origin[0];
                     let y0 = map.spec.origin[1] + by as f32 * side - origin[1];
-                    fan.add_box([x0, y0], [x0 + side, y0 + side], reach2);
+                    fan.add_box([x0, y0], [x0 + 2.0 * side, y0 + 2.0 * side], reach2);
                 }
             }
         }
