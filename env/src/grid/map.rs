@@ -628,7 +628,17 @@ impl<const D: usize> OccupancyMap<D> {
         debug_assert_eq!(self.cells.len() % G, 0, "bricks hold a multiple of 8 slots");
         let mut live = std::mem::take(&mut self.live);
         let mut n = 0;
-        for b in 0..bricks.len() {
+        // Most bricks are not marked: runs of eight unmarked are passed in one read.
+        let mut next = 0;
+        while next < bricks.len() {
+            if let Some(eight) = bricks.get(next..next + 8)
+                && u64::from_ne_bytes(eight.try_into().expect("8 bytes")) == 0
+            {
+                next += 8;
+                continue;
+            }
+            let b = next;
+            next += 1;
             if std::mem::take(&mut bricks[b]) == 0 {
                 continue;
             }
