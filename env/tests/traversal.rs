@@ -195,7 +195,8 @@ fn check_skipping<const D: usize>(spec: GridSpec<D>, lattice: bool, n: usize, se
             true
         });
         let mut got = Vec::new();
-        traverse_skipping(&spec, o, e, bits, 0.0, skip, |lin, c, end| {
+        traverse_skipping(&spec, o, e, bits, 0.0, skip, |lin, block, c, end| {
+            assert_eq!(block, block_index(c.map(|v| v >> bits)), "the block of {c:?}");
             got.push((lin, c, end));
             true
         });
@@ -223,7 +224,7 @@ fn check_skipping<const D: usize>(spec: GridSpec<D>, lattice: bool, n: usize, se
             let head = [full, full * rng.random_range(0.0..1.0)][k % 2];
             heads += (head > 0.0) as usize;
             let mut got = Vec::new();
-            traverse_skipping(&spec, o, e, bits, head, skip, |lin, c, end| {
+            traverse_skipping(&spec, o, e, bits, head, skip, |lin, _, c, end| {
                 got.push((lin, c, end));
                 true
             });

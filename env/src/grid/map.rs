@@ -238,9 +238,18 @@ impl<const D: usize> OccupancyMap<D> {
     /// Storage slot of an in-grid cell.
     #[inline]
     fn slot(&self, c: [usize; D]) -> usize {
-        let (mut b, mut l) = (0, 0);
+        let mut b = 0;
         for a in 0..D {
             b = b * self.bricks[a] + (c[a] >> brick_bits(D));
+        }
+        Self::slot_in(b, c)
+    }
+
+    /// Storage slot of cell `c` of brick `b` (C-order brick index).
+    #[inline]
+    fn slot_in(b: usize, c: [usize; D]) -> usize {
+        let mut l = 0;
+        for a in 0..D {
             l = (l << brick_bits(D)) | (c[a] & ((1 << brick_bits(D)) - 1));
         }
         (b << (brick_bits(D) * D)) | l
@@ -577,11 +586,11 @@ impl<const D: usize> OccupancyMap<D> {
                         brick_bits(D) as u32,
                         head,
                         settled,
-                        |_, c, is_end| {
+                        |_, b, c, is_end| {
                             if !is_end || pt.ground {
-                                let i = self.slot(c);
-                                marks[i] = 1;
-                                bricks[i >> (brick_bits(D) * D)] = 1;
+                                // The walk's block is the brick: `slot` without its multiply.
+                                marks[Self::slot_in(b, c)] = 1;
+                                bricks[b] = 1;
                             }
                             true
                         },

@@ -37,8 +37,8 @@ pub fn traverse<const D: usize>(
 /// `traverse`, but blocks of 2^`block_bits` cells a side (aligned to the grid) for which
 /// `skip(block)` holds (`block`: C-order index in the grid of blocks) are crossed without
 /// visiting their cells, one block boundary per step. Every other cell is visited exactly as
-/// `traverse` visits it (same cells, same order); `is_end` is reported only if the end cell
-/// lies in a visited block. For updates that would change nothing in the
+/// `traverse` visits it (same cells, same order), `visit(linear, block, cell, is_end)` also
+/// given its block; `is_end` is reported only if the end cell lies in a visited block. For updates that would change nothing in the
 /// skipped blocks (the map's settled free space): a 2D scan crosses mostly those.
 ///
 /// `head` ∈ [0, 1] is a segment parameter (o + t·(e − o)) before which, the caller knows, the
@@ -53,7 +53,7 @@ pub fn traverse_skipping<const D: usize>(
     block_bits: u32,
     head: f64,
     skip: impl Fn(usize) -> bool,
-    mut visit: impl FnMut(usize, [usize; D], bool) -> bool,
+    mut visit: impl FnMut(usize, usize, [usize; D], bool) -> bool,
 ) {
     let Some(mut w) = Walk::new(spec, o, e) else { return };
     if head > 0.0 {
@@ -116,7 +116,7 @@ pub fn traverse_skipping<const D: usize>(
                 }
             }
         }
-        if !visit(w.lin, w.cur, w.total == 0 && w.end_inside) {
+        if !visit(w.lin, block, w.cur, w.total == 0 && w.end_inside) {
             return;
         }
         loop {
@@ -127,7 +127,7 @@ pub fn traverse_skipping<const D: usize>(
             if w.cur[a] & (side - 1) == if w.step[a] > 0 { 0 } else { side - 1 } {
                 break; // a new block: skip it or visit its first cell
             }
-            if !visit(w.lin, w.cur, w.total == 0 && w.end_inside) {
+            if !visit(w.lin, block, w.cur, w.total == 0 && w.end_inside) {
                 return;
             }
         }
