@@ -121,3 +121,67 @@ fn incremental_heatmap_equals_a_full_recomputation() {
     assert!(recomputed[1..].iter().all(|&n| n < inc.values.len()), "{recomputed:?}");
     assert_eq!(full.update(&p, &sim.stats, &sim.map, 0.8, 20.0), 0, "nothing changed");
 }
+
+/// The scorer's bin lookups (integer features by value, f32 ones against edges rounded up to
+/// f32) against `Table::predict`'s f64 comparisons: the same quality, bit for bit, on the
+/// shipped predictors and the test table, at every edge, one f32 step either side of it, and
+/// at random, NaN, ±∞ and huge values.
+#[test]
+fn scorer_lookups_equal_the_tables_comparisons() {
+    use rand::{RngExt, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+    let max_range = 20.0;
+    for p in [Predictor::builtin(2), Predictor::builtin(3), predictor()] {
+        let scorer = p.scorer(max_range);
+        let mut checked = 0;
+        for (occupied, t) in [(true, &p.occ), (false, &p.empty)] {
+            // Candidate values per feature: each edge, its f32 neighbours, and extremes.
+            let around = |f: usize| -> Vec<f64> {
+                let mut v: Vec<f64> = vec![0.0, -1.0, 1e30, f64::INFINITY, f64::NEG_INFINITY];
+                for &e in &t.edges[f] {
+                    let r = e as f32;
+                    v.extend([
+                        e,
+                        r as f64,
+                        r.next_up() as f64,
+                        r.next_down() as f64,
+                        e.floor(),
+                        e.ceil() + 1.0,
+                    ]);
+                }
+                v
+            };
+            let cand: [Vec<f64>; 4] = std::array::from_fn(around);
+            for k in 0..20_000 {
+                let pick = |f: usize, rng: &mut rand_chacha::ChaCha8Rng| -> f64 {
+                    if k % 3 == 0 {
+                        rng.random_range(-0.5..1.5) * t.edges[f].last().unwrap()
+                    } else {
+                        cand[f][rng.random_range(0..cand[f].len())]
+                    }
+                };
+                let int = |v: f64| if v.is_nan() { 0 } else { v.clamp(0.0, u32::MAX as f64) as u32 };
+                let mut s = sylva_env::stats::CellStats {
+                    n_obs: int(pick(0, &mut rng)).max(1),
+                    r_min: pick(1, &mut rng) as f32,
+                    n_omega: int(pick(2, &mut rng)),
+                    sigma_theta: pick(3, &mut rng) as f32,
+                };
+                if k % 97 == 0 {
+                    s.sigma_theta = f32::NAN;
+                }
+                if k % 89 == 0 {
+                    s.n_obs = u32::MAX - k as u32;
+                }
+                let r = if s.r_min.is_finite() { s.r_min } else { max_range };
+                let x = [s.n_obs as f64, r as f64, s.n_omega as f64, s.sigma_theta as f64];
+                let norm = if occupied { p.worst_ahd() } else { p.voxels() as f64 };
+                let want = (1.0 - t.predict(&x) as f64 / norm).clamp(0.0, 1.0) as f32;
+                let got = scorer.quality(&s, occupied);
+                assert_eq!(got.to_bits(), want.to_bits(), "{s:?} occupied {occupied}: {got} vs {want}");
+                checked += 1;
+            }
+        }
+        assert_eq!(checked, 40_000);
+    }
+}

@@ -189,16 +189,25 @@ impl Predictor {
 
     /// `quality` with its constants worked out once (for scoring many cuboids).
     pub fn scorer(&self, max_range: f32) -> Scorer<'_> {
-        Scorer { pred: self, worst_ahd: self.worst_ahd(), voxels: self.voxels() as f64, max_range }
+        Scorer {
+            pred: self,
+            worst_ahd: self.worst_ahd(),
+            voxels: self.voxels() as f64,
+            max_range,
+            occ: Bins::new(&self.occ),
+            empty: Bins::new(&self.empty),
+        }
     }
 }
 
-/// [`Predictor::quality`] for one sensor range, its normalizers computed once.
+/// [`Predictor::quality`] for one sensor range, its normalizers and bin lookups computed once.
 pub struct Scorer<'a> {
     pred: &'a Predictor,
     worst_ahd: f64,
     voxels: f64,
     max_range: f32,
+    occ: Option<Bins>,
+    empty: Option<Bins>,
 }
 
 impl Scorer<'_> {
@@ -209,13 +218,89 @@ impl Scorer<'_> {
             return 0.0;
         }
         let r_min = if s.r_min.is_finite() { s.r_min } else { self.max_range };
-        let x = [s.n_obs as f64, r_min as f64, s.n_omega as f64, s.sigma_theta as f64];
-        let q = if occupied {
-            1.0 - self.pred.occ.predict(&x) as f64 / self.worst_ahd
-        } else {
-            1.0 - self.pred.empty.predict(&x) as f64 / self.voxels
+        let (table, bins) =
+            if occupied { (&self.pred.occ, &self.occ) } else { (&self.pred.empty, &self.empty) };
+        let cell = match bins {
+            Some(b) => b.cell(table, s.n_obs, r_min, s.n_omega, s.sigma_theta),
+            None => table.cell(&[s.n_obs as f64, r_min as f64, s.n_omega as f64, s.sigma_theta as f64]),
         };
+        let v = table.values[cell] as f64;
+        let q = if occupied { 1.0 - v / self.worst_ahd } else { 1.0 - v / self.voxels };
         q.clamp(0.0, 1.0) as f32
+    }
+}
+
+/// [`Table::cell`] for the statistics' own types, always the same cell, without comparing
+/// every feature with every edge in f64 (that was ~240 instructions a cuboid, and the heatmap
+/// scores ~1,250 cuboids a step): the integer features (n_obs, n_Ω) look their bin up by
+/// value, the f32 ones (r_min, σ_θ) compare with their inner edges rounded up to f32 (for an
+/// f32 v, v ≥ e exactly when v ≥ the least f32 ≥ e), several at a time.
+struct Bins {
+    n_obs: Vec<u8>,
+    n_omega: Vec<u8>,
+    r_min: [f32; Bins::FLOAT_EDGES],
+    sigma: [f32; Bins::FLOAT_EDGES],
+    /// Bins per feature.
+    bins: [usize; 4],
+}
+
+impl Bins {
+    /// Inner edges a float feature may have (NaN-padded: v ≥ NaN never holds).
+    const FLOAT_EDGES: usize = 16;
+    /// The longest by-value lookup (larger integers compare with the edges).
+    const MAX_LOOKUP: usize = 4096;
+
+    /// `None` for tables too fine for the lookups (`Table::cell` then serves).
+    fn new(t: &Table) -> Option<Bins> {
+        let inner = |f: usize| &t.edges[f][1..t.edges[f].len() - 1];
+        let bins: [usize; 4] = std::array::from_fn(|f| t.edges[f].len() - 1);
+        if bins.iter().any(|&b| b > u8::MAX as usize)
+            || [1, 3].iter().any(|&f| inner(f).len() > Self::FLOAT_EDGES)
+        {
+            return None;
+        }
+        let lookup = |f: usize| -> Vec<u8> {
+            let top = inner(f).last().map_or(0.0, |&e| e.max(0.0).ceil());
+            let len = if top < Self::MAX_LOOKUP as f64 { top as usize + 1 } else { Self::MAX_LOOKUP };
+            (0..len).map(|v| Table::bin(&t.edges[f], v as f64) as u8).collect()
+        };
+        let up = |f: usize| -> [f32; Self::FLOAT_EDGES] {
+            let mut out = [f32::NAN; Self::FLOAT_EDGES];
+            for (o, &e) in out.iter_mut().zip(inner(f)) {
+                let r = e as f32;
+                // Rounded to nearest: the least f32 ≥ e is r or the next one up (also where
+                // e is beyond f32's range: ±∞ and ∓MAX order every f32 as e does).
+                *o = if (r as f64) < e { r.next_up() } else { r };
+            }
+            out
+        };
+        Some(Bins { n_obs: lookup(0), n_omega: lookup(2), r_min: up(1), sigma: up(3), bins })
+    }
+
+    #[inline]
+    fn int_bin(lookup: &[u8], edges: &[f64], v: u32) -> usize {
+        match lookup.get(v as usize) {
+            Some(&b) => b as usize,
+            None => Table::bin(edges, v as f64),
+        }
+    }
+
+    #[inline]
+    fn float_bin(edges: &[f32; Self::FLOAT_EDGES], v: f32) -> usize {
+        // Fixed length, no early exit: the compiler makes vector compares of it.
+        edges.iter().map(|&e| (v >= e) as usize).sum()
+    }
+
+    /// `t.cell` of (n_obs, r_min, n_Ω, σ_θ), for the table `t` these bins were made from.
+    #[inline]
+    fn cell(&self, t: &Table, n_obs: u32, r_min: f32, n_omega: u32, sigma: f32) -> usize {
+        let b = [
+            Self::int_bin(&self.n_obs, &t.edges[0], n_obs),
+            Self::float_bin(&self.r_min, r_min),
+            Self::int_bin(&self.n_omega, &t.edges[2], n_omega),
+            Self::float_bin(&self.sigma, sigma),
+        ];
+        ((b[0] * self.bins[1] + b[1]) * self.bins[2] + b[2]) * self.bins[3] + b[3]
     }
 }
 
