@@ -111,14 +111,16 @@ fn incremental_heatmap_equals_a_full_recomputation() {
     }
     let mut full = Heatmap::new(&sim.stats.spec);
     full.update(&p, &sim.stats, &sim.map, 0.8, 20.0);
-    assert_eq!(inc.values, full.values);
+    assert_eq!(inc.values(), full.values());
+    let sum: f64 = full.values().iter().map(|&v| v as f64).sum();
+    assert_eq!((inc.total(), full.total()), (sum, sum), "the totals are the values' sum in order");
     // Tracking the threshold in the map gives the same heatmap as scanning the voxels.
     sim.map.track_above(10, 0.8);
     let mut tracked = Heatmap::new(&sim.stats.spec);
     tracked.update(&p, &sim.stats, &sim.map, 0.8, 20.0);
-    assert_eq!(tracked.values, full.values);
+    assert_eq!(tracked.values(), full.values());
     // Later updates touch only the cuboids the new scans reached.
-    assert!(recomputed[1..].iter().all(|&n| n < inc.values.len()), "{recomputed:?}");
+    assert!(recomputed[1..].iter().all(|&n| n < inc.values().len()), "{recomputed:?}");
     assert_eq!(full.update(&p, &sim.stats, &sim.map, 0.8, 20.0), 0, "nothing changed");
 }
 

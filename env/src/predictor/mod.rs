@@ -308,8 +308,11 @@ impl Bins {
 /// recomputed only for cuboids whose statistics changed since the last update.
 pub struct Heatmap {
     pub spec: GridSpec<2>,
-    pub values: Vec<f32>,
+    values: Vec<f32>,
     seen: Vec<u32>,
+    /// Σ values, summed in index order at each update that changed a value (the env reads it
+    /// three times a step; summing 3,600 cuboids is a chain of dependent f64 additions).
+    total: f64,
 }
 
 impl Heatmap {
@@ -320,7 +323,7 @@ impl Heatmap {
             stats_spec.res,
             [stats_spec.shape[0], stats_spec.shape[1]],
         );
-        Heatmap { values: vec![0.0; spec.len()], seen: vec![0; spec.len()], spec }
+        Heatmap { values: vec![0.0; spec.len()], seen: vec![0; spec.len()], total: 0.0, spec }
     }
 
     /// Bring the heatmap up to date with `stats` and `map` (the map's voxels, aligned with the
@@ -356,11 +359,19 @@ impl Heatmap {
             };
             self.values[c] = scorer.quality(&stats.get(si), occupied);
         }
+        if changed > 0 {
+            self.total = self.values.iter().map(|&v| v as f64).sum();
+        }
         changed
     }
 
-    /// Sum of the heatmap (the `quality` reward's potential).
+    /// The predicted quality per ground cuboid, in C order over `spec`.
+    pub fn values(&self) -> &[f32] {
+        &self.values
+    }
+
+    /// Sum of the heatmap (the `quality` reward's potential), in index order.
     pub fn total(&self) -> f64 {
-        self.values.iter().map(|&v| v as f64).sum()
+        self.total
     }
 }

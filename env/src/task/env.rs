@@ -369,7 +369,7 @@ impl<const D: usize> ExploreEnv<D> {
         let e = self.ep.as_ref().expect("an episode");
         let n = e.view.spec.len();
         assert_eq!(out.len(), self.shared.cfg.channels() * n, "observation buffer size");
-        out[..n].copy_from_slice(&e.heat.values);
+        out[..n].copy_from_slice(e.heat.values());
         for (o, c) in out[n..2 * n].iter_mut().zip(&e.view.cells) {
             *o = match c {
                 Cell::Free => 0.0,

@@ -32,7 +32,7 @@ pub fn render<const D: usize>(env: &ExploreEnv<D>) -> RgbImage {
                 c = Rgb([c[0], c[1] / 2 + 60, c[2] / 2 + 60]);
             }
             put(&mut img, 0, a, b, c);
-            put(&mut img, 1, a, b, heat_color(e.heat.values[coarse]));
+            put(&mut img, 1, a, b, heat_color(e.heat.values()[coarse]));
         }
     }
     let centre = |cell: [usize; 2]| [cell[0] * k + k / 2, cell[1] * k + k / 2];
