@@ -262,7 +262,17 @@ impl Bins {
         let lookup = |f: usize| -> Vec<u8> {
             let top = inner(f).last().map_or(0.0, |&e| e.max(0.0).ceil());
             let len = if top < Self::MAX_LOOKUP as f64 { top as usize + 1 } else { Self::MAX_LOOKUP };
-            (0..len).map(|v| Table::bin(&t.edges[f], v as f64) as u8).collect()
+            // `Table::bin` of each value, in one sweep (the edges ascend: the bin of v is the
+            // number of inner edges ≤ v). Built per heatmap update, so it must be cheap.
+            let (edges, mut k) = (inner(f), 0);
+            (0..len)
+                .map(|v| {
+                    while k < edges.len() && edges[k] <= v as f64 {
+                        k += 1;
+                    }
+                    k as u8
+                })
+                .collect()
         };
         let up = |f: usize| -> [f32; Self::FLOAT_EDGES] {
             let mut out = [f32::NAN; Self::FLOAT_EDGES];
