@@ -176,14 +176,14 @@ impl<const D: usize> Above<D> {
     }
 }
 
-/// log2 of the brick side, per dimension: 8³ bricks in 3D, 8×8 in 2D. The per-visit walk (3D) is bound by
-/// cache misses on the map: in plain C order a ray stepping across rows touches a new line per
-/// pixel, and adjacent rays far from the robot share none; 4×4 bricks (one 64-byte line)
-/// halved the lines a 2D ray touched (`bench env` quality-2d: 1.16×, median of 7 alternated
-/// runs, when the 2D walk still updated the map per visit). The 2D walk now marks bytes and
+/// log2 of the brick side, per dimension: 8³ bricks in 3D, 8×8 in 2D. The per-visit walk (3D)
+/// is bound by cache misses on the map: in plain C order a ray stepping across rows touches a
+/// new line per pixel, and adjacent rays far from the robot share none; 4×4 bricks (one
+/// 64-byte line) halved the lines a 2D ray touched (`bench env` quality-2d: 1.16×, median of 7
+/// alternated runs, when the 2D walk still updated the map per visit). The 2D walk now marks bytes and
 /// skips settled bricks whole (`traverse_skipping`), so the brick is also the block it skips:
 /// 16×16 measured ~5 % faster than 8×8 while rays crossed the settled space near the robot
-/// brick by brick; since they start past it (`Unsettled::head`), 8×8 is ~1.5 % faster (it
+/// brick by brick; since they start past it (`Unsettled::head`), 8×8 is ~1.4 % faster (it
 /// skips more of the bricks that are not settled; 4 + 4 alternated pairs).
 const fn brick_bits(_d: usize) -> usize {
     3
@@ -265,7 +265,6 @@ impl<const D: usize> OccupancyMap<D> {
         // One load and compare (the walk asks this at every brick it crosses).
         match n {
             1 => bytes[0] == u8::MAX,
-            4 => u32::from_ne_bytes(bytes.try_into().expect("4 bytes")) == u32::MAX,
             8 => u64::from_ne_bytes(bytes.try_into().expect("8 bytes")) == u64::MAX,
             _ => bytes.iter().all(|&v| v == u8::MAX),
         }

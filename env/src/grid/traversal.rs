@@ -38,8 +38,9 @@ pub fn traverse<const D: usize>(
 /// `skip(block)` holds (`block`: C-order index in the grid of blocks) are crossed without
 /// visiting their cells, one block boundary per step. Every other cell is visited exactly as
 /// `traverse` visits it (same cells, same order), `visit(linear, block, cell, is_end)` also
-/// given its block; `is_end` is reported only if the end cell lies in a visited block. For updates that would change nothing in the
-/// skipped blocks (the map's settled free space): a 2D scan crosses mostly those.
+/// given its block; `is_end` is reported only if the end cell lies in a visited block. For
+/// updates that would change nothing in the skipped blocks (the map's settled free space): a
+/// 2D scan crosses mostly those.
 ///
 /// `head` ∈ [0, 1] is a segment parameter (o + t·(e − o)) before which, the caller knows, the
 /// walk crosses skipped blocks only: the walk starts from there, past every cell boundary
@@ -81,7 +82,7 @@ pub fn traverse_skipping<const D: usize>(
         if skip(block) {
             // Walk the blocks (the same merge of boundary crossings, on every 2^block_bits-th
             // boundary) until one is not skipped. Per axis: the unit steps from the current
-            // cell to its next block boundary, and t there (∞ past the walk's end).
+            // cell to its next block boundary, and t there (`NEVER` past the walk's end).
             let mut steps = [0usize; D];
             let mut t = [NEVER; D];
             for a in 0..D {
@@ -147,7 +148,8 @@ struct Walk<const D: usize> {
     /// t at each axis's next boundary (`NEVER` once the axis has no steps left) and between two
     /// of its boundaries, as integers in units of `quantum_inv`: exact, so t after n steps is the
     /// same summed one step at a time or jumped at once, and a step's compare and add are
-    /// integer ones (f64 ones made the walk's chain of dependent steps ~2× longer).
+    /// integer ones, a shorter chain from one step to the next than f64 ones (`bench env`
+    /// quality-2d ~1.06×, 4 alternated pairs).
     t_max: [i64; D],
     t_delta: [i64; D],
     /// 1 / the unit of `t_max` (a power of two).

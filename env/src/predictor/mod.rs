@@ -184,18 +184,24 @@ impl Predictor {
     /// Predicted quality in [0, 1] (1 = best) of a cuboid with statistics `s`, by the U_occ or
     /// U_empty model: 1 − AHD/(√D·RES), or 1 − L1/N.
     pub fn quality(&self, s: &CellStats, occupied: bool, max_range: f32) -> f32 {
-        self.scorer(max_range).quality(s, occupied)
+        // One cuboid: the tables' own comparisons (building the scorer's lookups costs more).
+        self.plain_scorer(max_range).quality(s, occupied)
     }
 
-    /// `quality` with its constants worked out once (for scoring many cuboids).
+    /// `quality` with its constants and bin lookups worked out once (for scoring many
+    /// cuboids).
     pub fn scorer(&self, max_range: f32) -> Scorer<'_> {
+        Scorer { occ: Bins::new(&self.occ), empty: Bins::new(&self.empty), ..self.plain_scorer(max_range) }
+    }
+
+    fn plain_scorer(&self, max_range: f32) -> Scorer<'_> {
         Scorer {
             pred: self,
             worst_ahd: self.worst_ahd(),
             voxels: self.voxels() as f64,
             max_range,
-            occ: Bins::new(&self.occ),
-            empty: Bins::new(&self.empty),
+            occ: None,
+            empty: None,
         }
     }
 }
