@@ -357,7 +357,9 @@ impl Heatmap {
         let mut changed = 0;
         let n = (stats.spec.res / map.spec.res).round() as usize;
         let t = OccupancyMap::<D>::quantize(threshold);
-        let scorer = pred.scorer(max_range);
+        // Built at the first changed cuboid: its lookups are not free, and an update that
+        // finds nothing changed (a repeated call) needs none.
+        let mut scorer = None;
         let [nx, ny] = self.spec.shape;
         // Nested, not `unlinear` per cell: that divides, for every cell, every step.
         for (c, (i, j)) in (0..nx).flat_map(|i| (0..ny).map(move |j| (i, j))).enumerate() {
@@ -373,7 +375,8 @@ impl Heatmap {
                 Some(count) => count > 0,
                 None => map.any_exceeds_in(cub.map(|v| v * n), cub.map(|v| (v + 1) * n), t),
             };
-            self.values[c] = scorer.quality(&stats.get(si), occupied);
+            self.values[c] =
+                scorer.get_or_insert_with(|| pred.scorer(max_range)).quality(&stats.get(si), occupied);
         }
         if changed > 0 {
             self.total = self.values.iter().map(|&v| v as f64).sum();
