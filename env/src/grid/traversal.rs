@@ -166,29 +166,34 @@ impl<const D: usize> Walk<D> {
         for a in 0..D {
             d[a] = e[a] - o[a];
         }
-        // Clip to the grid box (slab method), in the segment's own parameter t ∈ [0, 1].
-        let (mut t0, mut t1) = (0.0f32, 1.0f32);
-        let hi = spec.max_corner();
-        for a in 0..D {
-            if d[a] == 0.0 {
-                if o[a] < spec.origin[a] || o[a] >= hi[a] {
-                    return None;
-                }
-            } else {
-                let inv = 1.0 / d[a];
-                let (mut ta, mut tb) = ((spec.origin[a] - o[a]) * inv, (hi[a] - o[a]) * inv);
-                if ta > tb {
-                    std::mem::swap(&mut ta, &mut tb);
-                }
-                t0 = t0.max(ta);
-                t1 = t1.min(tb);
-            }
-        }
-        if t0 > t1 {
-            return None;
-        }
         let end_cell = spec.cell_of(e);
         let end_inside = spec.contains_cell(end_cell);
+        let hi = spec.max_corner();
+        // Clip to the grid box (slab method), in the segment's own parameter t ∈ [0, 1]. With
+        // `o` in the box, t0 = 0 and t1 ≥ 0, and t1 matters only for an end outside: then the
+        // clip (two divisions a walk; rays of a scan mostly start and end inside) is not needed.
+        let (mut t0, mut t1) = (0.0f32, 1.0f32);
+        let o_inside = (0..D).all(|a| o[a] >= spec.origin[a] && o[a] < hi[a]);
+        if !(o_inside && end_inside) {
+            for a in 0..D {
+                if d[a] == 0.0 {
+                    if o[a] < spec.origin[a] || o[a] >= hi[a] {
+                        return None;
+                    }
+                } else {
+                    let inv = 1.0 / d[a];
+                    let (mut ta, mut tb) = ((spec.origin[a] - o[a]) * inv, (hi[a] - o[a]) * inv);
+                    if ta > tb {
+                        std::mem::swap(&mut ta, &mut tb);
+                    }
+                    t0 = t0.max(ta);
+                    t1 = t1.min(tb);
+                }
+            }
+            if t0 > t1 {
+                return None;
+            }
+        }
         let clamp = |c: [i64; D]| {
             let mut r = [0usize; D];
             for a in 0..D {
