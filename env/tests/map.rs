@@ -193,9 +193,22 @@ fn assert_same_maps<const D: usize>(
     }
 }
 
+/// The ground projection's state of every voxel: unknown (or known at log-odds 0), free,
+/// occupied.
+fn states<const D: usize>(m: &OccupancyMap<D>) -> Vec<i8> {
+    (0..m.spec.len())
+        .map(|i| match m.is_known(i) {
+            false => 0,
+            true => (m.logodds(i) > 0.0) as i8 - (m.logodds(i) < 0.0) as i8,
+        })
+        .collect()
+}
+
 /// Random scans (hits, ground returns, rays leaving the grid) into two maps, one walking every
 /// scan sequentially through the scratch marks, the other in parallel chunks: the same map,
-/// counts and change stamps after every scan.
+/// counts and change stamps after every scan. The sequential walk's change log lists exactly
+/// the (x, y) columns where a voxel's projection state changed; the parallel one says its log
+/// is incomplete.
 fn sequential_and_parallel_walks_agree<const D: usize>(spec: GridSpec<D>, seed: u64) {
     use rand::{RngExt, SeedableRng};
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
@@ -204,6 +217,9 @@ fn sequential_and_parallel_walks_agree<const D: usize>(spec: GridSpec<D>, seed: 
     let (mut seq, mut par) = (OccupancyMap::<D>::new(spec, &seq_cfg), OccupancyMap::<D>::new(spec, &par_cfg));
     seq.track_above(4, 0.6);
     par.track_above(4, 0.6);
+    seq.log_changes();
+    par.log_changes();
+    let mut cols = Vec::new();
     let hi = spec.max_corner();
     let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
     for scan in 0..40 {
@@ -222,10 +238,33 @@ fn sequential_and_parallel_walks_agree<const D: usize>(spec: GridSpec<D>, seed: 
                 ScanPoint { p, ground: rng.random_bool(0.3) }
             })
             .collect();
+        let before = states(&seq);
         seq.integrate(o, &pts);
         pool.install(|| par.integrate(o, &pts));
         assert_same_maps(&seq, &par, 4, 0.6, scan);
+        let after = states(&seq);
+        let mut want: Vec<[usize; 2]> = (0..spec.len())
+            .filter(|&i| after[i] != before[i])
+            .map(|i| spec.unlinear(i))
+            .map(|c| [c[0], c[1]])
+            .collect();
+        want.sort_unstable();
+        want.dedup();
+        assert!(seq.take_changes(&mut cols), "scan {scan}: the sequential walk lists every change");
+        let mut got: Vec<[usize; 2]> =
+            cols.iter().map(|&v| [(v >> 16) as usize, (v & 0xffff) as usize]).collect();
+        got.sort_unstable();
+        got.dedup();
+        assert_eq!(got, want, "scan {scan}: the columns listed");
+        assert!(!par.take_changes(&mut cols), "scan {scan}: a parallel walk lists nothing");
     }
+    let mut fresh = OccupancyMap::<D>::new(spec, &seq_cfg);
+    assert!(!fresh.take_changes(&mut cols), "no log without `log_changes`");
+    fresh.track_above(4, 0.6);
+    fresh.integrate(spec.origin, &[]);
+    fresh.log_changes();
+    assert!(!fresh.take_changes(&mut cols), "a log started after a scan missed its changes");
+    assert!(fresh.take_changes(&mut cols) && cols.is_empty(), "and is complete from there");
     assert!(seq.known_count() > spec.len() / 4, "the scans reached the grid");
 }
 

@@ -167,6 +167,10 @@ struct Above<const D: usize> {
     /// ⌈2³²/side⌉: `(v·magic) >> 32` = v / side exactly for v < 2¹⁶ and side ≤ 2¹⁶ (the
     /// hot miss path must not divide).
     magic: u64,
+    /// With `log_changes`: the (x, y) columns (x << 16 | y) of the voxels of those events since
+    /// the last `take_changes`, and whether one went unlisted.
+    log: Option<Vec<u32>>,
+    lost: bool,
 }
 
 impl<const D: usize> Above<D> {
@@ -485,7 +489,41 @@ impl<const D: usize> OccupancyMap<D> {
         let changed = (0..spec.len()).map(|_| AtomicU32::new(self.scans)).collect();
         assert!(self.spec.shape.iter().all(|&n| n < 1 << 16), "tracked maps are under 2^16 cells a side");
         let magic = (1u64 << 32).div_ceil(side as u64);
-        self.above = Some(Above { side, threshold_q: t, spec, counts, changed, magic });
+        self.above =
+            Some(Above { side, threshold_q: t, spec, counts, changed, magic, log: None, lost: false });
+    }
+
+    /// With `track_above` on: from now on also list the (x, y) column of every voxel whose
+    /// event `changed_in` stamps (seen for the first time, or across p = 0.5), for
+    /// `take_changes`: a consumer of the ground projection then recomputes those columns
+    /// instead of every column of each changed cuboid (the RL env's view: ~1,200 columns a
+    /// step against ~6,500).
+    pub fn log_changes(&mut self) {
+        let scans = self.scans;
+        let a = self.above.as_mut().expect("`log_changes` needs `track_above`");
+        a.log = Some(Vec::new());
+        // Events before now went unlisted.
+        a.lost = scans > 0;
+    }
+
+    /// The columns `log_changes` listed since the last call, into `out` (replaced; a column
+    /// may come more than once), and whether the list is complete: not when some event went
+    /// unlisted (a scan walked in parallel: a 3D one), or without a log. When incomplete, the
+    /// caller falls back on `changed_in`; the list is complete again from the next call.
+    pub fn take_changes(&mut self, out: &mut Vec<u32>) -> bool {
+        out.clear();
+        let Some(a) = &mut self.above else { return false };
+        let Some(log) = &mut a.log else { return false };
+        std::mem::swap(log, out);
+        !std::mem::take(&mut a.lost)
+    }
+
+    /// Note the column of cell `c` in the change log, if there is one.
+    #[inline]
+    fn log_column(&mut self, c: [usize; D]) {
+        if let Some(log) = self.above.as_mut().and_then(|a| a.log.as_mut()) {
+            log.push(((c[0] as u32) << 16) | c[1] as u32);
+        }
     }
 
     /// With `track_above` on: the scan count (`scans`) when a voxel of cuboid `cuboid` (in
@@ -520,8 +558,16 @@ impl<const D: usize> OccupancyMap<D> {
     /// store sees this scan's stamp and skips. Only a miss that takes a voxel below the tracked
     /// threshold must happen once (it decrements a count), so that rare case uses a
     /// compare-and-swap.
+    ///
+    /// Returns the cell where the miss was one of the events `changed_in` stamps.
     #[inline(always)]
-    fn miss<const TRACK: bool>(&self, i: usize, cell_of: impl FnOnce() -> [usize; D], epoch: u32) {
+    fn miss<const TRACK: bool>(
+        &self,
+        i: usize,
+        cell_of: impl FnOnce() -> [usize; D],
+        epoch: u32,
+    ) -> Option<[usize; D]> {
+        let mut event = None;
         let cell = &self.cells[i];
         let w = cell.load(Relaxed);
         if w >> 16 != epoch {
@@ -543,16 +589,18 @@ impl<const D: usize> OccupancyMap<D> {
                     if changed.load(Relaxed) != self.scans {
                         changed.store(self.scans, Relaxed);
                     }
+                    event = Some(c);
                 }
                 if old > a.threshold_q && new <= a.threshold_q {
                     if cell.compare_exchange(w, pack(epoch, new), Relaxed, Relaxed).is_ok() {
                         a.counts[a.index(c)].fetch_sub(1, Relaxed);
                     }
-                    return;
+                    return event;
                 }
             }
             cell.store(pack(epoch, new), Relaxed);
         }
+        event
     }
 
     /// The miss pass of `integrate`. A scan small enough for one task (a 2D lidar) on a map
@@ -599,6 +647,10 @@ impl<const D: usize> OccupancyMap<D> {
             });
             self.rays_culled += culled;
             return;
+        }
+        // Parallel visits cannot list their events in the change log.
+        if let Some(a) = self.above.as_mut().filter(|a| a.log.is_some()) {
+            a.lost = true;
         }
         let walk = |chunk: &[ScanPoint<D>]| {
             for pt in chunk {
@@ -690,7 +742,11 @@ impl<const D: usize> OccupancyMap<D> {
                     corner = (b, self.brick_corner(b));
                 }
                 for k in (0..G).filter(|&k| m[k] != 0) {
-                    self.miss::<true>(base + k, || Self::unslot_in(corner.1, base + k), epoch);
+                    if let Some(c) =
+                        self.miss::<true>(base + k, || Self::unslot_in(corner.1, base + k), epoch)
+                    {
+                        self.log_column(c);
+                    }
                 }
                 continue;
             }
@@ -736,11 +792,17 @@ impl<const D: usize> OccupancyMap<D> {
             c.store(pack(epoch, l), Relaxed);
             if let Some(a) = &self.above {
                 // `claim` kept the old log-odds: 0 for a voxel never updated.
-                if (old > 0) != (l > 0) || (old < 0) != (l < 0) {
+                let event = (old > 0) != (l > 0) || (old < 0) != (l < 0);
+                if event {
                     a.changed[cuboid as usize].store(self.scans, Relaxed);
                 }
                 if old <= a.threshold_q && l > a.threshold_q {
                     a.counts[cuboid as usize].fetch_add(1, Relaxed);
+                }
+                if event && a.log.is_some() {
+                    let i = i as usize;
+                    let corner = self.brick_corner(i >> (brick_bits(D) * D));
+                    self.log_column(Self::unslot_in(corner, i));
                 }
             }
         }

@@ -75,7 +75,14 @@ pub struct GroundView {
     occupied: Vec<u32>,
     seen: Vec<u32>,
     mark: Vec<u32>,
+    /// Per 1 m cell, the update that last changed one of its map cells (from the change log).
+    touched: Vec<u32>,
     epoch: u32,
+    /// The 1 m row of each map row and the 1 m column of each map column (no division per
+    /// logged map cell).
+    coarse: [Vec<u32>; 2],
+    /// Scratch for the map's change log (`OccupancyMap::take_changes`).
+    log: Vec<u32>,
     k: usize,
     band: [usize; 2],
     disk: Vec<(i64, i64)>,
@@ -117,7 +124,10 @@ impl GroundView {
             occupied: vec![0; spec.len()],
             seen: vec![u32::MAX; spec.len()],
             mark: vec![0; spec.len()],
+            touched: vec![0; spec.len()],
             epoch: 0,
+            coarse: [0, 1].map(|a| (0..fine_spec.shape[a]).map(|v| (v / k) as u32).collect()),
+            log: Vec::new(),
             k,
             band: ground_band(map, &cfg.map),
             disk,
@@ -133,50 +143,89 @@ impl GroundView {
         c[0] >= 1 && c[1] >= 1 && c[0] + 1 < nx && c[1] + 1 < ny
     }
 
-    /// Recompute the cells where a map voxel changed state since the last update.
-    fn update<const D: usize>(&mut self, map: &OccupancyMap<D>) {
+    /// Recompute the cells where a map voxel changed state since the last update: from the
+    /// map's change log when it is complete (2D: only the listed map cells), else every map
+    /// cell of each 1 m cell whose `changed_in` stamp moved (3D). Same result either way.
+    fn update<const D: usize>(&mut self, map: &mut OccupancyMap<D>) {
         self.epoch += 1;
-        let (k, [fx, fy]) = (self.k, self.fine.spec.shape);
         let mut dirty = Vec::new();
-        let [nx, ny] = self.spec.shape;
-        // Nested, not `unlinear` per cell: that divides, for every cell, every step.
-        for (c, (i, j)) in (0..nx).flat_map(|i| (0..ny).map(move |j| (i, j))).enumerate() {
-            let sc: [usize; D] = std::array::from_fn(|a| [i, j, 0][a]);
-            let changed = map.changed_in(sc).expect("the env's map tracks its cuboids");
-            if changed == self.seen[c] {
-                continue;
-            }
-            self.seen[c] = changed;
-            let (mut known, mut occupied) = (0u32, 0u32);
-            for a in i * k..((i + 1) * k).min(fx) {
-                for b in j * k..((j + 1) * k).min(fy) {
-                    let v = ground_cell(map, a, b, self.band);
-                    self.fine.data[a * fy + b] = v;
-                    known += (v != Cell::Unknown) as u32;
-                    occupied += (v == Cell::Occupied) as u32;
+        let mut log = std::mem::take(&mut self.log);
+        if map.take_changes(&mut log) {
+            let fy = self.fine.spec.shape[1];
+            let ny = self.spec.shape[1];
+            for &col in &log {
+                let (a, b) = ((col >> 16) as usize, (col & 0xffff) as usize);
+                let v = ground_cell(map, a, b, self.band);
+                let old = std::mem::replace(&mut self.fine.data[a * fy + b], v);
+                if old == v {
+                    continue;
+                }
+                let (i, j) = (self.coarse[0][a] as usize, self.coarse[1][b] as usize);
+                let c = i * ny + j;
+                let known = self.known[c] + (v != Cell::Unknown) as u32 - (old != Cell::Unknown) as u32;
+                self.occupied[c] =
+                    self.occupied[c] + (v == Cell::Occupied) as u32 - (old == Cell::Occupied) as u32;
+                self.set_known(i, j, known);
+                if self.touched[c] != self.epoch {
+                    self.touched[c] = self.epoch;
+                    self.mark_around(i, j, &mut dirty);
                 }
             }
-            if self.in_roi([i, j]) {
-                self.roi_known = self.roi_known - self.known[c] as u64 + known as u64;
+        } else {
+            let (k, [fx, fy]) = (self.k, self.fine.spec.shape);
+            let [nx, ny] = self.spec.shape;
+            // Nested, not `unlinear` per cell: that divides, for every cell, every step.
+            for (c, (i, j)) in (0..nx).flat_map(|i| (0..ny).map(move |j| (i, j))).enumerate() {
+                let sc: [usize; D] = std::array::from_fn(|a| [i, j, 0][a]);
+                let changed = map.changed_in(sc).expect("the env's map tracks its cuboids");
+                if changed == self.seen[c] {
+                    continue;
+                }
+                self.seen[c] = changed;
+                let (mut known, mut occupied) = (0u32, 0u32);
+                for a in i * k..((i + 1) * k).min(fx) {
+                    for b in j * k..((j + 1) * k).min(fy) {
+                        let v = ground_cell(map, a, b, self.band);
+                        self.fine.data[a * fy + b] = v;
+                        known += (v != Cell::Unknown) as u32;
+                        occupied += (v == Cell::Occupied) as u32;
+                    }
+                }
+                self.set_known(i, j, known);
+                self.occupied[c] = occupied;
+                self.mark_around(i, j, &mut dirty);
             }
-            self.known[c] = known;
-            self.occupied[c] = occupied;
-            let [nx, ny] = self.spec.shape.map(|v| v as i64);
-            for di in -self.reach..=self.reach {
-                for dj in -self.reach..=self.reach {
-                    let (a, b) = (i as i64 + di, j as i64 + dj);
-                    if a >= 0 && b >= 0 && a < nx && b < ny {
-                        let n = (a * ny + b) as usize;
-                        if self.mark[n] != self.epoch {
-                            self.mark[n] = self.epoch;
-                            dirty.push(n);
-                        }
+        }
+        self.log = log;
+        for c in dirty {
+            self.cells[c] = self.state(c);
+        }
+    }
+
+    /// Set the known map cells of 1 m cell (i, j), keeping the region's count.
+    #[inline]
+    fn set_known(&mut self, i: usize, j: usize, known: u32) {
+        let c = i * self.spec.shape[1] + j;
+        if self.in_roi([i, j]) {
+            self.roi_known = self.roi_known - self.known[c] as u64 + known as u64;
+        }
+        self.known[c] = known;
+    }
+
+    /// List, once per update, the 1 m cells whose state may depend on 1 m cell (i, j).
+    fn mark_around(&mut self, i: usize, j: usize, dirty: &mut Vec<usize>) {
+        let [nx, ny] = self.spec.shape.map(|v| v as i64);
+        for di in -self.reach..=self.reach {
+            for dj in -self.reach..=self.reach {
+                let (a, b) = (i as i64 + di, j as i64 + dj);
+                if a >= 0 && b >= 0 && a < nx && b < ny {
+                    let n = (a * ny + b) as usize;
+                    if self.mark[n] != self.epoch {
+                        self.mark[n] = self.epoch;
+                        dirty.push(n);
                     }
                 }
             }
-        }
-        for c in dirty {
-            self.cells[c] = self.state(c);
         }
     }
 
@@ -354,7 +403,7 @@ impl<const D: usize> ExploreEnv<D> {
         let pred = &self.shared.predictor;
         let cfg = &self.shared.cfg;
         let e = self.ep.as_mut().expect("an episode");
-        e.view.update(&e.sim.map);
+        e.view.update(&mut e.sim.map);
         e.heat.update(
             pred,
             &e.sim.stats,
@@ -472,6 +521,7 @@ impl<const D: usize> Env for ExploreEnv<D> {
         };
         let mut sim = Sim::<D>::new(&world, sim_cfg)?;
         sim.map.track_above(cfg.map.cuboid, cfg.policy.occupied_threshold);
+        sim.map.log_changes();
         let heat = Heatmap::new(&sim.stats.spec);
         let view = GroundView::new(&sim.map, &sim.stats, cfg);
         let cell = crate::grid::projection_cell(&view.spec, [sim.pose.x, sim.pose.y])
