@@ -39,6 +39,7 @@ fn predictor() -> Predictor {
             forest_r2_test_occ: 0.0,
             forest_r2_test_empty: 0.0,
         },
+        prepared: Default::default(),
     }
 }
 

@@ -736,6 +736,7 @@ pub fn run(
                 forest_r2_test_occ: *f_occ,
                 forest_r2_test_empty: *f_empty,
             },
+            prepared: Default::default(),
         };
         p.save(&dir.path("predictor.json"))?;
     }

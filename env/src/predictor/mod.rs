@@ -9,6 +9,7 @@ use crate::grid::{GridSpec, OccupancyMap};
 use crate::stats::{CellStats, ViewpointStats};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
+use std::sync::OnceLock;
 
 pub const FORMAT: &str = "sylva-predictor";
 pub const VERSION: u32 = 1;
@@ -111,6 +112,32 @@ pub struct Predictor {
     pub occ: Table,
     pub empty: Table,
     pub provenance: Provenance,
+    /// What scoring derives from the tables, worked out at the first scoring: not part of the
+    /// file (construct with `Default::default()`; the tables must not change after scoring).
+    #[serde(skip)]
+    pub prepared: Prepared,
+}
+
+/// The bin lookups and every table cell's quality (see `Predictor::prepared`). The
+/// normalization of a cell's quality, 1 − v / (√D · RES) or 1 − v / N, is an f64 division:
+/// done once per cell of a table here rather than once per scored cuboid (~1,250 a step in
+/// the RL env; the division was a quarter of the scorer's time).
+#[derive(Clone, Debug, Default)]
+pub struct Prepared(OnceLock<Derived>);
+
+/// Derived data: two predictors with the same fields are equal whatever they have prepared.
+impl PartialEq for Prepared {
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
+}
+
+#[derive(Clone, Debug)]
+struct Derived {
+    occ: Option<Bins>,
+    empty: Option<Bins>,
+    q_occ: Vec<f32>,
+    q_empty: Vec<f32>,
 }
 
 impl Predictor {
@@ -184,36 +211,32 @@ impl Predictor {
     /// Predicted quality in [0, 1] (1 = best) of a cuboid with statistics `s`, by the U_occ or
     /// U_empty model: 1 − AHD/(√D·RES), or 1 − L1/N.
     pub fn quality(&self, s: &CellStats, occupied: bool, max_range: f32) -> f32 {
-        // One cuboid: the tables' own comparisons (building the scorer's lookups costs more).
-        self.plain_scorer(max_range).quality(s, occupied)
+        self.scorer(max_range).quality(s, occupied)
     }
 
-    /// `quality` with its constants and bin lookups worked out once (for scoring many
-    /// cuboids).
+    /// `quality` for one sensor range, with the table's derived data at hand (for scoring
+    /// many cuboids; the first scorer of a predictor works that data out).
     pub fn scorer(&self, max_range: f32) -> Scorer<'_> {
-        Scorer { occ: Bins::new(&self.occ), empty: Bins::new(&self.empty), ..self.plain_scorer(max_range) }
-    }
-
-    fn plain_scorer(&self, max_range: f32) -> Scorer<'_> {
-        Scorer {
-            pred: self,
-            worst_ahd: self.worst_ahd(),
-            voxels: self.voxels() as f64,
-            max_range,
-            occ: None,
-            empty: None,
-        }
+        let prep = self.prepared.0.get_or_init(|| {
+            let q = |t: &Table, norm: f64| -> Vec<f32> {
+                t.values.iter().map(|&v| (1.0 - v as f64 / norm).clamp(0.0, 1.0) as f32).collect()
+            };
+            Derived {
+                occ: Bins::new(&self.occ),
+                empty: Bins::new(&self.empty),
+                q_occ: q(&self.occ, self.worst_ahd()),
+                q_empty: q(&self.empty, self.voxels() as f64),
+            }
+        });
+        Scorer { pred: self, prep, max_range }
     }
 }
 
 /// [`Predictor::quality`] for one sensor range, its normalizers and bin lookups computed once.
 pub struct Scorer<'a> {
     pred: &'a Predictor,
-    worst_ahd: f64,
-    voxels: f64,
+    prep: &'a Derived,
     max_range: f32,
-    occ: Option<Bins>,
-    empty: Option<Bins>,
 }
 
 impl Scorer<'_> {
@@ -224,15 +247,17 @@ impl Scorer<'_> {
             return 0.0;
         }
         let r_min = if s.r_min.is_finite() { s.r_min } else { self.max_range };
-        let (table, bins) =
-            if occupied { (&self.pred.occ, &self.occ) } else { (&self.pred.empty, &self.empty) };
+        let p = self.prep;
+        let (table, bins, q) = if occupied {
+            (&self.pred.occ, &p.occ, &p.q_occ)
+        } else {
+            (&self.pred.empty, &p.empty, &p.q_empty)
+        };
         let cell = match bins {
             Some(b) => b.cell(table, s.n_obs, r_min, s.n_omega, s.sigma_theta),
             None => table.cell(&[s.n_obs as f64, r_min as f64, s.n_omega as f64, s.sigma_theta as f64]),
         };
-        let v = table.values[cell] as f64;
-        let q = if occupied { 1.0 - v / self.worst_ahd } else { 1.0 - v / self.voxels };
-        q.clamp(0.0, 1.0) as f32
+        q[cell]
     }
 }
 
@@ -241,6 +266,7 @@ impl Scorer<'_> {
 /// scores ~1,250 cuboids a step): the integer features (n_obs, n_Ω) look their bin up by
 /// value, the f32 ones (r_min, σ_θ) compare with their inner edges rounded up to f32 (for an
 /// f32 v, v ≥ e exactly when v ≥ the least f32 ≥ e), several at a time.
+#[derive(Clone, Debug)]
 struct Bins {
     n_obs: Vec<u8>,
     n_omega: Vec<u8>,
@@ -269,7 +295,7 @@ impl Bins {
             let top = inner(f).last().map_or(0.0, |&e| e.max(0.0).ceil());
             let len = if top < Self::MAX_LOOKUP as f64 { top as usize + 1 } else { Self::MAX_LOOKUP };
             // `Table::bin` of each value, in one sweep (the edges ascend: the bin of v is the
-            // number of inner edges ≤ v). Built per heatmap update, so it must be cheap.
+            // number of inner edges ≤ v).
             let (edges, mut k) = (inner(f), 0);
             (0..len)
                 .map(|v| {
@@ -357,9 +383,7 @@ impl Heatmap {
         let mut changed = 0;
         let n = (stats.spec.res / map.spec.res).round() as usize;
         let t = OccupancyMap::<D>::quantize(threshold);
-        // Built at the first changed cuboid: its lookups are not free, and an update that
-        // finds nothing changed (a repeated call) needs none.
-        let mut scorer = None;
+        let scorer = pred.scorer(max_range);
         let [nx, ny] = self.spec.shape;
         // Nested, not `unlinear` per cell: that divides, for every cell, every step.
         for (c, (i, j)) in (0..nx).flat_map(|i| (0..ny).map(move |j| (i, j))).enumerate() {
@@ -375,8 +399,7 @@ impl Heatmap {
                 Some(count) => count > 0,
                 None => map.any_exceeds_in(cub.map(|v| v * n), cub.map(|v| (v + 1) * n), t),
             };
-            self.values[c] =
-                scorer.get_or_insert_with(|| pred.scorer(max_range)).quality(&stats.get(si), occupied);
+            self.values[c] = scorer.quality(&stats.get(si), occupied);
         }
         if changed > 0 {
             self.total = self.values.iter().map(|&v| v as f64).sum();
