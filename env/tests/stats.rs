@@ -83,32 +83,53 @@ fn a_cell_counts_once_per_scan_and_rays_through_it_count() {
     assert!((st.get(2).r_min - 4.5).abs() < 1e-6);
 }
 
-/// The sequential walk (scratch marks, then one observation per cell in index order) and the
-/// parallel one (first ray per cell observes) give the same statistics, bit for bit.
+/// The sequential walk (scratch marks, then one observation per cell in index order, in runs of
+/// a row's cells) and the parallel one (first ray per cell observes) give the same statistics,
+/// bit for bit; also on rows longer than a run.
 #[test]
 fn sequential_and_parallel_walks_agree() {
     use rand::{RngExt, SeedableRng};
-    let spec = GridSpec::new([-3.0, 1.0], 1.0, [13, 11]);
-    let (mut seq, mut par) = (ViewpointStats::<2>::new(spec, 1 << 20), ViewpointStats::<2>::new(spec, 5));
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
-    for scan in 0..30 {
-        let o = [rng.random_range(-3.0..10.0), rng.random_range(1.0..12.0)];
-        let pts: Vec<ScanPoint<2>> = (0..200)
-            .map(|_| ScanPoint {
-                p: [rng.random_range(-8.0..15.0), rng.random_range(-4.0..17.0)],
-                ground: false,
-            })
-            .collect();
-        seq.integrate(o, &pts);
-        pool.install(|| par.integrate(o, &pts));
-        for i in 0..spec.len() {
-            assert_eq!(seq.get(i), par.get(i), "scan {scan} cell {i}");
-            assert_eq!(seq.sum_u(i), par.sum_u(i), "scan {scan} cell {i}");
-            assert_eq!(seq.last_update(i), par.last_update(i), "scan {scan} cell {i}");
+    for (spec, seed) in
+        [(GridSpec::new([-3.0, 1.0], 1.0, [13, 11]), 9), (GridSpec::new([-3.0, 1.0], 0.25, [9, 170]), 10)]
+    {
+        let (mut seq, mut par) = (ViewpointStats::<2>::new(spec, 1 << 20), ViewpointStats::<2>::new(spec, 5));
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+        let (lo, hi) = (spec.origin, spec.max_corner());
+        let (w, h) = (hi[0] - lo[0], hi[1] - lo[1]);
+        let mut longest = 0;
+        for scan in 0..30 {
+            let o = [rng.random_range(lo[0]..hi[0]), rng.random_range(lo[1]..hi[1])];
+            let pts: Vec<ScanPoint<2>> = (0..200)
+                .map(|_| ScanPoint {
+                    p: [
+                        rng.random_range(lo[0] - 0.4 * w..hi[0] + 0.4 * w),
+                        rng.random_range(lo[1] - 0.4 * h..hi[1] + 0.4 * h),
+                    ],
+                    ground: false,
+                })
+                .collect();
+            let before: Vec<u32> = (0..spec.len()).map(|i| seq.n_obs(i)).collect();
+            seq.integrate(o, &pts);
+            pool.install(|| par.integrate(o, &pts));
+            for i in 0..spec.len() {
+                assert_eq!(seq.get(i), par.get(i), "scan {scan} cell {i}");
+                assert_eq!(seq.sum_u(i), par.sum_u(i), "scan {scan} cell {i}");
+                assert_eq!(seq.last_update(i), par.last_update(i), "scan {scan} cell {i}");
+            }
+            // The most cells of one row this scan observed.
+            for row in 0..spec.shape[0] {
+                let n = (0..spec.shape[1])
+                    .filter(|&j| seq.n_obs(row * spec.shape[1] + j) > before[row * spec.shape[1] + j])
+                    .count();
+                longest = longest.max(n);
+            }
+        }
+        assert!(seq.total_observations() > 1000);
+        if spec.shape[1] > 64 {
+            assert!(longest > 64, "a row observed more cells than a run holds: {longest}");
         }
     }
-    assert!(seq.total_observations() > 1000);
 }
 
 #[test]

@@ -8,6 +8,9 @@ use std::sync::atomic::{AtomicU32, Ordering::Relaxed};
 /// Azimuth sectors of Ω (SPEC §7: m = 32).
 pub const SECTORS: u32 = 32;
 
+/// Cells of a row observed together (`ViewpointStats::observe_run`).
+const RUN: usize = 64;
+
 /// The statistics of one cell, as reported (eq 5.1–5.5).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Default)]
 pub struct CellStats {
@@ -132,16 +135,22 @@ impl<const D: usize> ViewpointStats<D> {
                         true
                     });
                 }
-                // Row by row (last axis), so a cell's coordinates come without dividing.
+                // Row by row (last axis), so a cell's coordinates come without dividing, and
+                // in runs of up to `RUN` cells of a row.
                 let n_last = this.spec.shape[D - 1];
+                let mut run = [0u32; RUN];
                 for (row, marks) in marks.chunks_exact_mut(n_last).enumerate() {
-                    let mut c = this.spec.unlinear(row * n_last);
+                    let c = this.spec.unlinear(row * n_last);
+                    let mut n = 0;
                     drain_marks(marks, |k| {
-                        let i = row * n_last + k;
-                        c[D - 1] = k;
-                        this.stamp[i].store(epoch, Relaxed);
-                        this.observe(i, this.spec.centre(c), origin);
+                        run[n] = k as u32;
+                        n += 1;
+                        if n == RUN {
+                            this.observe_run(row * n_last, c, &run, origin, epoch);
+                            n = 0;
+                        }
                     });
+                    this.observe_run(row * n_last, c, &run[..n], origin, epoch);
                 }
             });
             return;
@@ -158,6 +167,55 @@ impl<const D: usize> ViewpointStats<D> {
                 });
             }
         });
+    }
+
+    /// `observe` for the cells `ks` (last-axis indices, ascending) of the row that starts at
+    /// linear index `base` (its cell: `row`), stamped with `epoch`. The geometry of all of
+    /// them first, in loops the compiler vectorizes (the square root and the divisions of
+    /// eq 5.4 are most of an observation's arithmetic), each lane the same operations as
+    /// `observe`'s, then the statistics one cell at a time.
+    #[inline]
+    fn observe_run(&self, base: usize, row: [usize; D], ks: &[u32], o: [f32; D], epoch: u32) {
+        let n = ks.len();
+        let mut v = [[0.0f32; RUN]; D];
+        let mut r = [0.0f32; RUN];
+        let c = self.spec.centre(row);
+        for a in 0..D - 1 {
+            v[a][..n].fill(o[a] - c[a]);
+        }
+        let (last, lo, res) = (D - 1, self.spec.origin[D - 1], self.spec.res);
+        for (v, &k) in v[last][..n].iter_mut().zip(ks) {
+            *v = o[last] - (lo + (k as f32 + 0.5) * res);
+        }
+        for j in 0..n {
+            let mut r2 = 0.0;
+            for va in &v {
+                r2 += va[j] * va[j];
+            }
+            r[j] = r2.sqrt();
+        }
+        let mut u = [[0.0f32; RUN]; D];
+        for a in 0..D {
+            for j in 0..n {
+                u[a][j] = v[a][j] / r[j];
+            }
+        }
+        for (j, &k) in ks.iter().enumerate() {
+            let i = base + k as usize;
+            self.stamp[i].store(epoch, Relaxed);
+            self.n_obs[i].store(self.n_obs[i].load(Relaxed) + 1, Relaxed);
+            if r[j] < load_f32(&self.r_min[i]) {
+                self.r_min[i].store(r[j].to_bits(), Relaxed);
+            }
+            let bit = 1u32 << sector(v[0][j], v[1][j]);
+            self.omega[i].store(self.omega[i].load(Relaxed) | bit, Relaxed);
+            if r[j] > 0.0 {
+                for a in 0..D {
+                    let s = &self.sum_u[i][a];
+                    s.store((load_f32(s) + u[a][j]).to_bits(), Relaxed);
+                }
+            }
+        }
     }
 
     /// Eq 5.1–5.4 for one (cell, viewpoint) pair; the caller owns cell `i` for this scan.
