@@ -1,7 +1,7 @@
 //! Q of a map while it is being built (SPEC §5, eq 6.5): the Q metrics of every cuboid of a
 //! region are cached, and after each scan only the cuboids the scan touched are recomputed.
 //! The statistics grid is the cuboid grid and is walked along the same rays as the map, so its
-//! per-cell stamp (`ViewpointStats::last_update`) says which cuboids may have changed.
+//! per-cell update count (`ViewpointStats::last_update`) says which cuboids may have changed.
 
 use super::{CuboidQuality, CuboidShape, QualityConfig, Summary, q_metrics, summarize};
 use crate::grid::{Grid, OccupancyMap};

@@ -45,6 +45,7 @@ pub struct ViewpointStats<const D: usize> {
     r_min: Vec<AtomicU32>,
     omega: Vec<AtomicU32>,
     sum_u: Vec<[AtomicU32; D]>,
+    /// The scan that last claimed each cell, for the parallel walk's first-ray-observes rule.
     stamp: Vec<AtomicU32>,
     epoch: u32,
     rays_per_task: usize,
@@ -146,11 +147,11 @@ impl<const D: usize> ViewpointStats<D> {
                         run[n] = k as u32;
                         n += 1;
                         if n == RUN {
-                            this.observe_run(row * n_last, c, &run, origin, epoch);
+                            this.observe_run(row * n_last, c, &run, origin);
                             n = 0;
                         }
                     });
-                    this.observe_run(row * n_last, c, &run[..n], origin, epoch);
+                    this.observe_run(row * n_last, c, &run[..n], origin);
                 }
             });
             return;
@@ -170,12 +171,12 @@ impl<const D: usize> ViewpointStats<D> {
     }
 
     /// `observe` for the cells `ks` (last-axis indices, ascending) of the row that starts at
-    /// linear index `base` (its cell: `row`), stamped with `epoch`. The geometry of all of
+    /// linear index `base` (its cell: `row`). The geometry of all of
     /// them first, in loops the compiler vectorizes (the square root and the divisions of
     /// eq 5.4 are most of an observation's arithmetic), each lane the same operations as
     /// `observe`'s, then the statistics one cell at a time.
     #[inline]
-    fn observe_run(&self, base: usize, row: [usize; D], ks: &[u32], o: [f32; D], epoch: u32) {
+    fn observe_run(&self, base: usize, row: [usize; D], ks: &[u32], o: [f32; D]) {
         let n = ks.len();
         let mut v = [[0.0f32; RUN]; D];
         let mut r = [0.0f32; RUN];
@@ -202,7 +203,6 @@ impl<const D: usize> ViewpointStats<D> {
         }
         for (j, &k) in ks.iter().enumerate() {
             let i = base + k as usize;
-            self.stamp[i].store(epoch, Relaxed);
             self.n_obs[i].store(self.n_obs[i].load(Relaxed) + 1, Relaxed);
             if r[j] < load_f32(&self.r_min[i]) {
                 self.r_min[i].store(r[j].to_bits(), Relaxed);
@@ -242,10 +242,12 @@ impl<const D: usize> ViewpointStats<D> {
         }
     }
 
-    /// The scan number (1-based, per this grid) that last updated cell `i`; 0 if never.
-    /// Consumers that cache per-cell results recompute a cell when this changed.
+    /// A count that changes whenever cell `i` is updated (its n_obs: every update adds one
+    /// observation); 0 if never. Consumers that cache per-cell results recompute a cell when
+    /// this changed. (Not a scan stamp: the sequential walk keeps none, one store less per
+    /// observed cell.)
     pub fn last_update(&self, i: usize) -> u32 {
-        self.stamp[i].load(Relaxed)
+        self.n_obs[i].load(Relaxed)
     }
 
     /// Scans integrated so far.
