@@ -166,6 +166,9 @@ impl<const D: usize> Walk<D> {
         for a in 0..D {
             d[a] = e[a] - o[a];
         }
+        // Unconditional: a caller walking many rays from one origin gets it computed once (the
+        // compiler hoists it out of the caller's loop; two divisions a walk otherwise).
+        let o_cell = spec.cell_of(o);
         let end_cell = spec.cell_of(e);
         let end_inside = spec.contains_cell(end_cell);
         let hi = spec.max_corner();
@@ -201,7 +204,7 @@ impl<const D: usize> Walk<D> {
             }
             r
         };
-        let start = if t0 == 0.0 { spec.cell_of(o) } else { spec.cell_of(lerp(o, d, t0)) };
+        let start = if t0 == 0.0 { o_cell } else { spec.cell_of(lerp(o, d, t0)) };
         if t0 == 0.0 && !spec.contains_cell(start) {
             // `o` on the max face exactly: outside by the half-open convention.
             if (0..D).any(|a| start[a] >= spec.shape[a] as i64 && d[a] >= 0.0) {
