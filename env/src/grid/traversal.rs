@@ -166,8 +166,8 @@ impl<const D: usize> Walk<D> {
         for a in 0..D {
             d[a] = e[a] - o[a];
         }
-        // Unconditional: a caller walking many rays from one origin gets it computed once (the
-        // compiler hoists it out of the caller's loop; two divisions a walk otherwise).
+        // Unconditional, so that the compiler may hoist it out of a caller's loop over one
+        // origin's rays (two divisions a walk; ~1 % end to end in 5 of 5 alternated pairs).
         let o_cell = spec.cell_of(o);
         let end_cell = spec.cell_of(e);
         let end_inside = spec.contains_cell(end_cell);

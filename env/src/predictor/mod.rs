@@ -232,7 +232,8 @@ impl Predictor {
     }
 }
 
-/// [`Predictor::quality`] for one sensor range, its normalizers and bin lookups computed once.
+/// [`Predictor::quality`] for one sensor range, reading the predictor's prepared qualities and
+/// bin lookups.
 pub struct Scorer<'a> {
     pred: &'a Predictor,
     prep: &'a Derived,
