@@ -202,19 +202,7 @@ impl<const D: usize> ViewpointStats<D> {
             }
         }
         for (j, &k) in ks.iter().enumerate() {
-            let i = base + k as usize;
-            self.n_obs[i].store(self.n_obs[i].load(Relaxed) + 1, Relaxed);
-            if r[j] < load_f32(&self.r_min[i]) {
-                self.r_min[i].store(r[j].to_bits(), Relaxed);
-            }
-            let bit = 1u32 << sector(v[0][j], v[1][j]);
-            self.omega[i].store(self.omega[i].load(Relaxed) | bit, Relaxed);
-            if r[j] > 0.0 {
-                for a in 0..D {
-                    let s = &self.sum_u[i][a];
-                    s.store((load_f32(s) + u[a][j]).to_bits(), Relaxed);
-                }
-            }
+            self.record(base + k as usize, [v[0][j], v[1][j]], r[j], std::array::from_fn(|a| u[a][j]));
         }
     }
 
@@ -228,16 +216,23 @@ impl<const D: usize> ViewpointStats<D> {
             r2 += v[a] * v[a];
         }
         let r = r2.sqrt();
+        self.record(i, [v[0], v[1]], r, v.map(|va| va / r));
+    }
+
+    /// Add to cell `i` one viewpoint at distance `r`, horizontally `vxy` from the centre, in
+    /// unit direction `u` (unused, and NaN, when r = 0).
+    #[inline(always)]
+    fn record(&self, i: usize, vxy: [f32; 2], r: f32, u: [f32; D]) {
         self.n_obs[i].store(self.n_obs[i].load(Relaxed) + 1, Relaxed);
         if r < load_f32(&self.r_min[i]) {
             self.r_min[i].store(r.to_bits(), Relaxed);
         }
-        let bit = 1u32 << sector(v[0], v[1]);
+        let bit = 1u32 << sector(vxy[0], vxy[1]);
         self.omega[i].store(self.omega[i].load(Relaxed) | bit, Relaxed);
         if r > 0.0 {
             for a in 0..D {
                 let s = &self.sum_u[i][a];
-                s.store((load_f32(s) + v[a] / r).to_bits(), Relaxed);
+                s.store((load_f32(s) + u[a]).to_bits(), Relaxed);
             }
         }
     }
