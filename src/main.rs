@@ -639,7 +639,14 @@ fn task_eval(a: &EvalArgs) -> Result<sylva_eval::task::TaskEval> {
         return Err(Error::input("--sims 0: must be at least 1"));
     }
     let policies = sylva_eval::task::parse_policies(a.policies.as_deref().unwrap_or("all"), a.sims)?;
-    Ok(sylva_eval::task::TaskEval { cfg, label, seeds, policies, episodes_per_seed: a.episodes_per_seed })
+    Ok(sylva_eval::task::TaskEval {
+        cfg,
+        label,
+        seeds,
+        policies,
+        episodes_per_seed: a.episodes_per_seed,
+        stall: Default::default(),
+    })
 }
 
 fn eval_config(a: &EvalArgs) -> Result<(sylva_eval::nbv::EvalNbvConfig, String)> {

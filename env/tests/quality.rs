@@ -257,6 +257,8 @@ fn evaluate_and_q_on_a_2d_map() {
     // Q over the two observed: (1 + (1 − 49.8/100)) / 2; Q_all adds two unobserved empties (0).
     assert!(close(s.q, (1.0 + 0.502) / 2.0, 1e-9));
     assert!(close(s.q_all, (1.0 + 0.502) / 4.0, 1e-9));
+    // qroi: the observed terms over all four cuboids (SPEC §10), = Q × observed / cuboids.
+    assert!(close(s.qroi, (1.0 + 0.502) / 4.0, 1e-9));
     assert!(close(s.q_ahd, (1.0 + 0.502) / 2.0, 1e-9), "AHD 0 gives 1");
     assert_eq!((s.cuboids, s.observed), (4, 2));
     // Q's parts: one observed U_occ cuboid (COV 1), one observed U_empty (1 − 0.498).

@@ -264,3 +264,130 @@ proptest! {
         }
     }
 }
+
+/// Runs `actions` (the first allowed one of each list entry's preference) from seed `seed` and
+/// returns each step's reward and the heatmap values after the reset and after each step.
+fn rollout(env: &mut ExploreEnv<2>, seed: u64, steps: usize) -> (Vec<f64>, Vec<Vec<f32>>, Vec<usize>) {
+    use rand::{RngExt, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0x77);
+    let (_, mut info) = env.reset(Some(seed), &ResetOptions::default()).unwrap();
+    let (mut rewards, mut heat, mut acts) = (Vec::new(), Vec::new(), Vec::new());
+    heat.push(env.ep.as_ref().unwrap().heat.values().to_vec());
+    for _ in 0..steps {
+        let ok: Vec<usize> = (0..9).filter(|&a| info.action_mask[a]).collect();
+        let a = ok[rng.random_range(0..ok.len())];
+        let (_, r, term, trunc, i) = env.step(a).unwrap();
+        info = i;
+        rewards.push(r);
+        acts.push(a);
+        heat.push(env.ep.as_ref().unwrap().heat.values().to_vec());
+        if term || trunc {
+            break;
+        }
+    }
+    (rewards, heat, acts)
+}
+
+#[test]
+fn reward_variants_pay_what_their_keys_say() {
+    // The same seed and (random, seeded) actions in the thesis's reward and in each variant:
+    // the dynamics are the same, so every variant's reward follows from the thesis's gains.
+    let seed = 5;
+    let mut base = env2(|c| c.max_steps = 40);
+    let (r0, heat, acts) = rollout(&mut base, seed, 40);
+    let pen = |a: usize| if a == 0 { 0.1 } else { 0.0 };
+    assert!(r0.iter().any(|&r| r > 1.0), "the episode gains predicted quality");
+
+    // remaining_weight + time_cost: gain × (T − t + 1)/T − cost.
+    let mut rw = env2(|c| {
+        c.max_steps = 40;
+        c.reward.remaining_weight = true;
+        c.reward.time_cost = 0.25;
+    });
+    let (r1, _, acts1) = rollout(&mut rw, seed, 40);
+    assert_eq!(acts, acts1);
+    for (t, ((&a, &b), &act)) in r0.iter().zip(&r1).zip(&acts).enumerate() {
+        let gain = a + pen(act);
+        let want = gain * (40 - (t + 1) + 1) as f64 / 40.0 - 0.25 - pen(act);
+        assert!((b - want).abs() < 1e-9, "step {}: {b} vs {want}", t + 1);
+    }
+
+    // revisit = 0.5: each cuboid's change × 0.5^(earlier steps in which it rose), worked out
+    // here from the heatmap snapshots.
+    let mut rv = env2(|c| {
+        c.max_steps = 40;
+        c.reward.revisit = 0.5;
+    });
+    let (r2, _, acts2) = rollout(&mut rv, seed, 40);
+    assert_eq!(acts, acts2);
+    let mut rises = vec![0i32; heat[0].len()];
+    let mut diminished = false;
+    for (t, (&b, &act)) in r2.iter().zip(&acts).enumerate() {
+        let mut want = -pen(act);
+        for c in 0..rises.len() {
+            let d = (heat[t + 1][c] - heat[t][c]) as f64;
+            if d != 0.0 {
+                want += 0.5f64.powi(rises[c]) * d;
+                diminished |= rises[c] > 0;
+                rises[c] += (d > 0.0) as i32;
+            }
+        }
+        assert!((b - want).abs() < 1e-6, "step {}: {b} vs {want}", t + 1);
+    }
+    assert!(diminished, "some cuboid rose twice, so its second change was paid less");
+    assert!(r2.iter().sum::<f64>() < r0.iter().sum::<f64>(), "diminishing returns pay less in all");
+}
+
+#[test]
+fn the_time_channel_holds_the_share_of_the_step_budget() {
+    let mut env = env2(|c| {
+        c.max_steps = 20;
+        c.observation.time_channel = true;
+    });
+    let (obs, _) = env.reset(Some(3), &ResetOptions::default()).unwrap();
+    assert_eq!(env.observation_space().shape, vec![4, 60, 60]);
+    assert!(obs[3 * 3600..].iter().all(|&v| v == 0.0));
+    for t in 1..=5 {
+        let (obs, ..) = env.step(0).unwrap();
+        assert!(obs[3 * 3600..].iter().all(|&v| v == t as f32 / 20.0), "step {t}");
+    }
+    let mut env = env2(|c| {
+        c.observation.stat_channels = true;
+        c.observation.time_channel = true;
+    });
+    env.reset(Some(3), &ResetOptions::default()).unwrap();
+    let (obs, ..) = env.step(0).unwrap();
+    assert_eq!(obs.len(), 8 * 3600, "the time channel comes after the statistics");
+    assert!(obs[7 * 3600..].iter().all(|&v| v == 1.0 / 300.0));
+}
+
+#[test]
+fn qroi_is_q_times_observed_over_the_region_on_a_real_episode() {
+    // After a few random moves: the tracker's qroi equals Q × observed / region cuboids and
+    // the sum of every observed region cuboid's Q term (COV in U_occ, 1 − L1/N in U_empty)
+    // over the region's cuboid count, computed here from a whole-map evaluation.
+    use sylva_env::quality::{QualityConfig, Set, evaluate};
+    let mut env = env2(|_| {});
+    rollout(&mut env, 9, 30);
+    let (gt, mut tracker) = env.q_tracker().unwrap();
+    let e = env.ep.as_ref().unwrap();
+    let s = tracker.update(&e.sim.map, &e.sim.stats, &gt);
+    assert!(s.observed > 20 && s.observed < s.cuboids, "a partly observed region");
+    assert!((s.qroi - s.q * s.observed as f64 / s.cuboids as f64).abs() < 1e-12);
+    let counts = e.sim.stats.spec.shape;
+    let n = env.cfg().map.cuboid;
+    let cubs = evaluate(&e.sim.map.to_grid(), &gt, n, &QualityConfig::default(), |c| {
+        c[0] >= 1 && c[1] >= 1 && c[0] + 1 < counts[0] && c[1] + 1 < counts[1]
+    });
+    assert_eq!(cubs.len(), s.cuboids);
+    let voxels = (n * n) as f64;
+    let sum: f64 = cubs
+        .iter()
+        .filter(|c| c.observed)
+        .map(|c| match c.set {
+            Set::Occ => c.metrics.cov.unwrap(),
+            Set::Empty => 1.0 - c.metrics.l1.unwrap() / voxels,
+        })
+        .sum();
+    assert!((s.qroi - sum / cubs.len() as f64).abs() < 1e-9, "{} vs {}", s.qroi, sum / cubs.len() as f64);
+}

@@ -23,6 +23,8 @@ pub struct StepRec {
     pub reward: f64,
     pub discovered: f64,
     pub q: f64,
+    /// Q × observed / region cuboids (SPEC §10): the good map built so far.
+    pub qroi: f64,
     pub heatmap_total: f64,
     pub collision: bool,
 }
@@ -41,8 +43,35 @@ pub struct EpisodeRow {
     pub steps_to_70: Option<usize>,
     pub final_discovered: f64,
     pub final_q: f64,
+    pub qroi_auc: f64,
+    pub final_qroi: f64,
+    /// 50 consecutive steps with less than 0.005 of new ground (SPEC §10, `StallRule`).
+    pub stalled: bool,
+    /// Wall-clock milliseconds spent choosing actions, per step.
+    pub decision_ms: f64,
     pub collisions: usize,
     pub terminated: bool,
+}
+
+/// When an episode counts as `stalled` (SPEC §10): `window` consecutive steps, all inside the
+/// episode, over which the discovered ratio grows by less than `min_gain`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StallRule {
+    pub window: usize,
+    pub min_gain: f64,
+}
+
+impl Default for StallRule {
+    fn default() -> Self {
+        StallRule { window: 50, min_gain: 0.005 }
+    }
+}
+
+impl StallRule {
+    /// Whether the episode's discovered ratio (one value per step, step 0 first) stalls.
+    pub fn stalled(&self, discovered: &[f64]) -> bool {
+        discovered.windows(self.window + 1).any(|w| w[self.window] - w[0] < self.min_gain)
+    }
 }
 
 /// A policy `sylva eval --task` can run: a step policy of #5/#6 or an exported MuZero policy
@@ -85,6 +114,7 @@ pub struct TaskEval {
     pub seeds: Vec<u64>,
     pub policies: Vec<EvalPolicy>,
     pub episodes_per_seed: usize,
+    pub stall: StallRule,
 }
 
 /// What picks the actions of one episode.
@@ -98,18 +128,29 @@ pub fn episode_seed(s: u64, e: usize) -> u64 {
     if e == 0 { s } else { derive_seed(s, 0, e as u64) }
 }
 
-/// `coverage_auc` (issue #6): the discovered ratio summed over the steps 1..=max_steps, an
+/// `coverage_auc` (SPEC §10): the discovered ratio summed over the steps 1..=max_steps, an
 /// episode that ended early keeping its final value, divided by max_steps.
 pub fn coverage_auc(recs: &[StepRec], max_steps: usize) -> f64 {
-    let last = recs.last().map_or(0.0, |r| r.discovered);
-    (1..=max_steps).map(|t| recs.get(t).map_or(last, |r| r.discovered)).sum::<f64>() / max_steps as f64
+    time_auc(recs, max_steps, |r| r.discovered)
+}
+
+/// `qroi_auc` (SPEC §10): qroi summed over the steps 1..=max_steps the same way.
+pub fn qroi_auc(recs: &[StepRec], max_steps: usize) -> f64 {
+    time_auc(recs, max_steps, |r| r.qroi)
+}
+
+/// A per-step value summed over the steps 1..=max_steps, an episode that ended early keeping
+/// its final value, divided by max_steps.
+fn time_auc(recs: &[StepRec], max_steps: usize, v: impl Fn(&StepRec) -> f64) -> f64 {
+    let last = recs.last().map_or(0.0, &v);
+    (1..=max_steps).map(|t| recs.get(t).map_or(last, &v)).sum::<f64>() / max_steps.max(1) as f64
 }
 
 fn run_episode<const D: usize>(
     shared: &std::sync::Arc<TaskShared>,
     kind: &EvalPolicy,
     seed: u64,
-) -> Result<(Vec<StepRec>, String, bool)> {
+) -> Result<Episode> {
     let cfg = &shared.cfg;
     let mut env = ExploreEnv::<D>::new(shared.clone())?;
     let mut obs = vec![0.0f32; env.observation_space().len()];
@@ -127,60 +168,95 @@ fn run_episode<const D: usize>(
     let (gt, mut tracker) = env.q_tracker().expect("reset");
     let mut q_now = |env: &ExploreEnv<D>| {
         let sim = &env.ep.as_ref().unwrap().sim;
-        tracker.update(&sim.map, &sim.stats, &gt).q
+        tracker.update(&sim.map, &sim.stats, &gt)
     };
+    let q0 = q_now(&env);
     let mut recs = vec![StepRec {
         step: 0,
         action: 0,
         reward: 0.0,
         discovered: info.discovered,
-        q: q_now(&env),
+        q: q0.q,
+        qroi: q0.qroi,
         heatmap_total: info.heatmap_total,
         collision: false,
     }];
+    let mut decision = std::time::Duration::ZERO;
     loop {
+        let t0 = std::time::Instant::now();
         let a = match &mut actor {
             Actor::Step(p) => p.act(&env),
             Actor::MuZero(p) => p.act(&mask),
         };
+        decision += t0.elapsed();
         let t = env.step_into(a, &mut obs)?;
         mask = t.info.action_mask;
         if let Actor::MuZero(p) = &mut actor {
             p.observe(&obs);
         }
+        let q = q_now(&env);
         recs.push(StepRec {
             step: t.info.step,
             action: a,
             reward: t.reward,
             discovered: t.info.discovered,
-            q: q_now(&env),
+            q: q.q,
+            qroi: q.qroi,
             heatmap_total: t.info.heatmap_total,
             collision: t.info.collision,
         });
         if t.terminated || t.truncated {
-            return Ok((recs, world, t.terminated));
+            let decision_ms = 1e3 * decision.as_secs_f64() / t.info.step.max(1) as f64;
+            return Ok(Episode { recs, world, terminated: t.terminated, decision_ms });
         }
     }
+}
+
+/// One episode as `run_episode` recorded it.
+pub struct Episode {
+    pub recs: Vec<StepRec>,
+    pub world: String,
+    pub terminated: bool,
+    pub decision_ms: f64,
 }
 
 /// Run every (policy, seed, episode) in parallel; `progress(done, total)` after each.
 pub fn run(ev: &TaskEval, out: &Path, progress: impl Fn(usize, usize) + Sync) -> Result<PathBuf> {
     let shared = TaskShared::new(ev.cfg.clone())?;
+    // A learned policy sees the observation it was trained on (e.g. a time channel); the
+    // episodes, the reward and every measure stay the evaluated task's.
+    let shareds = ev
+        .policies
+        .iter()
+        .map(|p| match p {
+            EvalPolicy::MuZero { path, .. } => {
+                let spec = PolicySpec::read(path)?;
+                let label = format!("{} (task_config)", path.join("policy.json").display());
+                let own: TaskConfig = sylva_env::config::parse(&spec.task_config, &label)?;
+                if own.observation == ev.cfg.observation {
+                    return Ok(shared.clone());
+                }
+                TaskShared::new(TaskConfig { observation: own.observation, ..ev.cfg.clone() })
+            }
+            EvalPolicy::Step(_) => Ok(shared.clone()),
+        })
+        .collect::<Result<Vec<_>>>()?;
     let dir = OutDir::create(out, false)?;
     let jobs: Vec<(&EvalPolicy, u64, usize)> = ev
         .policies
         .iter()
         .flat_map(|p| ev.seeds.iter().flat_map(move |&s| (0..ev.episodes_per_seed).map(move |e| (p, s, e))))
         .collect();
+    let shared_of = |p: &EvalPolicy| &shareds[ev.policies.iter().position(|q| q == p).unwrap()];
     let done = std::sync::atomic::AtomicUsize::new(0);
-    let results: Vec<(Vec<StepRec>, String, bool)> = jobs
+    let results: Vec<Episode> = jobs
         .par_iter()
         .map(|&(p, s, e)| {
             let seed = episode_seed(s, e);
             let r = if ev.cfg.dims == 2 {
-                run_episode::<2>(&shared, p, seed)
+                run_episode::<2>(shared_of(p), p, seed)
             } else {
-                run_episode::<3>(&shared, p, seed)
+                run_episode::<3>(shared_of(p), p, seed)
             };
             progress(done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1, jobs.len());
             r
@@ -190,13 +266,14 @@ pub fn run(ev: &TaskEval, out: &Path, progress: impl Fn(usize, usize) + Sync) ->
     let episodes: Vec<EpisodeRow> = jobs
         .iter()
         .zip(&results)
-        .map(|(&(p, s, e), (recs, world, terminated))| {
+        .map(|(&(p, s, e), ep)| {
+            let recs = &ep.recs;
             let last = recs.last().unwrap();
             EpisodeRow {
                 policy: p.name(),
                 seed: s,
                 episode: e,
-                world: world.clone(),
+                world: ep.world.clone(),
                 steps: last.step,
                 ret: recs.iter().map(|r| r.reward).sum(),
                 coverage_auc: coverage_auc(recs, max_steps),
@@ -204,8 +281,12 @@ pub fn run(ev: &TaskEval, out: &Path, progress: impl Fn(usize, usize) + Sync) ->
                 steps_to_70: recs.iter().find(|r| r.discovered >= stop).map(|r| r.step),
                 final_discovered: last.discovered,
                 final_q: last.q,
+                qroi_auc: qroi_auc(recs, max_steps),
+                final_qroi: last.qroi,
+                stalled: ev.stall.stalled(&recs.iter().map(|r| r.discovered).collect::<Vec<_>>()),
+                decision_ms: ep.decision_ms,
                 collisions: recs.iter().filter(|r| r.collision).count(),
-                terminated: *terminated,
+                terminated: ep.terminated,
             }
         })
         .collect();
@@ -213,12 +294,12 @@ pub fn run(ev: &TaskEval, out: &Path, progress: impl Fn(usize, usize) + Sync) ->
     write_atomic(&dir.path("episodes.csv"), |w| {
         writeln!(
             w,
-            "policy,task,seed,episode,world,steps,return,coverage_auc,q_auc,steps_to_70,final_discovered,final_q,collisions,terminated"
+            "policy,task,seed,episode,world,steps,return,coverage_auc,q_auc,steps_to_70,final_discovered,final_q,collisions,terminated,qroi_auc,final_qroi,stalled,decision_ms"
         )?;
         for r in &episodes {
             writeln!(
                 w,
-                "{},{task},{},{},{},{},{:.6},{:.6},{:.6},{},{:.6},{:.6},{},{}",
+                "{},{task},{},{},{},{},{:.6},{:.6},{:.6},{},{:.6},{:.6},{},{},{:.6},{:.6},{},{:.4}",
                 r.policy,
                 r.seed,
                 r.episode,
@@ -231,18 +312,22 @@ pub fn run(ev: &TaskEval, out: &Path, progress: impl Fn(usize, usize) + Sync) ->
                 r.final_discovered,
                 r.final_q,
                 r.collisions,
-                r.terminated
+                r.terminated,
+                r.qroi_auc,
+                r.final_qroi,
+                r.stalled as u8,
+                r.decision_ms
             )?;
         }
         Ok(())
     })?;
     write_atomic(&dir.path("steps.csv"), |w| {
-        writeln!(w, "policy,seed,episode,step,action,reward,discovered,q,heatmap_total,collision")?;
-        for (&(p, s, e), (recs, _, _)) in jobs.iter().zip(&results) {
-            for r in recs {
+        writeln!(w, "policy,seed,episode,step,action,reward,discovered,q,heatmap_total,collision,qroi")?;
+        for (&(p, s, e), ep) in jobs.iter().zip(&results) {
+            for r in &ep.recs {
                 writeln!(
                     w,
-                    "{},{s},{e},{},{},{:.6},{:.6},{:.6},{:.4},{}",
+                    "{},{s},{e},{},{},{:.6},{:.6},{:.6},{:.4},{},{:.6}",
                     p.name(),
                     r.step,
                     r.action,
@@ -250,7 +335,8 @@ pub fn run(ev: &TaskEval, out: &Path, progress: impl Fn(usize, usize) + Sync) ->
                     r.discovered,
                     r.q,
                     r.heatmap_total,
-                    r.collision
+                    r.collision,
+                    r.qroi
                 )?;
             }
         }
@@ -258,13 +344,23 @@ pub fn run(ev: &TaskEval, out: &Path, progress: impl Fn(usize, usize) + Sync) ->
     })?;
     let summary = summarize(ev, &episodes);
     write_atomic(&dir.path("summary.csv"), |w| {
-        writeln!(w, "policy,task,episodes,return_mean,coverage_auc,q_auc,steps_to_70")?;
+        writeln!(
+            w,
+            "policy,task,episodes,return_mean,coverage_auc,q_auc,steps_to_70,qroi_auc,stalled_share,decision_ms"
+        )?;
         for r in &summary {
             let s70 = r.steps_to_70.map_or(String::new(), |v| format!("{v:.2}"));
             writeln!(
                 w,
-                "{},{task},{},{:.6},{:.6},{:.6},{s70}",
-                r.policy, r.episodes, r.return_mean, r.coverage_auc, r.q_auc
+                "{},{task},{},{:.6},{:.6},{:.6},{s70},{:.6},{:.4},{:.4}",
+                r.policy,
+                r.episodes,
+                r.return_mean,
+                r.coverage_auc,
+                r.q_auc,
+                r.qroi_auc,
+                r.stalled_share,
+                r.decision_ms
             )?;
         }
         Ok(())
@@ -285,6 +381,10 @@ pub struct SummaryRow {
     /// Mean over the episodes that reached the stop ratio.
     pub steps_to_70: Option<f64>,
     pub reached: usize,
+    pub qroi_auc: f64,
+    /// Share of the episodes that stalled.
+    pub stalled_share: f64,
+    pub decision_ms: f64,
 }
 
 fn summarize(ev: &TaskEval, episodes: &[EpisodeRow]) -> Vec<SummaryRow> {
@@ -303,6 +403,9 @@ fn summarize(ev: &TaskEval, episodes: &[EpisodeRow]) -> Vec<SummaryRow> {
                 steps_to_70: (!reached.is_empty())
                     .then(|| reached.iter().sum::<f64>() / reached.len() as f64),
                 reached: reached.len(),
+                qroi_auc: mine.iter().map(|r| r.qroi_auc).sum::<f64>() / n,
+                stalled_share: mine.iter().filter(|r| r.stalled).count() as f64 / n,
+                decision_ms: mine.iter().map(|r| r.decision_ms).sum::<f64>() / n,
             }
         })
         .collect()
@@ -312,7 +415,7 @@ fn curves(
     path: &Path,
     ev: &TaskEval,
     jobs: &[(&EvalPolicy, u64, usize)],
-    results: &[(Vec<StepRec>, String, bool)],
+    results: &[Episode],
 ) -> Result<()> {
     let steps: Vec<f64> = (0..=ev.cfg.max_steps).map(|s| s as f64).collect();
     let xs = x_grid(ev.cfg.stop_discovered);
@@ -324,20 +427,19 @@ fn curves(
         hi: at.iter().map(|v| v.iter().copied().fold(f64::NEG_INFINITY, f64::max)).collect(),
         color,
     };
-    let (mut cov, mut qual) = (Vec::new(), Vec::new());
+    let (mut cov, mut qual, mut qroi) = (Vec::new(), Vec::new(), Vec::new());
     for (k, p) in ev.policies.iter().enumerate() {
         let runs: Vec<&Vec<StepRec>> =
-            jobs.iter().zip(results).filter(|(j, _)| j.0 == p).map(|(_, r)| &r.0).collect();
+            jobs.iter().zip(results).filter(|(j, _)| j.0 == p).map(|(_, r)| &r.recs).collect();
         let color = plot::PALETTE[k % plot::PALETTE.len()];
-        let at_step: Vec<Vec<f64>> = steps
-            .iter()
-            .map(|&t| {
-                runs.iter()
-                    .map(|r| r.get(t as usize).map_or(r.last().unwrap().discovered, |s| s.discovered))
-                    .collect()
-            })
-            .collect();
-        cov.push(band(&p.name(), color, &steps, at_step));
+        let at_step = |v: fn(&StepRec) -> f64| -> Vec<Vec<f64>> {
+            steps
+                .iter()
+                .map(|&t| runs.iter().map(|r| r.get(t as usize).map_or(v(r.last().unwrap()), v)).collect())
+                .collect()
+        };
+        cov.push(band(&p.name(), color, &steps, at_step(|s| s.discovered)));
+        qroi.push(band(&p.name(), color, &steps, at_step(|s| s.qroi)));
         let at_x: Vec<Vec<f64>> = xs
             .iter()
             .map(|&x| runs.iter().map(|r| value_at_by(r, x, |s| s.discovered, |s| s.q)).collect())
@@ -348,10 +450,11 @@ fn curves(
         path,
         &format!("{}: {} episodes per policy", ev.cfg.preset_name(), ev.seeds.len() * ev.episodes_per_seed),
         1,
-        2,
+        3,
         (640, 460),
         &[
             ("discovered ratio against steps".into(), "step".into(), cov),
+            ("qroi (good map built) against steps".into(), "step".into(), qroi),
             ("Q against discovered ground".into(), "discovered ratio".into(), qual),
         ],
     )
@@ -385,12 +488,28 @@ fn report(ev: &TaskEval, rows: &[SummaryRow]) -> String {
         c.stop_discovered,
         c.stop_discovered
     );
-    s += "| policy | episodes | return | coverage_auc | q_auc | steps to 70 % (reached) |\n|---|---|---|---|---|---|\n";
+    s += &format!(
+        "`qroi_auc` = qroi (Q × observed / region cuboids) summed over steps 1..={} the same way / {}; \
+         `stalled` = an episode with {} consecutive steps gaining less than {} of discovered ratio; \
+         `decision ms` = the policy's wall-clock time per step.\n\n",
+        c.max_steps, c.max_steps, ev.stall.window, ev.stall.min_gain
+    );
+    s += "| policy | episodes | return | qroi_auc | q_auc | coverage_auc | stalled | decision ms | steps to 70 % (reached) |\n|---|---|---|---|---|---|---|---|---|\n";
     for r in rows {
         let g = r.steps_to_70.map_or("–".to_string(), |g| format!("{g:.1}"));
         s += &format!(
-            "| {} | {} | {:.3} | {:.4} | {:.4} | {} ({}/{}) |\n",
-            r.policy, r.episodes, r.return_mean, r.coverage_auc, r.q_auc, g, r.reached, r.episodes
+            "| {} | {} | {:.3} | {:.4} | {:.4} | {:.4} | {:.2} | {:.3} | {} ({}/{}) |\n",
+            r.policy,
+            r.episodes,
+            r.return_mean,
+            r.qroi_auc,
+            r.q_auc,
+            r.coverage_auc,
+            r.stalled_share,
+            r.decision_ms,
+            g,
+            r.reached,
+            r.episodes
         );
     }
     s += "\n![curves](curves.png)\n";
@@ -427,6 +546,7 @@ pub fn demo_section(
                 EvalPolicy::Step(StepPolicyKind::parse("nbv-nobs")?),
             ],
             episodes_per_seed: 1,
+            stall: StallRule::default(),
         };
         let t = std::time::Instant::now();
         run(&ev, &out.join(task), &progress)?;
@@ -449,4 +569,58 @@ pub fn demo_section(
         md += "\n";
     }
     Ok(md)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rec(step: usize, discovered: f64, qroi: f64) -> StepRec {
+        StepRec {
+            step,
+            action: 1,
+            reward: 0.0,
+            discovered,
+            q: 0.5,
+            qroi,
+            heatmap_total: 0.0,
+            collision: false,
+        }
+    }
+
+    #[test]
+    fn qroi_auc_sums_the_steps_and_carries_an_early_end() {
+        // Three steps of an episode of budget 5 that ended at step 3: steps 4 and 5 keep
+        // step 3's value. (0.1 + 0.2 + 0.4 + 0.4 + 0.4) / 5 = 0.3; step 0 does not count.
+        let recs: Vec<StepRec> =
+            [0.05, 0.1, 0.2, 0.4].iter().enumerate().map(|(t, &q)| rec(t, 0.0, q)).collect();
+        assert!((qroi_auc(&recs, 5) - 0.3).abs() < 1e-12);
+        assert!((qroi_auc(&recs, 3) - 0.7 / 3.0).abs() < 1e-12);
+        let recs: Vec<StepRec> =
+            [0.0, 0.1, 0.3, 0.6].iter().enumerate().map(|(t, &d)| rec(t, d, 0.0)).collect();
+        assert!((coverage_auc(&recs, 4) - 1.6 / 4.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn stalled_needs_a_whole_window_inside_the_episode() {
+        let rule = StallRule { window: 3, min_gain: 0.005 };
+        // 0.01 a step: never stalled.
+        let steady: Vec<f64> = (0..10).map(|t| 0.01 * t as f64).collect();
+        assert!(!rule.stalled(&steady));
+        // Steps 4..7 gain 0.004 in all (< 0.005 over 3 steps): stalled.
+        let mut flat = steady.clone();
+        for (k, v) in flat.iter_mut().enumerate().skip(5) {
+            *v = 0.04 + 0.001 * (k as f64 - 4.0).min(3.0) + if k >= 8 { 0.05 } else { 0.0 };
+        }
+        assert!(rule.stalled(&flat), "{flat:?}");
+        // A flat stretch of only 2 steps at the end is not a whole window.
+        let short = [0.0, 0.1, 0.2, 0.3, 0.3, 0.3];
+        assert!(!rule.stalled(&short));
+        let long = [0.0, 0.1, 0.2, 0.3, 0.3, 0.3, 0.3];
+        assert!(rule.stalled(&long));
+        // Exactly min_gain over the window is progress.
+        assert!(!rule.stalled(&[0.0, 0.0, 0.0, 0.005]));
+        assert!(!StallRule::default().stalled(&vec![0.0; 50]), "50 values are only 49 steps");
+        assert!(StallRule::default().stalled(&vec![0.0; 51]));
+    }
 }

@@ -48,6 +48,9 @@ pub struct Meta {
     masks: Vec<Vec<bool>>,
     window: Vec<Losses>,
     episode_stats: Vec<EpisodeStats>,
+    /// Which games in progress are demonstrations (`[demo]`).
+    #[serde(default)]
+    in_demo: Vec<bool>,
     /// CRC-32C of each file of the checkpoint.
     pub files: BTreeMap<String, u32>,
 }
@@ -122,6 +125,7 @@ pub fn save(t: &Trainer) -> Result<PathBuf> {
         masks: t.sp.masks.iter().map(|m| m.to_vec()).collect(),
         window: t.window.clone(),
         episode_stats: t.episodes.clone(),
+        in_demo: t.sp.in_demo.clone(),
         files,
     };
     let text = serde_json::to_string_pretty(&meta).map_err(|e| Error::input(format!("meta.json: {e}")))?;
@@ -216,6 +220,10 @@ fn load(t: &mut Trainer, dir: &Path) -> std::result::Result<u64, Refused> {
         .map_err(|e| corrupt("meta.json", e.to_string()))?;
     t.sp.games = games;
     t.sp.resetting = meta.resetting;
+    if meta.in_demo.len() == n {
+        // A demonstrator's plan is not saved: it plans afresh from the restored state.
+        t.sp.in_demo = meta.in_demo;
+    }
     t.sp.masks = meta.masks.iter().map(|m| std::array::from_fn(|a| m[a])).collect();
     t.learner.net = net;
     t.learner.optim = optim;

@@ -20,7 +20,9 @@ use sylva_agent::net::{IoSpec, NetConfig};
 use sylva_agent::replay::{Game, Replay};
 use sylva_env::config::{self, Validate};
 use sylva_env::error::{Error, Result, check_range};
-use sylva_env::task::{AnyEnv, AutoReset, Env, TaskConfig, TaskShared, VecEnv};
+use sylva_env::task::{
+    AnyEnv, AutoReset, Env, StepPolicy, StepPolicyKind, TaskConfig, TaskShared, VecEnv, make_step_policy,
+};
 
 /// A training run (configs/train/*.toml).
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
@@ -63,6 +65,25 @@ pub struct TrainConfig {
     pub net: NetConfig,
     #[serde(default)]
     pub learner: LearnerConfig,
+    /// Demonstrations: some envs' games played by a baseline instead of the search.
+    #[serde(default)]
+    pub demo: Option<DemoConfig>,
+}
+
+/// Demonstration games (`[demo]`): the first `envs` envs play their games with a step policy
+/// (a goal policy through the planner, or `random`) until learner step `until_step`; each step
+/// is recorded with the policy's action as the policy target (a one-hot) and the search's root
+/// value, so the learner imitates it and learns its values from the rewards it collects. The
+/// baselines read only the robot's map, so their games are fair training data.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct DemoConfig {
+    /// A step policy: `closest-frontier`, `nbv-rmin`, … (`sylva eval --task` names).
+    pub policy: String,
+    /// How many envs (the first ones) play demonstration games.
+    pub envs: usize,
+    /// Games that start at or after this learner step are all self-play.
+    pub until_step: u64,
 }
 
 fn d_seed() -> u64 {
@@ -112,6 +133,11 @@ impl Validate for TrainConfig {
                 "{file}: `warmup_positions` = {} exceeds `learner.replay_capacity` = {}",
                 self.warmup_positions, self.learner.replay_capacity
             )));
+        }
+        if let Some(d) = &self.demo {
+            StepPolicyKind::parse(&d.policy).map_err(|e| Error::input(format!("{file}: `demo.policy`: {e}")))?;
+            check_range(file, "demo.envs", d.envs, 1, self.envs)?;
+            check_range(file, "demo.until_step", d.until_step, 0, 1 << 40)?;
         }
         self.search.validate(file)?;
         self.net.validate(file)?;
@@ -181,6 +207,33 @@ pub struct EpisodeStats {
     pub q: f64,
 }
 
+/// A demonstrator for one env (its dimension's step policy).
+enum Demo {
+    D2(Box<dyn StepPolicy<2>>),
+    D3(Box<dyn StepPolicy<3>>),
+}
+
+impl Demo {
+    fn new(kind: StepPolicyKind, dims: usize, seed: u64) -> Demo {
+        if dims == 2 { Demo::D2(make_step_policy(kind, seed)) } else { Demo::D3(make_step_policy(kind, seed)) }
+    }
+
+    fn act(&mut self, env: &AnyEnv) -> usize {
+        match (self, env) {
+            (Demo::D2(p), AnyEnv::D2(e)) => p.act(e),
+            (Demo::D3(p), AnyEnv::D3(e)) => p.act(e),
+            _ => unreachable!("a demonstrator has its env's dimension"),
+        }
+    }
+
+    fn reset(&mut self) {
+        match self {
+            Demo::D2(p) => p.reset(),
+            Demo::D3(p) => p.reset(),
+        }
+    }
+}
+
 /// Self-play: the envs, the games in progress and the search.
 struct SelfPlay {
     venv: VecEnv<AnyEnv>,
@@ -195,6 +248,10 @@ struct SelfPlay {
     stacked: Vec<f32>,
     sims: u64,
     search_secs: f64,
+    /// The demonstrators of the first `demo.envs` envs, and which games in progress are theirs.
+    demos: Vec<Demo>,
+    pub(crate) in_demo: Vec<bool>,
+    demo_until: u64,
 }
 
 impl SelfPlay {
@@ -208,7 +265,19 @@ impl SelfPlay {
         for (i, g) in games.iter_mut().enumerate() {
             g.push_frame(&venv.obs[i * frame_len..(i + 1) * frame_len]);
         }
+        let dims = venv.envs[0].shared().cfg.dims;
+        let demos: Vec<Demo> = match &cfg.demo {
+            Some(d) => {
+                let kind = StepPolicyKind::parse(&d.policy)?;
+                (0..d.envs).map(|i| Demo::new(kind, dims, derive_demo_seed(cfg.seed, i))).collect()
+            }
+            None => Vec::new(),
+        };
+        let demo_until = cfg.demo.as_ref().map_or(0, |d| d.until_step);
         Ok(SelfPlay {
+            in_demo: (0..cfg.envs).map(|i| i < demos.len() && demo_until > 0).collect(),
+            demos,
+            demo_until,
             masks: infos.iter().map(|i| i.action_mask).collect(),
             venv,
             games,
@@ -229,6 +298,7 @@ impl SelfPlay {
         model: &mut sylva_agent::learner::AgentModel,
         temperature: f64,
         rng: &mut ChaCha8Rng,
+        learner_steps: u64,
     ) -> Result<Vec<(Game, EpisodeStats)>> {
         let (n, a_n) = (self.games.len(), 9);
         for (i, g) in self.games.iter().enumerate() {
@@ -241,9 +311,28 @@ impl SelfPlay {
         }
         let masks: Vec<bool> = self.masks.iter().flat_map(|m| m.iter().copied()).collect();
         let t0 = Instant::now();
-        let res = self.search.run(model, &self.stacked, &masks, true, temperature, rng);
+        let mut res = self.search.run(model, &self.stacked, &masks, true, temperature, rng);
         self.search_secs += t0.elapsed().as_secs_f64();
         self.sims += (n * self.search.cfg.simulations) as u64;
+        if !self.demos.is_empty() {
+            // The demonstrators choose in parallel (an NBV decision takes tens of ms in 3D).
+            use rayon::prelude::*;
+            let (envs, in_demo, resetting) = (&self.venv.envs, &self.in_demo, &self.resetting);
+            let acts: Vec<Option<usize>> = self
+                .demos
+                .par_iter_mut()
+                .enumerate()
+                .map(|(i, d)| (in_demo[i] && !resetting[i]).then(|| d.act(&envs[i])))
+                .collect();
+            for (i, a) in acts.into_iter().enumerate() {
+                if let Some(a) = a {
+                    res.action[i] = a;
+                    let p = &mut res.policy[i * a_n..(i + 1) * a_n];
+                    p.fill(0.0);
+                    p[a] = 1.0;
+                }
+            }
+        }
         let step = self.venv.step(&res.action)?;
         let mut ended = Vec::new();
         for i in 0..n {
@@ -253,6 +342,10 @@ impl SelfPlay {
                 self.resetting[i] = false;
                 self.games[i] = Game::new(self.frame_len, a_n);
                 self.games[i].push_frame(obs);
+                if let Some(d) = self.demos.get_mut(i) {
+                    d.reset();
+                    self.in_demo[i] = learner_steps < self.demo_until;
+                }
             } else {
                 let g = &mut self.games[i];
                 g.push_step(
@@ -447,7 +540,7 @@ impl Trainer {
                 break;
             }
             let temp = cfg.temperature_at(self.learner.steps);
-            for (game, stats) in self.sp.step(&mut model, temp, &mut self.rng)? {
+            for (game, stats) in self.sp.step(&mut model, temp, &mut self.rng, self.learner.steps)? {
                 self.replay.push(game, cfg.learner.td_steps, cfg.learner.discount);
                 self.episodes.push(stats);
             }
@@ -458,6 +551,11 @@ impl Trainer {
         }
         tbw.flush()
     }
+}
+
+/// The seed of demonstrator `i` of a run.
+fn derive_demo_seed(seed: u64, i: usize) -> u64 {
+    sylva_env::task::derive_seed(seed ^ 0xDE30, i, 0)
 }
 
 fn mean(v: impl Iterator<Item = f64>) -> f64 {

@@ -379,6 +379,10 @@ pub struct Summary {
     /// Mean 1 − L1/N over the observed U_empty cuboids (Q's empty part) and their number.
     pub q_empty: f64,
     pub n_empty: usize,
+    /// qroi (SPEC §10): the sum of the observed cuboids' Q terms over *every* cuboid of the
+    /// set, an unobserved one counting 0, i.e. Q × observed / cuboids — how much good map there
+    /// is, the ground-truth counterpart of the heatmap total.
+    pub qroi: f64,
 }
 
 /// Q as the thesis writes eq 6.5: COV and L1 normalized by their minimum and maximum over the
@@ -426,6 +430,7 @@ pub fn summarize(cuboids: &[CuboidQuality], n_voxels: usize, worst_ahd: f64) -> 
         q: mean(&mut obs.iter().map(|c| term(c, false)), obs.len()),
         q_ahd: mean(&mut obs.iter().map(|c| term(c, true)), obs.len()),
         q_all: mean(&mut cuboids.iter().map(|c| term(c, false)), cuboids.len()),
+        qroi: mean(&mut obs.iter().map(|c| term(c, false)), cuboids.len()),
         cuboids: cuboids.len(),
         observed: obs.len(),
     }

@@ -300,6 +300,9 @@ pub struct Episode<const D: usize> {
     /// though the map shows free space. The mask leaves them out from then on (a refused move
     /// changes nothing, so a policy that picked it once would pick it forever).
     pub refused: std::collections::HashSet<([usize; 2], u8)>,
+    /// Per ground cuboid, the heatmap value of the previous step and the steps in which it
+    /// rose (`reward.revisit`).
+    revisit: Option<(Vec<f32>, Vec<u32>)>,
 }
 
 /// The exploration env in `D` dimensions (2 or 3).
@@ -428,6 +431,7 @@ impl<const D: usize> ExploreEnv<D> {
         }
         out[2 * n..3 * n].fill(0.0);
         out[2 * n + e.view.spec.linear(e.cell)] = 1.0;
+        let mut next = 3 * n;
         if self.shared.cfg.observation.stat_channels {
             let stats = &e.sim.stats;
             let ln_max = (1.0 + self.shared.cfg.observation.n_obs_max).ln();
@@ -441,6 +445,10 @@ impl<const D: usize> ExploreEnv<D> {
                 out[5 * n + c] = s.n_omega as f32 / 32.0;
                 out[6 * n + c] = s.sigma_theta.clamp(0.0, 1.0);
             }
+            next += 4 * n;
+        }
+        if self.shared.cfg.observation.time_channel {
+            out[next..next + n].fill((e.step as f32 / self.shared.cfg.max_steps as f32).min(1.0));
         }
     }
 
@@ -448,6 +456,25 @@ impl<const D: usize> ExploreEnv<D> {
     fn clear(&self, p: [f32; 2]) -> bool {
         let e = self.ep.as_ref().expect("an episode");
         e.sim.world.scene.clear_of(p, self.shared.cfg.robot.radius, &BODY_Z)
+    }
+
+    /// The increase of the task's measure since `before` (its value before the step), with the
+    /// per-cuboid diminishing returns of `reward.revisit` when they are on.
+    fn gain(&mut self, before: f64) -> f64 {
+        let revisit = self.shared.cfg.reward.revisit;
+        let e = self.ep.as_mut().expect("an episode");
+        let Some((prev, rises)) = e.revisit.as_mut() else {
+            return self.measure() - before;
+        };
+        let mut g = 0.0;
+        for ((p, k), &v) in prev.iter_mut().zip(rises.iter_mut()).zip(e.heat.values()) {
+            if v != *p {
+                g += revisit.powi(*k as i32) * (v - *p) as f64;
+                *k += (v > *p) as u32;
+                *p = v;
+            }
+        }
+        g
     }
 
     /// The task's measure of the current state (its increase is the reward).
@@ -544,8 +571,13 @@ impl<const D: usize> Env for ExploreEnv<D> {
             trail: vec![cell],
             collision: false,
             refused: Default::default(),
+            revisit: None,
         });
         self.refresh();
+        if cfg.reward.revisit < 1.0 && cfg.task == TaskKind::Quality {
+            let e = self.ep.as_mut().unwrap();
+            e.revisit = Some((e.heat.values().to_vec(), vec![0; e.heat.values().len()]));
+        }
         self.observe(obs);
         Ok(self.info())
     }
@@ -608,14 +640,20 @@ impl<const D: usize> Env for ExploreEnv<D> {
         }
         self.refresh();
         let r = &cfg.reward;
-        let mut reward = r.scale * (self.measure() - before);
+        let gain = self.gain(before);
+        let e = self.ep.as_mut().unwrap();
+        let weight = if r.remaining_weight {
+            (cfg.max_steps.saturating_sub(e.step) + 1) as f64 / cfg.max_steps as f64
+        } else {
+            1.0
+        };
+        let mut reward = r.scale * gain * weight - r.time_cost;
         if action == 0 {
             reward -= r.stay_penalty;
         }
         if collision {
             reward -= r.collision_penalty;
         }
-        let e = self.ep.as_mut().unwrap();
         e.ret += reward;
         let terminated = e.view.discovered() >= cfg.stop_discovered;
         let truncated = !terminated && e.step >= cfg.max_steps;

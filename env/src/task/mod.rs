@@ -44,7 +44,9 @@ impl TaskKind {
     }
 }
 
-/// Reward constants: `scale` × the task's measure, minus the penalties.
+/// Reward constants (SPEC §10): `scale` × the increase of the task's measure, minus the
+/// penalties. The defaults are the thesis's reward; `revisit`, `remaining_weight` and
+/// `time_cost` select variants that read only what the robot knows (never the ground truth).
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct RewardConfig {
@@ -54,11 +56,29 @@ pub struct RewardConfig {
     /// Subtracted when a move is refused (into an occupied, inflated or unknown cell, or the
     /// world's true obstacles): the robot does not move.
     pub collision_penalty: f64,
+    /// Diminishing returns per cuboid (`quality` only): a ground cuboid's change of predicted
+    /// quality is paid × `revisit`^k, k = the earlier steps in which its quality rose. 1 = the
+    /// thesis's reward (every change paid in full).
+    pub revisit: f64,
+    /// Pay each step's gain × (max_steps − t + 1) / max_steps at step t: the undiscounted
+    /// return is then the area under the measure over the whole step budget, an episode that
+    /// ends early keeping its last value (the predicted counterpart of `qroi_auc`), so reaching
+    /// `stop_discovered` forfeits nothing and late re-observation pays little.
+    pub remaining_weight: bool,
+    /// Subtracted every step.
+    pub time_cost: f64,
 }
 
 impl Default for RewardConfig {
     fn default() -> Self {
-        RewardConfig { scale: 1.0, stay_penalty: 0.1, collision_penalty: 1.0 }
+        RewardConfig {
+            scale: 1.0,
+            stay_penalty: 0.1,
+            collision_penalty: 1.0,
+            revisit: 1.0,
+            remaining_weight: false,
+            time_cost: 0.0,
+        }
     }
 }
 
@@ -70,11 +90,14 @@ pub struct ObservationConfig {
     /// max range, n_Ω/32, σ_θ.
     pub stat_channels: bool,
     pub n_obs_max: f32,
+    /// Add one channel holding the share of the step budget used, step / max_steps (so that a
+    /// value can depend on time, as it does with `reward.remaining_weight`).
+    pub time_channel: bool,
 }
 
 impl Default for ObservationConfig {
     fn default() -> Self {
-        ObservationConfig { stat_channels: false, n_obs_max: 1000.0 }
+        ObservationConfig { stat_channels: false, n_obs_max: 1000.0, time_channel: false }
     }
 }
 
@@ -161,6 +184,8 @@ impl Validate for TaskConfig {
         check_range(f, "reward.scale", self.reward.scale, 0.0, 1e9)?;
         check_range(f, "reward.stay_penalty", self.reward.stay_penalty, 0.0, 1e9)?;
         check_range(f, "reward.collision_penalty", self.reward.collision_penalty, 0.0, 1e9)?;
+        check_range(f, "reward.revisit", self.reward.revisit, 0.0, 1.0)?;
+        check_range(f, "reward.time_cost", self.reward.time_cost, 0.0, 1e9)?;
         check_range(f, "observation.n_obs_max", self.observation.n_obs_max, 1.0, 1e9)?;
         self.map.validate(f)?;
         self.robot.validate(f)?;
@@ -174,9 +199,10 @@ impl TaskConfig {
         format!("{}-{}d", self.task.name(), self.dims)
     }
 
-    /// Observation channels: heatmap, occupancy, robot, and the four statistics if asked.
+    /// Observation channels: heatmap, occupancy, robot, the four statistics and the time
+    /// channel if asked.
     pub fn channels(&self) -> usize {
-        3 + if self.observation.stat_channels { 4 } else { 0 }
+        3 + if self.observation.stat_channels { 4 } else { 0 } + self.observation.time_channel as usize
     }
 }
 
