@@ -212,18 +212,26 @@ fn load(t: &mut Trainer, dir: &Path) -> std::result::Result<u64, Refused> {
     {
         return Err(corrupt("games.bin", format!("{} games for {n} envs", games.len())));
     }
-    // Everything read: now change the trainer.
-    let actions: Vec<Vec<usize>> =
-        games.iter().map(|g| g.actions.iter().map(|&a| a as usize).collect()).collect();
+    let in_demo = if meta.in_demo.len() == n { meta.in_demo.clone() } else { vec![false; n] };
+    // Everything read: now change the trainer. A demonstration game in progress is replayed
+    // through its demonstrator, so that the demonstrator's plan is restored with the env.
+    let demo_replay: Vec<bool> = (0..n).map(|i| in_demo[i] && i < t.sp.demos()).collect();
+    let actions: Vec<Vec<usize>> = games
+        .iter()
+        .zip(&demo_replay)
+        .map(|(g, &d)| if d { Vec::new() } else { g.actions.iter().map(|&a| a as usize).collect() })
+        .collect();
     t.sp.venv
         .restore(meta.venv_seed, &meta.episodes, &meta.needs_reset, &actions)
         .map_err(|e| corrupt("meta.json", e.to_string()))?;
+    for (i, g) in games.iter().enumerate() {
+        if demo_replay[i] {
+            t.sp.replay_demo(i, &g.actions).map_err(|e| corrupt("games.bin", e.to_string()))?;
+        }
+    }
     t.sp.games = games;
     t.sp.resetting = meta.resetting;
-    if meta.in_demo.len() == n {
-        // A demonstrator's plan is not saved: it plans afresh from the restored state.
-        t.sp.in_demo = meta.in_demo;
-    }
+    t.sp.in_demo = in_demo;
     t.sp.masks = meta.masks.iter().map(|m| std::array::from_fn(|a| m[a])).collect();
     t.learner.net = net;
     t.learner.optim = optim;

@@ -292,6 +292,29 @@ impl SelfPlay {
         })
     }
 
+    /// Replay a restored demonstration game: env `i` is at its episode's start; its
+    /// demonstrator chooses each step again (so that its plan is what it was) and must choose
+    /// the recorded action.
+    pub(crate) fn replay_demo(&mut self, i: usize, actions: &[u8]) -> Result<()> {
+        let d = &mut self.demos[i];
+        d.reset();
+        for &a in actions {
+            let again = d.act(&self.venv.envs[i]);
+            if again != a as usize {
+                return Err(Error::input(format!(
+                    "env {i}: the demonstrator chose {again} where the saved game has {a}"
+                )));
+            }
+            let obs = &mut self.venv.obs[i * self.frame_len..(i + 1) * self.frame_len];
+            self.venv.envs[i].step_into(a as usize, obs)?;
+        }
+        Ok(())
+    }
+
+    pub(crate) fn demos(&self) -> usize {
+        self.demos.len()
+    }
+
     /// One step of every env: search, act, record; returns the games that ended.
     fn step(
         &mut self,
@@ -554,7 +577,7 @@ impl Trainer {
 }
 
 /// The seed of demonstrator `i` of a run.
-fn derive_demo_seed(seed: u64, i: usize) -> u64 {
+pub fn derive_demo_seed(seed: u64, i: usize) -> u64 {
     sylva_env::task::derive_seed(seed ^ 0xDE30, i, 0)
 }
 

@@ -168,3 +168,68 @@ fn resume_is_exact_and_damaged_checkpoints_fall_back() {
         }
     });
 }
+
+#[test]
+fn demonstration_games_are_the_baselines_own_episodes() {
+    use sylva_env::task::{Env, ExploreEnv, ResetOptions, StepPolicyKind, TaskShared, derive_seed, make_step_policy};
+    let out = tmp("demo");
+    let demo = sylva_train::DemoConfig { policy: "closest-frontier".into(), envs: 2, until_step: 1 << 30 };
+    let cfg = TrainConfig { learner_steps: 20, checkpoint_every: 20, demo: Some(demo), ..smoke() };
+    train(&cfg, &out, |_, _, _| {}).unwrap();
+    let ckpt = sylva_train::checkpoint::list(&out)[0].1.clone();
+    let mut r = std::io::BufReader::new(std::fs::File::open(ckpt.join("replay.bin")).unwrap());
+    let replay = sylva_agent::replay::codec::read_replay(&mut r).unwrap();
+    let games: Vec<&sylva_agent::replay::Game> = (0..replay.games() as u64).filter_map(|id| replay.game(id)).collect();
+    assert!(games.len() >= 8, "{} games", games.len());
+    // A demonstration's policy target is the one-hot of its action at every step; the search's
+    // games spread their targets.
+    let one_hot = |g: &sylva_agent::replay::Game| {
+        (0..g.len()).all(|t| {
+            let p = &g.policies[t * 9..(t + 1) * 9];
+            p[g.actions[t] as usize] == 1.0 && p.iter().sum::<f32>() == 1.0
+        })
+    };
+    let demos: Vec<&&sylva_agent::replay::Game> = games.iter().filter(|g| one_hot(g)).collect();
+    assert!(!demos.is_empty() && demos.len() < games.len(), "{} of {}", demos.len(), games.len());
+    // Env 0's first episode, played by closest-frontier from the same seeds, is one of them.
+    let (task, _) = sylva_train::task_config(&cfg).unwrap();
+    let mut env = ExploreEnv::<2>::new(TaskShared::new(task).unwrap()).unwrap();
+    let (_, mut info) = env.reset(Some(derive_seed(cfg.seed, 0, 0)), &ResetOptions::default()).unwrap();
+    let kind = StepPolicyKind::parse("closest-frontier").unwrap();
+    let mut p = make_step_policy::<2>(kind, sylva_train::derive_demo_seed(cfg.seed, 0));
+    let mut actions = Vec::new();
+    loop {
+        let a = p.act(&env);
+        assert!(info.action_mask[a]);
+        actions.push(a as u8);
+        let (_, _, term, trunc, i) = env.step(a).unwrap();
+        info = i;
+        if term || trunc {
+            break;
+        }
+    }
+    assert!(demos.iter().any(|g| g.actions == actions), "closest-frontier's episode {actions:?}");
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn resume_is_exact_with_demonstrations_in_progress() {
+    // Stopped at step 20 while the demonstrators' games are half played (24-step episodes).
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+    pool.install(|| {
+        let demo = sylva_train::DemoConfig { policy: "closest-frontier".into(), envs: 3, until_step: 50 };
+        let cfg = |steps| TrainConfig { learner_steps: steps, demo: Some(demo.clone()), ..ckpt_cfg() };
+        let (a, b) = (tmp("demo-resume-a"), tmp("demo-resume-b"));
+        train(&cfg(20), &a, |_, _, _| {}).unwrap();
+        sylva_train::resume(&cfg(60), &a, |_| {}, |w| panic!("{w}"), |_, _, _| {}).unwrap();
+        train(&cfg(60), &b, |_, _, _| {}).unwrap();
+        let ca = std::fs::read_to_string(a.join("metrics.csv")).unwrap();
+        let cb = std::fs::read_to_string(b.join("metrics.csv")).unwrap();
+        assert_eq!(deterministic_part(&ca), deterministic_part(&cb));
+        let w = |d: &std::path::Path| weights(&d.join("checkpoints/step-60"), &cfg(60));
+        assert!(w(&a) == w(&b), "weights differ after resume");
+        for d in [a, b] {
+            let _ = std::fs::remove_dir_all(d);
+        }
+    });
+}
