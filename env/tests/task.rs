@@ -391,3 +391,40 @@ fn qroi_is_q_times_observed_over_the_region_on_a_real_episode() {
         .sum();
     assert!((s.qroi - sum / cubs.len() as f64).abs() < 1e-9, "{} vs {}", s.qroi, sum / cubs.len() as f64);
 }
+
+#[test]
+fn the_all_layers_reward_pays_the_predicted_quality_of_every_layer() {
+    // 3D: the observation's heatmap channel (ground) and layer channels (1 m and 2 m layers)
+    // sum to the measure whose increase `all_layers` pays.
+    let sh = shared("quality-3d", |c| {
+        c.max_steps = 6;
+        c.reward.all_layers = true;
+        c.observation.layer_channels = true;
+    });
+    let mut env = ExploreEnv::<3>::new(sh).unwrap();
+    assert_eq!(env.observation_space().shape, vec![5, 60, 60]);
+    let (obs, mut info) = env.reset(Some(4), &ResetOptions::default()).unwrap();
+    let total = |obs: &[f32]| -> f64 {
+        [0usize, 3, 4].iter().map(|&c| obs[c * 3600..(c + 1) * 3600].iter().map(|&v| v as f64).sum::<f64>()).sum()
+    };
+    let (mut before, ground0) = (total(&obs), info.heatmap_total);
+    assert!(obs[3 * 3600..5 * 3600].iter().all(|v| (0.0..=1.0).contains(v)));
+    let upper0: f64 = obs[3 * 3600..5 * 3600].iter().map(|&v| v as f64).sum();
+    assert!(upper0 > 1.0, "the first scan sees cuboids above the ground layer");
+    assert!(ground0 > 1.0);
+    for _ in 0..4 {
+        let a = (1..9).find(|&a| info.action_mask[a]).unwrap_or(0);
+        let (obs, r, _, _, i) = env.step(a).unwrap();
+        info = i;
+        let pen = if a == 0 { 0.1 } else { 0.0 };
+        let now = total(&obs);
+        assert!((r + pen - (now - before)).abs() < 1e-2, "{r} vs {}", now - before);
+        before = now;
+    }
+    // 2D tasks have one layer: the keys are refused.
+    let (mut c2, _) = load("quality-2d").unwrap();
+    c2.reward.all_layers = true;
+    use sylva_env::config::Validate;
+    let e = c2.validate("t.toml").err().unwrap().to_string();
+    assert!(e.contains("all_layers") && e.lines().count() == 1, "{e}");
+}

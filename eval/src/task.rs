@@ -517,8 +517,9 @@ fn report(ev: &TaskEval, rows: &[SummaryRow]) -> String {
 }
 
 /// The demo's learned-versus-baseline section: for each task with a shipped policy under
-/// `policies/<task>`, the policy beside `closest-frontier` and `nbv-nobs` on held-out seeds
-/// (`seeds`; training never uses them), each task's folder under `out`; markdown for the report.
+/// `policies/<task>`, the policy beside `closest-frontier` (and `nbv-nobs` in 2D) on held-out
+/// seeds (`seeds` in 2D, the first of them in 3D, whose episodes take longer; training never
+/// uses them), each task's folder under `out`; markdown for the report.
 pub fn demo_section(
     out: &Path,
     policies: &Path,
@@ -526,7 +527,7 @@ pub fn demo_section(
     progress: impl Fn(usize, usize) + Sync,
 ) -> Result<String> {
     let mut md = String::from("## Learned policies against the baselines (RL env, `sylva eval --task`)\n\n");
-    for task in ["coverage-2d", "quality-2d"] {
+    for task in ["coverage-2d", "quality-2d", "coverage-3d", "quality-3d"] {
         let pol = policies.join(task);
         if !pol.join("policy.json").is_file() {
             md += &format!(
@@ -536,15 +537,21 @@ pub fn demo_section(
             continue;
         }
         let (cfg, label) = sylva_env::task::load(task)?;
+        let mut policies = vec![
+            EvalPolicy::MuZero { path: pol.clone(), sims: None },
+            EvalPolicy::Step(StepPolicyKind::parse("closest-frontier")?),
+        ];
+        let seeds = if cfg.dims == 2 {
+            policies.push(EvalPolicy::Step(StepPolicyKind::parse("nbv-nobs")?));
+            seeds
+        } else {
+            &seeds[..1.min(seeds.len())]
+        };
         let ev = TaskEval {
             cfg,
             label,
             seeds: seeds.to_vec(),
-            policies: vec![
-                EvalPolicy::MuZero { path: pol.clone(), sims: None },
-                EvalPolicy::Step(StepPolicyKind::parse("closest-frontier")?),
-                EvalPolicy::Step(StepPolicyKind::parse("nbv-nobs")?),
-            ],
+            policies,
             episodes_per_seed: 1,
             stall: StallRule::default(),
         };

@@ -348,9 +348,12 @@ impl Bins {
 }
 
 /// The predicted-quality heatmap of the ground layer (SPEC §8): one value per ground cuboid,
-/// recomputed only for cuboids whose statistics changed since the last update.
+/// recomputed only for cuboids whose statistics changed since the last update. `new_layer`
+/// gives the same map of a higher cuboid layer of a 3D statistics grid.
 pub struct Heatmap {
     pub spec: GridSpec<2>,
+    /// The cuboid layer (0 = the ground layer).
+    layer: usize,
     values: Vec<f32>,
     seen: Vec<u32>,
     /// Σ values, summed in index order at each update that changed a value (the env reads it
@@ -361,12 +364,18 @@ pub struct Heatmap {
 impl Heatmap {
     /// The heatmap of a statistics grid's ground layer (2D: the grid itself).
     pub fn new<const D: usize>(stats_spec: &GridSpec<D>) -> Heatmap {
+        Self::new_layer(stats_spec, 0)
+    }
+
+    /// The heatmap of cuboid layer `layer` (0 = the ground; < the grid's layers; 0 in 2D).
+    pub fn new_layer<const D: usize>(stats_spec: &GridSpec<D>, layer: usize) -> Heatmap {
+        assert!(layer == 0 || (D == 3 && layer < stats_spec.shape[D - 1]), "layer {layer} is outside the grid");
         let spec = GridSpec::new(
             [stats_spec.origin[0], stats_spec.origin[1]],
             stats_spec.res,
             [stats_spec.shape[0], stats_spec.shape[1]],
         );
-        Heatmap { values: vec![0.0; spec.len()], seen: vec![0; spec.len()], total: 0.0, spec }
+        Heatmap { values: vec![0.0; spec.len()], seen: vec![0; spec.len()], total: 0.0, spec, layer }
     }
 
     /// Bring the heatmap up to date with `stats` and `map` (the map's voxels, aligned with the
@@ -388,7 +397,7 @@ impl Heatmap {
         let [nx, ny] = self.spec.shape;
         // Nested, not `unlinear` per cell: that divides, for every cell, every step.
         for (c, (i, j)) in (0..nx).flat_map(|i| (0..ny).map(move |j| (i, j))).enumerate() {
-            let cub: [usize; D] = std::array::from_fn(|a| [i, j, 0][a]);
+            let cub: [usize; D] = std::array::from_fn(|a| [i, j, self.layer][a]);
             let si = stats.spec.linear(cub);
             let stamp = stats.last_update(si);
             if stamp == self.seen[c] {

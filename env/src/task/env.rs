@@ -286,6 +286,9 @@ impl GroundView {
 pub struct Episode<const D: usize> {
     pub sim: Sim<D>,
     pub heat: Heatmap,
+    /// The heatmaps of the cuboid layers above the ground (3D, when `reward.all_layers` or
+    /// `observation.layer_channels` asks for them).
+    pub upper: Vec<Heatmap>,
     pub view: GroundView,
     pub cell: [usize; 2],
     pub step: usize,
@@ -407,13 +410,9 @@ impl<const D: usize> ExploreEnv<D> {
         let cfg = &self.shared.cfg;
         let e = self.ep.as_mut().expect("an episode");
         e.view.update(&mut e.sim.map);
-        e.heat.update(
-            pred,
-            &e.sim.stats,
-            &e.sim.map,
-            cfg.policy.occupied_threshold,
-            self.shared.lidar.max_range,
-        );
+        for h in std::iter::once(&mut e.heat).chain(&mut e.upper) {
+            h.update(pred, &e.sim.stats, &e.sim.map, cfg.policy.occupied_threshold, self.shared.lidar.max_range);
+        }
     }
 
     /// Write the observation (C × H × W, row = x index, column = y index).
@@ -447,6 +446,12 @@ impl<const D: usize> ExploreEnv<D> {
             }
             next += 4 * n;
         }
+        if self.shared.cfg.observation.layer_channels {
+            for h in &e.upper {
+                out[next..next + n].copy_from_slice(h.values());
+                next += n;
+            }
+        }
         if self.shared.cfg.observation.time_channel {
             out[next..next + n].fill((e.step as f32 / self.shared.cfg.max_steps as f32).min(1.0));
         }
@@ -467,7 +472,9 @@ impl<const D: usize> ExploreEnv<D> {
             return self.measure() - before;
         };
         let mut g = 0.0;
-        for ((p, k), &v) in prev.iter_mut().zip(rises.iter_mut()).zip(e.heat.values()) {
+        let layers = if self.shared.cfg.reward.all_layers { &e.upper[..] } else { &[] };
+        let values = std::iter::once(&e.heat).chain(layers).flat_map(|h| h.values());
+        for ((p, k), &v) in prev.iter_mut().zip(rises.iter_mut()).zip(values) {
             if v != *p {
                 g += revisit.powi(*k as i32) * (v - *p) as f64;
                 *k += (v > *p) as u32;
@@ -481,6 +488,9 @@ impl<const D: usize> ExploreEnv<D> {
     fn measure(&self) -> f64 {
         let e = self.ep.as_ref().expect("an episode");
         match self.shared.cfg.task {
+            TaskKind::Quality if self.shared.cfg.reward.all_layers => {
+                e.heat.total() + e.upper.iter().map(|h| h.total()).sum::<f64>()
+            }
             TaskKind::Quality => e.heat.total(),
             TaskKind::Coverage => {
                 let r = crate::grid::decimal_f64(e.view.fine.spec.res);
@@ -550,6 +560,19 @@ impl<const D: usize> Env for ExploreEnv<D> {
         sim.map.track_above(cfg.map.cuboid, cfg.policy.occupied_threshold);
         sim.map.log_changes();
         let heat = Heatmap::new(&sim.stats.spec);
+        let upper = if D == 3 && (cfg.reward.all_layers || cfg.observation.layer_channels) {
+            let layers = sim.stats.spec.shape[D - 1];
+            if layers != cfg.layers() {
+                return Err(Error::input(format!(
+                    "the statistics grid has {layers} cuboid layers, the task's map height {} m gives {}",
+                    cfg.map.height,
+                    cfg.layers()
+                )));
+            }
+            (1..layers).map(|k| Heatmap::new_layer(&sim.stats.spec, k)).collect()
+        } else {
+            Vec::new()
+        };
         let view = GroundView::new(&sim.map, &sim.stats, cfg);
         let cell = crate::grid::projection_cell(&view.spec, [sim.pose.x, sim.pose.y])
             .ok_or_else(|| Error::input("the world's start lies outside its grid"))?;
@@ -561,6 +584,7 @@ impl<const D: usize> Env for ExploreEnv<D> {
         self.ep = Some(Episode {
             sim,
             heat,
+            upper,
             view,
             cell,
             step: 0,
@@ -576,7 +600,11 @@ impl<const D: usize> Env for ExploreEnv<D> {
         self.refresh();
         if cfg.reward.revisit < 1.0 && cfg.task == TaskKind::Quality {
             let e = self.ep.as_mut().unwrap();
-            e.revisit = Some((e.heat.values().to_vec(), vec![0; e.heat.values().len()]));
+            let layers = if cfg.reward.all_layers { &e.upper[..] } else { &[] };
+            let values: Vec<f32> =
+                std::iter::once(&e.heat).chain(layers).flat_map(|h| h.values()).copied().collect();
+            let rises = vec![0; values.len()];
+            e.revisit = Some((values, rises));
         }
         self.observe(obs);
         Ok(self.info())

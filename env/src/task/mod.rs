@@ -67,6 +67,10 @@ pub struct RewardConfig {
     pub remaining_weight: bool,
     /// Subtracted every step.
     pub time_cost: f64,
+    /// `quality` in 3D: the measure is the predicted quality of every cuboid layer of the
+    /// mapped height (the region of interest's layers, as `qroi` counts them), not only the
+    /// ground layer's heatmap (SPEC §8).
+    pub all_layers: bool,
 }
 
 impl Default for RewardConfig {
@@ -78,6 +82,7 @@ impl Default for RewardConfig {
             revisit: 1.0,
             remaining_weight: false,
             time_cost: 0.0,
+            all_layers: false,
         }
     }
 }
@@ -93,11 +98,14 @@ pub struct ObservationConfig {
     /// Add one channel holding the share of the step budget used, step / max_steps (so that a
     /// value can depend on time, as it does with `reward.remaining_weight`).
     pub time_channel: bool,
+    /// 3D: add one predicted-quality channel per cuboid layer above the ground (after the
+    /// statistics, before the time channel).
+    pub layer_channels: bool,
 }
 
 impl Default for ObservationConfig {
     fn default() -> Self {
-        ObservationConfig { stat_channels: false, n_obs_max: 1000.0, time_channel: false }
+        ObservationConfig { stat_channels: false, n_obs_max: 1000.0, time_channel: false, layer_channels: false }
     }
 }
 
@@ -186,6 +194,11 @@ impl Validate for TaskConfig {
         check_range(f, "reward.collision_penalty", self.reward.collision_penalty, 0.0, 1e9)?;
         check_range(f, "reward.revisit", self.reward.revisit, 0.0, 1.0)?;
         check_range(f, "reward.time_cost", self.reward.time_cost, 0.0, 1e9)?;
+        if self.dims == 2 && (self.reward.all_layers || self.observation.layer_channels) {
+            return Err(Error::input(format!(
+                "{f}: `reward.all_layers` / `observation.layer_channels` need a 3D task (dims = 3): a 2D map has one layer"
+            )));
+        }
         check_range(f, "observation.n_obs_max", self.observation.n_obs_max, 1.0, 1e9)?;
         self.map.validate(f)?;
         self.robot.validate(f)?;
@@ -202,7 +215,16 @@ impl TaskConfig {
     /// Observation channels: heatmap, occupancy, robot, the four statistics and the time
     /// channel if asked.
     pub fn channels(&self) -> usize {
-        3 + if self.observation.stat_channels { 4 } else { 0 } + self.observation.time_channel as usize
+        let layers = if self.observation.layer_channels { self.layers() - 1 } else { 0 };
+        3 + if self.observation.stat_channels { 4 } else { 0 } + layers + self.observation.time_channel as usize
+    }
+
+    /// Cuboid layers of the mapped height (1 in 2D).
+    pub fn layers(&self) -> usize {
+        if self.dims == 2 {
+            return 1;
+        }
+        ((self.map.height / self.map.cuboid_size()) as f64 - 1e-6).ceil().max(1.0) as usize
     }
 }
 
