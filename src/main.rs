@@ -250,6 +250,10 @@ struct EvalArgs {
     /// With --task: override the task's max_steps.
     #[arg(long)]
     max_steps: Option<usize>,
+    /// With --task: instead of running, merge earlier `eval --task` folders of that task
+    /// (comma-separated) into one evaluation of all their policies.
+    #[arg(long)]
+    merge: Option<String>,
 }
 
 #[derive(Subcommand)]
@@ -512,6 +516,19 @@ fn run(cmd: Cmd) -> Result<()> {
             println!("{}", dir.display());
             Ok(())
         }
+        Cmd::Eval(a) if a.task.is_some() && a.merge.is_some() => {
+            let (cfg, label) = sylva_env::task::load(a.task.as_deref().unwrap())?;
+            for (flag, set) in [("--seeds", a.seeds.is_some()), ("--policies", a.policies.is_some()), ("--max-steps", a.max_steps.is_some()), ("--sims", a.sims.is_some())] {
+                if set {
+                    return Err(Error::input(format!("{flag} does not apply with --merge (the merged folders' episodes are used as they are)")));
+                }
+            }
+            let dirs: Vec<PathBuf> =
+                a.merge.as_deref().unwrap().split(',').filter(|d| !d.trim().is_empty()).map(|d| PathBuf::from(d.trim())).collect();
+            let dest = sylva_eval::task::merge(cfg, label, &dirs, &a.out)?;
+            println!("{}", dest.join("report.md").display());
+            Ok(())
+        }
         Cmd::Eval(a) if a.task.is_some() => {
             let ev = task_eval(&a)?;
             let pb = bar(1, "eval");
@@ -651,6 +668,9 @@ fn task_eval(a: &EvalArgs) -> Result<sylva_eval::task::TaskEval> {
 
 fn eval_config(a: &EvalArgs) -> Result<(sylva_eval::nbv::EvalNbvConfig, String)> {
     use config::Validate;
+    if a.merge.is_some() {
+        return Err(Error::input("--merge needs --task (it merges `sylva eval --task` folders)"));
+    }
     let (mut cfg, label) = sylva_eval::nbv::EvalNbvConfig::load(a.config.as_deref())?;
     let list = |v: &str| -> Vec<String> {
         v.split(',').map(|s| s.trim().to_string()).filter(|s| !s.is_empty()).collect()

@@ -637,7 +637,10 @@ fn eval_task_runs_policies_in_the_rl_env() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let summary = std::fs::read_to_string(out.join("summary.csv")).unwrap();
     let lines: Vec<&str> = summary.lines().collect();
-    assert_eq!(lines[0], "policy,task,episodes,return_mean,coverage_auc,q_auc,steps_to_70");
+    assert_eq!(
+        lines[0],
+        "policy,task,episodes,return_mean,coverage_auc,q_auc,steps_to_70,qroi_auc,stalled_share,decision_ms"
+    );
     assert_eq!(lines.len(), 3, "{summary}");
     assert!(
         lines[1].starts_with("random,coverage-2d,1,")
@@ -658,17 +661,49 @@ fn eval_task_runs_policies_in_the_rl_env() {
     assert_eq!(worlds[0], worlds[1]);
     let steps = std::fs::read_to_string(out.join("steps.csv")).unwrap();
     assert!(
-        steps.starts_with("policy,seed,episode,step,action,reward,discovered,q,heatmap_total,collision\n")
+        steps.starts_with("policy,seed,episode,step,action,reward,discovered,q,heatmap_total,collision,qroi\n")
     );
     assert!(out.join("curves.png").is_file() && out.join("report.md").is_file());
-    // Reproducible: a second run gives the same episodes.
+    // Reproducible: a second run gives the same episodes (all but the wall-clock column).
+    let timeless = |csv: &str| -> Vec<String> {
+        csv.lines().map(|l| l.rsplit_once(',').unwrap().0.to_string()).collect()
+    };
     let again = tmp("eval-task-2");
     let mut args2 = args;
     args2[10] = again.to_str().unwrap();
     assert!(sylva(&args2).status.success());
-    assert_eq!(std::fs::read_to_string(again.join("episodes.csv")).unwrap(), episodes);
-    let _ = std::fs::remove_dir_all(&out);
-    let _ = std::fs::remove_dir_all(&again);
+    assert_eq!(timeless(&std::fs::read_to_string(again.join("episodes.csv")).unwrap()), timeless(&episodes));
+    // Each policy evaluated alone, then merged: the joint evaluation's files.
+    let (one, two, merged) = (tmp("eval-task-one"), tmp("eval-task-two"), tmp("eval-task-merged"));
+    for (dir, pol) in [(&one, "random"), (&two, "closest-frontier")] {
+        let mut a = args;
+        a[8] = pol;
+        a[10] = dir.to_str().unwrap();
+        assert!(sylva(&a).status.success());
+    }
+    let both = format!("{},{}", one.display(), two.display());
+    let m = merged.to_str().unwrap();
+    let o = sylva(&["eval", "--task", "coverage-2d", "--merge", &both, "--out", m]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let read = |d: &Path, f: &str| std::fs::read_to_string(d.join(f)).unwrap();
+    assert_eq!(timeless(&read(&merged, "episodes.csv")), timeless(&episodes));
+    assert_eq!(read(&merged, "steps.csv"), steps);
+    assert_eq!(timeless(&read(&merged, "summary.csv")), timeless(&summary));
+    assert!(merged.join("curves.png").is_file() && merged.join("report.md").is_file());
+    // A policy twice, or another task's folder: one-line errors, nothing written.
+    let bad = tmp("eval-task-merge-bad");
+    let b = bad.to_str().unwrap();
+    let twice = format!("{},{}", one.display(), out.display());
+    assert_bad(&["eval", "--task", "coverage-2d", "--merge", &twice, "--out", b], "earlier folder", Some(&bad));
+    assert_bad(&["eval", "--task", "quality-2d", "--merge", &both, "--out", b], "not `quality-2d`", Some(&bad));
+    assert_bad(
+        &["eval", "--task", "coverage-2d", "--merge", &both, "--seeds", "3", "--out", b],
+        "--seeds does not apply",
+        Some(&bad),
+    );
+    for d in [&out, &again, &one, &two, &merged] {
+        let _ = std::fs::remove_dir_all(d);
+    }
     let bad = tmp("eval-task-bad");
     let b = bad.to_str().unwrap();
     assert_bad(&["eval", "--task", "swim-2d", "--out", b], "swim-2d", Some(&bad));

@@ -29,6 +29,10 @@ pub struct StepRec {
     pub collision: bool,
 }
 
+/// The columns of `episodes.csv` and `steps.csv` (what `merge` reads back).
+const EPISODES_HEADER: &str = "policy,task,seed,episode,world,steps,return,coverage_auc,q_auc,steps_to_70,final_discovered,final_q,collisions,terminated,qroi_auc,final_qroi,stalled,decision_ms";
+const STEPS_HEADER: &str = "policy,seed,episode,step,action,reward,discovered,q,heatmap_total,collision,qroi";
+
 /// One episode's outcome.
 #[derive(Clone, Debug, Serialize)]
 pub struct EpisodeRow {
@@ -262,6 +266,8 @@ pub fn run(ev: &TaskEval, out: &Path, progress: impl Fn(usize, usize) + Sync) ->
             r
         })
         .collect::<Result<_>>()?;
+    let names: Vec<String> = ev.policies.iter().map(EvalPolicy::name).collect();
+    let index = |p: &EvalPolicy| ev.policies.iter().position(|q| q == p).unwrap();
     let (stop, max_steps) = (ev.cfg.stop_discovered, ev.cfg.max_steps);
     let episodes: Vec<EpisodeRow> = jobs
         .iter()
@@ -290,13 +296,25 @@ pub fn run(ev: &TaskEval, out: &Path, progress: impl Fn(usize, usize) + Sync) ->
             }
         })
         .collect();
+    let jobs: Vec<(usize, u64, usize)> = jobs.iter().map(|&(p, s, e)| (index(p), s, e)).collect();
+    let recs: Vec<&[StepRec]> = results.iter().map(|r| &r.recs[..]).collect();
+    write_outputs(ev, &names, &episodes, &jobs, &recs, dir)
+}
+
+/// Write every output file of an evaluation: `episodes` (one row per job), the step records
+/// `recs` of job (policy index into `names`, seed, episode) `jobs[i]`, and what follows from them.
+fn write_outputs(
+    ev: &TaskEval,
+    names: &[String],
+    episodes: &[EpisodeRow],
+    jobs: &[(usize, u64, usize)],
+    recs: &[&[StepRec]],
+    dir: OutDir,
+) -> Result<PathBuf> {
     let task = ev.cfg.preset_name();
     write_atomic(&dir.path("episodes.csv"), |w| {
-        writeln!(
-            w,
-            "policy,task,seed,episode,world,steps,return,coverage_auc,q_auc,steps_to_70,final_discovered,final_q,collisions,terminated,qroi_auc,final_qroi,stalled,decision_ms"
-        )?;
-        for r in &episodes {
+        writeln!(w, "{EPISODES_HEADER}")?;
+        for r in episodes {
             writeln!(
                 w,
                 "{},{task},{},{},{},{},{:.6},{:.6},{:.6},{},{:.6},{:.6},{},{},{:.6},{:.6},{},{:.4}",
@@ -322,13 +340,13 @@ pub fn run(ev: &TaskEval, out: &Path, progress: impl Fn(usize, usize) + Sync) ->
         Ok(())
     })?;
     write_atomic(&dir.path("steps.csv"), |w| {
-        writeln!(w, "policy,seed,episode,step,action,reward,discovered,q,heatmap_total,collision,qroi")?;
-        for (&(p, s, e), ep) in jobs.iter().zip(&results) {
-            for r in &ep.recs {
+        writeln!(w, "{STEPS_HEADER}")?;
+        for (&(p, s, e), ep) in jobs.iter().zip(recs) {
+            for r in ep.iter() {
                 writeln!(
                     w,
                     "{},{s},{e},{},{},{:.6},{:.6},{:.6},{:.4},{},{:.6}",
-                    p.name(),
+                    names[p],
                     r.step,
                     r.action,
                     r.reward,
@@ -342,7 +360,7 @@ pub fn run(ev: &TaskEval, out: &Path, progress: impl Fn(usize, usize) + Sync) ->
         }
         Ok(())
     })?;
-    let summary = summarize(ev, &episodes);
+    let summary = summarize(names, episodes);
     write_atomic(&dir.path("summary.csv"), |w| {
         writeln!(
             w,
@@ -365,10 +383,148 @@ pub fn run(ev: &TaskEval, out: &Path, progress: impl Fn(usize, usize) + Sync) ->
         }
         Ok(())
     })?;
-    curves(&dir.path("curves.png"), ev, &jobs, &results)?;
+    curves(&dir.path("curves.png"), ev, names, jobs, recs)?;
     let report = report(ev, &summary);
     write_atomic(&dir.path("report.md"), |w| w.write_all(report.as_bytes()))?;
     dir.commit()
+}
+
+/// `sylva eval --task TASK --merge DIR,DIR,… --out DIR`: one evaluation of the policies of
+/// several earlier ones (e.g. a new policy beside baselines evaluated before), read back from
+/// their `episodes.csv` and `steps.csv`, written as if run together. Each folder must be an
+/// evaluation of `cfg`'s task, no policy may appear twice, and every policy must have the same
+/// (seed, episode) set, so that all are measured on the same episodes.
+pub fn merge(cfg: TaskConfig, label: String, dirs: &[PathBuf], out: &Path) -> Result<PathBuf> {
+    use sylva_env::error::Error;
+    let task = cfg.preset_name();
+    let read = |d: &Path, f: &str, header: &str| -> Result<Vec<String>> {
+        let path = d.join(f);
+        let text = std::fs::read_to_string(&path).map_err(|e| {
+            Error::input(format!("--merge {}: cannot read {f}: {e} (give folders `sylva eval --task` wrote)", d.display()))
+        })?;
+        let mut lines = text.lines().map(str::to_string);
+        match lines.next() {
+            Some(h) if h == header => Ok(lines.collect()),
+            _ => Err(Error::input(format!("{}: the header is not `{header}`", path.display()))),
+        }
+    };
+    let (mut names, mut episodes, mut jobs, mut recs) = (Vec::<String>::new(), Vec::new(), Vec::new(), Vec::new());
+    for d in dirs {
+        let bad = |f: &str, k: usize, what: &str| {
+            Error::input(format!("{}: line {}: {what}", d.join(f).display(), k + 2))
+        };
+        let mut mine: Vec<String> = Vec::new();
+        let mut index = std::collections::HashMap::new();
+        for (k, line) in read(d, "episodes.csv", EPISODES_HEADER)?.iter().enumerate() {
+            let c: Vec<&str> = line.split(',').collect();
+            let bad = |what: &str| bad("episodes.csv", k, what);
+            if c.len() != 18 {
+                return Err(bad("expected 18 columns"));
+            }
+            if c[1] != task {
+                return Err(bad(&format!("task `{}`, not `{task}` (merge evaluations of one task)", c[1])));
+            }
+            let f = |i: usize| c[i].parse::<f64>().map_err(|_| bad(&format!("column {}: not a number", i + 1)));
+            let u = |i: usize| c[i].parse::<usize>().map_err(|_| bad(&format!("column {}: not a count", i + 1)));
+            let b = |i: usize| match c[i] {
+                "true" | "1" => Ok(true),
+                "false" | "0" => Ok(false),
+                _ => Err(bad(&format!("column {}: not a flag", i + 1))),
+            };
+            let row = EpisodeRow {
+                policy: c[0].to_string(),
+                seed: c[2].parse().map_err(|_| bad("column 3: not a seed"))?,
+                episode: u(3)?,
+                world: c[4].to_string(),
+                steps: u(5)?,
+                ret: f(6)?,
+                coverage_auc: f(7)?,
+                q_auc: f(8)?,
+                steps_to_70: if c[9].is_empty() { None } else { Some(u(9)?) },
+                final_discovered: f(10)?,
+                final_q: f(11)?,
+                collisions: u(12)?,
+                terminated: b(13)?,
+                qroi_auc: f(14)?,
+                final_qroi: f(15)?,
+                stalled: b(16)?,
+                decision_ms: f(17)?,
+            };
+            if !mine.contains(&row.policy) {
+                if names.contains(&row.policy) {
+                    return Err(bad(&format!("policy `{}` is in an earlier folder too", row.policy)));
+                }
+                mine.push(row.policy.clone());
+            }
+            let p = names.len() + mine.iter().position(|n| n == &row.policy).unwrap();
+            if index.insert((row.policy.clone(), row.seed, row.episode), jobs.len()).is_some() {
+                return Err(bad("this (policy, seed, episode) is listed twice"));
+            }
+            jobs.push((p, row.seed, row.episode));
+            recs.push(Vec::new());
+            episodes.push(row);
+        }
+        for (k, line) in read(d, "steps.csv", STEPS_HEADER)?.iter().enumerate() {
+            let c: Vec<&str> = line.split(',').collect();
+            let bad = |what: &str| bad("steps.csv", k, what);
+            if c.len() != 11 {
+                return Err(bad("expected 11 columns"));
+            }
+            let f = |i: usize| c[i].parse::<f64>().map_err(|_| bad(&format!("column {}: not a number", i + 1)));
+            let u = |i: usize| c[i].parse::<usize>().map_err(|_| bad(&format!("column {}: not a count", i + 1)));
+            let seed = c[1].parse::<u64>().map_err(|_| bad("column 2: not a seed"))?;
+            let j = *index
+                .get(&(c[0].to_string(), seed, u(2)?))
+                .ok_or_else(|| bad("an episode episodes.csv does not list"))?;
+            recs[j].push(StepRec {
+                step: u(3)?,
+                action: u(4)?,
+                reward: f(5)?,
+                discovered: f(6)?,
+                q: f(7)?,
+                heatmap_total: f(8)?,
+                collision: c[9] == "true",
+                qroi: f(10)?,
+            });
+        }
+        if let Some(j) = (0..jobs.len()).find(|&j| recs[j].is_empty()) {
+            let r = &episodes[j];
+            return Err(Error::input(format!(
+                "{}: no steps of {} seed {} episode {}",
+                d.join("steps.csv").display(),
+                r.policy,
+                r.seed,
+                r.episode
+            )));
+        }
+        names.extend(mine);
+    }
+    if names.is_empty() {
+        return Err(Error::input("--merge: the folders hold no episodes"));
+    }
+    let set = |p: usize| {
+        let mut v: Vec<(u64, usize)> = jobs.iter().filter(|j| j.0 == p).map(|j| (j.1, j.2)).collect();
+        v.sort_unstable();
+        v
+    };
+    let first = set(0);
+    if let Some(p) = (1..names.len()).find(|&p| set(p) != first) {
+        return Err(Error::input(format!(
+            "--merge: `{}` and `{}` were not evaluated on the same (seed, episode) set",
+            names[0], names[p]
+        )));
+    }
+    let mut seeds: Vec<u64> = Vec::new();
+    for &(s, _) in &first {
+        if !seeds.contains(&s) {
+            seeds.push(s);
+        }
+    }
+    let episodes_per_seed = first.len() / seeds.len();
+    let dir = OutDir::create(out, false)?;
+    let ev = TaskEval { cfg, label, seeds, policies: Vec::new(), episodes_per_seed, stall: StallRule::default() };
+    let recs: Vec<&[StepRec]> = recs.iter().map(|r| &r[..]).collect();
+    write_outputs(&ev, &names, &episodes, &jobs, &recs, dir)
 }
 
 /// One line of summary.csv.
@@ -387,15 +543,15 @@ pub struct SummaryRow {
     pub decision_ms: f64,
 }
 
-fn summarize(ev: &TaskEval, episodes: &[EpisodeRow]) -> Vec<SummaryRow> {
-    ev.policies
+fn summarize(names: &[String], episodes: &[EpisodeRow]) -> Vec<SummaryRow> {
+    names
         .iter()
         .map(|p| {
-            let mine: Vec<&EpisodeRow> = episodes.iter().filter(|r| r.policy == p.name()).collect();
+            let mine: Vec<&EpisodeRow> = episodes.iter().filter(|r| &r.policy == p).collect();
             let n = mine.len().max(1) as f64;
             let reached: Vec<f64> = mine.iter().filter_map(|r| r.steps_to_70.map(|s| s as f64)).collect();
             SummaryRow {
-                policy: p.name(),
+                policy: p.clone(),
                 episodes: mine.len(),
                 return_mean: mine.iter().map(|r| r.ret).sum::<f64>() / n,
                 coverage_auc: mine.iter().map(|r| r.coverage_auc).sum::<f64>() / n,
@@ -414,8 +570,9 @@ fn summarize(ev: &TaskEval, episodes: &[EpisodeRow]) -> Vec<SummaryRow> {
 fn curves(
     path: &Path,
     ev: &TaskEval,
-    jobs: &[(&EvalPolicy, u64, usize)],
-    results: &[Episode],
+    names: &[String],
+    jobs: &[(usize, u64, usize)],
+    results: &[&[StepRec]],
 ) -> Result<()> {
     let steps: Vec<f64> = (0..=ev.cfg.max_steps).map(|s| s as f64).collect();
     let xs = x_grid(ev.cfg.stop_discovered);
@@ -428,9 +585,9 @@ fn curves(
         color,
     };
     let (mut cov, mut qual, mut qroi) = (Vec::new(), Vec::new(), Vec::new());
-    for (k, p) in ev.policies.iter().enumerate() {
-        let runs: Vec<&Vec<StepRec>> =
-            jobs.iter().zip(results).filter(|(j, _)| j.0 == p).map(|(_, r)| &r.recs).collect();
+    for (k, p) in names.iter().enumerate() {
+        let runs: Vec<&[StepRec]> =
+            jobs.iter().zip(results).filter(|(j, _)| j.0 == k).map(|(_, r)| *r).collect();
         let color = plot::PALETTE[k % plot::PALETTE.len()];
         let at_step = |v: fn(&StepRec) -> f64| -> Vec<Vec<f64>> {
             steps
@@ -438,13 +595,13 @@ fn curves(
                 .map(|&t| runs.iter().map(|r| r.get(t as usize).map_or(v(r.last().unwrap()), v)).collect())
                 .collect()
         };
-        cov.push(band(&p.name(), color, &steps, at_step(|s| s.discovered)));
-        qroi.push(band(&p.name(), color, &steps, at_step(|s| s.qroi)));
+        cov.push(band(p, color, &steps, at_step(|s| s.discovered)));
+        qroi.push(band(p, color, &steps, at_step(|s| s.qroi)));
         let at_x: Vec<Vec<f64>> = xs
             .iter()
             .map(|&x| runs.iter().map(|r| value_at_by(r, x, |s| s.discovered, |s| s.q)).collect())
             .collect();
-        qual.push(band(&p.name(), color, &xs, at_x));
+        qual.push(band(p, color, &xs, at_x));
     }
     plot::band_grid_sized(
         path,
