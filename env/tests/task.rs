@@ -428,3 +428,63 @@ fn the_all_layers_reward_pays_the_predicted_quality_of_every_layer() {
     let e = c2.validate("t.toml").err().unwrap().to_string();
     assert!(e.contains("all_layers") && e.lines().count() == 1, "{e}");
 }
+
+#[test]
+fn the_frontier_channel_is_the_free_path_distance_to_the_nearest_frontier() {
+    // Checked against a brute-force relaxation over the observation's own occupancy channel
+    // (free 0, unknown 0.5, occupied 1), after the time channel.
+    let sh = shared("quality-2d", |c| {
+        c.max_steps = 20;
+        c.observation.time_channel = true;
+        c.observation.frontier_channel = true;
+    });
+    let mut env = ExploreEnv::<2>::new(sh).unwrap();
+    assert_eq!(env.observation_space().shape, vec![5, 60, 60]);
+    let (mut obs, mut info) = env.reset(Some(7), &ResetOptions::default()).unwrap();
+    let (nx, ny) = (60i64, 60i64);
+    for step in 0..6 {
+        let occ = &obs[3600..7200];
+        let free = |i: i64, j: i64| occ[(i * ny + j) as usize] == 0.0;
+        let unknown = |i: i64, j: i64| occ[(i * ny + j) as usize] == 0.5;
+        let around = |i: i64, j: i64| {
+            (-1..=1i64)
+                .flat_map(move |a| (-1..=1i64).map(move |b| (i + a, j + b)))
+                .filter(move |&(a, b)| (a, b) != (i, j) && a >= 0 && b >= 0 && a < nx && b < ny)
+        };
+        let mut d = vec![u32::MAX; 3600];
+        for i in 0..nx {
+            for j in 0..ny {
+                if free(i, j) && around(i, j).any(|(a, b)| unknown(a, b)) {
+                    d[(i * ny + j) as usize] = 0;
+                }
+            }
+        }
+        let mut changed = true;
+        while changed {
+            changed = false;
+            for i in 0..nx {
+                for j in 0..ny {
+                    let c = (i * ny + j) as usize;
+                    if !free(i, j) {
+                        continue;
+                    }
+                    let best = around(i, j).map(|(a, b)| d[(a * ny + b) as usize]).min().unwrap();
+                    if best != u32::MAX && best + 1 < d[c] {
+                        d[c] = best + 1;
+                        changed = true;
+                    }
+                }
+            }
+        }
+        assert!(d.iter().filter(|&&v| v == 0).count() > 0, "step {step}: some frontier");
+        let time = &obs[3 * 3600..4 * 3600];
+        assert!(time.iter().all(|&t| t == step as f32 / 20.0));
+        for (c, &v) in obs[4 * 3600..].iter().enumerate() {
+            let want = if d[c] == u32::MAX { 1.0 } else { (d[c] as f32 / 60.0).min(1.0) };
+            assert_eq!(v, want, "step {step} cell {c}");
+        }
+        let a = (1..9).find(|&a| info.action_mask[a]).unwrap_or(0);
+        let (o, _, _, _, i) = env.step(a).unwrap();
+        (obs, info) = (o, i);
+    }
+}

@@ -67,10 +67,20 @@ impl Costmap {
     /// (thesis §6.2.1); `u32::MAX` where unreachable. The start counts as reachable whatever
     /// its state (the robot may stand in a cell that an inflated obstacle touches).
     pub fn bfs(&self, from: Cell2) -> Vec<u32> {
+        self.bfs_from([self.spec.linear(from)])
+    }
+
+    /// Breadth-first steps from the nearest of the linear cells `from` (each at 0 whatever its
+    /// state), over 8-connected free cells; `u32::MAX` where unreachable.
+    pub fn bfs_from(&self, from: impl IntoIterator<Item = usize>) -> Vec<u32> {
         let mut dist = vec![u32::MAX; self.cells.len()];
-        let start = self.spec.linear(from);
-        dist[start] = 0;
-        let mut queue = VecDeque::from([start]);
+        let mut queue = VecDeque::new();
+        for start in from {
+            if dist[start] == u32::MAX {
+                dist[start] = 0;
+                queue.push_back(start);
+            }
+        }
         while let Some(i) = queue.pop_front() {
             for n in self.neighbours(i) {
                 if dist[n] == u32::MAX && self.cells[n] == Cell::Free {

@@ -454,6 +454,15 @@ impl<const D: usize> ExploreEnv<D> {
         }
         if self.shared.cfg.observation.time_channel {
             out[next..next + n].fill((e.step as f32 / self.shared.cfg.max_steps as f32).min(1.0));
+            next += n;
+        }
+        if self.shared.cfg.observation.frontier_channel {
+            let cm = crate::policy::costmap::Costmap { spec: e.view.spec, cells: e.view.cells.clone() };
+            let dist = cm.bfs_from((0..n).filter(|&i| cm.is_frontier(i)));
+            let side = e.view.spec.shape[0].max(e.view.spec.shape[1]) as f32;
+            for ((o, &d), c) in out[next..next + n].iter_mut().zip(&dist).zip(&cm.cells) {
+                *o = if *c == Cell::Free && d != u32::MAX { (d as f32 / side).min(1.0) } else { 1.0 };
+            }
         }
     }
 

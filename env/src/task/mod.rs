@@ -101,11 +101,22 @@ pub struct ObservationConfig {
     /// 3D: add one predicted-quality channel per cuboid layer above the ground (after the
     /// statistics, before the time channel).
     pub layer_channels: bool,
+    /// Add one channel holding, for each free 1 m cell, the breadth-first steps over free
+    /// cells to the nearest frontier cell (SPEC §9: free with an unknown 8-neighbour) divided
+    /// by the grid's longer side, capped at 1; 1 where no frontier is reachable and on cells
+    /// that are not free (last, after the time channel).
+    pub frontier_channel: bool,
 }
 
 impl Default for ObservationConfig {
     fn default() -> Self {
-        ObservationConfig { stat_channels: false, n_obs_max: 1000.0, time_channel: false, layer_channels: false }
+        ObservationConfig {
+            stat_channels: false,
+            n_obs_max: 1000.0,
+            time_channel: false,
+            layer_channels: false,
+            frontier_channel: false,
+        }
     }
 }
 
@@ -212,11 +223,14 @@ impl TaskConfig {
         format!("{}-{}d", self.task.name(), self.dims)
     }
 
-    /// Observation channels: heatmap, occupancy, robot, the four statistics and the time
-    /// channel if asked.
+    /// Observation channels: heatmap, occupancy, robot, and if asked the four statistics, the
+    /// upper layers' heatmaps, the time channel and the frontier channel.
     pub fn channels(&self) -> usize {
         let layers = if self.observation.layer_channels { self.layers() - 1 } else { 0 };
-        3 + if self.observation.stat_channels { 4 } else { 0 } + layers + self.observation.time_channel as usize
+        3 + if self.observation.stat_channels { 4 } else { 0 }
+            + layers
+            + self.observation.time_channel as usize
+            + self.observation.frontier_channel as usize
     }
 
     /// Cuboid layers of the mapped height (1 in 2D).
