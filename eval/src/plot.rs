@@ -49,7 +49,7 @@ pub struct Band {
     pub color: RGBColor,
 }
 
-pub const PALETTE: [RGBColor; 9] = [
+pub const PALETTE: [RGBColor; 12] = [
     RGBColor(31, 119, 180),
     RGBColor(214, 39, 40),
     RGBColor(44, 160, 44),
@@ -59,6 +59,9 @@ pub const PALETTE: [RGBColor; 9] = [
     RGBColor(140, 86, 75),
     RGBColor(227, 119, 194),
     RGBColor(127, 127, 127),
+    RGBColor(188, 189, 34),
+    RGBColor(0, 0, 0),
+    RGBColor(174, 199, 232),
 ];
 
 fn range_of<'a>(it: impl Iterator<Item = &'a f64>) -> (f64, f64) {
