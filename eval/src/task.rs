@@ -712,12 +712,16 @@ pub fn demo_section(
             episodes_per_seed: 1,
             stall: StallRule::default(),
         };
+        let baselines = match ev.policies.len() - 1 {
+            1 => "one baseline".to_string(),
+            n => format!("{n} baselines"),
+        };
         let t = std::time::Instant::now();
         run(&ev, &out.join(task), &progress)?;
         let summary = std::fs::read_to_string(out.join(task).join("summary.csv"))
             .map_err(|e| sylva_env::error::Error::io(format!("reading {task} summary"), e))?;
         md += &format!(
-            "### `{task}`: `{}` beside two baselines, seeds {:?} ({:.1} s)\n\n![curves]({}/{task}/curves.png)\n\n",
+            "### `{task}`: `{}` beside {baselines}, seeds {:?} ({:.1} s)\n\n![curves]({}/{task}/curves.png)\n\n",
             pol.display(),
             seeds,
             t.elapsed().as_secs_f64(),
