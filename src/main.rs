@@ -518,13 +518,26 @@ fn run(cmd: Cmd) -> Result<()> {
         }
         Cmd::Eval(a) if a.task.is_some() && a.merge.is_some() => {
             let (cfg, label) = sylva_env::task::load(a.task.as_deref().unwrap())?;
-            for (flag, set) in [("--seeds", a.seeds.is_some()), ("--policies", a.policies.is_some()), ("--max-steps", a.max_steps.is_some()), ("--sims", a.sims.is_some())] {
+            for (flag, set) in [
+                ("--seeds", a.seeds.is_some()),
+                ("--policies", a.policies.is_some()),
+                ("--max-steps", a.max_steps.is_some()),
+                ("--sims", a.sims.is_some()),
+            ] {
                 if set {
-                    return Err(Error::input(format!("{flag} does not apply with --merge (the merged folders' episodes are used as they are)")));
+                    return Err(Error::input(format!(
+                        "{flag} does not apply with --merge (the merged folders' episodes are used as they are)"
+                    )));
                 }
             }
-            let dirs: Vec<PathBuf> =
-                a.merge.as_deref().unwrap().split(',').filter(|d| !d.trim().is_empty()).map(|d| PathBuf::from(d.trim())).collect();
+            let dirs: Vec<PathBuf> = a
+                .merge
+                .as_deref()
+                .unwrap()
+                .split(',')
+                .filter(|d| !d.trim().is_empty())
+                .map(|d| PathBuf::from(d.trim()))
+                .collect();
             let dest = sylva_eval::task::merge(cfg, label, &dirs, &a.out)?;
             println!("{}", dest.join("report.md").display());
             Ok(())

@@ -661,7 +661,9 @@ fn eval_task_runs_policies_in_the_rl_env() {
     assert_eq!(worlds[0], worlds[1]);
     let steps = std::fs::read_to_string(out.join("steps.csv")).unwrap();
     assert!(
-        steps.starts_with("policy,seed,episode,step,action,reward,discovered,q,heatmap_total,collision,qroi\n")
+        steps.starts_with(
+            "policy,seed,episode,step,action,reward,discovered,q,heatmap_total,collision,qroi\n"
+        )
     );
     assert!(out.join("curves.png").is_file() && out.join("report.md").is_file());
     // Reproducible: a second run gives the same episodes (all but the wall-clock column).
@@ -694,8 +696,16 @@ fn eval_task_runs_policies_in_the_rl_env() {
     let bad = tmp("eval-task-merge-bad");
     let b = bad.to_str().unwrap();
     let twice = format!("{},{}", one.display(), out.display());
-    assert_bad(&["eval", "--task", "coverage-2d", "--merge", &twice, "--out", b], "earlier folder", Some(&bad));
-    assert_bad(&["eval", "--task", "quality-2d", "--merge", &both, "--out", b], "not `quality-2d`", Some(&bad));
+    assert_bad(
+        &["eval", "--task", "coverage-2d", "--merge", &twice, "--out", b],
+        "earlier folder",
+        Some(&bad),
+    );
+    assert_bad(
+        &["eval", "--task", "quality-2d", "--merge", &both, "--out", b],
+        "not `quality-2d`",
+        Some(&bad),
+    );
     assert_bad(
         &["eval", "--task", "coverage-2d", "--merge", &both, "--seeds", "3", "--out", b],
         "--seeds does not apply",

@@ -405,7 +405,10 @@ fn the_all_layers_reward_pays_the_predicted_quality_of_every_layer() {
     assert_eq!(env.observation_space().shape, vec![5, 60, 60]);
     let (obs, mut info) = env.reset(Some(4), &ResetOptions::default()).unwrap();
     let total = |obs: &[f32]| -> f64 {
-        [0usize, 3, 4].iter().map(|&c| obs[c * 3600..(c + 1) * 3600].iter().map(|&v| v as f64).sum::<f64>()).sum()
+        [0usize, 3, 4]
+            .iter()
+            .map(|&c| obs[c * 3600..(c + 1) * 3600].iter().map(|&v| v as f64).sum::<f64>())
+            .sum()
     };
     let (mut before, ground0) = (total(&obs), info.heatmap_total);
     assert!(obs[3 * 3600..5 * 3600].iter().all(|v| (0.0..=1.0).contains(v)));

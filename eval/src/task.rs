@@ -400,7 +400,10 @@ pub fn merge(cfg: TaskConfig, label: String, dirs: &[PathBuf], out: &Path) -> Re
     let read = |d: &Path, f: &str, header: &str| -> Result<Vec<String>> {
         let path = d.join(f);
         let text = std::fs::read_to_string(&path).map_err(|e| {
-            Error::input(format!("--merge {}: cannot read {f}: {e} (give folders `sylva eval --task` wrote)", d.display()))
+            Error::input(format!(
+                "--merge {}: cannot read {f}: {e} (give folders `sylva eval --task` wrote)",
+                d.display()
+            ))
         })?;
         let mut lines = text.lines().map(str::to_string);
         match lines.next() {
@@ -408,7 +411,8 @@ pub fn merge(cfg: TaskConfig, label: String, dirs: &[PathBuf], out: &Path) -> Re
             _ => Err(Error::input(format!("{}: the header is not `{header}`", path.display()))),
         }
     };
-    let (mut names, mut episodes, mut jobs, mut recs) = (Vec::<String>::new(), Vec::new(), Vec::new(), Vec::new());
+    let (mut names, mut episodes, mut jobs, mut recs) =
+        (Vec::<String>::new(), Vec::new(), Vec::new(), Vec::new());
     for d in dirs {
         let bad = |f: &str, k: usize, what: &str| {
             Error::input(format!("{}: line {}: {what}", d.join(f).display(), k + 2))
@@ -424,8 +428,10 @@ pub fn merge(cfg: TaskConfig, label: String, dirs: &[PathBuf], out: &Path) -> Re
             if c[1] != task {
                 return Err(bad(&format!("task `{}`, not `{task}` (merge evaluations of one task)", c[1])));
             }
-            let f = |i: usize| c[i].parse::<f64>().map_err(|_| bad(&format!("column {}: not a number", i + 1)));
-            let u = |i: usize| c[i].parse::<usize>().map_err(|_| bad(&format!("column {}: not a count", i + 1)));
+            let f =
+                |i: usize| c[i].parse::<f64>().map_err(|_| bad(&format!("column {}: not a number", i + 1)));
+            let u =
+                |i: usize| c[i].parse::<usize>().map_err(|_| bad(&format!("column {}: not a count", i + 1)));
             let b = |i: usize| match c[i] {
                 "true" | "1" => Ok(true),
                 "false" | "0" => Ok(false),
@@ -470,8 +476,10 @@ pub fn merge(cfg: TaskConfig, label: String, dirs: &[PathBuf], out: &Path) -> Re
             if c.len() != 11 {
                 return Err(bad("expected 11 columns"));
             }
-            let f = |i: usize| c[i].parse::<f64>().map_err(|_| bad(&format!("column {}: not a number", i + 1)));
-            let u = |i: usize| c[i].parse::<usize>().map_err(|_| bad(&format!("column {}: not a count", i + 1)));
+            let f =
+                |i: usize| c[i].parse::<f64>().map_err(|_| bad(&format!("column {}: not a number", i + 1)));
+            let u =
+                |i: usize| c[i].parse::<usize>().map_err(|_| bad(&format!("column {}: not a count", i + 1)));
             let seed = c[1].parse::<u64>().map_err(|_| bad("column 2: not a seed"))?;
             let j = *index
                 .get(&(c[0].to_string(), seed, u(2)?))
@@ -522,7 +530,8 @@ pub fn merge(cfg: TaskConfig, label: String, dirs: &[PathBuf], out: &Path) -> Re
     }
     let episodes_per_seed = first.len() / seeds.len();
     let dir = OutDir::create(out, false)?;
-    let ev = TaskEval { cfg, label, seeds, policies: Vec::new(), episodes_per_seed, stall: StallRule::default() };
+    let ev =
+        TaskEval { cfg, label, seeds, policies: Vec::new(), episodes_per_seed, stall: StallRule::default() };
     let recs: Vec<&[StepRec]> = recs.iter().map(|r| &r[..]).collect();
     write_outputs(&ev, &names, &episodes, &jobs, &recs, dir)
 }

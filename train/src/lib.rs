@@ -135,7 +135,8 @@ impl Validate for TrainConfig {
             )));
         }
         if let Some(d) = &self.demo {
-            StepPolicyKind::parse(&d.policy).map_err(|e| Error::input(format!("{file}: `demo.policy`: {e}")))?;
+            StepPolicyKind::parse(&d.policy)
+                .map_err(|e| Error::input(format!("{file}: `demo.policy`: {e}")))?;
             check_range(file, "demo.envs", d.envs, 1, self.envs)?;
             check_range(file, "demo.until_step", d.until_step, 0, 1 << 40)?;
         }
@@ -215,7 +216,11 @@ enum Demo {
 
 impl Demo {
     fn new(kind: StepPolicyKind, dims: usize, seed: u64) -> Demo {
-        if dims == 2 { Demo::D2(make_step_policy(kind, seed)) } else { Demo::D3(make_step_policy(kind, seed)) }
+        if dims == 2 {
+            Demo::D2(make_step_policy(kind, seed))
+        } else {
+            Demo::D3(make_step_policy(kind, seed))
+        }
     }
 
     fn act(&mut self, env: &AnyEnv) -> usize {

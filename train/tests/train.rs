@@ -171,7 +171,9 @@ fn resume_is_exact_and_damaged_checkpoints_fall_back() {
 
 #[test]
 fn demonstration_games_are_the_baselines_own_episodes() {
-    use sylva_env::task::{Env, ExploreEnv, ResetOptions, StepPolicyKind, TaskShared, derive_seed, make_step_policy};
+    use sylva_env::task::{
+        Env, ExploreEnv, ResetOptions, StepPolicyKind, TaskShared, derive_seed, make_step_policy,
+    };
     let out = tmp("demo");
     let demo = sylva_train::DemoConfig { policy: "closest-frontier".into(), envs: 2, until_step: 1 << 30 };
     let cfg = TrainConfig { learner_steps: 20, checkpoint_every: 20, demo: Some(demo), ..smoke() };
@@ -179,7 +181,8 @@ fn demonstration_games_are_the_baselines_own_episodes() {
     let ckpt = sylva_train::checkpoint::list(&out)[0].1.clone();
     let mut r = std::io::BufReader::new(std::fs::File::open(ckpt.join("replay.bin")).unwrap());
     let replay = sylva_agent::replay::codec::read_replay(&mut r).unwrap();
-    let games: Vec<&sylva_agent::replay::Game> = (0..replay.games() as u64).filter_map(|id| replay.game(id)).collect();
+    let games: Vec<&sylva_agent::replay::Game> =
+        (0..replay.games() as u64).filter_map(|id| replay.game(id)).collect();
     assert!(games.len() >= 8, "{} games", games.len());
     // A demonstration's policy target is the one-hot of its action at every step; the search's
     // games spread their targets.

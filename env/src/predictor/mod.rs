@@ -369,7 +369,10 @@ impl Heatmap {
 
     /// The heatmap of cuboid layer `layer` (0 = the ground; < the grid's layers; 0 in 2D).
     pub fn new_layer<const D: usize>(stats_spec: &GridSpec<D>, layer: usize) -> Heatmap {
-        assert!(layer == 0 || (D == 3 && layer < stats_spec.shape[D - 1]), "layer {layer} is outside the grid");
+        assert!(
+            layer == 0 || (D == 3 && layer < stats_spec.shape[D - 1]),
+            "layer {layer} is outside the grid"
+        );
         let spec = GridSpec::new(
             [stats_spec.origin[0], stats_spec.origin[1]],
             stats_spec.res,

@@ -411,7 +411,13 @@ impl<const D: usize> ExploreEnv<D> {
         let e = self.ep.as_mut().expect("an episode");
         e.view.update(&mut e.sim.map);
         for h in std::iter::once(&mut e.heat).chain(&mut e.upper) {
-            h.update(pred, &e.sim.stats, &e.sim.map, cfg.policy.occupied_threshold, self.shared.lidar.max_range);
+            h.update(
+                pred,
+                &e.sim.stats,
+                &e.sim.map,
+                cfg.policy.occupied_threshold,
+                self.shared.lidar.max_range,
+            );
         }
     }
 
