@@ -389,6 +389,54 @@ fn write_outputs(
     dir.commit()
 }
 
+/// One line of an output CSV read back by `merge`, its errors prefixed by `at` (file: line).
+struct Fields<'a, E: Fn() -> String> {
+    cols: Vec<&'a str>,
+    at: E,
+}
+
+impl<'a, E: Fn() -> String> Fields<'a, E> {
+    fn new(line: &'a str, n: usize, at: E) -> Result<Self> {
+        let f = Fields { cols: line.split(',').collect(), at };
+        if f.cols.len() != n {
+            return Err(f.bad(&format!("expected {n} columns")));
+        }
+        Ok(f)
+    }
+
+    fn bad(&self, what: &str) -> sylva_env::error::Error {
+        sylva_env::error::Error::input(format!("{}{what}", (self.at)()))
+    }
+
+    fn text(&self, i: usize) -> &'a str {
+        self.cols[i]
+    }
+
+    fn parse<T: std::str::FromStr>(&self, i: usize, what: &str) -> Result<T> {
+        self.cols[i].parse().map_err(|_| self.bad(&format!("column {}: not {what}", i + 1)))
+    }
+
+    fn num(&self, i: usize) -> Result<f64> {
+        self.parse(i, "a number")
+    }
+
+    fn count(&self, i: usize) -> Result<usize> {
+        self.parse(i, "a count")
+    }
+
+    fn seed(&self, i: usize) -> Result<u64> {
+        self.parse(i, "a seed")
+    }
+
+    fn flag(&self, i: usize) -> Result<bool> {
+        match self.cols[i] {
+            "true" | "1" => Ok(true),
+            "false" | "0" => Ok(false),
+            _ => Err(self.bad(&format!("column {}: not a flag", i + 1))),
+        }
+    }
+}
+
 /// `sylva eval --task TASK --merge DIR,DIR,… --out DIR`: one evaluation of the policies of
 /// several earlier ones (e.g. a new policy beside baselines evaluated before), read back from
 /// their `episodes.csv` and `steps.csv`, written as if run together. Each folder must be an
@@ -414,39 +462,30 @@ pub fn merge(cfg: TaskConfig, label: String, dirs: &[PathBuf], out: &Path) -> Re
     let (mut names, mut episodes, mut jobs, mut recs) =
         (Vec::<String>::new(), Vec::new(), Vec::new(), Vec::new());
     for d in dirs {
-        let bad = |f: &str, k: usize, what: &str| {
-            Error::input(format!("{}: line {}: {what}", d.join(f).display(), k + 2))
-        };
+        let at = |f: &str, k: usize| format!("{}: line {}: ", d.join(f).display(), k + 2);
+        let bad = |f: &str, k: usize, what: &str| Error::input(format!("{}{what}", at(f, k)));
         let mut mine: Vec<String> = Vec::new();
         let mut index = std::collections::HashMap::new();
         for (k, line) in read(d, "episodes.csv", EPISODES_HEADER)?.iter().enumerate() {
-            let c: Vec<&str> = line.split(',').collect();
+            let c = Fields::new(line, 18, || at("episodes.csv", k))?;
             let bad = |what: &str| bad("episodes.csv", k, what);
-            if c.len() != 18 {
-                return Err(bad("expected 18 columns"));
+            if c.text(1) != task {
+                return Err(bad(&format!(
+                    "task `{}`, not `{task}` (merge evaluations of one task)",
+                    c.text(1)
+                )));
             }
-            if c[1] != task {
-                return Err(bad(&format!("task `{}`, not `{task}` (merge evaluations of one task)", c[1])));
-            }
-            let f =
-                |i: usize| c[i].parse::<f64>().map_err(|_| bad(&format!("column {}: not a number", i + 1)));
-            let u =
-                |i: usize| c[i].parse::<usize>().map_err(|_| bad(&format!("column {}: not a count", i + 1)));
-            let b = |i: usize| match c[i] {
-                "true" | "1" => Ok(true),
-                "false" | "0" => Ok(false),
-                _ => Err(bad(&format!("column {}: not a flag", i + 1))),
-            };
+            let (f, u, b) = (|i| c.num(i), |i| c.count(i), |i| c.flag(i));
             let row = EpisodeRow {
-                policy: c[0].to_string(),
-                seed: c[2].parse().map_err(|_| bad("column 3: not a seed"))?,
+                policy: c.text(0).to_string(),
+                seed: c.seed(2)?,
                 episode: u(3)?,
-                world: c[4].to_string(),
+                world: c.text(4).to_string(),
                 steps: u(5)?,
                 ret: f(6)?,
                 coverage_auc: f(7)?,
                 q_auc: f(8)?,
-                steps_to_70: if c[9].is_empty() { None } else { Some(u(9)?) },
+                steps_to_70: if c.text(9).is_empty() { None } else { Some(u(9)?) },
                 final_discovered: f(10)?,
                 final_q: f(11)?,
                 collisions: u(12)?,
@@ -471,19 +510,12 @@ pub fn merge(cfg: TaskConfig, label: String, dirs: &[PathBuf], out: &Path) -> Re
             episodes.push(row);
         }
         for (k, line) in read(d, "steps.csv", STEPS_HEADER)?.iter().enumerate() {
-            let c: Vec<&str> = line.split(',').collect();
-            let bad = |what: &str| bad("steps.csv", k, what);
-            if c.len() != 11 {
-                return Err(bad("expected 11 columns"));
-            }
-            let f =
-                |i: usize| c[i].parse::<f64>().map_err(|_| bad(&format!("column {}: not a number", i + 1)));
-            let u =
-                |i: usize| c[i].parse::<usize>().map_err(|_| bad(&format!("column {}: not a count", i + 1)));
-            let seed = c[1].parse::<u64>().map_err(|_| bad("column 2: not a seed"))?;
+            let c = Fields::new(line, 11, || at("steps.csv", k))?;
+            let (f, u) = (|i| c.num(i), |i| c.count(i));
+            let seed = c.seed(1)?;
             let j = *index
-                .get(&(c[0].to_string(), seed, u(2)?))
-                .ok_or_else(|| bad("an episode episodes.csv does not list"))?;
+                .get(&(c.text(0).to_string(), seed, u(2)?))
+                .ok_or_else(|| bad("steps.csv", k, "an episode episodes.csv does not list"))?;
             recs[j].push(StepRec {
                 step: u(3)?,
                 action: u(4)?,
@@ -491,7 +523,7 @@ pub fn merge(cfg: TaskConfig, label: String, dirs: &[PathBuf], out: &Path) -> Re
                 discovered: f(6)?,
                 q: f(7)?,
                 heatmap_total: f(8)?,
-                collision: c[9] == "true",
+                collision: c.flag(9)?,
                 qroi: f(10)?,
             });
         }
@@ -776,6 +808,21 @@ mod tests {
         let recs: Vec<StepRec> =
             [0.0, 0.1, 0.3, 0.6].iter().enumerate().map(|(t, &d)| rec(t, d, 0.0)).collect();
         assert!((coverage_auc(&recs, 4) - 1.6 / 4.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn merged_lines_name_the_file_line_and_column_of_a_bad_value() {
+        let at = || "f.csv: line 3: ".to_string();
+        let c = Fields::new("a,2.5,7,true,x", 5, at).unwrap();
+        assert_eq!(
+            (c.text(0), c.num(1).unwrap(), c.count(2).unwrap(), c.flag(3).unwrap()),
+            ("a", 2.5, 7, true)
+        );
+        assert_eq!(c.seed(2).unwrap(), 7);
+        assert_eq!(c.count(1).err().unwrap().to_string(), "f.csv: line 3: column 2: not a count");
+        assert_eq!(c.flag(4).err().unwrap().to_string(), "f.csv: line 3: column 5: not a flag");
+        let e = Fields::new("a,b", 5, at).err().unwrap().to_string();
+        assert_eq!(e, "f.csv: line 3: expected 5 columns");
     }
 
     #[test]
