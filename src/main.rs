@@ -250,6 +250,14 @@ struct EvalArgs {
     /// With --task: override the task's max_steps.
     #[arg(long)]
     max_steps: Option<usize>,
+    /// With --task: the step policy that drives `muzero+recovery:PATH` policies out of a
+    /// stall (default closest-frontier).
+    #[arg(long)]
+    recovery_policy: Option<String>,
+    /// With --task: the steps without 0.005 of new ground after which a
+    /// `muzero+recovery:PATH` policy's recovery starts (1-1000, default 20).
+    #[arg(long)]
+    recovery_window: Option<usize>,
     /// With --task: instead of running, merge earlier `eval --task` folders of that task
     /// (comma-separated) into one evaluation of all their policies.
     #[arg(long)]
@@ -523,6 +531,8 @@ fn run(cmd: Cmd) -> Result<()> {
                 ("--policies", a.policies.is_some()),
                 ("--max-steps", a.max_steps.is_some()),
                 ("--sims", a.sims.is_some()),
+                ("--recovery-policy", a.recovery_policy.is_some()),
+                ("--recovery-window", a.recovery_window.is_some()),
             ] {
                 if set {
                     return Err(Error::input(format!(
@@ -668,7 +678,19 @@ fn task_eval(a: &EvalArgs) -> Result<sylva_eval::task::TaskEval> {
     if a.sims == Some(0) {
         return Err(Error::input("--sims 0: must be at least 1"));
     }
-    let policies = sylva_eval::task::parse_policies(a.policies.as_deref().unwrap_or("all"), a.sims)?;
+    let mut recovery = sylva_eval::task::Recovery::default();
+    if let Some(p) = &a.recovery_policy {
+        recovery.policy = sylva_env::task::StepPolicyKind::parse(p)
+            .map_err(|e| Error::input(format!("--recovery-policy: {e}")))?;
+    }
+    if let Some(w) = a.recovery_window {
+        if !(1..=1000).contains(&w) {
+            return Err(Error::input(format!("--recovery-window {w}: allowed 1 to 1000")));
+        }
+        recovery.window = w;
+    }
+    let policies =
+        sylva_eval::task::parse_policies(a.policies.as_deref().unwrap_or("all"), a.sims, recovery)?;
     Ok(sylva_eval::task::TaskEval {
         cfg,
         label,

@@ -885,8 +885,65 @@ fn export_and_evaluate_a_trained_policy() {
         summary.lines().nth(1).unwrap().starts_with(&format!("muzero:{},coverage-2d,1,", pol.display())),
         "{summary}"
     );
+    // With a recovery window longer than the episode, the recovery never starts: the same
+    // actions as the network alone. With a window of 2 steps on a 30-step episode it does.
+    for (window, same) in [("1000", true), ("2", false)] {
+        let evr = tmp(&format!("exp-eval-rec{window}"));
+        let names = format!("muzero:{p},muzero+recovery:{p}", p = pol.display());
+        let o = sylva(&[
+            "eval",
+            "--task",
+            "coverage-2d",
+            "--seeds",
+            "5",
+            "--max-steps",
+            "30",
+            "--policies",
+            &names,
+            "--sims",
+            "4",
+            "--recovery-window",
+            window,
+            "--out",
+            evr.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let steps = std::fs::read_to_string(evr.join("steps.csv")).unwrap();
+        let actions = |prefix: &str| -> Vec<String> {
+            steps
+                .lines()
+                .filter(|l| l.starts_with(&format!("{prefix}:{},", pol.display())))
+                .map(|l| l.split(',').nth(4).unwrap().to_string())
+                .collect()
+        };
+        let (alone, recovering) = (actions("muzero"), actions("muzero+recovery"));
+        assert!(!alone.is_empty());
+        assert_eq!(alone == recovering, same, "window {window}: {alone:?} against {recovering:?}");
+        let _ = std::fs::remove_dir_all(evr);
+    }
     // Bad input: one line, exit 2.
     let b = tmp("exp-bad");
+    for (flag, value, needle) in [
+        ("--recovery-window", "0", "allowed 1 to 1000"),
+        ("--recovery-policy", "nbv-x", "--recovery-policy: unknown policy"),
+    ] {
+        let names = format!("muzero+recovery:{}", pol.display());
+        assert_bad(
+            &[
+                "eval",
+                "--task",
+                "coverage-2d",
+                "--policies",
+                &names,
+                flag,
+                value,
+                "--out",
+                b.to_str().unwrap(),
+            ],
+            needle,
+            Some(&b),
+        );
+    }
     assert_bad(&["export", ev.to_str().unwrap(), "--out", b.to_str().unwrap()], "not a run folder", Some(&b));
     assert_bad(
         &["export", run.to_str().unwrap(), "--step", "7", "--out", b.to_str().unwrap()],

@@ -138,6 +138,14 @@ impl Player {
         r.action[0]
     }
 
+    /// Record an action chosen by another policy (a recovery behaviour) in place of `act`, so
+    /// that the stacked frames and actions stay those of the episode; then call `observe`.
+    pub fn follow(&mut self, mask: &[bool], action: usize) {
+        let mut policy = vec![0.0; self.spec.io.actions];
+        policy[action] = 1.0;
+        self.game.push_step(mask, &policy, 0.0, action, 0.0);
+    }
+
     pub fn observe(&mut self, obs: &[f32]) {
         self.game.push_frame(obs);
     }

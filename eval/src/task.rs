@@ -78,36 +78,74 @@ impl StallRule {
     }
 }
 
+/// A learned policy's recovery behaviour (`muzero+recovery:PATH`), as a navigation stack's
+/// recovery behaviours: when the robot's own discovered ratio has grown by less than
+/// `min_gain` over the last `window` steps, the planner drives it towards `policy`'s goals
+/// (the closest frontier) until the discovered ratio has grown by `min_gain`, then the network
+/// decides again; a recovery that has found nothing after another `window` steps turns to
+/// `escalate`'s goals (a random frontier: the closest one can be a frontier that no view
+/// resolves). It reads only the robot's map, like the policy itself; its steps count in
+/// `decision_ms`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Recovery {
+    pub window: usize,
+    pub min_gain: f64,
+    pub policy: StepPolicyKind,
+    pub escalate: StepPolicyKind,
+}
+
+impl Default for Recovery {
+    fn default() -> Self {
+        let kind = |name| StepPolicyKind::parse(name).expect("a step policy");
+        Recovery {
+            window: 20,
+            min_gain: 0.005,
+            policy: kind("closest-frontier"),
+            escalate: kind("random-frontier"),
+        }
+    }
+}
+
 /// A policy `sylva eval --task` can run: a step policy of #5/#6 or an exported MuZero policy
-/// (`muzero:PATH`, searched with `sims` simulations or the policy's own setting).
+/// (`muzero:PATH`, searched with `sims` simulations or the policy's own setting;
+/// `muzero+recovery:PATH` adds the `Recovery` behaviour).
 #[derive(Clone, Debug, PartialEq)]
 pub enum EvalPolicy {
     Step(StepPolicyKind),
-    MuZero { path: PathBuf, sims: Option<usize> },
+    MuZero { path: PathBuf, sims: Option<usize>, recovery: Option<Recovery> },
 }
 
 impl EvalPolicy {
     pub fn name(&self) -> String {
         match self {
             EvalPolicy::Step(k) => k.name().to_string(),
-            EvalPolicy::MuZero { path, .. } => format!("muzero:{}", path.display()),
+            EvalPolicy::MuZero { path, recovery: None, .. } => format!("muzero:{}", path.display()),
+            EvalPolicy::MuZero { path, recovery: Some(_), .. } => {
+                format!("muzero+recovery:{}", path.display())
+            }
         }
     }
 }
 
 /// `all` (every step policy) or a comma-separated list of names and `muzero:PATH`s; each
 /// policy folder is checked now (one-line errors).
-pub fn parse_policies(list: &str, sims: Option<usize>) -> Result<Vec<EvalPolicy>> {
+pub fn parse_policies(list: &str, sims: Option<usize>, recovery: Recovery) -> Result<Vec<EvalPolicy>> {
     if list == "all" {
         return Ok(StepPolicyKind::parse_list("all")?.into_iter().map(EvalPolicy::Step).collect());
     }
-    sylva_env::policy::parse_names(list, |name| match name.strip_prefix("muzero:") {
-        Some(path) => {
-            let path = PathBuf::from(path);
-            PolicySpec::read(&path)?;
-            Ok(EvalPolicy::MuZero { path, sims })
-        }
-        None => StepPolicyKind::parse(name).map(EvalPolicy::Step),
+    sylva_env::policy::parse_names(list, |name| {
+        let (path, recovery) = match (name.strip_prefix("muzero:"), name.strip_prefix("muzero+recovery:")) {
+            (Some(p), _) => (p, None),
+            (_, Some(p)) => (p, Some(recovery)),
+            _ => {
+                return StepPolicyKind::parse(name).map(EvalPolicy::Step).map_err(|e| {
+                    sylva_env::error::Error::input(format!("{e}, muzero:PATH, muzero+recovery:PATH"))
+                });
+            }
+        };
+        let path = PathBuf::from(path);
+        PolicySpec::read(&path)?;
+        Ok(EvalPolicy::MuZero { path, sims, recovery })
     })
 }
 
@@ -124,7 +162,50 @@ pub struct TaskEval {
 /// What picks the actions of one episode.
 enum Actor<const D: usize> {
     Step(Box<dyn sylva_env::task::StepPolicy<D>>),
-    MuZero(Box<Player>),
+    MuZero(Box<Player>, Option<Recovering<D>>),
+}
+
+/// A `Recovery` in an episode: its two fallback policies, and the discovered ratio and step
+/// where the current recovery began (`None`: the network decides).
+struct Recovering<const D: usize> {
+    rule: Recovery,
+    fallback: Box<dyn sylva_env::task::StepPolicy<D>>,
+    escalate: Box<dyn sylva_env::task::StepPolicy<D>>,
+    since: Option<(f64, usize)>,
+}
+
+impl<const D: usize> Recovering<D> {
+    fn new(rule: Recovery, seed: u64) -> Self {
+        Recovering {
+            rule,
+            fallback: make_step_policy::<D>(rule.policy, seed),
+            escalate: make_step_policy::<D>(rule.escalate, seed ^ 0xE5C),
+            since: None,
+        }
+    }
+
+    /// The fallback that picks this step (`None`: the network), given the discovered ratios so
+    /// far (step 0 first).
+    fn active(&mut self, discovered: &[f64]) -> Option<&mut Box<dyn sylva_env::task::StepPolicy<D>>> {
+        let (now, t) = (*discovered.last().expect("step 0"), discovered.len() - 1);
+        let w = self.rule.window;
+        match self.since {
+            Some((d0, _)) if now - d0 >= self.rule.min_gain => self.since = None,
+            Some(_) => {}
+            None => {
+                if t >= w && now - discovered[t - w] < self.rule.min_gain {
+                    self.fallback.reset();
+                    self.escalate.reset();
+                    self.since = Some((now, t));
+                }
+            }
+        }
+        match self.since {
+            None => None,
+            Some((_, t0)) if t - t0 < w => Some(&mut self.fallback),
+            Some(_) => Some(&mut self.escalate),
+        }
+    }
 }
 
 /// The seed of episode `e` of seed `s`: `s` itself for the first.
@@ -162,10 +243,11 @@ fn run_episode<const D: usize>(
     let world = format!("{}-{:016x}", cfg.worlds[info.asset], info.world_seed);
     let mut actor = match kind {
         EvalPolicy::Step(k) => Actor::Step(make_step_policy::<D>(*k, seed ^ 0x9071C7)),
-        EvalPolicy::MuZero { path, sims } => {
+        EvalPolicy::MuZero { path, sims, recovery } => {
             let mut p = Player::load(path, *sims)?;
             p.reset(&obs)?;
-            Actor::MuZero(Box::new(p))
+            let rec = recovery.map(|rule| Recovering::new(rule, seed ^ 0x9071C7));
+            Actor::MuZero(Box::new(p), rec)
         }
     };
     let mut mask = info.action_mask;
@@ -186,18 +268,29 @@ fn run_episode<const D: usize>(
         collision: false,
     }];
     let mut decision = std::time::Duration::ZERO;
+    let mut discovered = vec![info.discovered];
     loop {
         let t0 = std::time::Instant::now();
         let a = match &mut actor {
             Actor::Step(p) => p.act(&env),
-            Actor::MuZero(p) => p.act(&mask),
+            Actor::MuZero(p, rec) => {
+                let fallback = rec.as_mut().and_then(|r| r.active(&discovered)).map(|f| f.act(&env));
+                match fallback {
+                    Some(a) => {
+                        p.follow(&mask, a);
+                        a
+                    }
+                    None => p.act(&mask),
+                }
+            }
         };
         decision += t0.elapsed();
         let t = env.step_into(a, &mut obs)?;
         mask = t.info.action_mask;
-        if let Actor::MuZero(p) = &mut actor {
+        if let Actor::MuZero(p, _) = &mut actor {
             p.observe(&obs);
         }
+        discovered.push(t.info.discovered);
         let q = q_now(&env);
         recs.push(StepRec {
             step: t.info.step,
@@ -736,7 +829,8 @@ pub fn demo_section(
         }
         let (cfg, label) = sylva_env::task::load(task)?;
         let mut policies = vec![
-            EvalPolicy::MuZero { path: pol.clone(), sims: None },
+            EvalPolicy::MuZero { path: pol.clone(), sims: None, recovery: None },
+            EvalPolicy::MuZero { path: pol.clone(), sims: None, recovery: Some(Recovery::default()) },
             EvalPolicy::Step(StepPolicyKind::parse("closest-frontier")?),
         ];
         let seeds = if cfg.dims == 2 {
@@ -753,7 +847,7 @@ pub fn demo_section(
             episodes_per_seed: 1,
             stall: StallRule::default(),
         };
-        let baselines = match ev.policies.len() - 1 {
+        let baselines = match ev.policies.len() - 2 {
             1 => "one baseline".to_string(),
             n => format!("{n} baselines"),
         };
@@ -762,7 +856,7 @@ pub fn demo_section(
         let summary = std::fs::read_to_string(out.join(task).join("summary.csv"))
             .map_err(|e| sylva_env::error::Error::io(format!("reading {task} summary"), e))?;
         md += &format!(
-            "### `{task}`: `{}` beside {baselines}, seeds {:?} ({:.1} s)\n\n![curves]({}/{task}/curves.png)\n\n",
+            "### `{task}`: `{}`, alone and with its recovery behaviour, beside {baselines}, seeds {:?} ({:.1} s)\n\n![curves]({}/{task}/curves.png)\n\n",
             pol.display(),
             seeds,
             t.elapsed().as_secs_f64(),
@@ -846,5 +940,37 @@ mod tests {
         assert!(!rule.stalled(&[0.0, 0.0, 0.0, 0.005]));
         assert!(!StallRule::default().stalled(&vec![0.0; 50]), "50 values are only 49 steps");
         assert!(StallRule::default().stalled(&vec![0.0; 51]));
+    }
+
+    #[test]
+    fn recovery_starts_after_a_flat_window_escalates_and_ends_once_new_ground_is_seen() {
+        let (fallback, escalate) =
+            (StepPolicyKind::Random, StepPolicyKind::parse("closest-frontier").unwrap());
+        let rule = Recovery { window: 3, min_gain: 0.005, policy: fallback, escalate };
+        let mut r = Recovering::<2>::new(rule, 1);
+        // (discovered ratio after each step, who picks the next action: None the network)
+        let (n, f, e) = (None, Some(fallback), Some(escalate));
+        let script = [
+            (0.10, n), // step 0
+            (0.12, n),
+            (0.121, n),
+            (0.122, n),  // 0.022 over the last 3 steps
+            (0.123, f),  // 0.003 over the last 3: recovery from 0.123
+            (0.126, f),  // +0.003 since then
+            (0.130, n),  // +0.007: the network again
+            (0.131, n),  // the window holds the recovery's gain (0.008)
+            (0.132, n),  // 0.006
+            (0.1335, f), // 0.0035 over the last 3: recovery again, from step 9
+            (0.134, f),  // step 10
+            (0.135, f),  // step 11: +0.0015 since step 9
+            (0.136, e),  // step 12: 3 steps of recovery without the gain: escalated
+            (0.137, e),  //
+            (0.1386, n), // +0.0051 since step 9: the network
+        ];
+        let mut seen = Vec::new();
+        for (k, &(d, want)) in script.iter().enumerate() {
+            seen.push(d);
+            assert_eq!(r.active(&seen).map(|p| p.kind()), want, "after step {k} ({seen:?})");
+        }
     }
 }
