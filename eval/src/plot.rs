@@ -49,7 +49,7 @@ pub struct Band {
     pub color: RGBColor,
 }
 
-pub const PALETTE: [RGBColor; 12] = [
+pub const PALETTE: [RGBColor; 16] = [
     RGBColor(31, 119, 180),
     RGBColor(214, 39, 40),
     RGBColor(44, 160, 44),
@@ -62,6 +62,10 @@ pub const PALETTE: [RGBColor; 12] = [
     RGBColor(188, 189, 34),
     RGBColor(0, 0, 0),
     RGBColor(174, 199, 232),
+    RGBColor(255, 187, 120),
+    RGBColor(152, 223, 138),
+    RGBColor(255, 152, 150),
+    RGBColor(197, 176, 213),
 ];
 
 fn range_of<'a>(it: impl Iterator<Item = &'a f64>) -> (f64, f64) {

@@ -127,13 +127,17 @@ impl EvalPolicy {
     }
 }
 
-/// `all` (every step policy) or a comma-separated list of names and `muzero:PATH`s; each
-/// policy folder is checked now (one-line errors).
+/// A comma-separated list of step policy names, `all` (every step policy, in its place) and
+/// `muzero:PATH`s; each policy folder is checked now (one-line errors).
 pub fn parse_policies(list: &str, sims: Option<usize>, recovery: Recovery) -> Result<Vec<EvalPolicy>> {
-    if list == "all" {
-        return Ok(StepPolicyKind::parse_list("all")?.into_iter().map(EvalPolicy::Step).collect());
-    }
-    sylva_env::policy::parse_names(list, |name| {
+    let every: Vec<String> =
+        StepPolicyKind::parse_list("all")?.into_iter().map(|k| k.name().to_string()).collect();
+    let list: Vec<String> = list
+        .split(',')
+        .map(str::trim)
+        .flat_map(|n| if n == "all" { every.clone() } else { vec![n.to_string()] })
+        .collect();
+    sylva_env::policy::parse_names(&list.join(","), |name| {
         let (path, recovery) = match (name.strip_prefix("muzero:"), name.strip_prefix("muzero+recovery:")) {
             (Some(p), _) => (p, None),
             (_, Some(p)) => (p, Some(recovery)),
@@ -972,5 +976,19 @@ mod tests {
             seen.push(d);
             assert_eq!(r.active(&seen).map(|p| p.kind()), want, "after step {k} ({seen:?})");
         }
+    }
+
+    #[test]
+    fn all_expands_in_its_place_in_a_policy_list() {
+        let names = |list: &str| -> Vec<String> {
+            parse_policies(list, None, Recovery::default()).unwrap().iter().map(EvalPolicy::name).collect()
+        };
+        let every = names("all");
+        assert_eq!(every.len(), 9, "{every:?}");
+        assert_eq!(every.last().map(String::as_str), Some("random"));
+        let mixed = names("random,all");
+        assert_eq!(mixed[0], "random");
+        assert_eq!(mixed.len(), 9, "no policy twice: {mixed:?}");
+        assert_eq!(names("closest-frontier"), ["closest-frontier"]);
     }
 }
