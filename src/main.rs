@@ -526,20 +526,17 @@ fn run(cmd: Cmd) -> Result<()> {
         }
         Cmd::Eval(a) if a.task.is_some() && a.merge.is_some() => {
             let (cfg, label) = sylva_env::task::load(a.task.as_deref().unwrap())?;
-            for (flag, set) in [
-                ("--seeds", a.seeds.is_some()),
-                ("--policies", a.policies.is_some()),
-                ("--max-steps", a.max_steps.is_some()),
-                ("--sims", a.sims.is_some()),
-                ("--recovery-policy", a.recovery_policy.is_some()),
-                ("--recovery-window", a.recovery_window.is_some()),
-            ] {
-                if set {
-                    return Err(Error::input(format!(
-                        "{flag} does not apply with --merge (the merged folders' episodes are used as they are)"
-                    )));
-                }
-            }
+            refuse_flags(
+                &[
+                    ("--seeds", a.seeds.is_some()),
+                    ("--policies", a.policies.is_some()),
+                    ("--max-steps", a.max_steps.is_some()),
+                    ("--sims", a.sims.is_some()),
+                    ("--recovery-policy", a.recovery_policy.is_some()),
+                    ("--recovery-window", a.recovery_window.is_some()),
+                ],
+                "--merge (the merged folders' episodes are used as they are)",
+            )?;
             let dirs: Vec<PathBuf> = a
                 .merge
                 .as_deref()
@@ -633,26 +630,31 @@ fn load_config<T: serde::de::DeserializeOwned + config::Validate>(path: &str) ->
 
 /// The eval config with the command line's overrides applied, validated again.
 /// `sylva eval --task`: the task, its overrides, seeds and step policies.
+/// A one-line error naming the first of `flags` that is set, which does not apply `with`.
+fn refuse_flags(flags: &[(&str, bool)], with: &str) -> Result<()> {
+    match flags.iter().find(|(_, set)| *set) {
+        Some((flag, _)) => Err(Error::input(format!("{flag} does not apply with {with}"))),
+        None => Ok(()),
+    }
+}
+
 fn task_eval(a: &EvalArgs) -> Result<sylva_eval::task::TaskEval> {
     use config::Validate;
     let name = a.task.as_deref().unwrap_or_default();
     let (mut cfg, label) = sylva_env::task::load(name)?;
-    for (flag, set) in [
-        ("--config", a.config.is_some()),
-        ("--worlds", a.worlds.is_some()),
-        ("--sparsity", a.sparsity.is_some()),
-        ("--noise", a.noise.is_some()),
-        ("--runs", a.runs.is_some()),
-        ("--mode", a.mode.is_some()),
-        ("--dims", a.dims.is_some()),
-        ("--max-goals", a.max_goals.is_some()),
-    ] {
-        if set {
-            return Err(Error::input(format!(
-                "{flag} does not apply with --task (allowed there: --seeds, --policies, --episodes-per-seed, --max-steps; the task file holds the rest)"
-            )));
-        }
-    }
+    refuse_flags(
+        &[
+            ("--config", a.config.is_some()),
+            ("--worlds", a.worlds.is_some()),
+            ("--sparsity", a.sparsity.is_some()),
+            ("--noise", a.noise.is_some()),
+            ("--runs", a.runs.is_some()),
+            ("--mode", a.mode.is_some()),
+            ("--dims", a.dims.is_some()),
+            ("--max-goals", a.max_goals.is_some()),
+        ],
+        "--task (allowed there: --seeds, --policies, --episodes-per-seed, --max-steps, --sims, --recovery-policy, --recovery-window, --merge; the task file holds the rest)",
+    )?;
     if let Some(v) = a.max_steps {
         cfg.max_steps = v;
     }

@@ -188,16 +188,16 @@ impl<const D: usize> Recovering<D> {
         }
     }
 
-    /// The fallback that picks this step (`None`: the network), given the discovered ratios so
+    /// The fallback that picks this step (`None`: the network), given the episode's steps so
     /// far (step 0 first).
-    fn active(&mut self, discovered: &[f64]) -> Option<&mut Box<dyn sylva_env::task::StepPolicy<D>>> {
-        let (now, t) = (*discovered.last().expect("step 0"), discovered.len() - 1);
+    fn active(&mut self, recs: &[StepRec]) -> Option<&mut Box<dyn sylva_env::task::StepPolicy<D>>> {
+        let (now, t) = (recs.last().expect("step 0").discovered, recs.len() - 1);
         let w = self.rule.window;
         match self.since {
             Some((d0, _)) if now - d0 >= self.rule.min_gain => self.since = None,
             Some(_) => {}
             None => {
-                if t >= w && now - discovered[t - w] < self.rule.min_gain {
+                if t >= w && now - recs[t - w].discovered < self.rule.min_gain {
                     self.fallback.reset();
                     self.escalate.reset();
                     self.since = Some((now, t));
@@ -272,13 +272,12 @@ fn run_episode<const D: usize>(
         collision: false,
     }];
     let mut decision = std::time::Duration::ZERO;
-    let mut discovered = vec![info.discovered];
     loop {
         let t0 = std::time::Instant::now();
         let a = match &mut actor {
             Actor::Step(p) => p.act(&env),
             Actor::MuZero(p, rec) => {
-                let fallback = rec.as_mut().and_then(|r| r.active(&discovered)).map(|f| f.act(&env));
+                let fallback = rec.as_mut().and_then(|r| r.active(&recs)).map(|f| f.act(&env));
                 match fallback {
                     Some(a) => {
                         p.follow(&mask, a);
@@ -294,7 +293,6 @@ fn run_episode<const D: usize>(
         if let Actor::MuZero(p, _) = &mut actor {
             p.observe(&obs);
         }
-        discovered.push(t.info.discovered);
         let q = q_now(&env);
         recs.push(StepRec {
             step: t.info.step,
@@ -973,8 +971,8 @@ mod tests {
         ];
         let mut seen = Vec::new();
         for (k, &(d, want)) in script.iter().enumerate() {
-            seen.push(d);
-            assert_eq!(r.active(&seen).map(|p| p.kind()), want, "after step {k} ({seen:?})");
+            seen.push(rec(k, d, 0.0));
+            assert_eq!(r.active(&seen).map(|p| p.kind()), want, "after step {k} ({d})");
         }
     }
 
