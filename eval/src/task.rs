@@ -11,8 +11,11 @@ use std::path::{Path, PathBuf};
 use sylva_agent::policy::{Player, PolicySpec};
 use sylva_env::error::Result;
 use sylva_env::io::{OutDir, write_atomic};
+/// The recovery behaviour of `muzero+recovery:PATH` (its steps count in `decision_ms`).
+pub use sylva_env::task::Recovery;
 use sylva_env::task::{
-    Env, ExploreEnv, ResetOptions, StepPolicyKind, TaskConfig, TaskShared, derive_seed, make_step_policy,
+    Env, ExploreEnv, Recovering, ResetOptions, StepPolicyKind, TaskConfig, TaskShared, derive_seed,
+    make_step_policy,
 };
 
 /// One step of an episode (step 0: after the first scan).
@@ -78,34 +81,6 @@ impl StallRule {
     }
 }
 
-/// A learned policy's recovery behaviour (`muzero+recovery:PATH`), as a navigation stack's
-/// recovery behaviours: when the robot's own discovered ratio has grown by less than
-/// `min_gain` over the last `window` steps, the planner drives it towards `policy`'s goals
-/// (the closest frontier) until the discovered ratio has grown by `min_gain`, then the network
-/// decides again; a recovery that has found nothing after another `window` steps turns to
-/// `escalate`'s goals (a random frontier: the closest one can be a frontier that no view
-/// resolves). It reads only the robot's map, like the policy itself; its steps count in
-/// `decision_ms`.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Recovery {
-    pub window: usize,
-    pub min_gain: f64,
-    pub policy: StepPolicyKind,
-    pub escalate: StepPolicyKind,
-}
-
-impl Default for Recovery {
-    fn default() -> Self {
-        let kind = |name| StepPolicyKind::parse(name).expect("a step policy");
-        Recovery {
-            window: 20,
-            min_gain: 0.005,
-            policy: kind("closest-frontier"),
-            escalate: kind("random-frontier"),
-        }
-    }
-}
-
 /// A policy `sylva eval --task` can run: a step policy of #5/#6 or an exported MuZero policy
 /// (`muzero:PATH`, searched with `sims` simulations or the policy's own setting;
 /// `muzero+recovery:PATH` adds the `Recovery` behaviour).
@@ -167,49 +142,6 @@ pub struct TaskEval {
 enum Actor<const D: usize> {
     Step(Box<dyn sylva_env::task::StepPolicy<D>>),
     MuZero(Box<Player>, Option<Recovering<D>>),
-}
-
-/// A `Recovery` in an episode: its two fallback policies, and the discovered ratio and step
-/// where the current recovery began (`None`: the network decides).
-struct Recovering<const D: usize> {
-    rule: Recovery,
-    fallback: Box<dyn sylva_env::task::StepPolicy<D>>,
-    escalate: Box<dyn sylva_env::task::StepPolicy<D>>,
-    since: Option<(f64, usize)>,
-}
-
-impl<const D: usize> Recovering<D> {
-    fn new(rule: Recovery, seed: u64) -> Self {
-        Recovering {
-            rule,
-            fallback: make_step_policy::<D>(rule.policy, seed),
-            escalate: make_step_policy::<D>(rule.escalate, seed ^ 0xE5C),
-            since: None,
-        }
-    }
-
-    /// The fallback that picks this step (`None`: the network), given the episode's steps so
-    /// far (step 0 first).
-    fn active(&mut self, recs: &[StepRec]) -> Option<&mut Box<dyn sylva_env::task::StepPolicy<D>>> {
-        let (now, t) = (recs.last().expect("step 0").discovered, recs.len() - 1);
-        let w = self.rule.window;
-        match self.since {
-            Some((d0, _)) if now - d0 >= self.rule.min_gain => self.since = None,
-            Some(_) => {}
-            None => {
-                if t >= w && now - recs[t - w].discovered < self.rule.min_gain {
-                    self.fallback.reset();
-                    self.escalate.reset();
-                    self.since = Some((now, t));
-                }
-            }
-        }
-        match self.since {
-            None => None,
-            Some((_, t0)) if t - t0 < w => Some(&mut self.fallback),
-            Some(_) => Some(&mut self.escalate),
-        }
-    }
 }
 
 /// The seed of episode `e` of seed `s`: `s` itself for the first.
@@ -277,7 +209,10 @@ fn run_episode<const D: usize>(
         let a = match &mut actor {
             Actor::Step(p) => p.act(&env),
             Actor::MuZero(p, rec) => {
-                let fallback = rec.as_mut().and_then(|r| r.active(&recs)).map(|f| f.act(&env));
+                let fallback = rec
+                    .as_mut()
+                    .and_then(|r| r.active(recs.len() - 1, |k| recs[k].discovered))
+                    .map(|f| f.act(&env));
                 match fallback {
                     Some(a) => {
                         p.follow(&mask, a);
@@ -942,38 +877,6 @@ mod tests {
         assert!(!rule.stalled(&[0.0, 0.0, 0.0, 0.005]));
         assert!(!StallRule::default().stalled(&vec![0.0; 50]), "50 values are only 49 steps");
         assert!(StallRule::default().stalled(&vec![0.0; 51]));
-    }
-
-    #[test]
-    fn recovery_starts_after_a_flat_window_escalates_and_ends_once_new_ground_is_seen() {
-        let (fallback, escalate) =
-            (StepPolicyKind::Random, StepPolicyKind::parse("closest-frontier").unwrap());
-        let rule = Recovery { window: 3, min_gain: 0.005, policy: fallback, escalate };
-        let mut r = Recovering::<2>::new(rule, 1);
-        // (discovered ratio after each step, who picks the next action: None the network)
-        let (n, f, e) = (None, Some(fallback), Some(escalate));
-        let script = [
-            (0.10, n), // step 0
-            (0.12, n),
-            (0.121, n),
-            (0.122, n),  // 0.022 over the last 3 steps
-            (0.123, f),  // 0.003 over the last 3: recovery from 0.123
-            (0.126, f),  // +0.003 since then
-            (0.130, n),  // +0.007: the network again
-            (0.131, n),  // the window holds the recovery's gain (0.008)
-            (0.132, n),  // 0.006
-            (0.1335, f), // 0.0035 over the last 3: recovery again, from step 9
-            (0.134, f),  // step 10
-            (0.135, f),  // step 11: +0.0015 since step 9
-            (0.136, e),  // step 12: 3 steps of recovery without the gain: escalated
-            (0.137, e),  //
-            (0.1386, n), // +0.0051 since step 9: the network
-        ];
-        let mut seen = Vec::new();
-        for (k, &(d, want)) in script.iter().enumerate() {
-            seen.push(rec(k, d, 0.0));
-            assert_eq!(r.active(&seen).map(|p| p.kind()), want, "after step {k} ({d})");
-        }
     }
 
     #[test]

@@ -213,25 +213,29 @@ fn load(t: &mut Trainer, dir: &Path) -> std::result::Result<u64, Refused> {
         return Err(corrupt("games.bin", format!("{} games for {n} envs", games.len())));
     }
     let in_demo = if meta.in_demo.len() == n { meta.in_demo.clone() } else { vec![false; n] };
-    // Everything read: now change the trainer. A demonstration game in progress is replayed
-    // through its demonstrator, so that the demonstrator's plan is restored with the env.
-    let demo_replay: Vec<bool> = (0..n).map(|i| in_demo[i] && i < t.sp.demos()).collect();
+    // Everything read: now change the trainer. A game in progress whose chooser holds a plan (a
+    // demonstration, or a self-play game with a recovery) is replayed through that chooser, so
+    // that its plan is restored with the env.
+    t.sp.in_demo = in_demo;
+    let chooser: Vec<bool> = (0..n).map(|i| t.sp.replays_through_chooser(i)).collect();
     let actions: Vec<Vec<usize>> = games
         .iter()
-        .zip(&demo_replay)
-        .map(|(g, &d)| if d { Vec::new() } else { g.actions.iter().map(|&a| a as usize).collect() })
+        .zip(&chooser)
+        .map(|(g, &c)| if c { Vec::new() } else { g.actions.iter().map(|&a| a as usize).collect() })
         .collect();
-    t.sp.venv
-        .restore(meta.venv_seed, &meta.episodes, &meta.needs_reset, &actions)
-        .map_err(|e| corrupt("meta.json", e.to_string()))?;
+    let infos =
+        t.sp.venv
+            .restore(meta.venv_seed, &meta.episodes, &meta.needs_reset, &actions)
+            .map_err(|e| corrupt("meta.json", e.to_string()))?;
     for (i, g) in games.iter().enumerate() {
-        if demo_replay[i] {
-            t.sp.replay_demo(i, &g.actions).map_err(|e| corrupt("games.bin", e.to_string()))?;
+        t.sp.rescue_for(i);
+        if chooser[i] {
+            t.sp.replay_game(i, infos[i].discovered, &g.actions)
+                .map_err(|e| corrupt("games.bin", e.to_string()))?;
         }
     }
     t.sp.games = games;
     t.sp.resetting = meta.resetting;
-    t.sp.in_demo = in_demo;
     t.sp.masks = meta.masks.iter().map(|m| std::array::from_fn(|a| m[a])).collect();
     t.learner.net = net;
     t.learner.optim = optim;

@@ -21,7 +21,8 @@ use sylva_agent::replay::{Game, Replay};
 use sylva_env::config::{self, Validate};
 use sylva_env::error::{Error, Result, check_range};
 use sylva_env::task::{
-    AnyEnv, AutoReset, Env, StepPolicy, StepPolicyKind, TaskConfig, TaskShared, VecEnv, make_step_policy,
+    AnyEnv, AutoReset, Env, Recovering, Recovery, RecoveryConfig, StepPolicy, StepPolicyKind, TaskConfig,
+    TaskShared, VecEnv, derive_seed, make_step_policy,
 };
 
 /// A training run (configs/train/*.toml).
@@ -68,6 +69,13 @@ pub struct TrainConfig {
     /// Demonstrations: some envs' games played by a baseline instead of the search.
     #[serde(default)]
     pub demo: Option<DemoConfig>,
+    /// The recovery behaviour in self-play (`[recovery]`, the rule of `muzero+recovery:PATH`):
+    /// a self-play game whose discovered ratio has grown by less than `min_gain` over `window`
+    /// steps is driven by the planner until it has, each of those steps recorded with the
+    /// planner's action as the policy target (a one-hot), so that stalled games do not fill
+    /// the replay buffer and the network learns the way out of them.
+    #[serde(default)]
+    pub recovery: Option<RecoveryConfig>,
 }
 
 /// Demonstration games (`[demo]`): the first `envs` envs play their games with a step policy
@@ -133,6 +141,9 @@ impl Validate for TrainConfig {
                 "{file}: `warmup_positions` = {} exceeds `learner.replay_capacity` = {}",
                 self.warmup_positions, self.learner.replay_capacity
             )));
+        }
+        if let Some(r) = &self.recovery {
+            r.rule(file, "recovery")?;
         }
         if let Some(d) = &self.demo {
             StepPolicyKind::parse(&d.policy)
@@ -239,6 +250,39 @@ impl Demo {
     }
 }
 
+/// The recovery of one self-play game (its env's dimension).
+enum Rescue {
+    D2(Recovering<2>),
+    D3(Recovering<3>),
+}
+
+impl Rescue {
+    fn new(rule: Recovery, dims: usize, seed: u64) -> Rescue {
+        if dims == 2 {
+            Rescue::D2(Recovering::new(rule, seed))
+        } else {
+            Rescue::D3(Recovering::new(rule, seed))
+        }
+    }
+
+    /// The planner's action for the game's next step, if a recovery drives it (`discovered`:
+    /// the game's discovered ratio after each step so far).
+    fn act(&mut self, env: &AnyEnv, discovered: &[f64]) -> Option<usize> {
+        let t = discovered.len() - 1;
+        match (self, env) {
+            (Rescue::D2(r), AnyEnv::D2(e)) => r.active(t, |k| discovered[k]).map(|p| p.act(e)),
+            (Rescue::D3(r), AnyEnv::D3(e)) => r.active(t, |k| discovered[k]).map(|p| p.act(e)),
+            _ => unreachable!("a recovery has its env's dimension"),
+        }
+    }
+}
+
+/// The seed of the recovery of env `i`'s episode `episode` (a function of where the env is, so
+/// that a resumed run draws the same).
+pub fn derive_rescue_seed(venv_seed: u64, i: usize, episode: u64) -> u64 {
+    derive_seed(venv_seed, i, episode) ^ 0x5E5C_0E
+}
+
 /// Self-play: the envs, the games in progress and the search.
 struct SelfPlay {
     venv: VecEnv<AnyEnv>,
@@ -257,6 +301,11 @@ struct SelfPlay {
     demos: Vec<Demo>,
     pub(crate) in_demo: Vec<bool>,
     demo_until: u64,
+    /// The recovery rule, each self-play game's recovery and discovered ratio after each step.
+    recovery: Option<Recovery>,
+    rescues: Vec<Option<Rescue>>,
+    discovered: Vec<Vec<f64>>,
+    dims: usize,
 }
 
 impl SelfPlay {
@@ -279,10 +328,24 @@ impl SelfPlay {
             None => Vec::new(),
         };
         let demo_until = cfg.demo.as_ref().map_or(0, |d| d.until_step);
+        let recovery = cfg.recovery.as_ref().map(|r| r.rule("train config", "recovery")).transpose()?;
+        let in_demo: Vec<bool> = (0..cfg.envs).map(|i| i < demos.len() && demo_until > 0).collect();
+        let (venv_seed, episodes, _) = venv.state();
+        let rescues = (0..cfg.envs)
+            .map(|i| {
+                recovery
+                    .filter(|_| !in_demo[i])
+                    .map(|r| Rescue::new(r, dims, derive_rescue_seed(venv_seed, i, episodes[i])))
+            })
+            .collect();
         Ok(SelfPlay {
-            in_demo: (0..cfg.envs).map(|i| i < demos.len() && demo_until > 0).collect(),
+            in_demo,
             demos,
             demo_until,
+            recovery,
+            rescues,
+            discovered: infos.iter().map(|i| vec![i.discovered]).collect(),
+            dims,
             masks: infos.iter().map(|i| i.action_mask).collect(),
             venv,
             games,
@@ -297,27 +360,58 @@ impl SelfPlay {
         })
     }
 
-    /// Replay a restored demonstration game: env `i` is at its episode's start; its
-    /// demonstrator chooses each step again (so that its plan is what it was) and must choose
-    /// the recorded action.
-    pub(crate) fn replay_demo(&mut self, i: usize, actions: &[u8]) -> Result<()> {
-        let d = &mut self.demos[i];
-        d.reset();
+    /// Replay a restored game whose chooser holds a plan (a demonstration, or a self-play game
+    /// with a recovery): env `i` is at its episode's start; the demonstrator, or the recovery
+    /// when it drives, chooses each step again (so that its plan is what it was) and must
+    /// choose the recorded action.
+    pub(crate) fn replay_game(&mut self, i: usize, start_discovered: f64, actions: &[u8]) -> Result<()> {
+        let demo = self.in_demo[i] && i < self.demos.len();
+        if demo {
+            self.demos[i].reset();
+        }
+        let mut discovered = vec![start_discovered];
         for &a in actions {
-            let again = d.act(&self.venv.envs[i]);
-            if again != a as usize {
+            let env = &self.venv.envs[i];
+            let again = if demo {
+                Some(self.demos[i].act(env))
+            } else {
+                self.rescues[i].as_mut().and_then(|r| r.act(env, &discovered))
+            };
+            if let Some(again) = again.filter(|&b| b != a as usize) {
                 return Err(Error::input(format!(
-                    "env {i}: the demonstrator chose {again} where the saved game has {a}"
+                    "env {i}: the {} chose {again} where the saved game has {a}",
+                    if demo { "demonstrator" } else { "recovery" }
                 )));
             }
             let obs = &mut self.venv.obs[i * self.frame_len..(i + 1) * self.frame_len];
-            self.venv.envs[i].step_into(a as usize, obs)?;
+            discovered.push(self.venv.envs[i].step_into(a as usize, obs)?.info.discovered);
         }
+        self.discovered[i] = discovered;
         Ok(())
     }
 
-    pub(crate) fn demos(&self) -> usize {
-        self.demos.len()
+    /// A new game of env `i` starts (its chooser and recovery with it).
+    fn start_game(&mut self, i: usize, discovered: f64, learner_steps: u64) {
+        if let Some(d) = self.demos.get_mut(i) {
+            d.reset();
+            self.in_demo[i] = learner_steps < self.demo_until;
+        }
+        self.rescue_for(i);
+        self.discovered[i] = vec![discovered];
+    }
+
+    /// Env `i`'s game gets its recovery (none for a demonstration), seeded by where the env is.
+    pub(crate) fn rescue_for(&mut self, i: usize) {
+        let (venv_seed, episodes, _) = self.venv.state();
+        self.rescues[i] = self
+            .recovery
+            .filter(|_| !self.in_demo[i])
+            .map(|r| Rescue::new(r, self.dims, derive_rescue_seed(venv_seed, i, episodes[i])));
+    }
+
+    /// Whether env `i`'s game in progress is replayed through its chooser on a restore.
+    pub(crate) fn replays_through_chooser(&self, i: usize) -> bool {
+        (self.in_demo[i] && i < self.demos.len()) || (self.recovery.is_some() && !self.in_demo[i])
     }
 
     /// One step of every env: search, act, record; returns the games that ended.
@@ -361,6 +455,19 @@ impl SelfPlay {
                 }
             }
         }
+        // A recovery drives a stalled self-play game (the planner is fast: in sequence).
+        for i in 0..n {
+            if self.resetting[i] {
+                continue;
+            }
+            let (envs, discovered) = (&self.venv.envs, &self.discovered);
+            if let Some(a) = self.rescues[i].as_mut().and_then(|r| r.act(&envs[i], &discovered[i])) {
+                res.action[i] = a;
+                let p = &mut res.policy[i * a_n..(i + 1) * a_n];
+                p.fill(0.0);
+                p[a] = 1.0;
+            }
+        }
         let step = self.venv.step(&res.action)?;
         let mut ended = Vec::new();
         for i in 0..n {
@@ -370,10 +477,7 @@ impl SelfPlay {
                 self.resetting[i] = false;
                 self.games[i] = Game::new(self.frame_len, a_n);
                 self.games[i].push_frame(obs);
-                if let Some(d) = self.demos.get_mut(i) {
-                    d.reset();
-                    self.in_demo[i] = learner_steps < self.demo_until;
-                }
+                self.start_game(i, step.infos[i].discovered, learner_steps);
             } else {
                 let g = &mut self.games[i];
                 g.push_step(
@@ -384,6 +488,7 @@ impl SelfPlay {
                     step.rewards[i] as f32,
                 );
                 g.push_frame(obs);
+                self.discovered[i].push(step.infos[i].discovered);
                 if step.terminated[i] || step.truncated[i] {
                     g.terminated = step.terminated[i];
                     let info = &step.infos[i];

@@ -236,3 +236,73 @@ fn resume_is_exact_with_demonstrations_in_progress() {
         }
     });
 }
+
+#[test]
+fn a_stalled_self_play_game_is_driven_by_the_recovery() {
+    use sylva_env::task::{Env, ExploreEnv, RecoveryConfig, ResetOptions, StepPolicyKind, TaskShared};
+    use sylva_env::task::{derive_seed, make_step_policy};
+    // min_gain 1: every game counts as stalled once it has `window` = 12 steps, so the closest
+    // frontier drives steps 13..=24 of the smoke config's 24-step episodes (an escalation would
+    // come after 12 more).
+    let out = tmp("recovery");
+    let rule = RecoveryConfig { window: 12, min_gain: 1.0, ..Default::default() };
+    let cfg = TrainConfig { learner_steps: 20, checkpoint_every: 20, recovery: Some(rule), ..smoke() };
+    train(&cfg, &out, |_, _, _| {}).unwrap();
+    let ckpt = sylva_train::checkpoint::list(&out)[0].1.clone();
+    let mut r = std::io::BufReader::new(std::fs::File::open(ckpt.join("replay.bin")).unwrap());
+    let replay = sylva_agent::replay::codec::read_replay(&mut r).unwrap();
+    let games: Vec<&sylva_agent::replay::Game> =
+        (0..replay.games() as u64).filter_map(|id| replay.game(id)).collect();
+    assert!(games.len() >= 8, "{} games", games.len());
+    let one_hot = |g: &sylva_agent::replay::Game, t: usize| {
+        let p = &g.policies[t * 9..(t + 1) * 9];
+        p[g.actions[t] as usize] == 1.0 && p.iter().sum::<f32>() == 1.0
+    };
+    // The first 12 actions are the search's (targets spread), the later ones the planner's.
+    assert!(games.iter().all(|g| (12..g.len()).all(|t| one_hot(g, t))));
+    assert!(games.iter().all(|g| (0..12.min(g.len())).any(|t| !one_hot(g, t))));
+    assert!(games.iter().any(|g| g.len() > 12));
+    // Env 0's first game: the search's 12 actions, then closest-frontier's moves from there.
+    let (task, _) = sylva_train::task_config(&cfg).unwrap();
+    let mut env = ExploreEnv::<2>::new(TaskShared::new(task).unwrap()).unwrap();
+    let kind = StepPolicyKind::parse("closest-frontier").unwrap();
+    let mut replayed = |g: &sylva_agent::replay::Game| {
+        env.reset(Some(derive_seed(cfg.seed, 0, 0)), &ResetOptions::default()).unwrap();
+        let mut actions = Vec::new();
+        let mut p = make_step_policy::<2>(kind, sylva_train::derive_rescue_seed(cfg.seed, 0, 0));
+        loop {
+            let a = if actions.len() < 12 { *g.actions.get(actions.len())? as usize } else { p.act(&env) };
+            actions.push(a as u8);
+            let (_, _, term, trunc, _) = env.step(a).unwrap();
+            if term || trunc {
+                return Some(actions);
+            }
+        }
+    };
+    let found = games.iter().filter(|g| g.len() > 12).any(|g| replayed(g).as_ref() == Some(&g.actions));
+    assert!(found, "no game is env 0's first episode under the recovery");
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn resume_is_exact_with_recoveries_in_progress() {
+    // Stopped at step 20 with every self-play game in a recovery (min_gain 1), some of them
+    // escalated to random frontiers (whose draws must be restored too).
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+    pool.install(|| {
+        let rule = sylva_env::task::RecoveryConfig { window: 3, min_gain: 1.0, ..Default::default() };
+        let cfg = |steps| TrainConfig { learner_steps: steps, recovery: Some(rule.clone()), ..ckpt_cfg() };
+        let (a, b) = (tmp("recovery-resume-a"), tmp("recovery-resume-b"));
+        train(&cfg(20), &a, |_, _, _| {}).unwrap();
+        sylva_train::resume(&cfg(60), &a, |_| {}, |w| panic!("{w}"), |_, _, _| {}).unwrap();
+        train(&cfg(60), &b, |_, _, _| {}).unwrap();
+        let ca = std::fs::read_to_string(a.join("metrics.csv")).unwrap();
+        let cb = std::fs::read_to_string(b.join("metrics.csv")).unwrap();
+        assert_eq!(deterministic_part(&ca), deterministic_part(&cb));
+        let w = |d: &std::path::Path| weights(&d.join("checkpoints/step-60"), &cfg(60));
+        assert!(w(&a) == w(&b), "weights differ after resume");
+        for d in [a, b] {
+            let _ = std::fs::remove_dir_all(d);
+        }
+    });
+}

@@ -4,12 +4,14 @@
 //! and step policies that run the goal policies of #5 (and `random`) in the same env.
 
 mod env;
+mod recovery;
 mod render;
 mod spaces;
 mod step_policy;
 mod vec_env;
 
 pub use env::{AnyEnv, Episode, ExploreEnv, GroundView, TaskShared};
+pub use recovery::{Recovering, Recovery, RecoveryConfig};
 pub use spaces::{BoxSpace, Discrete};
 pub use step_policy::{StepPolicy, StepPolicyKind, make_step_policy};
 pub use vec_env::{AutoReset, VecEnv, VecStep, derive_seed};
