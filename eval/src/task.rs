@@ -414,9 +414,57 @@ fn write_outputs(
         Ok(())
     })?;
     curves(&dir.path("curves.png"), ev, names, jobs, recs)?;
-    let report = report(ev, &summary);
+    let mut report = report(ev, &summary);
+    let baselines: Vec<&str> =
+        names.iter().filter(|n| StepPolicyKind::parse(n).is_ok()).map(String::as_str).collect();
+    if let Some(b) = hindsight_best(episodes, &baselines) {
+        report += &format!(
+            "\nPer-episode best of the {} step policies (in hindsight, the best of them in each episode \
+             and measure, which no single policy can be): qroi_auc {:.4}, q_auc {:.4}, coverage_auc {:.4}.\n",
+            baselines.len(),
+            b.qroi_auc,
+            b.q_auc,
+            b.coverage_auc
+        );
+    }
     write_atomic(&dir.path("report.md"), |w| w.write_all(report.as_bytes()))?;
     dir.commit()
+}
+
+/// The mean over episodes of each measure's best value among `policies` in that episode: what
+/// choosing the best of them for every episode in hindsight would score (a reference for how
+/// far above the best single policy a measure can be). `None` with fewer than two policies or
+/// no episode all of them played.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct HindsightBest {
+    pub episodes: usize,
+    pub qroi_auc: f64,
+    pub q_auc: f64,
+    pub coverage_auc: f64,
+}
+
+pub fn hindsight_best(episodes: &[EpisodeRow], policies: &[&str]) -> Option<HindsightBest> {
+    if policies.len() < 2 {
+        return None;
+    }
+    let mut by: std::collections::BTreeMap<(u64, usize), Vec<&EpisodeRow>> = Default::default();
+    for r in episodes.iter().filter(|r| policies.contains(&r.policy.as_str())) {
+        by.entry((r.seed, r.episode)).or_default().push(r);
+    }
+    let full: Vec<&Vec<&EpisodeRow>> = by.values().filter(|v| v.len() == policies.len()).collect();
+    if full.is_empty() {
+        return None;
+    }
+    let n = full.len() as f64;
+    let best = |f: fn(&EpisodeRow) -> f64| {
+        full.iter().map(|v| v.iter().map(|r| f(r)).fold(f64::NEG_INFINITY, f64::max)).sum::<f64>() / n
+    };
+    Some(HindsightBest {
+        episodes: full.len(),
+        qroi_auc: best(|r| r.qroi_auc),
+        q_auc: best(|r| r.q_auc),
+        coverage_auc: best(|r| r.coverage_auc),
+    })
 }
 
 /// One line of an output CSV read back by `merge`, its errors prefixed by `at` (file: line).
@@ -877,6 +925,43 @@ mod tests {
         assert!(!rule.stalled(&[0.0, 0.0, 0.0, 0.005]));
         assert!(!StallRule::default().stalled(&vec![0.0; 50]), "50 values are only 49 steps");
         assert!(StallRule::default().stalled(&vec![0.0; 51]));
+    }
+
+    #[test]
+    fn hindsight_best_takes_each_episodes_best_per_measure() {
+        let row = |policy: &str, seed, qroi_auc, q_auc, coverage_auc| EpisodeRow {
+            policy: policy.into(),
+            seed,
+            episode: 0,
+            world: String::new(),
+            steps: 1,
+            ret: 0.0,
+            coverage_auc,
+            q_auc,
+            steps_to_70: None,
+            final_discovered: 0.0,
+            final_q: 0.0,
+            qroi_auc,
+            final_qroi: 0.0,
+            stalled: false,
+            decision_ms: 0.0,
+            collisions: 0,
+            terminated: false,
+        };
+        let rows = [
+            row("a", 1, 0.30, 0.50, 0.60),
+            row("b", 1, 0.20, 0.55, 0.70),
+            row("a", 2, 0.10, 0.40, 0.50),
+            row("b", 2, 0.40, 0.45, 0.40),
+            row("c", 2, 0.90, 0.90, 0.90), // not asked for
+            row("a", 3, 0.50, 0.50, 0.50), // b did not play seed 3
+        ];
+        let b = hindsight_best(&rows, &["a", "b"]).unwrap();
+        assert_eq!(b.episodes, 2);
+        assert!((b.qroi_auc - (0.30 + 0.40) / 2.0).abs() < 1e-12);
+        assert!((b.q_auc - (0.55 + 0.45) / 2.0).abs() < 1e-12);
+        assert!((b.coverage_auc - (0.70 + 0.50) / 2.0).abs() < 1e-12);
+        assert_eq!(hindsight_best(&rows, &["a"]), None);
     }
 
     #[test]
