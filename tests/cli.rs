@@ -666,6 +666,18 @@ fn eval_task_runs_policies_in_the_rl_env() {
         )
     );
     assert!(out.join("curves.png").is_file() && out.join("report.md").is_file());
+    // The report's per-episode best of the two: the larger qroi_auc of their one episode.
+    let best = episodes
+        .lines()
+        .skip(1)
+        .map(|r| r.split(',').nth(14).unwrap().parse::<f64>().unwrap())
+        .fold(f64::NEG_INFINITY, f64::max);
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(
+        report.contains("Per-episode best of the 2 step policies")
+            && report.contains(&format!("qroi_auc {best:.4}")),
+        "{report}"
+    );
     // Reproducible: a second run gives the same episodes (all but the wall-clock column).
     let timeless = |csv: &str| -> Vec<String> {
         csv.lines().map(|l| l.rsplit_once(',').unwrap().0.to_string()).collect()
