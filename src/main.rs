@@ -595,11 +595,24 @@ fn run(cmd: Cmd) -> Result<()> {
             Ok(())
         }
         Cmd::Bench { what: BenchCmd::Sim { json, world, scans_3d, scans_2d } } => {
-            print_json(&sylva_env::bench::bench_sim(&world, scans_3d.max(1), scans_2d.max(1))?, json);
+            print_json(
+                &sylva_env::bench::bench_sim(
+                    &world,
+                    in_range("bench sim", "--scans-3d", scans_3d, 1, 100_000)?,
+                    in_range("bench sim", "--scans-2d", scans_2d, 1, 1_000_000)?,
+                )?,
+                json,
+            );
             Ok(())
         }
         Cmd::Bench { what: BenchCmd::Predictor { json, predictor, scans } } => {
-            print_json(&sylva_env::bench::bench_predictor(&predictor, scans.max(1))?, json);
+            print_json(
+                &sylva_env::bench::bench_predictor(
+                    &predictor,
+                    in_range("bench predictor", "--scans", scans, 1, 100_000)?,
+                )?,
+                json,
+            );
             Ok(())
         }
         Cmd::Bench { what: BenchCmd::Nbv { json, world, repeats } } => {
@@ -608,7 +621,15 @@ fn run(cmd: Cmd) -> Result<()> {
         }
         Cmd::Bench { what: BenchCmd::Env { json, task, dim, envs, steps, seed } } => {
             let name = task_name(&task, &dim)?;
-            print_json(&sylva_env::bench::bench_env(&name, envs.max(1), steps.max(1), seed)?, json);
+            print_json(
+                &sylva_env::bench::bench_env(
+                    &name,
+                    in_range("bench env", "--envs", envs, 1, 256)?,
+                    in_range("bench env", "--steps", steps, 1, 100_000_000)?,
+                    seed,
+                )?,
+                json,
+            );
             Ok(())
         }
         Cmd::Bench { what: BenchCmd::Mcts { json, batch, sims, actions, net, gumbel, seed } } => {
@@ -616,7 +637,16 @@ fn run(cmd: Cmd) -> Result<()> {
             Ok(())
         }
         Cmd::Bench { what: BenchCmd::Metrics { json, cuboids } } => {
-            print_json(&sylva_env::bench::bench_metrics(cuboids.max(1))?, json);
+            print_json(
+                &sylva_env::bench::bench_metrics(in_range(
+                    "bench metrics",
+                    "--cuboids",
+                    cuboids,
+                    1,
+                    100_000,
+                )?)?,
+                json,
+            );
             Ok(())
         }
     }
@@ -937,4 +967,9 @@ fn task_name(task: &str, dim: &str) -> sylva_env::Result<String> {
     } else {
         Ok(task.to_string())
     }
+}
+
+/// A count flag checked against its stated range (one-line error, exit 2, outside it).
+fn in_range(cmd: &str, flag: &str, v: usize, lo: usize, hi: usize) -> Result<usize> {
+    sylva_env::error::check_range(&format!("sylva {cmd}"), flag, v, lo, hi).map(|_| v)
 }

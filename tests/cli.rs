@@ -758,6 +758,17 @@ fn bench_env_reports_json() {
     assert_eq!(v["envs"], 2);
     assert!(v["scans_per_step"].as_f64().unwrap() >= 1.0);
     assert_bad(&["bench", "env", "--dim", "4d", "--json"], "--dim", None);
+    // Counts outside their stated ranges: one-line errors (not a clamp, not a failed allocation).
+    assert_bad(
+        &["bench", "env", "--envs", "0", "--json"],
+        "`--envs` = 0 is out of range (allowed 1 ..= 256)",
+        None,
+    );
+    assert_bad(&["bench", "env", "--envs", "100000000", "--json"], "--envs", None);
+    assert_bad(&["bench", "env", "--steps", "0", "--json"], "--steps", None);
+    assert_bad(&["bench", "metrics", "--cuboids", "0", "--json"], "--cuboids", None);
+    assert_bad(&["bench", "sim", "--scans-3d", "0", "--json"], "--scans-3d", None);
+    assert_bad(&["bench", "predictor", "--scans", "1000000", "--json"], "--scans", None);
 }
 
 #[test]
