@@ -280,7 +280,7 @@ impl Rescue {
 /// The seed of the recovery of env `i`'s episode `episode` (a function of where the env is, so
 /// that a resumed run draws the same).
 pub fn derive_rescue_seed(venv_seed: u64, i: usize, episode: u64) -> u64 {
-    derive_seed(venv_seed, i, episode) ^ 0x5E5C_0E
+    derive_seed(venv_seed, i, episode) ^ 0x005E_5C0E
 }
 
 /// Self-play: the envs, the games in progress and the search.
