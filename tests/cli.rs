@@ -804,6 +804,10 @@ fn train_smoke_and_bench_mcts() {
     assert_eq!(v["gumbel"], true);
     assert_bad(&["bench", "mcts", "--net", "cnn", "--json"], "--net", None);
     assert_bad(&["bench", "mcts", "--actions", "99", "--json"], "--actions", None);
+    assert_bad(&["bench", "mcts", "--batch", "0", "--json"], "--batch 0: allowed 1 to 4096", None);
+    assert_bad(&["bench", "mcts", "--sims", "20000", "--json"], "--sims 20000: allowed 1 to 10000", None);
+    assert_bad(&["bench", "mcts", "--batch", "4096", "--sims", "1000"], "at most 1000000", None);
+    assert_bad(&["bench", "nbv", "--repeats", "0", "--json"], "`--repeats` = 0 is out of range", None);
 }
 
 #[test]

@@ -8,7 +8,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 use std::time::Instant;
-use sylva_env::error::{Error, Result};
+use sylva_core::error::{Error, Result};
 
 #[derive(Debug, Serialize)]
 pub struct MctsBench {
@@ -39,6 +39,13 @@ pub fn parse_net(net: &str) -> Result<usize> {
         .ok_or_else(|| Error::input(format!("--net `{net}`: expected mlpN with N in 1..=4096 (e.g. mlp64)")))
 }
 
+/// The largest `--batch` and `--sims` of `sylva bench mcts` (the trees' arrays are allocated up
+/// front: B × (S + 1) nodes).
+pub const MAX_BATCH: usize = 4096;
+pub const MAX_SIMS: usize = 10_000;
+/// The largest `--batch` × `--sims` (the nodes of one batched search).
+pub const MAX_NODES: usize = 1_000_000;
+
 pub fn bench_mcts(
     batch: usize,
     sims: usize,
@@ -54,8 +61,16 @@ pub fn bench_mcts(
             crate::mcts::MAX_ACTIONS
         )));
     }
-    if batch == 0 || sims == 0 {
-        return Err(Error::input("--batch and --sims must be at least 1"));
+    if !(1..=MAX_BATCH).contains(&batch) {
+        return Err(Error::input(format!("bench mcts --batch {batch}: allowed 1 to {MAX_BATCH}")));
+    }
+    if !(1..=MAX_SIMS).contains(&sims) {
+        return Err(Error::input(format!("bench mcts --sims {sims}: allowed 1 to {MAX_SIMS}")));
+    }
+    if batch * sims > MAX_NODES {
+        return Err(Error::input(format!(
+            "bench mcts --batch {batch} × --sims {sims}: allowed at most {MAX_NODES} simulations per search step"
+        )));
     }
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut model =

@@ -17,8 +17,8 @@ use burn::tensor::{Device, Tensor};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
-use sylva_env::config::Validate;
-use sylva_env::error::{Result, check_range};
+use sylva_core::Validate;
+use sylva_core::error::{Result, check_range};
 
 /// The `[learner]` table of a training config.
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]

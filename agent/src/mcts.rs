@@ -10,8 +10,8 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Gamma, Gumbel};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use sylva_env::config::Validate;
-use sylva_env::error::{Result, check_range};
+use sylva_core::Validate;
+use sylva_core::error::{Result, check_range};
 
 /// Search constants (defaults: the MuZero paper's pUCT, mctx's Gumbel settings).
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]

@@ -18,8 +18,8 @@ use burn::tensor::{Device, Tensor, TensorData};
 use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
-use sylva_env::config::Validate;
-use sylva_env::error::{Error, Result, check_range};
+use sylva_core::Validate;
+use sylva_core::error::{Error, Result, check_range};
 
 /// Network sizes (the `[net]` table of a training config).
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]

@@ -14,7 +14,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
-use sylva_env::error::{Error, Result};
+use sylva_core::error::{Error, Result};
 
 /// Bumped when the folder layout changes.
 pub const FORMAT_VERSION: u32 = 1;

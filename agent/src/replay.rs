@@ -13,7 +13,7 @@ pub struct Game {
     /// Values per observation.
     pub frame_len: usize,
     pub actions_n: usize,
-    /// frames[t] for t = 0..len (the observation before action t).
+    /// `frames[t]` for t = 0..len (the observation before action t).
     pub frames: Vec<u8>,
     pub actions: Vec<u8>,
     pub rewards: Vec<f32>,

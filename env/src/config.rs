@@ -1,6 +1,6 @@
-//! Config loading: presets (configs/<kind>/<name>.toml, embedded at build time) or a path.
+//! Config loading: presets (`configs/<kind>/<name>.toml`, embedded at build time) or a path.
 //! Every config struct is serde with `deny_unknown_fields` and has a `validate` run once here,
-//! so errors name the file and key (DEVELOPERS.md, Errors).
+//! so errors name the file and key.
 
 use crate::error::{Error, Result};
 use serde::de::DeserializeOwned;
@@ -8,10 +8,7 @@ use std::path::Path;
 
 include!(concat!(env!("OUT_DIR"), "/presets.rs"));
 
-/// A config that can check its own ranges; `file` names the source in messages.
-pub trait Validate {
-    fn validate(&self, file: &str) -> Result<()>;
-}
+pub use sylva_core::Validate;
 
 /// Names of the presets of one kind (`worlds`, `lidars`, ...), sorted.
 pub fn preset_names(kind: &str) -> Vec<&'static str> {
@@ -58,10 +55,7 @@ pub fn parse<T: DeserializeOwned + Validate>(text: &str, label: &str) -> Result<
     let cfg: T = toml::from_str(text).map_err(|e| {
         let line = e.span().map(|s| text[..s.start.min(text.len())].lines().count().max(1));
         let msg = e.message().replace('\n', " ");
-        match line {
-            Some(l) => Error::input(format!("{label}:{l}: {msg}")),
-            None => Error::input(format!("{label}: {msg}")),
-        }
+        Error::Config { file: label.to_string(), line, message: msg }
     })?;
     cfg.validate(label)?;
     Ok(cfg)

@@ -1,4 +1,4 @@
-//! Writing a simulation's results (the `simulate` output folder, issue #2 §7).
+//! Writing a simulation's results (the `simulate` output folder).
 
 use crate::error::Result;
 use crate::grid::{Cell, Grid, GridSpec, TernaryGrid, decimal_f64, traverse};

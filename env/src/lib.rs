@@ -8,10 +8,7 @@
 // Loops over the axes of `[T; D]` arrays read best with an index.
 #![allow(clippy::needless_range_loop)]
 
-pub mod bench;
 pub mod config;
-pub mod demo;
-pub mod error;
 pub mod explore;
 pub mod export;
 pub mod grid;
@@ -27,4 +24,6 @@ pub mod stats;
 pub mod task;
 pub mod world;
 
-pub use error::{Error, Result};
+/// The shared error type (crate `sylva-core`).
+pub use sylva_core::error;
+pub use sylva_core::error::{Error, Result};

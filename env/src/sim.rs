@@ -37,7 +37,7 @@ pub struct TrajectoryRow {
     pub est: Pose,
 }
 
-/// A route for `simulate --route` (SPEC §2; issue #2).
+/// A route for `simulate --route` (SPEC §2).
 #[derive(Clone, Debug, PartialEq)]
 pub enum Route {
     /// N random goals, uniform over the free space reachable from the start.
@@ -400,7 +400,7 @@ pub fn reachable_cells(blocked: &Grid<bool, 2>, from: [f32; 2]) -> Result<Vec<us
 }
 
 /// Blocked cells for planning with full knowledge of the world: the ground-truth surface in
-/// the robot's height band, inflated by the robot radius (the map-based planner is #5's).
+/// the robot's height band, inflated by the robot radius (the map-based planner is `policy`'s).
 pub fn free_space(world: &World, map: &MapConfig, radius: f32) -> Grid<bool, 2> {
     let s2: GridSpec<2> = map_spec(world, map);
     let k0 = (map.band_min / map.res).floor();
@@ -448,4 +448,24 @@ impl crate::config::Validate for SimFile {
         self.map.validate(f)?;
         self.robot.validate(f)
     }
+}
+
+/// Random poses in the free space reachable from the world's start (teleport goals), seeded.
+pub fn random_poses(
+    world: &World,
+    map: &MapConfig,
+    robot: &RobotConfig,
+    n: usize,
+    seed: u64,
+) -> Result<Vec<Pose>> {
+    let blocked = free_space(world, map, robot.radius);
+    let spec = blocked.spec;
+    let cells = reachable_cells(&blocked, world.config.start)?;
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    Ok((0..n)
+        .map(|_| {
+            let c = spec.centre(spec.unlinear(cells[rng.random_range(0..cells.len())]));
+            Pose::new(c[0], c[1], rng.random_range(0.0..std::f32::consts::TAU))
+        })
+        .collect())
 }

@@ -1,4 +1,4 @@
-//! The RL env (issue #6): spaces, reproducibility, terminated vs truncated, autoreset, the
+//! The RL env (SPEC §10): spaces, reproducibility, terminated vs truncated, autoreset, the
 //! incremental 1 m view against the full projection, step policies, invariants under random
 //! actions.
 
@@ -27,14 +27,14 @@ fn check_view<const D: usize>(env: &ExploreEnv<D>)
 where
     sylva_env::sim::Sim<D>: Project,
 {
-    let e = env.ep.as_ref().unwrap();
-    let proj = e.sim.project();
-    assert!(proj.data == e.view.fine.data, "cached projection differs");
+    let e = env.episode().unwrap();
+    let proj = e.sim().project();
+    assert!(proj.data == e.view().fine.data, "cached projection differs");
     let blocked = proj.inflate(env.cfg().robot.radius);
-    let cm = Costmap::from_projection(&proj, &blocked, e.view.spec, env.cfg().policy.min_known);
-    assert_eq!(cm.cells, e.view.cells, "1 m view differs from the costmap");
-    let roi = sylva_env::export::roi(e.sim.world.half());
-    assert!((proj.discovered_ratio(roi) - e.view.discovered()).abs() < 1e-12);
+    let cm = Costmap::from_projection(&proj, &blocked, e.view().spec, env.cfg().policy.min_known);
+    assert_eq!(cm.cells, e.view().cells, "1 m view differs from the costmap");
+    let roi = sylva_env::export::roi(e.sim().world.half());
+    assert!((proj.discovered_ratio(roi) - e.view().discovered()).abs() < 1e-12);
 }
 
 #[test]
@@ -51,10 +51,13 @@ fn spaces_contain_what_the_env_returns_and_the_view_is_the_projection() {
     assert_eq!(robot[info.cell[0] * 60 + info.cell[1]], 1.0);
     check_view(&env);
     let mut policy = make_step_policy::<2>(StepPolicyKind::Goal(PolicyKind::RandomFrontier), 3);
+    let mut obs = obs;
+    policy.reset(&env.turn(&obs).unwrap()).unwrap();
     for _ in 0..25 {
-        let a = policy.act(&env);
+        let a = policy.act(&env.turn(&obs).unwrap()).unwrap();
         assert!(env.action_mask()[a], "a step policy picks allowed actions only");
-        let (obs, r, _, _, info) = env.step(a).unwrap();
+        let (o, r, _, _, info) = env.step(a).unwrap();
+        obs = o;
         assert!(space.contains(&obs) && env.action_space().contains(a) && r.is_finite());
         assert!(!info.collision, "allowed moves in known free space do not collide");
     }
@@ -88,11 +91,11 @@ fn the_view_stays_the_projection_along_random_episodes() {
 fn the_3d_view_is_the_projection_too() {
     let sh = shared("coverage-3d", |c| c.worlds = vec!["tree".into()]);
     let mut env = ExploreEnv::<3>::new(sh).unwrap();
-    env.reset(Some(2), &ResetOptions::default()).unwrap();
+    let (mut obs, _) = env.reset(Some(2), &ResetOptions::default()).unwrap();
     let mut policy = make_step_policy::<3>(StepPolicyKind::Goal(PolicyKind::ClosestFrontier), 1);
     for _ in 0..6 {
-        let a = policy.act(&env);
-        env.step(a).unwrap();
+        let a = policy.act(&env.turn(&obs).unwrap()).unwrap();
+        obs = env.step(a).unwrap().0;
     }
     check_view(&env);
     assert!(env.observation_space().contains(&{
@@ -110,10 +113,12 @@ fn the_same_seed_reproduces_an_episode() {
         let mut policy = make_step_policy::<2>(StepPolicyKind::Random, 5);
         let mut trace = vec![obs0.iter().map(|v| v.to_bits()).collect::<Vec<u32>>()];
         let mut rewards = Vec::new();
+        let mut obs = obs0;
         for _ in 0..20 {
-            let a = policy.act(&env);
-            let (obs, r, _, _, _) = env.step(a).unwrap();
-            trace.push(obs.iter().map(|v| v.to_bits()).collect());
+            let a = policy.act(&env.turn(&obs).unwrap()).unwrap();
+            let (o, r, _, _, _) = env.step(a).unwrap();
+            trace.push(o.iter().map(|v| v.to_bits()).collect());
+            obs = o;
             rewards.push(r.to_bits());
         }
         (trace, rewards)
@@ -248,9 +253,9 @@ proptest! {
             prop_assert!(r.is_finite());
             prop_assert!(info.discovered >= last.discovered - 1e-12);
             prop_assert!(env.observation_space().contains(&obs));
-            let e = env.ep.as_ref().unwrap();
-            prop_assert!(e.sim.world.scene.clear_of(info.position, env.cfg().robot.radius, &[0.45]));
-            let c = e.view.cells[e.view.spec.linear(info.cell)];
+            let e = env.episode().unwrap();
+            prop_assert!(e.sim().world.scene.clear_of(info.position, env.cfg().robot.radius, &[0.45]));
+            let c = e.view().cells[e.view().spec.linear(info.cell)];
             prop_assert!(c != Cell::Unknown || info.step == 0 || info.cell == last.cell);
             // A refused move is masked from then on, from the same cell.
             if info.collision && a != 0 {
@@ -272,7 +277,7 @@ fn rollout(env: &mut ExploreEnv<2>, seed: u64, steps: usize) -> (Vec<f64>, Vec<V
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0x77);
     let (_, mut info) = env.reset(Some(seed), &ResetOptions::default()).unwrap();
     let (mut rewards, mut heat, mut acts) = (Vec::new(), Vec::new(), Vec::new());
-    heat.push(env.ep.as_ref().unwrap().heat.values().to_vec());
+    heat.push(env.episode().unwrap().heatmap().values().to_vec());
     for _ in 0..steps {
         let ok: Vec<usize> = (0..9).filter(|&a| info.action_mask[a]).collect();
         let a = ok[rng.random_range(0..ok.len())];
@@ -280,7 +285,7 @@ fn rollout(env: &mut ExploreEnv<2>, seed: u64, steps: usize) -> (Vec<f64>, Vec<V
         info = i;
         rewards.push(r);
         acts.push(a);
-        heat.push(env.ep.as_ref().unwrap().heat.values().to_vec());
+        heat.push(env.episode().unwrap().heatmap().values().to_vec());
         if term || trunc {
             break;
         }
@@ -370,13 +375,13 @@ fn qroi_is_q_times_observed_over_the_region_on_a_real_episode() {
     let mut env = env2(|_| {});
     rollout(&mut env, 9, 30);
     let (gt, mut tracker) = env.q_tracker().unwrap();
-    let e = env.ep.as_ref().unwrap();
-    let s = tracker.update(&e.sim.map, &e.sim.stats, &gt);
+    let e = env.episode().unwrap();
+    let s = tracker.update(&e.sim().map, &e.sim().stats, &gt);
     assert!(s.observed > 20 && s.observed < s.cuboids, "a partly observed region");
     assert!((s.qroi - s.q * s.observed as f64 / s.cuboids as f64).abs() < 1e-12);
-    let counts = e.sim.stats.spec.shape;
+    let counts = e.sim().stats.spec.shape;
     let n = env.cfg().map.cuboid;
-    let cubs = evaluate(&e.sim.map.to_grid(), &gt, n, &QualityConfig::default(), |c| {
+    let cubs = evaluate(&e.sim().map.to_grid(), &gt, n, &QualityConfig::default(), |c| {
         c[0] >= 1 && c[1] >= 1 && c[0] + 1 < counts[0] && c[1] + 1 < counts[1]
     });
     assert_eq!(cubs.len(), s.cuboids);

@@ -1,4 +1,4 @@
-//! The exact traversal against brute-force references (issue #2 §10).
+//! The exact traversal against brute-force references.
 
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;

@@ -314,7 +314,7 @@ pub fn value_at_by<T>(rows: &[T], x: f64, disc: impl Fn(&T) -> f64, q: impl Fn(&
     q(rows.last().unwrap())
 }
 
-/// `q_auc` (issue #5): the area under Q against the discovered ratio on [0, stop], divided by
+/// `q_auc` (SPEC §9): the area under Q against the discovered ratio on [0, stop], divided by
 /// `stop` (trapezoids on the resampled curve).
 pub fn q_auc(rows: &[StepRow], stop: f64) -> f64 {
     auc(rows, stop, |r| r.q)

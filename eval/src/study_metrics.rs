@@ -499,7 +499,7 @@ pub fn run(
 
     // 5. Timing (Table 4.7) from the same code.
     progress("timing", 0, 1);
-    let t = sylva_env::bench::bench_metrics(cfg.timing.cuboids)?;
+    let t = sylva_env::quality::bench_metrics(cfg.timing.cuboids)?;
 
     // 6. Report.
     let thesis_sens = [

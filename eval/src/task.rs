@@ -1,4 +1,4 @@
-//! `sylva eval --task`: policies run in the RL env (SPEC §10, issue #6) on the same episode
+//! `sylva eval --task`: policies run in the RL env (SPEC §10) on the same episode
 //! seeds, the map's quality Q measured against the ground truth after every step. Writes
 //! `episodes.csv`, `steps.csv`, `summary.csv`, `curves.png` and `report.md`.
 
@@ -8,14 +8,15 @@ use rayon::prelude::*;
 use serde::Serialize;
 use std::io::Write;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use sylva_agent::policy::{Player, PolicySpec};
 use sylva_env::error::Result;
 use sylva_env::io::{OutDir, write_atomic};
 /// The recovery behaviour of `muzero+recovery:PATH` (its steps count in `decision_ms`).
 pub use sylva_env::task::Recovery;
 use sylva_env::task::{
-    Env, ExploreEnv, Recovering, ResetOptions, StepPolicyKind, TaskConfig, TaskShared, derive_seed,
-    make_step_policy,
+    Agent, Env, ExploreEnv, Recovering, ResetOptions, StepPolicyKind, TaskConfig, TaskShared, Turn,
+    derive_seed, make_step_policy,
 };
 
 /// One step of an episode (step 0: after the first scan).
@@ -81,16 +82,78 @@ impl StallRule {
     }
 }
 
-/// A policy `sylva eval --task` can run: a step policy of #5/#6 or an exported MuZero policy
-/// (`muzero:PATH`, searched with `sims` simulations or the policy's own setting;
-/// `muzero+recovery:PATH` adds the `Recovery` behaviour).
+/// A policy `sylva eval --task` can run: a step policy (`random`, a goal policy through the
+/// planner), an exported MuZero policy (`muzero:PATH`, searched with `sims` simulations or the
+/// policy's own setting; `muzero+recovery:PATH` adds the `Recovery` behaviour), or any
+/// [`Agent`] of the caller's ([`EvalPolicy::custom`]).
 #[derive(Clone, Debug, PartialEq)]
 pub enum EvalPolicy {
     Step(StepPolicyKind),
     MuZero { path: PathBuf, sims: Option<usize>, recovery: Option<Recovery> },
+    Custom(CustomAgent),
+}
+
+/// Makes a caller's agent for each episode, given the episode's agent seed; implemented for
+/// every `Fn(u64) -> A` whose `A` is an [`Agent`] in both dimensions.
+pub trait MakeAgent: Send + Sync {
+    fn make_2d(&self, seed: u64) -> Result<Box<dyn Agent<2>>>;
+    fn make_3d(&self, seed: u64) -> Result<Box<dyn Agent<3>>>;
+}
+
+impl<F, A> MakeAgent for F
+where
+    F: Fn(u64) -> A + Send + Sync,
+    A: Agent<2> + Agent<3> + 'static,
+{
+    fn make_2d(&self, seed: u64) -> Result<Box<dyn Agent<2>>> {
+        Ok(Box::new(self(seed)))
+    }
+    fn make_3d(&self, seed: u64) -> Result<Box<dyn Agent<3>>> {
+        Ok(Box::new(self(seed)))
+    }
+}
+
+/// A caller's agent in an evaluation: its name (the `policy` column) and its maker.
+#[derive(Clone)]
+pub struct CustomAgent {
+    name: String,
+    make: Arc<dyn MakeAgent>,
+}
+
+impl std::fmt::Debug for CustomAgent {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "CustomAgent({})", self.name)
+    }
+}
+
+impl PartialEq for CustomAgent {
+    fn eq(&self, other: &Self) -> bool {
+        self.name == other.name && Arc::ptr_eq(&self.make, &other.make)
+    }
 }
 
 impl EvalPolicy {
+    /// A caller's agent named `name` (a CSV field: no comma, quote or line break; not a built-in
+    /// policy's name), one made by
+    /// `make(seed)` for each episode.
+    pub fn custom(name: &str, make: impl MakeAgent + 'static) -> Result<EvalPolicy> {
+        if name.is_empty() || name.contains([',', '"', '\n', '\r']) {
+            return Err(sylva_env::error::Error::input(format!(
+                "agent name `{name}`: allowed a non-empty name without commas, quotes or line breaks"
+            )));
+        }
+        // A built-in's name would make the reports take the agent for that policy.
+        if StepPolicyKind::parse(name).is_ok()
+            || name.starts_with("muzero:")
+            || name.starts_with("muzero+recovery:")
+        {
+            return Err(sylva_env::error::Error::input(format!(
+                "agent name `{name}`: a built-in policy's name (choose another)"
+            )));
+        }
+        Ok(EvalPolicy::Custom(CustomAgent { name: name.to_string(), make: Arc::new(make) }))
+    }
+
     pub fn name(&self) -> String {
         match self {
             EvalPolicy::Step(k) => k.name().to_string(),
@@ -98,7 +161,97 @@ impl EvalPolicy {
             EvalPolicy::MuZero { path, recovery: Some(_), .. } => {
                 format!("muzero+recovery:{}", path.display())
             }
+            EvalPolicy::Custom(c) => c.name.clone(),
         }
+    }
+
+    /// The agent of one episode, its random choices seeded by `seed`.
+    fn agent<const D: usize>(&self, seed: u64) -> Result<Box<dyn Agent<D>>>
+    where
+        EvalPolicy: AgentOf<D>,
+    {
+        match self {
+            EvalPolicy::Step(k) => Ok(make_step_policy::<D>(*k, seed)),
+            EvalPolicy::MuZero { path, sims, recovery } => {
+                Ok(Box::new(MuZeroAgent::<D>::load(path, *sims, *recovery, seed)?))
+            }
+            EvalPolicy::Custom(c) => <EvalPolicy as AgentOf<D>>::custom(c, seed),
+        }
+    }
+}
+
+/// A caller's agent in dimension `D` (the evaluator's const-generic dispatch).
+trait AgentOf<const D: usize> {
+    fn custom(c: &CustomAgent, seed: u64) -> Result<Box<dyn Agent<D>>>;
+}
+
+impl AgentOf<2> for EvalPolicy {
+    fn custom(c: &CustomAgent, seed: u64) -> Result<Box<dyn Agent<2>>> {
+        c.make.make_2d(seed)
+    }
+}
+
+impl AgentOf<3> for EvalPolicy {
+    fn custom(c: &CustomAgent, seed: u64) -> Result<Box<dyn Agent<3>>> {
+        c.make.make_3d(seed)
+    }
+}
+
+/// An exported MuZero policy as an [`Agent`]: the last `frames` observations stacked as in
+/// training, one search per step without noise; with a [`Recovery`], the planner's moves while
+/// the robot's own discovered ratio stalls (they enter the policy's history as its own).
+pub struct MuZeroAgent<const D: usize> {
+    player: Player,
+    rule: Option<Recovery>,
+    seed: u64,
+    recovery: Option<Recovering<D>>,
+    /// The discovered ratio after each step of the episode (step 0 first).
+    discovered: Vec<f64>,
+}
+
+impl<const D: usize> MuZeroAgent<D> {
+    /// The policy folder `path` (`sims` overrides its simulations), the recovery's random
+    /// choices seeded by `seed`.
+    pub fn load(path: &Path, sims: Option<usize>, rule: Option<Recovery>, seed: u64) -> Result<Self> {
+        Ok(MuZeroAgent {
+            player: Player::load(path, sims)?,
+            rule,
+            seed,
+            recovery: None,
+            discovered: Vec::new(),
+        })
+    }
+}
+
+impl<const D: usize> Agent<D> for MuZeroAgent<D> {
+    fn reset(&mut self, turn: &Turn<'_, D>) -> Result<()> {
+        self.player.reset(turn.obs)?;
+        self.recovery = self.rule.map(|rule| Recovering::new(rule, self.seed));
+        self.discovered = vec![turn.info.discovered];
+        Ok(())
+    }
+
+    fn act(&mut self, turn: &Turn<'_, D>) -> Result<usize> {
+        if self.discovered.len() == turn.info.step {
+            // A step since the last turn: its observation enters the history.
+            self.player.observe(turn.obs);
+            self.discovered.push(turn.info.discovered);
+        }
+        let mask = &turn.info.action_mask;
+        let t = self.discovered.len() - 1;
+        let discovered = &self.discovered;
+        match self.recovery.as_mut().and_then(|r| r.active(t, |k| discovered[k])) {
+            Some(f) => {
+                let a = f.act(turn)?;
+                self.player.follow(mask, a);
+                Ok(a)
+            }
+            None => Ok(self.player.act(mask)),
+        }
+    }
+
+    fn name(&self) -> String {
+        "muzero".to_string()
     }
 }
 
@@ -138,11 +291,23 @@ pub struct TaskEval {
     pub stall: StallRule,
 }
 
-/// What picks the actions of one episode.
-enum Actor<const D: usize> {
-    Step(Box<dyn sylva_env::task::StepPolicy<D>>),
-    MuZero(Box<Player>, Option<Recovering<D>>),
+impl TaskEval {
+    /// `policies` on one episode of each seed of `seeds` in task `cfg` (`label`: the file or
+    /// preset it came from, for messages), with SPEC §10's stall rule.
+    pub fn new(cfg: TaskConfig, label: &str, seeds: Vec<u64>, policies: Vec<EvalPolicy>) -> TaskEval {
+        TaskEval {
+            cfg,
+            label: label.to_string(),
+            seeds,
+            policies,
+            episodes_per_seed: 1,
+            stall: StallRule::default(),
+        }
+    }
 }
+
+/// Mixed into an episode's seed to seed its agent's random choices.
+const AGENT_SEED: u64 = 0x9071C7;
 
 /// The seed of episode `e` of seed `s`: `s` itself for the first.
 pub fn episode_seed(s: u64, e: usize) -> u64 {
@@ -167,9 +332,11 @@ fn time_auc(recs: &[StepRec], max_steps: usize, v: impl Fn(&StepRec) -> f64) -> 
     (1..=max_steps).map(|t| recs.get(t).map_or(last, &v)).sum::<f64>() / max_steps.max(1) as f64
 }
 
-fn run_episode<const D: usize>(
-    shared: &std::sync::Arc<TaskShared>,
-    kind: &EvalPolicy,
+/// Play one episode of seed `seed` with `agent` (reset first), the map's Q measured against
+/// the ground truth after every step.
+pub fn run_episode<const D: usize>(
+    shared: &Arc<TaskShared>,
+    agent: &mut dyn Agent<D>,
     seed: u64,
 ) -> Result<Episode> {
     let cfg = &shared.cfg;
@@ -177,20 +344,11 @@ fn run_episode<const D: usize>(
     let mut obs = vec![0.0f32; env.observation_space().len()];
     let info = env.reset_into(Some(seed), &ResetOptions::default(), &mut obs)?;
     let world = format!("{}-{:016x}", cfg.worlds[info.asset], info.world_seed);
-    let mut actor = match kind {
-        EvalPolicy::Step(k) => Actor::Step(make_step_policy::<D>(*k, seed ^ 0x9071C7)),
-        EvalPolicy::MuZero { path, sims, recovery } => {
-            let mut p = Player::load(path, *sims)?;
-            p.reset(&obs)?;
-            let rec = recovery.map(|rule| Recovering::new(rule, seed ^ 0x9071C7));
-            Actor::MuZero(Box::new(p), rec)
-        }
-    };
-    let mut mask = info.action_mask;
+    agent.reset(&env.turn(&obs).expect("reset"))?;
     let (gt, mut tracker) = env.q_tracker().expect("reset");
     let mut q_now = |env: &ExploreEnv<D>| {
-        let sim = &env.ep.as_ref().unwrap().sim;
-        tracker.update(&sim.map, &sim.stats, &gt)
+        let e = env.episode().expect("reset");
+        tracker.update(e.map(), e.stats(), &gt)
     };
     let q0 = q_now(&env);
     let mut recs = vec![StepRec {
@@ -206,28 +364,15 @@ fn run_episode<const D: usize>(
     let mut decision = std::time::Duration::ZERO;
     loop {
         let t0 = std::time::Instant::now();
-        let a = match &mut actor {
-            Actor::Step(p) => p.act(&env),
-            Actor::MuZero(p, rec) => {
-                let fallback = rec
-                    .as_mut()
-                    .and_then(|r| r.active(recs.len() - 1, |k| recs[k].discovered))
-                    .map(|f| f.act(&env));
-                match fallback {
-                    Some(a) => {
-                        p.follow(&mask, a);
-                        a
-                    }
-                    None => p.act(&mask),
-                }
-            }
-        };
+        let a = agent.act(&env.turn(&obs).expect("reset"))?;
         decision += t0.elapsed();
-        let t = env.step_into(a, &mut obs)?;
-        mask = t.info.action_mask;
-        if let Actor::MuZero(p, _) = &mut actor {
-            p.observe(&obs);
-        }
+        let t = env.step_into(a, &mut obs).map_err(|e| {
+            sylva_env::error::Error::input(format!(
+                "agent `{}` at step {}: {e}",
+                agent.name(),
+                recs.len() - 1
+            ))
+        })?;
         let q = q_now(&env);
         recs.push(StepRec {
             step: t.info.step,
@@ -254,11 +399,43 @@ pub struct Episode {
     pub decision_ms: f64,
 }
 
-/// Run every (policy, seed, episode) in parallel; `progress(done, total)` after each.
+/// Run every (policy, seed, episode) in parallel; `progress(done, total)` after each. Writes
+/// `episodes.csv`, `steps.csv`, `summary.csv`, `curves.png` and `report.md` into `out` (which
+/// must not exist, or be empty) and returns its path.
+///
+/// A caller's own agent beside a baseline:
+///
+/// ```no_run
+/// use sylva_env::{error::Result, task::{Agent, StepPolicyKind, Turn}};
+/// use sylva_eval::task::{EvalPolicy, TaskEval};
+///
+/// struct FirstMove;
+///
+/// impl<const D: usize> Agent<D> for FirstMove {
+///     fn reset(&mut self, _turn: &Turn<'_, D>) -> Result<()> { Ok(()) }
+///     fn act(&mut self, turn: &Turn<'_, D>) -> Result<usize> {
+///         Ok((1..9).find(|&a| turn.info.action_mask[a]).unwrap_or(0))
+///     }
+/// }
+///
+/// fn main() -> Result<()> {
+///     let (task, label) = sylva_env::task::load("quality-2d")?;
+///     let policies = vec![
+///         EvalPolicy::custom("first-move", |_seed| FirstMove)?,
+///         EvalPolicy::Step(StepPolicyKind::parse("closest-frontier")?),
+///     ];
+///     sylva_eval::task::run(&TaskEval::new(task, &label, vec![1001, 1002], policies), "out".as_ref(), |_, _| {})?;
+///     Ok(()) // out/ holds episodes.csv, steps.csv, summary.csv, curves.png, report.md
+/// }
+/// ```
 pub fn run(ev: &TaskEval, out: &Path, progress: impl Fn(usize, usize) + Sync) -> Result<PathBuf> {
     let shared = TaskShared::new(ev.cfg.clone())?;
     // A learned policy sees the observation it was trained on (e.g. a time channel); the
     // episodes, the reward and every measure stay the evaluated task's.
+    let names: Vec<String> = ev.policies.iter().map(EvalPolicy::name).collect();
+    if let Some(n) = names.iter().enumerate().find_map(|(i, n)| names[..i].contains(n).then_some(n)) {
+        return Err(sylva_env::error::Error::input(format!("policy `{n}` is listed twice")));
+    }
     let shareds = ev
         .policies
         .iter()
@@ -272,32 +449,28 @@ pub fn run(ev: &TaskEval, out: &Path, progress: impl Fn(usize, usize) + Sync) ->
                 }
                 TaskShared::new(TaskConfig { observation: own.observation, ..ev.cfg.clone() })
             }
-            EvalPolicy::Step(_) => Ok(shared.clone()),
+            EvalPolicy::Step(_) | EvalPolicy::Custom(_) => Ok(shared.clone()),
         })
         .collect::<Result<Vec<_>>>()?;
     let dir = OutDir::create(out, false)?;
-    let jobs: Vec<(&EvalPolicy, u64, usize)> = ev
-        .policies
-        .iter()
+    let jobs: Vec<(usize, u64, usize)> = (0..ev.policies.len())
         .flat_map(|p| ev.seeds.iter().flat_map(move |&s| (0..ev.episodes_per_seed).map(move |e| (p, s, e))))
         .collect();
-    let shared_of = |p: &EvalPolicy| &shareds[ev.policies.iter().position(|q| q == p).unwrap()];
     let done = std::sync::atomic::AtomicUsize::new(0);
     let results: Vec<Episode> = jobs
         .par_iter()
         .map(|&(p, s, e)| {
             let seed = episode_seed(s, e);
+            let (policy, shared) = (&ev.policies[p], &shareds[p]);
             let r = if ev.cfg.dims == 2 {
-                run_episode::<2>(shared_of(p), p, seed)
+                policy.agent::<2>(seed ^ AGENT_SEED).and_then(|mut a| run_episode::<2>(shared, &mut *a, seed))
             } else {
-                run_episode::<3>(shared_of(p), p, seed)
+                policy.agent::<3>(seed ^ AGENT_SEED).and_then(|mut a| run_episode::<3>(shared, &mut *a, seed))
             };
             progress(done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1, jobs.len());
             r
         })
         .collect::<Result<_>>()?;
-    let names: Vec<String> = ev.policies.iter().map(EvalPolicy::name).collect();
-    let index = |p: &EvalPolicy| ev.policies.iter().position(|q| q == p).unwrap();
     let (stop, max_steps) = (ev.cfg.stop_discovered, ev.cfg.max_steps);
     let episodes: Vec<EpisodeRow> = jobs
         .iter()
@@ -306,7 +479,7 @@ pub fn run(ev: &TaskEval, out: &Path, progress: impl Fn(usize, usize) + Sync) ->
             let recs = &ep.recs;
             let last = recs.last().unwrap();
             EpisodeRow {
-                policy: p.name(),
+                policy: names[p].clone(),
                 seed: s,
                 episode: e,
                 world: ep.world.clone(),
@@ -326,7 +499,6 @@ pub fn run(ev: &TaskEval, out: &Path, progress: impl Fn(usize, usize) + Sync) ->
             }
         })
         .collect();
-    let jobs: Vec<(usize, u64, usize)> = jobs.iter().map(|&(p, s, e)| (index(p), s, e)).collect();
     let recs: Vec<&[StepRec]> = results.iter().map(|r| &r.recs[..]).collect();
     write_outputs(ev, &names, &episodes, &jobs, &recs, dir)
 }
@@ -976,5 +1148,33 @@ mod tests {
         assert_eq!(mixed[0], "random");
         assert_eq!(mixed.len(), 9, "no policy twice: {mixed:?}");
         assert_eq!(names("closest-frontier"), ["closest-frontier"]);
+    }
+
+    #[test]
+    fn a_custom_agent_is_named_like_no_built_in_and_fits_a_csv_field() {
+        let make = |seed: u64| make_step_policy::<2>(StepPolicyKind::Random, seed);
+        struct Wrap(Box<dyn Agent<2>>);
+        impl Agent<2> for Wrap {
+            fn reset(&mut self, t: &Turn<'_, 2>) -> Result<()> {
+                self.0.reset(t)
+            }
+            fn act(&mut self, t: &Turn<'_, 2>) -> Result<usize> {
+                self.0.act(t)
+            }
+        }
+        impl Agent<3> for Wrap {
+            fn reset(&mut self, _: &Turn<'_, 3>) -> Result<()> {
+                Ok(())
+            }
+            fn act(&mut self, _: &Turn<'_, 3>) -> Result<usize> {
+                Ok(0)
+            }
+        }
+        let ok = EvalPolicy::custom("mine", move |s| Wrap(make(s))).unwrap();
+        assert_eq!(ok.name(), "mine");
+        for bad in ["", "a,b", "closest-frontier", "random", "muzero:x", "muzero+recovery:x"] {
+            let e = EvalPolicy::custom(bad, move |s| Wrap(make(s))).unwrap_err().to_string();
+            assert!(e.contains("agent name"), "{bad}: {e}");
+        }
     }
 }

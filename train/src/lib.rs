@@ -21,8 +21,8 @@ use sylva_agent::replay::{Game, Replay};
 use sylva_env::config::{self, Validate};
 use sylva_env::error::{Error, Result, check_range};
 use sylva_env::task::{
-    AnyEnv, AutoReset, Env, Recovering, Recovery, RecoveryConfig, StepPolicy, StepPolicyKind, TaskConfig,
-    TaskShared, VecEnv, derive_seed, make_step_policy,
+    Agent, AnyEnv, AutoReset, Env, Recovering, Recovery, RecoveryConfig, StepAgent, StepPolicyKind,
+    TaskConfig, TaskShared, VecEnv, derive_seed,
 };
 
 /// A training run (configs/train/*.toml).
@@ -221,31 +221,28 @@ pub struct EpisodeStats {
 
 /// A demonstrator for one env (its dimension's step policy).
 enum Demo {
-    D2(Box<dyn StepPolicy<2>>),
-    D3(Box<dyn StepPolicy<3>>),
+    D2(StepAgent<2>),
+    D3(StepAgent<3>),
 }
 
 impl Demo {
     fn new(kind: StepPolicyKind, dims: usize, seed: u64) -> Demo {
-        if dims == 2 {
-            Demo::D2(make_step_policy(kind, seed))
-        } else {
-            Demo::D3(make_step_policy(kind, seed))
-        }
+        if dims == 2 { Demo::D2(StepAgent::new(kind, seed)) } else { Demo::D3(StepAgent::new(kind, seed)) }
     }
 
-    fn act(&mut self, env: &AnyEnv) -> usize {
+    /// The demonstrator's action in `env`, whose observation is `obs`.
+    fn act(&mut self, env: &AnyEnv, obs: &[f32]) -> Result<usize> {
         match (self, env) {
-            (Demo::D2(p), AnyEnv::D2(e)) => p.act(e),
-            (Demo::D3(p), AnyEnv::D3(e)) => p.act(e),
+            (Demo::D2(p), AnyEnv::D2(e)) => p.act(&e.turn(obs).expect("an episode")),
+            (Demo::D3(p), AnyEnv::D3(e)) => p.act(&e.turn(obs).expect("an episode")),
             _ => unreachable!("a demonstrator has its env's dimension"),
         }
     }
 
     fn reset(&mut self) {
         match self {
-            Demo::D2(p) => p.reset(),
-            Demo::D3(p) => p.reset(),
+            Demo::D2(p) => p.forget(),
+            Demo::D3(p) => p.forget(),
         }
     }
 }
@@ -267,11 +264,15 @@ impl Rescue {
 
     /// The planner's action for the game's next step, if a recovery drives it (`discovered`:
     /// the game's discovered ratio after each step so far).
-    fn act(&mut self, env: &AnyEnv, discovered: &[f64]) -> Option<usize> {
+    fn act(&mut self, env: &AnyEnv, obs: &[f32], discovered: &[f64]) -> Result<Option<usize>> {
         let t = discovered.len() - 1;
         match (self, env) {
-            (Rescue::D2(r), AnyEnv::D2(e)) => r.active(t, |k| discovered[k]).map(|p| p.act(e)),
-            (Rescue::D3(r), AnyEnv::D3(e)) => r.active(t, |k| discovered[k]).map(|p| p.act(e)),
+            (Rescue::D2(r), AnyEnv::D2(e)) => {
+                r.active(t, |k| discovered[k]).map(|p| p.act(&e.turn(obs).expect("an episode"))).transpose()
+            }
+            (Rescue::D3(r), AnyEnv::D3(e)) => {
+                r.active(t, |k| discovered[k]).map(|p| p.act(&e.turn(obs).expect("an episode"))).transpose()
+            }
             _ => unreachable!("a recovery has its env's dimension"),
         }
     }
@@ -329,21 +330,12 @@ impl SelfPlay {
         };
         let demo_until = cfg.demo.as_ref().map_or(0, |d| d.until_step);
         let recovery = cfg.recovery.as_ref().map(|r| r.rule("train config", "recovery")).transpose()?;
-        let in_demo: Vec<bool> = (0..cfg.envs).map(|i| i < demos.len() && demo_until > 0).collect();
-        let (venv_seed, episodes, _) = venv.state();
-        let rescues = (0..cfg.envs)
-            .map(|i| {
-                recovery
-                    .filter(|_| !in_demo[i])
-                    .map(|r| Rescue::new(r, dims, derive_rescue_seed(venv_seed, i, episodes[i])))
-            })
-            .collect();
-        Ok(SelfPlay {
-            in_demo,
+        let mut sp = SelfPlay {
+            in_demo: (0..cfg.envs).map(|i| i < demos.len() && demo_until > 0).collect(),
             demos,
             demo_until,
             recovery,
-            rescues,
+            rescues: (0..cfg.envs).map(|_| None).collect(),
             discovered: infos.iter().map(|i| vec![i.discovered]).collect(),
             dims,
             masks: infos.iter().map(|i| i.action_mask).collect(),
@@ -357,7 +349,11 @@ impl SelfPlay {
             stacked: vec![0.0; cfg.envs * input_len],
             sims: 0,
             search_secs: 0.0,
-        })
+        };
+        for i in 0..cfg.envs {
+            sp.rescue_for(i);
+        }
+        Ok(sp)
     }
 
     /// Replay a restored game whose chooser holds a plan (a demonstration, or a self-play game
@@ -372,10 +368,14 @@ impl SelfPlay {
         let mut discovered = vec![start_discovered];
         for &a in actions {
             let env = &self.venv.envs[i];
+            let obs = &self.venv.obs[i * self.frame_len..(i + 1) * self.frame_len];
             let again = if demo {
-                Some(self.demos[i].act(env))
+                Some(self.demos[i].act(env, obs)?)
             } else {
-                self.rescues[i].as_mut().and_then(|r| r.act(env, &discovered))
+                match self.rescues[i].as_mut() {
+                    Some(r) => r.act(env, obs, &discovered)?,
+                    None => None,
+                }
             };
             if let Some(again) = again.filter(|&b| b != a as usize) {
                 return Err(Error::input(format!(
@@ -402,11 +402,8 @@ impl SelfPlay {
 
     /// Env `i`'s game gets its recovery (none for a demonstration), seeded by where the env is.
     pub(crate) fn rescue_for(&mut self, i: usize) {
-        let (venv_seed, episodes, _) = self.venv.state();
-        self.rescues[i] = self
-            .recovery
-            .filter(|_| !self.in_demo[i])
-            .map(|r| Rescue::new(r, self.dims, derive_rescue_seed(venv_seed, i, episodes[i])));
+        let seed = derive_rescue_seed(self.venv.seed(), i, self.venv.episode(i));
+        self.rescues[i] = self.recovery.filter(|_| !self.in_demo[i]).map(|r| Rescue::new(r, self.dims, seed));
     }
 
     /// Whether env `i`'s game in progress is replayed through its chooser on a restore.
@@ -440,12 +437,17 @@ impl SelfPlay {
             // The demonstrators choose in parallel (an NBV decision takes tens of ms in 3D).
             use rayon::prelude::*;
             let (envs, in_demo, resetting) = (&self.venv.envs, &self.in_demo, &self.resetting);
+            let (all_obs, len) = (&self.venv.obs, self.frame_len);
             let acts: Vec<Option<usize>> = self
                 .demos
                 .par_iter_mut()
                 .enumerate()
-                .map(|(i, d)| (in_demo[i] && !resetting[i]).then(|| d.act(&envs[i])))
-                .collect();
+                .map(|(i, d)| {
+                    (in_demo[i] && !resetting[i])
+                        .then(|| d.act(&envs[i], &all_obs[i * len..(i + 1) * len]))
+                        .transpose()
+                })
+                .collect::<Result<_>>()?;
             for (i, a) in acts.into_iter().enumerate() {
                 if let Some(a) = a {
                     res.action[i] = a;
@@ -461,7 +463,12 @@ impl SelfPlay {
                 continue;
             }
             let (envs, discovered) = (&self.venv.envs, &self.discovered);
-            if let Some(a) = self.rescues[i].as_mut().and_then(|r| r.act(&envs[i], &discovered[i])) {
+            let obs = &self.venv.obs[i * self.frame_len..(i + 1) * self.frame_len];
+            let a = match self.rescues[i].as_mut() {
+                Some(r) => r.act(&envs[i], obs, &discovered[i])?,
+                None => None,
+            };
+            if let Some(a) = a {
                 res.action[i] = a;
                 let p = &mut res.policy[i * a_n..(i + 1) * a_n];
                 p.fill(0.0);

@@ -197,16 +197,16 @@ fn demonstration_games_are_the_baselines_own_episodes() {
     // Env 0's first episode, played by closest-frontier from the same seeds, is one of them.
     let (task, _) = sylva_train::task_config(&cfg).unwrap();
     let mut env = ExploreEnv::<2>::new(TaskShared::new(task).unwrap()).unwrap();
-    let (_, mut info) = env.reset(Some(derive_seed(cfg.seed, 0, 0)), &ResetOptions::default()).unwrap();
+    let (mut obs, mut info) = env.reset(Some(derive_seed(cfg.seed, 0, 0)), &ResetOptions::default()).unwrap();
     let kind = StepPolicyKind::parse("closest-frontier").unwrap();
     let mut p = make_step_policy::<2>(kind, sylva_train::derive_demo_seed(cfg.seed, 0));
     let mut actions = Vec::new();
     loop {
-        let a = p.act(&env);
+        let a = p.act(&env.turn(&obs).unwrap()).unwrap();
         assert!(info.action_mask[a]);
         actions.push(a as u8);
-        let (_, _, term, trunc, i) = env.step(a).unwrap();
-        info = i;
+        let (o, _, term, trunc, i) = env.step(a).unwrap();
+        (obs, info) = (o, i);
         if term || trunc {
             break;
         }
@@ -215,14 +215,12 @@ fn demonstration_games_are_the_baselines_own_episodes() {
     let _ = std::fs::remove_dir_all(&out);
 }
 
-#[test]
-fn resume_is_exact_with_demonstrations_in_progress() {
-    // Stopped at step 20 while the demonstrators' games are half played (24-step episodes).
+/// Train `cfg(20)`, resume it to `cfg(60)` and train `cfg(60)` uninterrupted (one thread): the
+/// same metrics (wall-clock columns aside) and bit-identical weights.
+fn assert_resume_exact(name: &str, cfg: impl Fn(u64) -> TrainConfig + Sync) {
     let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
     pool.install(|| {
-        let demo = sylva_train::DemoConfig { policy: "closest-frontier".into(), envs: 3, until_step: 50 };
-        let cfg = |steps| TrainConfig { learner_steps: steps, demo: Some(demo.clone()), ..ckpt_cfg() };
-        let (a, b) = (tmp("demo-resume-a"), tmp("demo-resume-b"));
+        let (a, b) = (tmp(&format!("{name}-a")), tmp(&format!("{name}-b")));
         train(&cfg(20), &a, |_, _, _| {}).unwrap();
         sylva_train::resume(&cfg(60), &a, |_| {}, |w| panic!("{w}"), |_, _, _| {}).unwrap();
         train(&cfg(60), &b, |_, _, _| {}).unwrap();
@@ -234,6 +232,17 @@ fn resume_is_exact_with_demonstrations_in_progress() {
         for d in [a, b] {
             let _ = std::fs::remove_dir_all(d);
         }
+    });
+}
+
+#[test]
+fn resume_is_exact_with_demonstrations_in_progress() {
+    // Stopped at step 20 while the demonstrators' games are half played (24-step episodes).
+    let demo = sylva_train::DemoConfig { policy: "closest-frontier".into(), envs: 3, until_step: 50 };
+    assert_resume_exact("demo-resume", |steps| TrainConfig {
+        learner_steps: steps,
+        demo: Some(demo.clone()),
+        ..ckpt_cfg()
     });
 }
 
@@ -267,13 +276,18 @@ fn a_stalled_self_play_game_is_driven_by_the_recovery() {
     let mut env = ExploreEnv::<2>::new(TaskShared::new(task).unwrap()).unwrap();
     let kind = StepPolicyKind::parse("closest-frontier").unwrap();
     let mut replayed = |g: &sylva_agent::replay::Game| {
-        env.reset(Some(derive_seed(cfg.seed, 0, 0)), &ResetOptions::default()).unwrap();
+        let (mut obs, _) = env.reset(Some(derive_seed(cfg.seed, 0, 0)), &ResetOptions::default()).unwrap();
         let mut actions = Vec::new();
         let mut p = make_step_policy::<2>(kind, sylva_train::derive_rescue_seed(cfg.seed, 0, 0));
         loop {
-            let a = if actions.len() < 12 { *g.actions.get(actions.len())? as usize } else { p.act(&env) };
+            let a = if actions.len() < 12 {
+                *g.actions.get(actions.len())? as usize
+            } else {
+                p.act(&env.turn(&obs).unwrap()).unwrap()
+            };
             actions.push(a as u8);
-            let (_, _, term, trunc, _) = env.step(a).unwrap();
+            let (o, _, term, trunc, _) = env.step(a).unwrap();
+            obs = o;
             if term || trunc {
                 return Some(actions);
             }
@@ -288,21 +302,10 @@ fn a_stalled_self_play_game_is_driven_by_the_recovery() {
 fn resume_is_exact_with_recoveries_in_progress() {
     // Stopped at step 20 with every self-play game in a recovery (min_gain 1), some of them
     // escalated to random frontiers (whose draws must be restored too).
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
-    pool.install(|| {
-        let rule = sylva_env::task::RecoveryConfig { window: 3, min_gain: 1.0, ..Default::default() };
-        let cfg = |steps| TrainConfig { learner_steps: steps, recovery: Some(rule.clone()), ..ckpt_cfg() };
-        let (a, b) = (tmp("recovery-resume-a"), tmp("recovery-resume-b"));
-        train(&cfg(20), &a, |_, _, _| {}).unwrap();
-        sylva_train::resume(&cfg(60), &a, |_| {}, |w| panic!("{w}"), |_, _, _| {}).unwrap();
-        train(&cfg(60), &b, |_, _, _| {}).unwrap();
-        let ca = std::fs::read_to_string(a.join("metrics.csv")).unwrap();
-        let cb = std::fs::read_to_string(b.join("metrics.csv")).unwrap();
-        assert_eq!(deterministic_part(&ca), deterministic_part(&cb));
-        let w = |d: &std::path::Path| weights(&d.join("checkpoints/step-60"), &cfg(60));
-        assert!(w(&a) == w(&b), "weights differ after resume");
-        for d in [a, b] {
-            let _ = std::fs::remove_dir_all(d);
-        }
+    let rule = sylva_env::task::RecoveryConfig { window: 3, min_gain: 1.0, ..Default::default() };
+    assert_resume_exact("recovery-resume", |steps| TrainConfig {
+        learner_steps: steps,
+        recovery: Some(rule.clone()),
+        ..ckpt_cfg()
     });
 }

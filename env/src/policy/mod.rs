@@ -17,7 +17,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-/// How E[I] aggregates the per-cuboid gains (eq 6.2: the mean; the authors' code: the sum).
+/// How E\[I\] aggregates the per-cuboid gains (eq 6.2: the mean; the authors' code: the sum).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Aggregate {
@@ -171,7 +171,7 @@ pub struct Decision {
     pub cell: Cell2,
     /// The cell's centre, metres.
     pub goal: [f32; 2],
-    /// E[U] of the goal (NBV policies), else 0.
+    /// E\[U\] of the goal (NBV policies), else 0.
     pub utility: f64,
     /// How many goals the policy chose among.
     pub candidates: usize,

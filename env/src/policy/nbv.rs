@@ -1,6 +1,6 @@
 //! The viewpoint-statistics Next-Best-View policies (SPEC §9, thesis §6.2.2–6.2.3): visibility
 //! of the cuboids of G from a candidate, the predicted state Ĝ, the surprisal gains (eq 6.1),
-//! E[I] (eq 6.2) and E[U] = E[I] − α·cost (eq 6.3–6.4).
+//! E\[I\] (eq 6.2) and E\[U\] = E\[I\] − α·cost (eq 6.3–6.4).
 
 use super::{Aggregate, Decision, Policy, PolicyKind, RminGain, View};
 use crate::grid::{GridSpec, OccupancyMap, traverse};
@@ -52,7 +52,7 @@ pub fn candidates<const D: usize>(view: &View<'_, D>) -> Vec<usize> {
     if near.is_empty() { view.reachable(|i| cm.is_candidate(i)) } else { near }
 }
 
-/// (candidate, E[U]) for every candidate, in candidate order; candidates are scored in
+/// (candidate, E\[U\]) for every candidate, in candidate order; candidates are scored in
 /// parallel (each is independent, so the result does not depend on the thread count).
 pub fn score_candidates<const D: usize>(view: &View<'_, D>, stat: Stat) -> Vec<(usize, f64)> {
     let cands = candidates(view);

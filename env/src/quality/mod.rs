@@ -5,9 +5,11 @@
 
 pub mod degrade;
 pub mod edt;
+pub mod timing;
 pub mod tracker;
 pub mod wd;
 
+pub use timing::{MetricsBench, bench_metrics};
 pub use tracker::QTracker;
 pub use wd::SinkhornConfig;
 

@@ -8,6 +8,7 @@
 //! happens) are recomputed, with their neighbours for the inflation. Tests check it against
 //! the full projection.
 
+use super::agent::{RobotMap, Turn};
 use super::{BoxSpace, Discrete, Env, Info, N_ACTIONS, ResetOptions, TaskConfig, TaskKind, Transition};
 use crate::config;
 use crate::error::{Error, Result};
@@ -284,25 +285,25 @@ impl GroundView {
 
 /// One episode's state.
 pub struct Episode<const D: usize> {
-    pub sim: Sim<D>,
-    pub heat: Heatmap,
+    pub(crate) sim: Sim<D>,
+    pub(crate) heat: Heatmap,
     /// The heatmaps of the cuboid layers above the ground (3D, when `reward.all_layers` or
     /// `observation.layer_channels` asks for them).
-    pub upper: Vec<Heatmap>,
-    pub view: GroundView,
-    pub cell: [usize; 2],
-    pub step: usize,
-    pub done: bool,
-    pub ret: f64,
-    pub asset: usize,
-    pub world_seed: u64,
+    pub(crate) upper: Vec<Heatmap>,
+    pub(crate) view: GroundView,
+    pub(crate) cell: [usize; 2],
+    pub(crate) step: usize,
+    pub(crate) done: bool,
+    pub(crate) ret: f64,
+    pub(crate) asset: usize,
+    pub(crate) world_seed: u64,
     /// The robot's cells, one per step (the start first).
-    pub trail: Vec<[usize; 2]>,
-    pub collision: bool,
+    pub(crate) trail: Vec<[usize; 2]>,
+    pub(crate) collision: bool,
     /// Moves refused this episode, by (cell, action): the world's true obstacles block them
     /// though the map shows free space. The mask leaves them out from then on (a refused move
     /// changes nothing, so a policy that picked it once would pick it forever).
-    pub refused: std::collections::HashSet<([usize; 2], u8)>,
+    pub(crate) refused: std::collections::HashSet<([usize; 2], u8)>,
     /// Per ground cuboid, the heatmap value of the previous step and the steps in which it
     /// rose (`reward.revisit`).
     revisit: Option<(Vec<f32>, Vec<u32>)>,
@@ -314,7 +315,54 @@ pub struct ExploreEnv<const D: usize> {
     /// Episodes started; `reset(None)` derives the next seed from the last one and this.
     episodes: u64,
     last_seed: u64,
-    pub ep: Option<Episode<D>>,
+    pub(crate) ep: Option<Episode<D>>,
+}
+
+impl<const D: usize> Episode<D> {
+    /// The robot's probabilistic map (SPEC §3).
+    pub fn map(&self) -> &OccupancyMap<D> {
+        &self.sim.map
+    }
+
+    /// The viewpoint statistics per cuboid (SPEC §7).
+    pub fn stats(&self) -> &ViewpointStats<D> {
+        &self.sim.stats
+    }
+
+    /// The ground truth on the map's grid (1 = an asset surface passes through the voxel,
+    /// SPEC §1): what evaluation measures against, never shown to an agent.
+    pub fn ground_truth(&self) -> Grid<u8, D> {
+        self.sim.ground_truth()
+    }
+
+    /// The whole simulation: world, lidar, pose, trajectory, map and statistics.
+    pub fn sim(&self) -> &Sim<D> {
+        &self.sim
+    }
+
+    /// The 1 m ground view and the map's ground projection.
+    pub fn view(&self) -> &GroundView {
+        &self.view
+    }
+
+    /// The predicted-quality heatmap of the ground layer (SPEC §8).
+    pub fn heatmap(&self) -> &Heatmap {
+        &self.heat
+    }
+
+    /// The robot's ground cells, one per step (the start first).
+    pub fn trail(&self) -> &[[usize; 2]] {
+        &self.trail
+    }
+
+    /// Steps taken, and whether the episode has ended.
+    pub fn step(&self) -> usize {
+        self.step
+    }
+
+    pub fn done(&self) -> bool {
+        self.done
+    }
 }
 
 /// A SplitMix64 step: well-mixed seeds from counters.
@@ -327,7 +375,7 @@ pub(crate) fn mix(mut z: u64) -> u64 {
 
 impl<const D: usize> ExploreEnv<D> {
     /// The current episode's ground truth (0/1 floats on the map grid) and a Q tracker over
-    /// its region of interest (SPEC §7, eq 6.5): what evaluation measures and the agent never
+    /// its region of interest (SPEC §5, eq 6.5): what evaluation measures and the agent never
     /// sees. None before the first reset.
     pub fn q_tracker(&self) -> Option<(Grid<f32, D>, QTracker<D>)> {
         let sim = &self.ep.as_ref()?.sim;
@@ -356,6 +404,19 @@ impl<const D: usize> ExploreEnv<D> {
         &self.shared.cfg
     }
 
+    /// The current episode (None before the first reset).
+    pub fn episode(&self) -> Option<&Episode<D>> {
+        self.ep.as_ref()
+    }
+
+    /// What an [`Agent`](super::Agent) is shown now: the observation `obs` (as the last
+    /// `reset_into` / `step_into` wrote it), the current info and the robot's map. None before
+    /// the first reset.
+    pub fn turn<'a>(&'a self, obs: &'a [f32]) -> Option<Turn<'a, D>> {
+        let ep = self.ep.as_ref()?;
+        Some(Turn { obs, info: self.info(), map: RobotMap { ep, shared: &self.shared } })
+    }
+
     fn spec(&self) -> GridSpec<2> {
         match &self.ep {
             Some(e) => e.view.spec,
@@ -367,7 +428,11 @@ impl<const D: usize> ExploreEnv<D> {
         }
     }
 
-    fn info(&self) -> Info {
+    /// The info of the current state (as the last reset or step returned it).
+    ///
+    /// # Panics
+    /// Before the first reset.
+    pub fn info(&self) -> Info {
         let e = self.ep.as_ref().expect("an episode");
         Info {
             action_mask: self.action_mask(),

@@ -1,8 +1,9 @@
 //! The reinforcement-learning environment (SPEC §10, thesis §6.4.3), shaped like Gymnasium ≥ 1.0:
 //! an [`Env`] trait (`reset`, `step`, spaces, `render`), the exploration env [`ExploreEnv`] in 2D
 //! and 3D with the `coverage` and `quality` tasks, a vectorised [`VecEnv`] stepped with rayon,
-//! and step policies that run the goal policies of #5 (and `random`) in the same env.
+//! and step policies that run the goal policies of SPEC §9 (and `random`) in the same env.
 
+mod agent;
 mod env;
 mod recovery;
 mod render;
@@ -10,10 +11,11 @@ mod spaces;
 mod step_policy;
 mod vec_env;
 
+pub use agent::{Agent, RobotMap, Turn};
 pub use env::{AnyEnv, Episode, ExploreEnv, GroundView, TaskShared};
 pub use recovery::{Recovering, Recovery, RecoveryConfig};
 pub use spaces::{BoxSpace, Discrete};
-pub use step_policy::{StepPolicy, StepPolicyKind, make_step_policy};
+pub use step_policy::{StepAgent, StepPolicyKind, make_step_policy};
 pub use vec_env::{AutoReset, VecEnv, VecStep, derive_seed};
 
 use crate::config::Validate;

@@ -3,7 +3,7 @@
 //! robot's own discovered ratio has grown by less than `min_gain` over the last `window` steps,
 //! the planner drives it towards a step policy's goals until the ratio has grown by `min_gain`.
 
-use super::{StepPolicy, StepPolicyKind, make_step_policy};
+use super::{StepAgent, StepPolicyKind};
 use crate::error::{Error, Result, check_range};
 use serde::{Deserialize, Serialize};
 
@@ -18,6 +18,11 @@ pub struct Recovery {
     pub min_gain: f64,
     pub policy: StepPolicyKind,
     pub escalate: StepPolicyKind,
+}
+
+impl Recovery {
+    /// The longest `window` a user may set (the shortest is 1).
+    pub const MAX_WINDOW: usize = 1000;
 }
 
 impl Default for Recovery {
@@ -61,7 +66,7 @@ impl Default for RecoveryConfig {
 impl RecoveryConfig {
     /// The rule, checked (`file` and `key` name it in errors).
     pub fn rule(&self, file: &str, key: &str) -> Result<Recovery> {
-        check_range(file, &format!("{key}.window"), self.window, 1, 1000)?;
+        check_range(file, &format!("{key}.window"), self.window, 1, Recovery::MAX_WINDOW)?;
         if !(0.0..=1.0).contains(&self.min_gain) {
             return Err(Error::input(format!(
                 "{file}: `{key}.min_gain` = {}: allowed 0 to 1",
@@ -84,8 +89,8 @@ impl RecoveryConfig {
 /// where the current recovery began (`None`: the network decides).
 pub struct Recovering<const D: usize> {
     rule: Recovery,
-    fallback: Box<dyn StepPolicy<D>>,
-    escalate: Box<dyn StepPolicy<D>>,
+    fallback: StepAgent<D>,
+    escalate: StepAgent<D>,
     since: Option<(f64, usize)>,
 }
 
@@ -94,8 +99,8 @@ impl<const D: usize> Recovering<D> {
     pub fn new(rule: Recovery, seed: u64) -> Self {
         Recovering {
             rule,
-            fallback: make_step_policy::<D>(rule.policy, seed),
-            escalate: make_step_policy::<D>(rule.escalate, seed ^ 0xE5C),
+            fallback: StepAgent::new(rule.policy, seed),
+            escalate: StepAgent::new(rule.escalate, seed ^ 0xE5C),
             since: None,
         }
     }
@@ -103,11 +108,7 @@ impl<const D: usize> Recovering<D> {
     /// The fallback that picks the action of step `t + 1` (`None`: the network), given the
     /// episode's discovered ratio after each step 0..=t (`discovered(k)`). Called once per step,
     /// in order.
-    pub fn active(
-        &mut self,
-        t: usize,
-        discovered: impl Fn(usize) -> f64,
-    ) -> Option<&mut Box<dyn StepPolicy<D>>> {
+    pub fn active(&mut self, t: usize, discovered: impl Fn(usize) -> f64) -> Option<&mut StepAgent<D>> {
         let now = discovered(t);
         let w = self.rule.window;
         match self.since {
@@ -115,8 +116,8 @@ impl<const D: usize> Recovering<D> {
             Some(_) => {}
             None => {
                 if t >= w && now - discovered(t - w) < self.rule.min_gain {
-                    self.fallback.reset();
-                    self.escalate.reset();
+                    self.fallback.forget();
+                    self.escalate.forget();
                     self.since = Some((now, t));
                 }
             }

@@ -1,9 +1,10 @@
-//! Step policies: what chooses one of the 9 actions each step. The goal policies of #5 run
+//! Step policies: what chooses one of the 9 actions each step. The goal policies (SPEC §9) run
 //! through the planner (a goal, a shortest path of free 1 m cells, its moves one by one,
 //! replanned when the next move is no longer allowed), so learned agents and baselines run in
 //! exactly the same env; `random` draws uniformly among the allowed actions.
 
-use super::{ExploreEnv, N_ACTIONS};
+use super::N_ACTIONS;
+use super::agent::{Agent, Turn};
 use crate::error::{Error, Result};
 use crate::explore::Plan;
 use crate::policy::{self, Policy, PolicyKind, path_to_actions};
@@ -11,7 +12,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::collections::VecDeque;
 
-/// A step policy by name: `random` or a goal policy of #5.
+/// A step policy by name: `random` or a goal policy (SPEC §9).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum StepPolicyKind {
     Random,
@@ -50,24 +51,9 @@ impl StepPolicyKind {
     }
 }
 
-/// Chooses the next action from the env's state.
-pub trait StepPolicy<const D: usize>: Send {
-    fn kind(&self) -> StepPolicyKind;
-    /// The next action (always one the env's mask allows).
-    fn act(&mut self, env: &ExploreEnv<D>) -> usize;
-    /// Forget the current plan (a new episode).
-    fn reset(&mut self);
-}
-
 /// The step policy `kind`, its random choices seeded by `seed`.
-pub fn make_step_policy<const D: usize>(kind: StepPolicyKind, seed: u64) -> Box<dyn StepPolicy<D>> {
-    let rng = ChaCha8Rng::seed_from_u64(seed);
-    match kind {
-        StepPolicyKind::Random => Box::new(RandomStep { rng }),
-        StepPolicyKind::Goal(k) => {
-            Box::new(GoalStep { goal: policy::make(k, seed ^ 0x60A1), kind: k, queue: VecDeque::new(), rng })
-        }
-    }
+pub fn make_step_policy<const D: usize>(kind: StepPolicyKind, seed: u64) -> Box<dyn Agent<D>> {
+    Box::new(StepAgent::new(kind, seed))
 }
 
 /// Uniform over the allowed actions.
@@ -76,46 +62,70 @@ fn random_allowed(mask: &[bool; N_ACTIONS], rng: &mut ChaCha8Rng) -> usize {
     allowed[rng.random_range(0..allowed.len())]
 }
 
-struct RandomStep {
+/// A step policy as an [`Agent`]: `random`, or a goal policy and the planner.
+pub struct StepAgent<const D: usize> {
+    kind: StepPolicyKind,
+    goal: Option<GoalStep<D>>,
     rng: ChaCha8Rng,
 }
 
-impl<const D: usize> StepPolicy<D> for RandomStep {
-    fn kind(&self) -> StepPolicyKind {
-        StepPolicyKind::Random
-    }
-    fn act(&mut self, env: &ExploreEnv<D>) -> usize {
-        random_allowed(&env.action_mask(), &mut self.rng)
-    }
-    fn reset(&mut self) {}
-}
-
-/// A goal policy of #5 and the planner.
+/// A goal policy and the moves of its current plan.
 struct GoalStep<const D: usize> {
     goal: Box<dyn Policy<D>>,
-    kind: PolicyKind,
     queue: VecDeque<u8>,
-    rng: ChaCha8Rng,
 }
 
-impl<const D: usize> StepPolicy<D> for GoalStep<D> {
-    fn kind(&self) -> StepPolicyKind {
-        StepPolicyKind::Goal(self.kind)
+impl<const D: usize> StepAgent<D> {
+    /// The step policy `kind`, its random choices seeded by `seed`.
+    pub fn new(kind: StepPolicyKind, seed: u64) -> Self {
+        let goal = match kind {
+            StepPolicyKind::Random => None,
+            StepPolicyKind::Goal(k) => {
+                Some(GoalStep { goal: policy::make(k, seed ^ 0x60A1), queue: VecDeque::new() })
+            }
+        };
+        StepAgent { kind, goal, rng: ChaCha8Rng::seed_from_u64(seed) }
     }
 
-    fn reset(&mut self) {
-        self.queue.clear();
+    pub fn kind(&self) -> StepPolicyKind {
+        self.kind
     }
 
-    fn act(&mut self, env: &ExploreEnv<D>) -> usize {
-        let e = env.ep.as_ref().expect("an episode");
-        if e.collision {
+    /// Drop the current plan (a new episode, or a recovery starting).
+    pub fn forget(&mut self) {
+        if let Some(g) = &mut self.goal {
+            g.queue.clear();
+        }
+    }
+}
+
+impl<const D: usize> Agent<D> for StepAgent<D> {
+    fn name(&self) -> String {
+        self.kind.name().to_string()
+    }
+
+    fn reset(&mut self, _turn: &Turn<'_, D>) -> Result<()> {
+        self.forget();
+        Ok(())
+    }
+
+    fn act(&mut self, turn: &Turn<'_, D>) -> Result<usize> {
+        Ok(match &mut self.goal {
+            None => random_allowed(&turn.info.action_mask, &mut self.rng),
+            Some(g) => g.choose(turn, &mut self.rng),
+        })
+    }
+}
+
+impl<const D: usize> GoalStep<D> {
+    fn choose(&mut self, turn: &Turn<'_, D>, rng: &mut ChaCha8Rng) -> usize {
+        if turn.info.collision {
             // The last move was refused: the robot did not move, the rest of the plan is stale.
             self.queue.clear();
         }
         // The env's mask also leaves out moves it refused earlier from this cell, so a plan
         // through one is dropped here and replanned.
-        let mask = env.action_mask();
+        let mask = turn.info.action_mask;
         if let Some(&a) = self.queue.front()
             && mask[a as usize]
         {
@@ -123,9 +133,10 @@ impl<const D: usize> StepPolicy<D> for GoalStep<D> {
             return a as usize;
         }
         self.queue.clear();
-        let cfg = &env.shared.cfg.policy;
-        if let Some(plan) = Plan::new(&e.sim, &e.view.fine, cfg) {
-            let view = plan.view(&e.sim, cfg, Some(&env.shared.predictor));
+        let (sim, shared) = (turn.map.sim(), turn.map.shared);
+        let cfg = &shared.cfg.policy;
+        if let Some(plan) = Plan::new(sim, &turn.map.ground().fine, cfg) {
+            let view = plan.view(sim, cfg, Some(&shared.predictor));
             if let Some(d) = self.goal.choose(&view)
                 && let Some(path) = plan.costmap.path(plan.robot_cell, d.cell)
             {
@@ -137,7 +148,7 @@ impl<const D: usize> StepPolicy<D> for GoalStep<D> {
             // No goal or no path: a random allowed move.
             _ => {
                 self.queue.clear();
-                random_allowed(&mask, &mut self.rng)
+                random_allowed(&mask, rng)
             }
         }
     }

@@ -106,6 +106,16 @@ impl<E: Env> VecEnv<E> {
         (self.seed, self.episodes.clone(), self.needs_reset.clone())
     }
 
+    /// The index of env `i`'s current episode (0 after `reset`).
+    pub fn episode(&self, i: usize) -> u64 {
+        self.episodes[i]
+    }
+
+    /// The seed `reset` was given.
+    pub fn seed(&self) -> u64 {
+        self.seed
+    }
+
     /// Rebuild a saved state: env `i` restarts episode `episodes[i]` and replays `actions[i]`
     /// (in parallel). Returns each env's latest info.
     pub fn restore(

@@ -2,19 +2,19 @@
 //! 3D and in 2D with random teleport goals and reports maps, statistics and speed; later issues
 //! add policies and learned agents to it.
 
-use crate::config;
-use crate::error::Result;
-use crate::export::{self, SimSummary};
+use sylva_env::config;
+use sylva_env::error::Result;
+use sylva_env::export::{self, SimSummary};
 
-use crate::io::OutDir;
-use crate::robot::{Mode, RobotConfig};
-use crate::sensor::LidarConfig;
-use crate::sim::{Route, Sim, SimConfig};
-use crate::stats::observed_means;
-use crate::world::{World, WorldConfig};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
+use sylva_env::io::OutDir;
+use sylva_env::robot::{Mode, RobotConfig};
+use sylva_env::sensor::LidarConfig;
+use sylva_env::sim::{Route, Sim, SimConfig};
+use sylva_env::stats::observed_means;
+use sylva_env::world::{World, WorldConfig};
 
 pub const DEFAULT_WORLD: &str = "tree-sparse-1";
 
@@ -33,7 +33,7 @@ pub fn run(
     let dir = OutDir::create(out, replace)?;
     let (wc, _) = config::load::<WorldConfig>("worlds", DEFAULT_WORLD)?;
     let world = std::sync::Arc::new(World::build(&wc, None)?);
-    let map = crate::grid::MapConfig::default();
+    let map = sylva_env::grid::MapConfig::default();
     let mk = |lidar: &str| -> Result<SimConfig> {
         Ok(SimConfig {
             lidar: config::load::<LidarConfig>("lidars", lidar)?.0,
@@ -52,7 +52,7 @@ pub fn run(
     let mut sim3 = Sim::<3>::new(&world, mk("os1-16")?)?;
     sim3.run(&route, |k, n| progress("3D", k, n))?;
     let secs3 = t.elapsed().as_secs_f64();
-    std::fs::create_dir_all(dir.path("3d")).map_err(|e| crate::Error::io("demo", e))?;
+    std::fs::create_dir_all(dir.path("3d")).map_err(|e| sylva_env::Error::io("demo", e))?;
     rows.push((export::write_sim(&sim3, &sim3.ground_truth(), DEFAULT_WORLD, &dir.path("3d"))?, secs3));
     drop(sim3);
 
@@ -60,7 +60,7 @@ pub fn run(
     let mut sim2 = Sim::<2>::new(&world, mk("planar-360")?)?;
     sim2.run(&route, |k, n| progress("2D", k, n))?;
     let secs2 = t.elapsed().as_secs_f64();
-    std::fs::create_dir_all(dir.path("2d")).map_err(|e| crate::Error::io("demo", e))?;
+    std::fs::create_dir_all(dir.path("2d")).map_err(|e| sylva_env::Error::io("demo", e))?;
     rows.push((export::write_sim(&sim2, &sim2.ground_truth(), DEFAULT_WORLD, &dir.path("2d"))?, secs2));
 
     // FRONT vs LAT on the single cross (thesis Fig 5.1): the same 13 m, driven in husky mode.
@@ -75,7 +75,7 @@ pub fn run(
     }
 
     let extra_md = extra(&dir.tmp)?;
-    crate::io::write_atomic(&dir.path("demo.md"), |w| {
+    sylva_env::io::write_atomic(&dir.path("demo.md"), |w| {
         writeln!(w, "# sylva demo\n")?;
         writeln!(
             w,

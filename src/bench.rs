@@ -1,15 +1,14 @@
 //! `sylva bench sim`: end-to-end scan throughput (ray casting + noise + map + statistics).
 
-use crate::config;
-use crate::error::Result;
-use crate::grid::{MapConfig, OccupancyMap, ScanPoint};
-use crate::robot::{Pose, RobotConfig};
-use crate::sensor::{Lidar, LidarConfig};
-use crate::sim::{free_space, map_spec, reachable_cells, stats_spec};
-use crate::stats::ViewpointStats;
-use crate::world::{World, WorldConfig};
-use rand::{RngExt, SeedableRng};
-use rand_chacha::ChaCha8Rng;
+use sylva_env::config;
+use sylva_env::error::Result;
+use sylva_env::grid::{MapConfig, OccupancyMap, ScanPoint};
+use sylva_env::robot::{Pose, RobotConfig};
+use sylva_env::sensor::{Lidar, LidarConfig};
+use sylva_env::sim::{map_spec, random_poses, stats_spec};
+use sylva_env::stats::ViewpointStats;
+use sylva_env::world::{World, WorldConfig};
+
 use std::time::Instant;
 
 /// Throughput figures (scans per second) and the setting they were measured in.
@@ -41,26 +40,6 @@ struct Timing {
     map_ms: f64,
     stats_ms: f64,
     map_mb: f64,
-}
-
-/// Random poses in the free space reachable from the world's start (teleport goals), seeded.
-pub fn random_poses(
-    world: &World,
-    map: &MapConfig,
-    robot: &RobotConfig,
-    n: usize,
-    seed: u64,
-) -> Result<Vec<Pose>> {
-    let blocked = free_space(world, map, robot.radius);
-    let spec = blocked.spec;
-    let cells = reachable_cells(&blocked, world.config.start)?;
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    Ok((0..n)
-        .map(|_| {
-            let c = spec.centre(spec.unlinear(cells[rng.random_range(0..cells.len())]));
-            Pose::new(c[0], c[1], rng.random_range(0.0..std::f32::consts::TAU))
-        })
-        .collect())
 }
 
 fn run<const D: usize>(world: &World, lidar: &Lidar, map_cfg: &MapConfig, poses: &[Pose]) -> Timing {
@@ -143,105 +122,6 @@ pub fn bench_sim(world: &str, scans_3d: usize, scans_2d: usize) -> Result<SimBen
     })
 }
 
-/// `sylva bench metrics`: per-cuboid microseconds of each metric, and a whole-map evaluation.
-#[derive(Debug, serde::Serialize)]
-pub struct MetricsBench {
-    pub cov_us: f64,
-    pub acc_us: f64,
-    pub ahd_us: f64,
-    pub kap_us: f64,
-    pub dkl_us: f64,
-    pub wd_occ_us: f64,
-    /// WD_occ one cuboid at a time (no batching over SIMD lanes).
-    pub wd_occ_single_us: f64,
-    pub l1_us: f64,
-    /// Seconds to evaluate every cuboid of a 60 × 60 × 3 m region at 0.1 m (10 800 cuboids).
-    pub map_eval_s: f64,
-    pub cuboids: usize,
-    /// Mean Sinkhorn iterations per WD_occ.
-    pub wd_iterations: f64,
-    pub threads: usize,
-}
-
-/// Time the metrics on `n_cuboids` observed U_occ cuboids of a simulated tree-world map (one
-/// thread per metric call; the map evaluation uses the pool).
-pub fn bench_metrics(n_cuboids: usize) -> Result<MetricsBench> {
-    use crate::quality::{self, CuboidShape, QualityConfig};
-    let (wc, _) = config::load::<WorldConfig>("worlds", "tree-dense-1")?;
-    let w = std::sync::Arc::new(World::build(&wc, None)?);
-    let map_cfg = MapConfig { height: 3.0, ..MapConfig::default() };
-    let lidar = Lidar::new(config::load::<LidarConfig>("lidars", "os1-16")?.0);
-    let spec = map_spec::<3>(&w, &map_cfg);
-    let mut map = OccupancyMap::<3>::new(spec, &map_cfg);
-    for (k, p) in random_poses(&w, &map_cfg, &RobotConfig::default(), 40, 9)?.iter().enumerate() {
-        let s = lidar.scan3(&w.scene, p, p, k as u64, map_cfg.ground_filter_z);
-        map.integrate(s.origin, &s.points);
-    }
-    let rec = map.to_grid();
-    let gtu = w.ground_truth(&spec);
-    let gt = crate::grid::Grid { spec, data: gtu.data.iter().map(|&v| v as f32).collect() };
-    let cfg = QualityConfig::default();
-    let n = map_cfg.cuboid;
-    let t = Instant::now();
-    let all = quality::evaluate(&rec, &gt, n, &cfg, |_| true);
-    let map_eval_s = t.elapsed().as_secs_f64();
-    // Observed occupied cuboids, repeated to n_cuboids.
-    let occ: Vec<[usize; 3]> = all
-        .iter()
-        .filter(|c| c.observed && c.set == quality::Set::Occ)
-        .map(|c| [c.index[0], c.index[1], c.index[2]])
-        .collect();
-    if occ.is_empty() {
-        return Err(crate::Error::input("bench metrics: no observed occupied cuboid"));
-    }
-    let pairs: Vec<(Vec<f32>, Vec<f32>)> = (0..n_cuboids)
-        .map(|i| {
-            let idx = occ[i % occ.len()];
-            (quality::extract(&rec, idx, n), quality::extract(&gt, idx, n))
-        })
-        .collect();
-    let shape = [n; 3];
-    let c = CuboidShape { shape: &shape, res: map_cfg.res as f64 };
-    let time = |f: &dyn Fn(&[f32], &[f32]) -> f64| {
-        let t = Instant::now();
-        let mut sink = 0.0;
-        for (r, g) in &pairs {
-            sink += f(r, g);
-        }
-        std::hint::black_box(sink);
-        1e6 * t.elapsed().as_secs_f64() / pairs.len() as f64
-    };
-    let mut iters = 0usize;
-    for (r, g) in &pairs {
-        let a = quality::wd::occ_histogram(r, cfg.sinkhorn.eps);
-        let b = quality::wd::occ_histogram(g, cfg.sinkhorn.eps);
-        iters += quality::wd::sinkhorn_separable(&a, &b, &shape, &cfg.sinkhorn).1;
-    }
-    Ok(MetricsBench {
-        cov_us: {
-            time(&|r, g| quality::acc(r, g, c, &cfg)); // warm-up
-            time(&|r, g| quality::cov(r, g, c, &cfg))
-        },
-        acc_us: time(&|r, g| quality::acc(r, g, c, &cfg)),
-        ahd_us: time(&|r, g| quality::ahd(r, g, c, &cfg)),
-        kap_us: time(&|r, g| quality::kap(r, g, &cfg)),
-        dkl_us: time(&|r, g| quality::dkl(r, g, &cfg)),
-        wd_occ_us: {
-            let refs: Vec<(&[f32], &[f32])> =
-                pairs.iter().map(|(r, g)| (r.as_slice(), g.as_slice())).collect();
-            let t = Instant::now();
-            std::hint::black_box(quality::wd_occ_many(&refs, c, &cfg));
-            1e6 * t.elapsed().as_secs_f64() / pairs.len() as f64
-        },
-        wd_occ_single_us: time(&|r, g| quality::wd_occ(r, g, c, &cfg)),
-        l1_us: time(&|r, _| quality::l1(r)),
-        map_eval_s,
-        cuboids: pairs.len(),
-        wd_iterations: iters as f64 / pairs.len() as f64,
-        threads: rayon::current_num_threads(),
-    })
-}
-
 /// `sylva bench predictor`: heatmap inference cost per ground cuboid, amortized over a drive.
 #[derive(Debug, serde::Serialize)]
 pub struct PredictorBench {
@@ -254,7 +134,7 @@ pub struct PredictorBench {
 }
 
 pub fn bench_predictor(predictor: &std::path::Path, scans: usize) -> Result<PredictorBench> {
-    use crate::predictor::{Heatmap, Predictor};
+    use sylva_env::predictor::{Heatmap, Predictor};
     let p = Predictor::load(predictor)?;
     let (wc, _) = config::load::<WorldConfig>("worlds", "tree-sparse-1")?;
     let w = std::sync::Arc::new(World::build(&wc, None)?);
@@ -284,7 +164,7 @@ pub fn bench_predictor(predictor: &std::path::Path, scans: usize) -> Result<Pred
         n += heat.update(&p, &stats, &map, map_cfg.display_threshold, lidar.config.max_range);
         secs += t.elapsed().as_secs_f64();
     }
-    let cells: Vec<crate::stats::CellStats> =
+    let cells: Vec<sylva_env::stats::CellStats> =
         (0..stats.spec.len()).map(|i| stats.get(i)).filter(|s| s.n_obs > 0).collect();
     let t = Instant::now();
     let mut sink = 0.0f32;
@@ -319,9 +199,9 @@ pub struct NbvBench {
 }
 
 pub fn bench_nbv(world_name: &str, repeats: usize) -> Result<NbvBench> {
-    use crate::explore::Plan;
-    use crate::policy::{self, PolicyConfig, PolicyKind, Stat};
-    use crate::sim::{Project, Sim, SimConfig};
+    use sylva_env::explore::Plan;
+    use sylva_env::policy::{self, PolicyConfig, PolicyKind, Stat};
+    use sylva_env::sim::{Project, Sim, SimConfig};
     let (wc, _) = config::load::<WorldConfig>("worlds", world_name)?;
     let w = std::sync::Arc::new(World::build(&wc, None)?);
     let map = MapConfig { height: 3.0, ..MapConfig::default() };
@@ -331,7 +211,7 @@ pub fn bench_nbv(world_name: &str, repeats: usize) -> Result<NbvBench> {
         map: map.clone(),
         robot: RobotConfig::default(),
         noise: 0,
-        mode: crate::robot::Mode::Teleport,
+        mode: sylva_env::robot::Mode::Teleport,
         seed: 3,
         keep_scans: false,
     };
@@ -343,7 +223,7 @@ pub fn bench_nbv(world_name: &str, repeats: usize) -> Result<NbvBench> {
         sim.teleport(g);
     }
     sim.teleport([0.0, 0.0]);
-    let predictor = crate::predictor::Predictor::builtin(3);
+    let predictor = sylva_env::predictor::Predictor::builtin(3);
     let proj = sim.project();
     let mut per_policy_ms = std::collections::BTreeMap::new();
     let mut candidates = 0;
@@ -408,9 +288,9 @@ pub struct EnvBench {
 }
 
 pub fn bench_env(task: &str, envs: usize, steps: usize, seed: u64) -> Result<EnvBench> {
-    use crate::task::{AnyEnv, AutoReset, TaskShared, VecEnv};
     use rand::{RngExt, SeedableRng};
-    let (cfg, _) = crate::task::load(task)?;
+    use sylva_env::task::{AnyEnv, AutoReset, TaskShared, VecEnv};
+    let (cfg, _) = sylva_env::task::load(task)?;
     let shared = TaskShared::new(cfg)?;
     let list = (0..envs).map(|_| AnyEnv::new(shared.clone())).collect::<Result<Vec<_>>>()?;
     let mut venv = VecEnv::new(list, AutoReset::NextStep)?;
@@ -431,10 +311,10 @@ pub fn bench_env(task: &str, envs: usize, steps: usize, seed: u64) -> Result<Env
             .iter()
             .map(|e| match e {
                 AnyEnv::D2(x) => {
-                    x.ep.as_ref().map_or((0, 0), |e| (e.sim.trajectory.len(), e.sim.map.rays_culled()))
+                    x.episode().map_or((0, 0), |e| (e.sim().trajectory.len(), e.map().rays_culled()))
                 }
                 AnyEnv::D3(x) => {
-                    x.ep.as_ref().map_or((0, 0), |e| (e.sim.trajectory.len(), e.sim.map.rays_culled()))
+                    x.episode().map_or((0, 0), |e| (e.sim().trajectory.len(), e.map().rays_culled()))
                 }
             })
             .collect()

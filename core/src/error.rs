@@ -1,0 +1,99 @@
+//! Errors. Every variant but `Io` is the user's fault (a bad config, flag, file, array or
+//! checkpoint) and carries a one-line message naming the file or key and what is allowed; `Io`
+//! is the environment's (disk full, permissions on an intermediate file). The binary maps them
+//! to exit codes (2 for bad input, 1 otherwise); the library only reports them.
+
+use std::path::Path;
+
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum Error {
+    /// A number outside its allowed range.
+    #[error("{file}: `{key}` = {value} is out of range (allowed {allowed})")]
+    OutOfRange { file: String, key: String, value: String, allowed: String },
+    /// A config file that does not parse (bad TOML, an unknown key or a wrong type); `line` is
+    /// 1-based where the parser knows it.
+    #[error("{}", match line { Some(l) => format!("{file}:{l}: {message}"), None => format!("{file}: {message}") })]
+    Config { file: String, line: Option<usize>, message: String },
+    /// A file the user named that cannot be read (missing, unreadable, a folder).
+    #[error("{}: {source}", path.display())]
+    UserFile {
+        path: std::path::PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    /// Any other bad input: a one-line message naming the file/key and what is allowed.
+    #[error("{0}")]
+    Input(String),
+    /// A failure of the environment rather than of the input.
+    #[error("{context}: {source}")]
+    Io {
+        context: String,
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+pub type Result<T> = std::result::Result<T, Error>;
+
+impl Error {
+    pub fn input(msg: impl Into<String>) -> Self {
+        Error::Input(msg.into())
+    }
+
+    pub fn io(context: impl Into<String>, source: std::io::Error) -> Self {
+        Error::Io { context: context.into(), source }
+    }
+
+    /// An I/O failure on a file the user named is bad input (missing file, unreadable path).
+    pub fn user_io(path: &Path, source: std::io::Error) -> Self {
+        Error::UserFile { path: path.to_path_buf(), source }
+    }
+
+    /// Whether the user's input caused it (exit code 2 in the binary).
+    pub fn is_input(&self) -> bool {
+        !matches!(self, Error::Io { .. })
+    }
+}
+
+/// Range check used by every config's `validate`: names the file and key, and what is allowed.
+pub fn check_range<T: PartialOrd + std::fmt::Display + Copy>(
+    file: &str,
+    key: &str,
+    value: T,
+    lo: T,
+    hi: T,
+) -> Result<()> {
+    if value >= lo && value <= hi {
+        Ok(())
+    } else {
+        Err(Error::OutOfRange {
+            file: file.to_string(),
+            key: key.to_string(),
+            value: value.to_string(),
+            allowed: format!("{lo} ..= {hi}"),
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn errors_are_one_line_and_typed() {
+        let e = check_range("a.toml", "map.res", 0.0, 0.01, 1.0).unwrap_err();
+        assert_eq!(e.to_string(), "a.toml: `map.res` = 0 is out of range (allowed 0.01 ..= 1)");
+        assert!(matches!(&e, Error::OutOfRange { key, .. } if key == "map.res") && e.is_input());
+        assert!(check_range("a.toml", "n", 3, 1, 3).is_ok());
+        let c =
+            Error::Config { file: "w.toml".into(), line: Some(4), message: "unknown field `sise`".into() };
+        assert_eq!(c.to_string(), "w.toml:4: unknown field `sise`");
+        let missing = std::io::Error::new(std::io::ErrorKind::NotFound, "No such file");
+        let u = Error::user_io(Path::new("x.npy"), missing);
+        assert_eq!(u.to_string(), "x.npy: No such file");
+        assert!(u.is_input());
+        let io = Error::io("writing out/map.npy", std::io::Error::other("disk full"));
+        assert!(!io.is_input());
+    }
+}

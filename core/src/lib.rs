@@ -1,0 +1,13 @@
+//! What every sylva crate shares and nothing else: the error type a library caller matches on
+//! and the validation contract of configs. It sits below the simulator (`sylva-env`) and the
+//! agent (`sylva-agent`), so that neither depends on the other for it.
+
+pub mod error;
+
+pub use error::{Error, Result, check_range};
+
+/// A config that can check its own ranges; `file` names the source in messages. Every config
+/// struct is serde with `deny_unknown_fields` and is validated once, where it is loaded.
+pub trait Validate {
+    fn validate(&self, file: &str) -> Result<()>;
+}

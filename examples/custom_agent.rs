@@ -1,0 +1,95 @@
+//! A user's own agent evaluated against `closest-frontier`, exactly as `sylva eval --task`
+//! measures the built-in policies: the same episodes, Q against the ground truth after every
+//! step, and the same output files (`episodes.csv`, `steps.csv`, `summary.csv`, `curves.png`,
+//! `report.md`).
+//!
+//! The agent moves to the allowed neighbouring cell with the most unknown ground within 3 m of
+//! it (ties broken at random), reading only its own map through `Turn::map`.
+//!
+//! `cargo run --release --example custom_agent [OUT]`; `cargo test` runs it too.
+
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use sylva_env::error::Result;
+use sylva_env::grid::{Cell, NEIGHBOURS8};
+use sylva_env::task::{Agent, StepPolicyKind, Turn};
+use sylva_eval::task::{EvalPolicy, TaskEval};
+
+/// Greedy for unknown ground near the next cell.
+struct UnknownSeeker {
+    rng: ChaCha8Rng,
+}
+
+impl<const D: usize> Agent<D> for UnknownSeeker {
+    fn reset(&mut self, _turn: &Turn<'_, D>) -> Result<()> {
+        Ok(())
+    }
+
+    fn act(&mut self, turn: &Turn<'_, D>) -> Result<usize> {
+        let ground = turn.map.ground();
+        let [nx, ny] = ground.spec.shape.map(|n| n as i64);
+        let unknown_near = |x: i64, y: i64| {
+            let mut n = 0;
+            for (dx, dy) in (-3..=3).flat_map(|dx| (-3..=3).map(move |dy| (dx, dy))) {
+                let (cx, cy) = (x + dx, y + dy);
+                if cx >= 0 && cy >= 0 && cx < nx && cy < ny {
+                    n += (ground.cells[ground.spec.linear([cx as usize, cy as usize])] == Cell::Unknown)
+                        as u32;
+                }
+            }
+            n
+        };
+        let [x, y] = turn.info.cell.map(|v| v as i64);
+        let scored: Vec<(u32, usize)> = (1..9)
+            .filter(|&a| turn.info.action_mask[a])
+            .map(|a| {
+                let (dx, dy) = NEIGHBOURS8[a - 1];
+                (unknown_near(x + dx, y + dy), a)
+            })
+            .collect();
+        let Some(best) = scored.iter().map(|s| s.0).max() else { return Ok(0) };
+        let top: Vec<usize> = scored.iter().filter(|s| s.0 == best).map(|s| s.1).collect();
+        Ok(top[self.rng.random_range(0..top.len())])
+    }
+
+    fn name(&self) -> String {
+        "unknown-seeker".into()
+    }
+}
+
+fn main() -> Result<()> {
+    let out = std::env::args().nth(1).map_or_else(
+        || std::env::temp_dir().join(format!("sylva-custom-agent-{}", std::process::id())),
+        std::path::PathBuf::from,
+    );
+    let (mut task, label) = sylva_env::task::load("quality-2d")?;
+    task.max_steps = 60;
+    let policies = vec![
+        EvalPolicy::custom("unknown-seeker", |seed| UnknownSeeker { rng: ChaCha8Rng::seed_from_u64(seed) })?,
+        EvalPolicy::Step(StepPolicyKind::parse("closest-frontier")?),
+    ];
+    let eval = TaskEval::new(task, &label, vec![1001, 1002], policies);
+    let dir = sylva_eval::task::run(&eval, &out, |_, _| {})?;
+    print!("{}", std::fs::read_to_string(dir.join("summary.csv")).expect("summary.csv"));
+    println!("written to {}", dir.display());
+    Ok(())
+}
+
+#[test]
+fn example_runs() {
+    let out = std::env::temp_dir().join(format!("sylva-example-custom-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let (mut task, label) = sylva_env::task::load("quality-2d").unwrap();
+    task.max_steps = 30;
+    let policies = vec![
+        EvalPolicy::custom("unknown-seeker", |seed| UnknownSeeker { rng: ChaCha8Rng::seed_from_u64(seed) })
+            .unwrap(),
+        EvalPolicy::Step(StepPolicyKind::parse("closest-frontier").unwrap()),
+    ];
+    let dir =
+        sylva_eval::task::run(&TaskEval::new(task, &label, vec![1001], policies), &out, |_, _| {}).unwrap();
+    let summary = std::fs::read_to_string(dir.join("summary.csv")).unwrap();
+    assert!(summary.lines().any(|l| l.starts_with("unknown-seeker,")), "{summary}");
+    assert!(summary.lines().any(|l| l.starts_with("closest-frontier,")), "{summary}");
+    let _ = std::fs::remove_dir_all(&out);
+}

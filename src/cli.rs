@@ -1,0 +1,336 @@
+//! The command line: every subcommand, flag and default (clap derive). Parsing only; the
+//! commands module runs them.
+
+use clap::{Parser, Subcommand};
+use std::path::PathBuf;
+
+#[derive(Parser)]
+#[command(
+    name = "sylva",
+    version,
+    about = "Learning where a robot should go next so that its 3D map is as good as possible"
+)]
+pub(crate) struct Cli {
+    /// Worker threads (default: all cores). Results do not depend on it.
+    #[arg(long, global = true)]
+    pub(crate) threads: Option<usize>,
+    #[command(subcommand)]
+    pub(crate) cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+pub(crate) enum Cmd {
+    /// Drive a robot with a lidar through a world; write the map, ground truth, statistics.
+    Simulate(SimulateArgs),
+    /// Integrate saved scans (`simulate --scans`) into a fresh map.
+    Map(MapArgs),
+    /// The main job on built-in defaults: writes a report folder and prints its path.
+    Demo {
+        #[arg(long, default_value = "sylva-demo")]
+        out: PathBuf,
+        /// Random teleport goals per run.
+        #[arg(long, default_value_t = 40)]
+        goals: usize,
+    },
+    /// Compare exploration policies on the same worlds and seeds (NBV-XP, thesis §6.3).
+    Eval(EvalArgs),
+    /// Train a MuZero agent in the RL env (self-play + learner); logs to TensorBoard and CSV.
+    Train {
+        /// Training config: a file, a preset name (smoke, coverage-2d, quality-2d) or
+        /// `configs/train/<name>.toml`. With --resume, default: the run's config.toml.
+        #[arg(long)]
+        config: Option<String>,
+        /// Run folder (must not exist, or be empty, unless --resume).
+        #[arg(long)]
+        out: PathBuf,
+        /// Continue the run's newest valid checkpoint.
+        #[arg(long)]
+        resume: bool,
+        /// Override the config's seed.
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Override the config's learner_steps.
+        #[arg(long)]
+        steps: Option<u64>,
+    },
+    /// Export a run's checkpoint as an inference-only policy folder (for `muzero:PATH`).
+    Export {
+        /// The run folder (runs/NAME).
+        run: PathBuf,
+        /// Checkpoint step (default: the newest valid one).
+        #[arg(long)]
+        step: Option<u64>,
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Map quality per cuboid (COV, ACC, AHD, KAP, DKL, WD_occ, L1) and Q of a reconstruction
+    /// against its ground truth.
+    Quality(QualityArgs),
+    /// Studies of the thesis, end to end (figures, tables, report).
+    Study {
+        #[command(subcommand)]
+        what: StudyCmd,
+    },
+    /// The map-quality predictor file: train it (runs the viewpoints study) or inspect one.
+    Predictor {
+        #[command(subcommand)]
+        what: PredictorCmd,
+    },
+    /// Measure throughput.
+    Bench {
+        #[command(subcommand)]
+        what: BenchCmd,
+    },
+}
+
+#[derive(clap::Args)]
+pub(crate) struct SimulateArgs {
+    /// World preset (configs/worlds/, e.g. tree-sparse-1, cross-single) or a .toml path.
+    #[arg(long, default_value = "tree-sparse-1")]
+    pub(crate) world: String,
+    /// Re-draw the asset placement with this seed (default: the preset's distribution).
+    #[arg(long)]
+    pub(crate) seed: Option<u64>,
+    /// Localization-noise level (Table 3.2).
+    #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u8).range(0..=2))]
+    pub(crate) noise: u8,
+    #[arg(long, default_value = "teleport", value_parser = ["teleport", "husky"])]
+    pub(crate) mode: String,
+    /// random:N | waypoints:FILE.csv | front:ID | lat:ID
+    #[arg(long, default_value = "random:20")]
+    pub(crate) route: String,
+    /// Also write every scan's points (scans/scan_00000.npy ...) and origins.npy.
+    #[arg(long)]
+    pub(crate) scans: bool,
+    /// 3 (os1-16 lidar, 3D map) or 2 (planar-360 lidar, 2D map of the world sliced at lidar height).
+    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u8).range(2..=3))]
+    pub(crate) dims: u8,
+    /// Lidar preset (configs/lidars/) or .toml path; default os1-16 in 3D, planar-360 in 2D.
+    #[arg(long)]
+    pub(crate) lidar: Option<String>,
+    /// TOML with `[map]` and `[robot]` tables overriding the defaults.
+    #[arg(long)]
+    pub(crate) config: Option<String>,
+    /// Seed of the run's randomness (range and localization noise, random goals).
+    #[arg(long, default_value_t = 0)]
+    pub(crate) run_seed: u64,
+    /// Output folder (must not exist, or be empty).
+    #[arg(long)]
+    pub(crate) out: PathBuf,
+}
+
+#[derive(clap::Args)]
+pub(crate) struct QualityArgs {
+    /// Ground truth .npy (uint8 / bool / float; non-zero = occupied), 2D or 3D.
+    #[arg(long)]
+    pub(crate) gt: PathBuf,
+    /// Reconstruction .npy: float32/float64 probabilities (0.5 = unknown), or uint8 as v/255.
+    #[arg(long)]
+    pub(crate) rec: PathBuf,
+    /// Voxel size, metres.
+    #[arg(long, default_value_t = 0.1)]
+    pub(crate) res: f32,
+    /// Voxels per cuboid side.
+    #[arg(long, default_value_t = 10)]
+    pub(crate) cuboid: usize,
+    /// Occupancy threshold p̂ (U_rec = voxels with p > p̂).
+    #[arg(long, default_value_t = 0.8)]
+    pub(crate) threshold: f32,
+    /// Registration distance d_r, metres.
+    #[arg(long, default_value_t = 0.1)]
+    pub(crate) reg_dist: f64,
+    /// One JSON object per cuboid per line, then a summary line.
+    #[arg(long, conflicts_with = "csv")]
+    pub(crate) json: bool,
+    /// Write the per-cuboid metrics to this CSV file (and print the summary table).
+    #[arg(long)]
+    pub(crate) csv: Option<PathBuf>,
+}
+
+#[derive(clap::Args)]
+pub(crate) struct MapArgs {
+    /// A `scans/` folder written by `simulate --scans`.
+    #[arg(long)]
+    pub(crate) scans: PathBuf,
+    /// Voxel size, metres.
+    #[arg(long, default_value_t = 0.1)]
+    pub(crate) res: f32,
+    /// TOML with a `[map]` table (sensor model, ground filter).
+    #[arg(long)]
+    pub(crate) config: Option<String>,
+    /// Output array M.npy (M.json is written beside it).
+    #[arg(long)]
+    pub(crate) out: PathBuf,
+}
+
+#[derive(Subcommand)]
+pub(crate) enum PredictorCmd {
+    /// Run the viewpoints study and write its distilled predictor to FILE.
+    Train {
+        #[arg(long, default_value = "configs/study-viewpoints.toml")]
+        config: String,
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Print a predictor file's settings, provenance and scores.
+    Inspect { file: PathBuf },
+}
+
+#[derive(Subcommand)]
+pub(crate) enum StudyCmd {
+    /// Chapter 5: WAYPOINTS / RANDOM experiments, the dataset of viewpoint statistics and
+    /// quality, the Mann–Whitney tests of Table 5.3, the predictor study.
+    Viewpoints {
+        #[arg(long, default_value = "configs/study-viewpoints.toml")]
+        config: String,
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Chapter 4: metrics under controlled degradation, precision–recall, sensitivity,
+    /// experimental comparison, timing.
+    Metrics {
+        #[arg(long, default_value = "configs/study-metrics.toml")]
+        config: String,
+        #[arg(long)]
+        out: PathBuf,
+    },
+}
+
+#[derive(clap::Args)]
+pub(crate) struct EvalArgs {
+    /// Experiment config (default: the built-in configs/eval-nbv.toml).
+    #[arg(long)]
+    pub(crate) config: Option<String>,
+    #[arg(long)]
+    pub(crate) out: PathBuf,
+    /// Asset types, comma-separated: rect,cross,helicoid,tree.
+    #[arg(long)]
+    pub(crate) worlds: Option<String>,
+    /// sparse or dense.
+    #[arg(long)]
+    pub(crate) sparsity: Option<String>,
+    /// Spatial distributions (world seeds), comma-separated.
+    #[arg(long)]
+    pub(crate) seeds: Option<String>,
+    /// Localization-noise levels, comma-separated (0, 1, 2).
+    #[arg(long)]
+    pub(crate) noise: Option<String>,
+    #[arg(long)]
+    pub(crate) runs: Option<usize>,
+    /// all, or policy names comma-separated.
+    #[arg(long)]
+    pub(crate) policies: Option<String>,
+    /// teleport or husky.
+    #[arg(long)]
+    pub(crate) mode: Option<String>,
+    /// 2 or 3.
+    #[arg(long)]
+    pub(crate) dims: Option<usize>,
+    /// Stop a run after this many goals.
+    #[arg(long)]
+    pub(crate) max_goals: Option<usize>,
+    /// Run policies in the RL env instead: a task preset (coverage-2d, quality-2d,
+    /// coverage-3d, quality-3d) or a task file. `--seeds` are then episode seeds.
+    #[arg(long)]
+    pub(crate) task: Option<String>,
+    /// With --task: episodes per seed.
+    #[arg(long, default_value_t = 1)]
+    pub(crate) episodes_per_seed: usize,
+    /// With --task: simulations per search of `muzero:PATH` policies (default: the policy's)
+    #[arg(long)]
+    pub(crate) sims: Option<usize>,
+    /// With --task: override the task's max_steps.
+    #[arg(long)]
+    pub(crate) max_steps: Option<usize>,
+    /// With --task: the step policy that drives `muzero+recovery:PATH` policies out of a
+    /// stall (default closest-frontier).
+    #[arg(long)]
+    pub(crate) recovery_policy: Option<String>,
+    /// With --task: the steps without 0.005 of new ground after which a
+    /// `muzero+recovery:PATH` policy's recovery starts (1-1000, default 20).
+    #[arg(long)]
+    pub(crate) recovery_window: Option<usize>,
+    /// With --task: instead of running, merge earlier `eval --task` folders of that task
+    /// (comma-separated) into one evaluation of all their policies.
+    #[arg(long)]
+    pub(crate) merge: Option<String>,
+}
+
+#[derive(Subcommand)]
+pub(crate) enum BenchCmd {
+    /// Heatmap inference per ground cuboid with a predictor file, amortized over a drive.
+    Predictor {
+        #[arg(long)]
+        json: bool,
+        #[arg(long, default_value = "predictors/default-3d.json")]
+        predictor: PathBuf,
+        #[arg(long, default_value_t = 300)]
+        scans: usize,
+    },
+    /// Per-cuboid microseconds of each quality metric, and a whole-map evaluation.
+    Metrics {
+        #[arg(long)]
+        json: bool,
+        #[arg(long, default_value_t = 1000)]
+        cuboids: usize,
+    },
+    /// RL env steps per second: N envs stepped in parallel under random allowed actions.
+    Env {
+        #[arg(long)]
+        json: bool,
+        /// `coverage` or `quality`, or a task preset / file (`quality-2d`, my-task.toml).
+        #[arg(long, default_value = "quality")]
+        task: String,
+        /// `2d` or `3d` (with a task kind).
+        #[arg(long, default_value = "2d")]
+        dim: String,
+        #[arg(long, default_value_t = 64)]
+        envs: usize,
+        /// Env steps to time (over all envs).
+        #[arg(long, default_value_t = 20_000)]
+        steps: usize,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
+    /// MCTS throughput (simulations per second) on a random-weight dense MuZero network.
+    Mcts {
+        #[arg(long)]
+        json: bool,
+        /// Searches run side by side (one network call per simulation step for all of them).
+        #[arg(long, default_value_t = 64)]
+        batch: usize,
+        /// Simulations per search.
+        #[arg(long, default_value_t = 50)]
+        sims: usize,
+        #[arg(long, default_value_t = 9)]
+        actions: usize,
+        /// `mlpN`: representation, dynamics and prediction N units wide.
+        #[arg(long, default_value = "mlp64")]
+        net: String,
+        /// Gumbel MuZero root (sequential halving) instead of pUCT.
+        #[arg(long)]
+        gumbel: bool,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
+    /// Time of one Next-Best-View decision over all candidates within the search range.
+    Nbv {
+        #[arg(long)]
+        json: bool,
+        #[arg(long, default_value = "tree-sparse-1")]
+        world: String,
+        #[arg(long, default_value_t = 5)]
+        repeats: usize,
+    },
+    /// Scans per second, 3D (os1-16) and 2D (planar-360), end to end.
+    Sim {
+        #[arg(long)]
+        json: bool,
+        #[arg(long, default_value = "tree-sparse-1")]
+        world: String,
+        #[arg(long, default_value_t = 300)]
+        scans_3d: usize,
+        #[arg(long, default_value_t = 5000)]
+        scans_2d: usize,
+    },
+}

@@ -1,0 +1,331 @@
+//! What each subcommand does: load and check its inputs, call the crates, report. Every error
+//! is returned to `main`, which prints it on one line and picks the exit code.
+
+mod eval;
+mod sim;
+
+use crate::cli::*;
+use indicatif::{ProgressBar, ProgressStyle};
+use std::path::PathBuf;
+use sylva_env::config;
+use sylva_env::error::{Error, Result};
+
+pub(crate) fn bar(len: usize, what: &str) -> ProgressBar {
+    let pb = ProgressBar::new(len as u64);
+    pb.set_style(
+        ProgressStyle::with_template("{msg:>10} [{bar:30}] {pos}/{len} {elapsed}<{eta}")
+            .unwrap()
+            .progress_chars("=> "),
+    );
+    pb.set_message(what.to_string());
+    pb
+}
+
+pub(crate) fn run(cmd: Cmd) -> Result<()> {
+    match cmd {
+        Cmd::Simulate(a) => sim::simulate(a),
+        Cmd::Map(a) => sim::map(a),
+        Cmd::Quality(a) => sim::quality(a),
+        Cmd::Study { what: StudyCmd::Viewpoints { config: path, out } } => {
+            let cfg: sylva_eval::study_viewpoints::StudyViewpointsConfig = load_config(&path)?;
+            let pb = bar(1, "study");
+            let dest = sylva_eval::study_viewpoints::run(&cfg, &path, &out, on_bar(&pb))?;
+            pb.finish_and_clear();
+            println!("{}", dest.join("report.md").display());
+            Ok(())
+        }
+        Cmd::Predictor { what: PredictorCmd::Inspect { file } } => {
+            let p = sylva_env::predictor::Predictor::load(&file)?;
+            println!(
+                "{} version {}: {}D, cuboid {} × {} m, features {}",
+                p.format,
+                p.version,
+                p.dims,
+                p.cuboid,
+                p.res,
+                p.features.join(", ")
+            );
+            for (set, t) in [("occ (AHD)", &p.occ), ("empty (L1)", &p.empty)] {
+                let bins: Vec<String> = t.edges.iter().map(|e| (e.len() - 1).to_string()).collect();
+                println!(
+                    "  {set:<11} table {} bins ({} cells); R² vs forest {:.3}, R² test {:.3}",
+                    bins.join("×"),
+                    t.values.len(),
+                    t.r2_vs_forest,
+                    t.r2_test
+                );
+            }
+            let v = &p.provenance;
+            println!(
+                "  trained by {} from {} ({} experiments, {} occ / {} empty cuboids; forest R² test {:.3} / {:.3})",
+                v.created_by,
+                v.study_config,
+                v.experiments,
+                v.samples_occ,
+                v.samples_empty,
+                v.forest_r2_test_occ,
+                v.forest_r2_test_empty
+            );
+            Ok(())
+        }
+        Cmd::Predictor { what: PredictorCmd::Train { config: path, out } } => {
+            if out.exists() {
+                return Err(Error::input(format!("--out {}: exists (give a new path)", out.display())));
+            }
+            let cfg: sylva_eval::study_viewpoints::StudyViewpointsConfig = load_config(&path)?;
+            let tmp = std::env::temp_dir().join(format!("sylva-predictor-{}", std::process::id()));
+            let _ = std::fs::remove_dir_all(&tmp);
+            let pb = bar(1, "train");
+            let res = sylva_eval::study_viewpoints::run(&cfg, &path, &tmp, on_bar(&pb));
+            pb.finish_and_clear();
+            let dir = res?;
+            let src = dir.join("predictor.json");
+            let p = sylva_env::predictor::Predictor::load(&src)?;
+            p.save(&out)?;
+            let _ = std::fs::remove_dir_all(&dir);
+            println!("{} (R² test: occ {:.3}, empty {:.3})", out.display(), p.occ.r2_test, p.empty.r2_test);
+            Ok(())
+        }
+        Cmd::Study { what: StudyCmd::Metrics { config: path, out } } => {
+            let cfg: sylva_eval::study_metrics::StudyMetricsConfig = load_config(&path)?;
+            let pb = bar(1, "study");
+            let dest = sylva_eval::study_metrics::run(&cfg, &out, on_bar(&pb))?;
+            pb.finish_and_clear();
+            println!("{}", dest.join("report.md").display());
+            Ok(())
+        }
+        Cmd::Train { config, out, resume, seed, steps } => {
+            use config::Validate;
+            let config = match (config, resume) {
+                (Some(c), _) => c,
+                (None, true) => out.join("config.toml").display().to_string(),
+                (None, false) => return Err(Error::input("--config is required (unless --resume)")),
+            };
+            if resume && !out.join("config.toml").is_file() {
+                return Err(Error::input(format!(
+                    "--resume: {} is not a run folder (no config.toml)",
+                    out.display()
+                )));
+            }
+            let (mut cfg, label) = sylva_train::load_config(&config)?;
+            if let Some(s) = seed {
+                cfg.seed = s;
+            }
+            if let Some(n) = steps {
+                cfg.learner_steps = n;
+            }
+            cfg.validate(&label)?;
+            let pb = ProgressBar::new(cfg.learner_steps);
+            pb.set_style(
+                ProgressStyle::with_template("train [{bar:30}] {pos}/{len} {elapsed}<{eta} {msg}")
+                    .unwrap()
+                    .progress_chars("=> "),
+            );
+            let show = |k: u64, _: u64, row: &sylva_train::Row| {
+                pb.set_position(k);
+                let v = &row.values;
+                pb.set_message(format!("loss {:.3} return {:.2} env {:.0}/s", v[0], v[4], v[9]));
+            };
+            let dir = if resume {
+                sylva_train::resume(
+                    &cfg,
+                    &out,
+                    |n| {
+                        pb.set_position(n);
+                        // Also when stderr is not a terminal (a hidden bar prints nothing).
+                        pb.suspend(|| eprintln!("resumed from step {n}"));
+                    },
+                    |w| pb.suspend(|| eprintln!("{w}")),
+                    show,
+                )?
+            } else {
+                sylva_train::train(&cfg, &out, show)?
+            };
+            pb.finish_and_clear();
+            sylva_eval::training::curves(&dir.metrics())?;
+            println!("{}", dir.metrics().display());
+            Ok(())
+        }
+        Cmd::Export { run, step, out } => {
+            let dir = sylva_train::export::export(&run, step, &out)?;
+            println!("{}", dir.display());
+            Ok(())
+        }
+        Cmd::Eval(a) if a.task.is_some() && a.merge.is_some() => {
+            let (cfg, label) = sylva_env::task::load(a.task.as_deref().unwrap())?;
+            refuse_flags(
+                &[
+                    ("--seeds", a.seeds.is_some()),
+                    ("--policies", a.policies.is_some()),
+                    ("--max-steps", a.max_steps.is_some()),
+                    ("--sims", a.sims.is_some()),
+                    ("--recovery-policy", a.recovery_policy.is_some()),
+                    ("--recovery-window", a.recovery_window.is_some()),
+                ],
+                "--merge (the merged folders' episodes are used as they are)",
+            )?;
+            let dirs: Vec<PathBuf> = a
+                .merge
+                .as_deref()
+                .unwrap()
+                .split(',')
+                .filter(|d| !d.trim().is_empty())
+                .map(|d| PathBuf::from(d.trim()))
+                .collect();
+            let dest = sylva_eval::task::merge(cfg, label, &dirs, &a.out)?;
+            println!("{}", dest.join("report.md").display());
+            Ok(())
+        }
+        Cmd::Eval(a) if a.task.is_some() => {
+            let ev = eval::task_eval(&a)?;
+            let pb = bar(1, "eval");
+            let dest = sylva_eval::task::run(&ev, &a.out, |k, n| {
+                pb.set_length(n as u64);
+                pb.set_position(k as u64);
+            })?;
+            pb.finish_and_clear();
+            println!("{}", dest.join("report.md").display());
+            Ok(())
+        }
+        Cmd::Eval(a) => {
+            let (cfg, label) = eval::eval_config(&a)?;
+            let pb = bar(1, "eval");
+            let dest = sylva_eval::nbv::run(&cfg, &label, &a.out, |k, n| {
+                pb.set_length(n as u64);
+                pb.set_position(k as u64);
+            })?;
+            pb.finish_and_clear();
+            println!("{}", dest.join("report.md").display());
+            Ok(())
+        }
+        Cmd::Demo { out, goals } => {
+            let pb = bar(goals + 1, "demo");
+            let path = crate::demo::run(&out, goals, on_bar(&pb), |dir| {
+                pb.set_message("policies");
+                let progress = |k: usize, n: usize| {
+                    pb.set_length(n as u64);
+                    pb.set_position(k as u64);
+                };
+                let nbv = sylva_eval::nbv::demo_section(&dir.join("nbv"), progress)?;
+                pb.set_message("learned");
+                // The shipped policies: from the working folder, else from the source tree.
+                let mut shipped = PathBuf::from("policies");
+                if !shipped.is_dir() {
+                    shipped = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/policies"));
+                }
+                let learned =
+                    sylva_eval::task::demo_section(&dir.join("tasks"), &shipped, &[101, 102], progress)?;
+                Ok(format!("{nbv}\n{learned}"))
+            })?;
+            pb.finish_and_clear();
+            println!("{}", path.join("demo.md").display());
+            Ok(())
+        }
+        Cmd::Bench { what: BenchCmd::Sim { json, world, scans_3d, scans_2d } } => {
+            print_json(
+                &crate::bench::bench_sim(
+                    &world,
+                    in_range("bench sim", "--scans-3d", scans_3d, 1, 100_000)?,
+                    in_range("bench sim", "--scans-2d", scans_2d, 1, 1_000_000)?,
+                )?,
+                json,
+            );
+            Ok(())
+        }
+        Cmd::Bench { what: BenchCmd::Predictor { json, predictor, scans } } => {
+            print_json(
+                &crate::bench::bench_predictor(
+                    &predictor,
+                    in_range("bench predictor", "--scans", scans, 1, 100_000)?,
+                )?,
+                json,
+            );
+            Ok(())
+        }
+        Cmd::Bench { what: BenchCmd::Nbv { json, world, repeats } } => {
+            print_json(
+                &crate::bench::bench_nbv(&world, in_range("bench nbv", "--repeats", repeats, 1, 1000)?)?,
+                json,
+            );
+            Ok(())
+        }
+        Cmd::Bench { what: BenchCmd::Env { json, task, dim, envs, steps, seed } } => {
+            let name = task_name(&task, &dim)?;
+            print_json(
+                &crate::bench::bench_env(
+                    &name,
+                    in_range("bench env", "--envs", envs, 1, 256)?,
+                    in_range("bench env", "--steps", steps, 1, 100_000_000)?,
+                    seed,
+                )?,
+                json,
+            );
+            Ok(())
+        }
+        Cmd::Bench { what: BenchCmd::Mcts { json, batch, sims, actions, net, gumbel, seed } } => {
+            print_json(&sylva_agent::bench::bench_mcts(batch, sims, actions, &net, gumbel, seed)?, json);
+            Ok(())
+        }
+        Cmd::Bench { what: BenchCmd::Metrics { json, cuboids } } => {
+            print_json(
+                &sylva_env::quality::bench_metrics(in_range(
+                    "bench metrics",
+                    "--cuboids",
+                    cuboids,
+                    1,
+                    100_000,
+                )?)?,
+                json,
+            );
+            Ok(())
+        }
+    }
+}
+
+/// Read and validate a TOML config file named on the command line.
+fn load_config<T: serde::de::DeserializeOwned + config::Validate>(path: &str) -> Result<T> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::user_io(std::path::Path::new(path), e))?;
+    config::parse(&text, path)
+}
+
+/// The eval config with the command line's overrides applied, validated again.
+/// `sylva eval --task`: the task, its overrides, seeds and step policies.
+/// A one-line error naming the first of `flags` that is set, which does not apply `with`.
+fn refuse_flags(flags: &[(&str, bool)], with: &str) -> Result<()> {
+    match flags.iter().find(|(_, set)| *set) {
+        Some((flag, _)) => Err(Error::input(format!("{flag} does not apply with {with}"))),
+        None => Ok(()),
+    }
+}
+
+/// A progress callback `(stage, done, total)` drawing on `pb`.
+fn on_bar(pb: &ProgressBar) -> impl FnMut(&str, usize, usize) + Send + '_ {
+    move |stage, k, n| {
+        pb.set_message(stage.to_string());
+        pb.set_length(n as u64);
+        pb.set_position(k as u64);
+    }
+}
+
+/// One line with `--json`, pretty otherwise.
+fn print_json<T: serde::Serialize>(v: &T, one_line: bool) {
+    let text = if one_line { serde_json::to_string(v) } else { serde_json::to_string_pretty(v) };
+    println!("{}", text.expect("serializable"));
+}
+
+/// A task preset from `--task KIND --dim 2d|3d`, or `--task` a preset name / file as is.
+fn task_name(task: &str, dim: &str) -> sylva_env::Result<String> {
+    if task == "coverage" || task == "quality" {
+        match dim {
+            "2d" | "3d" => Ok(format!("{task}-{dim}")),
+            _ => Err(sylva_env::Error::input(format!("--dim {dim}: allowed 2d, 3d"))),
+        }
+    } else {
+        Ok(task.to_string())
+    }
+}
+
+/// A count flag checked against its stated range (one-line error, exit 2, outside it).
+fn in_range(cmd: &str, flag: &str, v: usize, lo: usize, hi: usize) -> Result<usize> {
+    sylva_env::error::check_range(&format!("sylva {cmd}"), flag, v, lo, hi).map(|_| v)
+}
