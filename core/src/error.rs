@@ -5,20 +5,39 @@
 
 use std::path::Path;
 
+/// What went wrong, typed so that a caller can match on it; `Display` is the one-line message.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum Error {
     /// A number outside its allowed range.
     #[error("{file}: `{key}` = {value} is out of range (allowed {allowed})")]
-    OutOfRange { file: String, key: String, value: String, allowed: String },
+    OutOfRange {
+        /// The file, flag group or command the value came from.
+        file: String,
+        /// The key or flag.
+        key: String,
+        /// The value given.
+        value: String,
+        /// The allowed range, e.g. `1 ..= 256`.
+        allowed: String,
+    },
     /// A config file that does not parse (bad TOML, an unknown key or a wrong type); `line` is
     /// 1-based where the parser knows it.
     #[error("{}", match line { Some(l) => format!("{file}:{l}: {message}"), None => format!("{file}: {message}") })]
-    Config { file: String, line: Option<usize>, message: String },
+    Config {
+        /// The file (or preset) that was parsed.
+        file: String,
+        /// Where in it, when known.
+        line: Option<usize>,
+        /// The parser's message, on one line.
+        message: String,
+    },
     /// A file the user named that cannot be read (missing, unreadable, a folder).
     #[error("{}: {source}", path.display())]
     UserFile {
+        /// The file as the user named it.
         path: std::path::PathBuf,
+        /// Why it cannot be read.
         #[source]
         source: std::io::Error,
     },
@@ -28,19 +47,24 @@ pub enum Error {
     /// A failure of the environment rather than of the input.
     #[error("{context}: {source}")]
     Io {
+        /// What was being done (e.g. `writing out/map.npy`).
         context: String,
+        /// The system's error.
         #[source]
         source: std::io::Error,
     },
 }
 
+/// sylva's result type.
 pub type Result<T> = std::result::Result<T, Error>;
 
 impl Error {
+    /// Bad input with a one-line message.
     pub fn input(msg: impl Into<String>) -> Self {
         Error::Input(msg.into())
     }
 
+    /// A failure of the environment while doing `context`.
     pub fn io(context: impl Into<String>, source: std::io::Error) -> Self {
         Error::Io { context: context.into(), source }
     }

@@ -2,6 +2,8 @@
 //! and the validation contract of configs. It sits below the simulator (`sylva-env`) and the
 //! agent (`sylva-agent`), so that neither depends on the other for it.
 
+#![warn(missing_docs)]
+
 pub mod error;
 
 pub use error::{Error, Result, check_range};
@@ -9,5 +11,6 @@ pub use error::{Error, Result, check_range};
 /// A config that can check its own ranges; `file` names the source in messages. Every config
 /// struct is serde with `deny_unknown_fields` and is validated once, where it is loaded.
 pub trait Validate {
+    /// Check every value's range; errors name `file` and the key.
     fn validate(&self, file: &str) -> Result<()>;
 }
