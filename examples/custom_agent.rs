@@ -57,19 +57,24 @@ impl<const D: usize> Agent<D> for UnknownSeeker {
     }
 }
 
+/// The agent beside closest-frontier, on one episode of each of `seeds`, `max_steps` steps at
+/// most; returns the output folder.
+fn evaluate(out: &std::path::Path, seeds: Vec<u64>, max_steps: usize) -> Result<std::path::PathBuf> {
+    let (mut task, label) = sylva_env::task::load("quality-2d")?;
+    task.max_steps = max_steps;
+    let policies = vec![
+        EvalPolicy::custom("unknown-seeker", |seed| UnknownSeeker { rng: ChaCha8Rng::seed_from_u64(seed) })?,
+        EvalPolicy::Step(StepPolicyKind::parse("closest-frontier")?),
+    ];
+    sylva_eval::task::run(&TaskEval::new(task, &label, seeds, policies), out, |_, _| {})
+}
+
 fn main() -> Result<()> {
     let out = std::env::args().nth(1).map_or_else(
         || std::env::temp_dir().join(format!("sylva-custom-agent-{}", std::process::id())),
         std::path::PathBuf::from,
     );
-    let (mut task, label) = sylva_env::task::load("quality-2d")?;
-    task.max_steps = 60;
-    let policies = vec![
-        EvalPolicy::custom("unknown-seeker", |seed| UnknownSeeker { rng: ChaCha8Rng::seed_from_u64(seed) })?,
-        EvalPolicy::Step(StepPolicyKind::parse("closest-frontier")?),
-    ];
-    let eval = TaskEval::new(task, &label, vec![1001, 1002], policies);
-    let dir = sylva_eval::task::run(&eval, &out, |_, _| {})?;
+    let dir = evaluate(&out, vec![1001, 1002], 60)?;
     print!("{}", std::fs::read_to_string(dir.join("summary.csv")).expect("summary.csv"));
     println!("written to {}", dir.display());
     Ok(())
@@ -79,15 +84,7 @@ fn main() -> Result<()> {
 fn example_runs() {
     let out = std::env::temp_dir().join(format!("sylva-example-custom-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
-    let (mut task, label) = sylva_env::task::load("quality-2d").unwrap();
-    task.max_steps = 30;
-    let policies = vec![
-        EvalPolicy::custom("unknown-seeker", |seed| UnknownSeeker { rng: ChaCha8Rng::seed_from_u64(seed) })
-            .unwrap(),
-        EvalPolicy::Step(StepPolicyKind::parse("closest-frontier").unwrap()),
-    ];
-    let dir =
-        sylva_eval::task::run(&TaskEval::new(task, &label, vec![1001], policies), &out, |_, _| {}).unwrap();
+    let dir = evaluate(&out, vec![1001], 30).unwrap();
     let summary = std::fs::read_to_string(dir.join("summary.csv")).unwrap();
     assert!(summary.lines().any(|l| l.starts_with("unknown-seeker,")), "{summary}");
     assert!(summary.lines().any(|l| l.starts_with("closest-frontier,")), "{summary}");

@@ -368,14 +368,11 @@ impl SelfPlay {
         let mut discovered = vec![start_discovered];
         for &a in actions {
             let env = &self.venv.envs[i];
-            let obs = &self.venv.obs[i * self.frame_len..(i + 1) * self.frame_len];
+            let obs = self.venv.obs_of(i);
             let again = if demo {
                 Some(self.demos[i].act(env, obs)?)
             } else {
-                match self.rescues[i].as_mut() {
-                    Some(r) => r.act(env, obs, &discovered)?,
-                    None => None,
-                }
+                self.rescues[i].as_mut().map(|r| r.act(env, obs, &discovered)).transpose()?.flatten()
             };
             if let Some(again) = again.filter(|&b| b != a as usize) {
                 return Err(Error::input(format!(
@@ -436,16 +433,13 @@ impl SelfPlay {
         if !self.demos.is_empty() {
             // The demonstrators choose in parallel (an NBV decision takes tens of ms in 3D).
             use rayon::prelude::*;
-            let (envs, in_demo, resetting) = (&self.venv.envs, &self.in_demo, &self.resetting);
-            let (all_obs, len) = (&self.venv.obs, self.frame_len);
+            let (venv, in_demo, resetting) = (&self.venv, &self.in_demo, &self.resetting);
             let acts: Vec<Option<usize>> = self
                 .demos
                 .par_iter_mut()
                 .enumerate()
                 .map(|(i, d)| {
-                    (in_demo[i] && !resetting[i])
-                        .then(|| d.act(&envs[i], &all_obs[i * len..(i + 1) * len]))
-                        .transpose()
+                    (in_demo[i] && !resetting[i]).then(|| d.act(&venv.envs[i], venv.obs_of(i))).transpose()
                 })
                 .collect::<Result<_>>()?;
             for (i, a) in acts.into_iter().enumerate() {
@@ -462,12 +456,12 @@ impl SelfPlay {
             if self.resetting[i] {
                 continue;
             }
-            let (envs, discovered) = (&self.venv.envs, &self.discovered);
-            let obs = &self.venv.obs[i * self.frame_len..(i + 1) * self.frame_len];
-            let a = match self.rescues[i].as_mut() {
-                Some(r) => r.act(&envs[i], obs, &discovered[i])?,
-                None => None,
-            };
+            let (venv, discovered) = (&self.venv, &self.discovered);
+            let a = self.rescues[i]
+                .as_mut()
+                .map(|r| r.act(&venv.envs[i], venv.obs_of(i), &discovered[i]))
+                .transpose()?
+                .flatten();
             if let Some(a) = a {
                 res.action[i] = a;
                 let p = &mut res.policy[i * a_n..(i + 1) * a_n];
