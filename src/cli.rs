@@ -3,6 +3,8 @@
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
+use sylva_env::grid::MapConfig;
+use sylva_env::quality::QualityConfig;
 
 #[derive(Parser)]
 #[command(
@@ -17,6 +19,10 @@ pub(crate) struct Cli {
     #[command(subcommand)]
     pub(crate) cmd: Cmd,
 }
+
+/// The kinds of config `sylva config` prints.
+pub(crate) const CONFIG_KINDS: [&str; 7] =
+    ["world", "lidar", "task", "train", "eval-nbv", "study-metrics", "study-viewpoints"];
 
 #[derive(Subcommand)]
 pub(crate) enum Cmd {
@@ -76,6 +82,14 @@ pub(crate) enum Cmd {
         #[command(subcommand)]
         what: PredictorCmd,
     },
+    /// Print a config with every key, defaults filled in (a preset or a .toml file), or list
+    /// a kind's presets.
+    Config {
+        #[arg(value_parser = CONFIG_KINDS)]
+        kind: String,
+        /// A preset name or a .toml path; without it, the kind's presets are listed.
+        name: Option<String>,
+    },
     /// Measure throughput.
     Bench {
         #[command(subcommand)]
@@ -128,16 +142,16 @@ pub(crate) struct QualityArgs {
     #[arg(long)]
     pub(crate) rec: PathBuf,
     /// Voxel size, metres.
-    #[arg(long, default_value_t = 0.1)]
+    #[arg(long, default_value_t = MapConfig::default().res)]
     pub(crate) res: f32,
     /// Voxels per cuboid side.
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = MapConfig::default().cuboid)]
     pub(crate) cuboid: usize,
     /// Occupancy threshold p̂ (U_rec = voxels with p > p̂).
-    #[arg(long, default_value_t = 0.8)]
+    #[arg(long, default_value_t = QualityConfig::default().threshold)]
     pub(crate) threshold: f32,
     /// Registration distance d_r, metres.
-    #[arg(long, default_value_t = 0.1)]
+    #[arg(long, default_value_t = QualityConfig::default().reg_dist)]
     pub(crate) reg_dist: f64,
     /// One JSON object per cuboid per line, then a summary line.
     #[arg(long, conflicts_with = "csv")]
@@ -153,7 +167,7 @@ pub(crate) struct MapArgs {
     #[arg(long)]
     pub(crate) scans: PathBuf,
     /// Voxel size, metres.
-    #[arg(long, default_value_t = 0.1)]
+    #[arg(long, default_value_t = MapConfig::default().res)]
     pub(crate) res: f32,
     /// TOML with a `[map]` table (sensor model, ground filter).
     #[arg(long)]

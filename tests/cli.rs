@@ -1006,3 +1006,27 @@ fn export_and_evaluate_a_trained_policy() {
         let _ = std::fs::remove_dir_all(d);
     }
 }
+
+#[test]
+fn config_prints_every_key_and_lists_presets() {
+    let o = sylva(&["config", "task", "quality-3d"]);
+    assert!(o.status.success());
+    let text = String::from_utf8(o.stdout).unwrap();
+    // Keys the preset leaves to their defaults are printed with the default's value.
+    for line in ["max_steps = 200", "stay_penalty = 0.1", "collision_penalty = 1.0", "control = \"teleport\""] {
+        assert!(text.lines().any(|l| l == line), "`{line}` not in:\n{text}");
+    }
+    // The printout is itself a task file that loads (from any directory).
+    let dir = tmp("config");
+    std::fs::create_dir_all(&dir).unwrap();
+    let f = dir.join("full.toml");
+    std::fs::write(&f, &text).unwrap();
+    let again = sylva(&["config", "task", f.to_str().unwrap()]);
+    assert!(again.status.success());
+    let tail = |s: &str| s.lines().skip(1).collect::<Vec<_>>().join("\n");
+    assert_eq!(tail(&String::from_utf8(again.stdout).unwrap()), tail(&text));
+    let list = String::from_utf8(sylva(&["config", "study-viewpoints"]).stdout).unwrap();
+    assert_eq!(list.lines().collect::<Vec<_>>(), ["study-viewpoints", "study-viewpoints-2d", "study-viewpoints-quick"]);
+    assert_bad(&["config", "world", "nowhere"], "unknown world preset `nowhere`", None);
+    assert_bad(&["config", "mesh", "x"], "invalid value 'mesh'", None);
+}

@@ -10,16 +10,28 @@ include!(concat!(env!("OUT_DIR"), "/presets.rs"));
 
 pub use sylva_core::Validate;
 
-/// Names of the presets of one kind (`worlds`, `lidars`, ...), sorted.
+/// Names of the presets of one kind (`worlds`, `lidars`, ...; `""` for the files directly in
+/// configs/, such as `study-metrics`), sorted.
 pub fn preset_names(kind: &str) -> Vec<&'static str> {
     let prefix = format!("{kind}/");
-    PRESETS.iter().filter_map(|(k, _)| k.strip_prefix(prefix.as_str())).collect()
+    PRESETS
+        .iter()
+        .filter_map(|(k, _)| if kind.is_empty() { (!k.contains('/')).then_some(*k) } else { k.strip_prefix(prefix.as_str()) })
+        .collect()
 }
 
 /// The TOML text of a preset, if it exists.
 pub fn preset_text(kind: &str, name: &str) -> Option<&'static str> {
-    let key = format!("{kind}/{name}");
+    let key = if kind.is_empty() { name.to_string() } else { format!("{kind}/{name}") };
     PRESETS.iter().find(|(k, _)| *k == key).map(|(_, v)| *v)
+}
+
+/// The preset a path names as `configs/<kind>/<name>.toml` (the source tree's own path).
+fn preset_at(kind: &str, path: &str) -> Option<&'static str> {
+    let key = path.replace('\\', "/");
+    let key = key.strip_prefix("configs/")?.strip_suffix(".toml")?;
+    let name = if kind.is_empty() { key } else { key.strip_prefix(kind)?.strip_prefix('/')? };
+    preset_text(kind, name)
 }
 
 /// Whether a `--world`-style argument names a file rather than a preset.
@@ -28,19 +40,27 @@ pub fn is_path(arg: &str) -> bool {
 }
 
 /// Load a config of `kind` from a preset name or a TOML file path, parse and validate it.
-/// Returns the config and the label used in messages (the path or `preset <name>`).
+/// A preset's own path (`configs/<kind>/<name>.toml`) works from any directory: when no such
+/// file exists there, the embedded preset is read. Returns the config and the label used in
+/// messages (the path or `configs/<kind>/<name>.toml`).
 pub fn load<T: DeserializeOwned + Validate>(kind: &str, arg: &str) -> Result<(T, String)> {
     let (text, label) = if is_path(arg) {
-        let text = std::fs::read_to_string(arg).map_err(|e| Error::user_io(Path::new(arg), e))?;
-        (text, arg.to_string())
+        match preset_at(kind, arg) {
+            Some(t) if !Path::new(arg).exists() => (t.to_string(), arg.to_string()),
+            _ => {
+                let text = std::fs::read_to_string(arg).map_err(|e| Error::user_io(Path::new(arg), e))?;
+                (text, arg.to_string())
+            }
+        }
     } else {
         match preset_text(kind, arg) {
+            Some(t) if kind.is_empty() => (t.to_string(), format!("configs/{arg}.toml")),
             Some(t) => (t.to_string(), format!("configs/{kind}/{arg}.toml")),
             None => {
                 let names = preset_names(kind);
+                let what = if kind.is_empty() { "config".to_string() } else { kind.trim_end_matches('s').to_string() };
                 return Err(Error::input(format!(
-                    "unknown {} preset `{arg}` (allowed: {}, or a path to a .toml file)",
-                    kind.trim_end_matches('s'),
+                    "unknown {what} preset `{arg}` (allowed: {}, or a path to a .toml file)",
                     summarize(&names)
                 )));
             }

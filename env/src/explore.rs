@@ -5,11 +5,12 @@
 //! the ground plane is known or `max_goals` goals.
 
 use crate::error::{Error, Result, check_range};
-use crate::grid::{Cell, Grid, GridSpec, TernaryGrid};
+use crate::grid::{Cell, Grid, TernaryGrid};
 use crate::policy::{Costmap, Policy, PolicyConfig, View};
 use crate::predictor::Predictor;
 use crate::quality::{QTracker, QualityConfig};
 use crate::robot::{Mode, planner};
+use crate::roi::Roi;
 use crate::sim::{Project, Sim, SimConfig};
 use crate::world::World;
 use serde::{Deserialize, Serialize};
@@ -62,16 +63,6 @@ pub struct StepRow {
     pub candidates: usize,
 }
 
-/// Ground-plane spec of a statistics grid (its first two axes).
-pub fn ground_of<const D: usize>(g: &GridSpec<D>) -> GridSpec<2> {
-    GridSpec::new([g.origin[0], g.origin[1]], g.res, [g.shape[0], g.shape[1]])
-}
-
-/// The region of interest's cuboids: all but the outer ring (the walls), SPEC §1.
-pub fn roi_cuboid<const D: usize>(counts: [usize; D]) -> impl Fn(&[usize; D]) -> bool {
-    move |c| c[0] >= 1 && c[1] >= 1 && c[0] + 1 < counts[0] && c[1] + 1 < counts[1]
-}
-
 /// Run `policy` in `world` from its start until the stopping rule; `gt` is the ground truth on
 /// the simulation's map grid (share it between runs of one world).
 #[allow(clippy::too_many_arguments)]
@@ -94,15 +85,14 @@ where
     }
     let n = sim.cfg.map.cuboid;
     sim.map.track_above(n, policy_cfg.occupied_threshold);
-    let counts = sim.stats.spec.shape;
+    let roi = Roi::new(&sim.stats.spec);
     let mut tracker = QTracker::<D>::new(
-        counts,
+        sim.stats.spec.shape,
         n,
         crate::grid::decimal_f64(sim.cfg.map.res),
         quality_cfg.clone(),
-        roi_cuboid(counts),
+        roi.filter(),
     );
-    let roi = crate::export::roi(world.half());
 
     sim.scan();
     let mut rows = Vec::new();
@@ -120,7 +110,7 @@ where
             let s = tracker.update(&sim.map, &sim.stats, gt);
             StepRow {
                 step,
-                discovered: proj.discovered_ratio(roi),
+                discovered: proj.discovered_ratio(roi.ground_box()),
                 q: s.q,
                 q_ahd: s.q_ahd,
                 q_all: s.q_all,
@@ -181,7 +171,7 @@ impl Plan {
     /// is outside the grid.
     pub fn new<const D: usize>(sim: &Sim<D>, proj: &TernaryGrid, cfg: &PolicyConfig) -> Option<Plan> {
         let blocked = proj.inflate(sim.cfg.robot.radius);
-        let costmap = Costmap::from_projection(proj, &blocked, ground_of(&sim.stats.spec), cfg.min_known);
+        let costmap = Costmap::from_projection(proj, &blocked, sim.stats.spec.ground(), cfg.min_known);
         let robot_cell = costmap.cell_at([sim.pose.x, sim.pose.y])?;
         let dist = costmap.bfs(robot_cell);
         Some(Plan { blocked, costmap, robot_cell, dist })

@@ -174,7 +174,7 @@ where
         write_npy(&dir.join("origins.npy"), &[sim.scans.len(), 3], &origins)?;
     }
 
-    let roi = roi(sim.world.half());
+    let roi = crate::roi::Roi::new(&sim.stats.spec).ground_box();
     let path_m = traj.windows(2).map(|w| crate::robot::husky::dist(w[0], w[1])).sum();
     let summary = SimSummary {
         world: world_name.to_string(),
@@ -192,9 +192,4 @@ where
     };
     write_json(&dir.join("summary.json"), &serde_json::to_value(&summary).unwrap())?;
     Ok(summary)
-}
-
-/// The region of interest's ground box: the interior, one cuboid (1 m) from the walls (SPEC §1).
-pub fn roi(half: f32) -> ([f32; 2], [f32; 2]) {
-    ([-half + 1.0, -half + 1.0], [half - 1.0, half - 1.0])
 }

@@ -17,6 +17,7 @@ pub mod policy;
 pub mod predictor;
 pub mod quality;
 pub mod robot;
+pub mod roi;
 pub mod scans;
 pub mod sensor;
 pub mod sim;

@@ -3,7 +3,8 @@
 //! policy, reproducible runs, and the incremental Q against a fresh evaluation.
 
 use sylva_env::config;
-use sylva_env::explore::{ExploreConfig, Plan, explore, roi_cuboid};
+use sylva_env::explore::{ExploreConfig, Plan, explore};
+use sylva_env::roi::Roi;
 use sylva_env::grid::{Cell, GridSpec, MapConfig, OccupancyMap};
 use sylva_env::policy::{
     self, Aggregate, Costmap, PolicyConfig, PolicyKind, Stat, View, nbv, path_to_actions,
@@ -199,12 +200,12 @@ fn a_seeded_run_is_reproducible_for_any_thread_count_and_q_is_incremental() {
     // The incremental Q (only cuboids the scans touched recomputed) equals a fresh tracker's.
     sim.scan();
     let counts = sim.stats.spec.shape;
-    let mut inc = QTracker::<3>::new(counts, 10, 0.1, qc.clone(), roi_cuboid(counts));
+    let mut inc = QTracker::<3>::new(counts, 10, 0.1, qc.clone(), Roi::of_counts(counts).filter());
     inc.update(&sim.map, &sim.stats, &gt);
     for g in [[3.0, 1.0], [6.0, -2.0], [-4.0, 5.0]] {
         sim.teleport(g);
         let s = inc.update(&sim.map, &sim.stats, &gt);
-        let fresh = QTracker::<3>::new(counts, 10, 0.1, qc.clone(), roi_cuboid(counts))
+        let fresh = QTracker::<3>::new(counts, 10, 0.1, qc.clone(), Roi::of_counts(counts).filter())
             .update(&sim.map, &sim.stats, &gt);
         assert_eq!(s, fresh);
         assert!(s.observed > 100 && s.q > 0.0);

@@ -33,7 +33,7 @@ where
     let blocked = proj.inflate(env.cfg().robot.radius);
     let cm = Costmap::from_projection(&proj, &blocked, e.view().spec, env.cfg().policy.min_known);
     assert_eq!(cm.cells, e.view().cells, "1 m view differs from the costmap");
-    let roi = sylva_env::export::roi(e.sim().world.half());
+    let roi = sylva_env::roi::Roi::new(&e.sim().stats.spec).ground_box();
     assert!((proj.discovered_ratio(roi) - e.view().discovered()).abs() < 1e-12);
 }
 

@@ -8,7 +8,7 @@ use crate::stats::{pearson, quantile};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use std::io::Write;
 use std::path::Path;
 use sylva_env::config::{self, Validate};
@@ -17,6 +17,7 @@ use sylva_env::grid::{Grid, MapConfig};
 use sylva_env::io::{OutDir, write_atomic};
 use sylva_env::quality::{self, CuboidShape, QualityConfig, Set, degrade::Degradation, degrade::Model};
 use sylva_env::robot::{Mode, RobotConfig};
+use sylva_env::roi::Roi;
 use sylva_env::sensor::LidarConfig;
 use sylva_env::sim::{Route, Sim, SimConfig};
 use sylva_env::world::{World, WorldConfig};
@@ -25,7 +26,7 @@ use sylva_env::world::{World, WorldConfig};
 pub const METRICS: [(&str, bool); 6] =
     [("cov", true), ("acc", true), ("ahd", false), ("kap", true), ("dkl", false), ("wd_occ", false)];
 
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct StudyMetricsConfig {
     #[serde(default)]
@@ -36,7 +37,7 @@ pub struct StudyMetricsConfig {
     pub timing: TimingConfig,
 }
 
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct DegradationConfig {
     /// World presets to sample U_occ cuboids from (one world type each).
@@ -61,7 +62,7 @@ pub struct DegradationConfig {
     pub cuboid: usize,
 }
 
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct ExperimentalConfig {
     /// World presets for the RANDOM reconstructions (`simulate --route random:goals`).
@@ -72,7 +73,7 @@ pub struct ExperimentalConfig {
     pub seed: u64,
 }
 
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct TimingConfig {
     pub cuboids: usize,
@@ -94,10 +95,10 @@ fn d_thresholds() -> usize {
     10
 }
 fn d_res() -> f32 {
-    0.1
+    MapConfig::default().res
 }
 fn d_cuboid() -> usize {
-    10
+    MapConfig::default().cuboid
 }
 
 impl Validate for StudyMetricsConfig {
@@ -160,10 +161,11 @@ fn sample_cuboids(world: &World, d: &DegradationConfig, k: usize, rng: &mut ChaC
     let gt = world.ground_truth(&spec);
     let gtf = Grid { spec, data: gt.data.iter().map(|&v| v as f32).collect() };
     let counts = spec.shape.map(|s| s / n);
+    let roi = Roi::of_counts(counts);
     let mut candidates = Vec::new();
-    for i in 1..counts[0].saturating_sub(1) {
-        for j in 1..counts[1].saturating_sub(1) {
-            for kz in 0..counts[2] {
+    for i in 0..counts[0] {
+        for j in 0..counts[1] {
+            for kz in (0..counts[2]).filter(|&kz| roi.contains(&[i, j, kz])) {
                 let c = quality::extract(&gtf, [i, j, kz], n);
                 if c.iter().filter(|&&v| v > 0.5).count() >= d.min_gt_voxels {
                     candidates.push(c);
@@ -422,8 +424,7 @@ pub fn run(
         let gt = w.ground_truth(&sim.map.spec);
         let gtf = Grid { spec: gt.spec, data: gt.data.iter().map(|&v| v as f32).collect() };
         let counts = rec.spec.shape.map(|s| s / n);
-        let roi = |c: &[usize; 3]| c[0] >= 1 && c[1] >= 1 && c[0] + 1 < counts[0] && c[1] + 1 < counts[1];
-        let cubs = quality::evaluate(&rec, &gtf, n, q, roi);
+        let cubs = quality::evaluate(&rec, &gtf, n, q, Roi::of_counts(counts).filter());
         for cq in cubs.iter().filter(|c| c.observed && c.set == Set::Occ) {
             let idx = [cq.index[0], cq.index[1], cq.index[2]];
             let r = quality::extract(&rec, idx, n);

@@ -7,7 +7,7 @@ use crate::stats::{mann_whitney_less, quantile};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use std::io::Write;
 use std::path::Path;
 use sylva_env::config::{self, Validate};
@@ -17,11 +17,12 @@ use sylva_env::io::{OutDir, write_atomic};
 use sylva_env::predictor::{Predictor, Provenance, Table};
 use sylva_env::quality::{self, CuboidShape, QualityConfig};
 use sylva_env::robot::{Mode, RobotConfig};
+use sylva_env::roi::Roi;
 use sylva_env::sensor::LidarConfig;
 use sylva_env::sim::{Route, Sim, SimConfig, free_space, reachable_cells};
 use sylva_env::world::{World, WorldConfig};
 
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct StudyViewpointsConfig {
     /// 3 (OS1-16, 3D map and cuboids) or 2 (planar-360, the world sliced at lidar height,
@@ -37,7 +38,7 @@ pub struct StudyViewpointsConfig {
 }
 
 /// The predictor study (thesis §5.3): forest settings and whether z is an input.
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct PredictorStudyConfig {
     #[serde(default)]
@@ -65,7 +66,7 @@ impl Default for PredictorStudyConfig {
     }
 }
 
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct WaypointsConfig {
     pub worlds: Vec<String>,
@@ -77,7 +78,7 @@ pub struct WaypointsConfig {
     pub seed: u64,
 }
 
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct RandomConfig {
     pub worlds: Vec<String>,
@@ -159,8 +160,8 @@ struct Plan {
     seed: u64,
 }
 
-/// Run one experiment and return its cuboids (region of interest: 1 cuboid from the walls,
-/// the layers below 3 m).
+/// Run one experiment and return its region-of-interest cuboids (the map is 3 m tall, so
+/// every layer belongs to it).
 fn experiment(id: usize, plan: &Plan, q: &QualityConfig, dims: usize) -> Result<Vec<Row>> {
     if dims == 2 { experiment_d::<2>(id, plan, q) } else { experiment_d::<3>(id, plan, q) }
 }
@@ -194,10 +195,11 @@ fn experiment_d<const D: usize>(id: usize, plan: &Plan, q: &QualityConfig) -> Re
     let shape = [n; D];
     let c = CuboidShape { shape: &shape, res: decimal_f64(map.res) };
     let sspec = sim.stats.spec;
+    let roi = Roi::new(&sspec);
     let mut rows = Vec::new();
     for ci in 0..sspec.len() {
         let idx = sspec.unlinear(ci);
-        if idx[0] == 0 || idx[1] == 0 || idx[0] + 1 == sspec.shape[0] || idx[1] + 1 == sspec.shape[1] {
+        if !roi.contains(&idx) {
             continue;
         }
         let (r, g) = (quality::extract(&rec, idx, n), quality::extract(&gt, idx, n));

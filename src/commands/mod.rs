@@ -1,8 +1,11 @@
 //! What each subcommand does: load and check its inputs, call the crates, report. Every error
 //! is returned to `main`, which prints it on one line and picks the exit code.
 
+mod config_cmd;
 mod eval;
 mod sim;
+mod study;
+mod train;
 
 use crate::cli::*;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -26,126 +29,12 @@ pub(crate) fn run(cmd: Cmd) -> Result<()> {
         Cmd::Simulate(a) => sim::simulate(a),
         Cmd::Map(a) => sim::map(a),
         Cmd::Quality(a) => sim::quality(a),
-        Cmd::Study { what: StudyCmd::Viewpoints { config: path, out } } => {
-            let cfg: sylva_eval::study_viewpoints::StudyViewpointsConfig = load_config(&path)?;
-            let pb = bar(1, "study");
-            let dest = sylva_eval::study_viewpoints::run(&cfg, &path, &out, on_bar(&pb))?;
-            pb.finish_and_clear();
-            println!("{}", dest.join("report.md").display());
-            Ok(())
-        }
-        Cmd::Predictor { what: PredictorCmd::Inspect { file } } => {
-            let p = sylva_env::predictor::Predictor::load(&file)?;
-            println!(
-                "{} version {}: {}D, cuboid {} × {} m, features {}",
-                p.format,
-                p.version,
-                p.dims,
-                p.cuboid,
-                p.res,
-                p.features.join(", ")
-            );
-            for (set, t) in [("occ (AHD)", &p.occ), ("empty (L1)", &p.empty)] {
-                let bins: Vec<String> = t.edges.iter().map(|e| (e.len() - 1).to_string()).collect();
-                println!(
-                    "  {set:<11} table {} bins ({} cells); R² vs forest {:.3}, R² test {:.3}",
-                    bins.join("×"),
-                    t.values.len(),
-                    t.r2_vs_forest,
-                    t.r2_test
-                );
-            }
-            let v = &p.provenance;
-            println!(
-                "  trained by {} from {} ({} experiments, {} occ / {} empty cuboids; forest R² test {:.3} / {:.3})",
-                v.created_by,
-                v.study_config,
-                v.experiments,
-                v.samples_occ,
-                v.samples_empty,
-                v.forest_r2_test_occ,
-                v.forest_r2_test_empty
-            );
-            Ok(())
-        }
-        Cmd::Predictor { what: PredictorCmd::Train { config: path, out } } => {
-            if out.exists() {
-                return Err(Error::input(format!("--out {}: exists (give a new path)", out.display())));
-            }
-            let cfg: sylva_eval::study_viewpoints::StudyViewpointsConfig = load_config(&path)?;
-            let tmp = std::env::temp_dir().join(format!("sylva-predictor-{}", std::process::id()));
-            let _ = std::fs::remove_dir_all(&tmp);
-            let pb = bar(1, "train");
-            let res = sylva_eval::study_viewpoints::run(&cfg, &path, &tmp, on_bar(&pb));
-            pb.finish_and_clear();
-            let dir = res?;
-            let src = dir.join("predictor.json");
-            let p = sylva_env::predictor::Predictor::load(&src)?;
-            p.save(&out)?;
-            let _ = std::fs::remove_dir_all(&dir);
-            println!("{} (R² test: occ {:.3}, empty {:.3})", out.display(), p.occ.r2_test, p.empty.r2_test);
-            Ok(())
-        }
-        Cmd::Study { what: StudyCmd::Metrics { config: path, out } } => {
-            let cfg: sylva_eval::study_metrics::StudyMetricsConfig = load_config(&path)?;
-            let pb = bar(1, "study");
-            let dest = sylva_eval::study_metrics::run(&cfg, &out, on_bar(&pb))?;
-            pb.finish_and_clear();
-            println!("{}", dest.join("report.md").display());
-            Ok(())
-        }
-        Cmd::Train { config, out, resume, seed, steps } => {
-            use config::Validate;
-            let config = match (config, resume) {
-                (Some(c), _) => c,
-                (None, true) => out.join("config.toml").display().to_string(),
-                (None, false) => return Err(Error::input("--config is required (unless --resume)")),
-            };
-            if resume && !out.join("config.toml").is_file() {
-                return Err(Error::input(format!(
-                    "--resume: {} is not a run folder (no config.toml)",
-                    out.display()
-                )));
-            }
-            let (mut cfg, label) = sylva_train::load_config(&config)?;
-            if let Some(s) = seed {
-                cfg.seed = s;
-            }
-            if let Some(n) = steps {
-                cfg.learner_steps = n;
-            }
-            cfg.validate(&label)?;
-            let pb = ProgressBar::new(cfg.learner_steps);
-            pb.set_style(
-                ProgressStyle::with_template("train [{bar:30}] {pos}/{len} {elapsed}<{eta} {msg}")
-                    .unwrap()
-                    .progress_chars("=> "),
-            );
-            let show = |k: u64, _: u64, row: &sylva_train::Row| {
-                pb.set_position(k);
-                let v = &row.values;
-                pb.set_message(format!("loss {:.3} return {:.2} env {:.0}/s", v[0], v[4], v[9]));
-            };
-            let dir = if resume {
-                sylva_train::resume(
-                    &cfg,
-                    &out,
-                    |n| {
-                        pb.set_position(n);
-                        // Also when stderr is not a terminal (a hidden bar prints nothing).
-                        pb.suspend(|| eprintln!("resumed from step {n}"));
-                    },
-                    |w| pb.suspend(|| eprintln!("{w}")),
-                    show,
-                )?
-            } else {
-                sylva_train::train(&cfg, &out, show)?
-            };
-            pb.finish_and_clear();
-            sylva_eval::training::curves(&dir.metrics())?;
-            println!("{}", dir.metrics().display());
-            Ok(())
-        }
+        Cmd::Study { what: StudyCmd::Viewpoints { config, out } } => study::viewpoints(&config, &out),
+        Cmd::Study { what: StudyCmd::Metrics { config, out } } => study::metrics(&config, &out),
+        Cmd::Predictor { what: PredictorCmd::Inspect { file } } => study::inspect(&file),
+        Cmd::Predictor { what: PredictorCmd::Train { config, out } } => study::predictor(&config, &out),
+        Cmd::Train { config, out, resume, seed, steps } => train::train(config, &out, resume, seed, steps),
+        Cmd::Config { kind, name } => config_cmd::show(&kind, name.as_deref()),
         Cmd::Export { run, step, out } => {
             let dir = sylva_train::export::export(&run, step, &out)?;
             println!("{}", dir.display());
@@ -282,14 +171,6 @@ pub(crate) fn run(cmd: Cmd) -> Result<()> {
     }
 }
 
-/// Read and validate a TOML config file named on the command line.
-fn load_config<T: serde::de::DeserializeOwned + config::Validate>(path: &str) -> Result<T> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::user_io(std::path::Path::new(path), e))?;
-    config::parse(&text, path)
-}
-
-/// The eval config with the command line's overrides applied, validated again.
-/// `sylva eval --task`: the task, its overrides, seeds and step policies.
 /// A one-line error naming the first of `flags` that is set, which does not apply `with`.
 fn refuse_flags(flags: &[(&str, bool)], with: &str) -> Result<()> {
     match flags.iter().find(|(_, set)| *set) {

@@ -167,14 +167,7 @@ impl TrainConfig {
 /// Load a training config: a file, a preset name (`smoke`) or `configs/train/<name>.toml`
 /// (read from the embedded presets when the file is not there).
 pub fn load_config(arg: &str) -> Result<(TrainConfig, String)> {
-    if Path::new(arg).is_file() || !config::is_path(arg) {
-        return config::load::<TrainConfig>("train", arg);
-    }
-    let name = arg.strip_prefix("configs/train/").and_then(|n| n.strip_suffix(".toml"));
-    match name.and_then(|n| config::preset_text("train", n)) {
-        Some(text) => Ok((config::parse(text, arg)?, arg.to_string())),
-        None => config::load::<TrainConfig>("train", arg),
-    }
+    config::load::<TrainConfig>("train", arg)
 }
 
 /// The task with the run's overrides, validated.

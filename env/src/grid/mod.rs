@@ -48,6 +48,11 @@ impl<const D: usize> GridSpec<D> {
         GridSpec { origin, res, shape }
     }
 
+    /// The ground plane of this grid: its first two axes (a 2D grid unchanged).
+    pub fn ground(&self) -> GridSpec<2> {
+        GridSpec { origin: [self.origin[0], self.origin[1]], res: self.res, shape: [self.shape[0], self.shape[1]] }
+    }
+
     pub fn len(&self) -> usize {
         self.shape.iter().product()
     }

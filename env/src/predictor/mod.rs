@@ -373,11 +373,7 @@ impl Heatmap {
             layer == 0 || (D == 3 && layer < stats_spec.shape[D - 1]),
             "layer {layer} is outside the grid"
         );
-        let spec = GridSpec::new(
-            [stats_spec.origin[0], stats_spec.origin[1]],
-            stats_spec.res,
-            [stats_spec.shape[0], stats_spec.shape[1]],
-        );
+        let spec = stats_spec.ground();
         Heatmap { values: vec![0.0; spec.len()], seen: vec![0; spec.len()], total: 0.0, spec, layer }
     }
 

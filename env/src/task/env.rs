@@ -12,7 +12,7 @@ use super::agent::{RobotMap, Turn};
 use super::{BoxSpace, Discrete, Env, Info, N_ACTIONS, ResetOptions, TaskConfig, TaskKind, Transition};
 use crate::config;
 use crate::error::{Error, Result};
-use crate::explore::roi_cuboid;
+use crate::roi::Roi;
 use crate::grid::{Cell, Grid, GridSpec, NEIGHBOURS8, OccupancyMap, ground_band, ground_cell};
 use crate::predictor::{Heatmap, Predictor};
 use crate::quality::{QTracker, QualityConfig};
@@ -90,23 +90,16 @@ pub struct GroundView {
     /// How many rings of 1 m cells an occupied map cell's inflation reaches.
     reach: i64,
     min_known: f64,
-    /// Known map cells in the region of interest (all but the outer ring of 1 m cells).
+    roi: Roi,
+    /// Known map cells in the region of interest.
     roi_known: u64,
     roi_total: u64,
 }
 
 impl GroundView {
     fn new<const D: usize>(map: &OccupancyMap<D>, stats: &ViewpointStats<D>, cfg: &TaskConfig) -> Self {
-        let spec = GridSpec::new(
-            [stats.spec.origin[0], stats.spec.origin[1]],
-            stats.spec.res,
-            [stats.spec.shape[0], stats.spec.shape[1]],
-        );
-        let fine_spec = GridSpec::new(
-            [map.spec.origin[0], map.spec.origin[1]],
-            map.spec.res,
-            [map.spec.shape[0], map.spec.shape[1]],
-        );
+        let spec = stats.spec.ground();
+        let fine_spec = map.spec.ground();
         let k = (spec.res / fine_spec.res).round() as usize;
         let r = cfg.robot.radius / fine_spec.res;
         let ri = r.floor() as i64;
@@ -115,8 +108,7 @@ impl GroundView {
             .flat_map(|di| (-ri..=ri).map(move |dj| (di, dj)))
             .filter(|&(di, dj)| ((di * di + dj * dj) as f32) <= r * r + 1e-4)
             .collect();
-        let [nx, ny] = spec.shape;
-        let roi_cells = nx.saturating_sub(2) * ny.saturating_sub(2);
+        let roi = Roi::new(&spec);
         GroundView {
             spec,
             cells: vec![Cell::Unknown; spec.len()],
@@ -134,14 +126,10 @@ impl GroundView {
             disk,
             reach: ri / k as i64 + 1,
             min_known: cfg.policy.min_known,
+            roi,
             roi_known: 0,
-            roi_total: (roi_cells * k * k) as u64,
+            roi_total: (roi.columns() * k * k) as u64,
         }
-    }
-
-    fn in_roi(&self, c: [usize; 2]) -> bool {
-        let [nx, ny] = self.spec.shape;
-        c[0] >= 1 && c[1] >= 1 && c[0] + 1 < nx && c[1] + 1 < ny
     }
 
     /// Recompute the cells where a map voxel changed state since the last update: from the
@@ -207,7 +195,7 @@ impl GroundView {
     #[inline]
     fn set_known(&mut self, i: usize, j: usize, known: u32) {
         let c = i * self.spec.shape[1] + j;
-        if self.in_roi([i, j]) {
+        if self.roi.contains(&[i, j]) {
             self.roi_known = self.roi_known - self.known[c] as u64 + known as u64;
         }
         self.known[c] = known;
@@ -272,7 +260,7 @@ impl GroundView {
     }
 
     /// Share of the region of interest's ground known (equals
-    /// `TernaryGrid::discovered_ratio` over `export::roi`).
+    /// `TernaryGrid::discovered_ratio` over `Roi::ground_box`).
     pub fn discovered(&self) -> f64 {
         if self.roi_total == 0 { 0.0 } else { self.roi_known as f64 / self.roi_total as f64 }
     }
@@ -381,14 +369,13 @@ impl<const D: usize> ExploreEnv<D> {
         let sim = &self.ep.as_ref()?.sim;
         let g = sim.ground_truth();
         let gt = Grid { spec: g.spec, data: g.data.iter().map(|&v| v as f32).collect::<Vec<f32>>() };
-        let counts = sim.stats.spec.shape;
         let res = crate::grid::decimal_f64(sim.cfg.map.res);
         let t = QTracker::<D>::new(
-            counts,
+            sim.stats.spec.shape,
             self.shared.cfg.map.cuboid,
             res,
             QualityConfig::default(),
-            roi_cuboid(counts),
+            Roi::new(&sim.stats.spec).filter(),
         );
         Some((gt, t))
     }
