@@ -8,7 +8,9 @@ fn main() {
     let mut entries = Vec::new();
     collect(&root, &root, &mut entries);
     entries.sort();
-    let mut out = String::from("pub static PRESETS: &[(&str, &str)] = &[\n");
+    let mut out = String::from(
+        "/// Every preset under configs/ as (`<kind>/<name>`, TOML text), sorted by key.\npub static PRESETS: &[(&str, &str)] = &[\n",
+    );
     for (rel, abs) in &entries {
         println!("cargo:rerun-if-changed={abs}");
         out.push_str(&format!("    ({rel:?}, include_str!({abs:?})),\n"));

@@ -34,9 +34,10 @@ fn main() -> ExitCode {
         }
     };
     if let Some(n) = cli.threads
-        && (n == 0 || rayon::ThreadPoolBuilder::new().num_threads(n).build_global().is_err())
+        && (!(1..=1024).contains(&n)
+            || rayon::ThreadPoolBuilder::new().num_threads(n).build_global().is_err())
     {
-        eprintln!("error: --threads {n}: must be at least 1");
+        eprintln!("error: --threads {n}: allowed 1 ..= 1024");
         return ExitCode::from(2);
     }
     // Every command computes with subnormals flushed, on all threads (see sylva_agent::fp).

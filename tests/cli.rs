@@ -808,13 +808,33 @@ fn train_smoke_and_bench_mcts() {
     assert_bad(&["bench", "mcts", "--sims", "20000", "--json"], "--sims 20000: allowed 1 to 10000", None);
     assert_bad(&["bench", "mcts", "--batch", "4096", "--sims", "1000"], "at most 1000000", None);
     assert_bad(&["bench", "nbv", "--repeats", "0", "--json"], "`--repeats` = 0 is out of range", None);
+    assert_bad(&["--threads", "5000", "bench", "nbv"], "--threads 5000: allowed 1 ..= 1024", None);
+    let demo = tmp("demo-goals");
+    assert_bad(
+        &["demo", "--goals", "0", "--out", demo.to_str().unwrap()],
+        "`--goals` = 0 is out of range",
+        Some(&demo),
+    );
+    let ev = tmp("eval-range");
+    let e = ev.to_str().unwrap();
+    assert_bad(
+        &["eval", "--task", "quality-2d", "--episodes-per-seed", "20000", "--out", e],
+        "--episodes-per-seed",
+        Some(&ev),
+    );
+    assert_bad(
+        &["eval", "--task", "quality-2d", "--sims", "0", "--out", e],
+        "`--sims` = 0 is out of range",
+        Some(&ev),
+    );
 }
 
 #[test]
 fn train_killed_and_resumed_matches_an_uninterrupted_run() {
     let cfg = tmp("kill-cfg.toml");
     let text = std::fs::read_to_string("configs/train/smoke.toml").unwrap();
-    std::fs::write(&cfg, text.replace("log_every = 10", "log_every = 10\ncheckpoint_every = 20")).unwrap();
+    // A top-level key goes before the first table.
+    std::fs::write(&cfg, format!("checkpoint_every = 20\n{text}")).unwrap();
     let (a, b) = (tmp("kill-a"), tmp("kill-b"));
     let c = cfg.to_str().unwrap();
     let args = |out: &Path| -> Vec<String> {
@@ -1013,7 +1033,8 @@ fn config_prints_every_key_and_lists_presets() {
     assert!(o.status.success());
     let text = String::from_utf8(o.stdout).unwrap();
     // Keys the preset leaves to their defaults are printed with the default's value.
-    for line in ["max_steps = 200", "stay_penalty = 0.1", "collision_penalty = 1.0", "control = \"teleport\""] {
+    for line in ["max_steps = 200", "stay_penalty = 0.1", "collision_penalty = 1.0", "control = \"teleport\""]
+    {
         assert!(text.lines().any(|l| l == line), "`{line}` not in:\n{text}");
     }
     // The printout is itself a task file that loads (from any directory).
@@ -1026,7 +1047,10 @@ fn config_prints_every_key_and_lists_presets() {
     let tail = |s: &str| s.lines().skip(1).collect::<Vec<_>>().join("\n");
     assert_eq!(tail(&String::from_utf8(again.stdout).unwrap()), tail(&text));
     let list = String::from_utf8(sylva(&["config", "study-viewpoints"]).stdout).unwrap();
-    assert_eq!(list.lines().collect::<Vec<_>>(), ["study-viewpoints", "study-viewpoints-2d", "study-viewpoints-quick"]);
+    assert_eq!(
+        list.lines().collect::<Vec<_>>(),
+        ["study-viewpoints", "study-viewpoints-2d", "study-viewpoints-quick"]
+    );
     assert_bad(&["config", "world", "nowhere"], "unknown world preset `nowhere`", None);
     assert_bad(&["config", "mesh", "x"], "invalid value 'mesh'", None);
 }

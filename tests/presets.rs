@@ -8,7 +8,8 @@ use sylva_env::config::{self, PRESETS, Validate};
 /// Keys of `text` (dotted paths into nested tables) whose removal leaves the parsed config
 /// unchanged: values the preset restates from the struct's defaults.
 fn restated<T: DeserializeOwned + Serialize + Validate>(label: &str, text: &str) -> Vec<String> {
-    let full = serde_json::to_value(config::parse::<T>(text, label).unwrap_or_else(|e| panic!("{e}"))).unwrap();
+    let full =
+        serde_json::to_value(config::parse::<T>(text, label).unwrap_or_else(|e| panic!("{e}"))).unwrap();
     let table: toml::Table = toml::from_str(text).unwrap();
     let mut paths = Vec::new();
     key_paths(&table, &mut Vec::new(), &mut paths);
@@ -66,7 +67,10 @@ fn presets_state_only_what_they_change() {
             ("lidars", _) => check::<sylva_env::sensor::LidarConfig>(key, text, &mut bad),
             ("tasks", _) => check::<sylva_env::task::TaskConfig>(key, text, &mut bad),
             ("train", _) => check::<sylva_train::TrainConfig>(key, text, &mut bad),
-            ("", k) if k.starts_with("eval-nbv") => check::<sylva_eval::nbv::EvalNbvConfig>(key, text, &mut bad),
+            ("reference", _) => check::<sylva_eval::reference::Thesis>(key, text, &mut bad),
+            ("", k) if k.starts_with("eval-nbv") => {
+                check::<sylva_eval::nbv::EvalNbvConfig>(key, text, &mut bad)
+            }
             ("", k) if k.starts_with("study-metrics") => {
                 check::<sylva_eval::study_metrics::StudyMetricsConfig>(key, text, &mut bad)
             }

@@ -10,16 +10,24 @@ use serde::Serialize;
 use std::time::Instant;
 use sylva_core::error::{Error, Result};
 
+/// Result of `sylva bench mcts`, serialized as its JSON report.
 #[derive(Debug, Serialize)]
 pub struct MctsBench {
     /// Simulations per second over the whole batch (B × S per search).
     pub sims_per_s: f64,
+    /// B: trees searched together, one per env.
     pub batch: usize,
+    /// S: simulations per tree and search.
     pub sims: usize,
+    /// Number of discrete actions of the random network.
     pub actions: usize,
+    /// The `--net` argument, `mlpN`.
     pub net: String,
+    /// Whether the Gumbel root (sequential halving) was used instead of pUCT.
     pub gumbel: bool,
+    /// Threads of the rayon pool the search ran on.
     pub threads: usize,
+    /// Number of timed searches (at least 5, then until 1 s or 1000 searches).
     pub searches: usize,
     /// Median milliseconds of one batched search.
     pub search_ms: f64,
@@ -28,6 +36,7 @@ pub struct MctsBench {
     /// One batched recurrent call (g + f) on the dense inference path, and the same network
     /// run by burn (flex, no autodiff): why the search uses the former.
     pub dense_recurrent_us: f64,
+    /// Median µs of the same recurrent call run by burn, outputs read back and decoded.
     pub burn_recurrent_us: f64,
 }
 
@@ -42,10 +51,14 @@ pub fn parse_net(net: &str) -> Result<usize> {
 /// The largest `--batch` and `--sims` of `sylva bench mcts` (the trees' arrays are allocated up
 /// front: B × (S + 1) nodes).
 pub const MAX_BATCH: usize = 4096;
+/// The largest `--sims` of `sylva bench mcts`.
 pub const MAX_SIMS: usize = 10_000;
 /// The largest `--batch` × `--sims` (the nodes of one batched search).
 pub const MAX_NODES: usize = 1_000_000;
 
+/// Times batched searches of `sims` simulations over `batch` trees on a random `net` (`mlpN`)
+/// with `actions` actions, seeded by `seed`. Errors on an invalid `net` or on `actions`, `batch`,
+/// `sims` or their product out of range.
 pub fn bench_mcts(
     batch: usize,
     sims: usize,

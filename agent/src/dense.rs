@@ -14,9 +14,13 @@ use serde::{Deserialize, Serialize};
 /// y = x·W + b for a batch of rows; W is `inp × out`, row-major (burn's `Linear` layout).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Dense {
+    /// Input width (rows of W).
     pub inp: usize,
+    /// Output width (columns of W).
     pub out: usize,
+    /// W, `inp × out` row-major.
     pub w: Vec<f32>,
+    /// b, `out` biases.
     pub b: Vec<f32>,
 }
 
@@ -122,15 +126,23 @@ pub fn scale_rows(h: &mut [f32], width: usize) {
 /// y = relu(P1·s); logits = P·y; v = decode(V·y).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Heads {
+    /// Number of discrete actions (width of the one-hot input of D1 and of the policy logits).
     pub actions: usize,
     /// Value support.
     pub support: Support,
+    /// Reward support (the value's unless set by `with_reward_support`).
     pub reward_support: Support,
+    /// D1 of g: [s, one_hot(a)] (hidden + actions) → units, ReLU.
     pub dyn1: Dense,
+    /// D2 of g: units → hidden, the next latent before min–max scaling.
     pub dyn2: Dense,
+    /// R of g: units → reward support bins (logits).
     pub reward: Dense,
+    /// P1 of f: hidden → units, ReLU.
     pub pred1: Dense,
+    /// P of f: units → action logits.
     pub policy: Dense,
+    /// V of f: units → value support bins (logits).
     pub value: Dense,
     #[serde(skip)]
     scratch: Vec<Scratch>,
@@ -155,6 +167,7 @@ fn rows_per_task(batch: usize) -> usize {
 }
 
 impl Heads {
+    /// Heads from their layers; `support` serves both the value and the reward head.
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         actions: usize,
@@ -202,6 +215,7 @@ impl Heads {
         )
     }
 
+    /// Length of a latent (D2's output width).
     pub fn hidden_size(&self) -> usize {
         self.dyn2.out
     }
@@ -290,12 +304,16 @@ struct OutRows<'a> {
 
 /// The representation h as the search sees it: a batch of network inputs to latents.
 pub trait Encoder {
+    /// Encode `batch` network inputs (`obs`, batch × input length) into `hidden`
+    /// (batch × hidden size).
     fn encode(&mut self, obs: &[f32], batch: usize, hidden: &mut [f32]);
 }
 
 /// A model for the search: an encoder for h, dense heads for g and f.
 pub struct SearchModel<E> {
+    /// h: observations to latents.
     pub encoder: E,
+    /// g and f on the latents.
     pub heads: Heads,
 }
 
@@ -334,6 +352,8 @@ impl Encoder for DenseEncoder {
 pub type MlpModel = SearchModel<DenseEncoder>;
 
 impl MlpModel {
+    /// Random weights: an `obs_len` → `units` encoder and heads whose latent and hidden layers
+    /// are all `units` wide.
     pub fn random(
         obs_len: usize,
         units: usize,

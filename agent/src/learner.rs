@@ -24,15 +24,19 @@ use sylva_core::error::{Result, check_range};
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct LearnerConfig {
+    /// Positions sampled per gradient step.
     pub batch: usize,
     /// Unroll steps K.
     pub unroll: usize,
     /// n of the n-step value targets.
     pub td_steps: usize,
+    /// Discount γ of the n-step value targets, in [0, 1].
     pub discount: f64,
+    /// Initial Adam learning rate.
     pub lr: f64,
     /// Learning rate × `lr_decay`^(step / `lr_decay_steps`).
     pub lr_decay: f64,
+    /// Learner steps over which the learning rate is multiplied by `lr_decay`.
     pub lr_decay_steps: u64,
     /// L2 penalty (Adam's weight decay).
     pub weight_decay: f64,
@@ -43,6 +47,7 @@ pub struct LearnerConfig {
     pub reanalyse_fraction: f64,
     /// Prioritised replay exponents.
     pub priority_alpha: f64,
+    /// Importance-sampling exponent β of the sampled positions' weights.
     pub priority_beta: f64,
     /// Positions the replay buffer holds at most.
     pub replay_capacity: usize,
@@ -89,9 +94,13 @@ impl Validate for LearnerConfig {
 /// Loss components of one step (means over the batch).
 #[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, PartialEq)]
 pub struct Losses {
+    /// The optimised loss: importance-weighted mean of value_loss_weight × value + policy + reward.
     pub total: f64,
+    /// Value cross-entropy, summed over the unroll (each step k ≥ 1 scaled by 1/K).
     pub value: f64,
+    /// Policy cross-entropy against the search policies, summed over the unroll like `value`.
     pub policy: f64,
+    /// Reward cross-entropy over the K unrolled steps, each scaled by 1/K.
     pub reward: f64,
 }
 
@@ -115,17 +124,27 @@ struct Batch {
     z0: Vec<f64>,
 }
 
+/// The MuZero learner (SPEC §10): the network under training, its Adam state and step count.
 pub struct Learner {
+    /// Training hyperparameters.
     pub cfg: LearnerConfig,
+    /// Network sizes.
     pub net_cfg: NetConfig,
+    /// Observation and action shape the network is built for.
     pub io: IoSpec,
+    /// burn device the network trains on (flex CPU with autodiff).
     pub device: Device,
+    /// The network being trained.
     pub net: MuZeroNet,
+    /// Adam (with L2 weight decay when `weight_decay` > 0) and its moments.
     pub optim: ModuleOptimizer,
+    /// Gradient steps taken so far (drives the learning-rate decay).
     pub steps: u64,
 }
 
 impl Learner {
+    /// A learner with fresh weights drawn from `seed`; flushes subnormals on every thread first.
+    /// Errors when `net_cfg`'s conv stack does not fit `io`'s map.
     pub fn new(cfg: LearnerConfig, net_cfg: NetConfig, io: IoSpec, seed: u64) -> Result<Self> {
         crate::fp::flush_denormals();
         let device = Device::flex().autodiff();
@@ -353,7 +372,9 @@ impl Learner {
 
 /// h in burn (no autodiff; one call per env step for the whole batch).
 pub struct BurnEncoder {
+    /// The network, of which only h is used.
     pub net: MuZeroNet,
+    /// burn device of `net` (no autodiff).
     pub device: Device,
     /// [planes, height, width] of one input.
     pub shape: [usize; 3],

@@ -2,6 +2,7 @@
 //! categorical supports, batched search over hidden states, the networks (burn) and their
 //! allocation-free inference path, replay and training targets.
 
+#![warn(missing_docs)]
 // Index loops over parallel arrays read better than zipped iterators here.
 #![allow(clippy::needless_range_loop)]
 

@@ -17,22 +17,28 @@ use sylva_core::error::{Result, check_range};
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct SearchConfig {
+    /// Simulations per tree and search (each adds one node).
     pub simulations: usize,
     /// γ of the backups.
     pub discount: f64,
     /// Gumbel MuZero root (Gumbel-top-k, sequential halving, completed-Q policy target)
     /// instead of pUCT with Dirichlet noise.
     pub gumbel: bool,
+    /// pUCT c₁: the exploration weight is ln((N + c₂ + 1)/c₂) + c₁ (paper: 1.25).
     pub pb_c_init: f64,
+    /// pUCT c₂ of that weight (paper: 19652).
     pub pb_c_base: f64,
+    /// Concentration α of the Dirichlet noise on the root prior (pUCT, when `noise` is on).
     pub dirichlet_alpha: f64,
     /// Share of the root prior replaced by Dirichlet noise (pUCT, when `noise` is on).
     pub exploration_fraction: f64,
     /// Gumbel: actions sampled at the root (m of the paper).
     pub max_considered: usize,
+    /// Gumbel: factor on the Gumbel noise drawn for the root actions when `noise` is on (0: none).
     pub gumbel_scale: f64,
     /// σ(q) = (c_visit + max N) · c_scale · q (Gumbel MuZero eq. 8).
     pub c_visit: f64,
+    /// c_scale of σ(q) (mctx's 0.1).
     pub c_scale: f64,
 }
 
@@ -374,6 +380,8 @@ impl Tree {
 /// `run` (nothing carries over between searches). Trees are selected, expanded and backed up
 /// in parallel (rayon); the noise is drawn serially, so results do not depend on the threads.
 pub struct Search {
+    /// Search constants; `simulations` and `max_considered` size the preallocated trees and
+    /// must not change after `new`.
     pub cfg: SearchConfig,
     actions: usize,
     hidden: usize,
@@ -390,6 +398,8 @@ pub struct Search {
 const TREES_PER_TASK: usize = 64;
 
 impl Search {
+    /// Preallocated trees for `batch` envs, latents of `hidden` values and `actions` actions.
+    /// Panics if `actions` exceeds `MAX_ACTIONS`.
     pub fn new(cfg: SearchConfig, batch: usize, hidden: usize, actions: usize) -> Self {
         assert!(actions <= MAX_ACTIONS, "at most {MAX_ACTIONS} actions");
         let nodes = cfg.simulations + 1;
@@ -406,6 +416,7 @@ impl Search {
         }
     }
 
+    /// Number of trees B, the batch each `run` searches.
     pub fn batch(&self) -> usize {
         self.trees.len()
     }

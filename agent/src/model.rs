@@ -27,7 +27,9 @@ impl Inference {
 
 /// A MuZero model as the search sees it.
 pub trait Model {
+    /// Length of one hidden state (the latent vector s).
     fn hidden_size(&self) -> usize;
+    /// Number of discrete actions, the length of a policy row (9 for SPEC §10's tasks).
     fn actions(&self) -> usize;
     /// Representation then prediction for `batch` observations (`obs` = batch × observation
     /// length, the model's own stacked layout).

@@ -36,6 +36,7 @@ pub struct NetConfig {
     pub units: usize,
     /// Categorical supports: −size..=size on the h-transformed scale.
     pub value_support: usize,
+    /// Size S of the reward head's support −S..=S (2S + 1 bins).
     pub reward_support: usize,
 }
 
@@ -76,9 +77,13 @@ impl Validate for NetConfig {
 /// What the network sees: `channels` observation channels on `height × width` and `actions`.
 #[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
 pub struct IoSpec {
+    /// Channels C of one observation (SPEC §10: heatmap, occupancy, robot and the options).
     pub channels: usize,
+    /// Rows H of the observation grid (ground cells).
     pub height: usize,
+    /// Columns W of the observation grid (ground cells).
     pub width: usize,
+    /// Number of discrete actions (9 in SPEC §10's tasks).
     pub actions: usize,
 }
 
@@ -118,7 +123,9 @@ pub struct MuZeroNet {
 
 /// Outputs of f (logits, not probabilities).
 pub struct Prediction {
+    /// Policy logits [N, actions].
     pub policy: Tensor<2>,
+    /// Value logits over the value support [N, 2·value_support + 1].
     pub value: Tensor<2>,
 }
 

@@ -22,10 +22,15 @@ pub const FORMAT_VERSION: u32 = 1;
 /// Where a policy came from.
 #[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
 pub struct Provenance {
+    /// Short git commit of the sylva build that exported the policy ("unknown" outside git).
     pub commit: String,
+    /// Path of the run folder the checkpoint came from.
     pub run: String,
+    /// Learner (gradient) steps of the exported checkpoint.
     pub learner_steps: u64,
+    /// Env steps, over all envs, taken up to that checkpoint.
     pub env_steps: u64,
+    /// Training wall-clock seconds up to that checkpoint, resumed processes summed.
     pub training_time_s: f64,
     /// Means over the training episodes of the run's last logged rows.
     pub train_episodes: serde_json::Value,
@@ -38,18 +43,27 @@ pub struct Provenance {
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct PolicySpec {
+    /// Always `sylva-policy`.
     pub format: String,
+    /// Folder layout version, `FORMAT_VERSION`.
     pub version: u32,
+    /// The training run's task (preset name or file).
     pub task: String,
     /// The resolved task config (TOML text), so the policy runs where it was trained.
     pub task_config: String,
+    /// Network sizes, to rebuild the network before loading `model.bpk`.
     pub net: NetConfig,
+    /// Observation and action shape the network was trained on.
     pub io: IoSpec,
+    /// The training run's search settings, which the player uses.
     pub search: SearchConfig,
+    /// Where the policy came from.
     pub provenance: Provenance,
 }
 
 impl PolicySpec {
+    /// Read `dir/policy.json`; errors when the folder or file is missing, does not parse, or has
+    /// another format or version.
     pub fn read(dir: &Path) -> Result<PolicySpec> {
         let p = dir.join("policy.json");
         if !dir.is_dir() {
@@ -72,6 +86,7 @@ impl PolicySpec {
 
 /// A loaded policy playing one env at a time.
 pub struct Player {
+    /// The policy's `policy.json`, with the search budget as overridden at load.
     pub spec: PolicySpec,
     model: SearchModel<BurnEncoder>,
     search: Search,
@@ -146,6 +161,7 @@ impl Player {
         self.game.push_step(mask, &policy, 0.0, action, 0.0);
     }
 
+    /// Record the observation that followed the last `act` or `follow`.
     pub fn observe(&mut self, obs: &[f32]) {
         self.game.push_frame(obs);
     }

@@ -12,10 +12,13 @@ use std::collections::VecDeque;
 pub struct Game {
     /// Values per observation.
     pub frame_len: usize,
+    /// Number of discrete actions A (width of a policy row and of a mask).
     pub actions_n: usize,
     /// `frames[t]` for t = 0..len (the observation before action t).
     pub frames: Vec<u8>,
+    /// Action taken at each step.
     pub actions: Vec<u8>,
+    /// Reward received for each step's action.
     pub rewards: Vec<f32>,
     /// Search policy targets, len × actions_n.
     pub policies: Vec<f32>,
@@ -30,14 +33,17 @@ pub struct Game {
 }
 
 impl Game {
+    /// An empty game for observations of `frame_len` values and `actions_n` actions.
     pub fn new(frame_len: usize, actions_n: usize) -> Self {
         Game { frame_len, actions_n, ..Default::default() }
     }
 
+    /// Steps (actions) recorded: the game's positions.
     pub fn len(&self) -> usize {
         self.actions.len()
     }
 
+    /// Whether no step is recorded yet.
     pub fn is_empty(&self) -> bool {
         self.actions.is_empty()
     }
@@ -83,6 +89,7 @@ impl Game {
         out.iter_mut().zip(f).for_each(|(o, &v)| *o = v as f32 / 255.0);
     }
 
+    /// Step t's action mask, `actions_n` long (true = allowed).
     pub fn mask(&self, t: usize) -> Vec<bool> {
         (0..self.actions_n).map(|a| self.masks[t] >> a & 1 == 1).collect()
     }
@@ -143,8 +150,11 @@ impl Game {
 /// Where a sample comes from: (game id, position), with its importance weight.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Sampled {
+    /// Id of the game in the replay buffer (see `Replay::game`).
     pub game: u64,
+    /// Position (step index) in that game.
     pub t: usize,
+    /// Importance weight (N·P)^−β divided by the largest of its batch, in (0, 1].
     pub weight: f32,
 }
 
@@ -152,8 +162,11 @@ pub struct Sampled {
 /// the oldest games go first.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 pub struct Replay {
+    /// Positions held at most (the newest game always stays, even when it alone is longer).
     pub capacity: usize,
+    /// Priority exponent α: positions are drawn ∝ priority^α.
     pub alpha: f64,
+    /// Importance-sampling exponent β of the sample weights.
     pub beta: f64,
     games: VecDeque<(u64, Game)>,
     next_id: u64,
@@ -161,6 +174,7 @@ pub struct Replay {
 }
 
 impl Replay {
+    /// An empty buffer of at most `capacity` positions with exponents `alpha` and `beta`.
     pub fn new(capacity: usize, alpha: f64, beta: f64) -> Self {
         Replay { capacity, alpha, beta, games: VecDeque::new(), next_id: 0, positions: 0 }
     }
@@ -170,6 +184,7 @@ impl Replay {
         self.positions
     }
 
+    /// Games held.
     pub fn games(&self) -> usize {
         self.games.len()
     }
@@ -212,6 +227,7 @@ impl Replay {
         }
     }
 
+    /// The game with id `id` (ids count pushed games from 0), or None once it is evicted.
     pub fn game(&self, id: u64) -> Option<&Game> {
         let first = self.games.front()?.0;
         self.games.get(id.checked_sub(first)? as usize).map(|(_, g)| g)
@@ -326,6 +342,7 @@ pub mod codec {
         Ok(b)
     }
 
+    /// Write one game: its sizes, the terminated flag, then its arrays.
     pub fn write_game(w: &mut impl Write, g: &Game) -> io::Result<()> {
         u64w(w, g.frame_len as u64)?;
         u64w(w, g.actions_n as u64)?;
@@ -339,6 +356,8 @@ pub mod codec {
         f32s_w(w, &g.priorities)
     }
 
+    /// Read one game written by `write_game`; `InvalidData` when a length is out of range or the
+    /// arrays' lengths disagree.
     pub fn read_game(r: &mut impl Read) -> io::Result<Game> {
         let frame_len = len_r(r, 1 << 30)?;
         let actions_n = len_r(r, 64)?;
@@ -370,12 +389,14 @@ pub mod codec {
         Ok(g)
     }
 
+    /// Write the games in progress (`games.bin`): a magic number, the count, then each game.
     pub fn write_games(w: &mut impl Write, games: &[Game]) -> io::Result<()> {
         w.write_all(MAGIC)?;
         u64w(w, games.len() as u64)?;
         games.iter().try_for_each(|g| write_game(w, g))
     }
 
+    /// Read what `write_games` wrote; `InvalidData` on another file or an inconsistent game.
     pub fn read_games(r: &mut impl Read) -> io::Result<Vec<Game>> {
         let mut m = [0u8; 8];
         r.read_exact(&mut m)?;
@@ -386,6 +407,8 @@ pub mod codec {
         (0..n).map(|_| read_game(r)).collect()
     }
 
+    /// Write a replay buffer (`replay.bin`): magic, capacity, α, β, the next game id, then each
+    /// game with its id and priorities.
     pub fn write_replay(w: &mut impl Write, rb: &Replay) -> io::Result<()> {
         w.write_all(MAGIC)?;
         u64w(w, rb.capacity as u64)?;
@@ -400,6 +423,8 @@ pub mod codec {
         Ok(())
     }
 
+    /// Read what `write_replay` wrote; `InvalidData` on another file, an inconsistent game or a
+    /// game without priorities.
     pub fn read_replay(r: &mut impl Read) -> io::Result<Replay> {
         let mut m = [0u8; 8];
         r.read_exact(&mut m)?;

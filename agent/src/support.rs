@@ -22,10 +22,12 @@ pub fn h_inv(y: f64) -> f64 {
 /// A support −size..=size on the h-transformed scale: 2·size + 1 bins.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Support {
+    /// S: the support covers the integers −S..=S on the h scale.
     pub size: usize,
 }
 
 impl Support {
+    /// The support −`size`..=`size`.
     pub fn new(size: usize) -> Self {
         Support { size }
     }
@@ -50,6 +52,7 @@ impl Support {
         }
     }
 
+    /// The two-hot encoding of h(x) as a new vector of `bins()` probabilities.
     pub fn encode(&self, x: f64) -> Vec<f32> {
         let mut v = vec![0.0; self.bins()];
         self.encode_into(x, &mut v);

@@ -16,7 +16,9 @@ pub fn preset_names(kind: &str) -> Vec<&'static str> {
     let prefix = format!("{kind}/");
     PRESETS
         .iter()
-        .filter_map(|(k, _)| if kind.is_empty() { (!k.contains('/')).then_some(*k) } else { k.strip_prefix(prefix.as_str()) })
+        .filter_map(|(k, _)| {
+            if kind.is_empty() { (!k.contains('/')).then_some(*k) } else { k.strip_prefix(prefix.as_str()) }
+        })
         .collect()
 }
 
@@ -58,7 +60,11 @@ pub fn load<T: DeserializeOwned + Validate>(kind: &str, arg: &str) -> Result<(T,
             Some(t) => (t.to_string(), format!("configs/{kind}/{arg}.toml")),
             None => {
                 let names = preset_names(kind);
-                let what = if kind.is_empty() { "config".to_string() } else { kind.trim_end_matches('s').to_string() };
+                let what = if kind.is_empty() {
+                    "config".to_string()
+                } else {
+                    kind.trim_end_matches('s').to_string()
+                };
                 return Err(Error::input(format!(
                     "unknown {what} preset `{arg}` (allowed: {}, or a path to a .toml file)",
                     summarize(&names)

@@ -20,7 +20,9 @@ use std::time::Instant;
 #[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ExploreConfig {
+    /// Stop once this share of the region of interest's ground cells is known.
     pub stop_discovered: f64,
+    /// Stop after this many goals.
     pub max_goals: usize,
 }
 
@@ -40,26 +42,36 @@ impl crate::config::Validate for ExploreConfig {
 /// The state after one goal (step 0: after the first scan at the start).
 #[derive(Clone, Copy, Debug, Serialize)]
 pub struct StepRow {
+    /// Number of goals so far (0: the start).
     pub step: usize,
     /// Share of the region of interest's ground cells known.
     pub discovered: f64,
+    /// Q (SPEC §5, eq 6.5) over the region of interest's observed cuboids.
     pub q: f64,
+    /// Q_AHD: Q with 1 − AHD/(√D·RES) in U_occ (SPEC §5).
     pub q_ahd: f64,
+    /// Q_all: Q over every cuboid of the region, unobserved ones at their worst values (SPEC §5).
     pub q_all: f64,
     /// Q with the thesis's min–max normalization (`quality::q_minmax`).
     pub q_minmax: f64,
     /// Q's parts (`quality::Summary`): mean COV over the observed U_occ cuboids, mean
     /// 1 − L1/N over the observed U_empty ones, and their numbers.
     pub q_occ: f64,
+    /// Observed U_occ cuboids.
     pub n_occ: usize,
+    /// Mean 1 − L1/N over the observed U_empty cuboids.
     pub q_empty: f64,
+    /// Observed U_empty cuboids.
     pub n_empty: usize,
     /// Distance travelled so far, metres.
     pub path_m: f64,
     /// Time of this step's decision (costmap, distances, policy), milliseconds.
     pub decision_ms: f64,
+    /// x of this step's goal, metres (step 0: the start position).
     pub goal_x: f32,
+    /// y of this step's goal, metres (step 0: the start position).
     pub goal_y: f32,
+    /// How many goals the policy chose among (0 at step 0).
     pub candidates: usize,
 }
 
@@ -160,9 +172,14 @@ where
 /// The planning state of one decision: the inflated obstacles, the 1 m costmap and the
 /// breadth-first distances from the robot's cell.
 pub struct Plan {
+    /// The map's ground projection with its obstacles inflated by the robot radius (true:
+    /// the robot's centre may not enter the cell).
     pub blocked: Grid<bool, 2>,
+    /// The 1 m costmap (SPEC §9).
     pub costmap: Costmap,
+    /// The robot's costmap cell.
     pub robot_cell: crate::grid::Cell2,
+    /// Breadth-first steps from `robot_cell` per costmap cell (`u32::MAX`: unreachable).
     pub dist: Vec<u32>,
 }
 

@@ -19,6 +19,7 @@ pub fn grid_json<const D: usize>(spec: &GridSpec<D>, cuboid: usize) -> serde_jso
     })
 }
 
+/// Write `v` as pretty-printed JSON with a trailing newline, atomically (`write_atomic`); errors on I/O.
 pub fn write_json(path: &std::path::Path, v: &serde_json::Value) -> Result<()> {
     write_atomic(path, |w| {
         serde_json::to_writer_pretty(&mut *w, v)?;
@@ -71,17 +72,29 @@ pub fn topview(proj: &TernaryGrid, trajectory: &[[f32; 2]]) -> Image {
 /// Counts reported by `simulate` (and printed as `summary.json`).
 #[derive(Debug, serde::Serialize)]
 pub struct SimSummary {
+    /// World name as given to `simulate` (preset name or path).
     pub world: String,
+    /// Placement seed of the world (`World::seed`).
     pub seed: u64,
+    /// Dimension of the simulation (2 or 3).
     pub dims: usize,
+    /// Scans taken (rows of `trajectory.csv`).
     pub scans: usize,
+    /// Points integrated into the map (`Sim::points`, clearing rays included).
     pub points: usize,
+    /// Map voxels ever updated (`OccupancyMap::known_count`).
     pub known_voxels: usize,
+    /// Map voxels with p > `display_threshold` (the points of `map.ply`).
     pub occupied_voxels: usize,
+    /// Occupied voxels of the ground truth on the map grid.
     pub gt_voxels: usize,
+    /// Statistics cells (cuboids) crossed by at least one ray (n_obs > 0).
     pub observed_cuboids: usize,
+    /// Discovered ratio of the region of interest's ground cells (SPEC §3).
     pub discovered_ratio: f64,
+    /// Length of the polyline through the true scan positions, metres.
     pub path_m: f32,
+    /// Simulated time at the end of the run, seconds.
     pub sim_time_s: f32,
 }
 

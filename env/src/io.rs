@@ -9,7 +9,9 @@ use std::path::{Path, PathBuf};
 /// An output folder written under a temporary name and renamed into place on `commit`, so a
 /// failure never leaves a half-written result. Dropped without commit, it removes itself.
 pub struct OutDir {
+    /// Staging folder the results are written into.
     pub tmp: PathBuf,
+    /// Final path, where `commit` renames the staging folder.
     pub dest: PathBuf,
     committed: bool,
 }
@@ -44,6 +46,7 @@ impl OutDir {
         Ok(OutDir { tmp, dest: dest.to_path_buf(), committed: false })
     }
 
+    /// Path of the file `name` inside the staging folder.
     pub fn path(&self, name: &str) -> PathBuf {
         self.tmp.join(name)
     }
@@ -234,16 +237,21 @@ pub fn write_ply(path: &Path, points: &[[f32; 3]]) -> Result<()> {
 
 /// An RGB image to be saved as PNG.
 pub struct Image {
+    /// Width in pixels.
     pub width: usize,
+    /// Height in pixels.
     pub height: usize,
+    /// Pixel bytes, 3 per pixel (R, G, B), row by row from the top.
     pub rgb: Vec<u8>,
 }
 
 impl Image {
+    /// An image filled with colour `fill`.
     pub fn new(width: usize, height: usize, fill: [u8; 3]) -> Self {
         Image { width, height, rgb: fill.repeat(width * height) }
     }
 
+    /// Set pixel (x, y), y counted down from the top row, to colour `c`; pixels outside are ignored.
     #[inline]
     pub fn put(&mut self, x: usize, y: usize, c: [u8; 3]) {
         if x < self.width && y < self.height {
@@ -252,6 +260,7 @@ impl Image {
         }
     }
 
+    /// Write the image as a PNG file at `path`, atomically; errors on I/O.
     pub fn save(&self, path: &Path) -> Result<()> {
         let img = image::RgbImage::from_raw(self.width as u32, self.height as u32, self.rgb.clone())
             .expect("buffer size");

@@ -5,6 +5,7 @@
 //! [`grid::OccupancyMap`] (log-odds, OctoMap sensor model) and the [`stats::ViewpointStats`].
 //! 2D and 3D share the code: grids are generic over the dimension `D`.
 
+#![warn(missing_docs)]
 // Loops over the axes of `[T; D]` arrays read best with an index.
 #![allow(clippy::needless_range_loop)]
 

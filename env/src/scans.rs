@@ -8,11 +8,15 @@ use std::path::Path;
 
 /// Scans of a `scans/` folder: origins and points, in the map frame.
 pub struct SavedScans {
+    /// Sensor origin of each scan, map frame, metres (`origins.npy`).
     pub origins: Vec<[f32; 3]>,
+    /// Points of each scan, map frame, metres (`scan_NNNNN.npy`), in the order of `origins`.
     pub scans: Vec<Vec<[f32; 3]>>,
 }
 
 impl SavedScans {
+    /// Read a `scans/` folder written by `simulate --scans`; errors if `dir` is not a folder or a
+    /// file is missing or unreadable.
     pub fn read(dir: &Path) -> Result<SavedScans> {
         if !dir.is_dir() {
             return Err(Error::input(format!(

@@ -16,11 +16,15 @@ use std::sync::Arc;
 /// What a simulation needs besides the world.
 #[derive(Clone, Debug)]
 pub struct SimConfig {
+    /// The lidar preset.
     pub lidar: LidarConfig,
+    /// Map and sensor-model constants (SPEC §3).
     pub map: MapConfig,
+    /// Robot constants (SPEC §2).
     pub robot: RobotConfig,
     /// Localization-noise level (index into `robot.localization`).
     pub noise: usize,
+    /// Control mode: `teleport` or `husky` (SPEC §2).
     pub mode: Mode,
     /// Seed of everything random in the run (range noise, localization noise, random goals).
     pub seed: u64,
@@ -31,9 +35,13 @@ pub struct SimConfig {
 /// One row of `trajectory.csv`: the true pose and the estimate the scan was placed with.
 #[derive(Clone, Copy, Debug, Serialize)]
 pub struct TrajectoryRow {
+    /// Index of the scan (0-based, one row per scan).
     pub scan: usize,
+    /// Simulated time of the scan, seconds.
     pub t: f32,
+    /// True pose of the robot.
     pub truth: Pose,
+    /// Pose the scan was placed with: the true pose plus localization noise (SPEC §2).
     pub est: Pose,
 }
 
@@ -97,13 +105,21 @@ pub fn read_waypoints(path: &str) -> Result<Vec<[f32; 2]>> {
 
 /// A running simulation in `D` dimensions (2 or 3).
 pub struct Sim<const D: usize> {
+    /// The world explored (shared, never modified).
     pub world: Arc<World>,
+    /// The configuration of the run.
     pub cfg: SimConfig,
+    /// The lidar, built from `cfg.lidar`.
     pub lidar: Lidar,
+    /// The occupancy map built from the scans (SPEC §3).
     pub map: OccupancyMap<D>,
+    /// The viewpoint statistics built from the scans (SPEC §7).
     pub stats: ViewpointStats<D>,
+    /// The robot's current true pose.
     pub pose: Pose,
+    /// Simulated time, seconds.
     pub time: f32,
+    /// One row per scan taken, in order.
     pub trajectory: Vec<TrajectoryRow>,
     /// Every scan's points (map frame, 3D) and origin, if `keep_scans`.
     pub scans: Vec<Scan<3>>,
@@ -367,6 +383,8 @@ impl<const D: usize> Sim<D> {
 
 /// Ground projection per dimension.
 pub trait Project {
+    /// The ground-plane projection of the map (SPEC §3): a 3D map through its obstacle band, a 2D map
+    /// as it is.
     fn project(&self) -> TernaryGrid;
 }
 
@@ -437,8 +455,10 @@ pub fn free_space(world: &World, map: &MapConfig, radius: f32) -> Grid<bool, 2> 
 #[derive(Clone, Debug, Default, serde::Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct SimFile {
+    /// Map and sensor-model constants (`[map]`; defaults where absent).
     #[serde(default)]
     pub map: MapConfig,
+    /// Robot constants (`[robot]`; defaults where absent).
     #[serde(default)]
     pub robot: RobotConfig,
 }

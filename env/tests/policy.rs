@@ -4,7 +4,6 @@
 
 use sylva_env::config;
 use sylva_env::explore::{ExploreConfig, Plan, explore};
-use sylva_env::roi::Roi;
 use sylva_env::grid::{Cell, GridSpec, MapConfig, OccupancyMap};
 use sylva_env::policy::{
     self, Aggregate, Costmap, PolicyConfig, PolicyKind, Stat, View, nbv, path_to_actions,
@@ -12,6 +11,7 @@ use sylva_env::policy::{
 use sylva_env::predictor::Predictor;
 use sylva_env::quality::{QTracker, QualityConfig};
 use sylva_env::robot::{Mode, RobotConfig};
+use sylva_env::roi::Roi;
 use sylva_env::sensor::LidarConfig;
 use sylva_env::sim::{Project, Sim, SimConfig};
 use sylva_env::stats::ViewpointStats;

@@ -14,8 +14,12 @@ use sylva_env::error::{Error, Result};
 #[derive(Clone, Debug, serde::Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ForestConfig {
+    /// Trees in the forest, over all `parts` (thesis: 200).
     pub trees: usize,
+    /// Features drawn as split candidates at each node (smartcore's `m`, at most the feature count;
+    /// thesis: 3).
     pub max_features: usize,
+    /// Fewest training samples a leaf may hold (thesis: 1).
     pub min_samples_leaf: usize,
     /// Trees are grown in this many independent forests at once.
     pub parts: usize,
@@ -25,6 +29,8 @@ pub struct ForestConfig {
     pub max_samples: usize,
     /// Permutations per feature for the permutation importance.
     pub permutations: usize,
+    /// Seed of the trees (part p grows with `seed · 1000 + p`); the viewpoint study also seeds its
+    /// train/test shuffle and the permutation importance with it.
     pub seed: u64,
 }
 
@@ -48,7 +54,9 @@ type Rf = RandomForestRegressor<f64, f64, DenseMatrix<f64>, Vec<f64>>;
 /// A fitted forest with the min–max normalization of its training inputs.
 pub struct Forest {
     parts: Vec<Rf>,
+    /// Per feature, the minimum over the training rows (normalized to 0).
     pub lo: Vec<f64>,
+    /// Per feature, the maximum over the training rows (normalized to 1).
     pub hi: Vec<f64>,
 }
 
@@ -95,6 +103,8 @@ impl Forest {
             .collect()
     }
 
+    /// Predictions for rows `x` of raw features (normalized here): the mean over every tree of every
+    /// part; an input error when smartcore rejects the rows.
     pub fn predict(&self, x: &[Vec<f64>]) -> Result<Vec<f64>> {
         let xm = DenseMatrix::from_2d_vec(&x.iter().map(|r| self.normalize(r)).collect()).map_err(fail)?;
         let preds: Vec<Vec<f64>> =

@@ -1,9 +1,12 @@
 //! sylva-eval: studies and evaluations over the environment — experiments, statistics,
 //! curves, plots and reports. Depends on sylva-env; nothing depends on it but the binary.
 
+#![warn(missing_docs)]
+
 pub mod forest;
 pub mod nbv;
 pub mod plot;
+pub mod reference;
 pub mod stats;
 pub mod study_metrics;
 pub mod study_viewpoints;

@@ -33,6 +33,7 @@ pub struct EvalNbvConfig {
     /// `sparse` or `dense`: with a seed s, the world preset is `<asset>-<sparsity>-1` placed
     /// with spatial distribution s (seeds 1, 2, 3 are the thesis's worlds).
     pub sparsity: String,
+    /// Spatial distributions: seed s places the world `<asset>-<sparsity>-1` with distribution s.
     pub seeds: Vec<u64>,
     /// Localization-noise levels (0, 1, 2).
     pub noise: Vec<usize>,
@@ -40,6 +41,7 @@ pub struct EvalNbvConfig {
     pub runs: usize,
     /// Policy names, or ["all"].
     pub policies: Vec<String>,
+    /// Robot control: `teleport` (the default; one scan per goal) or `husky` (driven along A* paths).
     #[serde(default = "d_mode")]
     pub mode: Mode,
     /// 3 (OS1-16, 3D map) or 2 (planar-360, the world sliced at lidar height).
@@ -48,14 +50,19 @@ pub struct EvalNbvConfig {
     /// Base of every simulation seed.
     #[serde(default)]
     pub seed: u64,
+    /// `[map]`: resolution, cuboid size, map height, sensor model and thresholds (SPEC §3–§4).
     #[serde(default)]
     pub map: MapConfig,
+    /// `[robot]`: footprint, radius, kinematic limits, scan rates and localization-noise levels (SPEC §2).
     #[serde(default)]
     pub robot: RobotConfig,
+    /// `[policy]`: the NBV settings (search range, α, gain variants, `nbv-quality`'s predictor; SPEC §9).
     #[serde(default)]
     pub policy: PolicyConfig,
+    /// `[explore]`: the stopping rule, `stop_discovered` (0.7) and `max_goals` (100).
     #[serde(default)]
     pub explore: ExploreConfig,
+    /// `[quality]`: the metric constants behind Q (p̂, d_r, the observed test, Sinkhorn; SPEC §5).
     #[serde(default)]
     pub quality: QualityConfig,
 }
@@ -118,6 +125,7 @@ impl EvalNbvConfig {
         }
     }
 
+    /// The policies `policies` names (`all`: every policy, in order); an input error for an unknown name.
     pub fn kinds(&self) -> Result<Vec<PolicyKind>> {
         PolicyKind::parse_list(&self.policies.join(","))
     }
@@ -341,21 +349,29 @@ pub fn auc_by<T>(
 /// One line of summary.csv.
 #[derive(Clone, Debug, Serialize)]
 pub struct SummaryRow {
+    /// Policy name (`nbv-nobs`, `closest-frontier`, ...).
     pub policy: String,
+    /// World type: the asset (`rect`, `cross`, `helicoid`, `tree`), over all its seeds.
     pub world: String,
+    /// Runs of the policy in this world type: seeds × noise levels × runs.
     pub runs: usize,
+    /// Mean `q_auc` over the runs: the area under Q against the discovered ratio on [0, `stop_discovered`],
+    /// divided by `stop_discovered` (Fig 6.2).
     pub q_auc: f64,
+    /// Mean Q (eq 6.5) after the runs' last goal.
     pub final_q: f64,
     /// Mean goals to 70 % discovered over the runs that got there (`None`: no run did).
     pub goals_to_70: Option<f64>,
     /// How many runs got there.
     pub reached: usize,
+    /// Mean wall-clock milliseconds of one goal decision, over every goal of the runs (step 0 excluded).
     pub decision_ms: f64,
     /// `q_auc` of the thesis's min–max normalized Q (report only).
     pub q_auc_minmax: f64,
     /// `q_auc` of Q's two parts, mean COV over the observed U_occ cuboids and mean 1 − L1/N
     /// over the observed U_empty ones (report only).
     pub q_auc_occ: f64,
+    /// `q_auc` of Q's U_empty part, mean 1 − L1/N over the observed U_empty cuboids (report only).
     pub q_auc_empty: f64,
     /// Mean share of U_occ among the observed cuboids at the end of a run.
     pub occ_share: f64,

@@ -18,6 +18,7 @@ pub fn init_font() {
     });
 }
 
+/// Turns a plotting error into an I/O error that names the figure `what` (for `map_err`).
 pub fn err<E: std::fmt::Display>(what: &Path) -> impl FnOnce(E) -> Error + '_ {
     move |e| Error::io(format!("plotting {}", what.display()), std::io::Error::other(e.to_string()))
 }
@@ -41,14 +42,22 @@ fn legend<'a, 'b: 'a>(chart: &mut Chart<'a, 'b>, path: &Path) -> Result<()> {
 
 /// A line with a shaded band: x, median, low and high quantiles.
 pub struct Band {
+    /// Legend entry; empty: the band has none.
     pub label: String,
+    /// x of each point.
     pub x: Vec<f64>,
+    /// The line's y at each x (a median or a mean, as the figure states).
     pub mid: Vec<f64>,
+    /// Lower edge of the shaded band at each x.
     pub lo: Vec<f64>,
+    /// Upper edge of the shaded band at each x.
     pub hi: Vec<f64>,
+    /// Line colour; the band is filled in it at 20 % opacity.
     pub color: RGBColor,
 }
 
+/// Series colours, taken in order and cycled: matplotlib's ten tab10 colours (blue, red, green, purple
+/// first), black, then five light tab20 tones.
 pub const PALETTE: [RGBColor; 16] = [
     RGBColor(31, 119, 180),
     RGBColor(214, 39, 40),

@@ -4,6 +4,7 @@
 //! simulated reconstructions, the timing table, and a report.
 
 use crate::plot::{self, Band, PALETTE};
+use crate::reference::Thesis;
 use crate::stats::{pearson, quantile};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -26,22 +27,29 @@ use sylva_env::world::{World, WorldConfig};
 pub const METRICS: [(&str, bool); 6] =
     [("cov", true), ("acc", true), ("ahd", false), ("kap", true), ("dkl", false), ("wd_occ", false)];
 
+/// configs/study-metrics.toml: the settings of `sylva study metrics` (thesis chapter 4, SPEC §6).
 #[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct StudyMetricsConfig {
+    /// `[metrics]`: the metric constants (p̂, d_r, DKL margin, observed test, Sinkhorn; SPEC §5).
     #[serde(default)]
     pub metrics: QualityConfig,
+    /// `[degradation]`: the controlled degradation and its precision–recall (Fig 4.2, Fig 4.3).
     pub degradation: DegradationConfig,
+    /// `[experimental]`: the comparison on simulated RANDOM reconstructions (Fig 4.4, Fig 4.5).
     pub experimental: ExperimentalConfig,
+    /// `[timing]`: the timing table (Table 4.7).
     #[serde(default)]
     pub timing: TimingConfig,
 }
 
+/// The controlled degradation of ground-truth U_occ cuboids with the six models (SPEC §6).
 #[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct DegradationConfig {
     /// World presets to sample U_occ cuboids from (one world type each).
     pub worlds: Vec<String>,
+    /// U_occ cuboids sampled from each world's region of interest (fewer if it holds fewer).
     pub cuboids_per_world: usize,
     /// A sampled cuboid holds at least this many ground-truth voxels.
     #[serde(default = "d_min_gt")]
@@ -54,28 +62,38 @@ pub struct DegradationConfig {
     /// Thresholds θ̂ per metric for precision–recall.
     #[serde(default = "d_thresholds")]
     pub thresholds: usize,
+    /// Seeds the cuboid sampling (one stream per world) and the degradation orders.
     #[serde(default)]
     pub seed: u64,
+    /// Voxel size of the ground truth and of the experimental maps, metres (default: the map's, 0.1).
     #[serde(default = "d_res")]
     pub res: f32,
+    /// Voxels per cuboid side, also for the experimental comparison (default: the map's, 10).
     #[serde(default = "d_cuboid")]
     pub cuboid: usize,
 }
 
+/// The experimental comparison: RANDOM teleport reconstructions and the metrics of their observed
+/// U_occ cuboids (Fig 4.4, Fig 4.5).
 #[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct ExperimentalConfig {
     /// World presets for the RANDOM reconstructions (`simulate --route random:goals`).
     pub worlds: Vec<String>,
+    /// Localization-noise levels (0, 1, 2; Table 3.2): one reconstruction per world and level.
     pub noise: Vec<usize>,
+    /// Random teleport goals per reconstruction, one scan each.
     pub goals: usize,
+    /// Simulation seed: the k-th (world, noise) reconstruction uses `seed + k`.
     #[serde(default)]
     pub seed: u64,
 }
 
+/// The timing table (Table 4.7).
 #[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct TimingConfig {
+    /// Observed U_occ cuboids of a simulated tree-world map that each metric is timed on (default 300).
     pub cuboids: usize,
 }
 
@@ -181,20 +199,430 @@ fn sample_cuboids(world: &World, d: &DegradationConfig, k: usize, rng: &mut ChaC
     candidates
 }
 
+/// Precision–recall counts of one metric at one threshold θ̂, over one group of cuboids.
+pub struct PrPoint {
+    /// `all`, or a world type.
+    pub world: String,
+    /// The metric's name (`METRICS`).
+    pub metric: &'static str,
+    /// θ̂.
+    pub threshold: f64,
+    /// Good and predicted good.
+    pub tp: usize,
+    /// Not good, predicted good.
+    pub fp: usize,
+    /// Good, predicted not good.
+    pub fnn: usize,
+    /// Not good, predicted not good.
+    pub tn: usize,
+}
+
+/// Everything the metric study computes, before it is written (CSV, plots, report).
+pub struct MetricStudy {
+    cfg: StudyMetricsConfig,
+    /// World type of each world of `degradation.worlds`.
+    worlds: Vec<String>,
+    /// World types in first-seen order, with the index of their first world.
+    types: Vec<(usize, String)>,
+    /// Sampled U_occ cuboids.
+    cuboids: usize,
+    records: Vec<Record>,
+    prs: Vec<PrPoint>,
+    /// Per metric and model: the verdict (`-`, `?`, `x`) and the relative spread behind it.
+    sensitivity: Vec<Vec<(char, f64)>>,
+    exp_rows: Vec<ExpRow>,
+    correlation: Vec<Vec<f64>>,
+    timing: quality::timing::MetricsBench,
+}
+
 /// Run the whole study into `out`; `progress(stage, done, total)`.
 pub fn run(
     cfg: &StudyMetricsConfig,
     out: &Path,
-    mut progress: impl FnMut(&str, usize, usize) + Send,
+    progress: impl FnMut(&str, usize, usize) + Send,
 ) -> Result<std::path::PathBuf> {
     let dir = OutDir::create(out, false)?;
+    let thesis = Thesis::load()?;
+    let study = MetricStudy::compute(cfg, progress)?;
+    study.write_csv(&dir)?;
+    study.plot(&dir)?;
+    study.report(&dir, &thesis)?;
+    dir.commit()
+}
+
+impl MetricStudy {
+    /// Every stage of the study: degradation curves (Fig 4.2), precision–recall (Fig 4.3),
+    /// sensitivity (Table 4.5), the experimental comparison (Fig 4.4, 4.5) and timing (Table 4.7).
+    pub fn compute(
+        cfg: &StudyMetricsConfig,
+        mut progress: impl FnMut(&str, usize, usize) + Send,
+    ) -> Result<Self> {
+        let d = &cfg.degradation;
+        let (worlds, cuboids, records) = degrade(cfg, &mut progress)?;
+        let mut types: Vec<(usize, String)> = worlds.iter().cloned().enumerate().collect();
+        types.dedup_by(|a, b| a.1 == b.1);
+        let prs = precision_recall(&records, &worlds, &groups(&types), d);
+        let sensitivity = sensitivity(&records);
+        let exp_rows = experimental(cfg, &mut progress)?;
+        let correlation = correlation(&exp_rows);
+        progress("timing", 0, 1);
+        let timing = quality::bench_metrics(cfg.timing.cuboids)?;
+        Ok(MetricStudy {
+            cfg: cfg.clone(),
+            worlds,
+            types,
+            cuboids,
+            records,
+            prs,
+            sensitivity,
+            exp_rows,
+            correlation,
+            timing,
+        })
+    }
+
+    /// curves.csv, pr.csv, experimental.csv, correlation.csv.
+    pub fn write_csv(&self, dir: &OutDir) -> Result<()> {
+        write_atomic(&dir.path("curves.csv"), |w| {
+            writeln!(w, "world,cuboid,model,iteration,level,{}", METRICS.map(|m| m.0).join(","))?;
+            for r in &self.records {
+                let v: Vec<String> = r.values.iter().map(|x| x.to_string()).collect();
+                writeln!(
+                    w,
+                    "{},{},{},{},{},{}",
+                    self.worlds[r.world],
+                    r.cuboid,
+                    r.model.name(),
+                    r.iteration,
+                    r.level,
+                    v.join(",")
+                )?;
+            }
+            Ok(())
+        })?;
+        write_atomic(&dir.path("pr.csv"), |w| {
+            writeln!(w, "world,metric,threshold,tp,fp,fn,tn,precision,recall")?;
+            for p in &self.prs {
+                writeln!(
+                    w,
+                    "{},{},{},{},{},{},{},{},{}",
+                    p.world,
+                    p.metric,
+                    p.threshold,
+                    p.tp,
+                    p.fp,
+                    p.fnn,
+                    p.tn,
+                    ratio(p.tp, p.fp),
+                    ratio(p.tp, p.fnn)
+                )?;
+            }
+            Ok(())
+        })?;
+        write_atomic(&dir.path("experimental.csv"), |w| {
+            writeln!(w, "world,noise,i,j,k,n_rec,{}", METRICS.map(|m| m.0).join(","))?;
+            for (wn, z, idx, nr, v) in &self.exp_rows {
+                let v: Vec<String> = v.iter().map(|x| x.to_string()).collect();
+                writeln!(w, "{wn},{z},{},{},{},{nr},{}", idx[0], idx[1], idx[2], v.join(","))?;
+            }
+            Ok(())
+        })?;
+        let labels = METRICS.map(|m| m.0);
+        write_atomic(&dir.path("correlation.csv"), |w| {
+            writeln!(w, "metric,{}", labels.join(","))?;
+            for (a, row) in self.correlation.iter().enumerate() {
+                let v: Vec<String> = row.iter().map(|x| format!("{x:.4}")).collect();
+                writeln!(w, "{},{}", labels[a], v.join(","))?;
+            }
+            Ok(())
+        })
+    }
+
+    /// World types of the experimental comparison, in first-seen order.
+    fn exp_types(&self) -> Vec<String> {
+        let mut t: Vec<String> = self.exp_rows.iter().map(|r| r.0.clone()).collect();
+        t.dedup();
+        t
+    }
+
+    /// `curves_<type>.png`, `pr.png`, `hist_<type>.png`, `correlation.png`.
+    pub fn plot(&self, dir: &OutDir) -> Result<()> {
+        for (wi, wname) in &self.types {
+            let mut panels = Vec::new();
+            for (mi, (mname, _)) in METRICS.iter().enumerate() {
+                for model in Model::ALL {
+                    let (x, mid, lo, hi) = band(&self.records, Some(*wi), mi, model);
+                    panels.push((
+                        format!("{} / N_{}", mname.to_uppercase(), model.name()),
+                        "iteration n".to_string(),
+                        vec![Band { label: String::new(), x, mid, lo, hi, color: PALETTE[0] }],
+                    ));
+                }
+            }
+            plot::band_grid(
+                &dir.path(&format!("curves_{wname}.png")),
+                &format!("Metrics under degradation, {wname} worlds (median, 10–90 %)"),
+                METRICS.len(),
+                6,
+                &panels,
+            )?;
+        }
+        let groups = groups(&self.types);
+        let pr_panels: Vec<(String, Vec<plot::Series>)> = METRICS
+            .iter()
+            .map(|(m, _)| {
+                let series = groups
+                    .iter()
+                    .map(|(g, _)| {
+                        let pts = self
+                            .prs
+                            .iter()
+                            .filter(|p| p.metric == *m && &p.world == g)
+                            .map(|p| (ratio(p.tp, p.fnn), ratio(p.tp, p.fp)))
+                            .collect();
+                        (g.clone(), pts)
+                    })
+                    .collect();
+                (m.to_uppercase(), series)
+            })
+            .collect();
+        plot::pr_grid(
+            &dir.path("pr.png"),
+            &format!(
+                "Precision–recall, good = degradation ≤ {:.0} %",
+                100.0 * self.cfg.degradation.good_level
+            ),
+            3,
+            &pr_panels,
+        )?;
+        for t in &self.exp_types() {
+            let panels: Vec<(String, Vec<plot::Sample>)> = METRICS
+                .iter()
+                .enumerate()
+                .map(|(mi, (m, _))| {
+                    let sel = |zero: bool| {
+                        self.exp_rows
+                            .iter()
+                            .filter(|r| &r.0 == t && (r.3 == 0) == zero)
+                            .map(|r| r.4[mi])
+                            .collect()
+                    };
+                    (
+                        m.to_uppercase(),
+                        vec![("n_rec = 0".to_string(), sel(true)), ("n_rec > 0".to_string(), sel(false))],
+                    )
+                })
+                .collect();
+            plot::histogram_grid(
+                &dir.path(&format!("hist_{t}.png")),
+                &format!("Metric histograms, {t} worlds, RANDOM runs"),
+                3,
+                &panels,
+                30,
+            )?;
+        }
+        let upper = METRICS.map(|m| m.0.to_uppercase());
+        let upper: Vec<&str> = upper.iter().map(|s| s.as_str()).collect();
+        plot::matrix(
+            &dir.path("correlation.png"),
+            "Correlation of the metrics (Pearson, n_rec > 0)",
+            &upper,
+            &self.correlation,
+        )
+    }
+
+    /// report.md: every figure and table, with the thesis's values beside sylva's.
+    pub fn report(&self, dir: &OutDir, thesis: &Thesis) -> Result<()> {
+        let (q, d, e, t) = (&self.cfg.metrics, &self.cfg.degradation, &self.cfg.experimental, &self.timing);
+        let n = d.cuboid;
+        let with_rec = self.exp_rows.iter().filter(|r| r.3 > 0).count();
+        write_atomic(&dir.path("report.md"), |w| {
+            writeln!(w, "# Metric study (thesis chapter 4)\n")?;
+            writeln!(
+                w,
+                "Settings: p̂ = {}, d_r = {} m, cuboids of {n}³ voxels at {} m, {} U_occ cuboids ({} per world from {}), metrics recorded every {} iterations, good = degradation ≤ {:.0} %.\n",
+                q.threshold,
+                q.reg_dist,
+                d.res,
+                self.cuboids,
+                d.cuboids_per_world,
+                d.worlds.join(", "),
+                d.record_every,
+                100.0 * d.good_level
+            )?;
+            writeln!(w, "## Degradation curves (Fig 4.2)\n")?;
+            for (_, t) in &self.types {
+                writeln!(w, "![{t}](curves_{t}.png)\n")?;
+            }
+            writeln!(w, "Data: `curves.csv`.\n")?;
+            writeln!(w, "## Sensitivity (Table 4.5)\n")?;
+            writeln!(
+                w,
+                "Rule: for each (metric, model), the spread (max − min) of the median curve over all cuboids of all worlds, divided by the metric's 1–99 % range over every record of the study: below 0.05 `-` (flat, not sensitive), below 0.25 `?` (slight, inconclusive), else `x` (sensitive). Relative spread in brackets; the thesis's verdict after the slash.\n"
+            )?;
+            writeln!(w, "| metric | N_occ | N_free | N_unknown | N_random | N_shift | N_flip |")?;
+            writeln!(w, "|---|---|---|---|---|---|---|")?;
+            for (mi, (m, _)) in METRICS.iter().enumerate() {
+                let th = thesis.metrics.sensitivity.get(*m);
+                let cells: Vec<String> = self.sensitivity[mi]
+                    .iter()
+                    .enumerate()
+                    .map(|(k, (v, rel))| {
+                        format!("{v} ({rel:.2}) / {}", th.and_then(|t| t.get(k)).map_or("-", |s| s.as_str()))
+                    })
+                    .collect();
+                writeln!(w, "| {} | {} |", m.to_uppercase(), cells.join(" | "))?;
+            }
+            writeln!(
+                w,
+                "\n## Precision–recall (Fig 4.3)\n\n![pr](pr.png)\n\nData: `pr.csv` (10 thresholds per metric, pooled and per world type).\n"
+            )?;
+            writeln!(w, "## Experimental comparison (Fig 4.4, 4.5)\n")?;
+            writeln!(
+                w,
+                "RANDOM teleport runs ({} goals) in {} at noise levels {:?}: {} observed U_occ cuboids in the region of interest ({} with n_rec > 0).\n",
+                e.goals,
+                e.worlds.join(", "),
+                e.noise,
+                self.exp_rows.len(),
+                with_rec
+            )?;
+            for t in &self.exp_types() {
+                writeln!(w, "![{t}](hist_{t}.png)\n")?;
+            }
+            writeln!(w, "![correlation](correlation.png)\n\nData: `experimental.csv`, `correlation.csv`.\n")?;
+            writeln!(w, "## Computation time (Table 4.7)\n")?;
+            writeln!(
+                w,
+                "Per cuboid of {n}³ voxels, one thread, over {} observed U_occ cuboids of a simulated tree-world map (`sylva bench metrics`); thesis values beside.\n",
+                t.cuboids
+            )?;
+            writeln!(w, "| metric | sylva (µs) | thesis (µs) |")?;
+            writeln!(w, "|---|---|---|")?;
+            for (name, ours) in [
+                ("DKL", t.dkl_us),
+                ("WD_occ", t.wd_occ_us),
+                ("COV", t.cov_us),
+                ("ACC", t.acc_us),
+                ("AHD", t.ahd_us),
+                ("KAP", t.kap_us),
+                ("L1", t.l1_us),
+            ] {
+                writeln!(w, "| {name} | {ours:.1} | {} |", thesis.time_us(&name.to_lowercase()))?;
+            }
+            writeln!(
+                w,
+                "\nWhole-map evaluation (60 × 60 × 3 m at 0.1 m, every cuboid, all threads): {:.2} s. WD_occ needs {:.0} Sinkhorn iterations on average at the tolerance 1e-9.",
+                t.map_eval_s, t.wd_iterations
+            )
+        })
+    }
+}
+
+/// Precision–recall at n̂ (Table 4.2): good = level ≤ n̂; predicted good = θ > θ̂ for a
+/// score, θ ≤ θ̂ for a distance; θ̂ spread evenly over each metric's observed range.
+fn precision_recall(
+    records: &[Record],
+    worlds: &[String],
+    groups: &[(String, Option<usize>)],
+    d: &DegradationConfig,
+) -> Vec<PrPoint> {
+    let mut prs = Vec::new();
+    for (mi, (mname, score)) in METRICS.iter().enumerate() {
+        let vals: Vec<f64> = records.iter().map(|r| r.values[mi]).filter(|v| v.is_finite()).collect();
+        let (lo, hi) = (quantile(&vals, 0.0), quantile(&vals, 1.0));
+        for t in 0..d.thresholds {
+            let th = lo + (t as f64 + 0.5) / d.thresholds as f64 * (hi - lo);
+            for (gname, gw) in groups {
+                let (mut tp, mut fp, mut fnn, mut tn) = (0, 0, 0, 0);
+                for r in records.iter().filter(|r| gw.is_none_or(|w| worlds[r.world] == worlds[w])) {
+                    let good = r.level <= d.good_level;
+                    let v = r.values[mi];
+                    let pred = if *score { v > th } else { v <= th };
+                    match (good, pred) {
+                        (true, true) => tp += 1,
+                        (false, true) => fp += 1,
+                        (true, false) => fnn += 1,
+                        (false, false) => tn += 1,
+                    }
+                }
+                prs.push(PrPoint { world: gname.clone(), metric: mname, threshold: th, tp, fp, fnn, tn });
+            }
+        }
+    }
+    prs
+}
+
+/// Sensitivity (Table 4.5), by a stated rule on the pooled median curves: the spread of the
+/// median over the metric's 1–99 % range, below 0.05 `-`, below 0.25 `?`, else `x`.
+fn sensitivity(records: &[Record]) -> Vec<Vec<(char, f64)>> {
+    (0..METRICS.len())
+        .map(|mi| {
+            let vals: Vec<f64> = records.iter().map(|r| r.values[mi]).filter(|v| v.is_finite()).collect();
+            let scale = (quantile(&vals, 0.99) - quantile(&vals, 0.01)).max(1e-12);
+            Model::ALL
+                .iter()
+                .map(|model| {
+                    let (_, mid, _, _) = band(records, None, mi, *model);
+                    let rel = (quantile(&mid, 1.0) - quantile(&mid, 0.0)) / scale;
+                    (
+                        if rel < 0.05 {
+                            '-'
+                        } else if rel < 0.25 {
+                            '?'
+                        } else {
+                            'x'
+                        },
+                        rel,
+                    )
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// Median and 10–90 % band per iteration over the cuboids of `world` (None: all) for one metric
+/// and model: (iterations, median, 10 %, 90 %).
+fn band(
+    records: &[Record],
+    world: Option<usize>,
+    metric: usize,
+    model: Model,
+) -> (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>) {
+    let mut by_it: std::collections::BTreeMap<usize, Vec<f64>> = Default::default();
+    for r in records.iter().filter(|r| r.model == model && world.is_none_or(|w| r.world == w)) {
+        by_it.entry(r.iteration).or_default().push(r.values[metric]);
+    }
+    let x = by_it.keys().map(|&i| i as f64).collect();
+    let mid = by_it.values().map(|v| quantile(v, 0.5)).collect();
+    let lo = by_it.values().map(|v| quantile(v, 0.1)).collect();
+    let hi = by_it.values().map(|v| quantile(v, 0.9)).collect();
+    (x, mid, lo, hi)
+}
+
+/// `all` and each world type, with the world index a type is matched by.
+fn groups(types: &[(usize, String)]) -> Vec<(String, Option<usize>)> {
+    std::iter::once(("all".to_string(), None))
+        .chain(types.iter().map(|(i, n)| (n.clone(), Some(*i))))
+        .collect()
+}
+
+/// `a / (a + b)`, NaN when both are 0 (precision, recall).
+fn ratio(a: usize, b: usize) -> f64 {
+    if a + b == 0 { f64::NAN } else { a as f64 / (a + b) as f64 }
+}
+
+/// Controlled degradation (Fig 4.2): sample U_occ cuboids per world, degrade each with every
+/// model and record the metrics. Returns the world types, the cuboid count and the records.
+fn degrade(
+    cfg: &StudyMetricsConfig,
+    progress: &mut (impl FnMut(&str, usize, usize) + Send),
+) -> Result<(Vec<String>, usize, Vec<Record>)> {
     let q = &cfg.metrics;
     let d = &cfg.degradation;
     let n = d.cuboid;
     let shape = vec![n; 3];
     let c = CuboidShape { shape: &shape, res: sylva_env::grid::decimal_f64(d.res) };
-
-    // 1. Controlled degradation.
     let mut worlds = Vec::new();
     let mut cuboids: Vec<(usize, Vec<f32>)> = Vec::new();
     for (wi, name) in d.worlds.iter().enumerate() {
@@ -210,7 +638,7 @@ pub fn run(
     let tasks: Vec<(usize, Model)> = (0..cuboids.len()).flat_map(|ci| Model::ALL.map(|m| (ci, m))).collect();
     let done = std::sync::atomic::AtomicUsize::new(0);
     let total = tasks.len();
-    let progress = std::sync::Mutex::new(&mut progress);
+    let progress = std::sync::Mutex::new(progress);
     let records: Vec<Record> = tasks
         .par_iter()
         .flat_map_iter(|&(ci, model)| {
@@ -242,164 +670,18 @@ pub fn run(
             recs
         })
         .collect();
-    let progress = progress.into_inner().unwrap();
+    Ok((worlds, cuboids.len(), records))
+}
 
-    write_atomic(&dir.path("curves.csv"), |w| {
-        writeln!(w, "world,cuboid,model,iteration,level,{}", METRICS.map(|m| m.0).join(","))?;
-        for r in &records {
-            let v: Vec<String> = r.values.iter().map(|x| x.to_string()).collect();
-            writeln!(
-                w,
-                "{},{},{},{},{},{}",
-                worlds[r.world],
-                r.cuboid,
-                r.model.name(),
-                r.iteration,
-                r.level,
-                v.join(",")
-            )?;
-        }
-        Ok(())
-    })?;
-
-    // Median and 10–90 % band per (world, metric, model), over cuboids, per iteration.
-    let band =
-        |world: Option<usize>, metric: usize, model: Model| -> (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>) {
-            let mut by_it: std::collections::BTreeMap<usize, Vec<f64>> = Default::default();
-            for r in records.iter().filter(|r| r.model == model && world.is_none_or(|w| r.world == w)) {
-                by_it.entry(r.iteration).or_default().push(r.values[metric]);
-            }
-            let x = by_it.keys().map(|&i| i as f64).collect();
-            let mid = by_it.values().map(|v| quantile(v, 0.5)).collect();
-            let lo = by_it.values().map(|v| quantile(v, 0.1)).collect();
-            let hi = by_it.values().map(|v| quantile(v, 0.9)).collect();
-            (x, mid, lo, hi)
-        };
-    let mut types: Vec<(usize, String)> = worlds.iter().cloned().enumerate().collect();
-    types.dedup_by(|a, b| a.1 == b.1);
-    for (wi, wname) in &types {
-        let mut panels = Vec::new();
-        for (mi, (mname, _)) in METRICS.iter().enumerate() {
-            for model in Model::ALL {
-                let (x, mid, lo, hi) = band(Some(*wi), mi, model);
-                panels.push((
-                    format!("{} / N_{}", mname.to_uppercase(), model.name()),
-                    "iteration n".to_string(),
-                    vec![Band { label: String::new(), x, mid, lo, hi, color: PALETTE[0] }],
-                ));
-            }
-        }
-        plot::band_grid(
-            &dir.path(&format!("curves_{wname}.png")),
-            &format!("Metrics under degradation, {wname} worlds (median, 10–90 %)"),
-            METRICS.len(),
-            6,
-            &panels,
-        )?;
-    }
-
-    // 2. Precision–recall at n̂ (Table 4.2): good = level ≤ n̂; predicted good = θ > θ̂ for a
-    // score, θ ≤ θ̂ for a distance; θ̂ spread evenly over each metric's observed range.
-    struct Pr {
-        world: String,
-        metric: &'static str,
-        threshold: f64,
-        tp: usize,
-        fp: usize,
-        fnn: usize,
-        tn: usize,
-    }
-    let mut prs = Vec::new();
-    let groups: Vec<(String, Option<usize>)> = std::iter::once(("all".to_string(), None))
-        .chain(types.iter().map(|(i, n)| (n.clone(), Some(*i))))
-        .collect();
-    for (mi, (mname, score)) in METRICS.iter().enumerate() {
-        let vals: Vec<f64> = records.iter().map(|r| r.values[mi]).filter(|v| v.is_finite()).collect();
-        let (lo, hi) = (quantile(&vals, 0.0), quantile(&vals, 1.0));
-        for t in 0..d.thresholds {
-            let th = lo + (t as f64 + 0.5) / d.thresholds as f64 * (hi - lo);
-            for (gname, gw) in &groups {
-                let (mut tp, mut fp, mut fnn, mut tn) = (0, 0, 0, 0);
-                for r in records.iter().filter(|r| gw.is_none_or(|w| worlds[r.world] == worlds[w])) {
-                    let good = r.level <= d.good_level;
-                    let v = r.values[mi];
-                    let pred = if *score { v > th } else { v <= th };
-                    match (good, pred) {
-                        (true, true) => tp += 1,
-                        (false, true) => fp += 1,
-                        (true, false) => fnn += 1,
-                        (false, false) => tn += 1,
-                    }
-                }
-                prs.push(Pr { world: gname.clone(), metric: mname, threshold: th, tp, fp, fnn, tn });
-            }
-        }
-    }
-    let ratio = |a: usize, b: usize| if a + b == 0 { f64::NAN } else { a as f64 / (a + b) as f64 };
-    write_atomic(&dir.path("pr.csv"), |w| {
-        writeln!(w, "world,metric,threshold,tp,fp,fn,tn,precision,recall")?;
-        for p in &prs {
-            writeln!(
-                w,
-                "{},{},{},{},{},{},{},{},{}",
-                p.world,
-                p.metric,
-                p.threshold,
-                p.tp,
-                p.fp,
-                p.fnn,
-                p.tn,
-                ratio(p.tp, p.fp),
-                ratio(p.tp, p.fnn)
-            )?;
-        }
-        Ok(())
-    })?;
-    let pr_panels: Vec<(String, Vec<plot::Series>)> = METRICS
-        .iter()
-        .map(|(m, _)| {
-            let series = groups
-                .iter()
-                .map(|(g, _)| {
-                    let pts = prs
-                        .iter()
-                        .filter(|p| p.metric == *m && &p.world == g)
-                        .map(|p| (ratio(p.tp, p.fnn), ratio(p.tp, p.fp)))
-                        .collect();
-                    (g.clone(), pts)
-                })
-                .collect();
-            (m.to_uppercase(), series)
-        })
-        .collect();
-    plot::pr_grid(
-        &dir.path("pr.png"),
-        &format!("Precision–recall, good = degradation ≤ {:.0} %", 100.0 * d.good_level),
-        3,
-        &pr_panels,
-    )?;
-
-    // 3. Sensitivity (Table 4.5), by a stated rule on the pooled median curves.
-    let mut sens = vec![vec!['-'; 6]; METRICS.len()];
-    let mut rel = vec![vec![0.0f64; 6]; METRICS.len()];
-    for (mi, _) in METRICS.iter().enumerate() {
-        let vals: Vec<f64> = records.iter().map(|r| r.values[mi]).filter(|v| v.is_finite()).collect();
-        let scale = (quantile(&vals, 0.99) - quantile(&vals, 0.01)).max(1e-12);
-        for (k, model) in Model::ALL.iter().enumerate() {
-            let (_, mid, _, _) = band(None, mi, *model);
-            let spread = quantile(&mid, 1.0) - quantile(&mid, 0.0);
-            rel[mi][k] = spread / scale;
-            sens[mi][k] = if rel[mi][k] < 0.05 {
-                '-'
-            } else if rel[mi][k] < 0.25 {
-                '?'
-            } else {
-                'x'
-            };
-        }
-    }
-
-    // 4. Experimental comparison on simulated RANDOM reconstructions.
+/// The experimental comparison (Fig 4.4, 4.5): RANDOM teleport reconstructions of every world
+/// at every noise level, and the metrics of their observed U_occ cuboids.
+fn experimental(
+    cfg: &StudyMetricsConfig,
+    progress: &mut impl FnMut(&str, usize, usize),
+) -> Result<Vec<ExpRow>> {
+    let q = &cfg.metrics;
+    let d = &cfg.degradation;
+    let n = d.cuboid;
     let e = &cfg.experimental;
     let mut exp_rows: Vec<ExpRow> = Vec::new();
     let runs: Vec<(String, usize)> =
@@ -435,41 +717,13 @@ pub fn run(
         }
     }
     progress("simulate", runs.len(), runs.len());
-    write_atomic(&dir.path("experimental.csv"), |w| {
-        writeln!(w, "world,noise,i,j,k,n_rec,{}", METRICS.map(|m| m.0).join(","))?;
-        for (wn, z, idx, nr, v) in &exp_rows {
-            let v: Vec<String> = v.iter().map(|x| x.to_string()).collect();
-            writeln!(w, "{wn},{z},{},{},{},{nr},{}", idx[0], idx[1], idx[2], v.join(","))?;
-        }
-        Ok(())
-    })?;
-    let mut exp_types: Vec<String> = exp_rows.iter().map(|r| r.0.clone()).collect();
-    exp_types.dedup();
-    for t in &exp_types {
-        let panels: Vec<(String, Vec<plot::Sample>)> = METRICS
-            .iter()
-            .enumerate()
-            .map(|(mi, (m, _))| {
-                let sel = |zero: bool| {
-                    exp_rows.iter().filter(|r| &r.0 == t && (r.3 == 0) == zero).map(|r| r.4[mi]).collect()
-                };
-                (
-                    m.to_uppercase(),
-                    vec![("n_rec = 0".to_string(), sel(true)), ("n_rec > 0".to_string(), sel(false))],
-                )
-            })
-            .collect();
-        plot::histogram_grid(
-            &dir.path(&format!("hist_{t}.png")),
-            &format!("Metric histograms, {t} worlds, RANDOM runs"),
-            3,
-            &panels,
-            30,
-        )?;
-    }
-    // Correlation matrix (Pearson) over the observed U_occ cuboids with n_rec > 0.
+    Ok(exp_rows)
+}
+
+/// Pearson correlation matrix of the metrics over the observed U_occ cuboids with n_rec > 0.
+fn correlation(exp_rows: &[ExpRow]) -> Vec<Vec<f64>> {
     let with_rec: Vec<&ExpRow> = exp_rows.iter().filter(|r| r.3 > 0).collect();
-    let corr: Vec<Vec<f64>> = (0..6)
+    (0..6)
         .map(|a| {
             (0..6)
                 .map(|b| {
@@ -479,113 +733,5 @@ pub fn run(
                 })
                 .collect()
         })
-        .collect();
-    let labels = METRICS.map(|m| m.0);
-    write_atomic(&dir.path("correlation.csv"), |w| {
-        writeln!(w, "metric,{}", labels.join(","))?;
-        for (a, row) in corr.iter().enumerate() {
-            let v: Vec<String> = row.iter().map(|x| format!("{x:.4}")).collect();
-            writeln!(w, "{},{}", labels[a], v.join(","))?;
-        }
-        Ok(())
-    })?;
-    let upper = labels.map(|l| l.to_uppercase());
-    let upper: Vec<&str> = upper.iter().map(|s| s.as_str()).collect();
-    plot::matrix(
-        &dir.path("correlation.png"),
-        "Correlation of the metrics (Pearson, n_rec > 0)",
-        &upper,
-        &corr,
-    )?;
-
-    // 5. Timing (Table 4.7) from the same code.
-    progress("timing", 0, 1);
-    let t = sylva_env::quality::bench_metrics(cfg.timing.cuboids)?;
-
-    // 6. Report.
-    let thesis_sens = [
-        ("dkl", "X ? X X ? X"),
-        ("wd_occ", "X - - X - X"),
-        ("cov", "- X X X X X"),
-        ("acc", "X - - X X X"),
-        ("ahd", "X ? ? X ? X"),
-        ("kap", "X ? ? X ? X"),
-    ];
-    write_atomic(&dir.path("report.md"), |w| {
-        writeln!(w, "# Metric study (thesis chapter 4)\n")?;
-        writeln!(
-            w,
-            "Settings: p̂ = {}, d_r = {} m, cuboids of {n}³ voxels at {} m, {} U_occ cuboids ({} per world from {}), metrics recorded every {} iterations, good = degradation ≤ {:.0} %.\n",
-            q.threshold,
-            q.reg_dist,
-            d.res,
-            cuboids.len(),
-            d.cuboids_per_world,
-            d.worlds.join(", "),
-            d.record_every,
-            100.0 * d.good_level
-        )?;
-        writeln!(w, "## Degradation curves (Fig 4.2)\n")?;
-        for (_, t) in &types {
-            writeln!(w, "![{t}](curves_{t}.png)\n")?;
-        }
-        writeln!(w, "Data: `curves.csv`.\n")?;
-        writeln!(w, "## Sensitivity (Table 4.5)\n")?;
-        writeln!(
-            w,
-            "Rule: for each (metric, model), the spread (max − min) of the median curve over all cuboids of all worlds, divided by the metric's 1–99 % range over every record of the study: below 0.05 `-` (flat, not sensitive), below 0.25 `?` (slight, inconclusive), else `x` (sensitive). Relative spread in brackets; the thesis's verdict after the slash.\n"
-        )?;
-        writeln!(w, "| metric | N_occ | N_free | N_unknown | N_random | N_shift | N_flip |")?;
-        writeln!(w, "|---|---|---|---|---|---|---|")?;
-        for (mi, (m, _)) in METRICS.iter().enumerate() {
-            let th: Vec<&str> = thesis_sens.iter().find(|t| t.0 == *m).unwrap().1.split(' ').collect();
-            let cells: Vec<String> = (0..6)
-                .map(|k| format!("{} ({:.2}) / {}", sens[mi][k], rel[mi][k], th[k].to_lowercase()))
-                .collect();
-            writeln!(w, "| {} | {} |", m.to_uppercase(), cells.join(" | "))?;
-        }
-        writeln!(
-            w,
-            "\n## Precision–recall (Fig 4.3)\n\n![pr](pr.png)\n\nData: `pr.csv` (10 thresholds per metric, pooled and per world type).\n"
-        )?;
-        writeln!(w, "## Experimental comparison (Fig 4.4, 4.5)\n")?;
-        writeln!(
-            w,
-            "RANDOM teleport runs ({} goals) in {} at noise levels {:?}: {} observed U_occ cuboids in the region of interest ({} with n_rec > 0).\n",
-            e.goals,
-            e.worlds.join(", "),
-            e.noise,
-            exp_rows.len(),
-            with_rec.len()
-        )?;
-        for t in &exp_types {
-            writeln!(w, "![{t}](hist_{t}.png)\n")?;
-        }
-        writeln!(w, "![correlation](correlation.png)\n\nData: `experimental.csv`, `correlation.csv`.\n")?;
-        writeln!(w, "## Computation time (Table 4.7)\n")?;
-        writeln!(
-            w,
-            "Per cuboid of {n}³ voxels, one thread, over {} observed U_occ cuboids of a simulated tree-world map (`sylva bench metrics`); thesis values beside.\n",
-            t.cuboids
-        )?;
-        writeln!(w, "| metric | sylva (µs) | thesis (µs) |")?;
-        writeln!(w, "|---|---|---|")?;
-        for (name, ours, theirs) in [
-            ("DKL", t.dkl_us, "12 ± 1"),
-            ("WD_occ", t.wd_occ_us, "137 000 ± 63 000"),
-            ("COV", t.cov_us, "230 ± 53"),
-            ("ACC", t.acc_us, "11 ± 17"),
-            ("AHD", t.ahd_us, "241 ± 57"),
-            ("KAP", t.kap_us, "5 ± 1"),
-            ("L1", t.l1_us, "-"),
-        ] {
-            writeln!(w, "| {name} | {ours:.1} | {theirs} |")?;
-        }
-        writeln!(
-            w,
-            "\nWhole-map evaluation (60 × 60 × 3 m at 0.1 m, every cuboid, all threads): {:.2} s. WD_occ needs {:.0} Sinkhorn iterations on average at the tolerance 1e-9.",
-            t.map_eval_s, t.wd_iterations
-        )
-    })?;
-    dir.commit()
+        .collect()
 }

@@ -3,6 +3,7 @@
 //! quality, the Mann–Whitney tests of Table 5.3, and the predictor study (random forests, R²,
 //! importance, Spearman, confusion) with its distilled predictor file.
 
+use crate::reference::Thesis;
 use crate::stats::{mann_whitney_less, quantile};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -22,6 +23,8 @@ use sylva_env::sensor::LidarConfig;
 use sylva_env::sim::{Route, Sim, SimConfig, free_space, reachable_cells};
 use sylva_env::world::{World, WorldConfig};
 
+/// configs/study-viewpoints.toml: the settings of `sylva study viewpoints` (thesis chapter 5,
+/// SPEC §7–§8).
 #[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct StudyViewpointsConfig {
@@ -29,10 +32,14 @@ pub struct StudyViewpointsConfig {
     /// 10×10-pixel cuboids): the predictor is trained for that dimension.
     #[serde(default = "d_dims")]
     pub dims: usize,
+    /// `[metrics]`: the constants of AHD, L1 and the observed test (SPEC §4–§5).
     #[serde(default)]
     pub metrics: QualityConfig,
+    /// `[waypoints]`: the WAYPOINTS experiments, driven in husky mode.
     pub waypoints: WaypointsConfig,
+    /// `[random]`: the RANDOM teleport experiments.
     pub random: RandomConfig,
+    /// `[predictor]`: the predictor study (thesis §5.3).
     #[serde(default)]
     pub predictor: PredictorStudyConfig,
 }
@@ -41,6 +48,7 @@ pub struct StudyViewpointsConfig {
 #[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct PredictorStudyConfig {
+    /// `[predictor.forest]`: the random forests and their train/test split.
     #[serde(default)]
     pub forest: crate::forest::ForestConfig,
     /// Add the cuboid's height z to the four statistics (then no predictor file is written:
@@ -66,24 +74,33 @@ impl Default for PredictorStudyConfig {
     }
 }
 
+/// The WAYPOINTS experiments: `route` driven in husky mode in each world at each noise level.
 #[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct WaypointsConfig {
+    /// World presets (or files), one experiment per world and noise level.
     pub worlds: Vec<String>,
+    /// Localization-noise levels (0, 1, 2; Table 3.2).
     pub noise: Vec<usize>,
     /// The nominal route, the same in every world; each waypoint moves to the nearest free
     /// cell reachable from the start (the thesis drove one list of waypoints by hand).
     pub route: Vec<[f32; 2]>,
+    /// Base simulation seed: the experiment at place `id` of the plan uses `seed + id`.
     #[serde(default)]
     pub seed: u64,
 }
 
+/// The RANDOM experiments: teleports to random goals in each world at each noise level.
 #[derive(Clone, Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct RandomConfig {
+    /// World presets (or files), one experiment per world and noise level.
     pub worlds: Vec<String>,
+    /// Localization-noise levels (0, 1, 2; Table 3.2).
     pub noise: Vec<usize>,
+    /// Teleport goals per experiment, drawn uniformly from the reachable free space, one scan each.
     pub goals: usize,
+    /// Base simulation seed: the experiment at place `id` of the plan uses `seed + id`.
     #[serde(default)]
     pub seed: u64,
 }
@@ -113,16 +130,26 @@ pub const STATISTICS: [(&str, bool); 4] =
 
 /// One cuboid of one experiment.
 pub struct Row {
+    /// The experiment's place in the plan (WAYPOINTS first, then RANDOM; the `experiment` column).
     pub experiment: usize,
+    /// `waypoints` or `random`.
     pub kind: &'static str,
+    /// The experiment's world preset (or file).
     pub world: String,
     /// The world's asset type (`tree`, `rect`, ...).
     pub world_type: &'static str,
+    /// Localization-noise level, 0–2 (Table 3.2).
     pub noise: usize,
+    /// Cuboid index (i, j, k) in the cuboid grid; k = 0 in 2D.
     pub index: [usize; 3],
+    /// Height of the cuboid's centre, metres (in 2D: the lidar's height).
     pub z: f64,
+    /// U_occ (the ground truth holds an occupied voxel) rather than U_empty.
     pub occ: bool,
+    /// Some voxel of the reconstruction has |p − 0.5| ≥ `observed_delta` (SPEC §4).
     pub observed: bool,
+    /// n_obs, r_min (metres; the lidar's maximum range if never seen), n_Ω and σ_θ, in `STATISTICS`
+    /// order (SPEC §7).
     pub stats: [f64; 4],
     /// AHD for U_occ, L1 for U_empty.
     pub quality: f64,
@@ -232,7 +259,7 @@ fn experiment_d<const D: usize>(id: usize, plan: &Plan, q: &QualityConfig) -> Re
 
 /// Fig 5.2 (quality against each statistic: median and IQR over statistic bins), Fig 5.3
 /// (quality by z layer), Fig 5.5 (importance), Fig 5.6 (Spearman), Fig 5.7 (confusion).
-fn figures(dir: &OutDir, rows: &[Row], _r2: &serde_json::Value, importance: &[String]) -> Result<()> {
+fn figures(dir: &OutDir, rows: &[Row], sets: &[SetFit]) -> Result<()> {
     use crate::plot::{self, Band, PALETTE};
     let mut panels = Vec::new();
     for (set, occ) in [("U_occ: AHD", true), ("U_empty: L1", false)] {
@@ -289,47 +316,33 @@ fn figures(dir: &OutDir, rows: &[Row], _r2: &serde_json::Value, importance: &[St
         z_panels.push((set.to_string(), groups));
     }
     plot::histogram_grid(&dir.path("z_layers.png"), "Quality per cuboid layer", 2, &z_panels, 30)?;
-    let imp_groups: Vec<(String, Vec<(String, f64)>)> = ["occ", "empty"]
+    let imp_groups: Vec<(String, Vec<(String, f64)>)> = sets
         .iter()
-        .map(|set| {
-            let vals = importance
-                .iter()
-                .filter_map(|l| {
-                    let f: Vec<&str> = l.split(',').collect();
-                    (f[0] == *set).then(|| (f[1].to_string(), f[2].parse().unwrap_or(0.0)))
-                })
-                .collect();
-            (format!("U_{set}"), vals)
-        })
+        .map(|s| (format!("U_{}", s.set), s.importance.iter().map(|(n, v)| (n.to_string(), *v)).collect()))
         .collect();
     plot::bars(&dir.path("importance.png"), "Permutation importance (test split, drop of R²)", &imp_groups)?;
-    for set in ["occ", "empty"] {
-        let read = |name: &str| -> Vec<Vec<f64>> {
-            std::fs::read_to_string(dir.path(name))
-                .unwrap_or_default()
-                .lines()
-                .skip(1)
-                .map(|l| l.split(',').skip(1).map(|v| v.parse().unwrap_or(f64::NAN)).collect())
-                .collect()
-        };
-        let sp = read(&format!("spearman_{set}.csv"));
-        if !sp.is_empty() {
-            let q = if set == "occ" { "AHD" } else { "L1" };
-            plot::matrix(
-                &dir.path(&format!("spearman_{set}.png")),
-                &format!("Spearman, U_{set}"),
-                &["n_obs", "r_min", "n_Ω", "σ_θ", q],
-                &sp,
-            )?;
-        }
-        let conf = read(&format!("confusion_{set}.csv"));
-        if !conf.is_empty() {
+    for fit in sets {
+        let set = fit.set;
+        // The values as spearman_<set>.csv holds them (4 decimals).
+        let sp: Vec<Vec<f64>> = fit
+            .spearman
+            .iter()
+            .map(|r| r.iter().map(|v| format!("{v:.4}").parse().unwrap_or(f64::NAN)).collect())
+            .collect();
+        let q = if set == "occ" { "AHD" } else { "L1" };
+        plot::matrix(
+            &dir.path(&format!("spearman_{set}.png")),
+            &format!("Spearman, U_{set}"),
+            &["n_obs", "r_min", "n_Ω", "σ_θ", q],
+            &sp,
+        )?;
+        if let Some(conf) = &fit.confusion {
             // Each true class normalized to 1 so that the diagonal reads as recall per class.
             let norm: Vec<Vec<f64>> = conf
                 .iter()
                 .map(|r| {
-                    let s: f64 = r.iter().sum();
-                    r.iter().map(|v| if s > 0.0 { v / s } else { 0.0 }).collect()
+                    let s = r.iter().sum::<usize>() as f64;
+                    r.iter().map(|&v| if s > 0.0 { v as f64 / s } else { 0.0 }).collect()
                 })
                 .collect();
             let labels: Vec<String> = (0..10).map(|k| k.to_string()).collect();
@@ -411,12 +424,19 @@ type Fitted = (crate::forest::Forest, Vec<Vec<f64>>, Vec<f64>, Vec<f64>, f64, f6
 
 /// One row of `tests.csv`.
 pub struct Test {
+    /// The experiment's place in the plan (as `Row::experiment`).
     pub experiment: usize,
+    /// The set tested: U_occ (quality AHD) or U_empty (quality L1).
     pub occ: bool,
+    /// The statistic split at its median (a name of `STATISTICS`).
     pub statistic: &'static str,
+    /// Observed cuboids in group A, the statistic's better side of the median.
     pub n_a: usize,
+    /// Observed cuboids in group B, the other side.
     pub n_b: usize,
+    /// Mann–Whitney U of group A as SciPy reports it (NaN when a group is empty).
     pub u: f64,
+    /// One-sided asymptotic p of H₁, A's quality smaller (NaN when a group is empty).
     pub p: f64,
 }
 
@@ -440,218 +460,204 @@ pub fn tests(rows: &[&Row], experiment: usize, occ: bool) -> Vec<Test> {
         .collect()
 }
 
-/// Run the experiments and write dataset.csv, tests.csv, table_5_3.md and report.md.
+/// What the predictor study found for one set (U_occ or U_empty).
+pub struct SetFit {
+    /// `occ` or `empty`.
+    pub set: &'static str,
+    /// Observed cuboids of the set.
+    pub observed: usize,
+    /// Cuboids the forest used (after `max_samples`).
+    pub samples: usize,
+    /// R² on the train and the test split; None when the set is too small to fit.
+    pub r2: Option<(f64, f64)>,
+    /// The distilled lookup table (not with `with_z`).
+    pub table: Option<Table>,
+    /// Permutation importance per feature on the test split.
+    pub importance: Vec<(&'static str, f64)>,
+    /// 10-class confusion counts on the test split (rows: true class).
+    pub confusion: Option<Vec<Vec<usize>>>,
+    /// Spearman correlation of the four statistics and the quality (5 × 5).
+    pub spearman: Vec<Vec<f64>>,
+}
+
+/// R² of one world type's forest per set (`occ`, `empty`): (train, test) or None, and samples.
+type WorldFit = (&'static str, [(Option<(f64, f64)>, usize); 2]);
+
+/// Everything the viewpoint study computes, before it is written (CSV, plots, report).
+pub struct ViewpointStudy {
+    cfg: StudyViewpointsConfig,
+    label: String,
+    plan: Vec<Plan>,
+    /// Every region-of-interest cuboid of every experiment.
+    pub rows: Vec<Row>,
+    /// The median-split tests of every experiment and set (Table 5.3).
+    pub tests: Vec<Test>,
+    /// The predictor study per set (occ, empty).
+    pub sets: Vec<SetFit>,
+    by_world: Vec<WorldFit>,
+}
+
+/// Run the study into `out`: dataset.csv, tests.csv, table_5_3.md, the predictor's files and
+/// figures, predictor.json and report.md.
 pub fn run(
     cfg: &StudyViewpointsConfig,
     cfg_label: &str,
     out: &Path,
-    mut progress: impl FnMut(&str, usize, usize) + Send,
+    progress: impl FnMut(&str, usize, usize) + Send,
 ) -> Result<std::path::PathBuf> {
     let dir = OutDir::create(out, false)?;
-    let q = &cfg.metrics;
-    let mut plan: Vec<Plan> = Vec::new();
-    for w in &cfg.waypoints.worlds {
-        for &noise in &cfg.waypoints.noise {
-            let route = Route::Waypoints(cfg.waypoints.route.clone());
-            plan.push(Plan {
-                kind: "waypoints",
-                world: w.clone(),
-                noise,
-                route,
-                mode: Mode::Husky,
-                seed: cfg.waypoints.seed,
-            });
-        }
-    }
-    for w in &cfg.random.worlds {
-        for &noise in &cfg.random.noise {
-            let route = Route::Random(cfg.random.goals);
-            plan.push(Plan {
-                kind: "random",
-                world: w.clone(),
-                noise,
-                route,
-                mode: Mode::Teleport,
-                seed: cfg.random.seed,
-            });
-        }
-    }
-    // Experiments in parallel (each simulation also uses the pool); collected in plan order.
-    let done = std::sync::atomic::AtomicUsize::new(0);
-    let progress = std::sync::Mutex::new(&mut progress);
-    let per: Vec<Result<Vec<Row>>> = plan
-        .par_iter()
-        .enumerate()
-        .map(|(id, p)| {
-            let r = experiment(id, &Plan { seed: p.seed + id as u64, ..p.clone() }, q, cfg.dims);
-            let k = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-            if let Ok(mut f) = progress.lock() {
-                (*f)("experiments", k, plan.len());
-            }
-            r
-        })
-        .collect();
-    let progress = progress.into_inner().unwrap();
-    let mut rows = Vec::new();
-    for r in per {
-        rows.extend(r?);
-    }
-    write_atomic(&dir.path("dataset.csv"), |f| {
-        writeln!(f, "experiment,world,noise,i,j,k,z,set,observed,n_obs,r_min,n_omega,sigma_theta,ahd,l1")?;
-        for r in &rows {
-            let (ahd, l1) = if r.occ {
-                (r.quality.to_string(), String::new())
-            } else {
-                (String::new(), r.quality.to_string())
-            };
-            writeln!(
-                f,
-                "{},{},{},{},{},{},{},{},{},{},{},{},{},{ahd},{l1}",
-                r.experiment,
-                r.world,
-                r.noise,
-                r.index[0],
-                r.index[1],
-                r.index[2],
-                r.z,
-                if r.occ { "occ" } else { "empty" },
-                r.observed as u8,
-                r.stats[0],
-                r.stats[1],
-                r.stats[2],
-                r.stats[3]
-            )?;
-        }
-        Ok(())
-    })?;
-    let mut all_tests = Vec::new();
-    for id in 0..plan.len() {
-        let exp: Vec<&Row> = rows.iter().filter(|r| r.experiment == id).collect();
-        for occ in [true, false] {
-            all_tests.extend(tests(&exp, id, occ));
-        }
-    }
-    write_atomic(&dir.path("tests.csv"), |f| {
-        writeln!(f, "experiment,set,statistic,n_a,n_b,u,p")?;
-        for t in &all_tests {
-            writeln!(
-                f,
-                "{},{},{},{},{},{},{}",
-                t.experiment,
-                if t.occ { "occ" } else { "empty" },
-                t.statistic,
-                t.n_a,
-                t.n_b,
-                t.u,
-                t.p
-            )?;
-        }
-        Ok(())
-    })?;
-    // Table 5.3: share of WAYPOINTS experiments with p < 0.05.
-    let thesis = [("occ", [0.83, 0.62, 0.67, 0.81]), ("empty", [1.0, 1.0, 1.0, 1.0])];
-    let waypoint_ids: Vec<usize> =
-        plan.iter().enumerate().filter(|(_, p)| p.kind == "waypoints").map(|(i, _)| i).collect();
-    let share = |occ: bool, stat: &str, ids: &[usize]| -> (usize, usize) {
-        let ts: Vec<&Test> = all_tests
-            .iter()
-            .filter(|t| t.occ == occ && t.statistic == stat && ids.contains(&t.experiment))
+    let thesis = Thesis::load()?;
+    let study = ViewpointStudy::compute(cfg, cfg_label, progress)?;
+    study.write_data(&dir)?;
+    figures(&dir, &study.rows, &study.sets)?;
+    study.report(&dir, &thesis)?;
+    dir.commit()
+}
+
+impl ViewpointStudy {
+    /// Run the experiments (in parallel, collected in plan order), the tests of Table 5.3 and
+    /// the predictor study (thesis §5.3). `cfg_label` names the config in the predictor's
+    /// provenance.
+    pub fn compute(
+        cfg: &StudyViewpointsConfig,
+        cfg_label: &str,
+        mut progress: impl FnMut(&str, usize, usize) + Send,
+    ) -> Result<Self> {
+        let plan = plan(cfg);
+        let done = std::sync::atomic::AtomicUsize::new(0);
+        let shared = std::sync::Mutex::new(&mut progress);
+        let per: Vec<Result<Vec<Row>>> = plan
+            .par_iter()
+            .enumerate()
+            .map(|(id, p)| {
+                let r =
+                    experiment(id, &Plan { seed: p.seed + id as u64, ..p.clone() }, &cfg.metrics, cfg.dims);
+                let k = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+                if let Ok(mut f) = shared.lock() {
+                    (*f)("experiments", k, plan.len());
+                }
+                r
+            })
             .collect();
-        (ts.iter().filter(|t| t.p < 0.05).count(), ts.len())
-    };
-    let random_ids: Vec<usize> =
-        plan.iter().enumerate().filter(|(_, p)| p.kind == "random").map(|(i, _)| i).collect();
-    let table = |f: &mut dyn Write| -> std::io::Result<()> {
-        writeln!(f, "| set | statistic | WAYPOINTS: p < 0.05 | thesis | RANDOM: p < 0.05 |")?;
-        writeln!(f, "|---|---|---|---|---|")?;
-        for (set, th) in &thesis {
-            for (si, (stat, _)) in STATISTICS.iter().enumerate() {
-                let (k, n) = share(*set == "occ", stat, &waypoint_ids);
-                let (kr, nr) = share(*set == "occ", stat, &random_ids);
-                let frac = |k: usize, n: usize| {
-                    if n == 0 { "-".to_string() } else { format!("{:.2} ({k}/{n})", k as f64 / n as f64) }
-                };
-                writeln!(f, "| U_{set} | {stat} | {} | {:.2} | {} |", frac(k, n), th[si], frac(kr, nr))?;
+        let mut rows = Vec::new();
+        for r in per {
+            rows.extend(r?);
+        }
+        let mut all_tests = Vec::new();
+        for id in 0..plan.len() {
+            let exp: Vec<&Row> = rows.iter().filter(|r| r.experiment == id).collect();
+            for occ in [true, false] {
+                all_tests.extend(tests(&exp, id, occ));
             }
         }
-        Ok(())
-    };
-    write_atomic(&dir.path("table_5_3.md"), |f| {
-        writeln!(f, "# Table 5.3: share of experiments where the statistic indicates the quality\n")?;
-        writeln!(
-            f,
-            "One-sided Mann–Whitney U (normal approximation, tie and continuity corrections, as SciPy's `asymptotic`), median split, over the observed cuboids of each experiment; quality = AHD in U_occ, L1 in U_empty.\n"
-        )?;
-        table(f)
-    })?;
-    // The predictor study: a forest per set, R² on train and test, per world type too,
-    // permutation importance on the test split, Spearman matrices, 10-class confusion.
-    progress("predictor", 0, 1);
-    let fc = &cfg.predictor.forest;
-    let mut feature_names: Vec<&str> = STATISTICS.iter().map(|s| s.0).collect();
-    if cfg.predictor.with_z {
-        feature_names.push("z");
+        progress("predictor", 0, 1);
+        let (sets, by_world) = predictor_study(cfg, &rows)?;
+        progress("predictor", 1, 1);
+        Ok(ViewpointStudy {
+            cfg: cfg.clone(),
+            label: cfg_label.to_string(),
+            plan,
+            rows,
+            tests: all_tests,
+            sets,
+            by_world,
+        })
     }
-    let features = |r: &Row| -> Vec<f64> {
-        let mut v = r.stats.to_vec();
-        if cfg.predictor.with_z {
-            v.push(r.z);
-        }
-        v
-    };
-    let mut r2s = serde_json::Map::new();
-    let mut tables: Vec<(&str, Table, usize, f64)> = Vec::new();
-    let mut importance_rows = Vec::new();
-    let mut by_world = serde_json::Map::new();
-    for (set, occ) in [("occ", true), ("empty", false)] {
-        let mut sel: Vec<&Row> = rows.iter().filter(|r| r.observed && r.occ == occ).collect();
-        let fit = |sel: &mut Vec<&Row>, salt: u64| -> Result<Option<Fitted>> {
-            let mut rng = ChaCha8Rng::seed_from_u64(fc.seed ^ salt);
-            for i in (1..sel.len()).rev() {
-                sel.swap(i, rng.random_range(0..=i));
+
+    /// Experiments of one kind (`waypoints`, `random`).
+    fn ids(&self, kind: &str) -> Vec<usize> {
+        self.plan.iter().enumerate().filter(|(_, p)| p.kind == kind).map(|(i, _)| i).collect()
+    }
+
+    /// The distilled predictor (SPEC §8), when both sets were fitted without z.
+    pub fn predictor(&self) -> Option<Predictor> {
+        let [occ, empty] = &self.sets[..] else { return None };
+        let (Some(t_occ), Some(t_empty)) = (&occ.table, &empty.table) else { return None };
+        Some(Predictor {
+            format: sylva_env::predictor::FORMAT.into(),
+            version: sylva_env::predictor::VERSION,
+            dims: self.cfg.dims,
+            features: sylva_env::predictor::FEATURES.iter().map(|s| s.to_string()).collect(),
+            cuboid: MapConfig::default().cuboid,
+            res: MapConfig::default().res,
+            occ: t_occ.clone(),
+            empty: t_empty.clone(),
+            provenance: Provenance {
+                created_by: format!("sylva {} study viewpoints", env!("CARGO_PKG_VERSION")),
+                study_config: self.label.clone(),
+                experiments: self.plan.len(),
+                samples_occ: occ.observed,
+                samples_empty: empty.observed,
+                forest_r2_test_occ: occ.r2.map_or(f64::NAN, |r| r.1),
+                forest_r2_test_empty: empty.r2.map_or(f64::NAN, |r| r.1),
+            },
+            prepared: Default::default(),
+        })
+    }
+
+    /// `dataset.csv`, `tests.csv`, `confusion_<set>.csv`, `spearman_<set>.csv`, `r2.json`,
+    /// `importance.csv` and `predictor.json`.
+    pub fn write_data(&self, dir: &OutDir) -> Result<()> {
+        write_atomic(&dir.path("dataset.csv"), |f| {
+            writeln!(
+                f,
+                "experiment,world,noise,i,j,k,z,set,observed,n_obs,r_min,n_omega,sigma_theta,ahd,l1"
+            )?;
+            for r in &self.rows {
+                let (ahd, l1) = if r.occ {
+                    (r.quality.to_string(), String::new())
+                } else {
+                    (String::new(), r.quality.to_string())
+                };
+                writeln!(
+                    f,
+                    "{},{},{},{},{},{},{},{},{},{},{},{},{},{ahd},{l1}",
+                    r.experiment,
+                    r.world,
+                    r.noise,
+                    r.index[0],
+                    r.index[1],
+                    r.index[2],
+                    r.z,
+                    if r.occ { "occ" } else { "empty" },
+                    r.observed as u8,
+                    r.stats[0],
+                    r.stats[1],
+                    r.stats[2],
+                    r.stats[3]
+                )?;
             }
-            if fc.max_samples > 0 {
-                sel.truncate(fc.max_samples);
+            Ok(())
+        })?;
+        write_atomic(&dir.path("tests.csv"), |f| {
+            writeln!(f, "experiment,set,statistic,n_a,n_b,u,p")?;
+            for t in &self.tests {
+                writeln!(
+                    f,
+                    "{},{},{},{},{},{},{}",
+                    t.experiment,
+                    if t.occ { "occ" } else { "empty" },
+                    t.statistic,
+                    t.n_a,
+                    t.n_b,
+                    t.u,
+                    t.p
+                )?;
             }
-            let n_train = ((sel.len() as f64) * fc.train_share).round() as usize;
-            if n_train < 10 || sel.len() - n_train < 5 {
-                return Ok(None);
-            }
-            let x: Vec<Vec<f64>> = sel.iter().map(|r| features(r)).collect();
-            let y: Vec<f64> = sel.iter().map(|r| r.quality).collect();
-            let forest = crate::forest::Forest::fit(&x[..n_train], &y[..n_train], fc)?;
-            let train = crate::forest::r2(&y[..n_train], &forest.predict(&x[..n_train])?);
-            let pred = forest.predict(&x[n_train..])?;
-            let test = crate::forest::r2(&y[n_train..], &pred);
-            Ok(Some((forest, x[n_train..].to_vec(), y[n_train..].to_vec(), pred, train, test)))
-        };
-        let total = sel.len();
-        match fit(&mut sel, occ as u64)? {
-            Some((forest, xt, yt, pred, train, test)) => {
-                r2s.insert(set.into(), serde_json::json!({"train": train, "test": test, "samples": sel.len(), "observed": total}));
-                if !cfg.predictor.with_z {
-                    let n_train = sel.len() - xt.len();
-                    let xtrain: Vec<Vec<f64>> = sel[..n_train].iter().map(|r| features(r)).collect();
-                    tables.push((
-                        set,
-                        distill(&forest, &xtrain, &xt, &yt, &pred, cfg.predictor.bins)?,
-                        total,
-                        test,
-                    ));
-                }
-                let imp = crate::forest::permutation_importance(&forest, &xt, &yt, fc.permutations, fc.seed)?;
-                for (name, v) in feature_names.iter().zip(&imp) {
-                    importance_rows.push(format!("{set},{name},{v}"));
-                }
-                // 10 equal-width classes over the test targets' range.
-                let (lo, hi) = (quantile(&yt, 0.0), quantile(&yt, 1.0));
-                let class =
-                    |v: f64| if hi > lo { (((v - lo) / (hi - lo) * 10.0) as usize).min(9) } else { 0 };
-                let mut conf = vec![vec![0usize; 10]; 10];
-                for (t, p) in yt.iter().zip(&pred) {
-                    conf[class(*t)][class(*p)] += 1;
-                }
-                write_atomic(&dir.path(&format!("confusion_{set}.csv")), |f| {
+            Ok(())
+        })?;
+        let mut r2s = serde_json::Map::new();
+        for s in &self.sets {
+            let (train, test) = match s.r2 {
+                Some((a, b)) => (serde_json::json!(a), serde_json::json!(b)),
+                None => (serde_json::Value::Null, serde_json::Value::Null),
+            };
+            r2s.insert(
+                s.set.into(),
+                serde_json::json!({"train": train, "test": test, "samples": s.samples, "observed": s.observed}),
+            );
+            if let Some(conf) = &s.confusion {
+                write_atomic(&dir.path(&format!("confusion_{}.csv", s.set)), |f| {
                     writeln!(
                         f,
                         "true_class,{}",
@@ -667,13 +673,275 @@ pub fn run(
                     Ok(())
                 })?;
             }
-            None => {
-                r2s.insert(
-                    set.into(),
-                    serde_json::json!({"train": null, "test": null, "samples": sel.len(), "observed": total}),
-                );
+            write_atomic(&dir.path(&format!("spearman_{}.csv", s.set)), |f| {
+                let names =
+                    ["n_obs", "r_min", "n_omega", "sigma_theta", if s.set == "occ" { "ahd" } else { "l1" }];
+                writeln!(f, "variable,{}", names.join(","))?;
+                for (name, row) in names.iter().zip(&s.spearman) {
+                    let v: Vec<String> = row.iter().map(|x| format!("{x:.4}")).collect();
+                    writeln!(f, "{name},{}", v.join(","))?;
+                }
+                Ok(())
+            })?;
+        }
+        let mut by_world = serde_json::Map::new();
+        for (kind, fits) in &self.by_world {
+            let mut entry = serde_json::Map::new();
+            for (set, (r2, samples)) in ["occ", "empty"].iter().zip(fits) {
+                let v = match r2 {
+                    Some((train, test)) => {
+                        serde_json::json!({"train": train, "test": test, "samples": samples})
+                    }
+                    None => serde_json::json!({"train": null, "test": null, "samples": samples}),
+                };
+                entry.insert(set.to_string(), v);
+            }
+            by_world.insert(kind.to_string(), serde_json::Value::Object(entry));
+        }
+        r2s.insert("by_world".into(), serde_json::Value::Object(by_world));
+        sylva_env::export::write_json(&dir.path("r2.json"), &serde_json::Value::Object(r2s))?;
+        write_atomic(&dir.path("importance.csv"), |f| {
+            writeln!(f, "set,feature,importance")?;
+            for s in &self.sets {
+                for (name, v) in &s.importance {
+                    writeln!(f, "{},{name},{v}", s.set)?;
+                }
+            }
+            Ok(())
+        })?;
+        if let Some(p) = self.predictor() {
+            p.save(&dir.path("predictor.json"))?;
+        }
+        Ok(())
+    }
+
+    /// Table 5.3 as markdown: the share of experiments with p < 0.05 per set and statistic,
+    /// WAYPOINTS and RANDOM, the thesis's WAYPOINTS share beside.
+    fn table_5_3(&self, f: &mut dyn Write, thesis: &Thesis) -> std::io::Result<()> {
+        let (waypoint_ids, random_ids) = (self.ids("waypoints"), self.ids("random"));
+        let share = |occ: bool, stat: &str, ids: &[usize]| -> (usize, usize) {
+            let ts: Vec<&Test> = self
+                .tests
+                .iter()
+                .filter(|t| t.occ == occ && t.statistic == stat && ids.contains(&t.experiment))
+                .collect();
+            (ts.iter().filter(|t| t.p < 0.05).count(), ts.len())
+        };
+        writeln!(f, "| set | statistic | WAYPOINTS: p < 0.05 | thesis | RANDOM: p < 0.05 |")?;
+        writeln!(f, "|---|---|---|---|---|")?;
+        for set in ["occ", "empty"] {
+            for (stat, _) in STATISTICS.iter() {
+                let (k, n) = share(set == "occ", stat, &waypoint_ids);
+                let (kr, nr) = share(set == "occ", stat, &random_ids);
+                let frac = |k: usize, n: usize| {
+                    if n == 0 { "-".to_string() } else { format!("{:.2} ({k}/{n})", k as f64 / n as f64) }
+                };
+                let th = thesis.viewpoints.indicates.get(set).and_then(|m| m.get(*stat));
+                let th = th.map_or("-".to_string(), |v| format!("{v:.2}"));
+                writeln!(f, "| U_{set} | {stat} | {} | {th} | {} |", frac(k, n), frac(kr, nr))?;
             }
         }
+        Ok(())
+    }
+
+    /// table_5_3.md and report.md, with the thesis's values beside sylva's.
+    pub fn report(&self, dir: &OutDir, thesis: &Thesis) -> Result<()> {
+        let cfg = &self.cfg;
+        write_atomic(&dir.path("table_5_3.md"), |f| {
+            writeln!(f, "# Table 5.3: share of experiments where the statistic indicates the quality\n")?;
+            writeln!(
+                f,
+                "One-sided Mann–Whitney U (normal approximation, tie and continuity corrections, as SciPy's `asymptotic`), median split, over the observed cuboids of each experiment; quality = AHD in U_occ, L1 in U_empty.\n"
+            )?;
+            self.table_5_3(f, thesis)
+        })?;
+        let fc = &cfg.predictor.forest;
+        let feature_names = feature_names(cfg);
+        write_atomic(&dir.path("report.md"), |f| {
+            writeln!(f, "# Viewpoint statistics study (thesis chapter 5)\n")?;
+            writeln!(
+                f,
+                "{} experiments ({} WAYPOINTS in husky mode along the route {:?} snapped to free space, {} RANDOM with {} teleport goals), {} cuboids in the region of interest, {} observed.\n",
+                self.plan.len(),
+                self.ids("waypoints").len(),
+                cfg.waypoints.route,
+                self.ids("random").len(),
+                cfg.random.goals,
+                self.rows.len(),
+                self.rows.iter().filter(|r| r.observed).count()
+            )?;
+            writeln!(f, "## Table 5.3\n")?;
+            self.table_5_3(f, thesis)?;
+            writeln!(
+                f,
+                "\nData: `dataset.csv` (one row per cuboid per experiment), `tests.csv` (one row per experiment, set and statistic).\n"
+            )?;
+            writeln!(f, "## Predictor (thesis §5.3)\n")?;
+            writeln!(
+                f,
+                "Random forest per set ({} trees, max_features {}, min_samples_leaf {}, unlimited depth), inputs {}, min–max normalization fitted on the {:.0} % training split{}.\n",
+                fc.trees,
+                fc.max_features,
+                fc.min_samples_leaf,
+                feature_names.join(", "),
+                100.0 * fc.train_share,
+                if fc.max_samples > 0 {
+                    format!(", at most {} samples per set", fc.max_samples)
+                } else {
+                    String::new()
+                }
+            )?;
+            writeln!(
+                f,
+                "| set | samples | R² train | R² test | thesis (train / test) | lookup table: R² vs forest / vs truth |"
+            )?;
+            writeln!(f, "|---|---|---|---|---|---|")?;
+            let th_occ = thesis.viewpoints.predictor_occ_r2;
+            for s in &self.sets {
+                let th = if s.set == "occ" {
+                    format!("{:.2} / {:.2}", th_occ.train, th_occ.test)
+                } else {
+                    "-".into()
+                };
+                let t = s
+                    .table
+                    .as_ref()
+                    .map_or("-".into(), |t| format!("{:.3} / {:.3}", t.r2_vs_forest, t.r2_test));
+                let v = |x: Option<f64>| x.map_or("-".into(), |x| format!("{x:.3}"));
+                writeln!(
+                    f,
+                    "| U_{} | {} | {} | {} | {th} | {t} |",
+                    s.set,
+                    s.samples,
+                    v(s.r2.map(|r| r.0)),
+                    v(s.r2.map(|r| r.1))
+                )?;
+            }
+            writeln!(
+                f,
+                "\nPer world type: `r2.json`. Permutation importance (test split): `importance.csv`. Spearman: `spearman_<set>.csv`. 10-class confusion: `confusion_<set>.csv`. The distilled predictor: `predictor.json` (`sylva predictor inspect`).\n"
+            )?;
+            writeln!(
+                f,
+                "![quality vs statistics](quality_vs_statistics.png)\n\n![z layers](z_layers.png)\n\n![importance](importance.png)\n"
+            )?;
+            writeln!(
+                f,
+                "![spearman occ](spearman_occ.png) ![spearman empty](spearman_empty.png)\n\n![confusion occ](confusion_occ.png) ![confusion empty](confusion_empty.png)"
+            )
+        })
+    }
+}
+
+/// The experiments of a config: WAYPOINTS (husky) then RANDOM (teleport), each world × noise.
+fn plan(cfg: &StudyViewpointsConfig) -> Vec<Plan> {
+    let mut plan: Vec<Plan> = Vec::new();
+    for w in &cfg.waypoints.worlds {
+        for &noise in &cfg.waypoints.noise {
+            plan.push(Plan {
+                kind: "waypoints",
+                world: w.clone(),
+                noise,
+                route: Route::Waypoints(cfg.waypoints.route.clone()),
+                mode: Mode::Husky,
+                seed: cfg.waypoints.seed,
+            });
+        }
+    }
+    for w in &cfg.random.worlds {
+        for &noise in &cfg.random.noise {
+            plan.push(Plan {
+                kind: "random",
+                world: w.clone(),
+                noise,
+                route: Route::Random(cfg.random.goals),
+                mode: Mode::Teleport,
+                seed: cfg.random.seed,
+            });
+        }
+    }
+    plan
+}
+
+/// The predictor's inputs: the four statistics, and z with `with_z`.
+fn feature_names(cfg: &StudyViewpointsConfig) -> Vec<&'static str> {
+    let mut names: Vec<&'static str> = STATISTICS.iter().map(|s| s.0).collect();
+    if cfg.predictor.with_z {
+        names.push("z");
+    }
+    names
+}
+
+/// The predictor study (thesis §5.3): per set, a forest on a shuffled train/test split, R²,
+/// the distilled table, permutation importance, Spearman and the 10-class confusion; then a
+/// forest per world type.
+fn predictor_study(cfg: &StudyViewpointsConfig, rows: &[Row]) -> Result<(Vec<SetFit>, Vec<WorldFit>)> {
+    let fc = &cfg.predictor.forest;
+    let feature_names = feature_names(cfg);
+    let features = |r: &Row| -> Vec<f64> {
+        let mut v = r.stats.to_vec();
+        if cfg.predictor.with_z {
+            v.push(r.z);
+        }
+        v
+    };
+    let fit = |sel: &mut Vec<&Row>, salt: u64| -> Result<Option<Fitted>> {
+        let mut rng = ChaCha8Rng::seed_from_u64(fc.seed ^ salt);
+        for i in (1..sel.len()).rev() {
+            sel.swap(i, rng.random_range(0..=i));
+        }
+        if fc.max_samples > 0 {
+            sel.truncate(fc.max_samples);
+        }
+        let n_train = ((sel.len() as f64) * fc.train_share).round() as usize;
+        if n_train < 10 || sel.len() - n_train < 5 {
+            return Ok(None);
+        }
+        let x: Vec<Vec<f64>> = sel.iter().map(|r| features(r)).collect();
+        let y: Vec<f64> = sel.iter().map(|r| r.quality).collect();
+        let forest = crate::forest::Forest::fit(&x[..n_train], &y[..n_train], fc)?;
+        let train = crate::forest::r2(&y[..n_train], &forest.predict(&x[..n_train])?);
+        let pred = forest.predict(&x[n_train..])?;
+        let test = crate::forest::r2(&y[n_train..], &pred);
+        Ok(Some((forest, x[n_train..].to_vec(), y[n_train..].to_vec(), pred, train, test)))
+    };
+    let mut kinds: Vec<&'static str> = rows.iter().map(|r| r.world_type).collect();
+    kinds.sort();
+    kinds.dedup();
+    let mut by_world: Vec<WorldFit> = kinds.iter().map(|&k| (k, [(None, 0), (None, 0)])).collect();
+    let mut sets = Vec::new();
+    for (si, (set, occ)) in [("occ", true), ("empty", false)].into_iter().enumerate() {
+        let mut sel: Vec<&Row> = rows.iter().filter(|r| r.observed && r.occ == occ).collect();
+        let observed = sel.len();
+        let mut out = SetFit {
+            set,
+            observed,
+            samples: 0,
+            r2: None,
+            table: None,
+            importance: Vec::new(),
+            confusion: None,
+            spearman: Vec::new(),
+        };
+        if let Some((forest, xt, yt, pred, train, test)) = fit(&mut sel, occ as u64)? {
+            out.r2 = Some((train, test));
+            if !cfg.predictor.with_z {
+                let n_train = sel.len() - xt.len();
+                let xtrain: Vec<Vec<f64>> = sel[..n_train].iter().map(|r| features(r)).collect();
+                out.table = Some(distill(&forest, &xtrain, &xt, &yt, &pred, cfg.predictor.bins)?);
+            }
+            let imp = crate::forest::permutation_importance(&forest, &xt, &yt, fc.permutations, fc.seed)?;
+            out.importance = feature_names.iter().copied().zip(imp).collect();
+            // 10 equal-width classes over the test targets' range.
+            let (lo, hi) = (quantile(&yt, 0.0), quantile(&yt, 1.0));
+            let class = |v: f64| if hi > lo { (((v - lo) / (hi - lo) * 10.0) as usize).min(9) } else { 0 };
+            let mut conf = vec![vec![0usize; 10]; 10];
+            for (t, p) in yt.iter().zip(&pred) {
+                conf[class(*t)][class(*p)] += 1;
+            }
+            out.confusion = Some(conf);
+        }
+        out.samples = sel.len();
         // Spearman correlation of the statistics and the quality over the set.
         let cols: Vec<Vec<f64>> = (0..5)
             .map(|k| {
@@ -681,129 +949,15 @@ pub fn run(
                 crate::stats::ranks(&v).0
             })
             .collect();
-        write_atomic(&dir.path(&format!("spearman_{set}.csv")), |f| {
-            let names = ["n_obs", "r_min", "n_omega", "sigma_theta", if occ { "ahd" } else { "l1" }];
-            writeln!(f, "variable,{}", names.join(","))?;
-            for (a, name) in names.iter().enumerate() {
-                let v: Vec<String> =
-                    (0..5).map(|b| format!("{:.4}", crate::stats::pearson(&cols[a], &cols[b]))).collect();
-                writeln!(f, "{name},{}", v.join(","))?;
-            }
-            Ok(())
-        })?;
-        // Per world type.
-        let mut kinds: Vec<&str> = rows.iter().map(|r| r.world_type).collect();
-        kinds.sort();
-        kinds.dedup();
-        for kind in kinds {
+        out.spearman =
+            (0..5).map(|a| (0..5).map(|b| crate::stats::pearson(&cols[a], &cols[b])).collect()).collect();
+        for (kind, fits) in by_world.iter_mut() {
             let mut sub: Vec<&Row> =
-                rows.iter().filter(|r| r.observed && r.occ == occ && r.world_type == kind).collect();
-            let entry = by_world.entry(kind).or_insert_with(|| serde_json::json!({}));
-            entry[set] = match fit(&mut sub, 17 + occ as u64)? {
-                Some((_, _, _, _, train, test)) => {
-                    serde_json::json!({"train": train, "test": test, "samples": sub.len()})
-                }
-                None => serde_json::json!({"train": null, "test": null, "samples": sub.len()}),
-            };
+                rows.iter().filter(|r| r.observed && r.occ == occ && r.world_type == *kind).collect();
+            let r2 = fit(&mut sub, 17 + occ as u64)?.map(|f| (f.4, f.5));
+            fits[si] = (r2, sub.len());
         }
+        sets.push(out);
     }
-    r2s.insert("by_world".into(), serde_json::Value::Object(by_world));
-    let r2s = serde_json::Value::Object(r2s);
-    sylva_env::export::write_json(&dir.path("r2.json"), &r2s)?;
-    write_atomic(&dir.path("importance.csv"), |f| {
-        writeln!(f, "set,feature,importance")?;
-        for l in &importance_rows {
-            writeln!(f, "{l}")?;
-        }
-        Ok(())
-    })?;
-    progress("predictor", 1, 1);
-    figures(&dir, &rows, &r2s, &importance_rows)?;
-    if let [(_, occ, n_occ, f_occ), (_, empty, n_empty, f_empty)] = &tables[..] {
-        let p = Predictor {
-            format: sylva_env::predictor::FORMAT.into(),
-            version: sylva_env::predictor::VERSION,
-            dims: cfg.dims,
-            features: sylva_env::predictor::FEATURES.iter().map(|s| s.to_string()).collect(),
-            cuboid: MapConfig::default().cuboid,
-            res: MapConfig::default().res,
-            occ: occ.clone(),
-            empty: empty.clone(),
-            provenance: Provenance {
-                created_by: format!("sylva {} study viewpoints", env!("CARGO_PKG_VERSION")),
-                study_config: cfg_label.to_string(),
-                experiments: plan.len(),
-                samples_occ: *n_occ,
-                samples_empty: *n_empty,
-                forest_r2_test_occ: *f_occ,
-                forest_r2_test_empty: *f_empty,
-            },
-            prepared: Default::default(),
-        };
-        p.save(&dir.path("predictor.json"))?;
-    }
-
-    write_atomic(&dir.path("report.md"), |f| {
-        writeln!(f, "# Viewpoint statistics study (thesis chapter 5)\n")?;
-        writeln!(
-            f,
-            "{} experiments ({} WAYPOINTS in husky mode along the route {:?} snapped to free space, {} RANDOM with {} teleport goals), {} cuboids in the region of interest, {} observed.\n",
-            plan.len(),
-            waypoint_ids.len(),
-            cfg.waypoints.route,
-            random_ids.len(),
-            cfg.random.goals,
-            rows.len(),
-            rows.iter().filter(|r| r.observed).count()
-        )?;
-        writeln!(f, "## Table 5.3\n")?;
-        table(f)?;
-        writeln!(
-            f,
-            "\nData: `dataset.csv` (one row per cuboid per experiment), `tests.csv` (one row per experiment, set and statistic).\n"
-        )?;
-        writeln!(f, "## Predictor (thesis §5.3)\n")?;
-        writeln!(
-            f,
-            "Random forest per set ({} trees, max_features {}, min_samples_leaf {}, unlimited depth), inputs {}, min–max normalization fitted on the {:.0} % training split{}.\n",
-            fc.trees,
-            fc.max_features,
-            fc.min_samples_leaf,
-            feature_names.join(", "),
-            100.0 * fc.train_share,
-            if fc.max_samples > 0 {
-                format!(", at most {} samples per set", fc.max_samples)
-            } else {
-                String::new()
-            }
-        )?;
-        writeln!(
-            f,
-            "| set | samples | R² train | R² test | thesis (train / test) | lookup table: R² vs forest / vs truth |"
-        )?;
-        writeln!(f, "|---|---|---|---|---|---|")?;
-        for (set, th) in [("occ", "0.92 / 0.42"), ("empty", "-")] {
-            let r = &r2s[set];
-            let t = tables
-                .iter()
-                .find(|t| t.0 == set)
-                .map(|t| format!("{:.3} / {:.3}", t.1.r2_vs_forest, t.1.r2_test))
-                .unwrap_or("-".into());
-            let v = |k: &str| r[k].as_f64().map(|x| format!("{x:.3}")).unwrap_or("-".into());
-            writeln!(f, "| U_{set} | {} | {} | {} | {th} | {t} |", r["samples"], v("train"), v("test"))?;
-        }
-        writeln!(
-            f,
-            "\nPer world type: `r2.json`. Permutation importance (test split): `importance.csv`. Spearman: `spearman_<set>.csv`. 10-class confusion: `confusion_<set>.csv`. The distilled predictor: `predictor.json` (`sylva predictor inspect`).\n"
-        )?;
-        writeln!(
-            f,
-            "![quality vs statistics](quality_vs_statistics.png)\n\n![z layers](z_layers.png)\n\n![importance](importance.png)\n"
-        )?;
-        writeln!(
-            f,
-            "![spearman occ](spearman_occ.png) ![spearman empty](spearman_empty.png)\n\n![confusion occ](confusion_occ.png) ![confusion empty](confusion_empty.png)"
-        )
-    })?;
-    dir.commit()
+    Ok((sets, by_world))
 }

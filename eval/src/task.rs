@@ -22,14 +22,21 @@ use sylva_env::task::{
 /// One step of an episode (step 0: after the first scan).
 #[derive(Clone, Copy, Debug, Serialize)]
 pub struct StepRec {
+    /// Steps taken (0: the state after the reset's first scan).
     pub step: usize,
+    /// The action taken: 0 = stay, 1–8 a move to a neighbouring ground cell (SPEC §10); 0 at step 0.
     pub action: usize,
+    /// The step's reward (SPEC §10); 0 at step 0.
     pub reward: f64,
+    /// Discovered ratio after the step: the share of the region of interest's ground cells known, 0–1.
     pub discovered: f64,
+    /// Q (eq 6.5) of the map against the ground truth after the step.
     pub q: f64,
     /// Q × observed / region cuboids (SPEC §10): the good map built so far.
     pub qroi: f64,
+    /// Sum of the predicted-quality heatmap after the step (the agent's estimate; no ground truth).
     pub heatmap_total: f64,
+    /// The step's move was refused as a collision: the robot did not move.
     pub collision: bool,
 }
 
@@ -40,24 +47,40 @@ const STEPS_HEADER: &str = "policy,seed,episode,step,action,reward,discovered,q,
 /// One episode's outcome.
 #[derive(Clone, Debug, Serialize)]
 pub struct EpisodeRow {
+    /// Policy name (`EvalPolicy::name`).
     pub policy: String,
+    /// The `--seeds` seed the episode belongs to.
     pub seed: u64,
+    /// Episode index within its seed; the env seed is `episode_seed(seed, episode)`.
     pub episode: usize,
+    /// The episode's world: `<asset>-<placement seed, 16 hex digits>`.
     pub world: String,
+    /// Steps taken before the episode ended (at most `max_steps`).
     pub steps: usize,
+    /// The episode's return, the sum of its rewards (the `return` column).
     pub ret: f64,
+    /// `coverage_auc` (SPEC §10): the discovered ratio summed over steps 1..=max_steps, / max_steps.
     pub coverage_auc: f64,
+    /// `q_auc` (SPEC §10): the area under Q against the discovered ratio on [0, `stop_discovered`],
+    /// divided by `stop_discovered`.
     pub q_auc: f64,
+    /// First step at which the discovered ratio reached `stop_discovered` (0.7); `None`: none did.
     pub steps_to_70: Option<usize>,
+    /// Discovered ratio at the episode's end.
     pub final_discovered: f64,
+    /// Q at the episode's end.
     pub final_q: f64,
+    /// `qroi_auc` (SPEC §10): qroi summed over steps 1..=max_steps, / max_steps.
     pub qroi_auc: f64,
+    /// qroi at the episode's end (SPEC §10).
     pub final_qroi: f64,
     /// 50 consecutive steps with less than 0.005 of new ground (SPEC §10, `StallRule`).
     pub stalled: bool,
     /// Wall-clock milliseconds spent choosing actions, per step.
     pub decision_ms: f64,
+    /// Steps whose move was refused as a collision.
     pub collisions: usize,
+    /// The episode reached `stop_discovered` (false: it was truncated at `max_steps`).
     pub terminated: bool,
 }
 
@@ -65,7 +88,9 @@ pub struct EpisodeRow {
 /// episode, over which the discovered ratio grows by less than `min_gain`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct StallRule {
+    /// Steps in a window (SPEC §10: 50).
     pub window: usize,
+    /// Growth of the discovered ratio below which a window stalls (SPEC §10: 0.005).
     pub min_gain: f64,
 }
 
@@ -88,15 +113,27 @@ impl StallRule {
 /// [`Agent`] of the caller's ([`EvalPolicy::custom`]).
 #[derive(Clone, Debug, PartialEq)]
 pub enum EvalPolicy {
+    /// `random` or a goal policy of `sylva eval`, driven through the planner.
     Step(StepPolicyKind),
-    MuZero { path: PathBuf, sims: Option<usize>, recovery: Option<Recovery> },
+    /// An exported policy: `muzero:PATH`, or `muzero+recovery:PATH` with a recovery.
+    MuZero {
+        /// The policy folder `sylva export` wrote (`policy.json`, `model.bpk`).
+        path: PathBuf,
+        /// Simulations per search (`--sims`); `None`: the policy's own setting.
+        sims: Option<usize>,
+        /// The recovery behaviour of `muzero+recovery:PATH`; `None` for `muzero:PATH`.
+        recovery: Option<Recovery>,
+    },
+    /// A caller's agent (`EvalPolicy::custom`).
     Custom(CustomAgent),
 }
 
 /// Makes a caller's agent for each episode, given the episode's agent seed; implemented for
 /// every `Fn(u64) -> A` whose `A` is an [`Agent`] in both dimensions.
 pub trait MakeAgent: Send + Sync {
+    /// The agent of one 2D episode, its random choices seeded by `seed`.
     fn make_2d(&self, seed: u64) -> Result<Box<dyn Agent<2>>>;
+    /// The agent of one 3D episode, its random choices seeded by `seed`.
     fn make_3d(&self, seed: u64) -> Result<Box<dyn Agent<3>>>;
 }
 
@@ -154,6 +191,8 @@ impl EvalPolicy {
         Ok(EvalPolicy::Custom(CustomAgent { name: name.to_string(), make: Arc::new(make) }))
     }
 
+    /// The name in the CSVs' `policy` column: the step policy's name, `muzero:PATH`,
+    /// `muzero+recovery:PATH` or the caller's name.
     pub fn name(&self) -> String {
         match self {
             EvalPolicy::Step(k) => k.name().to_string(),
@@ -283,11 +322,17 @@ pub fn parse_policies(list: &str, sims: Option<usize>, recovery: Recovery) -> Re
 
 /// What to run.
 pub struct TaskEval {
+    /// The evaluated task: its episodes, rewards and measures.
     pub cfg: TaskConfig,
+    /// The file or preset the task came from, for messages and the report.
     pub label: String,
+    /// Episode seeds (`--seeds`): episode e of seed s runs on the env seed `episode_seed(s, e)`.
     pub seeds: Vec<u64>,
+    /// The policies, each run on every episode (their names must differ).
     pub policies: Vec<EvalPolicy>,
+    /// Episodes per seed (`--episodes-per-seed`; 1 by default).
     pub episodes_per_seed: usize,
+    /// When an episode counts as `stalled` (SPEC §10's rule by default).
     pub stall: StallRule,
 }
 
@@ -393,9 +438,13 @@ pub fn run_episode<const D: usize>(
 
 /// One episode as `run_episode` recorded it.
 pub struct Episode {
+    /// One record per step, step 0 (after the reset) first.
     pub recs: Vec<StepRec>,
+    /// The episode's world: `<asset>-<placement seed, 16 hex digits>`.
     pub world: String,
+    /// The episode reached `stop_discovered` (false: it was truncated at `max_steps`).
     pub terminated: bool,
+    /// Wall-clock milliseconds the agent spent choosing its actions, per step.
     pub decision_ms: f64,
 }
 
@@ -609,12 +658,18 @@ fn write_outputs(
 /// no episode all of them played.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct HindsightBest {
+    /// Episodes that every one of the policies played: the means run over these.
     pub episodes: usize,
+    /// Mean over those episodes of the best `qroi_auc` among the policies.
     pub qroi_auc: f64,
+    /// Mean over those episodes of the best `q_auc` among the policies.
     pub q_auc: f64,
+    /// Mean over those episodes of the best `coverage_auc` among the policies.
     pub coverage_auc: f64,
 }
 
+/// The per-episode best of `policies` in `episodes` (`HindsightBest`); `None` with fewer than two
+/// policies or no episode that all of them played.
 pub fn hindsight_best(episodes: &[EpisodeRow], policies: &[&str]) -> Option<HindsightBest> {
     if policies.len() < 2 {
         return None;
@@ -820,17 +875,25 @@ pub fn merge(cfg: TaskConfig, label: String, dirs: &[PathBuf], out: &Path) -> Re
 
 /// One line of summary.csv.
 pub struct SummaryRow {
+    /// Policy name (`EvalPolicy::name`).
     pub policy: String,
+    /// Episodes the policy played.
     pub episodes: usize,
+    /// Mean return over the episodes.
     pub return_mean: f64,
+    /// Mean `coverage_auc` over the episodes.
     pub coverage_auc: f64,
+    /// Mean `q_auc` over the episodes.
     pub q_auc: f64,
     /// Mean over the episodes that reached the stop ratio.
     pub steps_to_70: Option<f64>,
+    /// Episodes that reached `stop_discovered`.
     pub reached: usize,
+    /// Mean `qroi_auc` over the episodes.
     pub qroi_auc: f64,
     /// Share of the episodes that stalled.
     pub stalled_share: f64,
+    /// Mean over the episodes of their `decision_ms`, wall-clock milliseconds per step.
     pub decision_ms: f64,
 }
 

@@ -39,11 +39,12 @@ pub(super) fn task_eval(a: &EvalArgs) -> Result<sylva_eval::task::TaskEval> {
     if seeds.is_empty() {
         return Err(Error::input("--seeds: empty list"));
     }
-    if a.episodes_per_seed == 0 {
-        return Err(Error::input("--episodes-per-seed 0: must be at least 1"));
+    if seeds.len() > 100_000 {
+        return Err(Error::input(format!("--seeds: {} seeds (allowed 1 ..= 100000)", seeds.len())));
     }
-    if a.sims == Some(0) {
-        return Err(Error::input("--sims 0: must be at least 1"));
+    super::in_range("eval", "--episodes-per-seed", a.episodes_per_seed, 1, 10_000)?;
+    if let Some(s) = a.sims {
+        super::in_range("eval", "--sims", s, 1, 10_000)?;
     }
     let mut recovery = sylva_eval::task::Recovery::default();
     if let Some(p) = &a.recovery_policy {

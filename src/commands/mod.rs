@@ -88,6 +88,7 @@ pub(crate) fn run(cmd: Cmd) -> Result<()> {
             Ok(())
         }
         Cmd::Demo { out, goals } => {
+            let goals = in_range("demo", "--goals", goals, 1, 1000)?;
             let pb = bar(goals + 1, "demo");
             let path = crate::demo::run(&out, goals, on_bar(&pb), |dir| {
                 pb.set_message("policies");
@@ -207,6 +208,6 @@ fn task_name(task: &str, dim: &str) -> sylva_env::Result<String> {
 }
 
 /// A count flag checked against its stated range (one-line error, exit 2, outside it).
-fn in_range(cmd: &str, flag: &str, v: usize, lo: usize, hi: usize) -> Result<usize> {
+pub(super) fn in_range(cmd: &str, flag: &str, v: usize, lo: usize, hi: usize) -> Result<usize> {
     sylva_env::error::check_range(&format!("sylva {cmd}"), flag, v, lo, hi).map(|_| v)
 }

@@ -6,14 +6,23 @@ use sylva_env::config::Validate;
 use sylva_env::error::{Error, Result};
 
 /// Train (or with `resume`, continue) the run in `out`; prints metrics.csv's path.
-pub(super) fn train(config: Option<String>, out: &Path, resume: bool, seed: Option<u64>, steps: Option<u64>) -> Result<()> {
+pub(super) fn train(
+    config: Option<String>,
+    out: &Path,
+    resume: bool,
+    seed: Option<u64>,
+    steps: Option<u64>,
+) -> Result<()> {
     let config = match (config, resume) {
         (Some(c), _) => c,
         (None, true) => out.join("config.toml").display().to_string(),
         (None, false) => return Err(Error::input("--config is required (unless --resume)")),
     };
     if resume && !out.join("config.toml").is_file() {
-        return Err(Error::input(format!("--resume: {} is not a run folder (no config.toml)", out.display())));
+        return Err(Error::input(format!(
+            "--resume: {} is not a run folder (no config.toml)",
+            out.display()
+        )));
     }
     let (mut cfg, label) = sylva_train::load_config(&config)?;
     if let Some(s) = seed {

@@ -25,18 +25,29 @@ use sylva_env::error::{Error, Result};
 /// Bumped when the checkpoint layout changes.
 pub const VERSION: u32 = 2;
 
+/// `meta.json` of a checkpoint: counters, the loop's state and the configs a resume must match.
 #[derive(Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Meta {
+    /// Learner step at which the checkpoint was written.
     pub step: u64,
+    /// Checkpoint layout version (`VERSION`); a resume refuses another.
     pub version: u32,
+    /// Version of the sylva crate that wrote the checkpoint.
     pub sylva: String,
+    /// Env steps taken, over all envs.
     pub env_steps: u64,
+    /// Env step count at which training began (`Trainer::trained_from`).
     pub trained_from: Option<u64>,
+    /// Training wall-clock seconds up to the checkpoint, earlier processes included.
     pub time_s: f64,
+    /// The run's task (preset name or file); must match on resume.
     pub task: String,
+    /// Number of envs; must match on resume.
     pub envs: usize,
+    /// Network sizes; must match on resume.
     pub net: NetConfig,
+    /// Observation and action shape; must match on resume.
     pub io: IoSpec,
     rng_seed: String,
     rng_stream: u64,

@@ -4,6 +4,8 @@
 //! seed and config give the same run on any thread count; logs go to TensorBoard event files,
 //! `metrics.csv` and the resolved configs.
 
+#![warn(missing_docs)]
+
 pub mod checkpoint;
 pub mod export;
 pub mod tb;
@@ -34,6 +36,7 @@ pub struct TrainConfig {
     /// Override of the task's `max_steps` (short episodes for smoke runs).
     #[serde(default)]
     pub max_steps: Option<usize>,
+    /// Seed of the run: initial weights, the loop's RNG, the envs' episode seeds, demonstrators.
     #[serde(default = "d_seed")]
     pub seed: u64,
     /// Envs stepped together (the search's batch).
@@ -60,10 +63,13 @@ pub struct TrainConfig {
     /// 1 → 0.5 → 0.25); ignored by the Gumbel root, whose noise explores.
     #[serde(default = "d_temperature")]
     pub temperature: Vec<[f64; 2]>,
+    /// Self-play (and reanalyse) search settings, `[search]`.
     #[serde(default)]
     pub search: SearchConfig,
+    /// Network sizes, `[net]`.
     #[serde(default)]
     pub net: NetConfig,
+    /// Learner and replay settings, `[learner]`.
     #[serde(default)]
     pub learner: LearnerConfig,
     /// Demonstrations: some envs' games played by a baseline instead of the search.
@@ -197,8 +203,11 @@ pub const METRICS: [&str; 10] = [
 /// One metrics row.
 #[derive(Clone, Debug, Default, Serialize)]
 pub struct Row {
+    /// Learner steps taken.
     pub step: u64,
+    /// Env steps taken, over all envs.
     pub env_steps: u64,
+    /// Training wall-clock seconds, earlier processes of a resumed run included.
     pub time_s: f64,
     /// Values in `METRICS` order; NaN where nothing was measured (no episode ended).
     pub values: [f64; 10],
@@ -207,8 +216,11 @@ pub struct Row {
 /// What a finished episode reports.
 #[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, PartialEq)]
 pub struct EpisodeStats {
+    /// The episode's return: the sum of its rewards.
     pub ret: f64,
+    /// Discovered ratio of the ground plane at the episode's end (SPEC §3), in [0, 1].
     pub coverage: f64,
+    /// Q (eq 6.5, SPEC §5) of the final map against the ground truth; NaN when not measured.
     pub q: f64,
 }
 
@@ -500,13 +512,16 @@ impl SelfPlay {
 
 /// Where a run writes.
 pub struct RunDir {
+    /// The run folder (`runs/NAME`).
     pub root: PathBuf,
 }
 
 impl RunDir {
+    /// `metrics.csv`: one row per logged learner step.
     pub fn metrics(&self) -> PathBuf {
         self.root.join("metrics.csv")
     }
+    /// `tb/`: the TensorBoard event files.
     pub fn tb(&self) -> PathBuf {
         self.root.join("tb")
     }
@@ -549,14 +564,23 @@ pub fn resume(
 
 /// Everything a run holds; a checkpoint saves all of it.
 pub struct Trainer {
+    /// The run's resolved config.
     pub cfg: TrainConfig,
+    /// Where the run writes.
     pub dir: RunDir,
+    /// Observation and action shape of the task's env.
     pub io: IoSpec,
+    /// Network, optimiser and learner step count.
     pub learner: Learner,
+    /// The prioritised replay buffer of finished games.
     pub replay: Replay,
     sp: SelfPlay,
+    /// The loop's RNG (search noise, action draws, replay sampling), saved in checkpoints.
     pub rng: ChaCha8Rng,
+    /// Env steps taken, over all envs.
     pub env_steps: u64,
+    /// Env step count at which the buffer first held `warmup_positions` and training began;
+    /// None before.
     pub trained_from: Option<u64>,
     window: Vec<Losses>,
     episodes: Vec<EpisodeStats>,

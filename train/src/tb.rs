@@ -9,6 +9,7 @@ use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 use sylva_env::error::{Error, Result};
 
+/// Appends TFRecord-framed `Event`s to one TensorBoard event file.
 pub struct EventWriter {
     path: PathBuf,
     out: BufWriter<File>,
@@ -56,6 +57,7 @@ impl EventWriter {
         Ok(w)
     }
 
+    /// The event file being written.
     pub fn path(&self) -> &Path {
         &self.path
     }
@@ -90,6 +92,7 @@ impl EventWriter {
         self.record(&e)
     }
 
+    /// Write the buffered events to the file; errors on I/O failure.
     pub fn flush(&mut self) -> Result<()> {
         let p = self.path.display().to_string();
         self.out.flush().map_err(|e| Error::io(p, e))

@@ -21,6 +21,7 @@ impl Fan {
     /// Widening of every box's range of pseudo-angles (their f32 rounding is ~1e-7).
     const SLACK: f32 = 1e-4;
 
+    /// An empty fan: no box added, every bin at +∞.
     pub fn new() -> Self {
         Fan { near2: vec![f32::INFINITY; Self::BINS], all: false }
     }

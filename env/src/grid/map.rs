@@ -16,14 +16,19 @@ pub struct MapConfig {
     pub cuboid: usize,
     /// Height of the mapped volume above the ground, metres.
     pub height: f32,
+    /// Probability of a hit, OctoMap's P(hit) = 0.7 (SPEC §3).
     pub p_hit: f32,
+    /// Probability of a miss, OctoMap's P(miss) = 0.4 (SPEC §3).
     pub p_miss: f32,
+    /// Lower clamping bound of a voxel's probability, 0.12 (SPEC §3).
     pub clamp_min: f32,
+    /// Upper clamping bound of a voxel's probability, 0.97 (SPEC §3).
     pub clamp_max: f32,
     /// Points lower than this above the ground are ground returns (SPEC §2).
     pub ground_filter_z: f32,
     /// The ground projection's obstacle band, metres above ground (SPEC §3).
     pub band_min: f32,
+    /// Robot height: the top of the obstacle band, metres above ground (SPEC §3: 0.8 m).
     pub robot_height: f32,
     /// Display / visibility / predictor occupancy threshold (p > 0.8).
     pub display_threshold: f32,
@@ -82,23 +87,30 @@ pub const LOGODDS_SCALE: f32 = 8192.0;
 /// The sensor model in fixed-point log-odds.
 #[derive(Clone, Copy, Debug)]
 pub struct SensorModel {
+    /// Log-odds added by a hit (`LOGODDS_SCALE` steps per unit).
     pub hit: i32,
+    /// Log-odds added by a miss (negative).
     pub miss: i32,
+    /// Lower clamping bound: logit(`clamp_min`).
     pub min: i32,
+    /// Upper clamping bound: logit(`clamp_max`).
     pub max: i32,
 }
 
 impl SensorModel {
+    /// Quantize the config's probabilities to fixed-point log-odds (rounded, saturated to i16).
     pub fn from_config(c: &MapConfig) -> Self {
         let q = |p: f32| (logit(p) * LOGODDS_SCALE).round().clamp(i16::MIN as f32, i16::MAX as f32) as i32;
         SensorModel { hit: q(c.p_hit), miss: q(c.p_miss), min: q(c.clamp_min), max: q(c.clamp_max) }
     }
 }
 
+/// Log-odds of probability `p`: ln(p / (1 − p)) (SPEC §3).
 pub fn logit(p: f32) -> f32 {
     (p / (1.0 - p)).ln()
 }
 
+/// Probability of log-odds `l`: 1 / (1 + e^(−l)), the inverse of `logit`.
 pub fn sigmoid(l: f32) -> f32 {
     1.0 / (1.0 + (-l).exp())
 }
@@ -107,7 +119,9 @@ pub fn sigmoid(l: f32) -> f32 {
 /// misses all the way, end voxel included, never a hit).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ScanPoint<const D: usize> {
+    /// Position in the map frame, metres.
     pub p: [f32; D],
+    /// A ground return or clearing ray: misses only, never a hit (SPEC §2).
     pub ground: bool,
 }
 
@@ -122,7 +136,9 @@ pub struct ScanPoint<const D: usize> {
 /// float log-odds in an octree; a dense fixed-point grid trades memory, 4 bytes per voxel, for
 /// speed.)
 pub struct OccupancyMap<const D: usize> {
+    /// Geometry of the map grid (voxel side `res`, SPEC §3).
     pub spec: GridSpec<D>,
+    /// The sensor model `integrate` applies.
     pub model: SensorModel,
     /// Voxels in bricks of BRICK^D (C order of bricks, C order inside a brick): a ray's next
     /// voxel is then usually in the same cache line or page, where the plain C order would put
@@ -219,6 +235,8 @@ fn unpack_l(w: u32) -> i32 {
 }
 
 impl<const D: usize> OccupancyMap<D> {
+    /// An empty map over `spec` (every voxel unknown, p = 0.5) with `config`'s sensor model;
+    /// panics if the grid needs 2³² storage slots or more.
     pub fn new(spec: GridSpec<D>, config: &MapConfig) -> Self {
         let bricks = spec.shape.map(|n| n.div_ceil(1 << brick_bits(D)));
         let slots = bricks.iter().product::<usize>() << (brick_bits(D) * D);
@@ -311,6 +329,7 @@ impl<const D: usize> OccupancyMap<D> {
         (w >> 16 != 0).then(|| unpack_l(w))
     }
 
+    /// Whether cell `c` was ever updated.
     #[inline]
     pub fn is_known_at(&self, c: [usize; D]) -> bool {
         self.word(c) >> 16 != 0
@@ -379,10 +398,12 @@ impl<const D: usize> OccupancyMap<D> {
         self.logodds_at(self.spec.unlinear(i))
     }
 
+    /// Whether the cell of C-order index `i` was ever updated.
     pub fn is_known(&self, i: usize) -> bool {
         self.is_known_at(self.spec.unlinear(i))
     }
 
+    /// Occupancy probability by C-order linear index; exactly 0.5 if never updated.
     pub fn prob(&self, i: usize) -> f32 {
         self.prob_at(self.spec.unlinear(i))
     }
@@ -413,6 +434,7 @@ impl<const D: usize> OccupancyMap<D> {
         })
     }
 
+    /// The probabilities as a dense grid over `spec` (C order).
     pub fn to_grid(&self) -> Grid<f32, D> {
         Grid { spec: self.spec, data: self.probabilities() }
     }

@@ -23,12 +23,16 @@ pub fn floor_i64(x: f64) -> i64 {
 /// Linear indices are C order (last axis fastest), matching `.npy` files with axes x, y(, z).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct GridSpec<const D: usize> {
+    /// Min corner, metres.
     pub origin: [f32; D],
+    /// Cell side, metres.
     pub res: f32,
+    /// Cells per axis.
     pub shape: [usize; D],
 }
 
 impl<const D: usize> GridSpec<D> {
+    /// A grid from its min corner, cell side and shape; panics if `res` ≤ 0 or an axis has no cell.
     pub fn new(origin: [f32; D], res: f32, shape: [usize; D]) -> Self {
         assert!(res > 0.0 && shape.iter().all(|&n| n > 0), "degenerate grid");
         GridSpec { origin, res, shape }
@@ -50,13 +54,19 @@ impl<const D: usize> GridSpec<D> {
 
     /// The ground plane of this grid: its first two axes (a 2D grid unchanged).
     pub fn ground(&self) -> GridSpec<2> {
-        GridSpec { origin: [self.origin[0], self.origin[1]], res: self.res, shape: [self.shape[0], self.shape[1]] }
+        GridSpec {
+            origin: [self.origin[0], self.origin[1]],
+            res: self.res,
+            shape: [self.shape[0], self.shape[1]],
+        }
     }
 
+    /// Number of cells.
     pub fn len(&self) -> usize {
         self.shape.iter().product()
     }
 
+    /// Whether the grid holds no cell (never true of a grid built by `new`).
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
@@ -81,6 +91,7 @@ impl<const D: usize> GridSpec<D> {
         c
     }
 
+    /// Whether cell coordinates `c` (possibly negative or beyond the shape) lie inside the grid.
     #[inline]
     pub fn contains_cell(&self, c: [i64; D]) -> bool {
         (0..D).all(|a| c[a] >= 0 && (c[a] as usize) < self.shape[a])
@@ -136,26 +147,32 @@ impl<const D: usize> GridSpec<D> {
 /// A dense grid of values over a [`GridSpec`].
 #[derive(Clone, Debug)]
 pub struct Grid<T, const D: usize> {
+    /// Geometry of the grid.
     pub spec: GridSpec<D>,
+    /// Cell values in C order (index `spec.linear(c)`).
     pub data: Vec<T>,
 }
 
 impl<T: Clone, const D: usize> Grid<T, D> {
+    /// A grid with every cell set to `value`.
     pub fn filled(spec: GridSpec<D>, value: T) -> Self {
         Grid { data: vec![value; spec.len()], spec }
     }
 }
 
 impl<T, const D: usize> Grid<T, D> {
+    /// A grid whose cell of linear index `i` holds `f(i)`.
     pub fn from_fn(spec: GridSpec<D>, f: impl FnMut(usize) -> T) -> Self {
         Grid { data: (0..spec.len()).map(f).collect(), spec }
     }
 
+    /// The value of in-grid cell `c`.
     #[inline]
     pub fn get(&self, c: [usize; D]) -> &T {
         &self.data[self.spec.linear(c)]
     }
 
+    /// The value of in-grid cell `c`, mutable.
     #[inline]
     pub fn get_mut(&mut self, c: [usize; D]) -> &mut T {
         let i = self.spec.linear(c);

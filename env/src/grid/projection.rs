@@ -6,8 +6,12 @@ use super::{Cell2, Grid, GridSpec, MapConfig, OccupancyMap, ground_spec};
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 #[repr(u8)]
 pub enum Cell {
+    /// Not observed (in 2D also a pixel observed back to p = 0.5).
     Unknown = 0,
+    /// Observed and not occupied.
     Free = 1,
+    /// The column holds an occupied voxel (p > 0.5) in the obstacle band; in 2D, the pixel is
+    /// occupied (SPEC §3).
     Occupied = 2,
 }
 

@@ -8,6 +8,7 @@ use std::collections::VecDeque;
 /// One state per ground cell of G.
 #[derive(Clone, Debug)]
 pub struct Costmap {
+    /// The 1 m ground grid of G.
     pub spec: GridSpec<2>,
     /// `Occupied` = lethal: some map cell inside is an obstacle inflated by the robot radius.
     pub cells: Vec<Cell>,

@@ -21,7 +21,9 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Aggregate {
+    /// E\[I\] is the mean gain of the visible cuboids (eq 6.2).
     Mean,
+    /// E\[I\] is the sum of their gains (the authors' code).
     Sum,
 }
 
@@ -29,7 +31,9 @@ pub enum Aggregate {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum RminGain {
+    /// |log ŝ − log s₀| when ŝ < s₀ (eq 6.1).
     Surprisal,
+    /// s₀ − ŝ when ŝ < s₀ (the authors' code).
     Linear,
 }
 
@@ -45,7 +49,9 @@ pub struct PolicyConfig {
     pub alpha: f64,
     /// Statistics are clamped to at least this before the log of eq 6.1.
     pub clamp: f64,
+    /// How E\[I\] combines the per-cuboid gains (SPEC §9, eq 6.2).
     pub aggregate: Aggregate,
+    /// The form of the r_min gain (SPEC §9, eq 6.1).
     pub r_min_gain: RminGain,
     /// A voxel with p above this blocks visibility (and marks a cuboid U_occ for the predictor).
     pub occupied_threshold: f32,
@@ -85,9 +91,13 @@ impl crate::config::Validate for PolicyConfig {
 /// The policies of SPEC §9, by their CLI names.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize)]
 pub enum PolicyKind {
+    /// A Next-Best-View policy maximizing E\[U\] (eq 6.3–6.4) with the gain of `Stat`.
     Nbv(Stat),
+    /// `closest-frontier`: the reachable frontier cell nearest by path length.
     ClosestFrontier,
+    /// `random-frontier`: a reachable frontier cell drawn uniformly.
     RandomFrontier,
+    /// `random-free`: a reachable known-free cell drawn uniformly.
     RandomFree,
 }
 
@@ -104,6 +114,7 @@ impl PolicyKind {
         PolicyKind::RandomFree,
     ];
 
+    /// The CLI name (`nbv-nobs`, …, `random-free`).
     pub fn name(&self) -> &'static str {
         match self {
             PolicyKind::Nbv(Stat::NObs) => "nbv-nobs",
@@ -144,16 +155,23 @@ impl PolicyKind {
 /// What a policy sees when it decides: the planning grid and distances, the robot, the map and
 /// the statistics (for visibility and gains), and the predictor for `nbv-quality`.
 pub struct View<'a, const D: usize> {
+    /// The 1 m planning grid (SPEC §9).
     pub costmap: &'a Costmap,
     /// BFS steps from the robot's cell (`u32::MAX`: unreachable), per costmap cell.
     pub dist: &'a [u32],
+    /// The robot's costmap cell.
     pub robot_cell: Cell2,
     /// The robot's position and the lidar's origin height (3D).
     pub robot: [f32; 2],
+    /// The lidar's height above the ground, metres (the z of the simulated views in 3D).
     pub sensor_z: f32,
+    /// The robot's occupancy map (SPEC §3), for the visibility tests.
     pub map: &'a OccupancyMap<D>,
+    /// The viewpoint statistics G (SPEC §7) from which Ĝ is predicted.
     pub stats: &'a ViewpointStats<D>,
+    /// The quality predictor of `nbv-quality` (without it, that policy's gains are 0).
     pub predictor: Option<&'a Predictor>,
+    /// The policy constants.
     pub cfg: &'a PolicyConfig,
 }
 
@@ -168,6 +186,7 @@ impl<const D: usize> View<'_, D> {
 /// A chosen goal.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Decision {
+    /// The chosen costmap cell.
     pub cell: Cell2,
     /// The cell's centre, metres.
     pub goal: [f32; 2],
@@ -179,6 +198,7 @@ pub struct Decision {
 
 /// Goal selection: the `Policy` trait every exploration policy implements.
 pub trait Policy<const D: usize>: Send {
+    /// Which policy this is.
     fn kind(&self) -> PolicyKind;
     /// The next goal, or `None` when the policy has none left (nothing reachable).
     fn choose(&mut self, view: &View<'_, D>) -> Option<Decision>;

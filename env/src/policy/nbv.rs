@@ -11,9 +11,13 @@ use serde::Serialize;
 /// Which gain a policy uses.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize)]
 pub enum Stat {
+    /// The observation count n_obs (eq 5.1).
     NObs,
+    /// The closest observation distance r_min (eq 5.2).
     RMin,
+    /// The number of azimuth sectors seen, n_Ω (eq 5.3).
     NOmega,
+    /// The spread of the viewing directions σ_θ (eq 5.4–5.5).
     Sigma,
     /// The increase of predicted quality (all four statistics through the predictor).
     Quality,
@@ -21,6 +25,7 @@ pub enum Stat {
 
 /// A statistics NBV policy (stateless: the same view gives the same goal).
 pub struct Nbv {
+    /// The statistic whose gain E\[I\] averages.
     pub stat: Stat,
 }
 

@@ -11,7 +11,9 @@ use serde::{Deserialize, Serialize};
 use std::path::Path;
 use std::sync::OnceLock;
 
+/// The `format` tag of a predictor file.
 pub const FORMAT: &str = "sylva-predictor";
+/// The predictor file version this code reads and writes.
 pub const VERSION: u32 = 1;
 /// The inputs, in order (SPEC §8).
 pub const FEATURES: [&str; 4] = ["n_obs", "r_min", "n_omega", "sigma_theta"];
@@ -24,11 +26,15 @@ pub struct Table {
     /// The min–max normalization fitted on the training split (the forest's input scaling,
     /// per feature); the table's edges are in raw units.
     pub norm_min: Vec<f64>,
+    /// Per-feature maximum of the normalization (see `norm_min`).
     pub norm_max: Vec<f64>,
+    /// Bin edges per feature, in `FEATURES` order, raw units.
     pub edges: Vec<Vec<f64>>,
+    /// Predicted distance per bin cell (AHD in metres for U_occ, L1 for U_empty), C order.
     pub values: Vec<f32>,
     /// R² of the table against the forest, and of the table against the truth, on the test split.
     pub r2_vs_forest: f64,
+    /// R² of the table against the true quality targets of the test split.
     pub r2_test: f64,
 }
 
@@ -87,12 +93,19 @@ impl Table {
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Provenance {
+    /// The program that wrote the file (`sylva <version> study viewpoints`).
     pub created_by: String,
+    /// The study config the forests were fitted with (its path or preset label).
     pub study_config: String,
+    /// Exploration experiments whose cuboids gave the samples.
     pub experiments: usize,
+    /// Observed U_occ cuboids of the study (before `max_samples` subsampling).
     pub samples_occ: usize,
+    /// Observed U_empty cuboids of the study (before `max_samples` subsampling).
     pub samples_empty: usize,
+    /// Test-split R² of the U_occ random forest the table was distilled from (SPEC §8).
     pub forest_r2_test_occ: f64,
+    /// Test-split R² of the U_empty random forest the table was distilled from (SPEC §8).
     pub forest_r2_test_empty: f64,
 }
 
@@ -100,17 +113,23 @@ pub struct Provenance {
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Predictor {
+    /// File type tag; `parse` requires `FORMAT`.
     pub format: String,
+    /// File version; `parse` requires `VERSION`.
     pub version: u32,
     /// 2 or 3: the dimension of the statistics it was trained on.
     pub dims: usize,
+    /// Input names in order; `parse` requires `FEATURES`.
     pub features: Vec<String>,
     /// Voxels per cuboid side and voxel size (the quality's units).
     pub cuboid: usize,
+    /// Voxel size, metres.
     pub res: f32,
     /// AHD (metres) predicted in U_occ, L1 in U_empty.
     pub occ: Table,
+    /// The U_empty model: predicted L1 per cuboid.
     pub empty: Table,
+    /// Where the tables came from.
     pub provenance: Provenance,
     /// What scoring derives from the tables, worked out at the first scoring: not part of the
     /// file (construct with `Default::default()`; the tables must not change after scoring).
@@ -194,6 +213,7 @@ impl Predictor {
         Ok(p)
     }
 
+    /// Write the predictor as JSON to `path`; errors when the file cannot be written.
     pub fn save(&self, path: &Path) -> Result<()> {
         crate::export::write_json(path, &serde_json::to_value(self).expect("serializable"))
     }
@@ -351,6 +371,7 @@ impl Bins {
 /// recomputed only for cuboids whose statistics changed since the last update. `new_layer`
 /// gives the same map of a higher cuboid layer of a 3D statistics grid.
 pub struct Heatmap {
+    /// The heatmap's grid: one cell per cuboid of its layer (the statistics grid's ground).
     pub spec: GridSpec<2>,
     /// The cuboid layer (0 = the ground layer).
     layer: usize,

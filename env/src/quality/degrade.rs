@@ -23,9 +23,11 @@ pub enum Model {
 }
 
 impl Model {
+    /// Every model, in SPEC §6's order.
     pub const ALL: [Model; 6] =
         [Model::Occ, Model::Free, Model::Unknown, Model::Random, Model::Shift, Model::Flip];
 
+    /// The model's lowercase name, as configs and reports write it.
     pub fn name(&self) -> &'static str {
         match self {
             Model::Occ => "occ",
@@ -40,9 +42,11 @@ impl Model {
 
 /// A degradation in progress: the cuboid, its shape, the visiting order and the step count.
 pub struct Degradation {
+    /// The degraded cuboid so far, C order.
     pub values: Vec<f32>,
     shape: Vec<usize>,
     order: Vec<usize>,
+    /// Voxels degraded so far (the degradation level n of SPEC §6).
     pub step: usize,
     model: Model,
 }
@@ -62,6 +66,7 @@ impl Degradation {
         self.order.len()
     }
 
+    /// Whether there is no iteration (the cuboid has no voxel).
     pub fn is_empty(&self) -> bool {
         self.order.is_empty()
     }

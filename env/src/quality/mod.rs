@@ -30,6 +30,7 @@ pub struct QualityConfig {
     pub margin: f64,
     /// A cuboid is observed iff some voxel has |p − 0.5| ≥ this.
     pub observed_delta: f32,
+    /// The Sinkhorn settings of WD_occ (SPEC §5, eq 4.11).
     pub sinkhorn: SinkhornConfig,
 }
 
@@ -61,15 +62,19 @@ impl crate::config::Validate for QualityConfig {
 /// A cuboid's geometry: voxels per side per axis and the voxel size in metres.
 #[derive(Clone, Copy, Debug)]
 pub struct CuboidShape<'a> {
+    /// Voxels per side, one entry per axis (2 or 3).
     pub shape: &'a [usize],
+    /// Voxel size, metres.
     pub res: f64,
 }
 
 impl CuboidShape<'_> {
+    /// Voxels in the cuboid (N of SPEC §5).
     pub fn len(&self) -> usize {
         self.shape.iter().product()
     }
 
+    /// Whether the cuboid has no voxel.
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
@@ -252,11 +257,14 @@ pub fn l1(rec: &[f32]) -> f64 {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Set {
+    /// U_occ: the ground truth holds at least one occupied voxel (SPEC §4).
     Occ,
+    /// U_empty: the ground truth holds no occupied voxel (SPEC §4).
     Empty,
 }
 
 impl Set {
+    /// `occ` or `empty`, as reports write the set.
     pub fn name(&self) -> &'static str {
         match self {
             Set::Occ => "occ",
@@ -268,12 +276,19 @@ impl Set {
 /// The metrics of one cuboid; those that do not apply to its set are `None`.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
 pub struct Metrics {
+    /// Surface coverage COV (eq 4.1–4.2) in [0, 1], U_occ only; higher is better.
     pub cov: Option<f64>,
+    /// Reconstruction accuracy ACC (eq 4.3–4.4) in [0, 1], U_occ only; higher is better.
     pub acc: Option<f64>,
+    /// Average Hausdorff distance AHD (eq 4.5–4.7), metres, U_occ only; lower is better.
     pub ahd: Option<f64>,
+    /// Cohen's kappa KAP (eq 4.8–4.9) in [−1, 1], U_occ only; higher is better.
     pub kap: Option<f64>,
+    /// Summed Kullback–Leibler divergence DKL (eq 4.10), U_occ only; lower is better.
     pub dkl: Option<f64>,
+    /// Sinkhorn distance WD_occ (eq 4.11), squared voxel units, U_occ only; lower is better.
     pub wd_occ: Option<f64>,
+    /// L1 norm Σ p (eq 4.12), U_empty only; lower is better.
     pub l1: Option<f64>,
 }
 
@@ -358,8 +373,11 @@ fn metrics_of(
 pub struct CuboidQuality {
     /// Cuboid indices (2 or 3 of them).
     pub index: Vec<usize>,
+    /// U_occ or U_empty, decided by the ground truth.
     pub set: Set,
+    /// Whether some voxel of the reconstruction has |p − 0.5| ≥ `observed_delta` (SPEC §4).
     pub observed: bool,
+    /// The cuboid's metrics; an unobserved cuboid holds the worst values (SPEC §5).
     #[serde(flatten)]
     pub metrics: Metrics,
 }
@@ -373,13 +391,17 @@ pub struct Summary {
     pub q_ahd: f64,
     /// Q over every cuboid, unobserved ones at their worst values.
     pub q_all: f64,
+    /// Cuboids summarized (the denominator of Q_all).
     pub cuboids: usize,
+    /// Observed cuboids among them (the denominator n + m of Q and Q_AHD).
     pub observed: usize,
     /// Mean COV over the observed U_occ cuboids (Q's occupied part) and their number.
     pub q_occ: f64,
+    /// Observed U_occ cuboids (n of eq 6.5).
     pub n_occ: usize,
     /// Mean 1 − L1/N over the observed U_empty cuboids (Q's empty part) and their number.
     pub q_empty: f64,
+    /// Observed U_empty cuboids (m of eq 6.5).
     pub n_empty: usize,
     /// qroi (SPEC §10): the sum of the observed cuboids' Q terms over *every* cuboid of the
     /// set, an unobserved one counting 0, i.e. Q × observed / cuboids — how much good map there

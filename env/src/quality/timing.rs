@@ -12,20 +12,29 @@ use std::time::Instant;
 /// `sylva bench metrics`: per-cuboid microseconds of each metric, and a whole-map evaluation.
 #[derive(Debug, serde::Serialize)]
 pub struct MetricsBench {
+    /// COV, microseconds per cuboid.
     pub cov_us: f64,
+    /// ACC, microseconds per cuboid.
     pub acc_us: f64,
+    /// AHD, microseconds per cuboid.
     pub ahd_us: f64,
+    /// KAP, microseconds per cuboid.
     pub kap_us: f64,
+    /// DKL, microseconds per cuboid.
     pub dkl_us: f64,
+    /// WD_occ batched over SIMD lanes (`wd_occ_many`), microseconds per cuboid.
     pub wd_occ_us: f64,
     /// WD_occ one cuboid at a time (no batching over SIMD lanes).
     pub wd_occ_single_us: f64,
+    /// L1, microseconds per cuboid.
     pub l1_us: f64,
     /// Seconds to evaluate every cuboid of a 60 × 60 × 3 m region at 0.1 m (10 800 cuboids).
     pub map_eval_s: f64,
+    /// Cuboids each metric was timed on.
     pub cuboids: usize,
     /// Mean Sinkhorn iterations per WD_occ.
     pub wd_iterations: f64,
+    /// Threads of the rayon pool the map evaluation ran on.
     pub threads: usize,
 }
 

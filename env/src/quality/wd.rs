@@ -7,9 +7,13 @@
 #[derive(Clone, Copy, Debug, PartialEq, serde::Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SinkhornConfig {
+    /// Entropic regularization α: the Gibbs kernel is K = exp(−M/α).
     pub alpha: f64,
+    /// Stop once the marginal error ‖γᵀ1 − b‖₂ is at most this.
     pub tol: f64,
+    /// Most iterations run.
     pub max_iter: usize,
+    /// Iterations between two tests of the marginal error.
     pub check_every: usize,
     /// Added to every histogram bin before normalizing (keeps the marginals positive).
     pub eps: f64,

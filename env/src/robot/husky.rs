@@ -5,12 +5,16 @@ use super::{Pose, RobotConfig, wrap_angle};
 /// Kinematic state: pose plus the current linear and angular velocities.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct HuskyState {
+    /// Current pose.
     pub pose: Pose,
+    /// Linear velocity, m/s (positive forwards).
     pub v: f32,
+    /// Angular velocity ω, rad/s (positive counter-clockwise).
     pub w: f32,
 }
 
 impl HuskyState {
+    /// At rest at `pose`.
     pub fn at(pose: Pose) -> Self {
         HuskyState { pose, v: 0.0, w: 0.0 }
     }
@@ -37,15 +41,18 @@ pub struct PurePursuit {
     path: Vec<[f32; 2]>,
     /// Index of the path segment the robot is on.
     seg: usize,
+    /// Distance from the path's end within which the goal counts as reached, metres (default 0.1).
     pub goal_tolerance: f32,
 }
 
 impl PurePursuit {
+    /// A follower of the polyline `path`, starting on its first segment; panics if `path` is empty.
     pub fn new(path: Vec<[f32; 2]>) -> Self {
         assert!(!path.is_empty());
         PurePursuit { path, seg: 0, goal_tolerance: 0.1 }
     }
 
+    /// The last point of the path.
     pub fn goal(&self) -> [f32; 2] {
         *self.path.last().unwrap()
     }
@@ -120,6 +127,7 @@ impl PurePursuit {
     }
 }
 
+/// Euclidean distance between two points of the plane, metres.
 pub fn dist(a: [f32; 2], b: [f32; 2]) -> f32 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
 }

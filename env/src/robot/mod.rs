@@ -14,13 +14,18 @@ use serde::{Deserialize, Serialize};
 /// A planar robot pose on the ground (z is the base height, 0 on flat ground).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct Pose {
+    /// Position along x in the map frame, metres.
     pub x: f32,
+    /// Position along y in the map frame, metres.
     pub y: f32,
+    /// Base height, metres (0 on flat ground).
     pub z: f32,
+    /// Heading about +z from the x axis, radians.
     pub yaw: f32,
 }
 
 impl Pose {
+    /// A pose on the ground (z = 0).
     pub fn new(x: f32, y: f32, yaw: f32) -> Self {
         Pose { x, y, z: 0.0, yaw }
     }
@@ -51,11 +56,17 @@ impl std::str::FromStr for Mode {
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct RobotConfig {
+    /// Length × width of the Husky, metres (SPEC §2: 0.99 × 0.67); collisions use `radius`.
     pub footprint: [f32; 2],
+    /// Collision radius, metres: obstacles are inflated by it for planning (SPEC §2: 0.5 m).
     pub radius: f32,
+    /// Speed limit |v|, m/s (SPEC §2: 1.0).
     pub max_speed: f32,
+    /// Yaw-rate limit |ω|, rad/s (SPEC §2: 2.0).
     pub max_yaw_rate: f32,
+    /// Acceleration limit |a|, m/s² (SPEC §2: 1.0).
     pub max_accel: f32,
+    /// Rate at which `husky` kinematics are integrated, Hz (SPEC §2: 50).
     pub control_hz: f32,
     /// Simulated seconds between scans in `husky` mode.
     pub scan_period: f32,

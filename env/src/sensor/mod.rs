@@ -18,24 +18,30 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct LidarConfig {
+    /// Preset name (e.g. `os1-16`).
     pub name: String,
     /// Vertical channels; 1 with `planar = true` for a 2D lidar.
     pub channels: usize,
     /// Vertical field of view, degrees (channels evenly spaced from min to max inclusive).
     #[serde(default)]
     pub fov_min_deg: f32,
+    /// Top of the vertical field of view, degrees (`os1-16`: +22.5°, SPEC §2).
     #[serde(default)]
     pub fov_max_deg: f32,
     /// Beams per revolution over 360°.
     pub azimuth_samples: usize,
+    /// Rotation rate, Hz (SPEC §2: 10); only validated: scans in `husky` mode follow `robot.scan_period`.
     pub rate_hz: f32,
+    /// Minimum range, metres: a surface closer than this returns nothing (SPEC §2: 0.3 m).
     pub min_range: f32,
+    /// Maximum range, metres: a beam with nothing closer returns nothing (SPEC §2: 20 m).
     pub max_range: f32,
     /// Mount height of the optical centre above the ground (SPEC: 0.42 m).
     pub height: f32,
     /// A single horizontal plane (for 2D worlds).
     #[serde(default)]
     pub planar: bool,
+    /// Range-noise mixture applied to every returned point (SPEC §2, Table 3.1).
     #[serde(default)]
     pub range_noise: RangeNoise,
     /// A beam with no return within `max_range` clears the map up to `max_range` (misses all
@@ -70,6 +76,7 @@ impl crate::config::Validate for LidarConfig {
 /// A lidar ready to scan: the preset plus its unit beam directions in the sensor frame.
 #[derive(Clone, Debug)]
 pub struct Lidar {
+    /// The preset the lidar was built from.
     pub config: LidarConfig,
     dirs: Vec<[f32; 3]>,
 }
@@ -80,11 +87,15 @@ const RAYS_PER_STREAM: usize = 256;
 /// One scan in the map frame: the (estimated) sensor origin and the returned points.
 #[derive(Clone, Debug)]
 pub struct Scan<const D: usize> {
+    /// Sensor origin in the map frame, placed with the estimated pose, metres.
     pub origin: [f32; D],
+    /// The returned points, ground returns and clearing rays flagged `ground`.
     pub points: Vec<ScanPoint<D>>,
 }
 
 impl Lidar {
+    /// A lidar for `config`: `channels` elevations evenly spaced over the vertical field of view
+    /// (0 for a planar lidar), each with `azimuth_samples` azimuths from 0 over 360°.
     pub fn new(config: LidarConfig) -> Self {
         let mut dirs = Vec::with_capacity(config.channels * config.azimuth_samples);
         for c in 0..config.channels {
@@ -102,6 +113,7 @@ impl Lidar {
         Lidar { config, dirs }
     }
 
+    /// Beams per scan (channels × azimuth samples).
     pub fn beams(&self) -> usize {
         self.dirs.len()
     }

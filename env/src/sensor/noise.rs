@@ -14,11 +14,13 @@ pub struct RangeNoise {
     pub sigma: f32,
     /// Share of "short" returns: r = r₀ − |N(0, (short_rel_sigma·r₀)²)|.
     pub short_share: f32,
+    /// σ of the short error relative to the exact range: σ = short_rel_sigma·r₀ (SPEC §2: 0.01).
     pub short_rel_sigma: f32,
     /// Share of outliers: r ~ U(r_min, r₀ + random_over).
     pub random_share: f32,
+    /// How far past the exact range an outlier may land, metres (SPEC §2: 0.03).
     pub random_over: f32,
-    /// Turn all noise off (exact ranges).
+    /// `false` turns all noise off (exact ranges).
     pub enabled: bool,
 }
 
@@ -38,12 +40,16 @@ impl Default for RangeNoise {
 /// Which component of the mixture produced a sample.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Component {
+    /// The main Gaussian, r₀ + N(0, σ²); also reported when noise is disabled (exact range).
     Gaussian,
+    /// The always-closer error, r₀ − |N(0, (short_rel_sigma·r₀)²)|.
     Short,
+    /// The uniform outlier, r ~ U(r_min, r₀ + random_over).
     Random,
 }
 
 impl RangeNoise {
+    /// Check every field's range; the error names the file `f` and the key.
     pub fn validate(&self, f: &str) -> Result<()> {
         check_range(f, "range_noise.sigma", self.sigma, 0.0, 1.0)?;
         check_range(f, "range_noise.short_share", self.short_share, 0.0, 1.0)?;
@@ -72,6 +78,7 @@ impl RangeNoise {
         }
     }
 
+    /// A noisy range for exact range `r0` (> `r_min`): `sample` without the component (SPEC §2).
     #[inline]
     pub fn apply<R: rand::Rng + ?Sized>(&self, r0: f32, r_min: f32, rng: &mut R) -> f32 {
         self.sample(r0, r_min, rng).0

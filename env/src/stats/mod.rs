@@ -14,10 +14,13 @@ const RUN: usize = 64;
 /// The statistics of one cell, as reported (eq 5.1–5.5).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Default)]
 pub struct CellStats {
+    /// Times the cell was observed, at most once per scan (eq 5.1).
     pub n_obs: u32,
     /// Closest viewpoint distance; `f32::INFINITY` if never seen.
     pub r_min: f32,
+    /// Number of the `SECTORS` azimuth sectors it was seen from: popcount(Ω) (eq 5.3).
     pub n_omega: u32,
+    /// Spread of the viewing directions, 1 − R/k (eq 5.4–5.5); 0 when n_obs ≤ 1.
     pub sigma_theta: f32,
 }
 
@@ -40,6 +43,7 @@ pub fn observed_means(cells: &[CellStats]) -> ([f64; 3], usize) {
 /// The update depends only on (O, C), so whichever ray claims the cell first (per-cell stamp,
 /// as in the map) gives the same result for any thread count.
 pub struct ViewpointStats<const D: usize> {
+    /// The statistics grid: one cell per cuboid, sharing the map's origin (SPEC §4, §7).
     pub spec: GridSpec<D>,
     n_obs: Vec<AtomicU32>,
     r_min: Vec<AtomicU32>,
@@ -106,6 +110,8 @@ pub fn sector_by_atan2f(dx: f32, dy: f32) -> u32 {
 }
 
 impl<const D: usize> ViewpointStats<D> {
+    /// Statistics over `spec` with nothing observed yet (r_min = +∞); `rays_per_task` only sets the
+    /// parallel split of `integrate` (results do not depend on it).
     pub fn new(spec: GridSpec<D>, rays_per_task: usize) -> Self {
         let n = spec.len();
         ViewpointStats {

@@ -60,8 +60,11 @@ impl<'a, const D: usize> RobotMap<'a, D> {
 /// allowed) and the robot's map.
 #[derive(Clone, Copy)]
 pub struct Turn<'a, const D: usize> {
+    /// The observation, C × H × W.
     pub obs: &'a [f32],
+    /// The step's info.
     pub info: Info,
+    /// Read access to the robot's map.
     pub map: RobotMap<'a, D>,
 }
 

@@ -12,11 +12,11 @@ use super::agent::{RobotMap, Turn};
 use super::{BoxSpace, Discrete, Env, Info, N_ACTIONS, ResetOptions, TaskConfig, TaskKind, Transition};
 use crate::config;
 use crate::error::{Error, Result};
-use crate::roi::Roi;
 use crate::grid::{Cell, Grid, GridSpec, NEIGHBOURS8, OccupancyMap, ground_band, ground_cell};
 use crate::predictor::{Heatmap, Predictor};
 use crate::quality::{QTracker, QualityConfig};
 use crate::robot::Mode;
+use crate::roi::Roi;
 use crate::sensor::LidarConfig;
 use crate::sim::{Sim, SimConfig};
 use crate::stats::ViewpointStats;
@@ -28,13 +28,19 @@ const BODY_Z: [f32; 3] = [0.15, 0.45, 0.75];
 
 /// Everything an env needs that does not change between episodes; shared by a VecEnv's envs.
 pub struct TaskShared {
+    /// The task configuration.
     pub cfg: TaskConfig,
+    /// The task's lidar, loaded from `cfg.lidar`.
     pub lidar: LidarConfig,
+    /// The world presets an episode draws from, one per entry of `TaskConfig::worlds`.
     pub worlds: Vec<WorldConfig>,
+    /// The heatmap's predictor.
     pub predictor: Predictor,
 }
 
 impl TaskShared {
+    /// Load the task's lidar, worlds and predictor; errors when one cannot be loaded or the lidar
+    /// or predictor does not fit the task's dimension.
     pub fn new(cfg: TaskConfig) -> Result<Arc<TaskShared>> {
         let lidar = config::load::<LidarConfig>("lidars", &cfg.lidar)?.0;
         if (cfg.dims == 2) != lidar.planar {
@@ -66,6 +72,7 @@ impl TaskShared {
 
 /// The 1 m ground view, kept up to date incrementally.
 pub struct GroundView {
+    /// The 1 m ground grid (the ground layer of the statistics grid).
     pub spec: GridSpec<2>,
     /// Per 1 m cell: `Occupied` = lethal (the robot cannot stand at its centre), `Free` (at
     /// least `min_known` of its map cells known), else `Unknown` — `policy::Costmap`'s rule.
@@ -299,6 +306,7 @@ pub struct Episode<const D: usize> {
 
 /// The exploration env in `D` dimensions (2 or 3).
 pub struct ExploreEnv<const D: usize> {
+    /// The task data shared with the other envs.
     pub shared: Arc<TaskShared>,
     /// Episodes started; `reset(None)` derives the next seed from the last one and this.
     episodes: u64,
@@ -348,6 +356,7 @@ impl<const D: usize> Episode<D> {
         self.step
     }
 
+    /// Whether the episode has ended (terminated or truncated).
     pub fn done(&self) -> bool {
         self.done
     }
@@ -380,6 +389,8 @@ impl<const D: usize> ExploreEnv<D> {
         Some((gt, t))
     }
 
+    /// An env for the task, with no episode until the first reset; errors when the task's
+    /// `dims` is not `D`.
     pub fn new(shared: Arc<TaskShared>) -> Result<Self> {
         if shared.cfg.dims != D {
             return Err(Error::input(format!("a {}D task in a {D}D env", shared.cfg.dims)));
@@ -387,6 +398,7 @@ impl<const D: usize> ExploreEnv<D> {
         Ok(ExploreEnv { shared, episodes: 0, last_seed: 0, ep: None })
     }
 
+    /// The task configuration.
     pub fn cfg(&self) -> &TaskConfig {
         &self.shared.cfg
     }
@@ -764,7 +776,9 @@ impl<const D: usize> Env for ExploreEnv<D> {
 
 /// An env of either dimension, chosen by the task's `dims`.
 pub enum AnyEnv {
+    /// A 2D env.
     D2(ExploreEnv<2>),
+    /// A 3D env.
     D3(ExploreEnv<3>),
 }
 
@@ -778,6 +792,7 @@ macro_rules! each {
 }
 
 impl AnyEnv {
+    /// The env of the task's dimension; errors as `ExploreEnv::new`.
     pub fn new(shared: Arc<TaskShared>) -> Result<AnyEnv> {
         Ok(if shared.cfg.dims == 2 {
             AnyEnv::D2(ExploreEnv::new(shared)?)
@@ -786,6 +801,7 @@ impl AnyEnv {
         })
     }
 
+    /// The task data shared with the other envs.
     pub fn shared(&self) -> &Arc<TaskShared> {
         match self {
             AnyEnv::D2(e) => &e.shared,

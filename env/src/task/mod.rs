@@ -40,6 +40,7 @@ pub enum TaskKind {
 }
 
 impl TaskKind {
+    /// The task's name in presets and reports: `coverage` or `quality`.
     pub fn name(&self) -> &'static str {
         match self {
             TaskKind::Coverage => "coverage",
@@ -54,6 +55,7 @@ impl TaskKind {
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct RewardConfig {
+    /// Multiplies the increase of the task's measure.
     pub scale: f64,
     /// Subtracted when the action is `stay`.
     pub stay_penalty: f64,
@@ -98,6 +100,7 @@ pub struct ObservationConfig {
     /// Add one channel per viewpoint statistic: ln(1 + n_obs)/ln(1 + n_obs_max), r_min over the
     /// max range, n_Ω/32, σ_θ.
     pub stat_channels: bool,
+    /// The n_obs at which the n_obs channel reaches 1 (larger counts are capped).
     pub n_obs_max: f32,
     /// Add one channel holding the share of the step budget used, step / max_steps (so that a
     /// value can depend on time, as it does with `reward.remaining_weight`).
@@ -128,7 +131,9 @@ impl Default for ObservationConfig {
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct TaskConfig {
+    /// What the reward measures.
     pub task: TaskKind,
+    /// 2 or 3: the dimension of the map and statistics (2D needs a planar lidar).
     pub dims: usize,
     /// `teleport` (a scan every `robot.teleport_step` along the move) or `husky`.
     #[serde(default = "d_control")]
@@ -136,12 +141,15 @@ pub struct TaskConfig {
     /// World assets an episode draws from (its seed picks one and the placement).
     #[serde(default = "d_worlds")]
     pub worlds: Vec<String>,
+    /// World density: `sparse` or `dense` (SPEC §1).
     #[serde(default = "d_sparsity")]
     pub sparsity: String,
+    /// Lidar preset or file (planar for a 2D task, 3D for a 3D one; SPEC §2).
     pub lidar: String,
     /// Localization noise level (SPEC §2, 0–2).
     #[serde(default)]
     pub noise: usize,
+    /// Step budget: an episode is truncated after this many steps.
     pub max_steps: usize,
     /// Terminated once this share of the ground plane's region of interest is discovered.
     #[serde(default = "d_stop")]
@@ -149,12 +157,16 @@ pub struct TaskConfig {
     /// The heatmap's predictor: `default-2d`, `default-3d` or a file.
     #[serde(default)]
     pub predictor: Option<String>,
+    /// Reward constants and variants.
     #[serde(default)]
     pub reward: RewardConfig,
+    /// Observation options.
     #[serde(default)]
     pub observation: ObservationConfig,
+    /// Map constants (SPEC §3–§4).
     #[serde(default)]
     pub map: MapConfig,
+    /// Robot constants (SPEC §2).
     #[serde(default)]
     pub robot: RobotConfig,
     /// The baselines' constants (and the 1 m grid's `min_known`).
@@ -261,10 +273,13 @@ pub struct Info {
     pub step: usize,
     /// The robot's ground cell and position (metres).
     pub cell: [usize; 2],
+    /// The robot's position, metres.
     pub position: [f32; 2],
     /// Index into `TaskConfig::worlds` and the placement seed of this episode's world.
     pub asset: usize,
+    /// The placement seed of this episode's world.
     pub world_seed: u64,
+    /// Sum of this episode's rewards so far.
     pub episode_return: f64,
 }
 
@@ -272,9 +287,13 @@ pub struct Info {
 /// buffer or returned beside it).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct Transition {
+    /// The step's reward (SPEC §10).
     pub reward: f64,
+    /// The discovered ratio reached `stop_discovered`: the episode ended.
     pub terminated: bool,
+    /// The step budget `max_steps` ran out before termination.
     pub truncated: bool,
+    /// The info after the step.
     pub info: Info,
 }
 
@@ -290,7 +309,9 @@ pub struct ResetOptions {
 /// A Gymnasium-shaped environment. `reset_into`/`step_into` write the observation into a
 /// caller's buffer (the vectorised env's contiguous one); `reset`/`step` allocate it.
 pub trait Env: Send {
+    /// The actions: `Discrete(N_ACTIONS)`.
     fn action_space(&self) -> Discrete;
+    /// The observations: C × H × W over the ground plane, values in [0, 1] (SPEC §10).
     fn observation_space(&self) -> BoxSpace;
     /// Start an episode; `None` continues the env's own seed sequence.
     fn reset_into(&mut self, seed: Option<u64>, options: &ResetOptions, obs: &mut [f32]) -> Result<Info>;
@@ -299,6 +320,7 @@ pub trait Env: Send {
     /// RGB picture: map, heatmap, robot and trajectory.
     fn render(&self) -> image::RgbImage;
 
+    /// `reset_into` with a fresh observation buffer; returns the observation and the info.
     fn reset(&mut self, seed: Option<u64>, options: &ResetOptions) -> Result<(Vec<f32>, Info)> {
         let mut obs = vec![0.0; self.observation_space().len()];
         let info = self.reset_into(seed, options, &mut obs)?;

@@ -14,9 +14,13 @@ use serde::{Deserialize, Serialize};
 /// robot's map, like the policy itself.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Recovery {
+    /// Steps without `min_gain` of new ground before a recovery starts (and before it escalates).
     pub window: usize,
+    /// Growth of the discovered ratio that counts as progress.
     pub min_gain: f64,
+    /// The step policy that drives a recovery.
     pub policy: StepPolicyKind,
+    /// The step policy that takes over a recovery that found nothing in `window` steps.
     pub escalate: StepPolicyKind,
 }
 

@@ -5,10 +5,12 @@ use serde::Serialize;
 /// `Discrete(n)`: the integers 0..n.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 pub struct Discrete {
+    /// The number of values.
     pub n: usize,
 }
 
 impl Discrete {
+    /// Whether `a` is one of 0..n.
     pub fn contains(&self, a: usize) -> bool {
         a < self.n
     }
@@ -19,15 +21,19 @@ impl Discrete {
 pub struct BoxSpace {
     /// C × H × W.
     pub shape: Vec<usize>,
+    /// Lower bound of every element.
     pub low: f32,
+    /// Upper bound of every element.
     pub high: f32,
 }
 
 impl BoxSpace {
+    /// Elements in the space (the product of `shape`).
     pub fn len(&self) -> usize {
         self.shape.iter().product()
     }
 
+    /// Whether the space has no element.
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }

@@ -15,11 +15,14 @@ use std::collections::VecDeque;
 /// A step policy by name: `random` or a goal policy (SPEC §9).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum StepPolicyKind {
+    /// `random`: uniform over the allowed actions.
     Random,
+    /// A goal policy of SPEC §9, its goals reached through the planner.
     Goal(PolicyKind),
 }
 
 impl StepPolicyKind {
+    /// The CLI name: `random` or the goal policy's.
     pub fn name(&self) -> &'static str {
         match self {
             StepPolicyKind::Random => "random",
@@ -27,6 +30,7 @@ impl StepPolicyKind {
         }
     }
 
+    /// A step policy name, or an error listing the allowed ones.
     pub fn parse(s: &str) -> Result<StepPolicyKind> {
         if s == "random" {
             return Ok(StepPolicyKind::Random);
@@ -87,6 +91,7 @@ impl<const D: usize> StepAgent<D> {
         StepAgent { kind, goal, rng: ChaCha8Rng::seed_from_u64(seed) }
     }
 
+    /// Which step policy this is.
     pub fn kind(&self) -> StepPolicyKind {
         self.kind
     }

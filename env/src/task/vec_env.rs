@@ -29,17 +29,26 @@ pub fn derive_seed(seed: u64, index: usize, episode: u64) -> u64 {
 /// What one vectorised step returns besides the observation buffer.
 #[derive(Clone, Debug, Default)]
 pub struct VecStep {
+    /// Each env's reward.
     pub rewards: Vec<f64>,
+    /// Each env's `terminated` flag.
     pub terminated: Vec<bool>,
+    /// Each env's `truncated` flag.
     pub truncated: Vec<bool>,
+    /// Each env's info.
     pub infos: Vec<Info>,
     /// SAME_STEP only: the ended episodes' last observation (C×H×W each) and info.
     pub final_obs: Vec<Option<Vec<f32>>>,
+    /// SAME_STEP only: the ended episodes' last info.
     pub final_info: Vec<Option<Info>>,
 }
 
+/// N envs sharing one observation space, stepped in parallel, their observations in one
+/// buffer (Gymnasium's vector env).
 pub struct VecEnv<E: Env> {
+    /// The envs, in index order.
     pub envs: Vec<E>,
+    /// When a finished env starts its next episode.
     pub mode: AutoReset,
     /// N × C × H × W.
     pub obs: Vec<f32>,
@@ -50,6 +59,8 @@ pub struct VecEnv<E: Env> {
 }
 
 impl<E: Env> VecEnv<E> {
+    /// A VecEnv over `envs`, not yet reset; errors when `envs` is empty or their observation
+    /// lengths differ.
     pub fn new(envs: Vec<E>, mode: AutoReset) -> Result<Self> {
         let Some(first) = envs.first() else { return Err(Error::input("a VecEnv needs at least one env")) };
         let obs_len = first.observation_space().len();
@@ -68,14 +79,17 @@ impl<E: Env> VecEnv<E> {
         })
     }
 
+    /// Number of envs.
     pub fn len(&self) -> usize {
         self.envs.len()
     }
 
+    /// Whether there is no env.
     pub fn is_empty(&self) -> bool {
         self.envs.is_empty()
     }
 
+    /// Observation length of one env (C × H × W).
     pub fn obs_len(&self) -> usize {
         self.obs_len
     }

@@ -5,7 +5,9 @@
 /// An indexed triangle mesh.
 #[derive(Clone, Debug, Default)]
 pub struct Mesh {
+    /// Vertex positions, metres.
     pub vertices: Vec<[f32; 3]>,
+    /// Triangles as indices into `vertices`.
     pub triangles: Vec<[u32; 3]>,
 }
 
@@ -31,6 +33,7 @@ impl Mesh {
         self.triangles.extend(other.triangles.iter().map(|tr| tr.map(|i| i + base)));
     }
 
+    /// Axis-aligned bounding box of the vertices as (min, max) corners; (+∞, −∞) for an empty mesh.
     pub fn aabb(&self) -> ([f32; 3], [f32; 3]) {
         let mut lo = [f32::INFINITY; 3];
         let mut hi = [f32::NEG_INFINITY; 3];
@@ -47,10 +50,15 @@ impl Mesh {
 /// Where an asset stands: ground position, yaw, and scale factors.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct Placement {
+    /// Ground position of the asset's centre along x, metres.
     pub x: f32,
+    /// Ground position of the asset's centre along y, metres.
     pub y: f32,
+    /// Rotation about +z, radians (SPEC §1: uniform in [0, 2π)).
     pub yaw: f32,
+    /// Horizontal scale factor (SPEC §1: uniform in [0.7, 1.3]).
     pub scale_xy: f32,
+    /// Vertical scale factor (SPEC §1: uniform in [0.7, 1.3]).
     pub scale_z: f32,
 }
 
@@ -105,10 +113,15 @@ pub fn cross(length: f32, width: f32, height: f32) -> Mesh {
 #[derive(Clone, Debug, serde::Deserialize, serde::Serialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct HelicoidParams {
+    /// Turns of the ramp (SPEC §1: ≥ 2; default 2.5).
     pub turns: f32,
+    /// Outer radius of the ramp, metres (SPEC §1: 1 m).
     pub outer_radius: f32,
+    /// Vertical thickness of the ramp, metres (SPEC §1: 0.1 m).
     pub thickness: f32,
+    /// Total height: the cone's apex and the ramp's top, metres (SPEC §1: 2.5 m).
     pub height: f32,
+    /// Base radius of the central cone, metres (SPEC §1: 0.3 m).
     pub cone_radius: f32,
     /// Mesh samples per turn of the ramp.
     pub samples_per_turn: usize,
@@ -200,10 +213,12 @@ pub fn tube(m: &mut Mesh, a: [f32; 3], b: [f32; 3], ra: f32, rb: f32, sides: usi
     }
 }
 
+/// Cross product a × b.
 pub fn cross3(a: [f32; 3], b: [f32; 3]) -> [f32; 3] {
     [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
 }
 
+/// `a` scaled to unit length (returned unchanged if it is zero).
 pub fn normalize(a: [f32; 3]) -> [f32; 3] {
     let n = (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt();
     if n > 0.0 { a.map(|v| v / n) } else { a }

@@ -25,9 +25,13 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
 #[serde(rename_all = "lowercase")]
 pub enum AssetKind {
+    /// A box, 2 m × 2 m footprint and 2 m high before scaling (SPEC §1).
     Rect,
+    /// Two perpendicular 2 m × 0.4 m × 2 m boxes around one vertical axis (SPEC §1).
     Cross,
+    /// A helical ramp around a cone, shaped by `HelicoidParams` (SPEC §1).
     Helicoid,
+    /// A bare tree grown by space colonization, shaped by `TreeParams` (SPEC §1).
     Tree,
 }
 
@@ -57,9 +61,12 @@ pub enum Layout {
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct WorldConfig {
+    /// Type of every asset of the world (SPEC §1).
     pub asset: AssetKind,
+    /// How the assets are placed (default `cluster`).
     #[serde(default = "d_layout")]
     pub layout: Layout,
+    /// Assets to place with the `cluster` layout (default 25; SPEC §1: `sparse` 25, `dense` 50).
     #[serde(default = "d_n_assets")]
     pub n_assets: usize,
     /// Seed of the placement: the thesis's "spatial distribution" (1, 2, 3); `--seed` overrides.
@@ -68,16 +75,19 @@ pub struct WorldConfig {
     /// Side of the square ground plane, metres (window [-size/2, size/2]²).
     #[serde(default = "d_size")]
     pub size: f32,
+    /// Height of the four boundary walls, metres (SPEC §1: at least 6 m; default 6).
     #[serde(default = "d_wall_height")]
     pub wall_height: f32,
     /// Walls stand this far inside the window, so that their returns land in the border voxels.
     #[serde(default = "d_wall_inset")]
     pub wall_inset: f32,
+    /// Radius of the disc children are drawn in around their parent, metres (SPEC §1: 8 m).
     #[serde(default = "d_cluster_radius")]
     pub cluster_radius: f32,
     /// Parents per 50 assets (rounded, at least 1).
     #[serde(default = "d_parents")]
     pub parents_per_50: f32,
+    /// Minimum distance between asset centres, metres (SPEC §1: 2.5 m).
     #[serde(default = "d_min_spacing")]
     pub min_spacing: f32,
     /// Asset centres keep at least `edge_margin` from the walls.
@@ -86,16 +96,22 @@ pub struct WorldConfig {
     /// The robot's start position, and the clearance kept from any asset centre.
     #[serde(default)]
     pub start: [f32; 2],
+    /// The robot's start heading, radians.
     #[serde(default)]
     pub start_yaw: f32,
+    /// Minimum distance from `start` to any asset centre, metres (SPEC §1: 3 m).
     #[serde(default = "d_start_clearance")]
     pub start_clearance: f32,
+    /// Range [min, max] of each asset's horizontal scale factor (SPEC §1: [0.7, 1.3]).
     #[serde(default = "d_scale")]
     pub scale_xy: [f32; 2],
+    /// Range [min, max] of each asset's vertical scale factor (SPEC §1: [0.7, 1.3]).
     #[serde(default = "d_scale")]
     pub scale_z: [f32; 2],
+    /// Growth parameters of `tree` assets.
     #[serde(default)]
     pub tree: TreeParams,
+    /// Shape of `helicoid` assets.
     #[serde(default)]
     pub helicoid: HelicoidParams,
 }
@@ -174,9 +190,11 @@ impl crate::config::Validate for WorldConfig {
 /// One placed asset.
 #[derive(Clone, Debug, Serialize)]
 pub struct Asset {
+    /// Type of the asset.
     pub kind: AssetKind,
     /// Tree model index (0 for other kinds).
     pub model: usize,
+    /// Position, yaw and scale factors of the asset.
     pub placement: Placement,
     /// Triangle range of this asset in the world mesh.
     pub triangles: std::ops::Range<usize>,
@@ -184,8 +202,11 @@ pub struct Asset {
 
 /// A built world: its assets, their merged mesh, and the ray-casting scene.
 pub struct World {
+    /// The preset the world was built from.
     pub config: WorldConfig,
+    /// Placement seed used: `--seed`, else the config's `distribution`.
     pub seed: u64,
+    /// The placed assets, in placement order (the index is the asset id of `--route front:ID`).
     pub assets: Vec<Asset>,
     /// Ray casting; it owns the merged mesh (`mesh`).
     pub scene: Scene,

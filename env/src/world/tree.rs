@@ -18,16 +18,21 @@ pub struct TreeParams {
     pub trunk_share: [f32; 2],
     /// Crown half-width as a share of the height.
     pub crown_share: [f32; 2],
+    /// Attraction points drawn uniformly in the crown ellipsoid.
     pub attractors: usize,
     /// Growth step, influence radius and kill distance, metres.
     pub step: f32,
+    /// Influence radius: an attractor pulls the nearest node within it, metres.
     pub influence: f32,
+    /// Kill distance: an attractor this close to a new node is removed, metres (≤ `influence`).
     pub kill: f32,
     /// Upward tropism added to each growth direction.
     pub tropism: f32,
     /// Radius of the thinnest twigs and the pipe-model exponent (r^n = Σ r_child^n).
     pub tip_radius: f32,
+    /// Pipe-model exponent n of r^n = Σ r_child^n.
     pub pipe_exponent: f32,
+    /// Maximum growth iterations of the crown (growth stops earlier once no node grows).
     pub max_iterations: usize,
 }
 
