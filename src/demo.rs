@@ -2,9 +2,9 @@
 //! 3D and in 2D with random teleport goals and reports maps, statistics and speed; later issues
 //! add policies and learned agents to it.
 
+use crate::export::{self, SimSummary};
 use sylva_env::config;
 use sylva_env::error::Result;
-use sylva_env::export::{self, SimSummary};
 
 use std::io::Write;
 use std::path::{Path, PathBuf};

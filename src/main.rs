@@ -5,6 +5,7 @@ mod bench;
 mod cli;
 mod commands;
 mod demo;
+mod export;
 
 use clap::Parser;
 use cli::Cli;

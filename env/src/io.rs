@@ -1,95 +1,11 @@
-//! Output files: `.npy` arrays (npyz), PLY point clouds, PNG images, and the staging folder
-//! that makes every `--out` appear whole or not at all.
+//! Data files: `.npy` arrays (npyz), PLY point clouds, PNG images and JSON, each written
+//! atomically through sylva-core's `out` (re-exported here with its staging folder).
 
 use crate::error::{Error, Result};
 use std::fs;
-use std::io::{BufWriter, Write};
-use std::path::{Path, PathBuf};
-
-/// An output folder written under a temporary name and renamed into place on `commit`, so a
-/// failure never leaves a half-written result. Dropped without commit, it removes itself.
-pub struct OutDir {
-    /// Staging folder the results are written into.
-    pub tmp: PathBuf,
-    /// Final path, where `commit` renames the staging folder.
-    pub dest: PathBuf,
-    committed: bool,
-}
-
-impl OutDir {
-    /// Check `dest` (must not be a file, nor a non-empty folder unless `replace`) and create
-    /// the staging folder beside it.
-    pub fn create(dest: &Path, replace: bool) -> Result<OutDir> {
-        let shown = dest.display();
-        if dest.is_file() {
-            return Err(Error::input(format!(
-                "--out {shown}: exists and is a file (give a folder path that does not exist)"
-            )));
-        }
-        if dest.is_dir() && !replace && fs::read_dir(dest).map(|mut d| d.next().is_some()).unwrap_or(true) {
-            return Err(Error::input(format!(
-                "--out {shown}: folder exists and is not empty (give a new path)"
-            )));
-        }
-        let parent = match dest.parent() {
-            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-            _ => PathBuf::from("."),
-        };
-        fs::create_dir_all(&parent)
-            .map_err(|e| Error::input(format!("--out {shown}: cannot create {}: {e}", parent.display())))?;
-        let name =
-            dest.file_name().ok_or_else(|| Error::input(format!("--out {shown}: not a folder name")))?;
-        let tmp = parent.join(format!(".{}.tmp-{}", name.to_string_lossy(), std::process::id()));
-        let _ = fs::remove_dir_all(&tmp);
-        fs::create_dir(&tmp)
-            .map_err(|e| Error::input(format!("--out {shown}: cannot write in {}: {e}", parent.display())))?;
-        Ok(OutDir { tmp, dest: dest.to_path_buf(), committed: false })
-    }
-
-    /// Path of the file `name` inside the staging folder.
-    pub fn path(&self, name: &str) -> PathBuf {
-        self.tmp.join(name)
-    }
-
-    /// Move the finished folder into place.
-    pub fn commit(mut self) -> Result<PathBuf> {
-        if self.dest.is_dir() {
-            fs::remove_dir_all(&self.dest)
-                .map_err(|e| Error::io(format!("replacing {}", self.dest.display()), e))?;
-        }
-        fs::rename(&self.tmp, &self.dest)
-            .map_err(|e| Error::io(format!("renaming into {}", self.dest.display()), e))?;
-        self.committed = true;
-        Ok(self.dest.clone())
-    }
-}
-
-impl Drop for OutDir {
-    fn drop(&mut self) {
-        if !self.committed {
-            let _ = fs::remove_dir_all(&self.tmp);
-        }
-    }
-}
-
-/// Write a file atomically: to `path.tmp`, then rename.
-pub fn write_atomic(
-    path: &Path,
-    f: impl FnOnce(&mut BufWriter<fs::File>) -> std::io::Result<()>,
-) -> Result<()> {
-    let tmp = path
-        .with_extension(format!("{}.tmp", path.extension().map(|e| e.to_string_lossy()).unwrap_or_default()));
-    let ctx = || format!("writing {}", path.display());
-    let file = fs::File::create(&tmp).map_err(|e| Error::io(ctx(), e))?;
-    let mut w = BufWriter::new(file);
-    let res = f(&mut w).and_then(|_| w.flush());
-    drop(w);
-    if let Err(e) = res {
-        let _ = fs::remove_file(&tmp);
-        return Err(Error::io(ctx(), e));
-    }
-    fs::rename(&tmp, path).map_err(|e| Error::io(ctx(), e))
-}
+use std::io::Write;
+use std::path::Path;
+pub use sylva_core::out::{OutDir, write_atomic};
 
 /// Write a C-order `.npy` array of any npyz-serializable element type.
 pub fn write_npy<T: npyz::AutoSerialize + Copy>(path: &Path, shape: &[usize], data: &[T]) -> Result<()> {
@@ -266,4 +182,12 @@ impl Image {
             .expect("buffer size");
         write_atomic(path, |w| img.write_to(w, image::ImageFormat::Png).map_err(std::io::Error::other))
     }
+}
+
+/// Write `v` as pretty-printed JSON with a trailing newline, atomically (`write_atomic`); errors on I/O.
+pub fn write_json(path: &Path, v: &serde_json::Value) -> Result<()> {
+    write_atomic(path, |w| {
+        serde_json::to_writer_pretty(&mut *w, v)?;
+        writeln!(w)
+    })
 }

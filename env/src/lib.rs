@@ -11,7 +11,6 @@
 
 pub mod config;
 pub mod explore;
-pub mod export;
 pub mod grid;
 pub mod io;
 pub mod policy;

@@ -699,7 +699,7 @@ impl ViewpointStudy {
             by_world.insert(kind.to_string(), serde_json::Value::Object(entry));
         }
         r2s.insert("by_world".into(), serde_json::Value::Object(by_world));
-        sylva_env::export::write_json(&dir.path("r2.json"), &serde_json::Value::Object(r2s))?;
+        sylva_env::io::write_json(&dir.path("r2.json"), &serde_json::Value::Object(r2s))?;
         write_atomic(&dir.path("importance.csv"), |f| {
             writeln!(f, "set,feature,importance")?;
             for s in &self.sets {

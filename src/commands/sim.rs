@@ -46,12 +46,12 @@ pub(super) fn simulate(a: SimulateArgs) -> Result<()> {
         let mut sim = Sim::<3>::new(&world, cfg)?;
         sim.run(&route, progress)?;
         pb.set_message("writing");
-        sylva_env::export::write_sim(&sim, &sim.ground_truth(), &name, &out.tmp)?
+        crate::export::write_sim(&sim, &sim.ground_truth(), &name, &out.tmp)?
     } else {
         let mut sim = Sim::<2>::new(&world, cfg)?;
         sim.run(&route, progress)?;
         pb.set_message("writing");
-        sylva_env::export::write_sim(&sim, &sim.ground_truth(), &name, &out.tmp)?
+        crate::export::write_sim(&sim, &sim.ground_truth(), &name, &out.tmp)?
     };
     pb.finish_and_clear();
     let dest = out.commit()?;
@@ -90,11 +90,11 @@ pub(super) fn map(a: MapArgs) -> Result<()> {
         std::fs::create_dir_all(dir).map_err(|e| Error::user_io(dir, e))?;
     }
     let json_path = a.out.with_extension("json");
-    let mut meta = sylva_env::export::grid_json(&spec, file.map.cuboid);
+    let mut meta = crate::export::grid_json(&spec, file.map.cuboid);
     meta["scans"] = scans.scans.len().into();
     meta["points"] = scans.scans.iter().map(|s| s.len()).sum::<usize>().into();
     meta["integrate_s"] = secs.into();
-    sylva_env::export::write_json(&json_path, &meta)?;
+    sylva_env::io::write_json(&json_path, &meta)?;
     sylva_env::io::write_npy_iter(&a.out, &spec.shape, m.probabilities_iter())?;
     println!("{} scans integrated in {:.3} s -> {}", scans.scans.len(), secs, a.out.display());
     Ok(())

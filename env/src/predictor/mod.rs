@@ -215,7 +215,7 @@ impl Predictor {
 
     /// Write the predictor as JSON to `path`; errors when the file cannot be written.
     pub fn save(&self, path: &Path) -> Result<()> {
-        crate::export::write_json(path, &serde_json::to_value(self).expect("serializable"))
+        crate::io::write_json(path, &serde_json::to_value(self).expect("serializable"))
     }
 
     /// Voxels per cuboid.

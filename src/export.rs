@@ -1,14 +1,14 @@
-//! Writing a simulation's results (the `simulate` output folder).
+//! The `simulate` output folder: arrays, statistics, trajectory, top view, point cloud, summary.
 
-use crate::error::Result;
-use crate::grid::{Cell, Grid, GridSpec, TernaryGrid, decimal_f64, traverse};
-use crate::io::{Image, write_atomic, write_npy, write_npy_iter, write_ply};
-use crate::sim::{Project, Sim};
 use std::io::Write;
 use std::path::Path;
+use sylva_env::error::Result;
+use sylva_env::grid::{Cell, Grid, GridSpec, TernaryGrid, decimal_f64, traverse};
+use sylva_env::io::{Image, write_atomic, write_json, write_npy, write_npy_iter, write_ply};
+use sylva_env::sim::{Project, Sim};
 
 /// Grid metadata written beside every array (`grid.json`).
-pub fn grid_json<const D: usize>(spec: &GridSpec<D>, cuboid: usize) -> serde_json::Value {
+pub(crate) fn grid_json<const D: usize>(spec: &GridSpec<D>, cuboid: usize) -> serde_json::Value {
     serde_json::json!({
         "origin": spec.origin.iter().map(|&v| decimal_f64(v)).collect::<Vec<f64>>(),
         "res": decimal_f64(spec.res),
@@ -19,17 +19,9 @@ pub fn grid_json<const D: usize>(spec: &GridSpec<D>, cuboid: usize) -> serde_jso
     })
 }
 
-/// Write `v` as pretty-printed JSON with a trailing newline, atomically (`write_atomic`); errors on I/O.
-pub fn write_json(path: &std::path::Path, v: &serde_json::Value) -> Result<()> {
-    write_atomic(path, |w| {
-        serde_json::to_writer_pretty(&mut *w, v)?;
-        writeln!(w)
-    })
-}
-
 /// Top view: the ground projection (unknown grey, free white, occupied black) with the
 /// trajectory in red, +y up, one pixel per cell.
-pub fn topview(proj: &TernaryGrid, trajectory: &[[f32; 2]]) -> Image {
+pub(crate) fn topview(proj: &TernaryGrid, trajectory: &[[f32; 2]]) -> Image {
     let [nx, ny] = proj.spec.shape;
     let mut img = Image::new(nx, ny, [150, 150, 150]);
     for i in 0..nx {
@@ -44,7 +36,7 @@ pub fn topview(proj: &TernaryGrid, trajectory: &[[f32; 2]]) -> Image {
     }
     // Scan positions as dots; consecutive ones closer than 1 m (driving) joined by a line.
     for w in trajectory.windows(2) {
-        let to = if crate::robot::husky::dist(w[0], w[1]) < 1.0 { w[1] } else { w[0] };
+        let to = if sylva_env::robot::husky::dist(w[0], w[1]) < 1.0 { w[1] } else { w[0] };
         traverse(&proj.spec, w[0], to, |_, c, _| {
             img.put(c[0], ny - 1 - c[1], [220, 30, 30]);
             true
@@ -57,7 +49,7 @@ pub fn topview(proj: &TernaryGrid, trajectory: &[[f32; 2]]) -> Image {
         });
     }
     if let Some(p) = trajectory.first()
-        && let Some(c) = crate::grid::projection_cell(&proj.spec, *p)
+        && let Some(c) = sylva_env::grid::projection_cell(&proj.spec, *p)
     {
         for (di, dj) in [(0i64, 0i64), (1, 0), (-1, 0), (0, 1), (0, -1)] {
             let (x, y) = (c[0] as i64 + di, c[1] as i64 + dj);
@@ -71,35 +63,35 @@ pub fn topview(proj: &TernaryGrid, trajectory: &[[f32; 2]]) -> Image {
 
 /// Counts reported by `simulate` (and printed as `summary.json`).
 #[derive(Debug, serde::Serialize)]
-pub struct SimSummary {
+pub(crate) struct SimSummary {
     /// World name as given to `simulate` (preset name or path).
-    pub world: String,
+    pub(crate) world: String,
     /// Placement seed of the world (`World::seed`).
-    pub seed: u64,
+    pub(crate) seed: u64,
     /// Dimension of the simulation (2 or 3).
-    pub dims: usize,
+    pub(crate) dims: usize,
     /// Scans taken (rows of `trajectory.csv`).
-    pub scans: usize,
+    pub(crate) scans: usize,
     /// Points integrated into the map (`Sim::points`, clearing rays included).
-    pub points: usize,
+    pub(crate) points: usize,
     /// Map voxels ever updated (`OccupancyMap::known_count`).
-    pub known_voxels: usize,
+    pub(crate) known_voxels: usize,
     /// Map voxels with p > `display_threshold` (the points of `map.ply`).
-    pub occupied_voxels: usize,
+    pub(crate) occupied_voxels: usize,
     /// Occupied voxels of the ground truth on the map grid.
-    pub gt_voxels: usize,
+    pub(crate) gt_voxels: usize,
     /// Statistics cells (cuboids) crossed by at least one ray (n_obs > 0).
-    pub observed_cuboids: usize,
+    pub(crate) observed_cuboids: usize,
     /// Discovered ratio of the region of interest's ground cells (SPEC §3).
-    pub discovered_ratio: f64,
+    pub(crate) discovered_ratio: f64,
     /// Length of the polyline through the true scan positions, metres.
-    pub path_m: f32,
+    pub(crate) path_m: f32,
     /// Simulated time at the end of the run, seconds.
-    pub sim_time_s: f32,
+    pub(crate) sim_time_s: f32,
 }
 
 /// Write every `simulate` output into the folder `dir` (see README: simulate).
-pub fn write_sim<const D: usize>(
+pub(crate) fn write_sim<const D: usize>(
     sim: &Sim<D>,
     gt: &Grid<u8, D>,
     world_name: &str,
@@ -177,7 +169,7 @@ where
     if sim.cfg.keep_scans {
         let dir = dir.join("scans");
         std::fs::create_dir_all(&dir)
-            .map_err(|e| crate::Error::io(format!("creating {}", dir.display()), e))?;
+            .map_err(|e| sylva_env::Error::io(format!("creating {}", dir.display()), e))?;
         let mut origins = Vec::with_capacity(sim.scans.len() * 3);
         for (k, s) in sim.scans.iter().enumerate() {
             let flat: Vec<f32> = s.points.iter().flat_map(|p| p.p).collect();
@@ -187,8 +179,8 @@ where
         write_npy(&dir.join("origins.npy"), &[sim.scans.len(), 3], &origins)?;
     }
 
-    let roi = crate::roi::Roi::new(&sim.stats.spec).ground_box();
-    let path_m = traj.windows(2).map(|w| crate::robot::husky::dist(w[0], w[1])).sum();
+    let roi = sylva_env::roi::Roi::new(&sim.stats.spec).ground_box();
+    let path_m = traj.windows(2).map(|w| sylva_env::robot::husky::dist(w[0], w[1])).sum();
     let summary = SimSummary {
         world: world_name.to_string(),
         seed: sim.world.seed,
