@@ -1053,4 +1053,16 @@ fn config_prints_every_key_and_lists_presets() {
     );
     assert_bad(&["config", "world", "nowhere"], "unknown world preset `nowhere`", None);
     assert_bad(&["config", "mesh", "x"], "invalid value 'mesh'", None);
+    // Every count and size in a config has a stated range.
+    let w = dir.join("w.toml");
+    std::fs::write(&w, "asset = \"tree\"\n[tree]\nmax_iterations = 0\n").unwrap();
+    assert_bad(&["config", "world", w.to_str().unwrap()], "`tree.max_iterations` = 0 is out of range", None);
+    let v = dir.join("v.toml");
+    let text = std::fs::read_to_string("configs/study-viewpoints-quick.toml").unwrap();
+    std::fs::write(&v, format!("{text}\n[predictor.forest]\nmax_features = 9\n")).unwrap();
+    assert_bad(
+        &["config", "study-viewpoints", v.to_str().unwrap()],
+        "`predictor.forest.max_features` = 9",
+        None,
+    );
 }

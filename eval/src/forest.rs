@@ -34,6 +34,20 @@ pub struct ForestConfig {
     pub seed: u64,
 }
 
+impl ForestConfig {
+    /// Check every range; `features` is the input count (`max_features` is at most that).
+    pub fn validate(&self, f: &str, features: usize) -> sylva_env::Result<()> {
+        use sylva_env::error::check_range;
+        check_range(f, "predictor.forest.trees", self.trees, 1, 10_000)?;
+        check_range(f, "predictor.forest.max_features", self.max_features, 1, features)?;
+        check_range(f, "predictor.forest.min_samples_leaf", self.min_samples_leaf, 1, 100_000)?;
+        check_range(f, "predictor.forest.parts", self.parts, 1, self.trees.min(256))?;
+        check_range(f, "predictor.forest.train_share", self.train_share, 0.05, 0.95)?;
+        check_range(f, "predictor.forest.max_samples", self.max_samples, 0, 10_000_000)?;
+        check_range(f, "predictor.forest.permutations", self.permutations, 1, 1000)
+    }
+}
+
 impl Default for ForestConfig {
     fn default() -> Self {
         ForestConfig {

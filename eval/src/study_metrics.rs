@@ -132,6 +132,7 @@ impl Validate for StudyMetricsConfig {
         check_range(f, "degradation.thresholds", d.thresholds, 1, 1000)?;
         check_range(f, "degradation.res", d.res, 0.01, 2.0)?;
         check_range(f, "degradation.cuboid", d.cuboid, 2, 64)?;
+        check_range(f, "degradation.min_gt_voxels", d.min_gt_voxels, 1, d.cuboid.pow(3))?;
         let e = &self.experimental;
         check_range(f, "experimental.goals", e.goals, 1, 100_000)?;
         for &n in &e.noise {

@@ -113,6 +113,8 @@ impl Validate for StudyViewpointsConfig {
             return Err(Error::input(format!("{f}: `waypoints.route` needs at least 2 points")));
         }
         check_range(f, "random.goals", self.random.goals, 1, 100_000)?;
+        self.predictor.forest.validate(f, feature_names(self).len())?;
+        check_range(f, "predictor.bins", self.predictor.bins, 2, 64)?;
         for &n in self.waypoints.noise.iter().chain(&self.random.noise) {
             check_range(f, "noise[]", n, 0, 2)?;
         }

@@ -176,11 +176,23 @@ impl crate::config::Validate for WorldConfig {
         check_range(f, "tree.height[0]", t.height[0], 0.5, 50.0)?;
         check_range(f, "tree.height[1]", t.height[1], t.height[0], 50.0)?;
         check_range(f, "tree.attractors", t.attractors, 1, 100_000)?;
+        for (k, r) in [("trunk_share", t.trunk_share), ("crown_share", t.crown_share)] {
+            check_range(f, &format!("tree.{k}[0]"), r[0], 0.0, 1.0)?;
+            check_range(f, &format!("tree.{k}[1]"), r[1], r[0], 1.0)?;
+        }
         check_range(f, "tree.step", t.step, 0.01, 5.0)?;
+        check_range(f, "tree.influence", t.influence, t.step, 50.0)?;
         check_range(f, "tree.kill", t.kill, 0.0, t.influence)?;
+        check_range(f, "tree.tropism", t.tropism, -10.0, 10.0)?;
+        check_range(f, "tree.tip_radius", t.tip_radius, 0.001, 1.0)?;
+        check_range(f, "tree.pipe_exponent", t.pipe_exponent, 1.0, 4.0)?;
+        check_range(f, "tree.max_iterations", t.max_iterations, 1, 100_000)?;
+        check_range(f, "start_yaw", self.start_yaw, -std::f32::consts::TAU, std::f32::consts::TAU)?;
         let h = &self.helicoid;
         check_range(f, "helicoid.turns", h.turns, 0.1, 50.0)?;
         check_range(f, "helicoid.outer_radius", h.outer_radius, h.cone_radius, 20.0)?;
+        check_range(f, "helicoid.height", h.height, 0.1, 50.0)?;
+        check_range(f, "helicoid.cone_radius", h.cone_radius, 0.01, 20.0)?;
         check_range(f, "helicoid.thickness", h.thickness, 0.001, h.height)?;
         check_range(f, "helicoid.samples_per_turn", h.samples_per_turn, 3, 1024)?;
         Ok(())

@@ -20,7 +20,7 @@ pub struct TreeParams {
     pub crown_share: [f32; 2],
     /// Attraction points drawn uniformly in the crown ellipsoid.
     pub attractors: usize,
-    /// Growth step, influence radius and kill distance, metres.
+    /// Growth step: how far a new node lies from its parent, metres.
     pub step: f32,
     /// Influence radius: an attractor pulls the nearest node within it, metres.
     pub influence: f32,
@@ -28,7 +28,7 @@ pub struct TreeParams {
     pub kill: f32,
     /// Upward tropism added to each growth direction.
     pub tropism: f32,
-    /// Radius of the thinnest twigs and the pipe-model exponent (r^n = Σ r_child^n).
+    /// Radius of the thinnest twigs, metres.
     pub tip_radius: f32,
     /// Pipe-model exponent n of r^n = Σ r_child^n.
     pub pipe_exponent: f32,
