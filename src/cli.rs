@@ -39,7 +39,7 @@ pub(crate) enum Cmd {
         goals: usize,
     },
     /// Compare exploration policies on the same worlds and seeds (NBV-XP, thesis §6.3).
-    Eval(EvalArgs),
+    Eval(Box<EvalArgs>),
     /// Train a MuZero agent in the RL env (self-play + learner); logs to TensorBoard and CSV.
     Train {
         /// Training config: a file, a preset name (smoke, coverage-2d, quality-2d) or
@@ -264,6 +264,10 @@ pub(crate) struct EvalArgs {
     /// `muzero+recovery:PATH` policy's recovery starts (1-1000, default 20).
     #[arg(long)]
     pub(crate) recovery_window: Option<usize>,
+    /// With --task: record the first N episodes of each policy as animated GIFs in
+    /// `record/<policy>-<seed>-<episode>.gif` (0-1000, default 0).
+    #[arg(long)]
+    pub(crate) record: Option<usize>,
     /// With --task: instead of running, merge earlier `eval --task` folders of that task
     /// (comma-separated) into one evaluation of all their policies.
     #[arg(long)]

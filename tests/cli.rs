@@ -258,6 +258,11 @@ fn demo_writes_a_report_and_prints_its_path() {
     assert!(out.join("3d/topview.png").is_file() && out.join("2d/topview.png").is_file());
     assert!(out.join("nbv/curves_tree.png").is_file() && out.join("nbv/summary.csv").is_file());
     assert!(std::fs::read_to_string(&printed).unwrap().contains("| closest-frontier | tree | 1 |"));
+    // One recording of the same episode per policy of each shipped policy's comparison.
+    for (task, policies) in [("quality-2d", 4), ("quality-3d", 3)] {
+        let n = std::fs::read_dir(out.join("tasks").join(task).join("record")).unwrap().count();
+        assert_eq!(n, policies, "{task}");
+    }
     // Running it again replaces the earlier report.
     assert!(sylva(&["demo", "--goals", "2", "--out", out.to_str().unwrap()]).status.success());
     let _ = std::fs::remove_dir_all(&out);
@@ -687,6 +692,34 @@ fn eval_task_runs_policies_in_the_rl_env() {
     args2[10] = again.to_str().unwrap();
     assert!(sylva(&args2).status.success());
     assert_eq!(timeless(&std::fs::read_to_string(again.join("episodes.csv")).unwrap()), timeless(&episodes));
+    // --record 1: one GIF per policy with a frame per step (12 steps keep every step), the
+    // episodes unchanged.
+    let rec = tmp("eval-task-rec");
+    let mut a = args.to_vec();
+    a[10] = rec.to_str().unwrap();
+    a.extend(["--record", "1"]);
+    assert!(sylva(&a).status.success());
+    assert_eq!(timeless(&std::fs::read_to_string(rec.join("episodes.csv")).unwrap()), timeless(&episodes));
+    for row in episodes.lines().skip(1) {
+        let f: Vec<&str> = row.split(',').collect();
+        let gif = rec.join(format!("record/{}-1-0.gif", f[0]));
+        let mut d = gif::DecodeOptions::new().read_info(std::fs::File::open(&gif).unwrap()).unwrap();
+        let mut frames = 0;
+        while d.read_next_frame().unwrap().is_some() {
+            frames += 1;
+        }
+        assert_eq!(frames, f[5].parse::<usize>().unwrap() + 1, "{}", gif.display());
+    }
+    let bad_rec = tmp("eval-task-rec-bad");
+    let mut a = args.to_vec();
+    a[10] = bad_rec.to_str().unwrap();
+    a.extend(["--record", "2000"]);
+    assert_bad(&a, "`--record` = 2000 is out of range", Some(&bad_rec));
+    assert_bad(
+        &["eval", "--record", "1", "--out", bad_rec.to_str().unwrap()],
+        "--record needs --task",
+        Some(&bad_rec),
+    );
     // Each policy evaluated alone, then merged: the joint evaluation's files.
     let (one, two, merged) = (tmp("eval-task-one"), tmp("eval-task-two"), tmp("eval-task-merged"));
     for (dir, pol) in [(&one, "random"), (&two, "closest-frontier")] {

@@ -6,6 +6,7 @@
 pub mod forest;
 pub mod nbv;
 pub mod plot;
+pub mod record;
 pub mod reference;
 pub mod stats;
 pub mod study_metrics;

@@ -4,6 +4,7 @@
 
 use crate::nbv::{auc_by, value_at_by, x_grid};
 use crate::plot::{self, Band};
+use crate::record::{Recorder, file_stems};
 use rayon::prelude::*;
 use serde::Serialize;
 use std::io::Write;
@@ -334,6 +335,8 @@ pub struct TaskEval {
     pub episodes_per_seed: usize,
     /// When an episode counts as `stalled` (SPEC §10's rule by default).
     pub stall: StallRule,
+    /// Episodes of each policy to record as GIFs in `record/` (`--record`; 0 by default).
+    pub record: usize,
 }
 
 impl TaskEval {
@@ -347,6 +350,7 @@ impl TaskEval {
             policies,
             episodes_per_seed: 1,
             stall: StallRule::default(),
+            record: 0,
         }
     }
 }
@@ -384,6 +388,16 @@ pub fn run_episode<const D: usize>(
     agent: &mut dyn Agent<D>,
     seed: u64,
 ) -> Result<Episode> {
+    play(shared, agent, seed, None)
+}
+
+/// `run_episode`, drawing the kept steps into `record` when given (`--record`).
+fn play<const D: usize>(
+    shared: &Arc<TaskShared>,
+    agent: &mut dyn Agent<D>,
+    seed: u64,
+    mut record: Option<&mut Recorder>,
+) -> Result<Episode> {
     let cfg = &shared.cfg;
     let mut env = ExploreEnv::<D>::new(shared.clone())?;
     let mut obs = vec![0.0f32; env.observation_space().len()];
@@ -406,6 +420,9 @@ pub fn run_episode<const D: usize>(
         heatmap_total: info.heatmap_total,
         collision: false,
     }];
+    if let Some(r) = record.as_deref_mut() {
+        r.frame(&env.render(), &recs[0], false)?;
+    }
     let mut decision = std::time::Duration::ZERO;
     loop {
         let t0 = std::time::Instant::now();
@@ -429,6 +446,9 @@ pub fn run_episode<const D: usize>(
             heatmap_total: t.info.heatmap_total,
             collision: t.info.collision,
         });
+        if let Some(r) = record.as_deref_mut() {
+            r.frame(&env.render(), recs.last().unwrap(), t.terminated || t.truncated)?;
+        }
         if t.terminated || t.truncated {
             let decision_ms = 1e3 * decision.as_secs_f64() / t.info.step.max(1) as f64;
             return Ok(Episode { recs, world, terminated: t.terminated, decision_ms });
@@ -502,19 +522,39 @@ pub fn run(ev: &TaskEval, out: &Path, progress: impl Fn(usize, usize) + Sync) ->
         })
         .collect::<Result<Vec<_>>>()?;
     let dir = OutDir::create(out, false)?;
+    if ev.record > 0 {
+        std::fs::create_dir_all(dir.path("record")).map_err(|e| {
+            sylva_env::error::Error::io(format!("creating {}", dir.path("record").display()), e)
+        })?;
+    }
     let jobs: Vec<(usize, u64, usize)> = (0..ev.policies.len())
         .flat_map(|p| ev.seeds.iter().flat_map(move |&s| (0..ev.episodes_per_seed).map(move |e| (p, s, e))))
         .collect();
+    let stems = file_stems(&names);
     let done = std::sync::atomic::AtomicUsize::new(0);
     let results: Vec<Episode> = jobs
         .par_iter()
         .map(|&(p, s, e)| {
             let seed = episode_seed(s, e);
             let (policy, shared) = (&ev.policies[p], &shareds[p]);
+            // The first `record` episodes of each policy (in seed, then episode order).
+            let k = ev.seeds.iter().position(|&x| x == s).unwrap_or(0) * ev.episodes_per_seed + e;
+            let mut rec = (k < ev.record)
+                .then(|| Recorder::new(format!("{}   seed {s}, episode {e}", names[p]), ev.cfg.max_steps));
             let r = if ev.cfg.dims == 2 {
-                policy.agent::<2>(seed ^ AGENT_SEED).and_then(|mut a| run_episode::<2>(shared, &mut *a, seed))
+                policy
+                    .agent::<2>(seed ^ AGENT_SEED)
+                    .and_then(|mut a| play::<2>(shared, &mut *a, seed, rec.as_mut()))
             } else {
-                policy.agent::<3>(seed ^ AGENT_SEED).and_then(|mut a| run_episode::<3>(shared, &mut *a, seed))
+                policy
+                    .agent::<3>(seed ^ AGENT_SEED)
+                    .and_then(|mut a| play::<3>(shared, &mut *a, seed, rec.as_mut()))
+            };
+            let r = match (r, rec) {
+                (Ok(ep), Some(rec)) => {
+                    rec.save(&dir.path(&format!("record/{}-{s}-{e}.gif", stems[p]))).map(|_| ep)
+                }
+                (r, _) => r,
             };
             progress(done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1, jobs.len());
             r
@@ -867,8 +907,15 @@ pub fn merge(cfg: TaskConfig, label: String, dirs: &[PathBuf], out: &Path) -> Re
     }
     let episodes_per_seed = first.len() / seeds.len();
     let dir = OutDir::create(out, false)?;
-    let ev =
-        TaskEval { cfg, label, seeds, policies: Vec::new(), episodes_per_seed, stall: StallRule::default() };
+    let ev = TaskEval {
+        cfg,
+        label,
+        seeds,
+        policies: Vec::new(),
+        episodes_per_seed,
+        stall: StallRule::default(),
+        record: 0,
+    };
     let recs: Vec<&[StepRec]> = recs.iter().map(|r| &r[..]).collect();
     write_outputs(&ev, &names, &episodes, &jobs, &recs, dir)
 }
@@ -1066,6 +1113,7 @@ pub fn demo_section(
             policies,
             episodes_per_seed: 1,
             stall: StallRule::default(),
+            record: 1,
         };
         let baselines = match ev.policies.len() - 2 {
             1 => "one baseline".to_string(),
@@ -1075,12 +1123,12 @@ pub fn demo_section(
         run(&ev, &out.join(task), &progress)?;
         let summary = std::fs::read_to_string(out.join(task).join("summary.csv"))
             .map_err(|e| sylva_env::error::Error::io(format!("reading {task} summary"), e))?;
+        let sub = out.file_name().map_or("tasks".into(), |n| n.to_string_lossy().into_owned());
         md += &format!(
-            "### `{task}`: `{}`, alone and with its recovery behaviour, beside {baselines}, seeds {:?} ({:.1} s)\n\n![curves]({}/{task}/curves.png)\n\n",
+            "### `{task}`: `{}`, alone and with its recovery behaviour, beside {baselines}, seeds {:?} ({:.1} s)\n\n![curves]({sub}/{task}/curves.png)\n\n",
             pol.display(),
             seeds,
             t.elapsed().as_secs_f64(),
-            out.file_name().map_or("tasks".into(), |n| n.to_string_lossy().into_owned())
         );
         let mut lines = summary.lines();
         if let Some(h) = lines.next() {
@@ -1089,7 +1137,19 @@ pub fn demo_section(
         for l in lines {
             md += &format!("| {} |\n", l.replace(',', " | "));
         }
-        md += "\n";
+        let names: Vec<String> = ev.policies.iter().map(EvalPolicy::name).collect();
+        let stems = file_stems(&names);
+        md += &format!(
+            "\nThe same episode (seed {}) as each policy played it (`--record 1`):\n\n",
+            ev.seeds[0]
+        );
+        md += &format!("| {} |\n|{}\n", names.join(" | "), "---|".repeat(names.len()));
+        let gifs: Vec<String> = names
+            .iter()
+            .zip(&stems)
+            .map(|(n, stem)| format!("![{n}]({sub}/{task}/record/{stem}-{}-0.gif)", ev.seeds[0]))
+            .collect();
+        md += &format!("| {} |\n\n", gifs.join(" | "));
     }
     Ok(md)
 }

@@ -18,7 +18,7 @@ pub(super) fn task_eval(a: &EvalArgs) -> Result<sylva_eval::task::TaskEval> {
             ("--dims", a.dims.is_some()),
             ("--max-goals", a.max_goals.is_some()),
         ],
-        "--task (allowed there: --seeds, --policies, --episodes-per-seed, --max-steps, --sims, --recovery-policy, --recovery-window, --merge; the task file holds the rest)",
+        "--task (allowed there: --seeds, --policies, --episodes-per-seed, --max-steps, --sims, --recovery-policy, --recovery-window, --record, --merge; the task file holds the rest)",
     )?;
     if let Some(v) = a.max_steps {
         cfg.max_steps = v;
@@ -67,6 +67,10 @@ pub(super) fn task_eval(a: &EvalArgs) -> Result<sylva_eval::task::TaskEval> {
         policies,
         episodes_per_seed: a.episodes_per_seed,
         stall: Default::default(),
+        record: match a.record {
+            Some(n) => super::in_range("eval", "--record", n, 0, 1000)?,
+            None => 0,
+        },
     })
 }
 
@@ -74,6 +78,9 @@ pub(super) fn eval_config(a: &EvalArgs) -> Result<(sylva_eval::nbv::EvalNbvConfi
     use config::Validate;
     if a.merge.is_some() {
         return Err(Error::input("--merge needs --task (it merges `sylva eval --task` folders)"));
+    }
+    if a.record.is_some() {
+        return Err(Error::input("--record needs --task (it records RL-env episodes)"));
     }
     let (mut cfg, label) = sylva_eval::nbv::EvalNbvConfig::load(a.config.as_deref())?;
     let list = |v: &str| -> Vec<String> {

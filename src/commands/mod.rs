@@ -50,6 +50,7 @@ pub(crate) fn run(cmd: Cmd) -> Result<()> {
                     ("--sims", a.sims.is_some()),
                     ("--recovery-policy", a.recovery_policy.is_some()),
                     ("--recovery-window", a.recovery_window.is_some()),
+                    ("--record", a.record.is_some()),
                 ],
                 "--merge (the merged folders' episodes are used as they are)",
             )?;

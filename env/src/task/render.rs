@@ -20,6 +20,8 @@ pub fn render<const D: usize>(env: &ExploreEnv<D>) -> RgbImage {
         let (x, y) = (panel * (fx as u32 + 8) + a as u32, (fy - 1 - b) as u32);
         img.put_pixel(x, y, c);
     };
+    // One colour per 1 m cell, not per pixel.
+    let heat: Vec<Rgb<u8>> = e.heat.values().iter().map(|&v| heat_color(v)).collect();
     for a in 0..fx {
         for b in 0..fy {
             let coarse = e.view.spec.linear([a / k, b / k]);
@@ -32,7 +34,7 @@ pub fn render<const D: usize>(env: &ExploreEnv<D>) -> RgbImage {
                 c = Rgb([c[0], c[1] / 2 + 60, c[2] / 2 + 60]);
             }
             put(&mut img, 0, a, b, c);
-            put(&mut img, 1, a, b, heat_color(e.heat.values()[coarse]));
+            put(&mut img, 1, a, b, heat[coarse]);
         }
     }
     let centre = |cell: [usize; 2]| [cell[0] * k + k / 2, cell[1] * k + k / 2];
