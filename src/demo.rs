@@ -105,7 +105,7 @@ pub fn run(
         }
         writeln!(
             w,
-            "\n## 3D top view (ground projection; red: trajectory, blue: start)\n\n![3D](3d/topview.png)\n"
+            "\n## 3D top view (ground projection; red: scans and trajectory, green: start)\n\n![3D](3d/topview.png)\n"
         )?;
         writeln!(w, "## 2D map\n\n![2D](2d/topview.png)\n")?;
         writeln!(w, "## Viewpoint statistics: FRONT vs LAT (thesis Fig 5.1)\n")?;

@@ -3,7 +3,7 @@
 use std::io::Write;
 use std::path::Path;
 use sylva_env::error::Result;
-use sylva_env::grid::{Cell, Grid, GridSpec, TernaryGrid, decimal_f64, traverse};
+use sylva_env::grid::{Cell, Grid, GridSpec, TernaryGrid, decimal_f64};
 use sylva_env::io::{Image, write_atomic, write_json, write_npy, write_npy_iter, write_ply};
 use sylva_env::sim::{Project, Sim};
 
@@ -19,9 +19,11 @@ pub(crate) fn grid_json<const D: usize>(spec: &GridSpec<D>, cuboid: usize) -> se
     })
 }
 
-/// Top view: the ground projection (unknown grey, free white, occupied black) with the
-/// trajectory in red, +y up, one pixel per cell.
-pub(crate) fn topview(proj: &TernaryGrid, trajectory: &[[f32; 2]]) -> Image {
+/// Top view: the ground projection, +y up, one pixel per map cell — unknown grey, free white,
+/// occupied black (grown by a pixel on every side so that a trunk reads as a dot) — with the scan positions
+/// (red dots) joined in order by the trajectory (solid where the robot drove, faint where it
+/// teleported), the start (green), a legend and a 10 m scale bar.
+pub(crate) fn topview(proj: &TernaryGrid, trajectory: &[[f32; 2]]) -> Result<Image> {
     let [nx, ny] = proj.spec.shape;
     let mut img = Image::new(nx, ny, [150, 150, 150]);
     for i in 0..nx {
@@ -29,36 +31,79 @@ pub(crate) fn topview(proj: &TernaryGrid, trajectory: &[[f32; 2]]) -> Image {
             let c = match proj.get([i, j]) {
                 Cell::Unknown => continue,
                 Cell::Free => [255, 255, 255],
-                Cell::Occupied => [0, 0, 0],
+                Cell::Occupied => continue,
             };
             img.put(i, ny - 1 - j, c);
         }
     }
-    // Scan positions as dots; consecutive ones closer than 1 m (driving) joined by a line.
-    for w in trajectory.windows(2) {
-        let to = if sylva_env::robot::husky::dist(w[0], w[1]) < 1.0 { w[1] } else { w[0] };
-        traverse(&proj.spec, w[0], to, |_, c, _| {
-            img.put(c[0], ny - 1 - c[1], [220, 30, 30]);
-            true
-        });
-    }
-    if let Some(&p) = trajectory.last() {
-        traverse(&proj.spec, p, p, |_, c, _| {
-            img.put(c[0], ny - 1 - c[1], [220, 30, 30]);
-            true
-        });
-    }
-    if let Some(p) = trajectory.first()
-        && let Some(c) = sylva_env::grid::projection_cell(&proj.spec, *p)
-    {
-        for (di, dj) in [(0i64, 0i64), (1, 0), (-1, 0), (0, 1), (0, -1)] {
-            let (x, y) = (c[0] as i64 + di, c[1] as i64 + dj);
-            if x >= 0 && y >= 0 {
-                img.put(x as usize, ny - 1 - (y as usize).min(ny - 1), [30, 60, 220]);
+    for i in 0..nx {
+        for j in 0..ny {
+            if *proj.get([i, j]) == Cell::Occupied {
+                for di in 0..3 {
+                    for dj in 0..3 {
+                        img.put((i + di).saturating_sub(1), (ny + dj).saturating_sub(j + 2), [0, 0, 0]);
+                    }
+                }
             }
         }
     }
-    img
+    let spec = proj.spec;
+    let px = |p: [f32; 2]| -> (i32, i32) {
+        (((p[0] - spec.origin[0]) / spec.res) as i32, ny as i32 - ((p[1] - spec.origin[1]) / spec.res) as i32)
+    };
+    sylva_eval::plot::init_font();
+    let (w, h) = (img.width as u32, img.height as u32);
+    {
+        use plotters::prelude::*;
+        let root = BitMapBackend::with_buffer(&mut img.rgb, (w, h)).into_drawing_area();
+        let draw = |e: DrawingAreaErrorKind<_>| {
+            sylva_env::Error::io("drawing the top view", std::io::Error::other(e.to_string()))
+        };
+        let (red, faint) = (RGBColor(220, 30, 30), RGBColor(240, 150, 150));
+        for seg in trajectory.windows(2) {
+            let drove = sylva_env::robot::husky::dist(seg[0], seg[1]) < 1.0;
+            let style = if drove { red.stroke_width(2) } else { faint.stroke_width(1) };
+            root.draw(&PathElement::new(vec![px(seg[0]), px(seg[1])], style)).map_err(draw)?;
+        }
+        // Scan dots only where they stand apart (driving scans every 0.1 s form the line).
+        let mut last: Option<[f32; 2]> = None;
+        for &p in trajectory {
+            if last.is_none_or(|q| sylva_env::robot::husky::dist(p, q) >= 1.0) {
+                root.draw(&Circle::new(px(p), 3, red.filled())).map_err(draw)?;
+                last = Some(p);
+            }
+        }
+        if let Some(&p) = trajectory.first() {
+            root.draw(&Circle::new(px(p), 6, RGBColor(30, 170, 60).filled())).map_err(draw)?;
+            root.draw(&Circle::new(px(p), 6, BLACK.stroke_width(1))).map_err(draw)?;
+        }
+        // Legend (top left) and a 10 m scale bar (bottom left).
+        let font = ("sans-serif", 12).into_font().color(&BLACK);
+        root.draw(&Rectangle::new([(6, 6), (118, 92)], RGBColor(255, 255, 255).mix(0.85).filled()))
+            .map_err(draw)?;
+        root.draw(&Rectangle::new([(6, 6), (118, 92)], BLACK.stroke_width(1))).map_err(draw)?;
+        for (k, (label, colour)) in [
+            ("occupied", RGBColor(0, 0, 0)),
+            ("free", RGBColor(255, 255, 255)),
+            ("unknown", RGBColor(150, 150, 150)),
+            ("scans, path", red),
+            ("start", RGBColor(30, 170, 60)),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            let y = 12 + 16 * k as i32;
+            root.draw(&Rectangle::new([(12, y), (24, y + 11)], colour.filled())).map_err(draw)?;
+            root.draw(&Rectangle::new([(12, y), (24, y + 11)], BLACK.stroke_width(1))).map_err(draw)?;
+            root.draw_text(label, &font, (30, y)).map_err(draw)?;
+        }
+        let bar = (10.0 / spec.res).round() as i32;
+        let y = h as i32 - 14;
+        root.draw(&Rectangle::new([(10, y - 4), (10 + bar, y + 4)], BLACK.filled())).map_err(draw)?;
+        root.draw_text("10 m", &font, (14 + bar, y - 6)).map_err(draw)?;
+        root.present().map_err(draw)?;
+    }
+    Ok(img)
 }
 
 /// Counts reported by `simulate` (and printed as `summary.json`).
@@ -151,7 +196,7 @@ where
 
     let proj = sim.project();
     let traj: Vec<[f32; 2]> = sim.trajectory.iter().map(|r| [r.truth.x, r.truth.y]).collect();
-    topview(&proj, &traj).save(&dir.join("topview.png"))?;
+    topview(&proj, &traj)?.save(&dir.join("topview.png"))?;
 
     let z2d = sim.cfg.lidar.height;
     let occupied: Vec<[f32; 3]> = sim
