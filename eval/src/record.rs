@@ -41,12 +41,14 @@ impl Recorder {
         }
     }
 
-    /// Add the frame `img` (a render) of step `rec` when it is one of the kept steps or `last`.
-    pub fn frame(&mut self, img: &RgbImage, rec: &StepRec, last: bool) -> Result<()> {
+    /// Count step `rec`, and when it is one of the kept steps or `last`, add its frame: the
+    /// env's render, which `render` draws only then.
+    pub fn frame(&mut self, rec: &StepRec, last: bool, render: impl FnOnce() -> RgbImage) -> Result<()> {
         self.ret += rec.reward;
         if !(rec.step.is_multiple_of(self.every) || last) {
             return Ok(());
         }
+        let img = render();
         // Half size (2 × 2 means): a 60 m world's frame is 604 × 300 pixels.
         let (w, h) = ((img.width() as usize / 2).max(1), (img.height() as usize / 2).max(1));
         let (fw, fh) = (w, h + BAND);

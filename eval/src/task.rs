@@ -421,7 +421,7 @@ fn play<const D: usize>(
         collision: false,
     }];
     if let Some(r) = record.as_deref_mut() {
-        r.frame(&env.render(), &recs[0], false)?;
+        r.frame(&recs[0], false, || env.render())?;
     }
     let mut decision = std::time::Duration::ZERO;
     loop {
@@ -447,7 +447,7 @@ fn play<const D: usize>(
             collision: t.info.collision,
         });
         if let Some(r) = record.as_deref_mut() {
-            r.frame(&env.render(), recs.last().unwrap(), t.terminated || t.truncated)?;
+            r.frame(recs.last().unwrap(), t.terminated || t.truncated, || env.render())?;
         }
         if t.terminated || t.truncated {
             let decision_ms = 1e3 * decision.as_secs_f64() / t.info.step.max(1) as f64;
@@ -532,13 +532,15 @@ pub fn run(ev: &TaskEval, out: &Path, progress: impl Fn(usize, usize) + Sync) ->
         .collect();
     let stems = file_stems(&names);
     let done = std::sync::atomic::AtomicUsize::new(0);
+    let per_policy = ev.seeds.len() * ev.episodes_per_seed;
     let results: Vec<Episode> = jobs
         .par_iter()
-        .map(|&(p, s, e)| {
+        .enumerate()
+        .map(|(j, &(p, s, e))| {
             let seed = episode_seed(s, e);
             let (policy, shared) = (&ev.policies[p], &shareds[p]);
-            // The first `record` episodes of each policy (in seed, then episode order).
-            let k = ev.seeds.iter().position(|&x| x == s).unwrap_or(0) * ev.episodes_per_seed + e;
+            // The first `record` episodes of each policy (jobs are policy, seed, episode order).
+            let k = j - p * per_policy;
             let mut rec = (k < ev.record)
                 .then(|| Recorder::new(format!("{}   seed {s}, episode {e}", names[p]), ev.cfg.max_steps));
             let r = if ev.cfg.dims == 2 {
