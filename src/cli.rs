@@ -90,6 +90,15 @@ pub(crate) enum Cmd {
         /// A preset name or a .toml path; without it, the kind's presets are listed.
         name: Option<String>,
     },
+    /// A 3D view of a `simulate` or `eval --record` output folder: writes DIR/view.html, one
+    /// self-contained page (three.js inlined) that opens offline in any browser.
+    View {
+        /// The folder: `scene.json` (simulate) and/or `record/*.scene.json` (eval --record).
+        dir: PathBuf,
+        /// The page to write (default: DIR/view.html).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Measure throughput.
     Bench {
         #[command(subcommand)]

@@ -54,6 +54,7 @@ pub fn run(
     let secs3 = t.elapsed().as_secs_f64();
     std::fs::create_dir_all(dir.path("3d")).map_err(|e| sylva_env::Error::io("demo", e))?;
     rows.push((export::write_sim(&sim3, &sim3.ground_truth(), DEFAULT_WORLD, &dir.path("3d"))?, secs3));
+    crate::commands::view::view(&dir.path("3d"), None)?;
     drop(sim3);
 
     let t = Instant::now();
@@ -62,6 +63,7 @@ pub fn run(
     let secs2 = t.elapsed().as_secs_f64();
     std::fs::create_dir_all(dir.path("2d")).map_err(|e| sylva_env::Error::io("demo", e))?;
     rows.push((export::write_sim(&sim2, &sim2.ground_truth(), DEFAULT_WORLD, &dir.path("2d"))?, secs2));
+    crate::commands::view::view(&dir.path("2d"), None)?;
 
     // FRONT vs LAT on the single cross (thesis Fig 5.1): the same 13 m, driven in husky mode.
     let (cw, _) = config::load::<WorldConfig>("worlds", "cross-single")?;
@@ -106,6 +108,14 @@ pub fn run(
         writeln!(
             w,
             "\n## 3D top view (ground projection; red: scans and trajectory, green: start)\n\n![3D](3d/topview.png)\n"
+        )?;
+        writeln!(
+            w,
+            "The same top view with each cuboid tinted by its quality (red 0, yellow 0.5, green 1; the mean over the column), measured against the ground truth and predicted from the viewpoint statistics:\n\n| measured | predicted |\n|---|---|\n| ![measured](3d/topview-measured.png) | ![predicted](3d/topview-predicted.png) |\n"
+        )?;
+        writeln!(
+            w,
+            "The map in 3D (orbit, zoom, colour by height or cuboid quality, ground truth): open [`3d/view.html`](3d/view.html) in a browser.\n"
         )?;
         writeln!(w, "## 2D map\n\n![2D](2d/topview.png)\n")?;
         writeln!(w, "## Viewpoint statistics: FRONT vs LAT (thesis Fig 5.1)\n")?;

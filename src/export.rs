@@ -5,7 +5,9 @@ use std::path::Path;
 use sylva_env::error::Result;
 use sylva_env::grid::{Cell, Grid, GridSpec, TernaryGrid, decimal_f64};
 use sylva_env::io::{Image, write_atomic, write_json, write_npy, write_npy_iter, write_ply};
+use sylva_env::predictor::Predictor;
 use sylva_env::sim::{Project, Sim};
+use sylva_eval::scene::Scene;
 
 /// Grid metadata written beside every array (`grid.json`).
 pub(crate) fn grid_json<const D: usize>(spec: &GridSpec<D>, cuboid: usize) -> serde_json::Value {
@@ -19,20 +21,52 @@ pub(crate) fn grid_json<const D: usize>(spec: &GridSpec<D>, cuboid: usize) -> se
     })
 }
 
+/// A per-cuboid value drawn over a top view: one value in [0, 1] per ground cuboid (C order
+/// over `counts`), None where there is none.
+pub(crate) struct Overlay<'a> {
+    /// The values, one per ground cuboid.
+    pub(crate) values: &'a [Option<f32>],
+    /// Ground cuboids per axis.
+    pub(crate) counts: [usize; 2],
+    /// What the values are (the legend's title).
+    pub(crate) label: &'a str,
+}
+
+/// The quality colour ramp, 0 → 1: red, yellow, green (the viewer's).
+fn quality_colour(q: f32) -> [u8; 3] {
+    const STOPS: [[f32; 3]; 3] = [[214.0, 26.0, 26.0], [242.0, 204.0, 38.0], [26.0, 166.0, 64.0]];
+    let t = q.clamp(0.0, 1.0) * 2.0;
+    let k = (t as usize).min(1);
+    let f = t - k as f32;
+    std::array::from_fn(|c| (STOPS[k][c] + (STOPS[k + 1][c] - STOPS[k][c]) * f).round() as u8)
+}
+
 /// Top view: the ground projection, +y up, one pixel per map cell — unknown grey, free white,
 /// occupied black (grown by a pixel on every side so that a trunk reads as a dot) — with the scan positions
 /// (red dots) joined in order by the trajectory (solid where the robot drove, faint where it
-/// teleported), the start (green), a legend and a 10 m scale bar.
-pub(crate) fn topview(proj: &TernaryGrid, trajectory: &[[f32; 2]]) -> Result<Image> {
+/// teleported), the start (green), a legend and a 10 m scale bar. With an `overlay`, each
+/// cuboid that has a value is tinted by the quality ramp (half the pixel's colour).
+pub(crate) fn topview(
+    proj: &TernaryGrid,
+    trajectory: &[[f32; 2]],
+    overlay: Option<&Overlay>,
+) -> Result<Image> {
     let [nx, ny] = proj.spec.shape;
     let mut img = Image::new(nx, ny, [150, 150, 150]);
     for i in 0..nx {
         for j in 0..ny {
-            let c = match proj.get([i, j]) {
-                Cell::Unknown => continue,
+            let mut c = match proj.get([i, j]) {
+                Cell::Unknown => [150, 150, 150],
                 Cell::Free => [255, 255, 255],
                 Cell::Occupied => continue,
             };
+            if let Some(o) = overlay {
+                let cub = (i * o.counts[0] / nx) * o.counts[1] + j * o.counts[1] / ny;
+                if let Some(q) = o.values[cub] {
+                    let t = quality_colour(q);
+                    c = std::array::from_fn(|k| ((c[k] as u16 + t[k] as u16) / 2) as u8);
+                }
+            }
             img.put(i, ny - 1 - j, c);
         }
     }
@@ -79,9 +113,22 @@ pub(crate) fn topview(proj: &TernaryGrid, trajectory: &[[f32; 2]]) -> Result<Ima
         }
         // Legend (top left) and a 10 m scale bar (bottom left).
         let font = ("sans-serif", 12).into_font().color(&BLACK);
-        root.draw(&Rectangle::new([(6, 6), (118, 92)], RGBColor(255, 255, 255).mix(0.85).filled()))
+        let bottom = if overlay.is_some() { 140 } else { 92 };
+        let right = if overlay.is_some() { 150 } else { 118 };
+        root.draw(&Rectangle::new([(6, 6), (right, bottom)], RGBColor(255, 255, 255).mix(0.85).filled()))
             .map_err(draw)?;
-        root.draw(&Rectangle::new([(6, 6), (118, 92)], BLACK.stroke_width(1))).map_err(draw)?;
+        root.draw(&Rectangle::new([(6, 6), (right, bottom)], BLACK.stroke_width(1))).map_err(draw)?;
+        if let Some(o) = overlay {
+            root.draw_text(o.label, &font, (12, 94)).map_err(draw)?;
+            let (x0, x1, y) = (12, right - 12, 110);
+            for x in x0..x1 {
+                let [r, g, b] = quality_colour((x - x0) as f32 / (x1 - x0 - 1) as f32);
+                root.draw(&PathElement::new(vec![(x, y), (x, y + 9)], RGBColor(r, g, b))).map_err(draw)?;
+            }
+            root.draw(&Rectangle::new([(x0, y), (x1, y + 10)], BLACK.stroke_width(1))).map_err(draw)?;
+            root.draw_text("0", &font, (x0, y + 12)).map_err(draw)?;
+            root.draw_text("1", &font, (x1 - 6, y + 12)).map_err(draw)?;
+        }
         for (k, (label, colour)) in [
             ("occupied", RGBColor(0, 0, 0)),
             ("free", RGBColor(255, 255, 255)),
@@ -196,7 +243,17 @@ where
 
     let proj = sim.project();
     let traj: Vec<[f32; 2]> = sim.trajectory.iter().map(|r| [r.truth.x, r.truth.y]).collect();
-    topview(&proj, &traj)?.save(&dir.join("topview.png"))?;
+    topview(&proj, &traj, None)?.save(&dir.join("topview.png"))?;
+    let (measured, predicted) = sylva_eval::scene::fields(sim, gt, &Predictor::builtin(D));
+    let counts = sim.stats.spec.ground().shape;
+    for (field, label, file) in [
+        (&measured, "cuboid Q, measured", "topview-measured.png"),
+        (&predicted, "cuboid Q, predicted", "topview-predicted.png"),
+    ] {
+        let values = field.columns();
+        let o = Overlay { values: &values, counts, label };
+        topview(&proj, &traj, Some(&o))?.save(&dir.join(file))?;
+    }
 
     let z2d = sim.cfg.lidar.height;
     let occupied: Vec<[f32; 3]> = sim
@@ -241,5 +298,13 @@ where
         sim_time_s: sim.time,
     };
     write_json(&dir.join("summary.json"), &serde_json::to_value(&summary).unwrap())?;
+    let facts = [
+        ("scans", summary.scans as f64),
+        ("discovered", summary.discovered_ratio),
+        ("path_m", summary.path_m as f64),
+    ];
+    let title = format!("{world_name} ({}D, seed {})", D, sim.world.seed);
+    let facts = facts.into_iter().map(|(k, v)| (k.to_string(), v)).collect();
+    Scene::new(title, sim, gt, (&measured, &predicted), facts).save(&dir.join("scene.json"))?;
     Ok(summary)
 }

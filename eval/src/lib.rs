@@ -8,6 +8,7 @@ pub mod nbv;
 pub mod plot;
 pub mod record;
 pub mod reference;
+pub mod scene;
 pub mod stats;
 pub mod study_metrics;
 pub mod study_viewpoints;

@@ -25,6 +25,7 @@ pub struct Recorder {
     size: Option<(usize, usize)>,
     ret: f64,
     encoder: Option<gif::Encoder<Vec<u8>>>,
+    scene: Option<crate::scene::Scene>,
 }
 
 impl Recorder {
@@ -38,6 +39,7 @@ impl Recorder {
             size: None,
             ret: 0.0,
             encoder: None,
+            scene: None,
         }
     }
 
@@ -107,11 +109,35 @@ impl Recorder {
         enc.write_frame(&f).map_err(gif_err)
     }
 
-    /// Write the GIF to `path` (atomically); nothing if no frame was added.
-    pub fn save(self, path: &Path) -> Result<()> {
-        let Some(enc) = self.encoder else { return Ok(()) };
-        let bytes = enc.into_inner().map_err(gif_err)?;
-        write_atomic(path, |w| std::io::Write::write_all(w, &bytes))
+    /// The episode's final map, for the 3D viewer: the recording's title, the map, its ground
+    /// truth, the cuboid quality measured and predicted by `pred`, and the episode's figures.
+    pub fn end<const D: usize>(
+        &mut self,
+        ep: &sylva_env::task::Episode<D>,
+        pred: &sylva_env::predictor::Predictor,
+    ) {
+        let (sim, gt) = (ep.sim(), ep.ground_truth());
+        let (measured, predicted) = crate::scene::fields(sim, &gt, pred);
+        let last = ep.step();
+        let facts = [("steps", last as f64), ("return", self.ret), ("discovered", ep.view().discovered())];
+        let facts = facts.into_iter().map(|(k, v)| (k.to_string(), v)).collect();
+        self.scene =
+            Some(crate::scene::Scene::new(self.title.clone(), sim, &gt, (&measured, &predicted), facts));
+    }
+
+    /// Write the GIF to `stem.gif` and the final map (`end`) to `stem.scene.json`, atomically;
+    /// nothing for what was not added.
+    pub fn save(self, stem: &Path) -> Result<()> {
+        let with =
+            |ext: &str| stem.with_file_name(format!("{}.{ext}", stem.file_name().unwrap().to_string_lossy()));
+        if let Some(enc) = self.encoder {
+            let bytes = enc.into_inner().map_err(gif_err)?;
+            write_atomic(&with("gif"), |w| std::io::Write::write_all(w, &bytes))?;
+        }
+        if let Some(scene) = self.scene {
+            scene.save(&with("scene.json"))?;
+        }
+        Ok(())
     }
 }
 

@@ -448,6 +448,9 @@ fn play<const D: usize>(
         });
         if let Some(r) = record.as_deref_mut() {
             r.frame(recs.last().unwrap(), t.terminated || t.truncated, || env.render())?;
+            if t.terminated || t.truncated {
+                r.end(env.episode().expect("reset"), &shared.predictor);
+            }
         }
         if t.terminated || t.truncated {
             let decision_ms = 1e3 * decision.as_secs_f64() / t.info.step.max(1) as f64;
@@ -554,7 +557,7 @@ pub fn run(ev: &TaskEval, out: &Path, progress: impl Fn(usize, usize) + Sync) ->
             };
             let r = match (r, rec) {
                 (Ok(ep), Some(rec)) => {
-                    rec.save(&dir.path(&format!("record/{}-{s}-{e}.gif", stems[p]))).map(|_| ep)
+                    rec.save(&dir.path(&format!("record/{}-{s}-{e}", stems[p]))).map(|_| ep)
                 }
                 (r, _) => r,
             };

@@ -6,6 +6,7 @@ mod eval;
 mod sim;
 mod study;
 mod train;
+pub(crate) mod view;
 
 use crate::cli::*;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -35,6 +36,10 @@ pub(crate) fn run(cmd: Cmd) -> Result<()> {
         Cmd::Predictor { what: PredictorCmd::Train { config, out } } => study::predictor(&config, &out),
         Cmd::Train { config, out, resume, seed, steps } => train::train(config, &out, resume, seed, steps),
         Cmd::Config { kind, name } => config_cmd::show(&kind, name.as_deref()),
+        Cmd::View { dir, out } => {
+            println!("{}", view::view(&dir, out.as_deref())?.display());
+            Ok(())
+        }
         Cmd::Export { run, step, out } => {
             let dir = sylva_train::export::export(&run, step, &out)?;
             println!("{}", dir.display());
@@ -106,7 +111,23 @@ pub(crate) fn run(cmd: Cmd) -> Result<()> {
                 }
                 let learned =
                     sylva_eval::task::demo_section(&dir.join("tasks"), &shipped, &[101, 102], progress)?;
-                Ok(format!("{nbv}\n{learned}"))
+                // A 3D view of each task's recorded episodes, beside their GIFs.
+                let mut views = vec![];
+                for task in ["quality-3d", "quality-2d", "coverage-3d", "coverage-2d"] {
+                    if dir.join("tasks").join(task).join("record").is_dir() {
+                        view::view(&dir.join("tasks").join(task), None)?;
+                        views.push(format!("[`tasks/{task}/view.html`](tasks/{task}/view.html)"));
+                    }
+                }
+                let views = if views.is_empty() {
+                    String::new()
+                } else {
+                    format!(
+                        "The recorded episodes' final maps in 3D (open in a browser): {}.\n",
+                        views.join(", ")
+                    )
+                };
+                Ok(format!("{nbv}\n{learned}{views}"))
             })?;
             pb.finish_and_clear();
             println!("{}", path.join("demo.md").display());

@@ -5,6 +5,7 @@
 
 pub mod degrade;
 pub mod edt;
+pub mod field;
 pub mod timing;
 pub mod tracker;
 pub mod wd;
