@@ -43,8 +43,14 @@ pub fn render<const D: usize>(env: &ExploreEnv<D>) -> RgbImage {
         for s in 0..=k {
             let a = p[0] as f32 + (q[0] as f32 - p[0] as f32) * s as f32 / k as f32;
             let b = p[1] as f32 + (q[1] as f32 - p[1] as f32) * s as f32 / k as f32;
-            for panel in 0..2 {
-                put(&mut img, panel, a as usize, b as usize, Rgb([40, 90, 230]));
+            // Three pixels wide, so that the path stays visible in a half-size recording.
+            for (da, db) in [(0, 0), (-1, 0), (1, 0), (0, -1), (0, 1)] {
+                let (a, b) = (a as i64 + da, b as i64 + db);
+                if a >= 0 && b >= 0 && (a as usize) < fx && (b as usize) < fy {
+                    for panel in 0..2 {
+                        put(&mut img, panel, a as usize, b as usize, Rgb([40, 90, 230]));
+                    }
+                }
             }
         }
     }
