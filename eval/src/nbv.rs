@@ -474,7 +474,10 @@ fn curves(
         .collect();
     plot::band_grid_sized(
         path,
-        &format!("Q against discovered ground ({world}, {runs_per_policy} runs per policy)"),
+        &format!(
+            "Q against discovered ground ({world}, {runs_per_policy} run{} per policy)",
+            if runs_per_policy == 1 { "" } else { "s" }
+        ),
         1,
         1,
         (720, 480),

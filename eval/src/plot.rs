@@ -29,10 +29,16 @@ type Chart<'a, 'b> = ChartContext<
     Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
 >;
 
-/// The legend box every figure uses.
+/// The legend box every figure uses (top right).
 fn legend<'a, 'b: 'a>(chart: &mut Chart<'a, 'b>, path: &Path) -> Result<()> {
+    legend_at(chart, path, SeriesLabelPosition::UpperRight)
+}
+
+/// The legend box at `pos`.
+fn legend_at<'a, 'b: 'a>(chart: &mut Chart<'a, 'b>, path: &Path, pos: SeriesLabelPosition) -> Result<()> {
     chart
         .configure_series_labels()
+        .position(pos)
         .label_font(("sans-serif", 10))
         .background_style(WHITE.mix(0.8))
         .border_style(BLACK)
@@ -93,6 +99,18 @@ fn range_of<'a>(it: impl Iterator<Item = &'a f64>) -> (f64, f64) {
     (lo - pad, hi + pad)
 }
 
+/// An axis label: integers without a decimal point, other values with at most three decimals
+/// and no trailing zeros (plotters' default prints `1000.0`, `0.30000000000000004`).
+pub fn tick(v: &f64) -> String {
+    if (v - v.round()).abs() < 1e-9 * v.abs().max(1.0) {
+        return format!("{:.0}", v.round() + 0.0);
+    }
+    let digits = if v.abs() >= 100.0 { 1 } else { 3 };
+    let s = format!("{v:.digits$}");
+    let s = s.trim_end_matches('0').trim_end_matches('.');
+    if s == "-0" { "0".into() } else { s.to_string() }
+}
+
 /// A grid of panels (rows × cols), each with bands; titles per panel.
 pub fn band_grid(
     path: &Path,
@@ -124,14 +142,17 @@ pub fn band_grid_sized(
         let mut chart = ChartBuilder::on(area)
             .caption(name, ("sans-serif", 14))
             .margin(6)
-            .x_label_area_size(22)
+            .x_label_area_size(34)
             .y_label_area_size(44)
             .build_cartesian_2d(x0..x1, y0..y1)
             .map_err(err(path))?;
+        // About one label per 80 px across and per 45 px up.
         chart
             .configure_mesh()
-            .x_labels(4)
-            .y_labels(4)
+            .x_labels((panel.0 as usize / 80).max(4))
+            .y_labels((panel.1 as usize / 45).max(4))
+            .x_label_formatter(&tick)
+            .y_label_formatter(&tick)
             .x_desc(xlabel.as_str())
             .label_style(("sans-serif", 10))
             .light_line_style(WHITE)
@@ -160,7 +181,8 @@ pub fn band_grid_sized(
             }
         }
         if bands.iter().any(|b| !b.label.is_empty()) {
-            legend(&mut chart, path)?;
+            // The curves sylva draws rise and level off: the lower right is free.
+            legend_at(&mut chart, path, SeriesLabelPosition::LowerRight)?;
         }
     }
     root.present().map_err(err(path))?;
@@ -183,15 +205,18 @@ pub fn pr_grid(path: &Path, title: &str, cols: usize, panels: &[(String, Vec<Ser
         let mut chart = ChartBuilder::on(area)
             .caption(name, ("sans-serif", 15))
             .margin(8)
-            .x_label_area_size(26)
-            .y_label_area_size(36)
+            .x_label_area_size(34)
+            .y_label_area_size(44)
             .build_cartesian_2d(0.0..1.02, 0.0..1.02)
             .map_err(err(path))?;
         chart
             .configure_mesh()
+            .x_label_formatter(&tick)
+            .y_label_formatter(&tick)
             .x_desc("recall")
             .y_desc("precision")
             .label_style(("sans-serif", 10))
+            .light_line_style(RGBColor(238, 238, 238))
             .draw()
             .map_err(err(path))?;
         for (k, (label, pts)) in series.iter().enumerate() {
@@ -205,7 +230,8 @@ pub fn pr_grid(path: &Path, title: &str, cols: usize, panels: &[(String, Vec<Ser
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 14, y)], c.stroke_width(2)));
             chart.draw_series(pts.iter().map(|&p| Circle::new(p, 3, c.filled()))).map_err(err(path))?;
         }
-        legend(&mut chart, path)?;
+        // Curves run along the top and the right: the legend goes bottom left.
+        legend_at(&mut chart, path, SeriesLabelPosition::LowerLeft)?;
     }
     root.present().map_err(err(path))?;
     Ok(())
@@ -249,7 +275,10 @@ pub fn histogram_grid(
             .configure_mesh()
             .x_labels(4)
             .y_labels(4)
+            .x_label_formatter(&tick)
+            .y_label_formatter(&tick)
             .label_style(("sans-serif", 10))
+            .light_line_style(RGBColor(238, 238, 238))
             .draw()
             .map_err(err(path))?;
         for (k, ((label, _), c)) in groups.iter().zip(&counts).enumerate() {
@@ -352,4 +381,18 @@ pub fn bars(path: &Path, title: &str, groups: &[(String, Vec<(String, f64)>)]) -
     }
     root.present().map_err(err(path))?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ticks_are_short() {
+        let t = |v: f64| tick(&v);
+        assert_eq!(
+            [t(1000.0), t(0.5), t(0.30000000000000004), t(-0.0), t(12.3456), t(250.26), t(1e-12), t(-2.5)],
+            ["1000", "0.5", "0.3", "0", "12.346", "250.3", "0", "-2.5"]
+        );
+    }
 }
