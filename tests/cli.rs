@@ -258,11 +258,18 @@ fn demo_writes_a_report_and_prints_its_path() {
     assert!(out.join("3d/topview.png").is_file() && out.join("2d/topview.png").is_file());
     assert!(out.join("nbv/curves_tree.png").is_file() && out.join("nbv/summary.csv").is_file());
     assert!(std::fs::read_to_string(&printed).unwrap().contains("| closest-frontier | tree | 1 |"));
-    // One recording of the same episode per policy of each shipped policy's comparison.
+    // One recording (a GIF and its final map) of the same episode per policy of each shipped
+    // policy's comparison, and a 3D view of them.
     for (task, policies) in [("quality-2d", 4), ("quality-3d", 3)] {
-        let n = std::fs::read_dir(out.join("tasks").join(task).join("record")).unwrap().count();
-        assert_eq!(n, policies, "{task}");
+        let names: Vec<String> = std::fs::read_dir(out.join("tasks").join(task).join("record"))
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        assert_eq!(names.iter().filter(|n| n.ends_with(".gif")).count(), policies, "{task}");
+        assert_eq!(names.iter().filter(|n| n.ends_with(".scene.json")).count(), policies, "{task}");
+        assert!(out.join("tasks").join(task).join("view.html").is_file());
     }
+    assert!(out.join("3d/view.html").is_file() && out.join("2d/view.html").is_file());
     // Running it again replaces the earlier report.
     assert!(sylva(&["demo", "--goals", "2", "--out", out.to_str().unwrap()]).status.success());
     let _ = std::fs::remove_dir_all(&out);
