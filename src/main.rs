@@ -43,6 +43,8 @@ fn main() -> ExitCode {
     }
     // Every command computes with subnormals flushed, on all threads (see sylva_agent::fp).
     sylva_agent::fp::flush_denormals();
+    #[cfg(unix)]
+    on_signals();
     match commands::run(cli.cmd) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
@@ -50,4 +52,29 @@ fn main() -> ExitCode {
             ExitCode::from(if e.is_input() { 2 } else { 1 })
         }
     }
+}
+
+/// SIGINT and SIGTERM (Ctrl-C; a cluster's notice before preemption): a command that stops by
+/// itself (`sylva_core::stop::is_graceful`: `sylva train` checkpoints and exits 0) is asked to;
+/// any other command, or a second signal, ends the process at once (exit 128 + the signal)
+/// after removing the outputs still being written, so nothing half-written is left.
+#[cfg(unix)]
+fn on_signals() {
+    use signal_hook::consts::{SIGINT, SIGTERM};
+    let Ok(mut signals) = signal_hook::iterator::Signals::new([SIGINT, SIGTERM]) else {
+        return; // the default dispositions stay
+    };
+    std::thread::spawn(move || {
+        for sig in signals.forever() {
+            if sylva_core::stop::is_graceful() && !sylva_core::stop::requested() {
+                sylva_core::stop::request();
+                eprintln!(
+                    "\nstopping: finishing the learner step and writing a checkpoint (signal again to exit at once)"
+                );
+                continue;
+            }
+            sylva_core::out::remove_staging();
+            std::process::exit(128 + sig);
+        }
+    });
 }

@@ -935,6 +935,119 @@ fn train_killed_and_resumed_matches_an_uninterrupted_run() {
     let _ = std::fs::remove_file(cfg);
 }
 
+/// Rows of a run's metrics.csv, the wall-clock columns aside.
+fn metric_rows(p: &Path) -> Vec<String> {
+    std::fs::read_to_string(p.join("metrics.csv"))
+        .unwrap()
+        .lines()
+        .map(|l| {
+            l.split(',')
+                .enumerate()
+                .filter(|(i, _)| *i != 2 && *i < 11)
+                .map(|(_, v)| v)
+                .collect::<Vec<_>>()
+                .join(",")
+        })
+        .collect()
+}
+
+/// Wait (≤ 120 s) until the run in `dir` has logged step `step`; false if `child` ended first.
+#[cfg(unix)]
+fn wait_for_step(child: &mut std::process::Child, dir: &Path, step: u64) -> bool {
+    let t0 = std::time::Instant::now();
+    loop {
+        let last = std::fs::read_to_string(dir.join("metrics.csv"))
+            .ok()
+            .and_then(|t| t.lines().last().and_then(|l| l.split(',').next()?.parse::<u64>().ok()));
+        if last.is_some_and(|s| s >= step) {
+            return true;
+        }
+        if child.try_wait().unwrap().is_some() || t0.elapsed().as_secs() > 120 {
+            return false;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+}
+
+#[cfg(unix)]
+#[test]
+fn train_stops_on_sigint_with_a_checkpoint_holds_its_folder_and_resumes_exactly() {
+    let (a, b) = (tmp("sigint-a"), tmp("sigint-b"));
+    let args = |out: &Path| -> Vec<String> {
+        ["--threads", "1", "train", "--config", "smoke", "--steps", "300", "--out", out.to_str().unwrap()]
+            .iter()
+            .map(|s| s.to_string())
+            .collect()
+    };
+    let mut child = Command::new(env!("CARGO_BIN_EXE_sylva"))
+        .args(args(&a))
+        .stderr(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    assert!(wait_for_step(&mut child, &a, 10), "the run ended before step 10");
+    // One trainer per run folder: a second one (a resume here) is refused, naming the holder.
+    let mut again = args(&a);
+    again.push("--resume".into());
+    let o = Command::new(env!("CARGO_BIN_EXE_sylva")).args(&again).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains(&format!("in use by another sylva train (pid {})", child.id())), "{err}");
+    // SIGINT: the run finishes its step, writes a checkpoint there and exits 0.
+    assert!(wait_for_step(&mut child, &a, 40), "the run ended before step 40");
+    // SAFETY: kill(2) on our own child's pid.
+    assert_eq!(unsafe { libc::kill(child.id() as i32, libc::SIGINT) }, 0);
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    let line = err.lines().find(|l| l.starts_with("stopped at step ")).unwrap_or_else(|| panic!("{err}"));
+    let step: u64 = line["stopped at step ".len()..].split(';').next().unwrap().parse().unwrap();
+    assert!(line.ends_with("; continue with --resume") && (40..300).contains(&step), "{line}");
+    let ckpts: Vec<String> = std::fs::read_dir(a.join("checkpoints"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(ckpts, [format!("step-{step}")]);
+    // --resume continues exactly: the same rows as a run never stopped.
+    let o = Command::new(env!("CARGO_BIN_EXE_sylva")).args(&again).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stderr).contains(&format!("resumed from step {step}")));
+    let o = Command::new(env!("CARGO_BIN_EXE_sylva")).args(args(&b)).output().unwrap();
+    assert!(o.status.success());
+    assert_eq!(metric_rows(&a), metric_rows(&b));
+    for d in [a, b] {
+        let _ = std::fs::remove_dir_all(d);
+    }
+}
+
+#[cfg(unix)]
+#[test]
+fn a_signal_ends_other_commands_at_once_leaving_nothing_behind() {
+    let parent = tmp("sigint-eval");
+    std::fs::create_dir_all(&parent).unwrap();
+    let out = parent.join("ev");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_sylva"))
+        .args(["eval", "--task", "quality-3d", "--seeds", "1,2,3,4,5,6,7,8", "--policies", "nbv-rmin"])
+        .arg("--out")
+        .arg(&out)
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    // Until the staging folder exists (the evaluation is under way).
+    let t0 = std::time::Instant::now();
+    while std::fs::read_dir(&parent).unwrap().next().is_none() && t0.elapsed().as_secs() < 60 {
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    // SAFETY: kill(2) on our own child's pid.
+    assert_eq!(unsafe { libc::kill(child.id() as i32, libc::SIGTERM) }, 0);
+    let status = child.wait().unwrap();
+    assert_eq!(status.code(), Some(128 + libc::SIGTERM), "{status:?}");
+    let left: Vec<_> = std::fs::read_dir(&parent).unwrap().map(|e| e.unwrap().file_name()).collect();
+    assert!(left.is_empty(), "left behind: {left:?}");
+    let _ = std::fs::remove_dir_all(&parent);
+}
+
 #[test]
 fn export_and_evaluate_a_trained_policy() {
     let run = tmp("exp-run");

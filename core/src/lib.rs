@@ -1,11 +1,12 @@
 //! What every sylva crate shares and nothing else: the error type a library caller matches on,
-//! the validation contract of configs, and atomic output (`out`). It sits below the simulator (`sylva-env`) and the
+//! the validation contract of configs, atomic output (`out`) and stopping on request (`stop`). It sits below the simulator (`sylva-env`) and the
 //! agent (`sylva-agent`), so that neither depends on the other for it.
 
 #![warn(missing_docs)]
 
 pub mod error;
 pub mod out;
+pub mod stop;
 
 pub use error::{Error, Result, check_range};
 

@@ -43,6 +43,8 @@ pub(super) fn train(
         let v = &row.values;
         pb.set_message(format!("loss {:.3} return {:.2} env {:.0}/s", v[0], v[4], v[9]));
     };
+    // A signal now stops the run cleanly (a checkpoint where it is) instead of ending it.
+    sylva_core::stop::set_graceful(true);
     let dir = if resume {
         sylva_train::resume(
             &cfg,
@@ -59,7 +61,11 @@ pub(super) fn train(
         sylva_train::train(&cfg, out, show)?
     };
     pb.finish_and_clear();
+    sylva_core::stop::set_graceful(false);
     sylva_eval::training::curves(&dir.metrics())?;
+    if let Some(n) = dir.stopped_at {
+        eprintln!("stopped at step {n}; continue with --resume");
+    }
     println!("{}", dir.metrics().display());
     Ok(())
 }

@@ -91,22 +91,57 @@ pub fn list(root: &Path) -> Vec<(u64, PathBuf)> {
     v
 }
 
-/// Write a checkpoint of `t` at its current learner step.
+/// Remove the partial checkpoints (`checkpoints/.tmp-step-*`) a run that was killed while
+/// writing one left behind (call it holding the run's lock).
+pub fn remove_partial(root: &Path) {
+    for e in std::fs::read_dir(root.join("checkpoints")).into_iter().flatten().flatten() {
+        if e.file_name().to_string_lossy().starts_with(".tmp-step-") {
+            let _ = std::fs::remove_dir_all(e.path());
+        }
+    }
+}
+
+/// A write failure injected into `save` by the tests (the file whose write fails).
+#[cfg(test)]
+pub(crate) static FAIL_WRITING: std::sync::Mutex<Option<&'static str>> = std::sync::Mutex::new(None);
+
+fn injected(name: &str) -> std::io::Result<()> {
+    #[cfg(test)]
+    if *FAIL_WRITING.lock().unwrap() == Some(name) {
+        return Err(std::io::Error::from_raw_os_error(28)); // ENOSPC: no space left on device
+    }
+    let _ = name;
+    Ok(())
+}
+
+/// Write a checkpoint of `t` at its current learner step. On failure (a full disk, a lost
+/// permission) the partial checkpoint is removed and the earlier ones are left as they were.
 pub fn save(t: &Trainer) -> Result<PathBuf> {
     let step = t.learner.steps;
     let root = t.dir.root.join("checkpoints");
     std::fs::create_dir_all(&root).map_err(io_err(&root))?;
     let tmp = root.join(format!(".tmp-step-{step}"));
-    let _ = std::fs::remove_dir_all(&tmp);
-    std::fs::create_dir_all(&tmp).map_err(io_err(&tmp))?;
-    let rec = |e: burn::store::RecordError| Error::input(format!("{}: {e}", tmp.display()));
+    let _staged = sylva_core::out::Staged::new(&tmp);
+    let r = write_into(t, &tmp, &root, step);
+    if r.is_err() {
+        let _ = std::fs::remove_dir_all(&tmp);
+    }
+    r
+}
+
+fn write_into(t: &Trainer, tmp: &Path, root: &Path, step: u64) -> Result<PathBuf> {
+    let _ = std::fs::remove_dir_all(tmp);
+    std::fs::create_dir_all(tmp).map_err(io_err(tmp))?;
+    let rec = |e: burn::store::RecordError| {
+        Error::io(tmp.display().to_string(), std::io::Error::other(e.to_string()))
+    };
     t.learner.net.clone().save_file(tmp.join("model.bpk")).map_err(rec)?;
     t.learner.optim.save(tmp.join("optim.bpk")).map_err(rec)?;
     let write_bin =
         |name: &str, f: &dyn Fn(&mut BufWriter<std::fs::File>) -> std::io::Result<()>| -> Result<()> {
             let p = tmp.join(name);
             let mut w = BufWriter::new(std::fs::File::create(&p).map_err(io_err(&p))?);
-            f(&mut w).and_then(|_| w.flush()).map_err(io_err(&p))
+            injected(name).and_then(|_| f(&mut w)).and_then(|_| w.flush()).map_err(io_err(&p))
         };
     write_bin("replay.bin", &|w| codec::write_replay(w, &t.replay))?;
     write_bin("games.bin", &|w| codec::write_games(w, &t.sp.games))?;
@@ -143,7 +178,7 @@ pub fn save(t: &Trainer) -> Result<PathBuf> {
     write_file(&tmp.join("meta.json"), &text)?;
     let dest = root.join(format!("step-{step}"));
     let _ = std::fs::remove_dir_all(&dest);
-    std::fs::rename(&tmp, &dest).map_err(io_err(&dest))?;
+    std::fs::rename(tmp, &dest).map_err(io_err(&dest))?;
     for (_, old) in list(&t.dir.root).into_iter().skip(t.cfg.keep_checkpoints) {
         let _ = std::fs::remove_dir_all(old);
     }
@@ -303,4 +338,44 @@ fn truncate_metrics(p: &Path, step: u64) -> Result<()> {
         .map(|(_, l)| l)
         .collect();
     write_file(p, &(kept.join("\n") + "\n"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::atomic::AtomicBool;
+
+    #[test]
+    fn a_failed_write_removes_the_partial_checkpoint_and_keeps_the_earlier_ones() {
+        let out = std::env::temp_dir().join(format!("sylva-ckpt-fail-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&out);
+        let (smoke, _) = crate::load_config("smoke").unwrap();
+        let cfg = crate::TrainConfig { learner_steps: 20, checkpoint_every: 10, ..smoke };
+        {
+            let mut t = Trainer::new(&cfg, &out).unwrap();
+            t.run(&AtomicBool::new(false), |_, _, _| {}).unwrap();
+            let before: Vec<u64> = list(&out).iter().map(|c| c.0).collect();
+            assert_eq!((before.len(), before[0]), (2, 20));
+            // The disk fills while the next checkpoint is written.
+            t.learner.steps = 21;
+            *FAIL_WRITING.lock().unwrap() = Some("replay.bin");
+            let e = save(&t).err().unwrap();
+            *FAIL_WRITING.lock().unwrap() = None;
+            let msg = e.to_string();
+            assert!(!e.is_input() && msg.contains("replay.bin") && msg.contains("No space left"), "{msg}");
+            assert_eq!(msg.lines().count(), 1);
+            assert!(!out.join("checkpoints/.tmp-step-21").exists());
+            assert_eq!(list(&out).iter().map(|c| c.0).collect::<Vec<_>>(), before);
+            assert!(read_meta(&out.join("checkpoints/step-20")).is_ok());
+        }
+        // A partial checkpoint left by a killed process is removed by the next trainer.
+        std::fs::create_dir_all(out.join("checkpoints/.tmp-step-25")).unwrap();
+        let more = crate::TrainConfig { learner_steps: 30, ..cfg };
+        let mut said = None;
+        crate::resume(&more, &out, |n| said = Some(n), |w| panic!("{w}"), |_, _, _| {}).unwrap();
+        assert_eq!(said, Some(20));
+        assert!(!out.join("checkpoints/.tmp-step-25").exists());
+        assert_eq!(list(&out)[0].0, 30);
+        let _ = std::fs::remove_dir_all(&out);
+    }
 }

@@ -15,6 +15,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use std::io::Write;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 use sylva_agent::learner::{Learner, LearnerConfig, Losses};
 use sylva_agent::mcts::{Search, SearchConfig};
@@ -510,10 +511,13 @@ impl SelfPlay {
     }
 }
 
-/// Where a run writes.
+/// Where a run writes, and how it ended.
 pub struct RunDir {
     /// The run folder (`runs/NAME`).
     pub root: PathBuf,
+    /// The learner step at which a stop request ended the run (a checkpoint of that moment was
+    /// written; `--resume` continues it exactly); None when it ran to `learner_steps`.
+    pub stopped_at: Option<u64>,
 }
 
 impl RunDir {
@@ -533,21 +537,36 @@ fn write_file(path: &Path, text: &str) -> Result<()> {
 }
 
 /// Train from scratch into `out` (which must not exist or be empty). `progress(step, total,
-/// row)` is called after every logged row.
+/// row)` is called after every logged row. Stops early, with a checkpoint, when the process's
+/// stop flag is raised (`sylva_core::stop`: the binary raises it on SIGINT or SIGTERM).
 pub fn train(cfg: &TrainConfig, out: &Path, progress: impl FnMut(u64, u64, &Row)) -> Result<RunDir> {
-    if out.exists() && out.read_dir().map(|mut d| d.next().is_some()).unwrap_or(true) {
+    train_until(cfg, out, sylva_core::stop::flag(), progress)
+}
+
+/// `train`, stopping early (with a checkpoint) once `stop` is set.
+pub fn train_until(
+    cfg: &TrainConfig,
+    out: &Path,
+    stop: &AtomicBool,
+    progress: impl FnMut(u64, u64, &Row),
+) -> Result<RunDir> {
+    // A run folder that holds nothing but its lock file counts as empty.
+    let busy = |d: &Path| {
+        d.read_dir().map(|mut d| d.any(|e| e.map_or(true, |e| e.file_name() != ".lock"))).unwrap_or(true)
+    };
+    if out.exists() && busy(out) {
         return Err(Error::input(format!(
             "--out {}: exists and is not empty (choose a new run folder, or --resume it)",
             out.display()
         )));
     }
     let mut t = Trainer::new(cfg, out)?;
-    t.run(progress)?;
+    t.run(stop, progress)?;
     Ok(t.dir)
 }
 
 /// Continue the newest valid checkpoint of `out` (say which with `said(step)`), up to
-/// `cfg.learner_steps`.
+/// `cfg.learner_steps`; stops early as `train` does.
 pub fn resume(
     cfg: &TrainConfig,
     out: &Path,
@@ -555,10 +574,22 @@ pub fn resume(
     warn: impl FnMut(&str),
     progress: impl FnMut(u64, u64, &Row),
 ) -> Result<RunDir> {
+    resume_until(cfg, out, sylva_core::stop::flag(), said, warn, progress)
+}
+
+/// `resume`, stopping early (with a checkpoint) once `stop` is set.
+pub fn resume_until(
+    cfg: &TrainConfig,
+    out: &Path,
+    stop: &AtomicBool,
+    said: impl FnOnce(u64),
+    warn: impl FnMut(&str),
+    progress: impl FnMut(u64, u64, &Row),
+) -> Result<RunDir> {
     let mut t = Trainer::new(cfg, out)?;
     let step = checkpoint::load_newest(&mut t, warn)?;
     said(step);
-    t.run(progress)?;
+    t.run(stop, progress)?;
     Ok(t.dir)
 }
 
@@ -587,6 +618,8 @@ pub struct Trainer {
     /// Training time before this process (resumed runs).
     pub time_before: f64,
     started: Instant,
+    /// One trainer per run folder (`DIR/.lock`).
+    _lock: sylva_core::out::FolderLock,
 }
 
 impl Trainer {
@@ -603,7 +636,10 @@ impl Trainer {
         let learner = Learner::new(cfg.learner.clone(), cfg.net.clone(), io, cfg.seed)?;
         let sp = SelfPlay::new(shared, cfg, io)?;
         std::fs::create_dir_all(out).map_err(|e| Error::user_io(out, e))?;
-        let dir = RunDir { root: out.to_path_buf() };
+        let lock = sylva_core::out::FolderLock::acquire(out, "sylva train")?;
+        // Holding the lock, no other trainer writes here: a partial checkpoint is a leftover.
+        checkpoint::remove_partial(out);
+        let dir = RunDir { root: out.to_path_buf(), stopped_at: None };
         let resolved = toml::to_string(cfg).map_err(|e| Error::input(format!("config: {e}")))?;
         write_file(&out.join("config.toml"), &resolved)?;
         let task_text = toml::to_string(&task).map_err(|e| Error::input(format!("{task_label}: {e}")))?;
@@ -629,6 +665,7 @@ impl Trainer {
             time_before: 0.0,
             started: Instant::now(),
             dir,
+            _lock: lock,
         })
     }
 
@@ -636,7 +673,7 @@ impl Trainer {
         self.time_before + self.started.elapsed().as_secs_f64()
     }
 
-    fn run(&mut self, mut progress: impl FnMut(u64, u64, &Row)) -> Result<()> {
+    fn run(&mut self, stop: &AtomicBool, mut progress: impl FnMut(u64, u64, &Row)) -> Result<()> {
         let cfg = self.cfg.clone();
         let mut tbw = tb::EventWriter::create(&self.dir.tb())?;
         if self.learner.steps > 0 {
@@ -651,6 +688,7 @@ impl Trainer {
         let mut model = self.learner.inference();
         let search_cfg = cfg.search.clone();
         let mut next_ckpt = (self.learner.steps / cfg.checkpoint_every + 1) * cfg.checkpoint_every;
+        let mut saved: Option<(u64, u64)> = None;
         // Each pass: the gradient steps now due, then one self-play step. Training first means
         // a run stopped at `learner_steps` and resumed with more continues in the same order
         // as one that never stopped.
@@ -683,11 +721,21 @@ impl Trainer {
                     model = self.learner.inference();
                     if self.learner.steps >= next_ckpt || self.learner.steps == cfg.learner_steps {
                         checkpoint::save(self)?;
+                        saved = Some((self.learner.steps, self.env_steps));
                         next_ckpt = (self.learner.steps / cfg.checkpoint_every + 1) * cfg.checkpoint_every;
                     }
                 }
             }
             if self.learner.steps >= cfg.learner_steps {
+                break;
+            }
+            // A stop between passes: the state a checkpoint here holds is the one a resume
+            // starts its loop from, so the resumed run goes on exactly as this one would have.
+            if stop.load(Ordering::SeqCst) {
+                if saved != Some((self.learner.steps, self.env_steps)) {
+                    checkpoint::save(self)?;
+                }
+                self.dir.stopped_at = Some(self.learner.steps);
                 break;
             }
             let temp = cfg.temperature_at(self.learner.steps);

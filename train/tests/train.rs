@@ -309,3 +309,37 @@ fn resume_is_exact_with_recoveries_in_progress() {
         ..ckpt_cfg()
     });
 }
+
+#[test]
+fn a_stop_request_checkpoints_where_the_run_is_and_resume_continues_exactly() {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+    pool.install(|| {
+        let (a, b) = (tmp("stop-a"), tmp("stop-b"));
+        // No regular checkpoint before the end: the stop's is the only one.
+        let cfg = TrainConfig { learner_steps: 60, checkpoint_every: 1000, ..smoke() };
+        let stop = AtomicBool::new(false);
+        let dir = sylva_train::train_until(&cfg, &a, &stop, |step, _, _| {
+            if step >= 30 {
+                stop.store(true, Ordering::SeqCst);
+            }
+        })
+        .unwrap();
+        let at = dir.stopped_at.expect("stopped");
+        assert!((30..60).contains(&at), "stopped at {at}");
+        let kept: Vec<u64> = sylva_train::checkpoint::list(&a).iter().map(|c| c.0).collect();
+        assert_eq!(kept, [at]);
+        let mut said = None;
+        let end = sylva_train::resume(&cfg, &a, |n| said = Some(n), |w| panic!("{w}"), |_, _, _| {}).unwrap();
+        assert_eq!((said, end.stopped_at), (Some(at), None));
+        train(&cfg, &b, |_, _, _| {}).unwrap();
+        let ca = std::fs::read_to_string(a.join("metrics.csv")).unwrap();
+        let cb = std::fs::read_to_string(b.join("metrics.csv")).unwrap();
+        assert_eq!(deterministic_part(&ca), deterministic_part(&cb));
+        let w = |d: &std::path::Path| weights(&d.join("checkpoints/step-60"), &cfg);
+        assert!(w(&a) == w(&b), "weights differ after a stop and resume");
+        for d in [a, b] {
+            let _ = std::fs::remove_dir_all(d);
+        }
+    });
+}
