@@ -93,6 +93,26 @@ impl NetConfig {
         self.frames * (io.channels + 1)
     }
 
+    /// The number of weights and biases of the network for `io` (what `MuZeroNet::new`
+    /// allocates), saturating: to check a declared network against its weights file before
+    /// building it.
+    pub fn parameters(&self, io: &IoSpec) -> u64 {
+        let m = |a: u64, b: u64| a.saturating_mul(b);
+        let lin = |i: u64, o: u64| m(i, o).saturating_add(o);
+        let mut total = 0u64;
+        let (mut cin, mut h, mut w) = (self.input_planes(io) as u64, io.height as u64, io.width as u64);
+        for [ch, k] in &self.conv {
+            let (ch, k) = (*ch as u64, (*k as u64).max(1));
+            total = total.saturating_add(m(m(ch, cin), k * k)).saturating_add(ch);
+            (cin, h, w) = (ch, h / k, w / k);
+        }
+        let (l, u, a) = (self.latent as u64, self.units as u64, io.actions as u64);
+        let (v, r) = (2 * self.value_support as u64 + 1, 2 * self.reward_support as u64 + 1);
+        [lin(m(m(cin, h), w), l), lin(l + a, u), lin(u, l), lin(u, r), lin(l, u), lin(u, a), lin(u, v)]
+            .into_iter()
+            .fold(total, u64::saturating_add)
+    }
+
     /// Spatial size after the conv stack (valid convolutions, stride = kernel).
     pub fn encoded(&self, io: &IoSpec) -> Result<[usize; 3]> {
         let (mut c, mut h, mut w) = (self.input_planes(io), io.height, io.width);
@@ -260,4 +280,23 @@ pub fn tensor2(v: Vec<f32>, rows: usize, cols: usize, device: &Device) -> Tensor
 /// A [n, c, h, w] tensor from row-major values.
 pub fn tensor4(v: Vec<f32>, shape: [usize; 4], device: &Device) -> Tensor<4> {
     Tensor::from_data(TensorData::new(v, shape), device)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    #[test]
+    fn parameters_counts_what_new_allocates() {
+        let io = IoSpec { channels: 5, height: 24, width: 20, actions: 9 };
+        let device = Device::flex();
+        for conv in [vec![], vec![[8, 4]], vec![[8, 4], [16, 3]]] {
+            let cfg = NetConfig { conv, ..NetConfig::default() };
+            let net = MuZeroNet::new(&cfg, &io, &device, &mut ChaCha8Rng::seed_from_u64(1)).unwrap();
+            assert_eq!(cfg.parameters(&io), net.flat_weights().len() as u64, "{:?}", cfg.conv);
+        }
+        let huge = IoSpec { channels: 64, height: 1 << 20, width: 1 << 20, actions: 9 };
+        assert!(NetConfig::default().parameters(&huge) > 1 << 40);
+    }
 }

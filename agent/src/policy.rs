@@ -14,6 +14,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
+use sylva_core::Validate;
 use sylva_core::error::{Error, Result};
 
 /// Bumped when the folder layout changes.
@@ -72,6 +73,17 @@ impl PolicySpec {
         let text = std::fs::read_to_string(&p).map_err(|e| Error::user_io(&p, e))?;
         let spec: PolicySpec =
             serde_json::from_str(&text).map_err(|e| Error::input(format!("{}: {e}", p.display())))?;
+        let shown = p.display().to_string();
+        spec.net.validate(&shown)?;
+        spec.search.validate(&shown)?;
+        for (key, v, lo, hi) in [
+            ("io.channels", spec.io.channels, 1, 64),
+            ("io.height", spec.io.height, 1, 4096),
+            ("io.width", spec.io.width, 1, 4096),
+            ("io.actions", spec.io.actions, 2, 32),
+        ] {
+            sylva_core::check_range(&shown, key, v, lo, hi)?;
+        }
         if spec.format != "sylva-policy" || spec.version != FORMAT_VERSION {
             return Err(Error::input(format!(
                 "{}: format `{}` v{}, this sylva reads `sylva-policy` v{FORMAT_VERSION}",
@@ -104,8 +116,18 @@ impl Player {
             spec.search.simulations = s;
         }
         let device = Device::flex();
-        let net = MuZeroNet::new(&spec.net, &spec.io, &device, &mut ChaCha8Rng::seed_from_u64(0))?;
         let p = dir.join("model.bpk");
+        // The declared network must fit the weights file before it is built (4 bytes a weight).
+        let bytes = std::fs::metadata(&p).map_err(|e| Error::user_io(&p, e))?.len();
+        let params = spec.net.parameters(&spec.io);
+        if params.saturating_mul(4) > bytes {
+            return Err(Error::input(format!(
+                "{}: policy.json declares a network of {params} weights, more than the {bytes} bytes of {} hold",
+                dir.join("policy.json").display(),
+                p.display()
+            )));
+        }
+        let net = MuZeroNet::new(&spec.net, &spec.io, &device, &mut ChaCha8Rng::seed_from_u64(0))?;
         let net = net.try_load_file(&p).map_err(|e| {
             Error::input(format!("{}: {e} (weights do not fit the network of policy.json)", p.display()))
         })?;

@@ -318,10 +318,19 @@ pub mod codec {
         let bytes: Vec<u8> = v.flat_map(u32::to_le_bytes).collect();
         w.write_all(&bytes)
     }
+    /// `n` bytes, allocated as they arrive: a corrupted length in a short file fails at the
+    /// file's end instead of reserving what the length claims.
+    fn bytes_r(r: &mut impl Read, n: u64) -> io::Result<Vec<u8>> {
+        let mut b = Vec::new();
+        r.take(n).read_to_end(&mut b)?;
+        if (b.len() as u64) < n {
+            return Err(io::Error::new(io::ErrorKind::UnexpectedEof, "file ends inside an array"));
+        }
+        Ok(b)
+    }
     fn u32s_r(r: &mut impl Read) -> io::Result<Vec<u32>> {
         let n = len_r(r, 1 << 34)?;
-        let mut b = vec![0u8; n * 4];
-        r.read_exact(&mut b)?;
+        let b = bytes_r(r, 4 * n as u64)?;
         Ok(b.chunks_exact(4).map(|c| u32::from_le_bytes(c.try_into().unwrap())).collect())
     }
     // f32s as their bit patterns: the same little-endian bytes.
@@ -337,9 +346,7 @@ pub mod codec {
     }
     fn u8s_r(r: &mut impl Read) -> io::Result<Vec<u8>> {
         let n = len_r(r, 1 << 36)?;
-        let mut b = vec![0u8; n];
-        r.read_exact(&mut b)?;
-        Ok(b)
+        bytes_r(r, n as u64)
     }
 
     /// Write one game: its sizes, the terminated flag, then its arrays.
@@ -404,7 +411,12 @@ pub mod codec {
             return Err(bad("not a sylva games file"));
         }
         let n = len_r(r, 1 << 24)?;
-        (0..n).map(|_| read_game(r)).collect()
+        // Pushed one by one: a corrupted count must not reserve n games up front.
+        let mut games = Vec::new();
+        for _ in 0..n {
+            games.push(read_game(r)?);
+        }
+        Ok(games)
     }
 
     /// Write a replay buffer (`replay.bin`): magic, capacity, α, β, the next game id, then each

@@ -55,13 +55,30 @@ pub enum Error {
     },
 }
 
+/// `text` as one line of at most 500 characters: line breaks and the indentation after them
+/// become one space (parsers' messages quote multi-line input and draw carets under it), and
+/// a longer text is cut with `…`.
+pub fn one_line(text: &str) -> String {
+    let mut out = String::with_capacity(text.len().min(512));
+    for (i, line) in text.lines().map(str::trim_end).filter(|l| !l.trim().is_empty()).enumerate() {
+        if i > 0 {
+            out.push(' ');
+        }
+        out.push_str(if i > 0 { line.trim_start() } else { line });
+    }
+    if out.chars().count() > 500 {
+        out = out.chars().take(499).collect::<String>() + "…";
+    }
+    out
+}
+
 /// sylva's result type.
 pub type Result<T> = std::result::Result<T, Error>;
 
 impl Error {
     /// Bad input with a one-line message.
     pub fn input(msg: impl Into<String>) -> Self {
-        Error::Input(msg.into())
+        Error::Input(one_line(&msg.into()))
     }
 
     /// A failure of the environment while doing `context`.
@@ -119,5 +136,9 @@ mod tests {
         assert!(u.is_input());
         let io = Error::io("writing out/map.npy", std::io::Error::other("disk full"));
         assert!(!io.is_input());
+        let quoted = Error::input("a.npy: syntax error\n  |\n1 | {'descr':\n  |     ^---\n");
+        assert_eq!(quoted.to_string(), "a.npy: syntax error | 1 | {'descr': |     ^---");
+        let long = Error::input("x".repeat(2000)).to_string();
+        assert_eq!((long.chars().count(), long.ends_with('…')), (500, true));
     }
 }

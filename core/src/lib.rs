@@ -8,7 +8,7 @@ pub mod error;
 pub mod out;
 pub mod stop;
 
-pub use error::{Error, Result, check_range};
+pub use error::{Error, Result, check_range, one_line};
 
 /// A config that can check its own ranges; `file` names the source in messages. Every config
 /// struct is serde with `deny_unknown_fields` and is validated once, where it is loaded.

@@ -80,7 +80,7 @@ pub fn load<T: DeserializeOwned + Validate>(kind: &str, arg: &str) -> Result<(T,
 pub fn parse<T: DeserializeOwned + Validate>(text: &str, label: &str) -> Result<T> {
     let cfg: T = toml::from_str(text).map_err(|e| {
         let line = e.span().map(|s| text[..s.start.min(text.len())].lines().count().max(1));
-        let msg = e.message().replace('\n', " ");
+        let msg = crate::error::one_line(e.message());
         Error::Config { file: label.to_string(), line, message: msg }
     })?;
     cfg.validate(label)?;

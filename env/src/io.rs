@@ -38,13 +38,32 @@ pub enum ArrayRole {
     Probability,
 }
 
+/// The `.npy` file in `bytes`, its header's declared size checked against the file first
+/// (npyz reserves whatever the header declares, up to 4 GB).
+fn npy_file<'a>(bytes: &'a [u8], shown: &std::path::Display) -> Result<npyz::NpyFile<&'a [u8]>> {
+    let not = |why: &str| Error::input(format!("{shown}: not a .npy file ({why})"));
+    if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" {
+        return Err(not("no \\x93NUMPY magic"));
+    }
+    let (prefix, declared) = match bytes[6] {
+        1 => (10, u16::from_le_bytes([bytes[8], bytes[9]]) as usize),
+        2 | 3 if bytes.len() >= 12 => {
+            (12, u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize)
+        }
+        v => return Err(not(&format!("format version {v}"))),
+    };
+    if declared > bytes.len() - prefix {
+        return Err(not(&format!("header of {declared} bytes in a file of {}", bytes.len())));
+    }
+    npyz::NpyFile::new(bytes).map_err(|e| Error::input(format!("{shown}: not a .npy file ({e})")))
+}
+
 /// Read a 2D or 3D `.npy` array as f32 values in C order, with its shape. Every failure is
 /// bad input: a one-line message naming the file and what is allowed.
 pub fn read_array(path: &Path, role: ArrayRole) -> Result<(Vec<usize>, Vec<f32>)> {
     let shown = path.display();
     let bytes = fs::read(path).map_err(|e| Error::user_io(path, e))?;
-    let npy = npyz::NpyFile::new(&bytes[..])
-        .map_err(|e| Error::input(format!("{shown}: not a .npy file ({e})")))?;
+    let npy = npy_file(&bytes, &shown)?;
     let shape: Vec<usize> = npy.shape().iter().map(|&v| v as usize).collect();
     if !(2..=3).contains(&shape.len()) || shape.contains(&0) {
         return Err(Error::input(format!("{shown}: shape {shape:?}: expected a non-empty 2D or 3D array")));
@@ -55,6 +74,20 @@ pub fn read_array(path: &Path, role: ArrayRole) -> Result<(Vec<usize>, Vec<f32>)
     };
     let code = ts.to_string();
     let kind = &code[1..];
+    // The declared shape must fit in the file before anything is allocated for it.
+    let values = shape.iter().try_fold(1usize, |a, &b| a.checked_mul(b));
+    let item = match kind {
+        "u1" | "b1" => 1,
+        "f4" => 4,
+        "f8" => 8,
+        _ => 0,
+    };
+    if item > 0 && values.and_then(|n| n.checked_mul(item)).is_none_or(|b| b > bytes.len()) {
+        return Err(Error::input(format!(
+            "{shown}: shape {shape:?} of {code} needs more bytes than the file's {} (truncated or a damaged header)",
+            bytes.len()
+        )));
+    }
     let truncated = |e: std::io::Error| Error::input(format!("{shown}: truncated or unreadable data ({e})"));
     let mut data: Vec<f32> = match (kind, role) {
         ("u1", ArrayRole::GroundTruth) => {
@@ -121,12 +154,18 @@ fn fortran_to_c(data: &[f32], shape: &[usize]) -> Vec<f32> {
 /// Read a float32 `.npy` array of shape (N, 3) (or empty), as in `scans/`.
 pub fn read_points_npy(path: &Path) -> Result<Vec<[f32; 3]>> {
     let bytes = fs::read(path).map_err(|e| Error::user_io(path, e))?;
-    let npy = npyz::NpyFile::new(&bytes[..])
-        .map_err(|e| Error::input(format!("{}: not a .npy file: {e}", path.display())))?;
+    let npy = npy_file(&bytes, &path.display())?;
     let shape = npy.shape().to_vec();
     let ok_shape = (shape.len() == 2 && shape[1] == 3) || (shape.len() == 1 && shape[0] == 0);
     if !ok_shape {
         return Err(Error::input(format!("{}: shape {:?}, expected (N, 3)", path.display(), shape)));
+    }
+    if shape[0].checked_mul(12).is_none_or(|b| b > bytes.len() as u64) {
+        return Err(Error::input(format!(
+            "{}: shape {shape:?} needs more bytes than the file's {} (truncated or a damaged header)",
+            path.display(),
+            bytes.len()
+        )));
     }
     let data: Vec<f32> = npy
         .into_vec()

@@ -72,8 +72,20 @@ fn io_err(p: &Path) -> impl Fn(std::io::Error) -> Error + '_ {
     move |e| Error::io(p.display().to_string(), e)
 }
 
+/// CRC-32C of a file, read in 1 MiB pieces (a replay buffer is hundreds of MB: reading it
+/// whole would double the trainer's memory at every checkpoint).
 fn crc_of(p: &Path) -> Result<u32> {
-    Ok(crc32c::crc32c(&std::fs::read(p).map_err(io_err(p))?))
+    use std::io::Read;
+    let mut f = std::fs::File::open(p).map_err(io_err(p))?;
+    let mut buf = vec![0u8; 1 << 20];
+    let mut crc = 0u32;
+    loop {
+        let n = f.read(&mut buf).map_err(io_err(p))?;
+        if n == 0 {
+            return Ok(crc);
+        }
+        crc = crc32c::crc32c_append(crc, &buf[..n]);
+    }
 }
 
 /// The checkpoint folders of a run, newest first.

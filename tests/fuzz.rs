@@ -1,0 +1,365 @@
+//! Every reader a user can feed, fed random and mutated inputs: `.npy` arrays (quality inputs,
+//! saved scans), TOML configs (worlds, lidars, tasks, training, NBV-XP), exported policies
+//! (`policy.json` + `model.bpk`), checkpoint files (`meta.json`, `replay.bin`, `games.bin`),
+//! waypoint CSV and viewer scenes. Each input is a valid file mutated (truncated, bits flipped,
+//! bytes overwritten, a size field inflated, ranges inserted, deleted or repeated) or random
+//! bytes. A reader must never panic, must answer a bad input with a one-line error, and must
+//! never make an allocation larger than the input justifies (a declared size is checked
+//! against the file before anything is reserved for it): this binary's allocator refuses any
+//! single allocation over 64 × the input + 16 MiB while a reader runs.
+//!
+//! `SYLVA_FUZZ_CASES=100000 cargo test --release --test fuzz` runs 10⁵ cases per reader; the
+//! default is 1,000 (cargo test's run). The cases are drawn from a fixed seed
+//! (`SYLVA_FUZZ_SEED` changes it); a failing input is kept under the system's temp folder and
+//! its path printed.
+
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+use std::path::{Path, PathBuf};
+
+/// The system allocator, refusing (with a null pointer, which aborts the process and so fails
+/// the test) any single allocation over the thread's current limit.
+struct Bounded;
+
+thread_local! {
+    static LIMIT: Cell<usize> = const { Cell::new(usize::MAX) };
+    static LARGEST: Cell<usize> = const { Cell::new(0) };
+}
+
+// SAFETY: defers to the system allocator; the thread-locals are const-initialized `Cell`s,
+// which neither allocate nor lock.
+unsafe impl GlobalAlloc for Bounded {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        let size = layout.size();
+        let over = LIMIT.try_with(|l| size > l.get()).unwrap_or(false);
+        let _ = LARGEST.try_with(|m| m.set(m.get().max(size)));
+        if over {
+            return std::ptr::null_mut();
+        }
+        // SAFETY: the caller's layout, passed on.
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: `ptr` came from `System.alloc` with this layout.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        let over = LIMIT.try_with(|l| new_size > l.get()).unwrap_or(false);
+        let _ = LARGEST.try_with(|m| m.set(m.get().max(new_size)));
+        if over {
+            return std::ptr::null_mut();
+        }
+        // SAFETY: as in `alloc`.
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static ALLOC: Bounded = Bounded;
+
+fn cases() -> usize {
+    std::env::var("SYLVA_FUZZ_CASES").ok().and_then(|v| v.parse().ok()).unwrap_or(1000)
+}
+
+fn seed() -> u64 {
+    std::env::var("SYLVA_FUZZ_SEED").ok().and_then(|v| v.parse().ok()).unwrap_or(20261220)
+}
+
+fn work_dir(reader: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("sylva-fuzz-{}-{reader}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Numbers that break size and range checks when written over a field.
+const BIG: [u64; 8] = [u64::MAX, u64::MAX / 2, 1 << 40, 1 << 32, u32::MAX as u64, 1 << 31, 1 << 20, 0];
+
+/// Text that breaks number and key parsing when put in a config or CSV.
+const TOKENS: [&str; 12] = [
+    "1e308",
+    "-1",
+    "0",
+    "nan",
+    "inf",
+    "18446744073709551615",
+    "99999999999",
+    "\"\"",
+    "[",
+    "]]",
+    "=",
+    "\n[x]\n",
+];
+
+/// One mutated copy of `base`.
+fn mutate(base: &[u8], rng: &mut ChaCha8Rng) -> Vec<u8> {
+    if rng.random_range(0..20) == 0 {
+        let n = rng.random_range(0..256);
+        return (0..n).map(|_| rng.random()).collect();
+    }
+    let mut v = base.to_vec();
+    for _ in 0..rng.random_range(1..=4) {
+        let len = v.len();
+        match rng.random_range(0..8) {
+            0 if len > 0 => v.truncate(rng.random_range(0..len)),
+            1 if len > 0 => {
+                for _ in 0..rng.random_range(1..=8) {
+                    let i = rng.random_range(0..len);
+                    v[i] ^= 1 << rng.random_range(0..8);
+                }
+            }
+            2 if len > 0 => {
+                let i = rng.random_range(0..len);
+                v[i] = [0u8, 0xff, 0x7f, 0x80, b'9', b'-', b'.', b'"'][rng.random_range(0..8)];
+            }
+            // A size field inflated: an 8- or 4-byte little-endian word overwritten.
+            3 if len >= 8 => {
+                let w = if rng.random() { 8 } else { 4 };
+                let i = rng.random_range(0..=len - w);
+                let big = BIG[rng.random_range(0..BIG.len())].to_le_bytes();
+                v[i..i + w].copy_from_slice(&big[..w]);
+            }
+            4 => {
+                let i = rng.random_range(0..=len);
+                let t = TOKENS[rng.random_range(0..TOKENS.len())];
+                v.splice(i..i, t.bytes());
+            }
+            5 if len > 0 => {
+                let a = rng.random_range(0..len);
+                let b = rng.random_range(a..=len.min(a + 64));
+                v.drain(a..b);
+            }
+            6 if len > 0 => {
+                let a = rng.random_range(0..len);
+                let b = rng.random_range(a..=len.min(a + 64));
+                let piece = v[a..b].to_vec();
+                let at = rng.random_range(0..=v.len());
+                v.splice(at..at, piece);
+            }
+            // A number in a text file replaced by an extreme one.
+            _ => {
+                if let Some(i) =
+                    (0..len).map(|_| rng.random_range(0..len.max(1))).find(|&i| v[i].is_ascii_digit())
+                {
+                    let mut j = i;
+                    while j < v.len() && (v[j].is_ascii_digit() || v[j] == b'.') {
+                        j += 1;
+                    }
+                    let t = TOKENS[rng.random_range(0..7)];
+                    v.splice(i..j, t.bytes());
+                }
+            }
+        }
+    }
+    v
+}
+
+/// What a reader made of an input: accepted, or a one-line error.
+type Outcome = Result<(), String>;
+
+/// Feed `cases()` inputs mutated from `corpus` to `read` (which gets the input's bytes, already
+/// written to `file` inside the reader's work folder). Fails on a panic, a multi-line error or
+/// an oversized allocation (the last aborts the binary; the input is then left in `file`).
+fn fuzz(reader: &str, corpus: &[Vec<u8>], file: &str, read: impl Fn(&Path, &[u8]) -> Outcome) {
+    let dir = work_dir(reader);
+    let path = dir.join(file);
+    let mut rng =
+        ChaCha8Rng::seed_from_u64(seed() ^ reader.bytes().fold(0u64, |h, b| h.wrapping_mul(31) + b as u64));
+    let (mut accepted, mut refused) = (0usize, 0usize);
+    let mut failures: Vec<String> = vec![];
+    for case in 0..cases() {
+        let base = &corpus[case % corpus.len()];
+        let input = if case < corpus.len() { base.clone() } else { mutate(base, &mut rng) };
+        std::fs::write(&path, &input).unwrap();
+        LIMIT.with(|l| l.set(64 * input.len() + (16 << 20)));
+        let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| read(&path, &input)));
+        LIMIT.with(|l| l.set(usize::MAX));
+        let keep = |why: String, failures: &mut Vec<String>| {
+            let kept = std::env::temp_dir().join(format!("sylva-fuzz-failure-{reader}-{case}"));
+            std::fs::write(&kept, &input).unwrap();
+            failures.push(format!("case {case}: {why} (input: {})", kept.display()));
+        };
+        match r {
+            Ok(Ok(())) => accepted += 1,
+            Ok(Err(msg)) if msg.trim_end().lines().count() == 1 => refused += 1,
+            Ok(Err(msg)) => keep(format!("a {}-line error: {msg:?}", msg.lines().count()), &mut failures),
+            Err(p) => {
+                let what = p
+                    .downcast_ref::<String>()
+                    .cloned()
+                    .or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()));
+                keep(format!("panic: {}", what.unwrap_or_default()), &mut failures)
+            }
+        }
+        if case < corpus.len() {
+            assert!(failures.is_empty(), "{reader}: a corpus file fails: {failures:?}");
+        }
+    }
+    eprintln!("fuzz {reader}: {} cases, {accepted} accepted, {refused} refused", cases());
+    let _ = std::fs::remove_dir_all(&dir);
+    assert!(failures.is_empty(), "{reader}: {} failures:\n{}", failures.len(), failures.join("\n"));
+}
+
+fn err(e: impl std::fmt::Display) -> String {
+    e.to_string()
+}
+
+fn npy(header_dtype: &str, shape: &[usize], fortran: bool, data: &[u8]) -> Vec<u8> {
+    let shape_txt = match shape.len() {
+        1 => format!("({},)", shape[0]),
+        _ => format!("({})", shape.iter().map(|s| s.to_string()).collect::<Vec<_>>().join(", ")),
+    };
+    let mut h = format!(
+        "{{'descr': '{header_dtype}', 'fortran_order': {}, 'shape': {shape_txt}, }}",
+        if fortran { "True" } else { "False" }
+    );
+    while (10 + h.len() + 1) % 64 != 0 {
+        h.push(' ');
+    }
+    h.push('\n');
+    let mut out = b"\x93NUMPY\x01\x00".to_vec();
+    out.extend_from_slice(&(h.len() as u16).to_le_bytes());
+    out.extend_from_slice(h.as_bytes());
+    out.extend_from_slice(data);
+    out
+}
+
+#[test]
+fn npy_arrays() {
+    let f32s: Vec<u8> = (0..24).flat_map(|i| (i as f32 / 24.0).to_le_bytes()).collect();
+    let f64s: Vec<u8> = (0..24).flat_map(|i| (i as f64 / 24.0).to_le_bytes()).collect();
+    let u8s: Vec<u8> = (0..24).map(|i| (i % 2) as u8).collect();
+    let corpus = vec![
+        npy("<f4", &[2, 3, 4], false, &f32s),
+        npy("<f4", &[4, 6], true, &f32s),
+        npy("<f8", &[2, 3, 4], false, &f64s),
+        npy("|u1", &[6, 4], false, &u8s),
+        npy("|b1", &[2, 12], false, &u8s),
+    ];
+    use sylva_env::io::{ArrayRole, read_array};
+    fuzz("npy", &corpus, "a.npy", |p, _| {
+        read_array(p, ArrayRole::GroundTruth).map_err(err)?;
+        read_array(p, ArrayRole::Probability).map(|_| ()).map_err(err)
+    });
+    let pts: Vec<u8> = (0..30).flat_map(|i| (i as f32).to_le_bytes()).collect();
+    let corpus = vec![npy("<f4", &[10, 3], false, &pts), npy("<f4", &[0], false, &[])];
+    fuzz("npy-scan", &corpus, "scan.npy", |p, _| sylva_env::io::read_points_npy(p).map(|_| ()).map_err(err));
+}
+
+fn presets(dir: &str) -> Vec<Vec<u8>> {
+    let mut v: Vec<Vec<u8>> = std::fs::read_dir(Path::new("configs").join(dir))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .map(|p| std::fs::read(p).unwrap())
+        .collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn toml_configs() {
+    use sylva_env::config::load;
+    let p = |path: &Path| path.to_str().unwrap().to_string();
+    fuzz("world", &presets("worlds"), "w.toml", |f, _| {
+        load::<sylva_env::world::WorldConfig>("worlds", &p(f)).map(|_| ()).map_err(err)
+    });
+    fuzz("lidar", &presets("lidars"), "l.toml", |f, _| {
+        load::<sylva_env::sensor::LidarConfig>("lidars", &p(f)).map(|_| ()).map_err(err)
+    });
+    fuzz("task", &presets("tasks"), "t.toml", |f, _| {
+        load::<sylva_env::task::TaskConfig>("tasks", &p(f)).map(|_| ()).map_err(err)
+    });
+    fuzz("train", &presets("train"), "c.toml", |f, _| {
+        sylva_train::load_config(&p(f)).map(|_| ()).map_err(err)
+    });
+    let nbv = vec![
+        std::fs::read("configs/eval-nbv.toml").unwrap(),
+        std::fs::read("configs/eval-nbv-quick.toml").unwrap(),
+    ];
+    fuzz("eval-nbv", &nbv, "e.toml", |f, _| {
+        load::<sylva_eval::nbv::EvalNbvConfig>("", &p(f)).map(|_| ()).map_err(err)
+    });
+}
+
+#[test]
+fn waypoint_csv() {
+    let corpus = vec![b"x,y\n1.5,2\n-3,4.25\n".to_vec(), b"# goals\n0,0,extra\n10,10\n".to_vec()];
+    fuzz("waypoints", &corpus, "w.csv", |f, _| {
+        sylva_env::sim::read_waypoints(f.to_str().unwrap()).map(|_| ()).map_err(err)
+    });
+}
+
+#[test]
+fn exported_policies() {
+    // policy.json mutated beside the shipped weights, then model.bpk mutated beside its policy.json.
+    let src = Path::new("policies/coverage-2d");
+    let spec = std::fs::read(src.join("policy.json")).unwrap();
+    let model = std::fs::read(src.join("model.bpk")).unwrap();
+    let load = |dir: &Path| sylva_agent::policy::Player::load(dir, None).map(|_| ()).map_err(err);
+    let dir = work_dir("policy-pair");
+    std::fs::write(dir.join("model.bpk"), &model).unwrap();
+    fuzz("policy-json", &[spec.clone()], "policy.json", |f, _| {
+        std::fs::copy(dir.join("model.bpk"), f.with_file_name("model.bpk")).unwrap();
+        load(f.parent().unwrap())
+    });
+    fuzz("policy-model", &[model], "model.bpk", |f, _| {
+        std::fs::write(f.with_file_name("policy.json"), &spec).unwrap();
+        load(f.parent().unwrap())
+    });
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A small run's checkpoint, made once for the checkpoint readers.
+fn checkpoint() -> PathBuf {
+    let run = std::env::temp_dir().join(format!("sylva-fuzz-{}-run", std::process::id()));
+    let _ = std::fs::remove_dir_all(&run);
+    let (cfg, _) = sylva_train::load_config("smoke").unwrap();
+    let cfg = sylva_train::TrainConfig { learner_steps: 12, ..cfg };
+    sylva_train::train(&cfg, &run, |_, _, _| {}).unwrap();
+    sylva_train::checkpoint::list(&run)[0].1.clone()
+}
+
+#[test]
+fn checkpoint_files() {
+    let ck = checkpoint();
+    let read = |name: &str| std::fs::read(ck.join(name)).unwrap();
+    use sylva_agent::replay::codec;
+    fuzz("replay-bin", &[read("replay.bin")], "replay.bin", |_, b| {
+        codec::read_replay(&mut &b[..]).map(|_| ()).map_err(err)
+    });
+    fuzz("games-bin", &[read("games.bin")], "games.bin", |_, b| {
+        codec::read_games(&mut &b[..]).map(|_| ()).map_err(err)
+    });
+    // meta.json in a copy of the checkpoint (the other files' checksums are then checked).
+    let meta = read("meta.json");
+    fuzz("meta-json", &[meta], "meta.json", |f, _| {
+        let d = f.parent().unwrap();
+        for name in ["model.bpk", "optim.bpk", "replay.bin", "games.bin"] {
+            if !d.join(name).exists() {
+                std::fs::copy(ck.join(name), d.join(name)).unwrap();
+            }
+        }
+        sylva_train::checkpoint::read_meta(d).map(|_| ())
+    });
+    let _ = std::fs::remove_dir_all(ck.parent().unwrap().parent().unwrap());
+}
+
+#[test]
+fn viewer_scenes() {
+    let dir = std::env::temp_dir().join(format!("sylva-fuzz-{}-sim", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_sylva"))
+        .args(["simulate", "--world", "cross-single", "--dims", "2", "--route", "random:3", "--out"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let scene = std::fs::read(dir.join("scene.json")).unwrap();
+    fuzz("scene", &[scene], "x.scene.json", |f, _| {
+        sylva_eval::scene::Scene::load(f).map(|_| ()).map_err(err)
+    });
+    let _ = std::fs::remove_dir_all(&dir);
+}
