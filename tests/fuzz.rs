@@ -301,7 +301,7 @@ fn exported_policies() {
     let load = |dir: &Path| sylva_agent::policy::Player::load(dir, None).map(|_| ()).map_err(err);
     let dir = work_dir("policy-pair");
     std::fs::write(dir.join("model.bpk"), &model).unwrap();
-    fuzz("policy-json", &[spec.clone()], "policy.json", |f, _| {
+    fuzz("policy-json", std::slice::from_ref(&spec), "policy.json", |f, _| {
         std::fs::copy(dir.join("model.bpk"), f.with_file_name("model.bpk")).unwrap();
         load(f.parent().unwrap())
     });
