@@ -910,21 +910,7 @@ fn train_killed_and_resumed_matches_an_uninterrupted_run() {
     let o = Command::new(env!("CARGO_BIN_EXE_sylva")).args(args(&b)).output().unwrap();
     assert!(o.status.success());
     // Same rows (wall-clock columns aside).
-    let strip = |p: &Path| -> Vec<String> {
-        std::fs::read_to_string(p.join("metrics.csv"))
-            .unwrap()
-            .lines()
-            .map(|l| {
-                l.split(',')
-                    .enumerate()
-                    .filter(|(i, _)| *i != 2 && *i < 11)
-                    .map(|(_, v)| v)
-                    .collect::<Vec<_>>()
-                    .join(",")
-            })
-            .collect()
-    };
-    assert_eq!(strip(&a), strip(&b));
+    assert_eq!(metric_rows(&a), metric_rows(&b));
     // --resume without a checkpoint, or of a folder that is no run: exit 2, one line.
     let e = tmp("kill-empty");
     std::fs::create_dir_all(&e).unwrap();

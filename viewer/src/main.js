@@ -49,19 +49,24 @@ function ramp(stops, t) {
 const NO_VALUE = [0.55, 0.55, 0.58];
 const css = (c) => `rgb(${c.map((v) => Math.round(v * 255)).join(",")})`;
 
+// A voxel's linear index (C order over the scene's shape) as [i, j, k] (k = 0 in 2D).
+function unravel(scene, v) {
+  const s = scene.shape;
+  let k = 0;
+  if (scene.dims === 3) {
+    k = v % s[2];
+    v = (v - k) / s[2];
+  }
+  const j = v % s[1];
+  return [(v - j) / s[1], j, k];
+}
+
 // One scene's voxels as world positions (cell centres; 2D maps lie on z = 0).
 function centres(scene, idx) {
-  const [o, r, s] = [scene.origin, scene.res, scene.shape];
+  const [o, r] = [scene.origin, scene.res];
   const out = new Float32Array(idx.length * 3);
   for (let n = 0; n < idx.length; n++) {
-    let v = idx[n];
-    let k = 0;
-    if (scene.dims === 3) {
-      k = v % s[2];
-      v = (v - k) / s[2];
-    }
-    const j = v % s[1];
-    const i = (v - j) / s[1];
+    const [i, j, k] = unravel(scene, idx[n]);
     out[3 * n] = o[0] + (i + 0.5) * r;
     out[3 * n + 1] = o[1] + (j + 0.5) * r;
     out[3 * n + 2] = scene.dims === 3 ? o[2] + (k + 0.5) * r : 0.5 * r;
@@ -71,20 +76,12 @@ function centres(scene, idx) {
 
 // The cuboid (in the cuboid grid, C order) of each voxel.
 function cuboidOf(scene, idx) {
-  const s = scene.shape, c = scene.cuboid;
-  const cs = s.map((v) => Math.floor(v / c));
+  const c = scene.cuboid;
+  const cs = scene.shape.map((v) => Math.floor(v / c));
   const out = new Uint32Array(idx.length);
   for (let n = 0; n < idx.length; n++) {
-    let v = idx[n];
-    let k = 0;
-    if (scene.dims === 3) {
-      k = v % s[2];
-      v = (v - k) / s[2];
-    }
-    const j = v % s[1];
-    const i = (v - j) / s[1];
-    const ci = Math.floor(i / c), cj = Math.floor(j / c);
-    out[n] = scene.dims === 3 ? (ci * cs[1] + cj) * cs[2] + Math.floor(k / c) : ci * cs[1] + cj;
+    const [i, j, k] = unravel(scene, idx[n]).map((v) => Math.floor(v / c));
+    out[n] = scene.dims === 3 ? (i * cs[1] + j) * cs[2] + k : i * cs[1] + j;
   }
   return out;
 }
