@@ -1,0 +1,324 @@
+//! `sylva._sylva`: the RL environment of `sylva-env` for Python. The Gymnasium classes are in
+//! `sylva/__init__.py`; this module holds the envs themselves: `Env` (one env) and `VecEnv` (N
+//! envs stepped in parallel with the GIL released, their observations in one NumPy array).
+//! Bad arguments raise `ValueError` with the CLI's message; a failure of the environment (a
+//! file that cannot be written) raises `OSError`.
+
+use numpy::{PyArray1, PyArray2, PyArray3, PyArray4, PyArrayMethods, PyReadonlyArray1};
+use pyo3::exceptions::{PyOSError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+use sylva_env::error::Error;
+use sylva_env::task::{
+    AnyEnv, AutoReset, Env as _, Info, ResetOptions, TaskConfig, TaskShared, VecEnv as RustVecEnv,
+};
+
+fn py_err(e: Error) -> PyErr {
+    if e.is_input() { PyValueError::new_err(e.to_string()) } else { PyOSError::new_err(e.to_string()) }
+}
+
+/// Merge `over` into `base` (tables key by key, anything else replaced).
+fn merge(base: &mut toml::Value, over: toml::Value) {
+    match (base, over) {
+        (toml::Value::Table(b), toml::Value::Table(o)) => {
+            for (k, v) in o {
+                match b.get_mut(&k) {
+                    Some(slot) => merge(slot, v),
+                    None => {
+                        b.insert(k, v);
+                    }
+                }
+            }
+        }
+        (b, o) => *b = o,
+    }
+}
+
+/// The task preset or file `task`, with `overrides` (a JSON object of task keys, nested tables
+/// as objects) applied and the result validated as the CLI validates a task file.
+fn task_config(task: &str, overrides: Option<&str>) -> PyResult<TaskConfig> {
+    let (cfg, label) = sylva_env::task::load(task).map_err(py_err)?;
+    let Some(json) = overrides else { return Ok(cfg) };
+    let over: serde_json::Value = serde_json::from_str(json)
+        .map_err(|e| PyValueError::new_err(format!("task overrides: not JSON ({e})")))?;
+    let over: toml::Value = serde_json::from_value(over)
+        .map_err(|e| PyValueError::new_err(format!("task overrides: {e} (None has no TOML form)")))?;
+    let mut value = toml::Value::try_from(&cfg).map_err(|e| PyValueError::new_err(e.to_string()))?;
+    merge(&mut value, over);
+    let text = toml::to_string(&value).map_err(|e| PyValueError::new_err(e.to_string()))?;
+    sylva_env::config::parse::<TaskConfig>(&text, &format!("{label} with keyword overrides")).map_err(py_err)
+}
+
+fn env_of(cfg: TaskConfig) -> PyResult<AnyEnv> {
+    AnyEnv::new(TaskShared::new(cfg).map_err(py_err)?).map_err(py_err)
+}
+
+/// One env's info as a dict (Gymnasium's `info`).
+fn info_dict<'py>(py: Python<'py>, info: &Info) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("action_mask", PyArray1::from_slice(py, &info.action_mask))?;
+    d.set_item("discovered", info.discovered)?;
+    d.set_item("heatmap_total", info.heatmap_total)?;
+    d.set_item("collision", info.collision)?;
+    d.set_item("step", info.step)?;
+    d.set_item("cell", info.cell.to_vec())?;
+    d.set_item("position", info.position.to_vec())?;
+    d.set_item("asset", info.asset)?;
+    d.set_item("world_seed", info.world_seed)?;
+    d.set_item("episode_return", info.episode_return)?;
+    Ok(d)
+}
+
+/// The infos of N envs as one dict of arrays (Gymnasium's vector `info`, every key present for
+/// every env).
+fn infos_dict<'py>(py: Python<'py>, infos: &[Info]) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    let masks: Vec<Vec<bool>> = infos.iter().map(|i| i.action_mask.to_vec()).collect();
+    d.set_item(
+        "action_mask",
+        PyArray2::from_vec2(py, &masks).map_err(|e| PyValueError::new_err(e.to_string()))?,
+    )?;
+    let col = |f: fn(&Info) -> f64| PyArray1::from_vec(py, infos.iter().map(f).collect());
+    d.set_item("discovered", col(|i| i.discovered))?;
+    d.set_item("heatmap_total", col(|i| i.heatmap_total))?;
+    d.set_item("episode_return", col(|i| i.episode_return))?;
+    d.set_item("collision", PyArray1::from_vec(py, infos.iter().map(|i| i.collision).collect()))?;
+    d.set_item("step", PyArray1::from_vec(py, infos.iter().map(|i| i.step as i64).collect()))?;
+    d.set_item("asset", PyArray1::from_vec(py, infos.iter().map(|i| i.asset as i64).collect()))?;
+    d.set_item("world_seed", PyArray1::from_vec(py, infos.iter().map(|i| i.world_seed).collect()))?;
+    Ok(d)
+}
+
+fn rgb<'py>(py: Python<'py>, img: &image::RgbImage) -> PyResult<Bound<'py, PyArray3<u8>>> {
+    let (w, h) = (img.width() as usize, img.height() as usize);
+    PyArray1::from_slice(py, img.as_raw()).reshape([h, w, 3])
+}
+
+/// One exploration env (SPEC §10) of a task preset or file.
+#[pyclass(module = "sylva._sylva", unsendable)]
+struct Env {
+    env: AnyEnv,
+    shape: [usize; 3],
+    obs: Vec<f32>,
+}
+
+#[pymethods]
+impl Env {
+    #[new]
+    #[pyo3(signature = (task, overrides=None))]
+    fn new(task: &str, overrides: Option<&str>) -> PyResult<Self> {
+        let env = env_of(task_config(task, overrides)?)?;
+        let s = env.observation_space().shape;
+        let shape = [s[0], s[1], s[2]];
+        Ok(Env { obs: vec![0.0; shape.iter().product()], env, shape })
+    }
+
+    /// The observation's shape, (C, H, W).
+    #[getter]
+    fn obs_shape(&self) -> (usize, usize, usize) {
+        (self.shape[0], self.shape[1], self.shape[2])
+    }
+
+    /// The number of actions (9).
+    #[getter]
+    fn n_actions(&self) -> usize {
+        self.env.action_space().n
+    }
+
+    /// Start an episode: with `seed`, that episode; without, the env's next one.
+    #[pyo3(signature = (seed=None))]
+    fn reset<'py>(
+        &mut self,
+        py: Python<'py>,
+        seed: Option<u64>,
+    ) -> PyResult<(Bound<'py, PyArray3<f32>>, Bound<'py, PyDict>)> {
+        let info = self.env.reset_into(seed, &ResetOptions::default(), &mut self.obs).map_err(py_err)?;
+        Ok((self.observation(py)?, info_dict(py, &info)?))
+    }
+
+    /// Take `action`: (observation, reward, terminated, truncated, info).
+    #[allow(clippy::type_complexity)]
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        action: i64,
+    ) -> PyResult<(Bound<'py, PyArray3<f32>>, f64, bool, bool, Bound<'py, PyDict>)> {
+        let n = self.env.action_space().n;
+        let a = usize::try_from(action)
+            .ok()
+            .filter(|&a| a < n)
+            .ok_or_else(|| PyValueError::new_err(format!("action {action}: allowed 0 ..= {}", n - 1)))?;
+        let t = self.env.step_into(a, &mut self.obs).map_err(py_err)?;
+        Ok((self.observation(py)?, t.reward, t.terminated, t.truncated, info_dict(py, &t.info)?))
+    }
+
+    /// The env's picture (H × W × 3 uint8): the robot's map and trajectory beside the
+    /// predicted-quality heatmap.
+    fn render<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<u8>>> {
+        rgb(py, &self.env.render())
+    }
+}
+
+impl Env {
+    fn observation<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<f32>>> {
+        PyArray1::from_slice(py, &self.obs).reshape(self.shape)
+    }
+}
+
+/// N envs of one task stepped in parallel (threads, the GIL released), their observations in
+/// one (N, C, H, W) float32 array that each step overwrites.
+#[pyclass(module = "sylva._sylva", unsendable)]
+struct VecEnv {
+    venv: RustVecEnv<AnyEnv>,
+    obs: Py<PyArray4<f32>>,
+}
+
+#[pymethods]
+impl VecEnv {
+    #[new]
+    #[pyo3(signature = (task, num_envs, autoreset_mode="next-step", overrides=None))]
+    fn new(
+        py: Python<'_>,
+        task: &str,
+        num_envs: usize,
+        autoreset_mode: &str,
+        overrides: Option<&str>,
+    ) -> PyResult<Self> {
+        if !(1..=1024).contains(&num_envs) {
+            return Err(PyValueError::new_err(format!(
+                "num_envs = {num_envs} is out of range (allowed 1 ..= 1024)"
+            )));
+        }
+        let mode = match autoreset_mode {
+            "next-step" => AutoReset::NextStep,
+            "same-step" => AutoReset::SameStep,
+            m => {
+                return Err(PyValueError::new_err(format!(
+                    "autoreset_mode `{m}`: allowed next-step, same-step (Gymnasium's NEXT_STEP, SAME_STEP)"
+                )));
+            }
+        };
+        let shared = TaskShared::new(task_config(task, overrides)?).map_err(py_err)?;
+        let envs = (0..num_envs)
+            .map(|_| AnyEnv::new(shared.clone()))
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(py_err)?;
+        let venv = RustVecEnv::new(envs, mode).map_err(py_err)?;
+        let s = venv.envs[0].observation_space().shape;
+        let obs = PyArray4::<f32>::zeros(py, [num_envs, s[0], s[1], s[2]], false).unbind();
+        Ok(VecEnv { venv, obs })
+    }
+
+    /// The number of envs.
+    #[getter]
+    fn num_envs(&self) -> usize {
+        self.venv.len()
+    }
+
+    /// One observation's shape, (C, H, W).
+    #[getter]
+    fn obs_shape(&self) -> (usize, usize, usize) {
+        let s = self.venv.envs[0].observation_space().shape;
+        (s[0], s[1], s[2])
+    }
+
+    /// Reset every env: env i plays episodes `derive_seed(seed, i, k)`, k = 0, 1, …
+    fn reset<'py>(
+        &mut self,
+        py: Python<'py>,
+        seed: u64,
+    ) -> PyResult<(Bound<'py, PyArray4<f32>>, Bound<'py, PyDict>)> {
+        let venv = &mut self.venv;
+        let infos = py.detach(|| venv.reset(seed)).map_err(py_err)?;
+        self.publish(py)?;
+        Ok((self.obs.bind(py).clone(), infos_dict(py, &infos)?))
+    }
+
+    /// Step every env: (observations, rewards, terminated, truncated, infos, final
+    /// observations, final infos); the last two hold, in same-step mode, the ended episodes'
+    /// last observation and info (None for the others).
+    #[allow(clippy::type_complexity)]
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        actions: PyReadonlyArray1<'py, i64>,
+    ) -> PyResult<(
+        Bound<'py, PyArray4<f32>>,
+        Bound<'py, PyArray1<f64>>,
+        Bound<'py, PyArray1<bool>>,
+        Bound<'py, PyArray1<bool>>,
+        Bound<'py, PyDict>,
+        Vec<Option<Bound<'py, PyArray3<f32>>>>,
+        Vec<Option<Bound<'py, PyDict>>>,
+    )> {
+        let actions = actions.as_slice().map_err(|e| PyValueError::new_err(e.to_string()))?;
+        let n = self.venv.envs[0].action_space().n;
+        if let Some(a) = actions.iter().find(|&&a| a < 0 || a as usize >= n) {
+            return Err(PyValueError::new_err(format!("action {a}: allowed 0 ..= {}", n - 1)));
+        }
+        let actions: Vec<usize> = actions.iter().map(|&a| a as usize).collect();
+        let venv = &mut self.venv;
+        let s = py.detach(|| venv.step(&actions)).map_err(py_err)?;
+        self.publish(py)?;
+        let shape = self.obs_shape();
+        let final_obs = s
+            .final_obs
+            .iter()
+            .map(|o| {
+                o.as_ref()
+                    .map(|o| PyArray1::from_slice(py, o).reshape([shape.0, shape.1, shape.2]))
+                    .transpose()
+            })
+            .collect::<PyResult<Vec<_>>>()?;
+        let final_info = s
+            .final_info
+            .iter()
+            .map(|i| i.as_ref().map(|i| info_dict(py, i)).transpose())
+            .collect::<PyResult<Vec<_>>>()?;
+        Ok((
+            self.obs.bind(py).clone(),
+            PyArray1::from_vec(py, s.rewards),
+            PyArray1::from_vec(py, s.terminated),
+            PyArray1::from_vec(py, s.truncated),
+            infos_dict(py, &s.infos)?,
+            final_obs,
+            final_info,
+        ))
+    }
+
+    /// Each env's picture (H × W × 3 uint8).
+    fn render<'py>(&self, py: Python<'py>) -> PyResult<Vec<Bound<'py, PyArray3<u8>>>> {
+        self.venv.envs.iter().map(|e| rgb(py, &e.render())).collect()
+    }
+}
+
+impl VecEnv {
+    /// Copy the envs' observation buffer into the NumPy array (no allocation).
+    fn publish(&self, py: Python<'_>) -> PyResult<()> {
+        let arr = self.obs.bind(py);
+        let mut w = arr.try_readwrite().map_err(|e| PyValueError::new_err(e.to_string()))?;
+        w.as_slice_mut().map_err(|e| PyValueError::new_err(e.to_string()))?.copy_from_slice(&self.venv.obs);
+        Ok(())
+    }
+}
+
+/// The seed of episode `episode` of env `index` of a VecEnv reset with `seed`.
+#[pyfunction]
+fn derive_seed(seed: u64, index: usize, episode: u64) -> u64 {
+    sylva_env::task::derive_seed(seed, index, episode)
+}
+
+/// The task presets.
+#[pyfunction]
+fn task_presets() -> Vec<String> {
+    sylva_env::config::preset_names("tasks").into_iter().map(String::from).collect()
+}
+
+#[pymodule]
+fn _sylva(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<Env>()?;
+    m.add_class::<VecEnv>()?;
+    m.add_function(wrap_pyfunction!(derive_seed, m)?)?;
+    m.add_function(wrap_pyfunction!(task_presets, m)?)?;
+    Ok(())
+}

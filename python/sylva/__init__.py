@@ -1,0 +1,197 @@
+"""sylva's exploration environments for Gymnasium.
+
+A robot with a lidar explores a procedural natural world; the reward is the predicted quality of
+the 3D map it builds (the thesis's viewpoint statistics through a quality predictor), or the
+ground it discovers. The envs are sylva's Rust envs, the same as the CLI's (`sylva eval --task`,
+`sylva train`).
+
+    import gymnasium as gym
+    import sylva
+
+    env = gym.make("sylva/quality-2d-v0")           # or sylva.make("quality-2d", max_steps=100)
+    obs, info = env.reset(seed=1)
+    obs, reward, terminated, truncated, info = env.step(info["action_mask"].argmax())
+
+    envs = sylva.make_vec("quality-2d", num_envs=16, seed=1)   # N envs in parallel threads
+"""
+
+from __future__ import annotations
+
+import json
+from typing import Any, Optional
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from . import _sylva
+from ._sylva import derive_seed, task_presets
+
+__all__ = ["SylvaEnv", "SylvaVectorEnv", "make", "make_vec", "derive_seed", "task_presets", "TASKS"]
+
+#: The task presets registered with Gymnasium as ``sylva/<task>-v0``.
+TASKS = ("coverage-2d", "quality-2d", "coverage-3d", "quality-3d")
+
+
+def _overrides(overrides: dict) -> Optional[str]:
+    if not overrides:
+        return None
+    try:
+        return json.dumps(overrides)
+    except TypeError as e:
+        raise TypeError(f"task overrides: {e}") from None
+
+
+_MODES = {AutoresetMode.NEXT_STEP: "next-step", AutoresetMode.SAME_STEP: "same-step"}
+
+
+def _mode(m) -> AutoresetMode:
+    """An ``AutoresetMode``, or its name or value as a string (``"next-step"`` too)."""
+    if isinstance(m, AutoresetMode) and m in _MODES:
+        return m
+    if isinstance(m, str):
+        for mode, name in _MODES.items():
+            if m in (name, mode.value, mode.name):
+                return mode
+    raise ValueError(f"autoreset_mode {m!r}: allowed AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP")
+
+
+class SylvaEnv(gymnasium.Env):
+    """One exploration env: a task preset (``quality-2d``, ``quality-3d``, ``coverage-2d``,
+    ``coverage-3d``, ...) or a task TOML file, with task keys overridden by keyword
+    (``max_steps=100``, ``reward={"scale": 0.02}``).
+
+    Observations are float32 (C, H, W) in [0, 1]; the 9 actions are stay and the 8 moves;
+    ``info["action_mask"]`` says which are allowed. ``render()`` returns an RGB array.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 8}
+
+    def __init__(self, task: str = "quality-2d", render_mode: Optional[str] = None, **overrides: Any):
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode {render_mode!r}: allowed None, 'rgb_array'")
+        self._core = _sylva.Env(str(task), _overrides(overrides))
+        self.task = str(task)
+        self.render_mode = render_mode
+        self.observation_space = spaces.Box(0.0, 1.0, self._core.obs_shape, np.float32)
+        self.action_space = spaces.Discrete(self._core.n_actions)
+
+    def reset(self, *, seed: Optional[int] = None, options: Optional[dict] = None):
+        super().reset(seed=seed)
+        if options:
+            raise ValueError(f"reset options {sorted(options)}: sylva's envs take none")
+        if seed is not None and not 0 <= int(seed) < 2**64:
+            raise ValueError(f"seed {seed}: allowed 0 ..= 2**64 - 1")
+        # Without a seed, the episode's seed comes from the env's generator (Gymnasium's
+        # np_random, seeded by the last reset that had one), so that reset(seed=s), reset()
+        # is the same pair of episodes every time.
+        episode = int(seed) if seed is not None else int(self.np_random.integers(0, 2**63))
+        return self._core.reset(episode)
+
+    def step(self, action):
+        return self._core.step(int(action))
+
+    def render(self):
+        return self._core.render() if self.render_mode == "rgb_array" else None
+
+
+class SylvaVectorEnv(VectorEnv):
+    """``num_envs`` envs of one task stepped in parallel (native threads, the GIL released).
+
+    Env ``i`` plays the episodes ``derive_seed(seed, i, k)``, k = 0, 1, … (``reset(seed=…)``
+    restarts them). ``autoreset_mode`` is Gymnasium's ``NEXT_STEP`` (the step after an episode
+    ends resets that env; its action is ignored) or ``SAME_STEP`` (the ending step resets at
+    once; ``info["final_obs"]`` and ``info["final_info"]`` hold the ended episode's last
+    observation and info). With ``copy=False`` every step returns the same observation array,
+    overwritten in place (no allocation); with ``copy=True`` (the default) a copy.
+    """
+
+    def __init__(
+        self,
+        task: str = "quality-2d",
+        num_envs: int = 8,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+        seed: Optional[int] = None,
+        copy: bool = True,
+        render_mode: Optional[str] = None,
+        **overrides: Any,
+    ):
+        mode = _mode(autoreset_mode)
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode {render_mode!r}: allowed None, 'rgb_array'")
+        self._core = _sylva.VecEnv(str(task), int(num_envs), _MODES[mode], _overrides(overrides))
+        self.task = str(task)
+        self.num_envs = int(num_envs)
+        self.copy = copy
+        self.render_mode = render_mode
+        self._seed = seed
+        self.metadata = {"autoreset_mode": mode, "render_modes": ["rgb_array"], "render_fps": 8}
+        self.single_observation_space = spaces.Box(0.0, 1.0, self._core.obs_shape, np.float32)
+        self.single_action_space = spaces.Discrete(9)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+
+    def reset(self, *, seed: Optional[int] = None, options: Optional[dict] = None):
+        if options:
+            raise ValueError(f"reset options {sorted(options)}: sylva's envs take none")
+        if seed is None:
+            seed = self._seed if self._seed is not None else int(np.random.SeedSequence().entropy % 2**63)
+        if isinstance(seed, (list, tuple)):
+            raise ValueError("seed: one int (env i then plays episodes derive_seed(seed, i, k))")
+        if not 0 <= int(seed) < 2**64:
+            raise ValueError(f"seed {seed}: allowed 0 ..= 2**64 - 1")
+        self._seed = None
+        obs, infos = self._core.reset(int(seed))
+        return (obs.copy() if self.copy else obs), infos
+
+    def step(self, actions):
+        a = np.asarray(actions, dtype=np.int64).reshape(-1)
+        if a.shape != (self.num_envs,):
+            raise ValueError(f"{a.size} actions for {self.num_envs} envs")
+        obs, rewards, terminated, truncated, infos, final_obs, final_info = self._core.step(np.ascontiguousarray(a))
+        if self.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP and any(o is not None for o in final_obs):
+            ended = np.array([o is not None for o in final_obs])
+            fo = np.empty(self.num_envs, dtype=object)
+            fo[:] = final_obs
+            infos["final_obs"], infos["_final_obs"] = fo, ended
+            fi = np.empty(self.num_envs, dtype=object)
+            fi[:] = final_info
+            infos["final_info"], infos["_final_info"] = fi, ended
+        return (obs.copy() if self.copy else obs), rewards, terminated, truncated, infos
+
+    def render(self):
+        return tuple(self._core.render()) if self.render_mode == "rgb_array" else None
+
+
+def make(task: str = "quality-2d", render_mode: Optional[str] = None, **overrides: Any) -> SylvaEnv:
+    """One env of ``task`` (a preset name or a task TOML file), task keys overridden by
+    keyword."""
+    return SylvaEnv(task, render_mode=render_mode, **overrides)
+
+
+def make_vec(
+    task: str = "quality-2d",
+    num_envs: int = 8,
+    autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+    seed: Optional[int] = None,
+    copy: bool = True,
+    render_mode: Optional[str] = None,
+    **overrides: Any,
+) -> SylvaVectorEnv:
+    """``num_envs`` envs of ``task`` stepped in parallel (see ``SylvaVectorEnv``)."""
+    return SylvaVectorEnv(task, num_envs, autoreset_mode, seed, copy, render_mode, **overrides)
+
+
+def _vector_entry(num_envs: int = 8, task: str = "quality-2d", vectorization_mode=None, **kwargs):
+    return SylvaVectorEnv(task, num_envs, **kwargs)
+
+
+for _task in TASKS:
+    gymnasium.register(
+        id=f"sylva/{_task}-v0",
+        entry_point="sylva:SylvaEnv",
+        vector_entry_point="sylva:_vector_entry",
+        kwargs={"task": _task},
+    )

@@ -1,0 +1,138 @@
+"""The Gymnasium envs: Gymnasium's own checker, seeding, both autoreset modes against single
+envs step by step, errors, rendering."""
+
+import gymnasium
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+from gymnasium.vector import AutoresetMode
+
+import sylva
+
+
+@pytest.mark.parametrize("task", sylva.TASKS)
+def test_gymnasium_check_env(task):
+    env = gymnasium.make(f"sylva/{task}-v0", max_steps=20, render_mode="rgb_array").unwrapped
+    check_env(env, skip_render_check=False)
+
+
+def test_same_seed_same_episode_and_other_seed_another():
+    def episode(seed):
+        env = sylva.make("quality-2d", max_steps=40)
+        obs, info = env.reset(seed=seed)
+        out = [obs.copy()]
+        rng = np.random.default_rng(0)
+        done = False
+        while not done:
+            a = rng.choice(np.flatnonzero(info["action_mask"]))
+            obs, r, te, tr, info = env.step(a)
+            out.append((obs.copy(), r))
+            done = te or tr
+        return out
+
+    a, b, c = episode(7), episode(7), episode(8)
+    assert len(a) == len(b)
+    assert all(np.array_equal(x[0], y[0]) and x[1] == y[1] for x, y in zip(a[1:], b[1:]))
+    assert not np.array_equal(a[0], c[0])
+
+
+def _policy(masks, rng):
+    return np.array([rng.choice(np.flatnonzero(m)) for m in masks])
+
+
+@pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
+def test_vector_env_matches_single_envs_step_by_step(mode):
+    n, seed, steps = 3, 11, 40
+    venv = sylva.make_vec("coverage-2d", num_envs=n, autoreset_mode=mode, max_steps=12)
+    assert venv.metadata["autoreset_mode"] == mode
+    obs, infos = venv.reset(seed=seed)
+    singles = [sylva.make("coverage-2d", max_steps=12) for _ in range(n)]
+    episode = [0] * n
+    ref = [s.reset(seed=sylva.derive_seed(seed, i, 0)) for i, s in enumerate(singles)]
+    for i in range(n):
+        assert np.array_equal(obs[i], ref[i][0])
+    pending = [False] * n  # NEXT_STEP: this env resets on the next step
+    rng = np.random.default_rng(1)
+    for _ in range(steps):
+        actions = _policy(infos["action_mask"], rng)
+        obs, rewards, te, tr, infos = venv.step(actions)
+        for i, s in enumerate(singles):
+            if pending[i]:
+                episode[i] += 1
+                o, info = s.reset(seed=sylva.derive_seed(seed, i, episode[i]))
+                assert np.array_equal(obs[i], o) and rewards[i] == 0.0 and not (te[i] or tr[i])
+                pending[i] = False
+                continue
+            o, r, t1, t2, info = s.step(actions[i])
+            assert rewards[i] == r and te[i] == t1 and tr[i] == t2
+            if (t1 or t2) and mode == AutoresetMode.SAME_STEP:
+                assert np.array_equal(infos["final_obs"][i], o) and infos["_final_obs"][i]
+                episode[i] += 1
+                o, info = s.reset(seed=sylva.derive_seed(seed, i, episode[i]))
+            elif t1 or t2:
+                pending[i] = True
+            assert np.array_equal(obs[i], o)
+            assert np.array_equal(infos["action_mask"][i], info["action_mask"])
+    assert sum(episode) > 0, "no episode ended: the test checks no autoreset"
+
+
+def test_copy_false_reuses_one_array():
+    venv = sylva.make_vec("coverage-2d", num_envs=2, seed=3, copy=False)
+    o1, infos = venv.reset()
+    o2, *_ = venv.step(_policy(infos["action_mask"], np.random.default_rng(0)))
+    assert o1 is o2 or np.shares_memory(o1, o2)
+    assert venv.observation_space.shape == (2, *venv.single_observation_space.shape)
+
+
+def test_bad_arguments_raise_value_errors_with_the_cli_messages():
+    with pytest.raises(ValueError, match="unknown task preset `nope`"):
+        sylva.make("nope")
+    with pytest.raises(ValueError, match="`max_steps` = 0 is out of range"):
+        sylva.make("quality-2d", max_steps=0)
+    with pytest.raises(ValueError, match="unknown field `no_such_key`"):
+        sylva.make("quality-2d", no_such_key=1)
+    env = sylva.make("quality-2d")
+    env.reset(seed=1)
+    with pytest.raises(ValueError, match="action 9: allowed 0 ..= 8"):
+        env.step(9)
+    with pytest.raises(ValueError, match="num_envs = 0 is out of range"):
+        sylva.make_vec("quality-2d", num_envs=0)
+    with pytest.raises(ValueError, match="autoreset_mode"):
+        sylva.make_vec("quality-2d", num_envs=1, autoreset_mode="disabled")
+    venv = sylva.make_vec("quality-2d", num_envs=2, seed=1)
+    venv.reset()
+    with pytest.raises(ValueError, match="1 actions for 2 envs"):
+        venv.step([0])
+
+
+def test_render_is_an_rgb_array():
+    env = sylva.make("quality-2d", render_mode="rgb_array")
+    env.reset(seed=2)
+    img = env.render()
+    assert img.dtype == np.uint8 and img.ndim == 3 and img.shape[2] == 3
+    assert len(np.unique(img.reshape(-1, 3), axis=0)) > 3
+    venv = sylva.make_vec("quality-2d", num_envs=2, seed=2, render_mode="rgb_array")
+    venv.reset()
+    assert [f.shape for f in venv.render()] == [img.shape, img.shape]
+
+
+def _rss_kb():
+    with open("/proc/self/status") as f:
+        return next(int(line.split()[1]) for line in f if line.startswith("VmRSS:"))
+
+
+@pytest.mark.skipif(not __import__("os").path.exists("/proc/self/status"), reason="needs /proc")
+def test_a_hundred_thousand_steps_do_not_grow_memory():
+    n = 16
+    venv = sylva.make_vec("coverage-2d", num_envs=n, seed=5, copy=False, max_steps=50)
+    obs, infos = venv.reset()
+    rng = np.random.default_rng(2)
+    steps = 100_000 // n
+    rss = []
+    for k in range(steps):
+        obs, r, te, tr, infos = venv.step(rng.integers(0, 9, n))
+        if k in (steps // 4, steps - 1):
+            rss.append(_rss_kb())
+    # Episodes of 50 steps: the last three quarters replay the same work and must not hold
+    # more memory (a few MB of allocator slack allowed).
+    assert rss[1] - rss[0] < 16 * 1024, f"resident memory grew from {rss[0]} kB to {rss[1]} kB"
