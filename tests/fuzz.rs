@@ -9,7 +9,7 @@
 //! single allocation over 64 × the input + 16 MiB while a reader runs.
 //!
 //! `SYLVA_FUZZ_CASES=100000 cargo test --release --test fuzz` runs 10⁵ cases per reader; the
-//! default is 1,000 (cargo test's run). The cases are drawn from a fixed seed
+//! default is 3,000 (cargo test's run). The cases are drawn from a fixed seed
 //! (`SYLVA_FUZZ_SEED` changes it); a failing input is kept under the system's temp folder and
 //! its path printed.
 
@@ -60,7 +60,7 @@ unsafe impl GlobalAlloc for Bounded {
 static ALLOC: Bounded = Bounded;
 
 fn cases() -> usize {
-    std::env::var("SYLVA_FUZZ_CASES").ok().and_then(|v| v.parse().ok()).unwrap_or(1000)
+    std::env::var("SYLVA_FUZZ_CASES").ok().and_then(|v| v.parse().ok()).unwrap_or(3000)
 }
 
 fn seed() -> u64 {

@@ -308,6 +308,44 @@ fn derive_seed(seed: u64, index: usize, episode: u64) -> u64 {
     sylva_env::task::derive_seed(seed, index, episode)
 }
 
+/// Run `sylva eval --task`'s evaluation: `policies` (the CLI's `--policies` list) on
+/// `episodes_per_seed` episodes of each seed, into the folder `out` (which must not exist or
+/// be empty); returns its path. The folder is the CLI's (`summary.csv`, `episodes.csv`, …).
+#[pyfunction]
+#[pyo3(signature = (task, policies, seeds, out, episodes_per_seed=1, max_steps=None, sims=None))]
+#[allow(clippy::too_many_arguments)]
+fn evaluate(
+    py: Python<'_>,
+    task: &str,
+    policies: &str,
+    seeds: Vec<u64>,
+    out: std::path::PathBuf,
+    episodes_per_seed: usize,
+    max_steps: Option<usize>,
+    sims: Option<usize>,
+) -> PyResult<String> {
+    use sylva_env::config::Validate;
+    let (mut cfg, label) = sylva_env::task::load(task).map_err(py_err)?;
+    if let Some(m) = max_steps {
+        cfg.max_steps = m;
+    }
+    cfg.validate(&label).map_err(py_err)?;
+    let range = |key: &str, v: usize, hi: usize| {
+        sylva_env::error::check_range("sylva.evaluate", key, v, 1, hi).map_err(py_err)
+    };
+    range("seeds (count)", seeds.len(), 100_000)?;
+    range("episodes_per_seed", episodes_per_seed, 10_000)?;
+    if let Some(s) = sims {
+        range("sims", s, 10_000)?;
+    }
+    let policies = sylva_eval::task::parse_policies(policies, sims, sylva_eval::task::Recovery::default())
+        .map_err(py_err)?;
+    let mut ev = sylva_eval::task::TaskEval::new(cfg, &label, seeds, policies);
+    ev.episodes_per_seed = episodes_per_seed;
+    let dir = py.detach(|| sylva_eval::task::run(&ev, &out, |_, _| {})).map_err(py_err)?;
+    Ok(dir.display().to_string())
+}
+
 /// The task presets.
 #[pyfunction]
 fn task_presets() -> Vec<String> {
@@ -320,5 +358,6 @@ fn _sylva(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<VecEnv>()?;
     m.add_function(wrap_pyfunction!(derive_seed, m)?)?;
     m.add_function(wrap_pyfunction!(task_presets, m)?)?;
+    m.add_function(wrap_pyfunction!(evaluate, m)?)?;
     Ok(())
 }

@@ -29,7 +29,7 @@ from gymnasium.vector.utils import batch_space
 from . import _sylva
 from ._sylva import derive_seed, task_presets
 
-__all__ = ["SylvaEnv", "SylvaVectorEnv", "make", "make_vec", "derive_seed", "task_presets", "TASKS"]
+__all__ = ["SylvaEnv", "SylvaVectorEnv", "make", "make_vec", "evaluate", "derive_seed", "task_presets", "TASKS"]
 
 #: The task presets registered with Gymnasium as ``sylva/<task>-v0``.
 TASKS = ("coverage-2d", "quality-2d", "coverage-3d", "quality-3d")
@@ -182,6 +182,37 @@ def make_vec(
 ) -> SylvaVectorEnv:
     """``num_envs`` envs of ``task`` stepped in parallel (see ``SylvaVectorEnv``)."""
     return SylvaVectorEnv(task, num_envs, autoreset_mode, seed, copy, render_mode, **overrides)
+
+
+def evaluate(
+    task: str,
+    policies,
+    seeds,
+    out,
+    episodes_per_seed: int = 1,
+    max_steps: Optional[int] = None,
+    sims: Optional[int] = None,
+) -> list[dict]:
+    """``sylva eval --task``'s evaluation: ``policies`` (names as the CLI takes them:
+    ``closest-frontier``, ``nbv-rmin``, ``random``, ``muzero:policies/quality-2d``,
+    ``muzero+recovery:PATH``, ``all``, … — a list or a comma-separated string) on the same
+    episodes of ``task``, the CLI's output folder written to ``out``. Returns the rows of its
+    ``summary.csv`` (one dict per policy: ``qroi_auc``, ``q_auc``, ``coverage_auc``,
+    ``stalled_share``, ``decision_ms``, ``steps_to_70``, …), the same numbers as the CLI's."""
+    import csv
+
+    names = policies if isinstance(policies, str) else ",".join(policies)
+    seeds = [int(s) for s in ([seeds] if isinstance(seeds, int) else seeds)]
+    if any(s < 0 for s in seeds):
+        raise ValueError(f"seeds {seeds}: allowed 0 ..= 2**64 - 1")
+    folder = _sylva.evaluate(str(task), names, seeds, str(out), int(episodes_per_seed), max_steps, sims)
+    with open(f"{folder}/summary.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    for row in rows:
+        for k, v in row.items():
+            if k not in ("policy", "task"):
+                row[k] = None if v == "" else float(v) if "." in v else int(v)
+    return rows
 
 
 def _vector_entry(num_envs: int = 8, task: str = "quality-2d", vectorization_mode=None, **kwargs):

@@ -46,3 +46,14 @@ def derive_seed(seed: int, index: int, episode: int) -> int:
 
 def task_presets() -> list[str]:
     """The task presets."""
+
+def evaluate(
+    task: str,
+    policies: str,
+    seeds: list[int],
+    out: str,
+    episodes_per_seed: int = 1,
+    max_steps: Optional[int] = None,
+    sims: Optional[int] = None,
+) -> str:
+    """`sylva eval --task` into `out`; returns the folder's path."""

@@ -136,3 +136,28 @@ def test_a_hundred_thousand_steps_do_not_grow_memory():
     # Episodes of 50 steps: the last three quarters replay the same work and must not hold
     # more memory (a few MB of allocator slack allowed).
     assert rss[1] - rss[0] < 16 * 1024, f"resident memory grew from {rss[0]} kB to {rss[1]} kB"
+
+
+def test_evaluate_gives_the_cli_numbers(tmp_path):
+    import subprocess, csv, pathlib
+    sylva_bin = pathlib.Path(__file__).resolve().parents[2] / "target" / "release" / "sylva"
+    if not sylva_bin.exists():
+        pytest.skip("the sylva binary is not built")
+    args = dict(task="quality-2d", policies=["closest-frontier", "random"], seeds=[5, 6], max_steps=30)
+    rows = sylva.evaluate(out=tmp_path / "py", **args)
+    subprocess.run(
+        [str(sylva_bin), "eval", "--task", "quality-2d", "--policies", "closest-frontier,random",
+         "--seeds", "5,6", "--max-steps", "30", "--out", str(tmp_path / "cli")],
+        check=True, capture_output=True,
+    )
+    with open(tmp_path / "cli" / "summary.csv", newline="") as f:
+        cli = list(csv.DictReader(f))
+    assert [r["policy"] for r in rows] == ["closest-frontier", "random"]
+    for py_row, cli_row in zip(rows, cli):
+        for k, v in cli_row.items():
+            if k in ("policy", "task"):
+                assert py_row[k] == v
+            elif k != "decision_ms":  # wall-clock
+                assert (py_row[k] is None and v == "") or abs(py_row[k] - float(v)) < 1e-9, k
+    with pytest.raises(ValueError, match="unknown policy"):
+        sylva.evaluate("quality-2d", "nope", [1], tmp_path / "bad")
