@@ -1141,26 +1141,28 @@ fn export_and_evaluate_a_trained_policy() {
         "does not exist",
         Some(&b),
     );
-    // A policy whose weights do not fit its network config.
+    // A policy whose weights do not fit its network config: a larger network is refused
+    // before it is built (the weights file is too small for it), a smaller one when loaded.
     let text = std::fs::read_to_string(pol.join("policy.json")).unwrap();
-    std::fs::write(pol.join("policy.json"), text.replace("\"latent\": 32", "\"latent\": 40")).unwrap();
-    assert_bad(
-        &[
-            "eval",
-            "--task",
-            "coverage-2d",
-            "--seeds",
-            "5",
-            "--max-steps",
-            "4",
-            "--policies",
-            &name,
-            "--out",
-            b.to_str().unwrap(),
-        ],
-        "weights do not fit",
-        Some(&b),
-    );
+    let args = [
+        "eval",
+        "--task",
+        "coverage-2d",
+        "--seeds",
+        "5",
+        "--max-steps",
+        "4",
+        "--policies",
+        &name,
+        "--out",
+        b.to_str().unwrap(),
+    ];
+    for (latent, needle) in [("40", "more than the"), ("24", "weights do not fit")] {
+        let changed = text.replace("\"latent\": 32", &format!("\"latent\": {latent}"));
+        assert_ne!(changed, text);
+        std::fs::write(pol.join("policy.json"), changed).unwrap();
+        assert_bad(&args, needle, Some(&b));
+    }
     for d in [run, pol, ev] {
         let _ = std::fs::remove_dir_all(d);
     }

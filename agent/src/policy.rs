@@ -129,7 +129,7 @@ impl Player {
         }
         let net = MuZeroNet::new(&spec.net, &spec.io, &device, &mut ChaCha8Rng::seed_from_u64(0))?;
         let net = net.try_load_file(&p).map_err(|e| {
-            Error::input(format!("{}: {e} (weights do not fit the network of policy.json)", p.display()))
+            Error::input(format!("{}: the weights do not fit the network of policy.json ({e})", p.display()))
         })?;
         let heads = net.heads(&spec.net, spec.io.actions);
         let io = spec.io;
