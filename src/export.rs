@@ -244,7 +244,9 @@ where
     let proj = sim.project();
     let traj: Vec<[f32; 2]> = sim.trajectory.iter().map(|r| [r.truth.x, r.truth.y]).collect();
     topview(&proj, &traj, None)?.save(&dir.join("topview.png"))?;
-    let (measured, predicted) = sylva_eval::scene::fields(sim, gt, &Predictor::builtin(D));
+    // The ground truth as the quality metrics read it (0/1 floats), once for both uses.
+    let gt01 = Grid { spec: gt.spec, data: gt.data.iter().map(|&v| v as f32).collect::<Vec<f32>>() };
+    let (measured, predicted) = sylva_eval::scene::fields(sim, &gt01, &Predictor::builtin(D));
     let counts = sim.stats.spec.ground().shape;
     for (field, label, file) in [
         (&measured, "cuboid Q, measured", "topview-measured.png"),
@@ -305,6 +307,6 @@ where
     ];
     let title = format!("{world_name} ({}D, seed {})", D, sim.world.seed);
     let facts = facts.into_iter().map(|(k, v)| (k.to_string(), v)).collect();
-    Scene::new(title, sim, gt, (&measured, &predicted), facts).save(&dir.join("scene.json"))?;
+    Scene::new(title, sim, &gt01, (&measured, &predicted), facts).save(&dir.join("scene.json"))?;
     Ok(summary)
 }

@@ -110,19 +110,21 @@ impl Recorder {
     }
 
     /// The episode's final map, for the 3D viewer: the recording's title, the map, its ground
-    /// truth, the cuboid quality measured and predicted by `pred`, and the episode's figures.
+    /// truth `gt` (the evaluator's, 0/1 on the map's grid), the cuboid quality measured and
+    /// predicted by `pred`, and the episode's figures.
     pub fn end<const D: usize>(
         &mut self,
         ep: &sylva_env::task::Episode<D>,
+        gt: &sylva_env::grid::Grid<f32, D>,
         pred: &sylva_env::predictor::Predictor,
     ) {
-        let (sim, gt) = (ep.sim(), ep.ground_truth());
-        let (measured, predicted) = crate::scene::fields(sim, &gt, pred);
+        let sim = ep.sim();
+        let (measured, predicted) = crate::scene::fields(sim, gt, pred);
         let last = ep.step();
         let facts = [("steps", last as f64), ("return", self.ret), ("discovered", ep.view().discovered())];
         let facts = facts.into_iter().map(|(k, v)| (k.to_string(), v)).collect();
         self.scene =
-            Some(crate::scene::Scene::new(self.title.clone(), sim, &gt, (&measured, &predicted), facts));
+            Some(crate::scene::Scene::new(self.title.clone(), sim, gt, (&measured, &predicted), facts));
     }
 
     /// Write the GIF to `stem.gif` and the final map (`end`) to `stem.scene.json`, atomically;

@@ -53,11 +53,12 @@ fn indices(it: impl Iterator<Item = bool>) -> String {
     base64::engine::general_purpose::STANDARD.encode(bytes)
 }
 
-/// The cuboid quality fields of a simulation: measured against its ground truth `gt`, and
+/// The cuboid quality fields of a simulation: measured against its ground truth `gt` (0/1 on
+/// the map's grid), and
 /// predicted by `pred` from its statistics.
 pub fn fields<const D: usize>(
     sim: &Sim<D>,
-    gt: &Grid<u8, D>,
+    gt: &Grid<f32, D>,
     pred: &Predictor,
 ) -> (CuboidField<D>, CuboidField<D>) {
     let cfg = QualityConfig::default();
@@ -73,11 +74,12 @@ pub fn fields<const D: usize>(
 }
 
 impl Scene {
-    /// The scene of a simulation's map, with its ground truth `gt` and quality fields.
+    /// The scene of a simulation's map, with its ground truth `gt` (0/1 on the map's grid) and
+    /// quality fields.
     pub fn new<const D: usize>(
         title: String,
         sim: &Sim<D>,
-        gt: &Grid<u8, D>,
+        gt: &Grid<f32, D>,
         (measured, predicted): (&CuboidField<D>, &CuboidField<D>),
         facts: BTreeMap<String, f64>,
     ) -> Scene {
@@ -93,7 +95,7 @@ impl Scene {
             cuboid: sim.cfg.map.cuboid,
             threshold: decimal_f64(t),
             occupied: indices(sim.map.probabilities_iter().map(|p| p > t)),
-            ground_truth: indices(gt.data.iter().map(|&v| v != 0)),
+            ground_truth: indices(gt.data.iter().map(|&v| v != 0.0)),
             measured: b64(measured.to_bytes()),
             predicted: b64(predicted.to_bytes()),
             trajectory: sim
@@ -118,11 +120,6 @@ impl Scene {
             .map_err(|e| Error::input(format!("{shown}: not a sylva scene file ({e})")))?;
         s.check().map_err(|e| Error::input(format!("{shown}: {e}")))?;
         Ok(s)
-    }
-
-    /// The scene's occupied voxels (linear indices), decoded.
-    pub fn occupied_indices(&self) -> std::result::Result<Vec<u32>, String> {
-        decode_u32(&self.occupied, "occupied")
     }
 
     /// Whether the fields agree with each other: the grid, the index lists within it, one

@@ -449,7 +449,7 @@ fn play<const D: usize>(
         if let Some(r) = record.as_deref_mut() {
             r.frame(recs.last().unwrap(), t.terminated || t.truncated, || env.render())?;
             if t.terminated || t.truncated {
-                r.end(env.episode().expect("reset"), &shared.predictor);
+                r.end(env.episode().expect("reset"), &gt, &shared.predictor);
             }
         }
         if t.terminated || t.truncated {

@@ -171,17 +171,10 @@ def make(task: str = "quality-2d", render_mode: Optional[str] = None, **override
     return SylvaEnv(task, render_mode=render_mode, **overrides)
 
 
-def make_vec(
-    task: str = "quality-2d",
-    num_envs: int = 8,
-    autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
-    seed: Optional[int] = None,
-    copy: bool = True,
-    render_mode: Optional[str] = None,
-    **overrides: Any,
-) -> SylvaVectorEnv:
-    """``num_envs`` envs of ``task`` stepped in parallel (see ``SylvaVectorEnv``)."""
-    return SylvaVectorEnv(task, num_envs, autoreset_mode, seed, copy, render_mode, **overrides)
+def make_vec(task: str = "quality-2d", num_envs: int = 8, **kwargs: Any) -> SylvaVectorEnv:
+    """``num_envs`` envs of ``task`` stepped in parallel; the keywords are ``SylvaVectorEnv``'s
+    (``autoreset_mode``, ``seed``, ``copy``, ``render_mode``) and task keys."""
+    return SylvaVectorEnv(task, num_envs, **kwargs)
 
 
 def evaluate(

@@ -19,20 +19,19 @@ pub struct CuboidField<const D: usize> {
 
 impl<const D: usize> CuboidField<D> {
     /// Each cuboid's term of Q (eq 6.5, SPEC §5): COV in U_occ, 1 − L1/N in U_empty, the set
-    /// decided by the ground truth `gt` (aligned with `map`); None where the map has not
-    /// observed the cuboid. `n` is the cuboid side in voxels.
+    /// decided by the ground truth `gt` (0/1 on `map`'s grid, as `ExploreEnv::q_tracker` gives
+    /// it); None where the map has not observed the cuboid. `n` is the cuboid side in voxels.
     pub fn measured(
         map: &OccupancyMap<D>,
-        gt: &Grid<u8, D>,
+        gt: &Grid<f32, D>,
         n: usize,
         cfg: &QualityConfig,
     ) -> CuboidField<D> {
         let rec = Grid { spec: map.spec, data: map.probabilities_iter().collect::<Vec<f32>>() };
-        let gt = Grid { spec: gt.spec, data: gt.data.iter().map(|&v| v as f32).collect::<Vec<f32>>() };
         let counts = map.spec.shape.map(|s| s / n);
         let spec = GridSpec::new(map.spec.origin, map.spec.res * n as f32, counts);
         let voxels = n.pow(D as u32) as f64;
-        let values = evaluate(&rec, &gt, n, cfg, |_| true)
+        let values = evaluate(&rec, gt, n, cfg, |_| true)
             .iter()
             .map(|c| {
                 c.observed.then(|| match c.set {
