@@ -501,61 +501,27 @@ pub struct Episode {
 /// }
 /// ```
 pub fn run(ev: &TaskEval, out: &Path, progress: impl Fn(usize, usize) + Sync) -> Result<PathBuf> {
-    let shared = TaskShared::new(ev.cfg.clone())?;
-    // A learned policy sees the observation it was trained on (e.g. a time channel); the
-    // episodes, the reward and every measure stay the evaluated task's.
-    let names: Vec<String> = ev.policies.iter().map(EvalPolicy::name).collect();
-    if let Some(n) = names.iter().enumerate().find_map(|(i, n)| names[..i].contains(n).then_some(n)) {
-        return Err(sylva_env::error::Error::input(format!("policy `{n}` is listed twice")));
-    }
-    let shareds = ev
-        .policies
-        .iter()
-        .map(|p| match p {
-            EvalPolicy::MuZero { path, .. } => {
-                let spec = PolicySpec::read(path)?;
-                let label = format!("{} (task_config)", path.join("policy.json").display());
-                let own: TaskConfig = sylva_env::config::parse(&spec.task_config, &label)?;
-                if own.observation == ev.cfg.observation {
-                    return Ok(shared.clone());
-                }
-                TaskShared::new(TaskConfig { observation: own.observation, ..ev.cfg.clone() })
-            }
-            EvalPolicy::Step(_) | EvalPolicy::Custom(_) => Ok(shared.clone()),
-        })
-        .collect::<Result<Vec<_>>>()?;
+    let plan = Plan::new(ev)?;
     let dir = OutDir::create(out, false)?;
     if ev.record > 0 {
         std::fs::create_dir_all(dir.path("record")).map_err(|e| {
             sylva_env::error::Error::io(format!("creating {}", dir.path("record").display()), e)
         })?;
     }
-    let jobs: Vec<(usize, u64, usize)> = (0..ev.policies.len())
-        .flat_map(|p| ev.seeds.iter().flat_map(move |&s| (0..ev.episodes_per_seed).map(move |e| (p, s, e))))
-        .collect();
-    let stems = file_stems(&names);
+    let jobs = plan.jobs();
+    let stems = file_stems(&plan.names);
     let done = std::sync::atomic::AtomicUsize::new(0);
     let per_policy = ev.seeds.len() * ev.episodes_per_seed;
-    let results: Vec<Episode> = jobs
-        .par_iter()
-        .enumerate()
-        .map(|(j, &(p, s, e))| {
-            let seed = episode_seed(s, e);
-            let (policy, shared) = (&ev.policies[p], &shareds[p]);
+    let results: Vec<Episode> = (0..jobs.len())
+        .into_par_iter()
+        .map(|j| {
+            let (p, s, e) = jobs[j];
             // The first `record` episodes of each policy (jobs are policy, seed, episode order).
             let k = j - p * per_policy;
-            let mut rec = (k < ev.record)
-                .then(|| Recorder::new(format!("{}   seed {s}, episode {e}", names[p]), ev.cfg.max_steps));
-            let r = if ev.cfg.dims == 2 {
-                policy
-                    .agent::<2>(seed ^ AGENT_SEED)
-                    .and_then(|mut a| play::<2>(shared, &mut *a, seed, rec.as_mut()))
-            } else {
-                policy
-                    .agent::<3>(seed ^ AGENT_SEED)
-                    .and_then(|mut a| play::<3>(shared, &mut *a, seed, rec.as_mut()))
-            };
-            let r = match (r, rec) {
+            let mut rec = (k < ev.record).then(|| {
+                Recorder::new(format!("{}   seed {s}, episode {e}", plan.names[p]), ev.cfg.max_steps)
+            });
+            let r = match (plan.play_recorded(j, rec.as_mut()), rec) {
                 (Ok(ep), Some(rec)) => {
                     rec.save(&dir.path(&format!("record/{}-{s}-{e}", stems[p]))).map(|_| ep)
                 }
@@ -565,36 +531,128 @@ pub fn run(ev: &TaskEval, out: &Path, progress: impl Fn(usize, usize) + Sync) ->
             r
         })
         .collect::<Result<_>>()?;
-    let (stop, max_steps) = (ev.cfg.stop_discovered, ev.cfg.max_steps);
-    let episodes: Vec<EpisodeRow> = jobs
-        .iter()
-        .zip(&results)
-        .map(|(&(p, s, e), ep)| {
-            let recs = &ep.recs;
-            let last = recs.last().unwrap();
-            EpisodeRow {
-                policy: names[p].clone(),
-                seed: s,
-                episode: e,
-                world: ep.world.clone(),
-                steps: last.step,
-                ret: recs.iter().map(|r| r.reward).sum(),
-                coverage_auc: coverage_auc(recs, max_steps),
-                q_auc: auc_by(recs, stop, |r| r.discovered, |r| r.q),
-                steps_to_70: recs.iter().find(|r| r.discovered >= stop).map(|r| r.step),
-                final_discovered: last.discovered,
-                final_q: last.q,
-                qroi_auc: qroi_auc(recs, max_steps),
-                final_qroi: last.qroi,
-                stalled: ev.stall.stalled(&recs.iter().map(|r| r.discovered).collect::<Vec<_>>()),
-                decision_ms: ep.decision_ms,
-                collisions: recs.iter().filter(|r| r.collision).count(),
-                terminated: ep.terminated,
-            }
-        })
-        .collect();
-    let recs: Vec<&[StepRec]> = results.iter().map(|r| &r.recs[..]).collect();
-    write_outputs(ev, &names, &episodes, &jobs, &recs, dir)
+    plan.write_into(results, dir)
+}
+
+/// An evaluation ready to play: its policies' names and task data, and its jobs (policy,
+/// seed, episode) in the order of the output files. `run` plays every job in parallel; a
+/// caller can instead play them anywhere (another process, another machine: an episode
+/// depends only on its job) and `write` the results, which gives `run`'s files (every number
+/// but the wall-clock `decision_ms`).
+pub struct Plan<'a> {
+    ev: &'a TaskEval,
+    /// The `policy` column of each policy.
+    pub names: Vec<String>,
+    shareds: Vec<Arc<TaskShared>>,
+}
+
+impl<'a> Plan<'a> {
+    /// Check the policies (distinct names, readable policy folders) and load the task data.
+    pub fn new(ev: &'a TaskEval) -> Result<Plan<'a>> {
+        let shared = TaskShared::new(ev.cfg.clone())?;
+        let names: Vec<String> = ev.policies.iter().map(EvalPolicy::name).collect();
+        if let Some(n) = names.iter().enumerate().find_map(|(i, n)| names[..i].contains(n).then_some(n)) {
+            return Err(sylva_env::error::Error::input(format!("policy `{n}` is listed twice")));
+        }
+        // A learned policy sees the observation it was trained on (e.g. a time channel); the
+        // episodes, the reward and every measure stay the evaluated task's.
+        let shareds = ev
+            .policies
+            .iter()
+            .map(|p| match p {
+                EvalPolicy::MuZero { path, .. } => {
+                    let spec = PolicySpec::read(path)?;
+                    let label = format!("{} (task_config)", path.join("policy.json").display());
+                    let own: TaskConfig = sylva_env::config::parse(&spec.task_config, &label)?;
+                    if own.observation == ev.cfg.observation {
+                        return Ok(shared.clone());
+                    }
+                    TaskShared::new(TaskConfig { observation: own.observation, ..ev.cfg.clone() })
+                }
+                EvalPolicy::Step(_) | EvalPolicy::Custom(_) => Ok(shared.clone()),
+            })
+            .collect::<Result<Vec<_>>>()?;
+        Ok(Plan { ev, names, shareds })
+    }
+
+    /// The jobs: (policy index, seed, episode), policies outermost.
+    pub fn jobs(&self) -> Vec<(usize, u64, usize)> {
+        let ev = self.ev;
+        (0..ev.policies.len())
+            .flat_map(|p| {
+                ev.seeds.iter().flat_map(move |&s| (0..ev.episodes_per_seed).map(move |e| (p, s, e)))
+            })
+            .collect()
+    }
+
+    /// Play job `j` of `jobs()`.
+    pub fn play(&self, j: usize) -> Result<Episode> {
+        self.play_recorded(j, None)
+    }
+
+    fn play_recorded(&self, j: usize, rec: Option<&mut Recorder>) -> Result<Episode> {
+        let jobs = self.jobs();
+        let &(p, s, e) = jobs.get(j).ok_or_else(|| {
+            sylva_env::error::Error::input(format!("job {j}: allowed 0 ..= {}", jobs.len().saturating_sub(1)))
+        })?;
+        let seed = episode_seed(s, e);
+        let (policy, shared) = (&self.ev.policies[p], &self.shareds[p]);
+        if self.ev.cfg.dims == 2 {
+            policy.agent::<2>(seed ^ AGENT_SEED).and_then(|mut a| play::<2>(shared, &mut *a, seed, rec))
+        } else {
+            policy.agent::<3>(seed ^ AGENT_SEED).and_then(|mut a| play::<3>(shared, &mut *a, seed, rec))
+        }
+    }
+
+    /// Write the output files into `out` from `results`, the episode of every job in `jobs()`
+    /// order.
+    pub fn write(&self, results: Vec<Episode>, out: &Path) -> Result<PathBuf> {
+        let n = self.jobs().len();
+        if results.len() != n {
+            return Err(sylva_env::error::Error::input(format!(
+                "{} episodes for the evaluation's {n} jobs",
+                results.len()
+            )));
+        }
+        if let Some(j) = results.iter().position(|r| r.recs.is_empty()) {
+            return Err(sylva_env::error::Error::input(format!("job {j}: an episode without steps")));
+        }
+        self.write_into(results, OutDir::create(out, false)?)
+    }
+
+    fn write_into(&self, results: Vec<Episode>, dir: OutDir) -> Result<PathBuf> {
+        let (ev, names, jobs) = (self.ev, &self.names, self.jobs());
+        let (stop, max_steps) = (ev.cfg.stop_discovered, ev.cfg.max_steps);
+        let episodes: Vec<EpisodeRow> = jobs
+            .iter()
+            .zip(&results)
+            .map(|(&(p, s, e), ep)| {
+                let recs = &ep.recs;
+                let last = recs.last().unwrap();
+                EpisodeRow {
+                    policy: names[p].clone(),
+                    seed: s,
+                    episode: e,
+                    world: ep.world.clone(),
+                    steps: last.step,
+                    ret: recs.iter().map(|r| r.reward).sum(),
+                    coverage_auc: coverage_auc(recs, max_steps),
+                    q_auc: auc_by(recs, stop, |r| r.discovered, |r| r.q),
+                    steps_to_70: recs.iter().find(|r| r.discovered >= stop).map(|r| r.step),
+                    final_discovered: last.discovered,
+                    final_q: last.q,
+                    qroi_auc: qroi_auc(recs, max_steps),
+                    final_qroi: last.qroi,
+                    stalled: ev.stall.stalled(&recs.iter().map(|r| r.discovered).collect::<Vec<_>>()),
+                    decision_ms: ep.decision_ms,
+                    collisions: recs.iter().filter(|r| r.collision).count(),
+                    terminated: ep.terminated,
+                }
+            })
+            .collect();
+        let recs: Vec<&[StepRec]> = results.iter().map(|r| &r.recs[..]).collect();
+        write_outputs(ev, names, &episodes, &jobs, &recs, dir)
+    }
 }
 
 /// Write every output file of an evaluation: `episodes` (one row per job), the step records

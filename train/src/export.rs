@@ -35,27 +35,50 @@ pub fn export(run: &Path, step: Option<u64>, out: &Path) -> Result<PathBuf> {
             .find_map(|(_, d)| checkpoint::read_meta(d).ok().map(|m| (d.clone(), m)))
             .ok_or_else(|| Error::input(format!("{}: no valid checkpoint to export", run.display())))?,
     };
+    let src = dir.join("model.bpk");
+    write_policy(
+        &cfg,
+        task_config,
+        (&meta.net, meta.io),
+        run,
+        (meta.step, meta.env_steps, meta.time_s),
+        |p| std::fs::copy(&src, p).map(|_| ()).map_err(|e| Error::user_io(&src, e)),
+        out,
+    )
+}
+
+/// Write a policy folder to `out` (staged, renamed when complete): `policy.json` for run `run`
+/// of `cfg` (its network `net` for observations `io`) at (learner steps, env steps, training seconds) `at`, and the weights that
+/// `model(path)` writes.
+pub fn write_policy(
+    cfg: &TrainConfig,
+    task_config: String,
+    (net, io): (&sylva_agent::net::NetConfig, sylva_agent::net::IoSpec),
+    run: &Path,
+    at: (u64, u64, f64),
+    model: impl FnOnce(&Path) -> Result<()>,
+    out: &Path,
+) -> Result<PathBuf> {
     let spec = PolicySpec {
         format: "sylva-policy".into(),
         version: FORMAT_VERSION,
         task: cfg.task.clone(),
         task_config,
-        net: meta.net.clone(),
-        io: meta.io,
+        net: net.clone(),
+        io,
         search: cfg.search.clone(),
         provenance: Provenance {
             commit: env!("SYLVA_COMMIT").into(),
             run: run.display().to_string(),
-            learner_steps: meta.step,
-            env_steps: meta.env_steps,
-            training_time_s: meta.time_s,
-            train_episodes: train_episodes(&run.join("metrics.csv"), meta.step),
+            learner_steps: at.0,
+            env_steps: at.1,
+            training_time_s: at.2,
+            train_episodes: train_episodes(&run.join("metrics.csv"), at.0),
             eval: serde_json::Value::Null,
         },
     };
     let od = OutDir::create(out, false)?;
-    let src = dir.join("model.bpk");
-    std::fs::copy(&src, od.path("model.bpk")).map_err(|e| Error::user_io(&src, e))?;
+    model(&od.path("model.bpk"))?;
     let json = serde_json::to_string_pretty(&spec).map_err(|e| Error::input(format!("policy.json: {e}")))?;
     write_atomic(&od.path("policy.json"), |w| std::io::Write::write_all(w, json.as_bytes()))?;
     od.commit()

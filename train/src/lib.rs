@@ -7,6 +7,7 @@
 #![warn(missing_docs)]
 
 pub mod checkpoint;
+pub mod distributed;
 pub mod export;
 pub mod tb;
 
@@ -711,7 +712,7 @@ impl Trainer {
                             &self.episodes,
                             &self.sp,
                         );
-                        write_row(&mut tbw, &mut metrics_file, &self.dir, &row)?;
+                        write_row(&mut tbw, &mut metrics_file, &metrics, &row)?;
                         progress(self.learner.steps, cfg.learner_steps, &row);
                         self.window.clear();
                         self.episodes.clear();
@@ -770,8 +771,21 @@ fn make_row(
     eps: &[EpisodeStats],
     sp: &SelfPlay,
 ) -> Row {
+    make_row_of(learner.steps, env_steps, time_s, window, eps, sp.sims, sp.search_secs)
+}
+
+/// A metrics row: the means of the losses and episodes since the last row, the search speed.
+fn make_row_of(
+    step: u64,
+    env_steps: u64,
+    time_s: f64,
+    window: &[Losses],
+    eps: &[EpisodeStats],
+    sims: u64,
+    search_secs: f64,
+) -> Row {
     Row {
-        step: learner.steps,
+        step,
         env_steps,
         time_s,
         values: [
@@ -783,13 +797,13 @@ fn make_row(
             mean(eps.iter().map(|e| e.coverage)),
             mean(eps.iter().map(|e| e.q)),
             eps.len() as f64,
-            sp.sims as f64 / sp.search_secs.max(1e-9),
+            sims as f64 / search_secs.max(1e-9),
             env_steps as f64 / time_s.max(1e-9),
         ],
     }
 }
 
-fn write_row(tbw: &mut tb::EventWriter, f: &mut std::fs::File, dir: &RunDir, row: &Row) -> Result<()> {
+fn write_row(tbw: &mut tb::EventWriter, f: &mut std::fs::File, metrics: &Path, row: &Row) -> Result<()> {
     let mut line = format!("{},{},{:.3}", row.step, row.env_steps, row.time_s);
     for (tag, &v) in METRICS.iter().zip(&row.values) {
         line.push(',');
@@ -799,6 +813,6 @@ fn write_row(tbw: &mut tb::EventWriter, f: &mut std::fs::File, dir: &RunDir, row
         }
     }
     line.push('\n');
-    f.write_all(line.as_bytes()).map_err(|e| Error::io(dir.metrics().display().to_string(), e))?;
+    f.write_all(line.as_bytes()).map_err(|e| Error::io(metrics.display().to_string(), e))?;
     tbw.flush()
 }

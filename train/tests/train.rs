@@ -343,3 +343,54 @@ fn a_stop_request_checkpoints_where_the_run_is_and_resume_continues_exactly() {
         }
     });
 }
+
+#[test]
+fn actors_feed_a_remote_learner_whose_loss_falls_and_whose_policy_loads() {
+    use sylva_train::distributed::{Actor, RemoteLearner};
+    let out = tmp("remote");
+    let cfg = TrainConfig { learner_steps: 80, ..smoke() };
+    let mut learner = RemoteLearner::new(&cfg, &out).unwrap();
+    let mut actors: Vec<Actor> = (0..2).map(|i| Actor::new(&cfg, i).unwrap()).collect();
+    let err = actors[0].play(1).err().unwrap();
+    assert!(err.to_string().contains("set_weights"), "{err}");
+    assert!(actors[0].set_weights(b"not weights", 0).is_err());
+    let mut first_games: Vec<Option<Vec<u8>>> = vec![None, None];
+    while !learner.finished() {
+        let w = learner.weights().unwrap();
+        for (i, a) in actors.iter_mut().enumerate() {
+            a.set_weights(&w, learner.steps()).unwrap();
+            let played = a.play(6).unwrap();
+            assert_eq!(played.env_steps, 6 * cfg.envs as u64);
+            if first_games[i].is_none() && !played.stats.is_empty() {
+                first_games[i] = Some(played.games.clone());
+            }
+            learner.add(&played).unwrap();
+        }
+        learner.train_due().unwrap();
+    }
+    // Each actor plays its own episodes.
+    assert!(first_games[0].is_some() && first_games[0] != first_games[1]);
+    assert_eq!(learner.steps(), 80);
+    let csv = std::fs::read_to_string(out.join("metrics.csv")).unwrap();
+    assert_eq!(csv.lines().next().unwrap(), format!("step,env_steps,time_s,{}", METRICS.join(",")));
+    let rows: Vec<Vec<f64>> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|v| v.parse::<f64>().unwrap_or(f64::NAN)).collect())
+        .collect();
+    assert_eq!(rows.len(), 8);
+    let (first, last) = (rows[0][3], rows.last().unwrap()[3]);
+    assert!(last < 0.8 * first, "loss/total {first} → {last}");
+    assert!(rows.iter().any(|r| r[10] >= 1.0), "no episode ended");
+    // The exported policy plays.
+    let policy = learner.export(&out.join("policy")).unwrap();
+    let mut player = sylva_agent::policy::Player::load(&policy, None).unwrap();
+    let io = player.spec.io;
+    player.reset(&vec![0.5; io.channels * io.height * io.width]).unwrap();
+    assert!(player.act(&[true; 9]) < 9);
+    assert_eq!(player.spec.provenance.learner_steps, 80);
+    // A second learner in a folder with a run is refused.
+    let err = RemoteLearner::new(&cfg, &out).err().unwrap();
+    assert!(err.to_string().contains("not empty"), "{err}");
+    let _ = std::fs::remove_dir_all(&out);
+}
