@@ -205,6 +205,16 @@ impl EvalPolicy {
         }
     }
 
+    /// The agent of one 2D episode, its random choices seeded by `seed`.
+    pub fn agent_2d(&self, seed: u64) -> Result<Box<dyn Agent<2>>> {
+        self.agent::<2>(seed)
+    }
+
+    /// The agent of one 3D episode, its random choices seeded by `seed`.
+    pub fn agent_3d(&self, seed: u64) -> Result<Box<dyn Agent<3>>> {
+        self.agent::<3>(seed)
+    }
+
     /// The agent of one episode, its random choices seeded by `seed`.
     fn agent<const D: usize>(&self, seed: u64) -> Result<Box<dyn Agent<D>>>
     where
@@ -322,6 +332,7 @@ pub fn parse_policies(list: &str, sims: Option<usize>, recovery: Recovery) -> Re
 }
 
 /// What to run.
+#[derive(Clone)]
 pub struct TaskEval {
     /// The evaluated task: its episodes, rewards and measures.
     pub cfg: TaskConfig,
@@ -357,6 +368,12 @@ impl TaskEval {
 
 /// Mixed into an episode's seed to seed its agent's random choices.
 const AGENT_SEED: u64 = 0x9071C7;
+
+/// The seed of the random choices of the agent playing the episode of env seed `env_seed`
+/// (the evaluator's rule, which the Python agents follow too).
+pub fn agent_seed(env_seed: u64) -> u64 {
+    env_seed ^ AGENT_SEED
+}
 
 /// The seed of episode `e` of seed `s`: `s` itself for the first.
 pub fn episode_seed(s: u64, e: usize) -> u64 {
@@ -501,7 +518,7 @@ pub struct Episode {
 /// }
 /// ```
 pub fn run(ev: &TaskEval, out: &Path, progress: impl Fn(usize, usize) + Sync) -> Result<PathBuf> {
-    let plan = Plan::new(ev)?;
+    let plan = Plan::new(ev.clone())?;
     let dir = OutDir::create(out, false)?;
     if ev.record > 0 {
         std::fs::create_dir_all(dir.path("record")).map_err(|e| {
@@ -539,16 +556,16 @@ pub fn run(ev: &TaskEval, out: &Path, progress: impl Fn(usize, usize) + Sync) ->
 /// caller can instead play them anywhere (another process, another machine: an episode
 /// depends only on its job) and `write` the results, which gives `run`'s files (every number
 /// but the wall-clock `decision_ms`).
-pub struct Plan<'a> {
-    ev: &'a TaskEval,
+pub struct Plan {
+    ev: TaskEval,
     /// The `policy` column of each policy.
     pub names: Vec<String>,
     shareds: Vec<Arc<TaskShared>>,
 }
 
-impl<'a> Plan<'a> {
+impl Plan {
     /// Check the policies (distinct names, readable policy folders) and load the task data.
-    pub fn new(ev: &'a TaskEval) -> Result<Plan<'a>> {
+    pub fn new(ev: TaskEval) -> Result<Plan> {
         let shared = TaskShared::new(ev.cfg.clone())?;
         let names: Vec<String> = ev.policies.iter().map(EvalPolicy::name).collect();
         if let Some(n) = names.iter().enumerate().find_map(|(i, n)| names[..i].contains(n).then_some(n)) {
@@ -577,7 +594,7 @@ impl<'a> Plan<'a> {
 
     /// The jobs: (policy index, seed, episode), policies outermost.
     pub fn jobs(&self) -> Vec<(usize, u64, usize)> {
-        let ev = self.ev;
+        let ev = &self.ev;
         (0..ev.policies.len())
             .flat_map(|p| {
                 ev.seeds.iter().flat_map(move |&s| (0..ev.episodes_per_seed).map(move |e| (p, s, e)))
@@ -598,9 +615,9 @@ impl<'a> Plan<'a> {
         let seed = episode_seed(s, e);
         let (policy, shared) = (&self.ev.policies[p], &self.shareds[p]);
         if self.ev.cfg.dims == 2 {
-            policy.agent::<2>(seed ^ AGENT_SEED).and_then(|mut a| play::<2>(shared, &mut *a, seed, rec))
+            policy.agent::<2>(agent_seed(seed)).and_then(|mut a| play::<2>(shared, &mut *a, seed, rec))
         } else {
-            policy.agent::<3>(seed ^ AGENT_SEED).and_then(|mut a| play::<3>(shared, &mut *a, seed, rec))
+            policy.agent::<3>(agent_seed(seed)).and_then(|mut a| play::<3>(shared, &mut *a, seed, rec))
         }
     }
 
@@ -621,7 +638,7 @@ impl<'a> Plan<'a> {
     }
 
     fn write_into(&self, results: Vec<Episode>, dir: OutDir) -> Result<PathBuf> {
-        let (ev, names, jobs) = (self.ev, &self.names, self.jobs());
+        let (ev, names, jobs) = (&self.ev, &self.names, self.jobs());
         let (stop, max_steps) = (ev.cfg.stop_discovered, ev.cfg.max_steps);
         let episodes: Vec<EpisodeRow> = jobs
             .iter()

@@ -4,6 +4,9 @@
 //! Bad arguments raise `ValueError` with the CLI's message; a failure of the environment (a
 //! file that cannot be written) raises `OSError`.
 
+mod agents;
+mod distributed;
+
 use numpy::{PyArray1, PyArray2, PyArray3, PyArray4, PyArrayMethods, PyReadonlyArray1};
 use pyo3::exceptions::{PyOSError, PyValueError};
 use pyo3::prelude::*;
@@ -13,7 +16,7 @@ use sylva_env::task::{
     AnyEnv, AutoReset, Env as _, Info, ResetOptions, TaskConfig, TaskShared, VecEnv as RustVecEnv,
 };
 
-fn py_err(e: Error) -> PyErr {
+pub(crate) fn py_err(e: Error) -> PyErr {
     if e.is_input() { PyValueError::new_err(e.to_string()) } else { PyOSError::new_err(e.to_string()) }
 }
 
@@ -96,10 +99,10 @@ fn rgb<'py>(py: Python<'py>, img: &image::RgbImage) -> PyResult<Bound<'py, PyArr
 
 /// One exploration env (SPEC §10) of a task preset or file.
 #[pyclass(module = "sylva._sylva", unsendable)]
-struct Env {
-    env: AnyEnv,
+pub(crate) struct Env {
+    pub(crate) env: AnyEnv,
     shape: [usize; 3],
-    obs: Vec<f32>,
+    pub(crate) obs: Vec<f32>,
 }
 
 #[pymethods]
@@ -168,8 +171,8 @@ impl Env {
 /// N envs of one task stepped in parallel (threads, the GIL released), their observations in
 /// one (N, C, H, W) float32 array that each step overwrites.
 #[pyclass(module = "sylva._sylva", unsendable)]
-struct VecEnv {
-    venv: RustVecEnv<AnyEnv>,
+pub(crate) struct VecEnv {
+    pub(crate) venv: RustVecEnv<AnyEnv>,
     obs: Py<PyArray4<f32>>,
 }
 
@@ -324,24 +327,7 @@ fn evaluate(
     max_steps: Option<usize>,
     sims: Option<usize>,
 ) -> PyResult<String> {
-    use sylva_env::config::Validate;
-    let (mut cfg, label) = sylva_env::task::load(task).map_err(py_err)?;
-    if let Some(m) = max_steps {
-        cfg.max_steps = m;
-    }
-    cfg.validate(&label).map_err(py_err)?;
-    let range = |key: &str, v: usize, hi: usize| {
-        sylva_env::error::check_range("sylva.evaluate", key, v, 1, hi).map_err(py_err)
-    };
-    range("seeds (count)", seeds.len(), 100_000)?;
-    range("episodes_per_seed", episodes_per_seed, 10_000)?;
-    if let Some(s) = sims {
-        range("sims", s, 10_000)?;
-    }
-    let policies = sylva_eval::task::parse_policies(policies, sims, sylva_eval::task::Recovery::default())
-        .map_err(py_err)?;
-    let mut ev = sylva_eval::task::TaskEval::new(cfg, &label, seeds, policies);
-    ev.episodes_per_seed = episodes_per_seed;
+    let ev = distributed::task_eval(task, policies, seeds, episodes_per_seed, max_steps, sims)?;
     let dir = py.detach(|| sylva_eval::task::run(&ev, &out, |_, _| {})).map_err(py_err)?;
     Ok(dir.display().to_string())
 }
@@ -356,6 +342,11 @@ fn task_presets() -> Vec<String> {
 fn _sylva(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Env>()?;
     m.add_class::<VecEnv>()?;
+    m.add_class::<agents::Agent>()?;
+    m.add_class::<agents::Policy>()?;
+    m.add_class::<distributed::EvalPlan>()?;
+    m.add_class::<distributed::Actor>()?;
+    m.add_class::<distributed::Learner>()?;
     m.add_function(wrap_pyfunction!(derive_seed, m)?)?;
     m.add_function(wrap_pyfunction!(task_presets, m)?)?;
     m.add_function(wrap_pyfunction!(evaluate, m)?)?;

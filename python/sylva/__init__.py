@@ -13,6 +13,14 @@ ground it discovers. The envs are sylva's Rust envs, the same as the CLI's (`syl
     obs, reward, terminated, truncated, info = env.step(info["action_mask"].argmax())
 
     envs = sylva.make_vec("quality-2d", num_envs=16, seed=1)   # N envs in parallel threads
+
+    agent = sylva.agent("closest-frontier", env)      # a baseline, reading env's map
+    policy = sylva.load_policy("policies/quality-2d")  # an exported policy (observations only)
+    action = policy.act(obs, info)
+
+    rows = sylva.evaluate("quality-2d", ["closest-frontier", policy], seeds=[1, 2, 3])
+
+Spreading evaluations and self-play over a Ray cluster: ``sylva.ray`` (``python -m sylva.ray``).
 """
 
 from __future__ import annotations
@@ -29,7 +37,19 @@ from gymnasium.vector.utils import batch_space
 from . import _sylva
 from ._sylva import derive_seed, task_presets
 
-__all__ = ["SylvaEnv", "SylvaVectorEnv", "make", "make_vec", "evaluate", "derive_seed", "task_presets", "TASKS"]
+__all__ = [
+    "SylvaEnv",
+    "SylvaVectorEnv",
+    "Agent",
+    "make",
+    "make_vec",
+    "agent",
+    "load_policy",
+    "evaluate",
+    "derive_seed",
+    "task_presets",
+    "TASKS",
+]
 
 #: The task presets registered with Gymnasium as ``sylva/<task>-v0``.
 TASKS = ("coverage-2d", "quality-2d", "coverage-3d", "quality-3d")
@@ -177,28 +197,98 @@ def make_vec(task: str = "quality-2d", num_envs: int = 8, **kwargs: Any) -> Sylv
     return SylvaVectorEnv(task, num_envs, **kwargs)
 
 
-def evaluate(
-    task: str,
-    policies,
-    seeds,
-    out,
-    episodes_per_seed: int = 1,
-    max_steps: Optional[int] = None,
-    sims: Optional[int] = None,
-) -> list[dict]:
-    """``sylva eval --task``'s evaluation: ``policies`` (names as the CLI takes them:
-    ``closest-frontier``, ``nbv-rmin``, ``random``, ``muzero:policies/quality-2d``,
-    ``muzero+recovery:PATH``, ``all``, … — a list or a comma-separated string) on the same
-    episodes of ``task``, the CLI's output folder written to ``out``. Returns the rows of its
-    ``summary.csv`` (one dict per policy: ``qroi_auc``, ``q_auc``, ``coverage_auc``,
-    ``stalled_share``, ``decision_ms``, ``steps_to_70``, …), the same numbers as the CLI's."""
+def _core_of(env):
+    """The native env of a sylva env, a sylva vector env, or a Gymnasium wrapper of one."""
+    core = getattr(getattr(env, "unwrapped", env), "_core", None)
+    if not isinstance(core, (_sylva.Env, _sylva.VecEnv)):
+        raise TypeError(f"env {type(env).__name__}: allowed a sylva env (sylva.make, sylva.make_vec, gymnasium.make('sylva/...'))")
+    return core
+
+
+class Agent:
+    """A policy choosing actions: ``act(obs, info) -> action`` (an int for one env, an int64
+    array for a vector env). Made by ``sylva.agent`` and ``sylva.load_policy``.
+
+    An agent bound to an env (``env=``) reads that env's robot map (the baselines must: they
+    plan on it) and acts on the env's current state, so pass it the ``obs`` and ``info`` the
+    env last returned. An exported policy without an env acts from ``obs`` and
+    ``info["step"]`` / ``info["action_mask"]`` alone. Call ``act`` once per step; a step 0
+    starts the agent's episode.
+    """
+
+    def __init__(self, name: str, env=None, sims: Optional[int] = None, seed: Optional[int] = None):
+        name = str(name)
+        if seed is not None and not 0 <= int(seed) < 2**64:
+            raise ValueError(f"seed {seed}: allowed 0 ..= 2**64 - 1")
+        seed = None if seed is None else int(seed)
+        self.name = name
+        self._core = None if env is None else _core_of(env)
+        self._agent = self._policy = None
+        if self._core is not None:
+            self._agent = _sylva.Agent(name, sims, seed)
+        elif name.startswith("muzero:"):
+            self._policy = _sylva.Policy(name[len("muzero:") :], sims)
+        else:
+            _sylva.Agent(name, sims, seed)  # the CLI's message for an unknown name
+            raise ValueError(
+                f"agent `{name}` plans on the robot's map: give it the env it plays, sylva.agent({name!r}, env)"
+            )
+
+    def __repr__(self) -> str:
+        return f"sylva.Agent({self.name!r})"
+
+    def act(self, obs, info):
+        """The action of the next step (one env) or of every env (a vector env)."""
+        if self._agent is not None:
+            if isinstance(self._core, _sylva.VecEnv):
+                return np.asarray(self._agent.act_vec(self._core), dtype=np.int64)
+            return self._agent.act_env(self._core)
+        obs = np.asarray(obs, dtype=np.float32)
+        mask = np.asarray(info["action_mask"], dtype=bool)
+        if obs.ndim == 3:
+            a = self._policy.act(np.ascontiguousarray(obs[None]), [int(info["step"])], np.ascontiguousarray(mask[None]))
+            return a[0]
+        steps = [int(s) for s in np.asarray(info["step"]).reshape(-1)]
+        return np.asarray(self._policy.act(np.ascontiguousarray(obs), steps, np.ascontiguousarray(mask)), dtype=np.int64)
+
+
+def agent(name: str, env=None, sims: Optional[int] = None, seed: Optional[int] = None) -> Agent:
+    """A policy of ``sylva eval --task`` as an agent: a baseline (``closest-frontier``,
+    ``nbv-rmin``, ``random``, … — bound to the ``env`` whose map it reads; a vector env gets
+    one agent per env, chosen in parallel) or ``muzero:PATH`` / ``muzero+recovery:PATH``.
+    ``sims`` overrides an exported policy's search budget. Random choices are seeded from each
+    episode's seed as ``sylva eval --task`` seeds them (so an episode plays as it does there),
+    or from ``seed`` and the episode's seed when ``seed`` is given."""
+    return Agent(name, env, sims, seed)
+
+
+def load_policy(path, env=None, sims: Optional[int] = None, recovery: bool = False) -> Agent:
+    """An exported policy (``sylva export``'s folder, e.g. ``policies/quality-3d``) as an
+    agent. Without ``env`` it acts from the observations and action masks alone; with
+    ``recovery=True`` (which needs ``env``) the planner takes over while the robot stalls, as
+    ``muzero+recovery:PATH``."""
+    if recovery and env is None:
+        raise ValueError("load_policy(recovery=True) plans on the robot's map: give it the env it plays")
+    return Agent(f"muzero{'+recovery' if recovery else ''}:{path}", env, sims)
+
+
+def _names(policies) -> str:
+    if isinstance(policies, (str, Agent)):
+        policies = [policies]
+    return ",".join(p.name if isinstance(p, Agent) else str(p) for p in policies)
+
+
+def _seeds(seeds) -> list:
+    seeds = [int(s) for s in ([seeds] if isinstance(seeds, int) else seeds)]
+    if any(not 0 <= s < 2**64 for s in seeds):
+        raise ValueError(f"seeds {seeds}: allowed 0 ..= 2**64 - 1")
+    return seeds
+
+
+def read_summary(folder) -> list:
+    """The rows of an evaluation folder's ``summary.csv``, numbers as numbers."""
     import csv
 
-    names = policies if isinstance(policies, str) else ",".join(policies)
-    seeds = [int(s) for s in ([seeds] if isinstance(seeds, int) else seeds)]
-    if any(s < 0 for s in seeds):
-        raise ValueError(f"seeds {seeds}: allowed 0 ..= 2**64 - 1")
-    folder = _sylva.evaluate(str(task), names, seeds, str(out), int(episodes_per_seed), max_steps, sims)
     with open(f"{folder}/summary.csv", newline="") as f:
         rows = list(csv.DictReader(f))
     for row in rows:
@@ -206,6 +296,33 @@ def evaluate(
             if k not in ("policy", "task"):
                 row[k] = None if v == "" else float(v) if "." in v else int(v)
     return rows
+
+
+def evaluate(
+    task: str,
+    policies,
+    seeds,
+    out=None,
+    episodes_per_seed: int = 1,
+    max_steps: Optional[int] = None,
+    sims: Optional[int] = None,
+) -> list:
+    """``sylva eval --task``'s evaluation: ``policies`` (names as the CLI takes them:
+    ``closest-frontier``, ``nbv-rmin``, ``random``, ``muzero:policies/quality-2d``,
+    ``muzero+recovery:PATH``, ``all``, … — or ``Agent``s, which stand for their policy; a
+    list or a comma-separated string) on the same episodes of ``task``. The CLI's output
+    folder is written to ``out`` (a temporary folder when None). Returns the rows of its
+    ``summary.csv`` (one dict per policy: ``qroi_auc``, ``q_auc``, ``coverage_auc``,
+    ``stalled_share``, ``decision_ms``, ``steps_to_70``, …), the same numbers as the CLI's."""
+    import tempfile
+
+    names, seeds = _names(policies), _seeds(seeds)
+    if out is None:
+        with tempfile.TemporaryDirectory() as tmp:
+            folder = _sylva.evaluate(str(task), names, seeds, f"{tmp}/eval", int(episodes_per_seed), max_steps, sims)
+            return read_summary(folder)
+    folder = _sylva.evaluate(str(task), names, seeds, str(out), int(episodes_per_seed), max_steps, sims)
+    return read_summary(folder)
 
 
 def _vector_entry(num_envs: int = 8, task: str = "quality-2d", vectorization_mode=None, **kwargs):

@@ -408,6 +408,12 @@ impl<const D: usize> ExploreEnv<D> {
         self.ep.as_ref()
     }
 
+    /// The seed of the current episode (the last reset's, given or derived); None before the
+    /// first reset.
+    pub fn episode_seed(&self) -> Option<u64> {
+        self.ep.as_ref().map(|_| self.last_seed)
+    }
+
     /// What an [`Agent`](super::Agent) is shown now: the observation `obs` (as the last
     /// `reset_into` / `step_into` wrote it), the current info and the robot's map. None before
     /// the first reset.

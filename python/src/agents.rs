@@ -1,0 +1,266 @@
+//! The baselines and exported policies as Python agents: `Agent` (any `sylva eval --task`
+//! policy, reading the robot's map through the env it is bound to) and `Policy` (an exported
+//! MuZero policy, which needs only the observations and the action masks).
+
+use crate::{Env, VecEnv, py_err};
+use numpy::{PyReadonlyArray2, PyReadonlyArrayDyn, PyUntypedArrayMethods};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use rayon::prelude::*;
+use std::path::Path;
+use sylva_agent::policy::Player;
+use sylva_env::error::Result;
+use sylva_env::task::{Agent as RustAgent, AnyEnv, ExploreEnv};
+use sylva_eval::task::{EvalPolicy, Recovery, agent_seed, parse_policies};
+
+/// Each env's agent for its current episode (None until its first step 0).
+enum Agents {
+    D2(Vec<Option<Box<dyn RustAgent<2>>>>),
+    D3(Vec<Option<Box<dyn RustAgent<3>>>>),
+}
+
+/// One agent's step in `env` whose observation is `obs`: at an episode's step 0 a new agent
+/// (`make(episode seed)`) is reset first, once; 0 (stay) on an ended episode.
+fn act_in<const D: usize>(
+    slot: &mut Option<Box<dyn RustAgent<D>>>,
+    make: impl Fn(u64) -> Result<Box<dyn RustAgent<D>>>,
+    env: &ExploreEnv<D>,
+    obs: &[f32],
+    started: &mut bool,
+) -> Result<usize> {
+    let (Some(turn), Some(seed)) = (env.turn(obs), env.episode_seed()) else {
+        return Err(sylva_env::error::Error::input("the env has no episode yet: reset it first"));
+    };
+    if env.episode().is_some_and(|e| e.done()) {
+        return Ok(0);
+    }
+    if turn.info.step == 0 {
+        if !*started || slot.is_none() {
+            let mut a = make(seed)?;
+            a.reset(&turn)?;
+            *slot = Some(a);
+            *started = true;
+        }
+    } else {
+        *started = false;
+    }
+    match slot {
+        Some(a) => a.act(&turn),
+        None => Err(sylva_env::error::Error::input(
+            "the agent joins an episode at its step 0: give it the env right after a reset",
+        )),
+    }
+}
+
+/// A `sylva eval --task` policy (`closest-frontier`, `nbv-rmin`, `random`, `muzero:PATH`,
+/// `muzero+recovery:PATH`, …) choosing the actions of one env or of each env of a VecEnv. Each
+/// episode gets a new agent whose random choices are seeded as the evaluator seeds them
+/// (from the episode's seed), or from `seed` and the episode's seed when one is given.
+#[pyclass(module = "sylva._sylva", unsendable)]
+pub struct Agent {
+    policy: EvalPolicy,
+    seed: Option<u64>,
+    agents: Option<Agents>,
+    started: Vec<bool>,
+}
+
+impl Agent {
+    /// One slot per env of `envs`' dimension.
+    fn ready(&mut self, envs: &[AnyEnv]) {
+        let n = envs.len();
+        let fits = match (&self.agents, &envs[0]) {
+            (Some(Agents::D2(a)), AnyEnv::D2(_)) => a.len() == n,
+            (Some(Agents::D3(a)), AnyEnv::D3(_)) => a.len() == n,
+            _ => false,
+        };
+        if !fits {
+            self.agents = Some(match &envs[0] {
+                AnyEnv::D2(_) => Agents::D2((0..n).map(|_| None).collect()),
+                AnyEnv::D3(_) => Agents::D3((0..n).map(|_| None).collect()),
+            });
+            self.started = vec![false; n];
+        }
+    }
+
+    /// The actions of `envs` (observations `obs`, `obs_len` values each), in parallel.
+    fn act_all(
+        &mut self,
+        py: Python<'_>,
+        envs: &[AnyEnv],
+        obs: &[f32],
+        obs_len: usize,
+    ) -> PyResult<Vec<usize>> {
+        self.ready(envs);
+        let (policy, user_seed) = (&self.policy, self.seed);
+        let seed_of = move |s: u64| match user_seed {
+            None => agent_seed(s),
+            Some(u) => sylva_env::task::derive_seed(u, 0, s),
+        };
+        let started = &mut self.started;
+        let agents = self.agents.as_mut().expect("ready");
+        py.detach(|| match agents {
+            Agents::D2(a) => a
+                .par_iter_mut()
+                .zip(started.par_iter_mut())
+                .enumerate()
+                .map(|(i, (a, s))| match &envs[i] {
+                    AnyEnv::D2(e) => {
+                        act_in(a, |k| policy.agent_2d(seed_of(k)), e, &obs[i * obs_len..(i + 1) * obs_len], s)
+                    }
+                    AnyEnv::D3(_) => unreachable!("one dimension per VecEnv"),
+                })
+                .collect::<Result<Vec<_>>>(),
+            Agents::D3(a) => a
+                .par_iter_mut()
+                .zip(started.par_iter_mut())
+                .enumerate()
+                .map(|(i, (a, s))| match &envs[i] {
+                    AnyEnv::D3(e) => {
+                        act_in(a, |k| policy.agent_3d(seed_of(k)), e, &obs[i * obs_len..(i + 1) * obs_len], s)
+                    }
+                    AnyEnv::D2(_) => unreachable!("one dimension per VecEnv"),
+                })
+                .collect::<Result<Vec<_>>>(),
+        })
+        .map_err(py_err)
+    }
+}
+
+#[pymethods]
+impl Agent {
+    #[new]
+    #[pyo3(signature = (name, sims=None, seed=None))]
+    fn new(name: &str, sims: Option<usize>, seed: Option<u64>) -> PyResult<Self> {
+        if name.contains(',') || name.trim() == "all" {
+            return Err(PyValueError::new_err(format!("agent `{name}`: one policy name, not a list")));
+        }
+        if let Some(s) = sims {
+            sylva_env::error::check_range("sylva.agent", "sims", s, 1, 10_000).map_err(py_err)?;
+        }
+        let mut policies = parse_policies(name, sims, Recovery::default()).map_err(py_err)?;
+        Ok(Agent { policy: policies.remove(0), seed, agents: None, started: Vec::new() })
+    }
+
+    /// The policy's name (`sylva eval --task`'s `policy` column).
+    #[getter]
+    fn name(&self) -> String {
+        self.policy.name()
+    }
+
+    /// The action of `env`'s next step.
+    fn act_env(&mut self, py: Python<'_>, env: PyRef<'_, Env>) -> PyResult<usize> {
+        let env = &*env;
+        let a = self.act_all(py, std::slice::from_ref(&env.env), &env.obs, env.obs.len())?;
+        Ok(a[0])
+    }
+
+    /// The action of each env of `venv`'s next step (one agent per env, chosen in parallel).
+    fn act_vec(&mut self, py: Python<'_>, venv: PyRef<'_, VecEnv>) -> PyResult<Vec<usize>> {
+        let v = &venv.venv;
+        let len = v.obs.len() / v.len();
+        self.act_all(py, &v.envs, &v.obs, len)
+    }
+}
+
+/// An exported MuZero policy (`sylva export`'s folder) playing N envs from their
+/// observations: the frames stacked as in training, one search per step without noise.
+#[pyclass(module = "sylva._sylva", unsendable)]
+pub struct Policy {
+    dir: std::path::PathBuf,
+    sims: Option<usize>,
+    players: Vec<Player>,
+    started: Vec<bool>,
+    obs_shape: (usize, usize, usize),
+}
+
+#[pymethods]
+impl Policy {
+    #[new]
+    #[pyo3(signature = (path, sims=None))]
+    fn new(path: std::path::PathBuf, sims: Option<usize>) -> PyResult<Self> {
+        if let Some(s) = sims {
+            sylva_env::error::check_range("sylva.load_policy", "sims", s, 1, 10_000).map_err(py_err)?;
+        }
+        let p = Player::load(Path::new(&path), sims).map_err(py_err)?;
+        let io = p.spec.io;
+        Ok(Policy {
+            dir: path,
+            sims,
+            obs_shape: (io.channels, io.height, io.width),
+            players: vec![p],
+            started: vec![false],
+        })
+    }
+
+    /// The observation shape the policy was trained on, (C, H, W).
+    #[getter]
+    fn obs_shape(&self) -> (usize, usize, usize) {
+        self.obs_shape
+    }
+
+    /// The policy's task (preset name or file).
+    #[getter]
+    fn task(&self) -> String {
+        self.players[0].spec.task.clone()
+    }
+
+    /// `policy.json` as JSON text.
+    #[getter]
+    fn spec_json(&self) -> String {
+        serde_json::to_string(&self.players[0].spec).unwrap_or_default()
+    }
+
+    /// The actions of N envs: `obs` (N, C, H, W) float32, `steps` each env's step count
+    /// (`info["step"]`: 0 starts an episode), `masks` (N, 9) the allowed actions.
+    fn act(
+        &mut self,
+        py: Python<'_>,
+        obs: PyReadonlyArrayDyn<'_, f32>,
+        steps: Vec<usize>,
+        masks: PyReadonlyArray2<'_, bool>,
+    ) -> PyResult<Vec<usize>> {
+        let (c, h, w) = self.obs_shape;
+        let n = steps.len();
+        let shape = obs.shape().to_vec();
+        if shape != [n, c, h, w] {
+            return Err(PyValueError::new_err(format!(
+                "observations of shape {shape:?}: the policy takes ({c}, {h}, {w}) observations, one per env"
+            )));
+        }
+        if masks.shape() != [n, 9] {
+            return Err(PyValueError::new_err(format!(
+                "action masks of shape {:?}: allowed ({n}, 9)",
+                masks.shape()
+            )));
+        }
+        while self.players.len() < n {
+            self.players.push(Player::load(&self.dir, self.sims).map_err(py_err)?);
+            self.started.push(false);
+        }
+        let obs = obs.as_slice().map_err(|e| PyValueError::new_err(e.to_string()))?;
+        let masks = masks.as_slice().map_err(|e| PyValueError::new_err(e.to_string()))?;
+        let len = c * h * w;
+        let (players, started) = (&mut self.players[..n], &mut self.started[..n]);
+        py.detach(|| {
+            players
+                .par_iter_mut()
+                .zip(started.par_iter_mut())
+                .enumerate()
+                .map(|(i, (p, s))| {
+                    let o = &obs[i * len..(i + 1) * len];
+                    if steps[i] == 0 {
+                        if !*s {
+                            p.reset(o)?;
+                            *s = true;
+                        }
+                    } else {
+                        *s = false;
+                        p.observe(o);
+                    }
+                    Ok(p.act(&masks[i * 9..(i + 1) * 9]))
+                })
+                .collect::<Result<Vec<_>>>()
+        })
+        .map_err(py_err)
+    }
+}

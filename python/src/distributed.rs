@@ -1,0 +1,209 @@
+//! What `sylva.ray` spreads over processes: an evaluation's jobs (`EvalPlan`), self-play
+//! (`Actor`) and its learner (`Learner`). Everything that crosses between them is plain Python
+//! data (floats stay exact) or bytes.
+
+use crate::py_err;
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use pyo3::types::PyBytes;
+use std::path::PathBuf;
+use sylva_eval::task::{Episode, Plan, StepRec, TaskEval};
+use sylva_train::EpisodeStats;
+use sylva_train::distributed::{Actor as RustActor, Played, RemoteLearner};
+
+/// One step record as a tuple: (step, action, reward, discovered, q, qroi, heatmap_total,
+/// collision).
+type StepTuple = (usize, usize, f64, f64, f64, f64, f64, bool);
+/// One episode: (world, terminated, decision_ms, steps).
+type EpisodeTuple = (String, bool, f64, Vec<StepTuple>);
+
+/// `sylva eval --task`'s evaluation as jobs (policy, seed, episode) that can be played in any
+/// process, and the output folder written from their episodes.
+#[pyclass(module = "sylva._sylva")]
+pub struct EvalPlan {
+    plan: Plan,
+}
+
+/// The evaluation `sylva.evaluate` and `EvalPlan` run (the CLI's flags as arguments).
+pub fn task_eval(
+    task: &str,
+    policies: &str,
+    seeds: Vec<u64>,
+    episodes_per_seed: usize,
+    max_steps: Option<usize>,
+    sims: Option<usize>,
+) -> PyResult<TaskEval> {
+    use sylva_env::config::Validate;
+    let (mut cfg, label) = sylva_env::task::load(task).map_err(py_err)?;
+    if let Some(m) = max_steps {
+        cfg.max_steps = m;
+    }
+    cfg.validate(&label).map_err(py_err)?;
+    let range = |key: &str, v: usize, hi: usize| {
+        sylva_env::error::check_range("sylva.evaluate", key, v, 1, hi).map_err(py_err)
+    };
+    range("seeds (count)", seeds.len(), 100_000)?;
+    range("episodes_per_seed", episodes_per_seed, 10_000)?;
+    if let Some(s) = sims {
+        range("sims", s, 10_000)?;
+    }
+    let policies = sylva_eval::task::parse_policies(policies, sims, sylva_eval::task::Recovery::default())
+        .map_err(py_err)?;
+    let mut ev = TaskEval::new(cfg, &label, seeds, policies);
+    ev.episodes_per_seed = episodes_per_seed;
+    Ok(ev)
+}
+
+#[pymethods]
+impl EvalPlan {
+    #[new]
+    #[pyo3(signature = (task, policies, seeds, episodes_per_seed=1, max_steps=None, sims=None))]
+    fn new(
+        task: &str,
+        policies: &str,
+        seeds: Vec<u64>,
+        episodes_per_seed: usize,
+        max_steps: Option<usize>,
+        sims: Option<usize>,
+    ) -> PyResult<Self> {
+        let ev = task_eval(task, policies, seeds, episodes_per_seed, max_steps, sims)?;
+        Ok(EvalPlan { plan: Plan::new(ev).map_err(py_err)? })
+    }
+
+    /// The jobs, (policy name, seed, episode) each, in the output files' order.
+    fn jobs(&self) -> Vec<(String, u64, usize)> {
+        self.plan.jobs().into_iter().map(|(p, s, e)| (self.plan.names[p].clone(), s, e)).collect()
+    }
+
+    /// Play job `j` (an index into `jobs()`): (world, terminated, decision_ms, steps).
+    fn play(&self, py: Python<'_>, j: usize) -> PyResult<EpisodeTuple> {
+        let ep = py.detach(|| self.plan.play(j)).map_err(py_err)?;
+        let recs = ep
+            .recs
+            .iter()
+            .map(|r| (r.step, r.action, r.reward, r.discovered, r.q, r.qroi, r.heatmap_total, r.collision))
+            .collect();
+        Ok((ep.world, ep.terminated, ep.decision_ms, recs))
+    }
+
+    /// Write the evaluation's folder `out` (summary.csv, episodes.csv, steps.csv, curves.png,
+    /// report.md) from `episodes`, `play`'s result for every job in order; returns its path.
+    fn write(&self, py: Python<'_>, episodes: Vec<EpisodeTuple>, out: PathBuf) -> PyResult<String> {
+        let results: Vec<Episode> =
+            episodes
+                .into_iter()
+                .map(|(world, terminated, decision_ms, recs)| Episode {
+                    world,
+                    terminated,
+                    decision_ms,
+                    recs: recs
+                        .into_iter()
+                        .map(|(step, action, reward, discovered, q, qroi, heatmap_total, collision)| {
+                            StepRec { step, action, reward, discovered, q, qroi, heatmap_total, collision }
+                        })
+                        .collect(),
+                })
+                .collect();
+        let dir = py.detach(|| self.plan.write(results, &out)).map_err(py_err)?;
+        Ok(dir.display().to_string())
+    }
+}
+
+fn train_config(config: &str) -> PyResult<sylva_train::TrainConfig> {
+    Ok(sylva_train::load_config(config).map_err(py_err)?.0)
+}
+
+/// What `Actor.play` returns: (games as bytes, [(return, coverage, q)] of the games that
+/// ended, env steps, simulations, search seconds).
+type PlayedTuple<'py> = (Bound<'py, PyBytes>, Vec<(f64, f64, f64)>, u64, u64, f64);
+/// `PlayedTuple` as `Learner.add` takes it back.
+type PlayedIn = (Vec<u8>, Vec<(f64, f64, f64)>, u64, u64, f64);
+
+/// A self-play actor of a training config (preset or file): its envs, games in progress and
+/// search, playing with the weights it was last sent.
+#[pyclass(module = "sylva._sylva", unsendable)]
+pub struct Actor {
+    actor: RustActor,
+}
+
+#[pymethods]
+impl Actor {
+    #[new]
+    fn new(config: &str, index: usize) -> PyResult<Self> {
+        Ok(Actor { actor: RustActor::new(&train_config(config)?, index).map_err(py_err)? })
+    }
+
+    /// Play with `weights` (a `Learner.weights()`) from now on.
+    fn set_weights(&mut self, py: Python<'_>, weights: &[u8], learner_steps: u64) -> PyResult<()> {
+        let actor = &mut self.actor;
+        py.detach(|| actor.set_weights(weights, learner_steps)).map_err(py_err)
+    }
+
+    /// Step every env `steps` times.
+    fn play<'py>(&mut self, py: Python<'py>, steps: usize) -> PyResult<PlayedTuple<'py>> {
+        if !(1..=100_000).contains(&steps) {
+            return Err(PyValueError::new_err(format!(
+                "steps = {steps} is out of range (allowed 1 ..= 100000)"
+            )));
+        }
+        let actor = &mut self.actor;
+        let p = py.detach(|| actor.play(steps)).map_err(py_err)?;
+        let stats = p.stats.iter().map(|s| (s.ret, s.coverage, s.q)).collect();
+        Ok((PyBytes::new(py, &p.games), stats, p.env_steps, p.sims, p.search_secs))
+    }
+}
+
+/// The learner of a run whose self-play happens in `Actor`s, writing the run folder `out`.
+#[pyclass(module = "sylva._sylva", unsendable)]
+pub struct Learner {
+    learner: RemoteLearner,
+}
+
+#[pymethods]
+impl Learner {
+    #[new]
+    fn new(config: &str, out: PathBuf) -> PyResult<Self> {
+        Ok(Learner { learner: RemoteLearner::new(&train_config(config)?, &out).map_err(py_err)? })
+    }
+
+    /// The current weights (bytes), for `Actor.set_weights`.
+    fn weights<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
+        Ok(PyBytes::new(py, &self.learner.weights().map_err(py_err)?))
+    }
+
+    /// Gradient steps taken.
+    #[getter]
+    fn steps(&self) -> u64 {
+        self.learner.steps()
+    }
+
+    /// Env steps the actors reported.
+    #[getter]
+    fn env_steps(&self) -> u64 {
+        self.learner.env_steps()
+    }
+
+    /// Whether the run has taken its `learner_steps`.
+    #[getter]
+    fn finished(&self) -> bool {
+        self.learner.finished()
+    }
+
+    /// Take one `Actor.play` result into the replay buffer.
+    fn add(&mut self, played: PlayedIn) -> PyResult<()> {
+        let (games, stats, env_steps, sims, search_secs) = played;
+        let stats = stats.into_iter().map(|(ret, coverage, q)| EpisodeStats { ret, coverage, q }).collect();
+        self.learner.add(&Played { games, stats, env_steps, sims, search_secs }).map_err(py_err)
+    }
+
+    /// Take the gradient steps now due; returns how many.
+    fn train(&mut self, py: Python<'_>) -> PyResult<u64> {
+        let l = &mut self.learner;
+        py.detach(|| l.train_due()).map_err(py_err)
+    }
+
+    /// Write the current network as a policy folder to `out`; returns its path.
+    fn export(&self, out: PathBuf) -> PyResult<String> {
+        Ok(self.learner.export(&out).map_err(py_err)?.display().to_string())
+    }
+}
