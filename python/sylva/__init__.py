@@ -228,6 +228,8 @@ class Agent:
             self._agent = _sylva.Agent(name, sims, seed)
         elif name.startswith("muzero:"):
             self._policy = _sylva.Policy(name[len("muzero:") :], sims)
+            #: The task an exported policy was trained on: its observations are that task's.
+            self.task = self._policy.task
         else:
             _sylva.Agent(name, sims, seed)  # the CLI's message for an unknown name
             raise ValueError(

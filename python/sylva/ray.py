@@ -121,19 +121,22 @@ def train(
     remote = ray.remote(**_threads(cpus_per_actor))(_SelfPlay)
     pool = [remote.remote(str(config), i) for i in range(actors)]
     t0 = time.perf_counter()
-    version, weights = 0, ray.put(learner.weights())
-    pending = {a.play.remote(version, weights, learner.steps, steps_per_call): a for a in pool}
-    while not learner.finished:
-        [done], _ = ray.wait(list(pending), num_returns=1)
-        actor = pending.pop(done)
-        learner.add(ray.get(done))
-        if learner.train() > 0:
-            version, weights = version + 1, ray.put(learner.weights())
-            if progress:
-                progress(learner.steps, learner.env_steps)
-        pending[actor.play.remote(version, weights, learner.steps, steps_per_call)] = actor
-    for ref in pending:
-        ray.cancel(ref)
+    try:
+        version, weights = 0, ray.put(learner.weights())
+        pending = {a.play.remote(version, weights, learner.steps, steps_per_call): a for a in pool}
+        while not learner.finished:
+            [done], _ = ray.wait(list(pending), num_returns=1)
+            actor = pending.pop(done)
+            learner.add(ray.get(done))
+            if learner.train() > 0:
+                version, weights = version + 1, ray.put(learner.weights())
+                if progress:
+                    progress(learner.steps, learner.env_steps)
+            pending[actor.play.remote(version, weights, learner.steps, steps_per_call)] = actor
+    finally:
+        # The actors hold their CPUs until killed.
+        for a in pool:
+            ray.kill(a)
     policy = learner.export(os.path.join(str(out), "policy"))
     secs = time.perf_counter() - t0
     return {
@@ -159,20 +162,21 @@ def bench(config: str = "smoke", actors=(1, 2), steps_per_call: int = 8, seconds
     rows = []
     for n in actors:
         pool = [remote.remote(str(config), i) for i in range(n)]
-        w = ray.put(weights)
-        ray.get([a.play.remote(0, w, 0, 1) for a in pool])  # warm: weights loaded, envs reset
-        t0, steps = time.perf_counter(), 0
-        pending = {a.play.remote(0, w, 0, steps_per_call): a for a in pool}
-        while time.perf_counter() - t0 < seconds:
-            [done], _ = ray.wait(list(pending), num_returns=1)
-            a = pending.pop(done)
-            steps += ray.get(done)[2]
-            pending[a.play.remote(0, w, 0, steps_per_call)] = a
-        secs = time.perf_counter() - t0
-        ray.get(list(pending))
+        try:
+            w = ray.put(weights)
+            ray.get([a.play.remote(0, w, 0, 1) for a in pool])  # warm: weights loaded, envs reset
+            t0, steps = time.perf_counter(), 0
+            pending = {a.play.remote(0, w, 0, steps_per_call): a for a in pool}
+            while time.perf_counter() - t0 < seconds:
+                [done], _ = ray.wait(list(pending), num_returns=1)
+                a = pending.pop(done)
+                steps += ray.get(done)[2]
+                pending[a.play.remote(0, w, 0, steps_per_call)] = a
+            secs = time.perf_counter() - t0
+        finally:
+            for a in pool:
+                ray.kill(a)
         rows.append({"actors": n, "env_steps": steps, "seconds": round(secs, 3), "env_steps_per_s": round(steps / secs, 2)})
-        for a in pool:
-            ray.kill(a)
     return rows
 
 
@@ -227,8 +231,12 @@ def main(argv=None) -> int:
             for r in rows:
                 print(f"  {r['policy']}: qroi_auc {r['qroi_auc']:.4f}, q_auc {r['q_auc']:.4f}, coverage_auc {r['coverage_auc']:.4f}")
         elif a.command == "train":
+            last = [0.0]
+
             def show(step, env_steps):
-                print(f"step {step}, env steps {env_steps}", file=sys.stderr, flush=True)
+                if time.perf_counter() - last[0] >= 5.0:
+                    last[0] = time.perf_counter()
+                    print(f"learner step {step}, env steps {env_steps}", file=sys.stderr, flush=True)
 
             print(json.dumps(train(a.config, a.out, a.actors, a.steps_per_call, a.cpus_per_actor, a.address, show)))
         else:

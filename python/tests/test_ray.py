@@ -56,6 +56,14 @@ def test_smoke_training_with_two_actors_lowers_the_loss_and_exports_a_policy(tmp
     assert 0 <= policy.act(obs, info) < 9
     with pytest.raises(ValueError, match="not empty"):
         sray.train("smoke", out)
+    # The actors are gone: their CPUs are free again.
+    import time
+
+    for _ in range(100):
+        if ray.available_resources().get("CPU", 0) == 2:
+            break
+        time.sleep(0.1)
+    assert ray.available_resources().get("CPU", 0) == 2
 
 
 def test_the_command_line_checks_its_arguments_before_starting_ray(tmp_path):
