@@ -161,3 +161,11 @@ def test_evaluate_gives_the_cli_numbers(tmp_path):
                 assert (py_row[k] is None and v == "") or abs(py_row[k] - float(v)) < 1e-9, k
     with pytest.raises(ValueError, match="unknown policy"):
         sylva.evaluate("quality-2d", "nope", [1], tmp_path / "bad")
+
+
+def test_gymnasium_make_vec_gives_the_native_vector_env():
+    venv = gymnasium.make_vec("sylva/coverage-2d-v0", num_envs=3, max_steps=10)
+    assert isinstance(venv, sylva.SylvaVectorEnv) and venv.num_envs == 3
+    assert venv.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
+    obs, info = venv.reset(seed=2)
+    assert obs.shape == (3,) + venv.single_observation_space.shape and info["action_mask"].shape == (3, 9)
