@@ -26,8 +26,10 @@ if [ -n "$prebuilt" ]; then
   rm -rf "$stage" && mkdir -p "$stage/sylva"
   cp "$here"/sylva/*.py "$here"/sylva/*.pyi "$here"/sylva/py.typed "$stage/sylva/"
   cp "$prebuilt" "$stage/sylva/_sylva.abi3.so"
-  # Ahead of an editable install of the package in the venv; Ray's workers inherit it.
+  # Ahead of an editable install of the package in the venv; Ray's workers inherit it. The
+  # tests run from the stage, so that the current directory's `sylva` is this one too.
   export PYTHONPATH="$stage${PYTHONPATH:+:$PYTHONPATH}"
+  cd "$stage" && exec "$venv/bin/python" -m pytest -q -p no:cacheprovider --rootdir "$here" "$here/tests" "$@"
 else
   "${pip[@]}" "maturin>=1.16,<2" "numpy>=1.24" "gymnasium>=1.0" "pytest>=8" "ray>=2.40"
   # Built in the workspace's target folder, so the crates cargo built are reused.

@@ -86,6 +86,11 @@ impl EvalPlan {
         Ok((ep.world, ep.terminated, ep.decision_ms, recs))
     }
 
+    /// Check that `out` can receive the folder (the CLI's `--out` rules), before any job runs.
+    fn check_out(&self, out: PathBuf) -> PyResult<()> {
+        sylva_env::io::OutDir::create(&out, false).map(drop).map_err(py_err)
+    }
+
     /// Write the evaluation's folder `out` (summary.csv, episodes.csv, steps.csv, curves.png,
     /// report.md) from `episodes`, `play`'s result for every job in order; returns its path.
     fn write(&self, py: Python<'_>, episodes: Vec<EpisodeTuple>, out: PathBuf) -> PyResult<String> {

@@ -80,6 +80,7 @@ def evaluate(
         raise ValueError("jobs_per_task and cpus_per_task: allowed 1 or more")
     args = (str(task), _names(policies), _seeds(seeds), int(episodes_per_seed), max_steps, sims)
     plan = _sylva.EvalPlan(*args)  # checks every argument here, before the cluster sees them
+    plan.check_out(str(out))
     n = len(plan.jobs())
     ray = _init(address)
     play = ray.remote(**_threads(cpus_per_task))(_play_jobs)

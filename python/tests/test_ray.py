@@ -75,3 +75,7 @@ def test_the_command_line_checks_its_arguments_before_starting_ray(tmp_path):
     assert r.stderr.strip().startswith("error: unknown policy `nope`"), r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "x").exists()
+    (tmp_path / "full").mkdir()
+    (tmp_path / "full" / "f").write_text("")
+    with pytest.raises(ValueError, match="folder exists and is not empty"):
+        sray.evaluate("coverage-2d", "random", [1], tmp_path / "full")
