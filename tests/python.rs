@@ -28,7 +28,11 @@ fn python_package_passes_its_tests() {
         .current_dir(root)
         .output()
         .expect("run cargo build");
-    assert!(o.status.success(), "building the extension module failed:\n{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        o.status.success(),
+        "building the extension module failed:\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     let exe = std::env::current_exe().expect("the test's path");
     let release = exe.parent().and_then(|d| d.parent()).expect("target/release/deps/…");
     let lib = release.join(format!("{}_sylva{}", std::env::consts::DLL_PREFIX, std::env::consts::DLL_SUFFIX));
