@@ -9,6 +9,14 @@ fn tmp(name: &str) -> PathBuf {
     d
 }
 
+/// metrics.csv's rows after the header, as numbers (NaN for an empty field).
+fn numeric_rows(csv: &str) -> Vec<Vec<f64>> {
+    csv.lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|v| v.parse::<f64>().unwrap_or(f64::NAN)).collect())
+        .collect()
+}
+
 fn smoke() -> TrainConfig {
     load_config("smoke").unwrap().0
 }
@@ -34,11 +42,7 @@ fn smoke_run_writes_logs_and_lowers_the_loss() {
     let csv = std::fs::read_to_string(dir.metrics()).unwrap();
     let header = format!("step,env_steps,time_s,{}", METRICS.join(","));
     assert_eq!(csv.lines().next().unwrap(), header);
-    let rows: Vec<Vec<f64>> = csv
-        .lines()
-        .skip(1)
-        .map(|l| l.split(',').map(|v| v.parse::<f64>().unwrap_or(f64::NAN)).collect())
-        .collect();
+    let rows = numeric_rows(&csv);
     assert_eq!(rows.len(), 8);
     assert_eq!(rows.last().unwrap()[0], 80.0);
     let (first, last) = (rows[0][3], rows.last().unwrap()[3]);
@@ -373,11 +377,7 @@ fn actors_feed_a_remote_learner_whose_loss_falls_and_whose_policy_loads() {
     assert_eq!(learner.steps(), 80);
     let csv = std::fs::read_to_string(out.join("metrics.csv")).unwrap();
     assert_eq!(csv.lines().next().unwrap(), format!("step,env_steps,time_s,{}", METRICS.join(",")));
-    let rows: Vec<Vec<f64>> = csv
-        .lines()
-        .skip(1)
-        .map(|l| l.split(',').map(|v| v.parse::<f64>().unwrap_or(f64::NAN)).collect())
-        .collect();
+    let rows = numeric_rows(&csv);
     assert_eq!(rows.len(), 8);
     let (first, last) = (rows[0][3], rows.last().unwrap()[3]);
     assert!(last < 0.8 * first, "loss/total {first} → {last}");
