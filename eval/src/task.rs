@@ -558,6 +558,7 @@ pub fn run(ev: &TaskEval, out: &Path, progress: impl Fn(usize, usize) + Sync) ->
 /// but the wall-clock `decision_ms`).
 pub struct Plan {
     ev: TaskEval,
+    jobs: Vec<(usize, u64, usize)>,
     /// The `policy` column of each policy.
     pub names: Vec<String>,
     shareds: Vec<Arc<TaskShared>>,
@@ -589,17 +590,17 @@ impl Plan {
                 EvalPolicy::Step(_) | EvalPolicy::Custom(_) => Ok(shared.clone()),
             })
             .collect::<Result<Vec<_>>>()?;
-        Ok(Plan { ev, names, shareds })
-    }
-
-    /// The jobs: (policy index, seed, episode), policies outermost.
-    pub fn jobs(&self) -> Vec<(usize, u64, usize)> {
-        let ev = &self.ev;
-        (0..ev.policies.len())
+        let jobs = (0..ev.policies.len())
             .flat_map(|p| {
                 ev.seeds.iter().flat_map(move |&s| (0..ev.episodes_per_seed).map(move |e| (p, s, e)))
             })
-            .collect()
+            .collect();
+        Ok(Plan { ev, jobs, names, shareds })
+    }
+
+    /// The jobs: (policy index, seed, episode), policies outermost.
+    pub fn jobs(&self) -> &[(usize, u64, usize)] {
+        &self.jobs
     }
 
     /// Play job `j` of `jobs()`.
@@ -608,9 +609,11 @@ impl Plan {
     }
 
     fn play_recorded(&self, j: usize, rec: Option<&mut Recorder>) -> Result<Episode> {
-        let jobs = self.jobs();
-        let &(p, s, e) = jobs.get(j).ok_or_else(|| {
-            sylva_env::error::Error::input(format!("job {j}: allowed 0 ..= {}", jobs.len().saturating_sub(1)))
+        let &(p, s, e) = self.jobs.get(j).ok_or_else(|| {
+            sylva_env::error::Error::input(format!(
+                "job {j}: allowed 0 ..= {}",
+                self.jobs.len().saturating_sub(1)
+            ))
         })?;
         let seed = episode_seed(s, e);
         let (policy, shared) = (&self.ev.policies[p], &self.shareds[p]);
@@ -624,7 +627,7 @@ impl Plan {
     /// Write the output files into `out` from `results`, the episode of every job in `jobs()`
     /// order.
     pub fn write(&self, results: Vec<Episode>, out: &Path) -> Result<PathBuf> {
-        let n = self.jobs().len();
+        let n = self.jobs.len();
         if results.len() != n {
             return Err(sylva_env::error::Error::input(format!(
                 "{} episodes for the evaluation's {n} jobs",
@@ -638,7 +641,7 @@ impl Plan {
     }
 
     fn write_into(&self, results: Vec<Episode>, dir: OutDir) -> Result<PathBuf> {
-        let (ev, names, jobs) = (&self.ev, &self.names, self.jobs());
+        let (ev, names, jobs) = (&self.ev, &self.names, &self.jobs);
         let (stop, max_steps) = (ev.cfg.stop_discovered, ev.cfg.max_steps);
         let episodes: Vec<EpisodeRow> = jobs
             .iter()
@@ -668,7 +671,7 @@ impl Plan {
             })
             .collect();
         let recs: Vec<&[StepRec]> = results.iter().map(|r| &r.recs[..]).collect();
-        write_outputs(ev, names, &episodes, &jobs, &recs, dir)
+        write_outputs(ev, names, &episodes, jobs, &recs, dir)
     }
 }
 

@@ -72,7 +72,7 @@ impl EvalPlan {
 
     /// The jobs, (policy name, seed, episode) each, in the output files' order.
     fn jobs(&self) -> Vec<(String, u64, usize)> {
-        self.plan.jobs().into_iter().map(|(p, s, e)| (self.plan.names[p].clone(), s, e)).collect()
+        self.plan.jobs().iter().map(|&(p, s, e)| (self.plan.names[p].clone(), s, e)).collect()
     }
 
     /// Play job `j` (an index into `jobs()`): (world, terminated, decision_ms, steps).
