@@ -10,7 +10,9 @@
 //! policy. Unlike `sylva train`, such a run is not reproducible step for step (the games arrive
 //! in the order the actors finish) and is not resumable (no checkpoints of the actors' envs).
 
-use crate::{EpisodeStats, METRICS, Row, TrainConfig, make_row_of, task_config, tb, write_file, write_row};
+use crate::{
+    EpisodeStats, METRICS, Row, TrainConfig, io_of, make_row_of, task_config, tb, write_file, write_row,
+};
 use burn::module::Module;
 use burn::store::ModuleRecord;
 use burn::tensor::{Bytes, Device};
@@ -23,19 +25,7 @@ use sylva_agent::learner::{AgentModel, BurnEncoder, Learner, Losses};
 use sylva_agent::net::{IoSpec, MuZeroNet};
 use sylva_agent::replay::{Replay, codec};
 use sylva_env::error::{Error, Result};
-use sylva_env::task::{AnyEnv, Env, TaskShared, derive_seed};
-
-/// The observation and action shape of `shared`'s task.
-fn io_of(shared: &std::sync::Arc<TaskShared>) -> Result<IoSpec> {
-    let probe = AnyEnv::new(shared.clone())?;
-    let s = probe.observation_space();
-    Ok(IoSpec {
-        channels: s.shape[0],
-        height: s.shape[1],
-        width: s.shape[2],
-        actions: probe.action_space().n,
-    })
-}
+use sylva_env::task::{TaskShared, derive_seed};
 
 /// The run seed of actor `index` of a run seeded `seed` (its envs' episodes, its search noise).
 pub fn actor_seed(seed: u64, index: usize) -> u64 {
@@ -143,6 +133,8 @@ pub struct RemoteLearner {
     sims: u64,
     search_secs: f64,
     root: PathBuf,
+    /// `task.toml`'s text (the resolved task), which the exported policy carries.
+    task_text: String,
     started: Instant,
     tbw: tb::EventWriter,
     metrics: std::fs::File,
@@ -190,6 +182,7 @@ impl RemoteLearner {
             tbw: tb::EventWriter::create(&out.join("tb"))?,
             metrics,
             root: out.to_path_buf(),
+            task_text,
             started: Instant::now(),
             _lock: lock,
         })
@@ -281,12 +274,10 @@ impl RemoteLearner {
 
     /// Write the current network as a policy folder (`sylva export`'s) to `out`.
     pub fn export(&self, out: &Path) -> Result<PathBuf> {
-        let task_config = std::fs::read_to_string(self.root.join("task.toml"))
-            .map_err(|e| Error::user_io(&self.root.join("task.toml"), e))?;
         let net = self.learner.net.valid();
         crate::export::write_policy(
             &self.cfg,
-            task_config,
+            self.task_text.clone(),
             (&self.cfg.net, self.io),
             &self.root,
             (self.learner.steps, self.env_steps, self.started.elapsed().as_secs_f64()),

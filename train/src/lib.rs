@@ -188,6 +188,18 @@ pub fn task_config(cfg: &TrainConfig) -> Result<(TaskConfig, String)> {
     Ok((task, label))
 }
 
+/// The observation and action shape of `shared`'s task (from a probe env).
+fn io_of(shared: &std::sync::Arc<TaskShared>) -> Result<IoSpec> {
+    let probe = AnyEnv::new(shared.clone())?;
+    let s = probe.observation_space();
+    Ok(IoSpec {
+        channels: s.shape[0],
+        height: s.shape[1],
+        width: s.shape[2],
+        actions: probe.action_space().n,
+    })
+}
+
 /// The columns of metrics.csv (the TensorBoard tags, after `step`, `env_steps`, `time_s`).
 pub const METRICS: [&str; 10] = [
     "loss/total",
@@ -629,10 +641,7 @@ impl Trainer {
         let (task, task_label) = task_config(cfg)?;
         // One TaskShared (worlds, predictor) for the probe and every env.
         let shared = TaskShared::new(task.clone())?;
-        let probe = AnyEnv::new(shared.clone())?;
-        let space = probe.observation_space();
-        let [c, h, w] = [space.shape[0], space.shape[1], space.shape[2]];
-        let io = IoSpec { channels: c, height: h, width: w, actions: probe.action_space().n };
+        let io = io_of(&shared)?;
         cfg.net.encoded(&io)?;
         let learner = Learner::new(cfg.learner.clone(), cfg.net.clone(), io, cfg.seed)?;
         let sp = SelfPlay::new(shared, cfg, io)?;
