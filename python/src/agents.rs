@@ -13,43 +13,72 @@ use sylva_env::error::Result;
 use sylva_env::task::{Agent as RustAgent, AnyEnv, ExploreEnv};
 use sylva_eval::task::{EvalPolicy, Recovery, agent_seed, parse_policies};
 
-/// Each env's agent for its current episode (None until its first step 0).
-enum Agents {
-    D2(Vec<Option<Box<dyn RustAgent<2>>>>),
-    D3(Vec<Option<Box<dyn RustAgent<3>>>>),
+/// One env's agent for its current episode (None until its first step 0), and whether it was
+/// made at the current step 0 already.
+struct Slot<const D: usize> {
+    agent: Option<Box<dyn RustAgent<D>>>,
+    started: bool,
 }
 
-/// One agent's step in `env` whose observation is `obs`: at an episode's step 0 a new agent
-/// (`make(episode seed)`) is reset first, once; 0 (stay) on an ended episode.
-fn act_in<const D: usize>(
-    slot: &mut Option<Box<dyn RustAgent<D>>>,
-    make: impl Fn(u64) -> Result<Box<dyn RustAgent<D>>>,
-    env: &ExploreEnv<D>,
-    obs: &[f32],
-    started: &mut bool,
-) -> Result<usize> {
-    let (Some(turn), Some(seed)) = (env.turn(obs), env.episode_seed()) else {
-        return Err(sylva_env::error::Error::input("the env has no episode yet: reset it first"));
-    };
-    if env.episode().is_some_and(|e| e.done()) {
-        return Ok(0);
+impl<const D: usize> Slot<D> {
+    fn new() -> Self {
+        Slot { agent: None, started: false }
     }
-    if turn.info.step == 0 {
-        if !*started || slot.is_none() {
-            let mut a = make(seed)?;
-            a.reset(&turn)?;
-            *slot = Some(a);
-            *started = true;
+
+    /// The agent's step in `env` whose observation is `obs`: at an episode's step 0 a new agent
+    /// (`make(episode seed)`) is reset first, once; 0 (stay) on an ended episode.
+    fn act(
+        &mut self,
+        make: impl Fn(u64) -> Result<Box<dyn RustAgent<D>>>,
+        env: &ExploreEnv<D>,
+        obs: &[f32],
+    ) -> Result<usize> {
+        let (Some(turn), Some(seed)) = (env.turn(obs), env.episode_seed()) else {
+            return Err(sylva_env::error::Error::input("the env has no episode yet: reset it first"));
+        };
+        if env.episode().is_some_and(|e| e.done()) {
+            return Ok(0);
         }
-    } else {
-        *started = false;
+        if turn.info.step == 0 {
+            if !self.started || self.agent.is_none() {
+                let mut a = make(seed)?;
+                a.reset(&turn)?;
+                self.agent = Some(a);
+                self.started = true;
+            }
+        } else {
+            self.started = false;
+        }
+        match &mut self.agent {
+            Some(a) => a.act(&turn),
+            None => Err(sylva_env::error::Error::input(
+                "the agent joins an episode at its step 0: give it the env right after a reset",
+            )),
+        }
     }
-    match slot {
-        Some(a) => a.act(&turn),
-        None => Err(sylva_env::error::Error::input(
-            "the agent joins an episode at its step 0: give it the env right after a reset",
-        )),
-    }
+}
+
+/// Every env's slot, of the envs' dimension.
+enum Slots {
+    D2(Vec<Slot<2>>),
+    D3(Vec<Slot<3>>),
+}
+
+/// The actions of `envs` (observations `obs`, `obs_len` values each), one slot each, in
+/// parallel; `env_of` picks each env's dimension.
+fn act_each<const D: usize>(
+    slots: &mut [Slot<D>],
+    envs: &[AnyEnv],
+    obs: &[f32],
+    obs_len: usize,
+    make: impl Fn(u64) -> Result<Box<dyn RustAgent<D>>> + Sync,
+    env_of: impl Fn(&AnyEnv) -> &ExploreEnv<D> + Sync,
+) -> Result<Vec<usize>> {
+    slots
+        .par_iter_mut()
+        .enumerate()
+        .map(|(i, slot)| slot.act(&make, env_of(&envs[i]), &obs[i * obs_len..(i + 1) * obs_len]))
+        .collect()
 }
 
 /// A `sylva eval --task` policy (`closest-frontier`, `nbv-rmin`, `random`, `muzero:PATH`,
@@ -60,28 +89,10 @@ fn act_in<const D: usize>(
 pub struct Agent {
     policy: EvalPolicy,
     seed: Option<u64>,
-    agents: Option<Agents>,
-    started: Vec<bool>,
+    slots: Option<Slots>,
 }
 
 impl Agent {
-    /// One slot per env of `envs`' dimension.
-    fn ready(&mut self, envs: &[AnyEnv]) {
-        let n = envs.len();
-        let fits = match (&self.agents, &envs[0]) {
-            (Some(Agents::D2(a)), AnyEnv::D2(_)) => a.len() == n,
-            (Some(Agents::D3(a)), AnyEnv::D3(_)) => a.len() == n,
-            _ => false,
-        };
-        if !fits {
-            self.agents = Some(match &envs[0] {
-                AnyEnv::D2(_) => Agents::D2((0..n).map(|_| None).collect()),
-                AnyEnv::D3(_) => Agents::D3((0..n).map(|_| None).collect()),
-            });
-            self.started = vec![false; n];
-        }
-    }
-
     /// The actions of `envs` (observations `obs`, `obs_len` values each), in parallel.
     fn act_all(
         &mut self,
@@ -90,37 +101,47 @@ impl Agent {
         obs: &[f32],
         obs_len: usize,
     ) -> PyResult<Vec<usize>> {
-        self.ready(envs);
+        let n = envs.len();
+        let fits = match (&self.slots, &envs[0]) {
+            (Some(Slots::D2(s)), AnyEnv::D2(_)) => s.len() == n,
+            (Some(Slots::D3(s)), AnyEnv::D3(_)) => s.len() == n,
+            _ => false,
+        };
+        if !fits {
+            self.slots = Some(match &envs[0] {
+                AnyEnv::D2(_) => Slots::D2((0..n).map(|_| Slot::new()).collect()),
+                AnyEnv::D3(_) => Slots::D3((0..n).map(|_| Slot::new()).collect()),
+            });
+        }
         let (policy, user_seed) = (&self.policy, self.seed);
         let seed_of = move |s: u64| match user_seed {
             None => agent_seed(s),
             Some(u) => sylva_env::task::derive_seed(u, 0, s),
         };
-        let started = &mut self.started;
-        let agents = self.agents.as_mut().expect("ready");
-        py.detach(|| match agents {
-            Agents::D2(a) => a
-                .par_iter_mut()
-                .zip(started.par_iter_mut())
-                .enumerate()
-                .map(|(i, (a, s))| match &envs[i] {
-                    AnyEnv::D2(e) => {
-                        act_in(a, |k| policy.agent_2d(seed_of(k)), e, &obs[i * obs_len..(i + 1) * obs_len], s)
-                    }
+        let slots = self.slots.as_mut().expect("made above");
+        py.detach(|| match slots {
+            Slots::D2(s) => act_each(
+                s,
+                envs,
+                obs,
+                obs_len,
+                |k| policy.agent_2d(seed_of(k)),
+                |e| match e {
+                    AnyEnv::D2(e) => e,
                     AnyEnv::D3(_) => unreachable!("one dimension per VecEnv"),
-                })
-                .collect::<Result<Vec<_>>>(),
-            Agents::D3(a) => a
-                .par_iter_mut()
-                .zip(started.par_iter_mut())
-                .enumerate()
-                .map(|(i, (a, s))| match &envs[i] {
-                    AnyEnv::D3(e) => {
-                        act_in(a, |k| policy.agent_3d(seed_of(k)), e, &obs[i * obs_len..(i + 1) * obs_len], s)
-                    }
+                },
+            ),
+            Slots::D3(s) => act_each(
+                s,
+                envs,
+                obs,
+                obs_len,
+                |k| policy.agent_3d(seed_of(k)),
+                |e| match e {
+                    AnyEnv::D3(e) => e,
                     AnyEnv::D2(_) => unreachable!("one dimension per VecEnv"),
-                })
-                .collect::<Result<Vec<_>>>(),
+                },
+            ),
         })
         .map_err(py_err)
     }
@@ -138,7 +159,7 @@ impl Agent {
             sylva_env::error::check_range("sylva.agent", "sims", s, 1, 10_000).map_err(py_err)?;
         }
         let mut policies = parse_policies(name, sims, Recovery::default()).map_err(py_err)?;
-        Ok(Agent { policy: policies.remove(0), seed, agents: None, started: Vec::new() })
+        Ok(Agent { policy: policies.remove(0), seed, slots: None })
     }
 
     /// The policy's name (`sylva eval --task`'s `policy` column).

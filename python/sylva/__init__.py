@@ -316,15 +316,13 @@ def evaluate(
     folder is written to ``out`` (a temporary folder when None). Returns the rows of its
     ``summary.csv`` (one dict per policy: ``qroi_auc``, ``q_auc``, ``coverage_auc``,
     ``stalled_share``, ``decision_ms``, ``steps_to_70``, …), the same numbers as the CLI's."""
+    import contextlib
     import tempfile
 
     names, seeds = _names(policies), _seeds(seeds)
-    if out is None:
-        with tempfile.TemporaryDirectory() as tmp:
-            folder = _sylva.evaluate(str(task), names, seeds, f"{tmp}/eval", int(episodes_per_seed), max_steps, sims)
-            return read_summary(folder)
-    folder = _sylva.evaluate(str(task), names, seeds, str(out), int(episodes_per_seed), max_steps, sims)
-    return read_summary(folder)
+    with tempfile.TemporaryDirectory() if out is None else contextlib.nullcontext() as tmp:
+        out = f"{tmp}/eval" if out is None else str(out)
+        return read_summary(_sylva.evaluate(str(task), names, seeds, out, int(episodes_per_seed), max_steps, sims))
 
 
 def _vector_entry(num_envs: int = 8, task: str = "quality-2d", vectorization_mode=None, **kwargs):
