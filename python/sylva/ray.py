@@ -1,7 +1,7 @@
 """sylva on a Ray cluster: evaluation sweeps as Ray tasks, and training whose self-play runs in
 Ray actors.
 
-    python -m sylva.ray eval --address auto --task quality-3d --policies all --seeds 1..20 --out evals/q3
+    python -m sylva.ray eval --address auto --task quality-3d --policies all --seeds 1,2,3,4,5 --out evals/q3
     python -m sylva.ray train --address auto --config quality-2d --actors 4 --out runs/q2-ray
     python -m sylva.ray bench --config smoke --actors 1,2
 
@@ -182,16 +182,13 @@ def bench(config: str = "smoke", actors=(1, 2), steps_per_call: int = 8, seconds
 
 
 def _seed_list(text: str) -> list:
-    """``1..20``, ``1,2,5`` or a mix: the CLI's --seeds."""
-    out = []
-    for part in text.split(","):
-        part = part.strip()
-        if ".." in part:
-            lo, hi = part.split("..", 1)
-            out.extend(range(int(lo), int(hi) + 1))
-        elif part:
-            out.append(int(part))
-    return out
+    """The CLI's --seeds: comma-separated integers, checked with its messages."""
+    parts = [p.strip() for p in text.split(",") if p.strip()]
+    if not all(p.isdigit() for p in parts):
+        raise ValueError(f"--seeds `{text}`: expected comma-separated integers")
+    if not parts:
+        raise ValueError("--seeds: empty list")
+    return [int(p) for p in parts]
 
 
 def main(argv=None) -> int:
@@ -201,7 +198,7 @@ def main(argv=None) -> int:
     e = sub.add_parser("eval", help="sylva eval --task's evaluation, one Ray task per job")
     e.add_argument("--task", required=True)
     e.add_argument("--policies", default="all")
-    e.add_argument("--seeds", default="1..5")
+    e.add_argument("--seeds", default="1,2,3")
     e.add_argument("--episodes-per-seed", type=int, default=1)
     e.add_argument("--max-steps", type=int)
     e.add_argument("--sims", type=int)

@@ -79,3 +79,11 @@ def test_the_command_line_checks_its_arguments_before_starting_ray(tmp_path):
     (tmp_path / "full" / "f").write_text("")
     with pytest.raises(ValueError, match="folder exists and is not empty"):
         sray.evaluate("coverage-2d", "random", [1], tmp_path / "full")
+
+
+def test_the_command_lines_seeds_are_the_clis():
+    assert sray._seed_list("5, 6,7") == [5, 6, 7]
+    with pytest.raises(ValueError, match=r"--seeds `1\.\.3`: expected comma-separated integers"):
+        sray._seed_list("1..3")
+    with pytest.raises(ValueError, match="--seeds: empty list"):
+        sray._seed_list(" , ")
