@@ -1,7 +1,8 @@
-//! A user's own agent evaluated against `closest-frontier`, exactly as `sylva eval --task`
+//! A user's own agent evaluated against `closest-frontier`, exactly as `sylva eval task`
 //! measures the built-in policies: the same episodes, Q against the ground truth after every
-//! step, and the same output files (`episodes.csv`, `steps.csv`, `summary.csv`, `curves.png`,
-//! `report.md`).
+//! step, the results in memory (an `Evaluation`: summary, comparisons with intervals) and the
+//! same output files (`episodes.csv`, `steps.csv`, `summary.csv`, `comparisons.csv`,
+//! `curves.png`, `report.md`).
 //!
 //! The agent moves to the allowed neighbouring cell with the most unknown ground within 3 m of
 //! it (ties broken at random), reading only its own map through `Turn::map`.
@@ -13,7 +14,7 @@ use rand_chacha::ChaCha8Rng;
 use sylva_env::error::Result;
 use sylva_env::grid::{Cell, NEIGHBOURS8};
 use sylva_env::task::{Agent, StepPolicyKind, Turn};
-use sylva_eval::task::{EvalPolicy, TaskEval};
+use sylva_eval::task::{EvalPolicy, Evaluation, TaskEval};
 
 /// Greedy for unknown ground near the next cell.
 struct UnknownSeeker {
@@ -58,15 +59,15 @@ impl<const D: usize> Agent<D> for UnknownSeeker {
 }
 
 /// The agent beside closest-frontier, on one episode of each of `seeds`, `max_steps` steps at
-/// most; returns the output folder.
-fn evaluate(out: &std::path::Path, seeds: Vec<u64>, max_steps: usize) -> Result<std::path::PathBuf> {
+/// most, written to `out`; returns the results.
+fn evaluate(out: &std::path::Path, seeds: Vec<u64>, max_steps: usize) -> Result<Evaluation> {
     let (mut task, label) = sylva_env::task::load("quality-2d")?;
     task.max_steps = max_steps;
     let policies = vec![
         EvalPolicy::custom("unknown-seeker", |seed| UnknownSeeker { rng: ChaCha8Rng::seed_from_u64(seed) })?,
         EvalPolicy::Step(StepPolicyKind::parse("closest-frontier")?),
     ];
-    sylva_eval::task::run(&TaskEval::new(task, &label, seeds, policies), out, |_, _| {})
+    TaskEval::new(task, &label, seeds, policies).run(out, |_, _| {})
 }
 
 fn main() -> Result<()> {
@@ -74,9 +75,14 @@ fn main() -> Result<()> {
         || std::env::temp_dir().join(format!("sylva-custom-agent-{}", std::process::id())),
         std::path::PathBuf::from,
     );
-    let dir = evaluate(&out, vec![1001, 1002], 60)?;
-    print!("{}", std::fs::read_to_string(dir.join("summary.csv")).expect("summary.csv"));
-    println!("written to {}", dir.display());
+    let result = evaluate(&out, vec![1001, 1002], 60)?;
+    for r in &result.summary {
+        println!("{}: qroi_auc {:.4}, coverage_auc {:.4}", r.policy, r.qroi_auc, r.coverage_auc);
+    }
+    for c in result.comparisons.iter().filter(|c| c.measure == "qroi_auc") {
+        println!("{} against {} in qroi_auc: {}", c.policy, c.reference, c.text());
+    }
+    println!("written to {}", out.display());
     Ok(())
 }
 
@@ -84,9 +90,16 @@ fn main() -> Result<()> {
 fn example_runs() {
     let out = std::env::temp_dir().join(format!("sylva-example-custom-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
-    let dir = evaluate(&out, vec![1001], 30).unwrap();
-    let summary = std::fs::read_to_string(dir.join("summary.csv")).unwrap();
-    assert!(summary.lines().any(|l| l.starts_with("unknown-seeker,")), "{summary}");
-    assert!(summary.lines().any(|l| l.starts_with("closest-frontier,")), "{summary}");
+    let result = evaluate(&out, vec![1001], 30).unwrap();
+    let names: Vec<&str> = result.summary.iter().map(|r| r.policy.as_str()).collect();
+    assert_eq!(names, ["unknown-seeker", "closest-frontier"]);
+    // The folder holds what the evaluation holds.
+    let summary: Vec<std::collections::HashMap<String, String>> =
+        csv::Reader::from_path(out.join("summary.csv")).unwrap().deserialize().map(|r| r.unwrap()).collect();
+    assert_eq!(summary[0]["policy"], "unknown-seeker");
+    assert_eq!(summary[0]["qroi_auc"].parse::<f64>().unwrap(), sylva_eval::records::round_to(result.summary[0].qroi_auc, 6));
+    // The agent is compared with the one baseline, on the one episode.
+    let c = result.comparisons.iter().find(|c| c.measure == "qroi_auc").unwrap();
+    assert_eq!((c.policy.as_str(), c.reference.as_str(), c.pairs), ("unknown-seeker", "closest-frontier", 1));
     let _ = std::fs::remove_dir_all(&out);
 }

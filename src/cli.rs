@@ -38,8 +38,9 @@ pub(crate) enum Cmd {
         #[arg(long, default_value_t = 40)]
         goals: usize,
     },
-    /// Compare exploration policies on the same worlds and seeds (NBV-XP, thesis §6.3).
-    Eval(Box<EvalArgs>),
+    /// Compare exploration policies on the same episodes: `eval nbv` (NBV-XP, thesis §6.3),
+    /// `eval task` (learned policies and baselines in the RL env), `eval merge`.
+    Eval(Box<EvalCmd>),
     /// Train a MuZero agent in the RL env (self-play + learner); logs to TensorBoard and CSV.
     Train {
         /// Training config: a file, a preset name (smoke, coverage-2d, quality-2d) or
@@ -219,8 +220,35 @@ pub(crate) enum StudyCmd {
     },
 }
 
+/// `sylva eval`: its three subcommands, and the spellings they replace (the flags of
+/// `sylva eval` itself: NBV-XP, with `--task` a task evaluation, with `--merge` a merge).
 #[derive(clap::Args)]
-pub(crate) struct EvalArgs {
+#[command(
+    args_conflicts_with_subcommands = true,
+    after_help = "The earlier spellings keep working: `sylva eval [NBV-XP flags] --out DIR` is `sylva eval nbv`, \
+`sylva eval --task TASK …` is `sylva eval task`, `sylva eval --task TASK --merge DIR,DIR --out DIR` is `sylva eval merge`."
+)]
+pub(crate) struct EvalCmd {
+    #[command(subcommand)]
+    pub(crate) what: Option<EvalSub>,
+    #[command(flatten)]
+    pub(crate) legacy: LegacyEvalArgs,
+}
+
+#[derive(Subcommand)]
+pub(crate) enum EvalSub {
+    /// NBV-XP (thesis §6.3): every goal policy explores every world at every noise level, Q
+    /// after each goal; policies compared with the best baseline per world type.
+    Nbv(NbvArgs),
+    /// Policies in the RL env (learned ones, step policies) on the same episodes of a task,
+    /// compared with intervals.
+    Task(TaskArgs),
+    /// Earlier `eval task` folders of one task as one evaluation of all their policies.
+    Merge(MergeArgs),
+}
+
+#[derive(clap::Args, Default)]
+pub(crate) struct NbvArgs {
     /// Experiment config (default: the built-in configs/eval-nbv.toml).
     #[arg(long)]
     pub(crate) config: Option<String>,
@@ -252,35 +280,107 @@ pub(crate) struct EvalArgs {
     /// Stop a run after this many goals.
     #[arg(long)]
     pub(crate) max_goals: Option<usize>,
-    /// Run policies in the RL env instead: a task preset (coverage-2d, quality-2d,
-    /// coverage-3d, quality-3d) or a task file. `--seeds` are then episode seeds.
+}
+
+#[derive(clap::Args, Default)]
+pub(crate) struct TaskArgs {
+    /// A task preset (coverage-2d, quality-2d, coverage-3d, quality-3d) or a task file.
     #[arg(long)]
-    pub(crate) task: Option<String>,
-    /// With --task: episodes per seed.
+    pub(crate) task: String,
+    #[arg(long)]
+    pub(crate) out: PathBuf,
+    /// Episode seeds, comma-separated (1-100000 of them; default 1,2,3).
+    #[arg(long)]
+    pub(crate) seeds: Option<String>,
+    /// all, step policy names, muzero:PATH, muzero+recovery:PATH, comma-separated (default all).
+    #[arg(long)]
+    pub(crate) policies: Option<String>,
+    /// Episodes per seed (1-10000).
     #[arg(long, default_value_t = 1)]
     pub(crate) episodes_per_seed: usize,
-    /// With --task: simulations per search of `muzero:PATH` policies (default: the policy's)
+    /// Simulations per search of `muzero:PATH` policies (1-10000; default: the policy's).
     #[arg(long)]
     pub(crate) sims: Option<usize>,
-    /// With --task: override the task's max_steps.
+    /// Override the task's max_steps.
     #[arg(long)]
     pub(crate) max_steps: Option<usize>,
-    /// With --task: the step policy that drives `muzero+recovery:PATH` policies out of a
-    /// stall (default closest-frontier).
+    /// The step policy that drives `muzero+recovery:PATH` policies out of a stall (default
+    /// closest-frontier).
     #[arg(long)]
     pub(crate) recovery_policy: Option<String>,
-    /// With --task: the steps without 0.005 of new ground after which a
-    /// `muzero+recovery:PATH` policy's recovery starts (1-1000, default 20).
+    /// The steps without 0.005 of new ground after which a `muzero+recovery:PATH` policy's
+    /// recovery starts (1-1000, default 20).
     #[arg(long)]
     pub(crate) recovery_window: Option<usize>,
-    /// With --task: record the first N episodes of each policy as animated GIFs in
+    /// Record the first N episodes of each policy as animated GIFs in
     /// `record/<policy>-<seed>-<episode>.gif` (0-1000, default 0).
     #[arg(long)]
     pub(crate) record: Option<usize>,
-    /// With --task: instead of running, merge earlier `eval --task` folders of that task
-    /// (comma-separated) into one evaluation of all their policies.
+    /// Also compare every policy with this one (one of --policies), beside the best baseline.
     #[arg(long)]
+    pub(crate) reference: Option<String>,
+}
+
+#[derive(clap::Args, Default)]
+pub(crate) struct MergeArgs {
+    /// The task the folders evaluated (a preset or a task file; default: the task their
+    /// episodes.csv names, as a preset).
+    #[arg(long)]
+    pub(crate) task: Option<String>,
+    /// `eval task` folders of that task.
+    #[arg(required = true)]
+    pub(crate) dirs: Vec<PathBuf>,
+    #[arg(long)]
+    pub(crate) out: PathBuf,
+    /// Also compare every policy with this one, beside the best baseline.
+    #[arg(long)]
+    pub(crate) reference: Option<String>,
+}
+
+/// The flags of `sylva eval` without a subcommand (hidden: `eval nbv`, `eval task` and `eval
+/// merge` show them).
+#[derive(clap::Args)]
+pub(crate) struct LegacyEvalArgs {
+    #[arg(long, hide = true)]
+    pub(crate) config: Option<String>,
+    #[arg(long, hide = true)]
+    pub(crate) out: Option<PathBuf>,
+    #[arg(long, hide = true)]
+    pub(crate) worlds: Option<String>,
+    #[arg(long, hide = true)]
+    pub(crate) sparsity: Option<String>,
+    #[arg(long, hide = true)]
+    pub(crate) seeds: Option<String>,
+    #[arg(long, hide = true)]
+    pub(crate) noise: Option<String>,
+    #[arg(long, hide = true)]
+    pub(crate) runs: Option<usize>,
+    #[arg(long, hide = true)]
+    pub(crate) policies: Option<String>,
+    #[arg(long, hide = true)]
+    pub(crate) mode: Option<String>,
+    #[arg(long, hide = true)]
+    pub(crate) dims: Option<usize>,
+    #[arg(long, hide = true)]
+    pub(crate) max_goals: Option<usize>,
+    #[arg(long, hide = true)]
+    pub(crate) task: Option<String>,
+    #[arg(long, hide = true)]
+    pub(crate) episodes_per_seed: Option<usize>,
+    #[arg(long, hide = true)]
+    pub(crate) sims: Option<usize>,
+    #[arg(long, hide = true)]
+    pub(crate) max_steps: Option<usize>,
+    #[arg(long, hide = true)]
+    pub(crate) recovery_policy: Option<String>,
+    #[arg(long, hide = true)]
+    pub(crate) recovery_window: Option<usize>,
+    #[arg(long, hide = true)]
+    pub(crate) record: Option<usize>,
+    #[arg(long, hide = true)]
     pub(crate) merge: Option<String>,
+    #[arg(long, hide = true)]
+    pub(crate) reference: Option<String>,
 }
 
 #[derive(Subcommand)]

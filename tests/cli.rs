@@ -586,11 +586,56 @@ fn predictor_train_and_inspect() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// A CSV file's rows, each a map from column name to text.
+fn rows(path: &Path) -> Vec<std::collections::HashMap<String, String>> {
+    csv::Reader::from_path(path)
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+        .deserialize()
+        .map(|r| r.unwrap())
+        .collect()
+}
+
+/// A CSV file's header.
+fn header(path: &Path) -> String {
+    std::fs::read_to_string(path).unwrap().lines().next().unwrap_or_default().to_string()
+}
+
+/// The number in column `c` of `row`.
+fn num(row: &std::collections::HashMap<String, String>, c: &str) -> f64 {
+    row[c].parse().unwrap_or_else(|_| panic!("{c} = `{}` is not a number", row[c]))
+}
+
+/// A CSV file without its wall-clock column `decision_ms`.
+fn timeless(path: &Path) -> Vec<std::collections::HashMap<String, String>> {
+    rows(path)
+        .into_iter()
+        .map(|mut r| {
+            r.remove("decision_ms");
+            r
+        })
+        .collect()
+}
+
+/// Two tables with the same cells: equal text, or numbers within `tol` (a merge reads the
+/// episodes as the files hold them, to 6 decimals).
+fn assert_close(a: &[std::collections::HashMap<String, String>], b: &[std::collections::HashMap<String, String>], tol: f64) {
+    assert_eq!(a.len(), b.len());
+    for (x, y) in a.iter().zip(b) {
+        assert_eq!(x.len(), y.len());
+        for (k, v) in x {
+            let w = &y[k];
+            let near = matches!((v.parse::<f64>(), w.parse::<f64>()), (Ok(p), Ok(q)) if (p - q).abs() <= tol);
+            assert!(v == w || near, "{k}: {v} against {w}");
+        }
+    }
+}
+
 #[test]
 fn eval_nbv_quick_writes_steps_summary_curves_and_report() {
     let out = tmp("eval");
-    let o = sylva(&[
+    let args = [
         "eval",
+        "nbv",
         "--config",
         "configs/eval-nbv-quick.toml",
         "--max-goals",
@@ -599,34 +644,60 @@ fn eval_nbv_quick_writes_steps_summary_curves_and_report() {
         "nbv-nobs,closest-frontier,random-free",
         "--out",
         out.to_str().unwrap(),
-    ]);
+    ];
+    let o = sylva(&args);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let summary = std::fs::read_to_string(out.join("summary.csv")).unwrap();
-    let lines: Vec<&str> = summary.lines().collect();
-    assert_eq!(lines[0], "policy,world,runs,q_auc,final_q,goals_to_70,decision_ms");
-    assert_eq!(lines.len(), 4, "{summary}");
-    assert!(lines[1].starts_with("nbv-nobs,tree,1,"));
-    let steps = std::fs::read_to_string(out.join("steps.csv")).unwrap();
-    assert!(steps.starts_with(
-        "policy,world,seed,noise,run,step,discovered,q,q_ahd,q_all,path_m,decision_ms,q_minmax,q_occ,n_occ,q_empty,n_empty\n"
+    let summary = rows(&out.join("summary.csv"));
+    assert!(header(&out.join("summary.csv")).starts_with("policy,world,runs,q_auc,final_q,goals_to_70,decision_ms,"));
+    assert_eq!(summary.len(), 3);
+    assert_eq!((summary[0]["policy"].as_str(), summary[0]["world"].as_str(), summary[0]["runs"].as_str()), ("nbv-nobs", "tree", "1"));
+    // One run per policy: the interval of a mean is the point; the NBV policy is compared with
+    // the better of the two baselines, over the one run.
+    for r in &summary {
+        assert_eq!(num(r, "q_auc_lo"), num(r, "q_auc"));
+        assert_eq!(num(r, "q_auc_hi"), num(r, "q_auc"));
+    }
+    let best = if num(&summary[1], "q_auc") >= num(&summary[2], "q_auc") { 1 } else { 2 };
+    let d = num(&summary[0], "diff_q_auc");
+    assert!((d - (num(&summary[0], "q_auc") - num(&summary[best], "q_auc"))).abs() < 2e-6, "{d}");
+    assert_eq!(summary[best]["diff_q_auc"], "", "the best baseline is not compared with itself");
+    let cmp = rows(&out.join("comparisons.csv"));
+    assert!(cmp.iter().any(|c| c["policy"] == "nbv-nobs" && c["measure"] == "q_auc" && c["group"] == "tree" && c["pairs"] == "1"));
+    assert!(header(&out.join("steps.csv")).starts_with(
+        "policy,world,seed,noise,run,step,discovered,q,q_ahd,q_all,path_m,decision_ms,q_minmax,q_occ,n_occ,q_empty,n_empty"
     ));
     // The start and up to 4 goals per policy.
-    let n = steps.lines().count() - 1;
-    assert!((3..=15).contains(&n), "{n} step rows");
-    for row in steps.lines().skip(1) {
-        let f: Vec<f64> = row.split(',').skip(5).map(|v| v.parse().unwrap()).collect();
-        assert!((0.0..=1.0).contains(&f[1]) && (0.0..=1.0).contains(&f[2]), "{row}");
+    let steps = rows(&out.join("steps.csv"));
+    assert!((3..=15).contains(&steps.len()), "{} step rows", steps.len());
+    for r in &steps {
+        assert!((0.0..=1.0).contains(&num(r, "discovered")) && (0.0..=1.0).contains(&num(r, "q")), "{r:?}");
     }
     assert!(out.join("curves_tree.png").is_file() && out.join("report.md").is_file());
+    // The spelling without the subcommand writes the same folder.
+    let alias = tmp("eval-alias");
+    let mut a: Vec<&str> = args.iter().copied().filter(|&a| a != "nbv").collect();
+    let n = a.len();
+    a[n - 1] = alias.to_str().unwrap();
+    assert!(sylva(&a).status.success());
+    assert_eq!(timeless(&alias.join("summary.csv")), timeless(&out.join("summary.csv")));
+    assert_eq!(timeless(&alias.join("steps.csv")), timeless(&out.join("steps.csv")));
     let _ = std::fs::remove_dir_all(&out);
+    let _ = std::fs::remove_dir_all(&alias);
     // Bad input: one line, exit 2, nothing written.
     let bad = tmp("eval-bad");
     let b = bad.to_str().unwrap();
-    assert_bad(&["eval", "--policies", "nbv-foo", "--out", b], "unknown policy `nbv-foo`", Some(&bad));
+    assert_bad(&["eval", "nbv", "--policies", "nbv-foo", "--out", b], "unknown policy `nbv-foo`", Some(&bad));
     assert_bad(&["eval", "--noise", "0,5", "--out", b], "noise level 5", Some(&bad));
-    assert_bad(&["eval", "--worlds", "pine", "--out", b], "unknown asset `pine`", Some(&bad));
+    assert_bad(&["eval", "nbv", "--worlds", "pine", "--out", b], "unknown asset `pine`", Some(&bad));
     assert_bad(&["eval", "--seeds", "x", "--out", b], "--seeds", Some(&bad));
-    assert_bad(&["eval", "--config", "nope.toml", "--out", b], "nope.toml", Some(&bad));
+    assert_bad(&["eval", "nbv", "--config", "nope.toml", "--out", b], "nope.toml", Some(&bad));
+    assert_bad(&["eval"], "give a subcommand (nbv, task, merge", None);
+    assert_bad(&["eval", "nbv", "--task", "quality-2d", "--out", b], "--task", Some(&bad));
+    // The help lists the three subcommands.
+    let help = String::from_utf8_lossy(&sylva(&["eval", "--help"]).stdout).into_owned();
+    for sub in ["nbv", "task", "merge"] {
+        assert!(help.lines().any(|l| l.trim_start().starts_with(sub)), "{help}");
+    }
 }
 
 #[test]
@@ -634,6 +705,7 @@ fn eval_task_runs_policies_in_the_rl_env() {
     let out = tmp("eval-task");
     let args = [
         "eval",
+        "task",
         "--task",
         "coverage-2d",
         "--seeds",
@@ -645,145 +717,145 @@ fn eval_task_runs_policies_in_the_rl_env() {
         "--out",
         out.to_str().unwrap(),
     ];
+    let (pol, dest) = (9, 11);
     let o = sylva(&args);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let summary = std::fs::read_to_string(out.join("summary.csv")).unwrap();
-    let lines: Vec<&str> = summary.lines().collect();
-    assert_eq!(
-        lines[0],
-        "policy,task,episodes,return_mean,coverage_auc,q_auc,steps_to_70,qroi_auc,stalled_share,decision_ms"
-    );
-    assert_eq!(lines.len(), 3, "{summary}");
-    assert!(
-        lines[1].starts_with("random,coverage-2d,1,")
-            && lines[2].starts_with("closest-frontier,coverage-2d,1,")
-    );
-    let episodes = std::fs::read_to_string(out.join("episodes.csv")).unwrap();
-    assert!(
-        episodes.starts_with("policy,task,seed,episode,world,steps,return,coverage_auc,q_auc,steps_to_70,")
-    );
-    for row in episodes.lines().skip(1) {
-        let f: Vec<&str> = row.split(',').collect();
+    let summary = rows(&out.join("summary.csv"));
+    assert!(header(&out.join("summary.csv")).starts_with(
+        "policy,task,episodes,return_mean,coverage_auc,q_auc,steps_to_70,qroi_auc,stalled_share,decision_ms,"
+    ));
+    assert_eq!(summary.len(), 2);
+    assert_eq!((summary[0]["policy"].as_str(), summary[0]["task"].as_str(), summary[0]["episodes"].as_str()), ("random", "coverage-2d", "1"));
+    assert_eq!(summary[1]["policy"], "closest-frontier");
+    let episodes = rows(&out.join("episodes.csv"));
+    assert!(header(&out.join("episodes.csv")).starts_with("policy,task,seed,episode,world,steps,return,coverage_auc,q_auc,steps_to_70,"));
+    for r in &episodes {
         // 12 steps at most, coverage_auc a ratio.
-        assert!(f[5].parse::<usize>().unwrap() <= 12, "{row}");
-        assert!((0.0..=1.0).contains(&f[7].parse::<f64>().unwrap()), "{row}");
+        assert!(num(r, "steps") <= 12.0, "{r:?}");
+        assert!((0.0..=1.0).contains(&num(r, "coverage_auc")), "{r:?}");
     }
     // Both policies saw the same episode: the same world.
-    let worlds: Vec<&str> = episodes.lines().skip(1).map(|r| r.split(',').nth(4).unwrap()).collect();
-    assert_eq!(worlds[0], worlds[1]);
-    let steps = std::fs::read_to_string(out.join("steps.csv")).unwrap();
-    assert!(
-        steps.starts_with(
-            "policy,seed,episode,step,action,reward,discovered,q,heatmap_total,collision,qroi\n"
-        )
-    );
+    assert_eq!(episodes[0]["world"], episodes[1]["world"]);
+    // The summary's means, intervals and differences follow from the episodes (one each: the
+    // interval of a mean is its point; the better baseline is compared with nobody).
+    let best = if num(&episodes[0], "qroi_auc") >= num(&episodes[1], "qroi_auc") { 0 } else { 1 };
+    let tie = num(&episodes[0], "qroi_auc") == num(&episodes[1], "qroi_auc");
+    for (s, e) in summary.iter().zip(&episodes) {
+        assert_eq!(num(s, "qroi_auc"), num(e, "qroi_auc"));
+        assert_eq!((num(s, "qroi_auc_lo"), num(s, "qroi_auc_hi")), (num(e, "qroi_auc"), num(e, "qroi_auc")));
+    }
+    let other = 1 - best;
+    assert_eq!(summary[best]["diff_qroi_auc"], "");
+    let d = num(&summary[other], "diff_qroi_auc");
+    assert!((d - (num(&episodes[other], "qroi_auc") - num(&episodes[best], "qroi_auc"))).abs() < 2e-6);
+    let cmp = rows(&out.join("comparisons.csv"));
+    let c = cmp.iter().find(|c| c["measure"] == "qroi_auc").unwrap();
+    assert_eq!((c["policy"].as_str(), c["reference"].as_str(), c["against"].as_str()), (summary[other]["policy"].as_str(), summary[best]["policy"].as_str(), "best-baseline"));
+    assert_eq!(c["p_improve"], if tie { "0.5" } else { "0.0" }, "{c:?}");
+    assert!(["worse", "tied"].contains(&c["verdict"].as_str()));
+    assert!(header(&out.join("steps.csv")) == "policy,seed,episode,step,action,reward,discovered,q,heatmap_total,collision,qroi");
     assert!(out.join("curves.png").is_file() && out.join("report.md").is_file());
     // The report's per-episode best of the two: the larger qroi_auc of their one episode.
-    let best = episodes
-        .lines()
-        .skip(1)
-        .map(|r| r.split(',').nth(14).unwrap().parse::<f64>().unwrap())
-        .fold(f64::NEG_INFINITY, f64::max);
+    let top = episodes.iter().map(|r| num(r, "qroi_auc")).fold(f64::NEG_INFINITY, f64::max);
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(
-        report.contains("Per-episode best of the 2 step policies")
-            && report.contains(&format!("qroi_auc {best:.4}")),
+        report.contains("Per-episode best of the 2 step policies") && report.contains(&format!("qroi_auc {top:.4}")),
         "{report}"
     );
-    // Reproducible: a second run gives the same episodes (all but the wall-clock column).
-    let timeless = |csv: &str| -> Vec<String> {
-        csv.lines().map(|l| l.rsplit_once(',').unwrap().0.to_string()).collect()
-    };
+    assert!(report.contains("## Against the best baseline"), "{report}");
+    // Reproducible: a second run gives the same episodes (all but the wall-clock column), and
+    // so does the spelling without the subcommand.
     let again = tmp("eval-task-2");
-    let mut args2 = args;
-    args2[10] = again.to_str().unwrap();
-    assert!(sylva(&args2).status.success());
-    assert_eq!(timeless(&std::fs::read_to_string(again.join("episodes.csv")).unwrap()), timeless(&episodes));
+    let mut a: Vec<&str> = args.iter().copied().filter(|&a| a != "task").collect();
+    a[dest - 1] = again.to_str().unwrap();
+    assert!(sylva(&a).status.success());
+    assert_eq!(timeless(&again.join("episodes.csv")), timeless(&out.join("episodes.csv")));
+    assert_eq!(timeless(&again.join("summary.csv")), timeless(&out.join("summary.csv")));
+    // --reference: every policy against it too.
+    let refd = tmp("eval-task-ref");
+    let mut a = args.to_vec();
+    a[dest] = refd.to_str().unwrap();
+    a.extend(["--reference", "random"]);
+    assert!(sylva(&a).status.success());
+    let cmp = rows(&refd.join("comparisons.csv"));
+    assert!(cmp.iter().any(|c| c["against"] == "reference" && c["reference"] == "random" && c["policy"] == "closest-frontier"));
+    let _ = std::fs::remove_dir_all(&refd);
     // --record 1: one GIF per policy with a frame per step (12 steps keep every step), the
     // episodes unchanged.
     let rec = tmp("eval-task-rec");
     let mut a = args.to_vec();
-    a[10] = rec.to_str().unwrap();
+    a[dest] = rec.to_str().unwrap();
     a.extend(["--record", "1"]);
     assert!(sylva(&a).status.success());
-    assert_eq!(timeless(&std::fs::read_to_string(rec.join("episodes.csv")).unwrap()), timeless(&episodes));
-    for row in episodes.lines().skip(1) {
-        let f: Vec<&str> = row.split(',').collect();
-        let gif = rec.join(format!("record/{}-1-0.gif", f[0]));
+    assert_eq!(timeless(&rec.join("episodes.csv")), timeless(&out.join("episodes.csv")));
+    for r in &episodes {
+        let gif = rec.join(format!("record/{}-1-0.gif", r["policy"]));
         let mut d = gif::DecodeOptions::new().read_info(std::fs::File::open(&gif).unwrap()).unwrap();
         let mut frames = 0;
         while d.read_next_frame().unwrap().is_some() {
             frames += 1;
         }
-        assert_eq!(frames, f[5].parse::<usize>().unwrap() + 1, "{}", gif.display());
+        assert_eq!(frames as f64, num(r, "steps") + 1.0, "{}", gif.display());
     }
     let bad_rec = tmp("eval-task-rec-bad");
     let mut a = args.to_vec();
-    a[10] = bad_rec.to_str().unwrap();
+    a[dest] = bad_rec.to_str().unwrap();
     a.extend(["--record", "2000"]);
     assert_bad(&a, "`--record` = 2000 is out of range", Some(&bad_rec));
-    assert_bad(
-        &["eval", "--record", "1", "--out", bad_rec.to_str().unwrap()],
-        "--record needs --task",
-        Some(&bad_rec),
-    );
+    assert_bad(&["eval", "--record", "1", "--out", bad_rec.to_str().unwrap()], "--record needs --task", Some(&bad_rec));
     // Each policy evaluated alone, then merged: the joint evaluation's files.
-    let (one, two, merged) = (tmp("eval-task-one"), tmp("eval-task-two"), tmp("eval-task-merged"));
-    for (dir, pol) in [(&one, "random"), (&two, "closest-frontier")] {
+    let (one, two, merged, legacy) =
+        (tmp("eval-task-one"), tmp("eval-task-two"), tmp("eval-task-merged"), tmp("eval-task-merged-2"));
+    for (dir, p) in [(&one, "random"), (&two, "closest-frontier")] {
         let mut a = args;
-        a[8] = pol;
-        a[10] = dir.to_str().unwrap();
+        a[pol] = p;
+        a[dest] = dir.to_str().unwrap();
         assert!(sylva(&a).status.success());
     }
-    let both = format!("{},{}", one.display(), two.display());
-    let m = merged.to_str().unwrap();
-    let o = sylva(&["eval", "--task", "coverage-2d", "--merge", &both, "--out", m]);
+    let (o1, o2, m) = (one.to_str().unwrap(), two.to_str().unwrap(), merged.to_str().unwrap());
+    let o = sylva(&["eval", "merge", o1, o2, "--out", m]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let read = |d: &Path, f: &str| std::fs::read_to_string(d.join(f)).unwrap();
-    assert_eq!(timeless(&read(&merged, "episodes.csv")), timeless(&episodes));
-    assert_eq!(read(&merged, "steps.csv"), steps);
-    assert_eq!(timeless(&read(&merged, "summary.csv")), timeless(&summary));
+    assert_eq!(timeless(&merged.join("episodes.csv")), timeless(&out.join("episodes.csv")));
+    assert_eq!(read(&merged, "steps.csv"), read(&out, "steps.csv"));
+    assert_close(&timeless(&merged.join("summary.csv")), &timeless(&out.join("summary.csv")), 2e-6);
+    assert_close(&rows(&merged.join("comparisons.csv")), &rows(&out.join("comparisons.csv")), 2e-6);
     assert!(merged.join("curves.png").is_file() && merged.join("report.md").is_file());
+    // The spelling with --merge writes the same.
+    let both = format!("{o1},{o2}");
+    let o = sylva(&["eval", "--task", "coverage-2d", "--merge", &both, "--out", legacy.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(read(&legacy, "summary.csv"), read(&merged, "summary.csv"));
     // A policy twice, or another task's folder: one-line errors, nothing written.
     let bad = tmp("eval-task-merge-bad");
     let b = bad.to_str().unwrap();
-    let twice = format!("{},{}", one.display(), out.display());
-    assert_bad(
-        &["eval", "--task", "coverage-2d", "--merge", &twice, "--out", b],
-        "earlier folder",
-        Some(&bad),
-    );
-    assert_bad(
-        &["eval", "--task", "quality-2d", "--merge", &both, "--out", b],
-        "not `quality-2d`",
-        Some(&bad),
-    );
-    assert_bad(
-        &["eval", "--task", "coverage-2d", "--merge", &both, "--seeds", "3", "--out", b],
-        "--seeds does not apply",
-        Some(&bad),
-    );
-    for d in [&out, &again, &one, &two, &merged] {
+    let o0 = out.to_str().unwrap();
+    assert_bad(&["eval", "merge", o1, o0, "--out", b], "earlier folder", Some(&bad));
+    assert_bad(&["eval", "merge", "--task", "quality-2d", o1, o2, "--out", b], "not `quality-2d`", Some(&bad));
+    assert_bad(&["eval", "--task", "coverage-2d", "--merge", &both, "--seeds", "3", "--out", b], "--seeds does not apply", Some(&bad));
+    assert_bad(&["eval", "merge", o1, "/nowhere/x", "--out", b], "/nowhere/x", Some(&bad));
+    // A damaged folder: the file, line and column.
+    std::fs::write(
+        one.join("episodes.csv"),
+        read(&one, "episodes.csv").replacen(",coverage-2d,1,0,", ",coverage-2d,one,0,", 1),
+    )
+    .unwrap();
+    assert_bad(&["eval", "merge", o1, o2, "--out", b], "episodes.csv: line 2: column `seed`", Some(&bad));
+    for d in [&out, &again, &one, &two, &merged, &legacy] {
         let _ = std::fs::remove_dir_all(d);
     }
     let bad = tmp("eval-task-bad");
     let b = bad.to_str().unwrap();
-    assert_bad(&["eval", "--task", "swim-2d", "--out", b], "swim-2d", Some(&bad));
+    assert_bad(&["eval", "task", "--task", "swim-2d", "--out", b], "swim-2d", Some(&bad));
+    assert_bad(&["eval", "--task", "coverage-2d", "--noise", "1", "--out", b], "--noise does not apply", Some(&bad));
+    assert_bad(&["eval", "task", "--task", "coverage-2d", "--policies", "nbv-foo", "--out", b], "nbv-foo", Some(&bad));
+    assert_bad(&["eval", "task", "--task", "coverage-2d", "--episodes-per-seed", "0", "--out", b], "--episodes-per-seed", Some(&bad));
     assert_bad(
-        &["eval", "--task", "coverage-2d", "--noise", "1", "--out", b],
-        "--noise does not apply",
+        &["eval", "task", "--task", "coverage-2d", "--policies", "random", "--reference", "nbv-rmin", "--out", b],
+        "--reference `nbv-rmin`: not one of",
         Some(&bad),
     );
-    assert_bad(
-        &["eval", "--task", "coverage-2d", "--policies", "nbv-foo", "--out", b],
-        "nbv-foo",
-        Some(&bad),
-    );
-    assert_bad(
-        &["eval", "--task", "coverage-2d", "--episodes-per-seed", "0", "--out", b],
-        "--episodes-per-seed",
-        Some(&bad),
-    );
+    assert_bad(&["eval", "task", "--task", "coverage-2d", "--noise", "1", "--out", b], "--noise", Some(&bad));
 }
 
 #[test]
@@ -1047,6 +1119,9 @@ fn export_and_evaluate_a_trained_policy() {
     assert_eq!(spec["format"], "sylva-policy");
     assert_eq!(spec["task"], "coverage-2d");
     assert_eq!(spec["provenance"]["learner_steps"], 20);
+    // The run by its name, not by where it was on this machine, and its config.
+    assert_eq!(spec["provenance"]["run"], run.file_name().unwrap().to_str().unwrap());
+    assert!(spec["provenance"]["config"].as_str().unwrap().contains("task = \"coverage-2d\""));
     assert!(pol.join("model.bpk").is_file());
     let ev = tmp("exp-eval");
     let name = format!("muzero:{},random", pol.display());

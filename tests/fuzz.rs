@@ -1,7 +1,7 @@
 //! Every reader a user can feed, fed random and mutated inputs: `.npy` arrays (quality inputs,
 //! saved scans), TOML configs (worlds, lidars, tasks, training, NBV-XP), exported policies
 //! (`policy.json` + `model.bpk`), checkpoint files (`meta.json`, `replay.bin`, `games.bin`),
-//! waypoint CSV and viewer scenes. Each input is a valid file mutated (truncated, bits flipped,
+//! waypoint CSV, viewer scenes and evaluation folders (`eval merge`). Each input is a valid file mutated (truncated, bits flipped,
 //! bytes overwritten, a size field inflated, ranges inserted, deleted or repeated) or random
 //! bytes. A reader must never panic, must answer a bad input with a one-line error, and must
 //! never make an allocation larger than the input justifies (a declared size is checked
@@ -361,5 +361,28 @@ fn viewer_scenes() {
     fuzz("scene", &[scene], "x.scene.json", |f, _| {
         sylva_eval::scene::Scene::load(f).map(|_| ()).map_err(err)
     });
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn evaluation_folders() {
+    // `sylva eval merge` reads a folder's episodes.csv and steps.csv: each mutated beside the
+    // other one intact.
+    let dir = std::env::temp_dir().join(format!("sylva-fuzz-{}-eval", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let (mut cfg, label) = sylva_env::task::load("coverage-2d").unwrap();
+    cfg.max_steps = 6;
+    let policies = sylva_eval::task::parse_policies("random,closest-frontier", None, Default::default()).unwrap();
+    sylva_eval::task::TaskEval::new(cfg.clone(), &label, vec![1, 2], policies).run(&dir, |_, _| {}).unwrap();
+    let merge = |d: &Path| sylva_eval::task::merge(cfg.clone(), label.clone(), &[d.to_path_buf()], None).map(|_| ()).map_err(err);
+    for (file, other) in [("episodes.csv", "steps.csv"), ("steps.csv", "episodes.csv")] {
+        let corpus = vec![std::fs::read(dir.join(file)).unwrap()];
+        let kept = std::fs::read(dir.join(other)).unwrap();
+        fuzz(&format!("eval-{file}"), &corpus, file, |f, _| {
+            let d = f.parent().unwrap();
+            std::fs::write(d.join(other), &kept).unwrap();
+            merge(d)
+        });
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -25,8 +25,12 @@ pub const FORMAT_VERSION: u32 = 1;
 pub struct Provenance {
     /// Short git commit of the sylva build that exported the policy ("unknown" outside git).
     pub commit: String,
-    /// Path of the run folder the checkpoint came from.
+    /// The run the checkpoint came from: its folder's name (not where it was on the machine
+    /// that trained it).
     pub run: String,
+    /// The run's training config (its config.toml), when recorded.
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub config: String,
     /// Learner (gradient) steps of the exported checkpoint.
     pub learner_steps: u64,
     /// Env steps, over all envs, taken up to that checkpoint.

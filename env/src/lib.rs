@@ -19,6 +19,7 @@ pub mod quality;
 pub mod robot;
 pub mod roi;
 pub mod scans;
+pub mod seeds;
 pub mod sensor;
 pub mod sim;
 pub mod stats;

@@ -3,10 +3,13 @@
 
 #![warn(missing_docs)]
 
+pub mod compare;
+pub mod curve;
 pub mod forest;
 pub mod nbv;
 pub mod plot;
 pub mod record;
+pub mod records;
 pub mod reference;
 pub mod scene;
 pub mod stats;

@@ -644,7 +644,7 @@ fn degrade(
         .par_iter()
         .flat_map_iter(|&(ci, model)| {
             let (wi, gt) = &cuboids[ci];
-            let mut rng = ChaCha8Rng::seed_from_u64(d.seed ^ 0x5EED);
+            let mut rng = ChaCha8Rng::seed_from_u64(d.seed ^ sylva_env::seeds::DEGRADATION);
             rng.set_stream((ci * 8 + model as usize) as u64);
             let mut deg = Degradation::new(gt, &shape, model, &mut rng);
             let len = deg.len();

@@ -11,7 +11,7 @@ use std::path::Path;
 use sylva_agent::policy::Player;
 use sylva_env::error::Result;
 use sylva_env::task::{Agent as RustAgent, AnyEnv, ExploreEnv};
-use sylva_eval::task::{EvalPolicy, Recovery, agent_seed, parse_policies};
+use sylva_eval::task::{EvalPolicy, Recovery, parse_policies};
 
 /// One env's agent for its current episode (None until its first step 0), and whether it was
 /// made at the current step 0 already.
@@ -115,8 +115,8 @@ impl Agent {
         }
         let (policy, user_seed) = (&self.policy, self.seed);
         let seed_of = move |s: u64| match user_seed {
-            None => agent_seed(s),
-            Some(u) => sylva_env::task::derive_seed(u, 0, s),
+            None => sylva_env::seeds::eval_agent(s),
+            Some(u) => sylva_env::seeds::user_agent(u, s),
         };
         let slots = self.slots.as_mut().expect("made above");
         py.detach(|| match slots {
@@ -156,7 +156,7 @@ impl Agent {
             return Err(PyValueError::new_err(format!("agent `{name}`: one policy name, not a list")));
         }
         if let Some(s) = sims {
-            sylva_env::error::check_range("sylva.agent", "sims", s, 1, 10_000).map_err(py_err)?;
+            sylva_env::error::check_range("sylva.agent", "sims", s, 1, sylva_eval::task::MAX_SIMS).map_err(py_err)?;
         }
         let mut policies = parse_policies(name, sims, Recovery::default()).map_err(py_err)?;
         Ok(Agent { policy: policies.remove(0), seed, slots: None })
@@ -200,7 +200,7 @@ impl Policy {
     #[pyo3(signature = (path, sims=None))]
     fn new(path: std::path::PathBuf, sims: Option<usize>) -> PyResult<Self> {
         if let Some(s) = sims {
-            sylva_env::error::check_range("sylva.load_policy", "sims", s, 1, 10_000).map_err(py_err)?;
+            sylva_env::error::check_range("sylva.load_policy", "sims", s, 1, sylva_eval::task::MAX_SIMS).map_err(py_err)?;
         }
         let p = Player::load(Path::new(&path), sims).map_err(py_err)?;
         let io = p.spec.io;

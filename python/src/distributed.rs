@@ -7,7 +7,7 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyBytes;
 use std::path::PathBuf;
-use sylva_eval::task::{Episode, Plan, StepRec, TaskEval};
+use sylva_eval::task::{Evaluation, Plan, Spelling, StepRec, TaskEval, TaskEvalOptions, Trace};
 use sylva_train::EpisodeStats;
 use sylva_train::distributed::{Actor as RustActor, Played, RemoteLearner};
 
@@ -17,14 +17,15 @@ type StepTuple = (usize, usize, f64, f64, f64, f64, f64, bool);
 /// One episode: (world, terminated, decision_ms, steps).
 type EpisodeTuple = (String, bool, f64, Vec<StepTuple>);
 
-/// `sylva eval --task`'s evaluation as jobs (policy, seed, episode) that can be played in any
+/// `sylva eval task`'s evaluation as jobs (policy, seed, episode) that can be played in any
 /// process, and the output folder written from their episodes.
 #[pyclass(module = "sylva._sylva")]
 pub struct EvalPlan {
     plan: Plan,
 }
 
-/// The evaluation `sylva.evaluate` and `EvalPlan` run (the CLI's flags as arguments).
+/// The evaluation `sylva.evaluate` and `EvalPlan` run: the CLI's options, checked where the
+/// CLI's are.
 pub fn task_eval(
     task: &str,
     policies: &str,
@@ -32,32 +33,42 @@ pub fn task_eval(
     episodes_per_seed: usize,
     max_steps: Option<usize>,
     sims: Option<usize>,
+    reference: Option<String>,
 ) -> PyResult<TaskEval> {
-    use sylva_env::config::Validate;
-    let (mut cfg, label) = sylva_env::task::load(task).map_err(py_err)?;
-    if let Some(m) = max_steps {
-        cfg.max_steps = m;
-    }
-    cfg.validate(&label).map_err(py_err)?;
-    let range = |key: &str, v: usize, hi: usize| {
-        sylva_env::error::check_range("sylva.evaluate", key, v, 1, hi).map_err(py_err)
+    let o = TaskEvalOptions {
+        task: task.to_string(),
+        policies: policies.to_string(),
+        seeds,
+        episodes_per_seed,
+        max_steps,
+        sims,
+        reference,
+        ..TaskEvalOptions::default()
     };
-    range("seeds (count)", seeds.len(), 100_000)?;
-    range("episodes_per_seed", episodes_per_seed, 10_000)?;
-    if let Some(s) = sims {
-        range("sims", s, 10_000)?;
-    }
-    let policies = sylva_eval::task::parse_policies(policies, sims, sylva_eval::task::Recovery::default())
-        .map_err(py_err)?;
-    let mut ev = TaskEval::new(cfg, &label, seeds, policies);
-    ev.episodes_per_seed = episodes_per_seed;
-    Ok(ev)
+    TaskEval::from_options(&o, Spelling::Python).map_err(py_err)
+}
+
+/// The summary rows of `ev`, one dict per policy keyed by summary.csv's columns, each value
+/// typed (int, float, str, None) as the row holds it.
+pub fn summary_rows<'py>(py: Python<'py>, ev: &Evaluation) -> PyResult<Vec<Bound<'py, PyAny>>> {
+    ev.summary
+        .iter()
+        .map(|r| pythonize::pythonize(py, r).map_err(|e| PyValueError::new_err(e.to_string())))
+        .collect()
+}
+
+/// The comparisons of `ev`, one dict per comparisons.csv row.
+pub fn comparison_rows<'py>(py: Python<'py>, ev: &Evaluation) -> PyResult<Vec<Bound<'py, PyAny>>> {
+    ev.comparisons
+        .iter()
+        .map(|r| pythonize::pythonize(py, r).map_err(|e| PyValueError::new_err(e.to_string())))
+        .collect()
 }
 
 #[pymethods]
 impl EvalPlan {
     #[new]
-    #[pyo3(signature = (task, policies, seeds, episodes_per_seed=1, max_steps=None, sims=None))]
+    #[pyo3(signature = (task, policies, seeds, episodes_per_seed=1, max_steps=None, sims=None, reference=None))]
     fn new(
         task: &str,
         policies: &str,
@@ -65,25 +76,26 @@ impl EvalPlan {
         episodes_per_seed: usize,
         max_steps: Option<usize>,
         sims: Option<usize>,
+        reference: Option<String>,
     ) -> PyResult<Self> {
-        let ev = task_eval(task, policies, seeds, episodes_per_seed, max_steps, sims)?;
+        let ev = task_eval(task, policies, seeds, episodes_per_seed, max_steps, sims, reference)?;
         Ok(EvalPlan { plan: Plan::new(ev).map_err(py_err)? })
     }
 
     /// The jobs, (policy name, seed, episode) each, in the output files' order.
     fn jobs(&self) -> Vec<(String, u64, usize)> {
-        self.plan.jobs().iter().map(|&(p, s, e)| (self.plan.names[p].clone(), s, e)).collect()
+        self.plan.jobs().iter().map(|j| (self.plan.names[j.policy].clone(), j.seed, j.episode)).collect()
     }
 
     /// Play job `j` (an index into `jobs()`): (world, terminated, decision_ms, steps).
     fn play(&self, py: Python<'_>, j: usize) -> PyResult<EpisodeTuple> {
-        let ep = py.detach(|| self.plan.play(j)).map_err(py_err)?;
-        let recs = ep
+        let t = py.detach(|| self.plan.play(j)).map_err(py_err)?;
+        let recs = t
             .recs
             .iter()
             .map(|r| (r.step, r.action, r.reward, r.discovered, r.q, r.qroi, r.heatmap_total, r.collision))
             .collect();
-        Ok((ep.world, ep.terminated, ep.decision_ms, recs))
+        Ok((t.world, t.terminated, t.decision_ms, recs))
     }
 
     /// Check that `out` can receive the folder (the CLI's `--out` rules), before any job runs.
@@ -91,26 +103,37 @@ impl EvalPlan {
         sylva_env::io::OutDir::create(&out, false).map(drop).map_err(py_err)
     }
 
-    /// Write the evaluation's folder `out` (summary.csv, episodes.csv, steps.csv, curves.png,
-    /// report.md) from `episodes`, `play`'s result for every job in order; returns its path.
-    fn write(&self, py: Python<'_>, episodes: Vec<EpisodeTuple>, out: PathBuf) -> PyResult<String> {
-        let results: Vec<Episode> =
-            episodes
-                .into_iter()
-                .map(|(world, terminated, decision_ms, recs)| Episode {
-                    world,
-                    terminated,
-                    decision_ms,
-                    recs: recs
-                        .into_iter()
-                        .map(|(step, action, reward, discovered, q, qroi, heatmap_total, collision)| {
-                            StepRec { step, action, reward, discovered, q, qroi, heatmap_total, collision }
-                        })
-                        .collect(),
-                })
-                .collect();
-        let dir = py.detach(|| self.plan.write(results, &out)).map_err(py_err)?;
-        Ok(dir.display().to_string())
+    /// Write the evaluation's folder `out` (the CLI's files) from `episodes`, `play`'s result
+    /// for every job in order; returns its summary rows (as `sylva.evaluate`).
+    fn write<'py>(&self, py: Python<'py>, episodes: Vec<EpisodeTuple>, out: PathBuf) -> PyResult<Vec<Bound<'py, PyAny>>> {
+        let traces: Vec<Trace> = episodes
+            .into_iter()
+            .map(|(world, terminated, decision_ms, recs)| Trace {
+                world,
+                terminated,
+                decision_ms,
+                recs: recs
+                    .into_iter()
+                    .map(|(step, action, reward, discovered, q, qroi, heatmap_total, collision)| StepRec {
+                        step,
+                        action,
+                        reward,
+                        discovered,
+                        q,
+                        qroi,
+                        heatmap_total,
+                        collision,
+                    })
+                    .collect(),
+            })
+            .collect();
+        let ev = py
+            .detach(|| {
+                let ev = self.plan.evaluation(traces)?;
+                ev.write(&out).map(|_| ev)
+            })
+            .map_err(py_err)?;
+        summary_rows(py, &ev)
     }
 }
 

@@ -308,28 +308,41 @@ impl VecEnv {
 /// The seed of episode `episode` of env `index` of a VecEnv reset with `seed`.
 #[pyfunction]
 fn derive_seed(seed: u64, index: usize, episode: u64) -> u64 {
-    sylva_env::task::derive_seed(seed, index, episode)
+    sylva_env::seeds::vec_env(seed, index, episode)
 }
 
-/// Run `sylva eval --task`'s evaluation: `policies` (the CLI's `--policies` list) on
-/// `episodes_per_seed` episodes of each seed, into the folder `out` (which must not exist or
-/// be empty); returns its path. The folder is the CLI's (`summary.csv`, `episodes.csv`, …).
+/// Run `sylva eval task`'s evaluation: `policies` (the CLI's `--policies` list) on
+/// `episodes_per_seed` episodes of each seed; with `out`, its folder is written there (which
+/// must not exist or be empty). Returns (summary rows, comparison rows), dicts typed by the
+/// files' columns.
 #[pyfunction]
-#[pyo3(signature = (task, policies, seeds, out, episodes_per_seed=1, max_steps=None, sims=None))]
+#[pyo3(signature = (task, policies, seeds, out=None, episodes_per_seed=1, max_steps=None, sims=None, reference=None))]
 #[allow(clippy::too_many_arguments)]
-fn evaluate(
-    py: Python<'_>,
+fn evaluate<'py>(
+    py: Python<'py>,
     task: &str,
     policies: &str,
     seeds: Vec<u64>,
-    out: std::path::PathBuf,
+    out: Option<std::path::PathBuf>,
     episodes_per_seed: usize,
     max_steps: Option<usize>,
     sims: Option<usize>,
-) -> PyResult<String> {
-    let ev = distributed::task_eval(task, policies, seeds, episodes_per_seed, max_steps, sims)?;
-    let dir = py.detach(|| sylva_eval::task::run(&ev, &out, |_, _| {})).map_err(py_err)?;
-    Ok(dir.display().to_string())
+    reference: Option<String>,
+) -> PyResult<(Vec<Bound<'py, PyAny>>, Vec<Bound<'py, PyAny>>)> {
+    let ev = distributed::task_eval(task, policies, seeds, episodes_per_seed, max_steps, sims, reference)?;
+    let result = py
+        .detach(|| match &out {
+            Some(out) => ev.run(out, |_, _| {}),
+            None => ev.evaluate(|_, _| {}),
+        })
+        .map_err(py_err)?;
+    Ok((distributed::summary_rows(py, &result)?, distributed::comparison_rows(py, &result)?))
+}
+
+/// `--seeds` as the CLI reads it (comma-separated integers), with its messages.
+#[pyfunction]
+fn parse_seeds(text: &str) -> PyResult<Vec<u64>> {
+    sylva_eval::task::parse_seeds(text, sylva_eval::task::Spelling::Cli).map_err(py_err)
 }
 
 /// The task presets.
@@ -350,5 +363,6 @@ fn _sylva(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(derive_seed, m)?)?;
     m.add_function(wrap_pyfunction!(task_presets, m)?)?;
     m.add_function(wrap_pyfunction!(evaluate, m)?)?;
+    m.add_function(wrap_pyfunction!(parse_seeds, m)?)?;
     Ok(())
 }

@@ -287,17 +287,16 @@ def _seeds(seeds) -> list:
     return seeds
 
 
-def read_summary(folder) -> list:
-    """The rows of an evaluation folder's ``summary.csv``, numbers as numbers."""
-    import csv
+class Evaluation(list):
+    """An evaluation's summary: one dict per policy, keyed by ``summary.csv``'s columns and
+    typed as the evaluation holds them (``int``, ``float``, ``str``, ``None`` for an empty
+    cell); ``comparisons`` holds the rows of ``comparisons.csv`` (every policy against the best
+    baseline of each measure, and against ``reference``: the paired difference, its 95 %
+    interval, P(X > Y) and the verdict)."""
 
-    with open(f"{folder}/summary.csv", newline="") as f:
-        rows = list(csv.DictReader(f))
-    for row in rows:
-        for k, v in row.items():
-            if k not in ("policy", "task"):
-                row[k] = None if v == "" else float(v) if "." in v else int(v)
-    return rows
+    def __init__(self, summary, comparisons):
+        super().__init__(summary)
+        self.comparisons = comparisons
 
 
 def evaluate(
@@ -308,21 +307,21 @@ def evaluate(
     episodes_per_seed: int = 1,
     max_steps: Optional[int] = None,
     sims: Optional[int] = None,
-) -> list:
-    """``sylva eval --task``'s evaluation: ``policies`` (names as the CLI takes them:
+    reference: Optional[str] = None,
+) -> Evaluation:
+    """``sylva eval task``'s evaluation: ``policies`` (names as the CLI takes them:
     ``closest-frontier``, ``nbv-rmin``, ``random``, ``muzero:policies/quality-2d``,
     ``muzero+recovery:PATH``, ``all``, … — or ``Agent``s, which stand for their policy; a
-    list or a comma-separated string) on the same episodes of ``task``. The CLI's output
-    folder is written to ``out`` (a temporary folder when None). Returns the rows of its
-    ``summary.csv`` (one dict per policy: ``qroi_auc``, ``q_auc``, ``coverage_auc``,
-    ``stalled_share``, ``decision_ms``, ``steps_to_70``, …), the same numbers as the CLI's."""
-    import contextlib
-    import tempfile
-
+    list or a comma-separated string) on the same episodes of ``task``. With ``out`` the CLI's
+    output folder is written there. Returns the summary (one dict per policy: ``qroi_auc``,
+    ``qroi_auc_lo``, ``qroi_auc_hi``, ``diff_qroi_auc``, ``q_auc``, ``coverage_auc``,
+    ``stalled_share``, ``decision_ms``, ``steps_to_70``, …), the numbers the CLI writes, with
+    the comparisons as ``.comparisons``."""
     names, seeds = _names(policies), _seeds(seeds)
-    with tempfile.TemporaryDirectory() if out is None else contextlib.nullcontext() as tmp:
-        out = f"{tmp}/eval" if out is None else str(out)
-        return read_summary(_sylva.evaluate(str(task), names, seeds, out, int(episodes_per_seed), max_steps, sims))
+    summary, comparisons = _sylva.evaluate(
+        str(task), names, seeds, None if out is None else str(out), int(episodes_per_seed), max_steps, sims, reference
+    )
+    return Evaluation(summary, comparisons)
 
 
 def _vector_entry(num_envs: int = 8, task: str = "quality-2d", vectorization_mode=None, **kwargs):

@@ -51,12 +51,17 @@ def evaluate(
     task: str,
     policies: str,
     seeds: list[int],
-    out: str,
+    out: Optional[str] = None,
     episodes_per_seed: int = 1,
     max_steps: Optional[int] = None,
     sims: Optional[int] = None,
-) -> str:
-    """`sylva eval --task` into `out`; returns the folder's path."""
+    reference: Optional[str] = None,
+) -> tuple[list[dict], list[dict]]:
+    """`sylva eval task`'s evaluation (its folder written to `out` when given); returns its
+    summary rows and comparison rows, typed by the files' columns."""
+
+def parse_seeds(text: str) -> list[int]:
+    """`--seeds` as the CLI parses it: comma-separated integers, with the CLI's messages."""
 
 class Agent:
     """A `sylva eval --task` policy choosing the actions of the env (or each env of the VecEnv)
@@ -99,11 +104,12 @@ class EvalPlan:
         episodes_per_seed: int = 1,
         max_steps: Optional[int] = None,
         sims: Optional[int] = None,
+        reference: Optional[str] = None,
     ) -> None: ...
     def jobs(self) -> list[tuple[str, int, int]]: ...
     def play(self, j: int) -> EpisodeTuple: ...
     def check_out(self, out: str) -> None: ...
-    def write(self, episodes: list[EpisodeTuple], out: str) -> str: ...
+    def write(self, episodes: list[EpisodeTuple], out: str) -> list[dict]: ...
 
 class Actor:
     """A self-play actor of a training config (preset or file), actor `index` of the run."""

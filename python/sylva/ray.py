@@ -71,14 +71,13 @@ def evaluate(
     jobs_per_task: int = 1,
     cpus_per_task: int = 1,
     address: Optional[str] = None,
+    reference: Optional[str] = None,
 ) -> list:
     """``sylva.evaluate`` with every job played as a Ray task (``jobs_per_task`` jobs each);
-    writes the same folder ``out`` and returns its ``summary.csv`` rows."""
-    from . import read_summary
-
+    writes the same folder ``out`` and returns its summary rows."""
     if jobs_per_task < 1 or cpus_per_task < 1:
         raise ValueError("jobs_per_task and cpus_per_task: allowed 1 or more")
-    args = (str(task), _names(policies), _seeds(seeds), int(episodes_per_seed), max_steps, sims)
+    args = (str(task), _names(policies), _seeds(seeds), int(episodes_per_seed), max_steps, sims, reference)
     plan = _sylva.EvalPlan(*args)  # checks every argument here, before the cluster sees them
     plan.check_out(str(out))
     n = len(plan.jobs())
@@ -86,7 +85,7 @@ def evaluate(
     play = ray.remote(**_threads(cpus_per_task))(_play_jobs)
     refs = [play.remote(args, list(range(i, min(i + jobs_per_task, n)))) for i in range(0, n, jobs_per_task)]
     episodes = [ep for chunk in ray.get(refs) for ep in chunk]
-    return read_summary(plan.write(episodes, str(out)))
+    return plan.write(episodes, str(out))
 
 
 class _SelfPlay:
@@ -182,13 +181,8 @@ def bench(config: str = "smoke", actors=(1, 2), steps_per_call: int = 8, seconds
 
 
 def _seed_list(text: str) -> list:
-    """The CLI's --seeds: comma-separated integers, checked with its messages."""
-    parts = [p.strip() for p in text.split(",") if p.strip()]
-    if not all(p.isdigit() for p in parts):
-        raise ValueError(f"--seeds `{text}`: expected comma-separated integers")
-    if not parts:
-        raise ValueError("--seeds: empty list")
-    return [int(p) for p in parts]
+    """The CLI's --seeds: comma-separated integers, checked by the CLI's own parser."""
+    return _sylva.parse_seeds(text)
 
 
 def main(argv=None) -> int:
@@ -204,6 +198,7 @@ def main(argv=None) -> int:
     e.add_argument("--sims", type=int)
     e.add_argument("--jobs-per-task", type=int, default=1)
     e.add_argument("--cpus-per-task", type=int, default=1)
+    e.add_argument("--reference")
     e.add_argument("--out", required=True)
     t = sub.add_parser("train", help="training with self-play actors on Ray")
     t.add_argument("--config", required=True)
@@ -223,7 +218,7 @@ def main(argv=None) -> int:
         if a.command == "eval":
             rows = evaluate(
                 a.task, a.policies, _seed_list(a.seeds), a.out, a.episodes_per_seed, a.max_steps, a.sims,
-                a.jobs_per_task, a.cpus_per_task, a.address,
+                a.jobs_per_task, a.cpus_per_task, a.address, a.reference,
             )
             print(f"{a.out}: {len(rows)} policies")
             for r in rows:

@@ -146,21 +146,40 @@ def test_evaluate_gives_the_cli_numbers(tmp_path):
     args = dict(task="quality-2d", policies=["closest-frontier", "random"], seeds=[5, 6], max_steps=30)
     rows = sylva.evaluate(out=tmp_path / "py", **args)
     subprocess.run(
-        [str(sylva_bin), "eval", "--task", "quality-2d", "--policies", "closest-frontier,random",
+        [str(sylva_bin), "eval", "task", "--task", "quality-2d", "--policies", "closest-frontier,random",
          "--seeds", "5,6", "--max-steps", "30", "--out", str(tmp_path / "cli")],
         check=True, capture_output=True,
     )
     with open(tmp_path / "cli" / "summary.csv", newline="") as f:
         cli = list(csv.DictReader(f))
     assert [r["policy"] for r in rows] == ["closest-frontier", "random"]
+    # Typed by the schema: counts are ints, measures floats, an empty cell None.
+    assert type(rows[0]["episodes"]) is int and rows[0]["episodes"] == 2
+    assert type(rows[0]["qroi_auc"]) is float and type(rows[0]["qroi_auc_lo"]) is float
+    assert rows[0]["steps_to_70"] is None or type(rows[0]["steps_to_70"]) is float
     for py_row, cli_row in zip(rows, cli):
+        assert list(py_row) == list(cli_row)
         for k, v in cli_row.items():
             if k in ("policy", "task"):
                 assert py_row[k] == v
             elif k != "decision_ms":  # wall-clock
-                assert (py_row[k] is None and v == "") or abs(py_row[k] - float(v)) < 1e-9, k
+                assert (py_row[k] is None and v == "") or py_row[k] == float(v), k
+    # The comparisons: the one that is not the best baseline of qroi_auc against the one that is.
+    best = max(rows, key=lambda r: r["qroi_auc"])["policy"]
+    c = [c for c in rows.comparisons if c["measure"] == "qroi_auc"]
+    assert len(c) == 1 and c[0]["reference"] == best and c[0]["pairs"] == 2
+    assert c[0]["verdict"] in ("better", "worse", "tied") and 0.0 <= c[0]["p_improve"] <= 1.0
+    # In memory, nothing written: the same numbers.
+    again = sylva.evaluate(**args)
+    assert [{k: v for k, v in r.items() if k != "decision_ms"} for r in again] == [
+        {k: v for k, v in r.items() if k != "decision_ms"} for r in rows
+    ]
     with pytest.raises(ValueError, match="unknown policy"):
         sylva.evaluate("quality-2d", "nope", [1], tmp_path / "bad")
+    with pytest.raises(ValueError, match="`episodes_per_seed` = 0 is out of range"):
+        sylva.evaluate("quality-2d", "random", [1], episodes_per_seed=0)
+    with pytest.raises(ValueError, match="reference `nbv-rmin`: not one of"):
+        sylva.evaluate("quality-2d", "random", [1], reference="nbv-rmin")
 
 
 def test_gymnasium_make_vec_gives_the_native_vector_env():

@@ -45,54 +45,7 @@ pub(crate) fn run(cmd: Cmd) -> Result<()> {
             println!("{}", dir.display());
             Ok(())
         }
-        Cmd::Eval(a) if a.task.is_some() && a.merge.is_some() => {
-            let (cfg, label) = sylva_env::task::load(a.task.as_deref().unwrap())?;
-            refuse_flags(
-                &[
-                    ("--seeds", a.seeds.is_some()),
-                    ("--policies", a.policies.is_some()),
-                    ("--max-steps", a.max_steps.is_some()),
-                    ("--sims", a.sims.is_some()),
-                    ("--recovery-policy", a.recovery_policy.is_some()),
-                    ("--recovery-window", a.recovery_window.is_some()),
-                    ("--record", a.record.is_some()),
-                ],
-                "--merge (the merged folders' episodes are used as they are)",
-            )?;
-            let dirs: Vec<PathBuf> = a
-                .merge
-                .as_deref()
-                .unwrap()
-                .split(',')
-                .filter(|d| !d.trim().is_empty())
-                .map(|d| PathBuf::from(d.trim()))
-                .collect();
-            let dest = sylva_eval::task::merge(cfg, label, &dirs, &a.out)?;
-            println!("{}", dest.join("report.md").display());
-            Ok(())
-        }
-        Cmd::Eval(a) if a.task.is_some() => {
-            let ev = eval::task_eval(&a)?;
-            let pb = bar(1, "eval");
-            let dest = sylva_eval::task::run(&ev, &a.out, |k, n| {
-                pb.set_length(n as u64);
-                pb.set_position(k as u64);
-            })?;
-            pb.finish_and_clear();
-            println!("{}", dest.join("report.md").display());
-            Ok(())
-        }
-        Cmd::Eval(a) => {
-            let (cfg, label) = eval::eval_config(&a)?;
-            let pb = bar(1, "eval");
-            let dest = sylva_eval::nbv::run(&cfg, &label, &a.out, |k, n| {
-                pb.set_length(n as u64);
-                pb.set_position(k as u64);
-            })?;
-            pb.finish_and_clear();
-            println!("{}", dest.join("report.md").display());
-            Ok(())
-        }
+        Cmd::Eval(a) => eval::eval(*a),
         Cmd::Demo { out, goals } => {
             let goals = in_range("demo", "--goals", goals, 1, 1000)?;
             let pb = bar(goals + 1, "demo");

@@ -35,15 +35,13 @@ pub(super) fn predictor(config: &str, out: &Path) -> Result<()> {
         return Err(Error::input(format!("--out {}: exists (give a new path)", out.display())));
     }
     let (cfg, label) = config::load::<study_viewpoints::StudyViewpointsConfig>("", config)?;
-    let tmp = std::env::temp_dir().join(format!("sylva-predictor-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&tmp);
     let pb = bar(1, "train");
-    let res = study_viewpoints::run(&cfg, &label, &tmp, on_bar(&pb));
+    let study = study_viewpoints::ViewpointStudy::compute(&cfg, &label, on_bar(&pb));
     pb.finish_and_clear();
-    let dir = res?;
-    let p = Predictor::load(&dir.join("predictor.json"))?;
+    let p = study?.predictor().ok_or_else(|| {
+        Error::input(format!("{label}: the study fitted no predictor (both sets need enough observed cuboids, and `predictor.with_z = false`)"))
+    })?;
     p.save(out)?;
-    let _ = std::fs::remove_dir_all(&dir);
     println!("{} (R² test: occ {:.3}, empty {:.3})", out.display(), p.occ.r2_test, p.empty.r2_test);
     Ok(())
 }

@@ -25,12 +25,7 @@ use sylva_agent::learner::{AgentModel, BurnEncoder, Learner, Losses};
 use sylva_agent::net::{IoSpec, MuZeroNet};
 use sylva_agent::replay::{Replay, codec};
 use sylva_env::error::{Error, Result};
-use sylva_env::task::{TaskShared, derive_seed};
-
-/// The run seed of actor `index` of a run seeded `seed` (its envs' episodes, its search noise).
-pub fn actor_seed(seed: u64, index: usize) -> u64 {
-    derive_seed(seed ^ 0xAC7_0000, index, 0)
-}
+use sylva_env::task::TaskShared;
 
 /// What an actor's `play` returns: the games that ended (encoded), their episode measures,
 /// and how much it played.
@@ -62,14 +57,14 @@ pub struct Actor {
 
 impl Actor {
     /// Actor `index` of run config `cfg`: its envs play the episodes of the run seed
-    /// `actor_seed(cfg.seed, index)`.
+    /// `seeds::actor(cfg.seed, index)`.
     pub fn new(cfg: &TrainConfig, index: usize) -> Result<Actor> {
         sylva_agent::fp::flush_denormals();
         let (task, _) = task_config(cfg)?;
         let shared = TaskShared::new(task)?;
         let io = io_of(&shared)?;
         cfg.net.encoded(&io)?;
-        let seed = actor_seed(cfg.seed, index);
+        let seed = sylva_env::seeds::actor(cfg.seed, index);
         let mine = TrainConfig { seed, ..cfg.clone() };
         let sp = crate::SelfPlay::new(shared, &mine, io)?;
         Ok(Actor { sp, cfg: mine, io, model: None, rng: ChaCha8Rng::seed_from_u64(seed), learner_steps: 0 })

@@ -69,7 +69,8 @@ pub fn write_policy(
         search: cfg.search.clone(),
         provenance: Provenance {
             commit: env!("SYLVA_COMMIT").into(),
-            run: run.display().to_string(),
+            run: run_name(run),
+            config: toml::to_string(cfg).unwrap_or_default(),
             learner_steps: at.0,
             env_steps: at.1,
             training_time_s: at.2,
@@ -82,6 +83,13 @@ pub fn write_policy(
     let json = serde_json::to_string_pretty(&spec).map_err(|e| Error::input(format!("policy.json: {e}")))?;
     write_atomic(&od.path("policy.json"), |w| std::io::Write::write_all(w, json.as_bytes()))?;
     od.commit()
+}
+
+/// A run folder's name as provenance records it: its last component (`runs/q3d` → `q3d`), the
+/// path as given when it has none.
+fn run_name(run: &Path) -> String {
+    let path = std::path::absolute(run).unwrap_or_else(|_| run.to_path_buf());
+    path.file_name().map_or_else(|| run.display().to_string(), |n| n.to_string_lossy().into_owned())
 }
 
 /// Means of the episode columns over the last 10 rows (up to `step`) that saw episodes.

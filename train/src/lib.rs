@@ -26,7 +26,7 @@ use sylva_env::config::{self, Validate};
 use sylva_env::error::{Error, Result, check_range};
 use sylva_env::task::{
     Agent, AnyEnv, AutoReset, Env, Recovering, Recovery, RecoveryConfig, StepAgent, StepPolicyKind,
-    TaskConfig, TaskShared, VecEnv, derive_seed,
+    TaskConfig, TaskShared, VecEnv,
 };
 
 /// A training run (configs/train/*.toml).
@@ -297,12 +297,6 @@ impl Rescue {
     }
 }
 
-/// The seed of the recovery of env `i`'s episode `episode` (a function of where the env is, so
-/// that a resumed run draws the same).
-pub fn derive_rescue_seed(venv_seed: u64, i: usize, episode: u64) -> u64 {
-    derive_seed(venv_seed, i, episode) ^ 0x005E_5C0E
-}
-
 /// Self-play: the envs, the games in progress and the search.
 struct SelfPlay {
     venv: VecEnv<AnyEnv>,
@@ -343,7 +337,7 @@ impl SelfPlay {
         let demos: Vec<Demo> = match &cfg.demo {
             Some(d) => {
                 let kind = StepPolicyKind::parse(&d.policy)?;
-                (0..d.envs).map(|i| Demo::new(kind, dims, derive_demo_seed(cfg.seed, i))).collect()
+                (0..d.envs).map(|i| Demo::new(kind, dims, sylva_env::seeds::demonstrator(cfg.seed, i))).collect()
             }
             None => Vec::new(),
         };
@@ -418,7 +412,7 @@ impl SelfPlay {
 
     /// Env `i`'s game gets its recovery (none for a demonstration), seeded by where the env is.
     pub(crate) fn rescue_for(&mut self, i: usize) {
-        let seed = derive_rescue_seed(self.venv.seed(), i, self.venv.episode(i));
+        let seed = sylva_env::seeds::recovery(self.venv.seed(), i, self.venv.episode(i));
         self.rescues[i] = self.recovery.filter(|_| !self.in_demo[i]).map(|r| Rescue::new(r, self.dims, seed));
     }
 
@@ -760,11 +754,6 @@ impl Trainer {
         }
         tbw.flush()
     }
-}
-
-/// The seed of demonstrator `i` of a run.
-pub fn derive_demo_seed(seed: u64, i: usize) -> u64 {
-    sylva_env::task::derive_seed(seed ^ 0xDE30, i, 0)
 }
 
 fn mean(v: impl Iterator<Item = f64>) -> f64 {

@@ -176,7 +176,7 @@ fn resume_is_exact_and_damaged_checkpoints_fall_back() {
 #[test]
 fn demonstration_games_are_the_baselines_own_episodes() {
     use sylva_env::task::{
-        Env, ExploreEnv, ResetOptions, StepPolicyKind, TaskShared, derive_seed, make_step_policy,
+        Env, ExploreEnv, ResetOptions, StepPolicyKind, TaskShared, make_step_policy,
     };
     let out = tmp("demo");
     let demo = sylva_train::DemoConfig { policy: "closest-frontier".into(), envs: 2, until_step: 1 << 30 };
@@ -201,9 +201,9 @@ fn demonstration_games_are_the_baselines_own_episodes() {
     // Env 0's first episode, played by closest-frontier from the same seeds, is one of them.
     let (task, _) = sylva_train::task_config(&cfg).unwrap();
     let mut env = ExploreEnv::<2>::new(TaskShared::new(task).unwrap()).unwrap();
-    let (mut obs, mut info) = env.reset(Some(derive_seed(cfg.seed, 0, 0)), &ResetOptions::default()).unwrap();
+    let (mut obs, mut info) = env.reset(Some(sylva_env::seeds::vec_env(cfg.seed, 0, 0)), &ResetOptions::default()).unwrap();
     let kind = StepPolicyKind::parse("closest-frontier").unwrap();
-    let mut p = make_step_policy::<2>(kind, sylva_train::derive_demo_seed(cfg.seed, 0));
+    let mut p = make_step_policy::<2>(kind, sylva_env::seeds::demonstrator(cfg.seed, 0));
     let mut actions = Vec::new();
     loop {
         let a = p.act(&env.turn(&obs).unwrap()).unwrap();
@@ -253,7 +253,7 @@ fn resume_is_exact_with_demonstrations_in_progress() {
 #[test]
 fn a_stalled_self_play_game_is_driven_by_the_recovery() {
     use sylva_env::task::{Env, ExploreEnv, RecoveryConfig, ResetOptions, StepPolicyKind, TaskShared};
-    use sylva_env::task::{derive_seed, make_step_policy};
+    use sylva_env::task::make_step_policy;
     // min_gain 1: every game counts as stalled once it has `window` = 12 steps, so the closest
     // frontier drives steps 13..=24 of the smoke config's 24-step episodes (an escalation would
     // come after 12 more).
@@ -280,9 +280,9 @@ fn a_stalled_self_play_game_is_driven_by_the_recovery() {
     let mut env = ExploreEnv::<2>::new(TaskShared::new(task).unwrap()).unwrap();
     let kind = StepPolicyKind::parse("closest-frontier").unwrap();
     let mut replayed = |g: &sylva_agent::replay::Game| {
-        let (mut obs, _) = env.reset(Some(derive_seed(cfg.seed, 0, 0)), &ResetOptions::default()).unwrap();
+        let (mut obs, _) = env.reset(Some(sylva_env::seeds::vec_env(cfg.seed, 0, 0)), &ResetOptions::default()).unwrap();
         let mut actions = Vec::new();
-        let mut p = make_step_policy::<2>(kind, sylva_train::derive_rescue_seed(cfg.seed, 0, 0));
+        let mut p = make_step_policy::<2>(kind, sylva_env::seeds::recovery(cfg.seed, 0, 0));
         loop {
             let a = if actions.len() < 12 {
                 *g.actions.get(actions.len())? as usize

@@ -102,3 +102,22 @@ pub trait Agent<const D: usize>: Send {
         std::any::type_name::<Self>().rsplit("::").next().unwrap_or("agent").to_string()
     }
 }
+
+/// An agent of either dimension, as [`AnyEnv`](super::AnyEnv) is an env of either: what a
+/// caller that picks the dimension from a task's `dims` holds.
+pub enum AnyAgent {
+    /// An agent of 2D episodes.
+    D2(Box<dyn Agent<2>>),
+    /// An agent of 3D episodes.
+    D3(Box<dyn Agent<3>>),
+}
+
+impl AnyAgent {
+    /// The agent's dimension: 2 or 3.
+    pub fn dims(&self) -> usize {
+        match self {
+            AnyAgent::D2(_) => 2,
+            AnyAgent::D3(_) => 3,
+        }
+    }
+}

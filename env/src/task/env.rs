@@ -362,14 +362,6 @@ impl<const D: usize> Episode<D> {
     }
 }
 
-/// A SplitMix64 step: well-mixed seeds from counters.
-pub(crate) fn mix(mut z: u64) -> u64 {
-    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
-}
-
 impl<const D: usize> ExploreEnv<D> {
     /// The current episode's ground truth (0/1 floats on the map grid) and a Q tracker over
     /// its region of interest (SPEC §5, eq 6.5): what evaluation measures and the agent never
@@ -596,7 +588,7 @@ impl<const D: usize> Env for ExploreEnv<D> {
     }
 
     fn reset_into(&mut self, seed: Option<u64>, options: &ResetOptions, obs: &mut [f32]) -> Result<Info> {
-        let seed = seed.unwrap_or_else(|| mix(self.last_seed ^ mix(self.episodes)));
+        let seed = seed.unwrap_or_else(|| crate::seeds::next_episode(self.last_seed, self.episodes));
         self.episodes += 1;
         self.last_seed = seed;
         let sh = self.shared.clone();
@@ -610,14 +602,14 @@ impl<const D: usize> Env for ExploreEnv<D> {
                     cfg.worlds
                 )));
             }
-            None => (mix(seed ^ 0xA55E7) % sh.worlds.len() as u64) as usize,
+            None => (crate::seeds::world_asset(seed) % sh.worlds.len() as u64) as usize,
         };
         // A placement seed whose cluster process fails to place every asset is skipped for the
         // next one derived from the episode seed (deterministic).
         let (world_seed, world) = match options.world_seed {
             Some(s) => (s, World::build(&sh.worlds[asset], Some(s))?),
             None => {
-                let mut tries = (0..64u64).map(|k| mix(seed ^ 0x5EED ^ mix(k)));
+                let mut tries = (0..64u64).map(|k| crate::seeds::placement(seed, k));
                 loop {
                     let Some(s) = tries.next() else {
                         return Err(Error::input(format!(
@@ -638,7 +630,7 @@ impl<const D: usize> Env for ExploreEnv<D> {
             robot: cfg.robot.clone(),
             noise: cfg.noise,
             mode: cfg.control,
-            seed: mix(seed ^ 0x51A),
+            seed: crate::seeds::simulation(seed),
             keep_scans: false,
         };
         let mut sim = Sim::<D>::new(&world, sim_cfg)?;

@@ -11,12 +11,12 @@ mod spaces;
 mod step_policy;
 mod vec_env;
 
-pub use agent::{Agent, RobotMap, Turn};
+pub use agent::{Agent, AnyAgent, RobotMap, Turn};
 pub use env::{AnyEnv, Episode, ExploreEnv, GroundView, TaskShared};
 pub use recovery::{Recovering, Recovery, RecoveryConfig};
 pub use spaces::{BoxSpace, Discrete};
 pub use step_policy::{StepAgent, StepPolicyKind, make_step_policy};
-pub use vec_env::{AutoReset, VecEnv, VecStep, derive_seed};
+pub use vec_env::{AutoReset, VecEnv, VecStep};
 
 use crate::config::Validate;
 use crate::error::{Error, Result, check_range};

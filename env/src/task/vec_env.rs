@@ -21,11 +21,6 @@ pub enum AutoReset {
     SameStep,
 }
 
-/// The seed of episode `episode` of env `index` under VecEnv seed `seed`.
-pub fn derive_seed(seed: u64, index: usize, episode: u64) -> u64 {
-    super::env::mix(super::env::mix(seed ^ super::env::mix(index as u64)) ^ episode)
-}
-
 /// What one vectorised step returns besides the observation buffer.
 #[derive(Clone, Debug, Default)]
 pub struct VecStep {
@@ -99,7 +94,7 @@ impl<E: Env> VecEnv<E> {
         &self.obs[i * self.obs_len..(i + 1) * self.obs_len]
     }
 
-    /// Reset every env: env `i` starts episode 0 of `derive_seed(seed, i, 0)`.
+    /// Reset every env: env `i` starts episode 0 of `seeds::vec_env(seed, i, 0)`.
     pub fn reset(&mut self, seed: u64) -> Result<Vec<Info>> {
         self.seed = seed;
         self.episodes.fill(0);
@@ -109,7 +104,7 @@ impl<E: Env> VecEnv<E> {
             .par_iter_mut()
             .zip(self.obs.par_chunks_mut(n))
             .enumerate()
-            .map(|(i, (e, o))| e.reset_into(Some(derive_seed(seed, i, 0)), &ResetOptions::default(), o))
+            .map(|(i, (e, o))| e.reset_into(Some(crate::seeds::vec_env(seed, i, 0)), &ResetOptions::default(), o))
             .collect()
     }
 
@@ -153,7 +148,7 @@ impl<E: Env> VecEnv<E> {
             .enumerate()
             .map(|(i, (e, o))| {
                 let mut info =
-                    e.reset_into(Some(derive_seed(seed, i, episodes[i])), &ResetOptions::default(), o)?;
+                    e.reset_into(Some(crate::seeds::vec_env(seed, i, episodes[i])), &ResetOptions::default(), o)?;
                 for &a in &actions[i] {
                     info = e.step_into(a, o)?.info;
                 }
@@ -179,7 +174,7 @@ impl<E: Env> VecEnv<E> {
             .map(|(i, (((e, o), (ep, reset)), &a))| -> Result<Out> {
                 let fresh = |e: &mut E, o: &mut [f32], ep: &mut u64| {
                     *ep += 1;
-                    e.reset_into(Some(derive_seed(seed, i, *ep)), &ResetOptions::default(), o)
+                    e.reset_into(Some(crate::seeds::vec_env(seed, i, *ep)), &ResetOptions::default(), o)
                 };
                 if *reset {
                     *reset = false;

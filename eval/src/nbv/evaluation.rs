@@ -1,0 +1,308 @@
+//! NBV-XP's results in memory: every run's goals, the summary per policy and world type with
+//! the intervals of its measures and its differences from the best baseline (SPEC §11), and
+//! the comparisons; the files are written from it.
+
+use super::{EvalNbvConfig, Job};
+use crate::compare::{Against, Bootstrap, Bounds, ComparisonRow, Estimate, Paired};
+use crate::curve::{auc_by, value_at_by};
+use crate::records::{self, d3, d6, round_to};
+use serde::Serialize;
+use serde::ser::SerializeStruct;
+use std::collections::BTreeMap;
+use std::io::Write;
+use sylva_env::error::Result;
+use sylva_env::explore::StepRow;
+use sylva_env::io::{OutDir, write_atomic};
+use sylva_env::policy::PolicyKind;
+
+/// NBV-XP's results.
+#[derive(Clone, Debug)]
+pub struct NbvEvaluation {
+    /// The experiment.
+    pub cfg: EvalNbvConfig,
+    /// The file or preset it came from.
+    pub label: String,
+    /// The policies, in order.
+    pub kinds: Vec<PolicyKind>,
+    /// The runs of the grid.
+    pub jobs: Vec<Job>,
+    /// Each run's rows, one per goal (step 0: the start), in `jobs`' order.
+    pub runs: Vec<Vec<StepRow>>,
+    /// One row per world type and policy.
+    pub summary: Vec<NbvSummaryRow>,
+    /// Every policy against the best baseline of each measure in each world type.
+    pub comparisons: Vec<ComparisonRow>,
+}
+
+/// A measure of an NBV-XP run, as the summary averages and compares it.
+struct Measure {
+    name: &'static str,
+    columns: [&'static str; 5],
+    of: fn(&[StepRow], f64) -> f64,
+}
+
+/// The compared measures: `q_auc` and the final Q.
+const MEASURES: [Measure; 2] = [
+    Measure {
+        name: "q_auc",
+        columns: ["q_auc_lo", "q_auc_hi", "diff_q_auc", "diff_q_auc_lo", "diff_q_auc_hi"],
+        of: q_auc,
+    },
+    Measure {
+        name: "final_q",
+        columns: ["final_q_lo", "final_q_hi", "diff_final_q", "diff_final_q_lo", "diff_final_q_hi"],
+        of: |r, _| r.last().map_or(0.0, |s| s.q),
+    },
+];
+
+/// `q_auc` (SPEC §9): the area under Q against the discovered ratio on [0, stop], divided by
+/// `stop` (trapezoids on the resampled curve).
+pub fn q_auc(rows: &[StepRow], stop: f64) -> f64 {
+    auc(rows, stop, |r| r.q)
+}
+
+/// `q_auc` of any per-step value.
+fn auc(rows: &[StepRow], stop: f64, q: fn(&StepRow) -> f64) -> f64 {
+    auc_by(rows, stop, |r| r.discovered, q)
+}
+
+/// Q of a run at discovered ratio x: linear between its steps, flat before the first and
+/// after the last (a run that stops early keeps its final Q).
+pub(crate) fn q_at(rows: &[StepRow], x: f64) -> f64 {
+    value_at_by(rows, x, |r| r.discovered, |r| r.q)
+}
+
+impl NbvEvaluation {
+    /// The evaluation of `runs`, the rows of every job of `jobs`.
+    pub fn new(cfg: EvalNbvConfig, label: String, kinds: Vec<PolicyKind>, jobs: Vec<Job>, runs: Vec<Vec<StepRow>>) -> NbvEvaluation {
+        let stop = cfg.explore.stop_discovered;
+        let boot = Bootstrap::default();
+        let (mut summary, mut comparisons) = (Vec::new(), Vec::new());
+        for (a, world) in cfg.worlds.iter().enumerate() {
+            // Each policy's runs here in the jobs' order, and keyed by (seed, noise, run).
+            let ordered: Vec<Vec<((u64, usize, usize), &Vec<StepRow>)>> = kinds
+                .iter()
+                .map(|k| {
+                    jobs.iter()
+                        .zip(&runs)
+                        .filter(|(j, _)| j.asset == a && j.policy == *k)
+                        .map(|(j, r)| ((j.seed, j.noise, j.run), r))
+                        .collect()
+                })
+                .collect();
+            let keyed: Vec<BTreeMap<(u64, usize, usize), &Vec<StepRow>>> =
+                ordered.iter().map(|v| v.iter().copied().collect()).collect();
+            let values = |p: usize, m: &Measure| -> Vec<f64> { ordered[p].iter().map(|(_, r)| (m.of)(r, stop)).collect() };
+            let best: Vec<Option<usize>> = MEASURES
+                .iter()
+                .map(|m| {
+                    let mut best: Option<(usize, f64)> = None;
+                    for p in (0..kinds.len()).filter(|&p| kinds[p].is_baseline() && !keyed[p].is_empty()) {
+                        let v = values(p, m);
+                        let mean = v.iter().sum::<f64>() / v.len() as f64;
+                        if best.is_none_or(|(_, b)| mean > b) {
+                            best = Some((p, mean));
+                        }
+                    }
+                    best.map(|(p, _)| p)
+                })
+                .collect();
+            let paired = |m: &Measure, p: usize, q: usize| -> Option<Paired> {
+                let (x, y): (Vec<f64>, Vec<f64>) = ordered[p]
+                    .iter()
+                    .filter_map(|(key, r)| keyed[q].get(key).map(|s| ((m.of)(r, stop), (m.of)(s, stop))))
+                    .unzip();
+                boot.paired(&x, &y)
+            };
+            for (p, k) in kinds.iter().enumerate() {
+                let mine: Vec<&Vec<StepRow>> = ordered[p].iter().map(|(_, r)| *r).collect();
+                let n = mine.len().max(1) as f64;
+                let reached: Vec<f64> = mine
+                    .iter()
+                    .filter_map(|r| r.iter().find(|s| s.discovered >= stop).map(|s| s.step as f64))
+                    .collect();
+                let decisions: Vec<f64> = mine.iter().flat_map(|r| r.iter().skip(1).map(|s| s.decision_ms)).collect();
+                let mean = |f: &dyn Fn(&[StepRow]) -> f64| mine.iter().map(|r| f(r)).sum::<f64>() / n;
+                let intervals = [0, 1].map(|i| {
+                    let e = boot.mean(&values(p, &MEASURES[i]));
+                    Bounds { lo: e.map(|e| e.lo), hi: e.map(|e| e.hi) }
+                });
+                let diffs = [0, 1].map(|i| best[i].filter(|&b| b != p).and_then(|b| paired(&MEASURES[i], p, b)).map(|x| x.diff));
+                summary.push(NbvSummaryRow {
+                    policy: k.name().to_string(),
+                    world: world.clone(),
+                    runs: mine.len(),
+                    q_auc: mean(&|r| q_auc(r, stop)),
+                    q_auc_minmax: mean(&|r| auc(r, stop, |s| s.q_minmax)),
+                    q_auc_occ: mean(&|r| auc(r, stop, |s| s.q_occ)),
+                    q_auc_empty: mean(&|r| auc(r, stop, |s| s.q_empty)),
+                    occ_share: mean(&|r| r.last().map_or(0.0, |s| s.n_occ as f64 / (s.n_occ + s.n_empty).max(1) as f64)),
+                    final_q: mean(&|r| r.last().unwrap().q),
+                    goals_to_70: (!reached.is_empty()).then(|| reached.iter().sum::<f64>() / reached.len() as f64),
+                    reached: reached.len(),
+                    decision_ms: decisions.iter().sum::<f64>() / decisions.len().max(1) as f64 + 0.0,
+                    intervals,
+                    diffs,
+                });
+            }
+            for (i, m) in MEASURES.iter().enumerate() {
+                let Some(b) = best[i] else { continue };
+                for p in (0..kinds.len()).filter(|&p| p != b) {
+                    if let Some(x) = paired(m, p, b) {
+                        let (pn, bn) = (kinds[p].name(), kinds[b].name());
+                        comparisons.push(ComparisonRow::new(pn, world, m.name, bn, Against::BestBaseline, true, &x));
+                    }
+                }
+            }
+        }
+        NbvEvaluation { cfg, label, kinds, jobs, runs, summary, comparisons }
+    }
+
+    /// Write the files into `dir`.
+    pub fn write_into(&self, dir: &OutDir) -> Result<()> {
+        let steps: Vec<NbvStepRow> = self
+            .jobs
+            .iter()
+            .zip(&self.runs)
+            .flat_map(|(j, rows)| rows.iter().map(move |r| NbvStepRow::new(&self.cfg, j, r)))
+            .collect();
+        records::write(&dir.path("steps.csv"), &steps)?;
+        records::write(&dir.path("summary.csv"), &self.summary)?;
+        records::write(&dir.path("comparisons.csv"), &self.comparisons)?;
+        for (a, name) in self.cfg.worlds.iter().enumerate() {
+            super::report::curves(self, &dir.path(&format!("curves_{name}.png")), name, a)?;
+        }
+        let report = super::report::markdown(self);
+        write_atomic(&dir.path("report.md"), |w| w.write_all(report.as_bytes()))
+    }
+}
+
+/// One line of NBV-XP's `steps.csv`: a goal of one run.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct NbvStepRow {
+    /// Policy name.
+    pub policy: String,
+    /// World type (the asset).
+    pub world: String,
+    /// Spatial distribution.
+    pub seed: u64,
+    /// Localization-noise level.
+    pub noise: usize,
+    /// Run.
+    pub run: usize,
+    /// Goals so far (0: the start).
+    pub step: usize,
+    /// Discovered ratio.
+    #[serde(serialize_with = "d6")]
+    pub discovered: f64,
+    /// Q (eq 6.5).
+    #[serde(serialize_with = "d6")]
+    pub q: f64,
+    /// Q_AHD.
+    #[serde(serialize_with = "d6")]
+    pub q_ahd: f64,
+    /// Q_all.
+    #[serde(serialize_with = "d6")]
+    pub q_all: f64,
+    /// Distance travelled, metres.
+    #[serde(serialize_with = "d3")]
+    pub path_m: f64,
+    /// The goal decision's wall-clock milliseconds.
+    #[serde(serialize_with = "d3")]
+    pub decision_ms: f64,
+    /// Q with the thesis's min–max normalization.
+    #[serde(serialize_with = "d6")]
+    pub q_minmax: f64,
+    /// Mean COV over the observed U_occ cuboids.
+    #[serde(serialize_with = "d6")]
+    pub q_occ: f64,
+    /// Observed U_occ cuboids.
+    pub n_occ: usize,
+    /// Mean 1 − L1/N over the observed U_empty cuboids.
+    #[serde(serialize_with = "d6")]
+    pub q_empty: f64,
+    /// Observed U_empty cuboids.
+    pub n_empty: usize,
+}
+
+impl NbvStepRow {
+    fn new(cfg: &EvalNbvConfig, j: &Job, r: &StepRow) -> NbvStepRow {
+        NbvStepRow {
+            policy: j.policy.name().to_string(),
+            world: cfg.worlds[j.asset].clone(),
+            seed: j.seed,
+            noise: j.noise,
+            run: j.run,
+            step: r.step,
+            discovered: r.discovered,
+            q: r.q,
+            q_ahd: r.q_ahd,
+            q_all: r.q_all,
+            path_m: r.path_m,
+            decision_ms: r.decision_ms,
+            q_minmax: r.q_minmax,
+            q_occ: r.q_occ,
+            n_occ: r.n_occ,
+            q_empty: r.q_empty,
+            n_empty: r.n_empty,
+        }
+    }
+}
+
+/// One line of NBV-XP's summary.csv: a policy in a world type, its means over the runs, the
+/// intervals of `q_auc` and `final_q` and its differences from the best baseline there.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct NbvSummaryRow {
+    /// Policy name (`nbv-nobs`, `closest-frontier`, ...).
+    pub policy: String,
+    /// World type: the asset (`rect`, `cross`, `helicoid`, `tree`), over all its seeds.
+    pub world: String,
+    /// Runs of the policy in this world type: seeds × noise levels × runs.
+    pub runs: usize,
+    /// Mean `q_auc` over the runs: the area under Q against the discovered ratio on [0, `stop_discovered`],
+    /// divided by `stop_discovered` (Fig 6.2).
+    pub q_auc: f64,
+    /// Mean Q (eq 6.5) after the runs' last goal.
+    pub final_q: f64,
+    /// Mean goals to 70 % discovered over the runs that got there (`None`: no run did).
+    pub goals_to_70: Option<f64>,
+    /// How many runs got there.
+    pub reached: usize,
+    /// Mean wall-clock milliseconds of one goal decision, over every goal of the runs (step 0 excluded).
+    pub decision_ms: f64,
+    /// `q_auc` of the thesis's min–max normalized Q (report only).
+    pub q_auc_minmax: f64,
+    /// `q_auc` of Q's U_occ part, mean COV over the observed U_occ cuboids (report only).
+    pub q_auc_occ: f64,
+    /// `q_auc` of Q's U_empty part, mean 1 − L1/N over the observed U_empty cuboids (report only).
+    pub q_auc_empty: f64,
+    /// Mean share of U_occ among the observed cuboids at the end of a run.
+    pub occ_share: f64,
+    /// The intervals of the means of `q_auc` and `final_q`.
+    pub intervals: [Bounds; 2],
+    /// The paired differences of `q_auc` and `final_q` from the best baseline.
+    pub diffs: [Option<Estimate>; 2],
+}
+
+impl Serialize for NbvSummaryRow {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        let mut st = s.serialize_struct("NbvSummaryRow", 7 + 5 * MEASURES.len())?;
+        st.serialize_field("policy", &self.policy)?;
+        st.serialize_field("world", &self.world)?;
+        st.serialize_field("runs", &self.runs)?;
+        st.serialize_field("q_auc", &round_to(self.q_auc, 6))?;
+        st.serialize_field("final_q", &round_to(self.final_q, 6))?;
+        st.serialize_field("goals_to_70", &self.goals_to_70.map(|v| round_to(v, 2)))?;
+        st.serialize_field("decision_ms", &round_to(self.decision_ms, 3))?;
+        for (m, b) in MEASURES.iter().zip(&self.intervals) {
+            st.serialize_field(m.columns[0], &b.lo.map(|v| round_to(v, 6)))?;
+            st.serialize_field(m.columns[1], &b.hi.map(|v| round_to(v, 6)))?;
+        }
+        for (m, d) in MEASURES.iter().zip(&self.diffs) {
+            st.serialize_field(m.columns[2], &d.map(|d| round_to(d.mean, 6)))?;
+            st.serialize_field(m.columns[3], &d.map(|d| round_to(d.lo, 6)))?;
+            st.serialize_field(m.columns[4], &d.map(|d| round_to(d.hi, 6)))?;
+        }
+        st.end()
+    }
+}
