@@ -97,7 +97,10 @@ fn example_runs() {
     let summary: Vec<std::collections::HashMap<String, String>> =
         csv::Reader::from_path(out.join("summary.csv")).unwrap().deserialize().map(|r| r.unwrap()).collect();
     assert_eq!(summary[0]["policy"], "unknown-seeker");
-    assert_eq!(summary[0]["qroi_auc"].parse::<f64>().unwrap(), sylva_eval::records::round_to(result.summary[0].qroi_auc, 6));
+    assert_eq!(
+        summary[0]["qroi_auc"].parse::<f64>().unwrap(),
+        sylva_eval::records::round_to(result.summary[0].qroi_auc, 6)
+    );
     // The agent is compared with the one baseline, on the one episode.
     let c = result.comparisons.iter().find(|c| c.measure == "qroi_auc").unwrap();
     assert_eq!((c.policy.as_str(), c.reference.as_str(), c.pairs), ("unknown-seeker", "closest-frontier", 1));

@@ -618,7 +618,11 @@ fn timeless(path: &Path) -> Vec<std::collections::HashMap<String, String>> {
 
 /// Two tables with the same cells: equal text, or numbers within `tol` (a merge reads the
 /// episodes as the files hold them, to 6 decimals).
-fn assert_close(a: &[std::collections::HashMap<String, String>], b: &[std::collections::HashMap<String, String>], tol: f64) {
+fn assert_close(
+    a: &[std::collections::HashMap<String, String>],
+    b: &[std::collections::HashMap<String, String>],
+    tol: f64,
+) {
     assert_eq!(a.len(), b.len());
     for (x, y) in a.iter().zip(b) {
         assert_eq!(x.len(), y.len());
@@ -648,9 +652,15 @@ fn eval_nbv_quick_writes_steps_summary_curves_and_report() {
     let o = sylva(&args);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let summary = rows(&out.join("summary.csv"));
-    assert!(header(&out.join("summary.csv")).starts_with("policy,world,runs,q_auc,final_q,goals_to_70,decision_ms,"));
+    assert!(
+        header(&out.join("summary.csv"))
+            .starts_with("policy,world,runs,q_auc,final_q,goals_to_70,decision_ms,")
+    );
     assert_eq!(summary.len(), 3);
-    assert_eq!((summary[0]["policy"].as_str(), summary[0]["world"].as_str(), summary[0]["runs"].as_str()), ("nbv-nobs", "tree", "1"));
+    assert_eq!(
+        (summary[0]["policy"].as_str(), summary[0]["world"].as_str(), summary[0]["runs"].as_str()),
+        ("nbv-nobs", "tree", "1")
+    );
     // One run per policy: the interval of a mean is the point; the NBV policy is compared with
     // the better of the two baselines, over the one run.
     for r in &summary {
@@ -662,7 +672,10 @@ fn eval_nbv_quick_writes_steps_summary_curves_and_report() {
     assert!((d - (num(&summary[0], "q_auc") - num(&summary[best], "q_auc"))).abs() < 2e-6, "{d}");
     assert_eq!(summary[best]["diff_q_auc"], "", "the best baseline is not compared with itself");
     let cmp = rows(&out.join("comparisons.csv"));
-    assert!(cmp.iter().any(|c| c["policy"] == "nbv-nobs" && c["measure"] == "q_auc" && c["group"] == "tree" && c["pairs"] == "1"));
+    assert!(cmp.iter().any(|c| c["policy"] == "nbv-nobs"
+        && c["measure"] == "q_auc"
+        && c["group"] == "tree"
+        && c["pairs"] == "1"));
     assert!(header(&out.join("steps.csv")).starts_with(
         "policy,world,seed,noise,run,step,discovered,q,q_ahd,q_all,path_m,decision_ms,q_minmax,q_occ,n_occ,q_empty,n_empty"
     ));
@@ -725,10 +738,16 @@ fn eval_task_runs_policies_in_the_rl_env() {
         "policy,task,episodes,return_mean,coverage_auc,q_auc,steps_to_70,qroi_auc,stalled_share,decision_ms,"
     ));
     assert_eq!(summary.len(), 2);
-    assert_eq!((summary[0]["policy"].as_str(), summary[0]["task"].as_str(), summary[0]["episodes"].as_str()), ("random", "coverage-2d", "1"));
+    assert_eq!(
+        (summary[0]["policy"].as_str(), summary[0]["task"].as_str(), summary[0]["episodes"].as_str()),
+        ("random", "coverage-2d", "1")
+    );
     assert_eq!(summary[1]["policy"], "closest-frontier");
     let episodes = rows(&out.join("episodes.csv"));
-    assert!(header(&out.join("episodes.csv")).starts_with("policy,task,seed,episode,world,steps,return,coverage_auc,q_auc,steps_to_70,"));
+    assert!(
+        header(&out.join("episodes.csv"))
+            .starts_with("policy,task,seed,episode,world,steps,return,coverage_auc,q_auc,steps_to_70,")
+    );
     for r in &episodes {
         // 12 steps at most, coverage_auc a ratio.
         assert!(num(r, "steps") <= 12.0, "{r:?}");
@@ -750,16 +769,23 @@ fn eval_task_runs_policies_in_the_rl_env() {
     assert!((d - (num(&episodes[other], "qroi_auc") - num(&episodes[best], "qroi_auc"))).abs() < 2e-6);
     let cmp = rows(&out.join("comparisons.csv"));
     let c = cmp.iter().find(|c| c["measure"] == "qroi_auc").unwrap();
-    assert_eq!((c["policy"].as_str(), c["reference"].as_str(), c["against"].as_str()), (summary[other]["policy"].as_str(), summary[best]["policy"].as_str(), "best-baseline"));
+    assert_eq!(
+        (c["policy"].as_str(), c["reference"].as_str(), c["against"].as_str()),
+        (summary[other]["policy"].as_str(), summary[best]["policy"].as_str(), "best-baseline")
+    );
     assert_eq!(c["p_improve"], if tie { "0.5" } else { "0.0" }, "{c:?}");
     assert!(["worse", "tied"].contains(&c["verdict"].as_str()));
-    assert!(header(&out.join("steps.csv")) == "policy,seed,episode,step,action,reward,discovered,q,heatmap_total,collision,qroi");
+    assert!(
+        header(&out.join("steps.csv"))
+            == "policy,seed,episode,step,action,reward,discovered,q,heatmap_total,collision,qroi"
+    );
     assert!(out.join("curves.png").is_file() && out.join("report.md").is_file());
     // The report's per-episode best of the two: the larger qroi_auc of their one episode.
     let top = episodes.iter().map(|r| num(r, "qroi_auc")).fold(f64::NEG_INFINITY, f64::max);
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(
-        report.contains("Per-episode best of the 2 step policies") && report.contains(&format!("qroi_auc {top:.4}")),
+        report.contains("Per-episode best of the 2 step policies")
+            && report.contains(&format!("qroi_auc {top:.4}")),
         "{report}"
     );
     assert!(report.contains("## Against the best baseline"), "{report}");
@@ -778,7 +804,9 @@ fn eval_task_runs_policies_in_the_rl_env() {
     a.extend(["--reference", "random"]);
     assert!(sylva(&a).status.success());
     let cmp = rows(&refd.join("comparisons.csv"));
-    assert!(cmp.iter().any(|c| c["against"] == "reference" && c["reference"] == "random" && c["policy"] == "closest-frontier"));
+    assert!(cmp.iter().any(|c| c["against"] == "reference"
+        && c["reference"] == "random"
+        && c["policy"] == "closest-frontier"));
     let _ = std::fs::remove_dir_all(&refd);
     // --record 1: one GIF per policy with a frame per step (12 steps keep every step), the
     // episodes unchanged.
@@ -802,7 +830,11 @@ fn eval_task_runs_policies_in_the_rl_env() {
     a[dest] = bad_rec.to_str().unwrap();
     a.extend(["--record", "2000"]);
     assert_bad(&a, "`--record` = 2000 is out of range", Some(&bad_rec));
-    assert_bad(&["eval", "--record", "1", "--out", bad_rec.to_str().unwrap()], "--record needs --task", Some(&bad_rec));
+    assert_bad(
+        &["eval", "--record", "1", "--out", bad_rec.to_str().unwrap()],
+        "--record needs --task",
+        Some(&bad_rec),
+    );
     // Each policy evaluated alone, then merged: the joint evaluation's files.
     let (one, two, merged, legacy) =
         (tmp("eval-task-one"), tmp("eval-task-two"), tmp("eval-task-merged"), tmp("eval-task-merged-2"));
@@ -831,8 +863,16 @@ fn eval_task_runs_policies_in_the_rl_env() {
     let b = bad.to_str().unwrap();
     let o0 = out.to_str().unwrap();
     assert_bad(&["eval", "merge", o1, o0, "--out", b], "earlier folder", Some(&bad));
-    assert_bad(&["eval", "merge", "--task", "quality-2d", o1, o2, "--out", b], "not `quality-2d`", Some(&bad));
-    assert_bad(&["eval", "--task", "coverage-2d", "--merge", &both, "--seeds", "3", "--out", b], "--seeds does not apply", Some(&bad));
+    assert_bad(
+        &["eval", "merge", "--task", "quality-2d", o1, o2, "--out", b],
+        "not `quality-2d`",
+        Some(&bad),
+    );
+    assert_bad(
+        &["eval", "--task", "coverage-2d", "--merge", &both, "--seeds", "3", "--out", b],
+        "--seeds does not apply",
+        Some(&bad),
+    );
     assert_bad(&["eval", "merge", o1, "/nowhere/x", "--out", b], "/nowhere/x", Some(&bad));
     // A damaged folder: the file, line and column.
     std::fs::write(
@@ -847,11 +887,34 @@ fn eval_task_runs_policies_in_the_rl_env() {
     let bad = tmp("eval-task-bad");
     let b = bad.to_str().unwrap();
     assert_bad(&["eval", "task", "--task", "swim-2d", "--out", b], "swim-2d", Some(&bad));
-    assert_bad(&["eval", "--task", "coverage-2d", "--noise", "1", "--out", b], "--noise does not apply", Some(&bad));
-    assert_bad(&["eval", "task", "--task", "coverage-2d", "--policies", "nbv-foo", "--out", b], "nbv-foo", Some(&bad));
-    assert_bad(&["eval", "task", "--task", "coverage-2d", "--episodes-per-seed", "0", "--out", b], "--episodes-per-seed", Some(&bad));
     assert_bad(
-        &["eval", "task", "--task", "coverage-2d", "--policies", "random", "--reference", "nbv-rmin", "--out", b],
+        &["eval", "--task", "coverage-2d", "--noise", "1", "--out", b],
+        "--noise does not apply",
+        Some(&bad),
+    );
+    assert_bad(
+        &["eval", "task", "--task", "coverage-2d", "--policies", "nbv-foo", "--out", b],
+        "nbv-foo",
+        Some(&bad),
+    );
+    assert_bad(
+        &["eval", "task", "--task", "coverage-2d", "--episodes-per-seed", "0", "--out", b],
+        "--episodes-per-seed",
+        Some(&bad),
+    );
+    assert_bad(
+        &[
+            "eval",
+            "task",
+            "--task",
+            "coverage-2d",
+            "--policies",
+            "random",
+            "--reference",
+            "nbv-rmin",
+            "--out",
+            b,
+        ],
         "--reference `nbv-rmin`: not one of",
         Some(&bad),
     );
@@ -1141,11 +1204,9 @@ fn export_and_evaluate_a_trained_policy() {
         ev.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let summary = std::fs::read_to_string(ev.join("summary.csv")).unwrap();
-    assert!(
-        summary.lines().nth(1).unwrap().starts_with(&format!("muzero:{},coverage-2d,1,", pol.display())),
-        "{summary}"
-    );
+    let summary = rows(&ev.join("summary.csv"));
+    assert_eq!(summary[0]["policy"], format!("muzero:{}", pol.display()));
+    assert_eq!((summary[0]["task"].as_str(), summary[0]["episodes"].as_str()), ("coverage-2d", "1"));
     // With a recovery window longer than the episode, the recovery never starts: the same
     // actions as the network alone. With a window of 2 steps on a 30-step episode it does.
     for (window, same) in [("1000", true), ("2", false)] {
@@ -1169,13 +1230,10 @@ fn export_and_evaluate_a_trained_policy() {
             evr.to_str().unwrap(),
         ]);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        let steps = std::fs::read_to_string(evr.join("steps.csv")).unwrap();
+        let steps = rows(&evr.join("steps.csv"));
         let actions = |prefix: &str| -> Vec<String> {
-            steps
-                .lines()
-                .filter(|l| l.starts_with(&format!("{prefix}:{},", pol.display())))
-                .map(|l| l.split(',').nth(4).unwrap().to_string())
-                .collect()
+            let name = format!("{prefix}:{}", pol.display());
+            steps.iter().filter(|r| r["policy"] == name).map(|r| r["action"].clone()).collect()
         };
         let (alone, recovering) = (actions("muzero"), actions("muzero+recovery"));
         assert!(!alone.is_empty());

@@ -372,9 +372,12 @@ fn evaluation_folders() {
     let _ = std::fs::remove_dir_all(&dir);
     let (mut cfg, label) = sylva_env::task::load("coverage-2d").unwrap();
     cfg.max_steps = 6;
-    let policies = sylva_eval::task::parse_policies("random,closest-frontier", None, Default::default()).unwrap();
+    let policies =
+        sylva_eval::task::parse_policies("random,closest-frontier", None, Default::default()).unwrap();
     sylva_eval::task::TaskEval::new(cfg.clone(), &label, vec![1, 2], policies).run(&dir, |_, _| {}).unwrap();
-    let merge = |d: &Path| sylva_eval::task::merge(cfg.clone(), label.clone(), &[d.to_path_buf()], None).map(|_| ()).map_err(err);
+    let merge = |d: &Path| {
+        sylva_eval::task::merge(cfg.clone(), label.clone(), &[d.to_path_buf()], None).map(|_| ()).map_err(err)
+    };
     for (file, other) in [("episodes.csv", "steps.csv"), ("steps.csv", "episodes.csv")] {
         let corpus = vec![std::fs::read(dir.join(file)).unwrap()];
         let kept = std::fs::read(dir.join(other)).unwrap();

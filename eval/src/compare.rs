@@ -300,6 +300,10 @@ mod tests {
         assert!(t.diff.lo < 0.0 && t.diff.hi > 0.0);
         assert_eq!(Verdict::of(&t.diff, true), Verdict::Tied);
         let row = ComparisonRow::new("a", "g", "q_auc", "b", Against::BestBaseline, true, &p);
-        assert!(row.text().starts_with("+0.0800 [+0.0") && row.text().ends_with(", better"), "{}", row.text());
+        assert!(
+            row.text().starts_with("+0.0800 [+0.0") && row.text().ends_with(", better"),
+            "{}",
+            row.text()
+        );
     }
 }

@@ -47,7 +47,11 @@ pub fn read<T: DeserializeOwned>(path: &Path) -> Result<Vec<T>> {
 /// The first `n` columns of `rows` as a markdown table, each value as the CSV file holds it.
 pub fn markdown_table<T: Serialize + Default>(rows: &[T], n: usize) -> String {
     let mut w = csv::Writer::from_writer(Vec::new());
-    let ok = if rows.is_empty() { w.write_record(columns::<T>()) } else { rows.iter().try_for_each(|r| w.serialize(r)) };
+    let ok = if rows.is_empty() {
+        w.write_record(columns::<T>())
+    } else {
+        rows.iter().try_for_each(|r| w.serialize(r))
+    };
     ok.expect("rows serialize");
     let bytes = w.into_inner().expect("in memory");
     let mut r = csv::ReaderBuilder::new().has_headers(false).from_reader(&bytes[..]);

@@ -119,7 +119,7 @@ impl Agent {
             Some(u) => sylva_env::seeds::user_agent(u, s),
         };
         let slots = self.slots.as_mut().expect("made above");
-        py.detach(|| match slots {
+        crate::native(py, || match slots {
             Slots::D2(s) => act_each(
                 s,
                 envs,
@@ -156,7 +156,8 @@ impl Agent {
             return Err(PyValueError::new_err(format!("agent `{name}`: one policy name, not a list")));
         }
         if let Some(s) = sims {
-            sylva_env::error::check_range("sylva.agent", "sims", s, 1, sylva_eval::task::MAX_SIMS).map_err(py_err)?;
+            sylva_env::error::check_range("sylva.agent", "sims", s, 1, sylva_eval::task::MAX_SIMS)
+                .map_err(py_err)?;
         }
         let mut policies = parse_policies(name, sims, Recovery::default()).map_err(py_err)?;
         Ok(Agent { policy: policies.remove(0), seed, slots: None })
@@ -200,7 +201,8 @@ impl Policy {
     #[pyo3(signature = (path, sims=None))]
     fn new(path: std::path::PathBuf, sims: Option<usize>) -> PyResult<Self> {
         if let Some(s) = sims {
-            sylva_env::error::check_range("sylva.load_policy", "sims", s, 1, sylva_eval::task::MAX_SIMS).map_err(py_err)?;
+            sylva_env::error::check_range("sylva.load_policy", "sims", s, 1, sylva_eval::task::MAX_SIMS)
+                .map_err(py_err)?;
         }
         let p = Player::load(Path::new(&path), sims).map_err(py_err)?;
         let io = p.spec.io;
@@ -262,7 +264,7 @@ impl Policy {
         let masks = masks.as_slice().map_err(|e| PyValueError::new_err(e.to_string()))?;
         let len = c * h * w;
         let (players, started) = (&mut self.players[..n], &mut self.started[..n]);
-        py.detach(|| {
+        crate::native(py, || {
             players
                 .par_iter_mut()
                 .zip(started.par_iter_mut())

@@ -48,9 +48,12 @@ pub fn task_eval(
     TaskEval::from_options(&o, Spelling::Python).map_err(py_err)
 }
 
+/// Rows as Python dicts.
+pub type Rows<'py> = Vec<Bound<'py, PyAny>>;
+
 /// The summary rows of `ev`, one dict per policy keyed by summary.csv's columns, each value
 /// typed (int, float, str, None) as the row holds it.
-pub fn summary_rows<'py>(py: Python<'py>, ev: &Evaluation) -> PyResult<Vec<Bound<'py, PyAny>>> {
+pub fn summary_rows<'py>(py: Python<'py>, ev: &Evaluation) -> PyResult<Rows<'py>> {
     ev.summary
         .iter()
         .map(|r| pythonize::pythonize(py, r).map_err(|e| PyValueError::new_err(e.to_string())))
@@ -58,7 +61,7 @@ pub fn summary_rows<'py>(py: Python<'py>, ev: &Evaluation) -> PyResult<Vec<Bound
 }
 
 /// The comparisons of `ev`, one dict per comparisons.csv row.
-pub fn comparison_rows<'py>(py: Python<'py>, ev: &Evaluation) -> PyResult<Vec<Bound<'py, PyAny>>> {
+pub fn comparison_rows<'py>(py: Python<'py>, ev: &Evaluation) -> PyResult<Rows<'py>> {
     ev.comparisons
         .iter()
         .map(|r| pythonize::pythonize(py, r).map_err(|e| PyValueError::new_err(e.to_string())))
@@ -69,7 +72,9 @@ pub fn comparison_rows<'py>(py: Python<'py>, ev: &Evaluation) -> PyResult<Vec<Bo
 impl EvalPlan {
     #[new]
     #[pyo3(signature = (task, policies, seeds, episodes_per_seed=1, max_steps=None, sims=None, reference=None))]
+    #[allow(clippy::too_many_arguments)]
     fn new(
+        py: Python<'_>,
         task: &str,
         policies: &str,
         seeds: Vec<u64>,
@@ -79,7 +84,7 @@ impl EvalPlan {
         reference: Option<String>,
     ) -> PyResult<Self> {
         let ev = task_eval(task, policies, seeds, episodes_per_seed, max_steps, sims, reference)?;
-        Ok(EvalPlan { plan: Plan::new(ev).map_err(py_err)? })
+        Ok(EvalPlan { plan: crate::native(py, || Plan::new(ev)).map_err(py_err)? })
     }
 
     /// The jobs, (policy name, seed, episode) each, in the output files' order.
@@ -89,7 +94,7 @@ impl EvalPlan {
 
     /// Play job `j` (an index into `jobs()`): (world, terminated, decision_ms, steps).
     fn play(&self, py: Python<'_>, j: usize) -> PyResult<EpisodeTuple> {
-        let t = py.detach(|| self.plan.play(j)).map_err(py_err)?;
+        let t = crate::native(py, || self.plan.play(j)).map_err(py_err)?;
         let recs = t
             .recs
             .iter()
@@ -105,34 +110,27 @@ impl EvalPlan {
 
     /// Write the evaluation's folder `out` (the CLI's files) from `episodes`, `play`'s result
     /// for every job in order; returns its summary rows (as `sylva.evaluate`).
-    fn write<'py>(&self, py: Python<'py>, episodes: Vec<EpisodeTuple>, out: PathBuf) -> PyResult<Vec<Bound<'py, PyAny>>> {
-        let traces: Vec<Trace> = episodes
-            .into_iter()
-            .map(|(world, terminated, decision_ms, recs)| Trace {
-                world,
-                terminated,
-                decision_ms,
-                recs: recs
-                    .into_iter()
-                    .map(|(step, action, reward, discovered, q, qroi, heatmap_total, collision)| StepRec {
-                        step,
-                        action,
-                        reward,
-                        discovered,
-                        q,
-                        qroi,
-                        heatmap_total,
-                        collision,
-                    })
-                    .collect(),
-            })
-            .collect();
-        let ev = py
-            .detach(|| {
-                let ev = self.plan.evaluation(traces)?;
-                ev.write(&out).map(|_| ev)
-            })
-            .map_err(py_err)?;
+    fn write<'py>(&self, py: Python<'py>, episodes: Vec<EpisodeTuple>, out: PathBuf) -> PyResult<Rows<'py>> {
+        let traces: Vec<Trace> =
+            episodes
+                .into_iter()
+                .map(|(world, terminated, decision_ms, recs)| Trace {
+                    world,
+                    terminated,
+                    decision_ms,
+                    recs: recs
+                        .into_iter()
+                        .map(|(step, action, reward, discovered, q, qroi, heatmap_total, collision)| {
+                            StepRec { step, action, reward, discovered, q, qroi, heatmap_total, collision }
+                        })
+                        .collect(),
+                })
+                .collect();
+        let ev = crate::native(py, || {
+            let ev = self.plan.evaluation(traces)?;
+            ev.write(&out).map(|_| ev)
+        })
+        .map_err(py_err)?;
         summary_rows(py, &ev)
     }
 }
@@ -157,14 +155,15 @@ pub struct Actor {
 #[pymethods]
 impl Actor {
     #[new]
-    fn new(config: &str, index: usize) -> PyResult<Self> {
-        Ok(Actor { actor: RustActor::new(&train_config(config)?, index).map_err(py_err)? })
+    fn new(py: Python<'_>, config: &str, index: usize) -> PyResult<Self> {
+        let cfg = train_config(config)?;
+        Ok(Actor { actor: crate::native(py, || RustActor::new(&cfg, index)).map_err(py_err)? })
     }
 
     /// Play with `weights` (a `Learner.weights()`) from now on.
     fn set_weights(&mut self, py: Python<'_>, weights: &[u8], learner_steps: u64) -> PyResult<()> {
         let actor = &mut self.actor;
-        py.detach(|| actor.set_weights(weights, learner_steps)).map_err(py_err)
+        crate::native(py, || actor.set_weights(weights, learner_steps)).map_err(py_err)
     }
 
     /// Step every env `steps` times.
@@ -175,7 +174,7 @@ impl Actor {
             )));
         }
         let actor = &mut self.actor;
-        let p = py.detach(|| actor.play(steps)).map_err(py_err)?;
+        let p = crate::native(py, || actor.play(steps)).map_err(py_err)?;
         let stats = p.stats.iter().map(|s| (s.ret, s.coverage, s.q)).collect();
         Ok((PyBytes::new(py, &p.games), stats, p.env_steps, p.sims, p.search_secs))
     }
@@ -190,13 +189,15 @@ pub struct Learner {
 #[pymethods]
 impl Learner {
     #[new]
-    fn new(config: &str, out: PathBuf) -> PyResult<Self> {
-        Ok(Learner { learner: RemoteLearner::new(&train_config(config)?, &out).map_err(py_err)? })
+    fn new(py: Python<'_>, config: &str, out: PathBuf) -> PyResult<Self> {
+        let cfg = train_config(config)?;
+        Ok(Learner { learner: crate::native(py, || RemoteLearner::new(&cfg, &out)).map_err(py_err)? })
     }
 
     /// The current weights (bytes), for `Actor.set_weights`.
     fn weights<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
-        Ok(PyBytes::new(py, &self.learner.weights().map_err(py_err)?))
+        let l = &self.learner;
+        Ok(PyBytes::new(py, &crate::native(py, || l.weights()).map_err(py_err)?))
     }
 
     /// Gradient steps taken.
@@ -218,20 +219,22 @@ impl Learner {
     }
 
     /// Take one `Actor.play` result into the replay buffer.
-    fn add(&mut self, played: PlayedIn) -> PyResult<()> {
+    fn add(&mut self, py: Python<'_>, played: PlayedIn) -> PyResult<()> {
         let (games, stats, env_steps, sims, search_secs) = played;
         let stats = stats.into_iter().map(|(ret, coverage, q)| EpisodeStats { ret, coverage, q }).collect();
-        self.learner.add(&Played { games, stats, env_steps, sims, search_secs }).map_err(py_err)
+        let l = &mut self.learner;
+        crate::native(py, || l.add(&Played { games, stats, env_steps, sims, search_secs })).map_err(py_err)
     }
 
     /// Take the gradient steps now due; returns how many.
     fn train(&mut self, py: Python<'_>) -> PyResult<u64> {
         let l = &mut self.learner;
-        py.detach(|| l.train_due()).map_err(py_err)
+        crate::native(py, || l.train_due()).map_err(py_err)
     }
 
     /// Write the current network as a policy folder to `out`; returns its path.
-    fn export(&self, out: PathBuf) -> PyResult<String> {
-        Ok(self.learner.export(&out).map_err(py_err)?.display().to_string())
+    fn export(&self, py: Python<'_>, out: PathBuf) -> PyResult<String> {
+        let l = &self.learner;
+        Ok(crate::native(py, || l.export(&out)).map_err(py_err)?.display().to_string())
     }
 }

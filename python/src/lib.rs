@@ -11,6 +11,7 @@ use numpy::{PyArray1, PyArray2, PyArray3, PyArray4, PyArrayMethods, PyReadonlyAr
 use pyo3::exceptions::{PyOSError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
+use std::sync::{Arc, Mutex};
 use sylva_env::error::Error;
 use sylva_env::task::{
     AnyEnv, AutoReset, Env as _, Info, ResetOptions, TaskConfig, TaskShared, VecEnv as RustVecEnv,
@@ -56,7 +57,36 @@ fn env_of(cfg: TaskConfig) -> PyResult<AnyEnv> {
     AnyEnv::new(TaskShared::new(cfg).map_err(py_err)?).map_err(py_err)
 }
 
-/// One env's info as a dict (Gymnasium's `info`).
+/// This process's thread pool. Rayon's global pool does not survive a fork (a forked child has
+/// none of its threads, and its first parallel call would wait for them forever: Python's
+/// `multiprocessing` forks by default), so every native call runs in a pool of the current
+/// process, made anew in a child.
+fn pool() -> Arc<rayon::ThreadPool> {
+    static POOL: Mutex<Option<(u32, Arc<rayon::ThreadPool>)>> = Mutex::new(None);
+    let pid = std::process::id();
+    let mut held = POOL.lock().unwrap_or_else(|e| e.into_inner());
+    if let Some((p, pool)) = held.as_ref()
+        && *p == pid
+    {
+        return pool.clone();
+    }
+    // A parent's pool: its threads are not in this process, so it must not be dropped (that
+    // would wait for them).
+    std::mem::forget(held.take());
+    let pool = Arc::new(rayon::ThreadPoolBuilder::new().build().expect("a thread pool"));
+    *held = Some((pid, pool.clone()));
+    pool
+}
+
+/// Run `f` with the GIL released, in this process's thread pool.
+pub(crate) fn native<T: Send>(py: Python<'_>, f: impl FnOnce() -> T + Send) -> T {
+    let pool = pool();
+    py.detach(|| pool.install(f))
+}
+
+/// One env's info as a dict (Gymnasium's `info`). Every value fits one of NumPy's standard
+/// dtypes (`world_seed`, a u64, is a `numpy.uint64`: Gymnasium's vector envs gather a Python
+/// int into an int64 array, where half of all seeds do not fit).
 fn info_dict<'py>(py: Python<'py>, info: &Info) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     d.set_item("action_mask", PyArray1::from_slice(py, &info.action_mask))?;
@@ -67,7 +97,7 @@ fn info_dict<'py>(py: Python<'py>, info: &Info) -> PyResult<Bound<'py, PyDict>> 
     d.set_item("cell", info.cell.to_vec())?;
     d.set_item("position", info.position.to_vec())?;
     d.set_item("asset", info.asset)?;
-    d.set_item("world_seed", info.world_seed)?;
+    d.set_item("world_seed", PyArray1::from_slice(py, &[info.world_seed]).get_item(0)?)?;
     d.set_item("episode_return", info.episode_return)?;
     Ok(d)
 }
@@ -109,8 +139,9 @@ pub(crate) struct Env {
 impl Env {
     #[new]
     #[pyo3(signature = (task, overrides=None))]
-    fn new(task: &str, overrides: Option<&str>) -> PyResult<Self> {
-        let env = env_of(task_config(task, overrides)?)?;
+    fn new(py: Python<'_>, task: &str, overrides: Option<&str>) -> PyResult<Self> {
+        let cfg = task_config(task, overrides)?;
+        let env = native(py, || env_of(cfg))?;
         let s = env.observation_space().shape;
         let shape = [s[0], s[1], s[2]];
         Ok(Env { obs: vec![0.0; shape.iter().product()], env, shape })
@@ -135,7 +166,8 @@ impl Env {
         py: Python<'py>,
         seed: Option<u64>,
     ) -> PyResult<(Bound<'py, PyArray3<f32>>, Bound<'py, PyDict>)> {
-        let info = self.env.reset_into(seed, &ResetOptions::default(), &mut self.obs).map_err(py_err)?;
+        let (env, obs) = (&mut self.env, &mut self.obs);
+        let info = native(py, || env.reset_into(seed, &ResetOptions::default(), obs)).map_err(py_err)?;
         Ok((self.observation(py)?, info_dict(py, &info)?))
     }
 
@@ -151,14 +183,16 @@ impl Env {
             .ok()
             .filter(|&a| a < n)
             .ok_or_else(|| PyValueError::new_err(format!("action {action}: allowed 0 ..= {}", n - 1)))?;
-        let t = self.env.step_into(a, &mut self.obs).map_err(py_err)?;
+        let (env, obs) = (&mut self.env, &mut self.obs);
+        let t = native(py, || env.step_into(a, obs)).map_err(py_err)?;
         Ok((self.observation(py)?, t.reward, t.terminated, t.truncated, info_dict(py, &t.info)?))
     }
 
     /// The env's picture (H × W × 3 uint8): the robot's map and trajectory beside the
     /// predicted-quality heatmap.
     fn render<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<u8>>> {
-        rgb(py, &self.env.render())
+        let env = &self.env;
+        rgb(py, &native(py, || env.render()))
     }
 }
 
@@ -201,12 +235,13 @@ impl VecEnv {
                 )));
             }
         };
-        let shared = TaskShared::new(task_config(task, overrides)?).map_err(py_err)?;
-        let envs = (0..num_envs)
-            .map(|_| AnyEnv::new(shared.clone()))
-            .collect::<Result<Vec<_>, _>>()
-            .map_err(py_err)?;
-        let venv = RustVecEnv::new(envs, mode).map_err(py_err)?;
+        let cfg = task_config(task, overrides)?;
+        let venv = native(py, || {
+            let shared = TaskShared::new(cfg)?;
+            let envs = (0..num_envs).map(|_| AnyEnv::new(shared.clone())).collect::<Result<Vec<_>, _>>()?;
+            RustVecEnv::new(envs, mode)
+        })
+        .map_err(py_err)?;
         let s = venv.envs[0].observation_space().shape;
         let obs = PyArray4::<f32>::zeros(py, [num_envs, s[0], s[1], s[2]], false).unbind();
         Ok(VecEnv { venv, obs })
@@ -232,7 +267,7 @@ impl VecEnv {
         seed: u64,
     ) -> PyResult<(Bound<'py, PyArray4<f32>>, Bound<'py, PyDict>)> {
         let venv = &mut self.venv;
-        let infos = py.detach(|| venv.reset(seed)).map_err(py_err)?;
+        let infos = native(py, || venv.reset(seed)).map_err(py_err)?;
         self.publish(py)?;
         Ok((self.obs.bind(py).clone(), infos_dict(py, &infos)?))
     }
@@ -261,7 +296,7 @@ impl VecEnv {
         }
         let actions: Vec<usize> = actions.iter().map(|&a| a as usize).collect();
         let venv = &mut self.venv;
-        let s = py.detach(|| venv.step(&actions)).map_err(py_err)?;
+        let s = native(py, || venv.step(&actions)).map_err(py_err)?;
         self.publish(py)?;
         let shape = self.obs_shape();
         let final_obs = s
@@ -291,7 +326,9 @@ impl VecEnv {
 
     /// Each env's picture (H × W × 3 uint8).
     fn render<'py>(&self, py: Python<'py>) -> PyResult<Vec<Bound<'py, PyArray3<u8>>>> {
-        self.venv.envs.iter().map(|e| rgb(py, &e.render())).collect()
+        let envs = &self.venv.envs;
+        let pictures = native(py, || envs.iter().map(|e| e.render()).collect::<Vec<_>>());
+        pictures.iter().map(|p| rgb(py, p)).collect()
     }
 }
 
@@ -328,14 +365,13 @@ fn evaluate<'py>(
     max_steps: Option<usize>,
     sims: Option<usize>,
     reference: Option<String>,
-) -> PyResult<(Vec<Bound<'py, PyAny>>, Vec<Bound<'py, PyAny>>)> {
+) -> PyResult<(distributed::Rows<'py>, distributed::Rows<'py>)> {
     let ev = distributed::task_eval(task, policies, seeds, episodes_per_seed, max_steps, sims, reference)?;
-    let result = py
-        .detach(|| match &out {
-            Some(out) => ev.run(out, |_, _| {}),
-            None => ev.evaluate(|_, _| {}),
-        })
-        .map_err(py_err)?;
+    let result = native(py, || match &out {
+        Some(out) => ev.run(out, |_, _| {}),
+        None => ev.evaluate(|_, _| {}),
+    })
+    .map_err(py_err)?;
     Ok((distributed::summary_rows(py, &result)?, distributed::comparison_rows(py, &result)?))
 }
 

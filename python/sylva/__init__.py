@@ -108,10 +108,22 @@ class SylvaEnv(gymnasium.Env):
         # np_random, seeded by the last reset that had one), so that reset(seed=s), reset()
         # is the same pair of episodes every time.
         episode = int(seed) if seed is not None else int(self.np_random.integers(0, 2**63))
-        return self._core.reset(episode)
+        obs, info = self._core.reset(episode)
+        self._mask = info["action_mask"]
+        return obs, info
 
     def step(self, action):
-        return self._core.step(int(action))
+        obs, reward, terminated, truncated, info = self._core.step(int(action))
+        self._mask = info["action_mask"]
+        return obs, reward, terminated, truncated, info
+
+    def action_masks(self) -> np.ndarray:
+        """The allowed actions of the next step (9 bools), as sb3-contrib's MaskablePPO asks
+        for them: ``info["action_mask"]`` of the last reset or step."""
+        mask = getattr(self, "_mask", None)
+        if mask is None:
+            raise ValueError("action_masks: the env has no episode yet: reset it first")
+        return mask
 
     def render(self):
         return self._core.render() if self.render_mode == "rgb_array" else None
@@ -164,6 +176,7 @@ class SylvaVectorEnv(VectorEnv):
             raise ValueError(f"seed {seed}: allowed 0 ..= 2**64 - 1")
         self._seed = None
         obs, infos = self._core.reset(int(seed))
+        self._masks = infos["action_mask"]
         return (obs.copy() if self.copy else obs), infos
 
     def step(self, actions):
@@ -171,6 +184,7 @@ class SylvaVectorEnv(VectorEnv):
         if a.shape != (self.num_envs,):
             raise ValueError(f"{a.size} actions for {self.num_envs} envs")
         obs, rewards, terminated, truncated, infos, final_obs, final_info = self._core.step(np.ascontiguousarray(a))
+        self._masks = infos["action_mask"]
         if self.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP and any(o is not None for o in final_obs):
             ended = np.array([o is not None for o in final_obs])
             fo = np.empty(self.num_envs, dtype=object)
@@ -180,6 +194,14 @@ class SylvaVectorEnv(VectorEnv):
             fi[:] = final_info
             infos["final_info"], infos["_final_info"] = fi, ended
         return (obs.copy() if self.copy else obs), rewards, terminated, truncated, infos
+
+    def action_masks(self) -> np.ndarray:
+        """The allowed actions of every env's next step, (num_envs, 9) bools (sb3-contrib's
+        ``action_masks()``): ``info["action_mask"]`` of the last reset or step."""
+        masks = getattr(self, "_masks", None)
+        if masks is None:
+            raise ValueError("action_masks: the envs have no episode yet: reset them first")
+        return masks
 
     def render(self):
         return tuple(self._core.render()) if self.render_mode == "rgb_array" else None

@@ -188,3 +188,68 @@ def test_gymnasium_make_vec_gives_the_native_vector_env():
     assert venv.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
     obs, info = venv.reset(seed=2)
     assert obs.shape == (3,) + venv.single_observation_space.shape and info["action_mask"].shape == (3, 9)
+
+
+@pytest.mark.parametrize("mode", ["sync", "async"])
+def test_gymnasiums_own_vector_envs_run_sylva_envs(mode):
+    # Every info value fits NumPy's standard dtypes (world_seed is a uint64: about half of all
+    # seeds are >= 2**63), and "async" forks its workers (Python 3.11's default start method)
+    # after this process has run sylva's threads.
+    sylva.make_vec("coverage-2d", num_envs=2, seed=1, max_steps=3).reset()
+    envs = gymnasium.make_vec("sylva/coverage-2d-v0", num_envs=2, vectorization_mode=mode, max_steps=4)
+    try:
+        seeds = set()
+        for seed in range(20):
+            obs, info = envs.reset(seed=seed)
+            assert obs.shape == (2, 3, 60, 60)
+            assert info["world_seed"].dtype == np.uint64
+            seeds |= {int(s) for s in info["world_seed"]}
+            obs, rewards, terminated, truncated, info = envs.step(np.zeros(2, dtype=np.int64))
+            assert rewards.shape == (2,)
+        assert any(s >= 2**63 for s in seeds), "no seed above 2**63 in 40 episodes"
+        # The same episode as a single env plays.
+        single = sylva.make("coverage-2d", max_steps=4)
+        _, i0 = single.reset(seed=19)
+        obs, info = envs.reset(seed=19)
+        assert int(info["world_seed"][0]) == int(i0["world_seed"])
+    finally:
+        envs.close()
+
+
+def _child_steps(queue):
+    env = sylva.make("coverage-2d", max_steps=3)
+    obs, info = env.reset(seed=5)
+    env.step(1)
+    queue.put(float(info["discovered"]))
+
+
+def test_a_forked_child_runs_envs_after_the_parent_did():
+    import multiprocessing as mp
+
+    env = sylva.make("coverage-2d", max_steps=3)
+    _, info = env.reset(seed=5)
+    ctx = mp.get_context("fork")
+    q = ctx.Queue()
+    p = ctx.Process(target=_child_steps, args=(q,))
+    p.start()
+    p.join(timeout=60)
+    if p.is_alive():
+        p.kill()
+        pytest.fail("the forked child hung")
+    assert p.exitcode == 0
+    assert q.get(timeout=5) == float(info["discovered"])
+
+
+def test_action_masks_are_the_last_infos():
+    env = sylva.make("coverage-2d", max_steps=5)
+    with pytest.raises(ValueError, match="reset it first"):
+        env.action_masks()
+    _, info = env.reset(seed=3)
+    assert (env.action_masks() == info["action_mask"]).all() and env.action_masks().dtype == bool
+    _, _, _, _, info = env.step(int(np.flatnonzero(info["action_mask"])[-1]))
+    assert (env.action_masks() == info["action_mask"]).all()
+    venv = sylva.make_vec("coverage-2d", num_envs=3, seed=2, max_steps=5)
+    _, infos = venv.reset()
+    assert venv.action_masks().shape == (3, 9)
+    _, _, _, _, infos = venv.step(np.zeros(3, dtype=np.int64))
+    assert (venv.action_masks() == infos["action_mask"]).all()

@@ -105,7 +105,8 @@ fn legacy(a: LegacyEvalArgs) -> Result<()> {
                 ],
                 "--merge (the merged folders' episodes are used as they are)",
             )?;
-            let dirs = dirs.split(',').filter(|d| !d.trim().is_empty()).map(|d| PathBuf::from(d.trim())).collect();
+            let dirs =
+                dirs.split(',').filter(|d| !d.trim().is_empty()).map(|d| PathBuf::from(d.trim())).collect();
             merge(&MergeArgs { task: Some(task), dirs, out, reference: a.reference })
         }
         (Some(task), None) => {

@@ -337,7 +337,9 @@ impl SelfPlay {
         let demos: Vec<Demo> = match &cfg.demo {
             Some(d) => {
                 let kind = StepPolicyKind::parse(&d.policy)?;
-                (0..d.envs).map(|i| Demo::new(kind, dims, sylva_env::seeds::demonstrator(cfg.seed, i))).collect()
+                (0..d.envs)
+                    .map(|i| Demo::new(kind, dims, sylva_env::seeds::demonstrator(cfg.seed, i)))
+                    .collect()
             }
             None => Vec::new(),
         };

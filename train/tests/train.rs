@@ -175,9 +175,7 @@ fn resume_is_exact_and_damaged_checkpoints_fall_back() {
 
 #[test]
 fn demonstration_games_are_the_baselines_own_episodes() {
-    use sylva_env::task::{
-        Env, ExploreEnv, ResetOptions, StepPolicyKind, TaskShared, make_step_policy,
-    };
+    use sylva_env::task::{Env, ExploreEnv, ResetOptions, StepPolicyKind, TaskShared, make_step_policy};
     let out = tmp("demo");
     let demo = sylva_train::DemoConfig { policy: "closest-frontier".into(), envs: 2, until_step: 1 << 30 };
     let cfg = TrainConfig { learner_steps: 20, checkpoint_every: 20, demo: Some(demo), ..smoke() };
@@ -201,7 +199,8 @@ fn demonstration_games_are_the_baselines_own_episodes() {
     // Env 0's first episode, played by closest-frontier from the same seeds, is one of them.
     let (task, _) = sylva_train::task_config(&cfg).unwrap();
     let mut env = ExploreEnv::<2>::new(TaskShared::new(task).unwrap()).unwrap();
-    let (mut obs, mut info) = env.reset(Some(sylva_env::seeds::vec_env(cfg.seed, 0, 0)), &ResetOptions::default()).unwrap();
+    let (mut obs, mut info) =
+        env.reset(Some(sylva_env::seeds::vec_env(cfg.seed, 0, 0)), &ResetOptions::default()).unwrap();
     let kind = StepPolicyKind::parse("closest-frontier").unwrap();
     let mut p = make_step_policy::<2>(kind, sylva_env::seeds::demonstrator(cfg.seed, 0));
     let mut actions = Vec::new();
@@ -252,8 +251,8 @@ fn resume_is_exact_with_demonstrations_in_progress() {
 
 #[test]
 fn a_stalled_self_play_game_is_driven_by_the_recovery() {
-    use sylva_env::task::{Env, ExploreEnv, RecoveryConfig, ResetOptions, StepPolicyKind, TaskShared};
     use sylva_env::task::make_step_policy;
+    use sylva_env::task::{Env, ExploreEnv, RecoveryConfig, ResetOptions, StepPolicyKind, TaskShared};
     // min_gain 1: every game counts as stalled once it has `window` = 12 steps, so the closest
     // frontier drives steps 13..=24 of the smoke config's 24-step episodes (an escalation would
     // come after 12 more).
@@ -280,7 +279,8 @@ fn a_stalled_self_play_game_is_driven_by_the_recovery() {
     let mut env = ExploreEnv::<2>::new(TaskShared::new(task).unwrap()).unwrap();
     let kind = StepPolicyKind::parse("closest-frontier").unwrap();
     let mut replayed = |g: &sylva_agent::replay::Game| {
-        let (mut obs, _) = env.reset(Some(sylva_env::seeds::vec_env(cfg.seed, 0, 0)), &ResetOptions::default()).unwrap();
+        let (mut obs, _) =
+            env.reset(Some(sylva_env::seeds::vec_env(cfg.seed, 0, 0)), &ResetOptions::default()).unwrap();
         let mut actions = Vec::new();
         let mut p = make_step_policy::<2>(kind, sylva_env::seeds::recovery(cfg.seed, 0, 0));
         loop {

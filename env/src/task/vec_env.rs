@@ -104,7 +104,9 @@ impl<E: Env> VecEnv<E> {
             .par_iter_mut()
             .zip(self.obs.par_chunks_mut(n))
             .enumerate()
-            .map(|(i, (e, o))| e.reset_into(Some(crate::seeds::vec_env(seed, i, 0)), &ResetOptions::default(), o))
+            .map(|(i, (e, o))| {
+                e.reset_into(Some(crate::seeds::vec_env(seed, i, 0)), &ResetOptions::default(), o)
+            })
             .collect()
     }
 
@@ -147,8 +149,11 @@ impl<E: Env> VecEnv<E> {
             .zip(self.obs.par_chunks_mut(len))
             .enumerate()
             .map(|(i, (e, o))| {
-                let mut info =
-                    e.reset_into(Some(crate::seeds::vec_env(seed, i, episodes[i])), &ResetOptions::default(), o)?;
+                let mut info = e.reset_into(
+                    Some(crate::seeds::vec_env(seed, i, episodes[i])),
+                    &ResetOptions::default(),
+                    o,
+                )?;
                 for &a in &actions[i] {
                     info = e.step_into(a, o)?.info;
                 }

@@ -34,6 +34,9 @@ pub struct NbvEvaluation {
     pub comparisons: Vec<ComparisonRow>,
 }
 
+/// What pairs the runs of two policies: (spatial distribution, noise level, run).
+type RunKey = (u64, usize, usize);
+
 /// A measure of an NBV-XP run, as the summary averages and compares it.
 struct Measure {
     name: &'static str,
@@ -74,13 +77,19 @@ pub(crate) fn q_at(rows: &[StepRow], x: f64) -> f64 {
 
 impl NbvEvaluation {
     /// The evaluation of `runs`, the rows of every job of `jobs`.
-    pub fn new(cfg: EvalNbvConfig, label: String, kinds: Vec<PolicyKind>, jobs: Vec<Job>, runs: Vec<Vec<StepRow>>) -> NbvEvaluation {
+    pub fn new(
+        cfg: EvalNbvConfig,
+        label: String,
+        kinds: Vec<PolicyKind>,
+        jobs: Vec<Job>,
+        runs: Vec<Vec<StepRow>>,
+    ) -> NbvEvaluation {
         let stop = cfg.explore.stop_discovered;
         let boot = Bootstrap::default();
         let (mut summary, mut comparisons) = (Vec::new(), Vec::new());
         for (a, world) in cfg.worlds.iter().enumerate() {
             // Each policy's runs here in the jobs' order, and keyed by (seed, noise, run).
-            let ordered: Vec<Vec<((u64, usize, usize), &Vec<StepRow>)>> = kinds
+            let ordered: Vec<Vec<(RunKey, &Vec<StepRow>)>> = kinds
                 .iter()
                 .map(|k| {
                     jobs.iter()
@@ -90,9 +99,11 @@ impl NbvEvaluation {
                         .collect()
                 })
                 .collect();
-            let keyed: Vec<BTreeMap<(u64, usize, usize), &Vec<StepRow>>> =
+            let keyed: Vec<BTreeMap<RunKey, &Vec<StepRow>>> =
                 ordered.iter().map(|v| v.iter().copied().collect()).collect();
-            let values = |p: usize, m: &Measure| -> Vec<f64> { ordered[p].iter().map(|(_, r)| (m.of)(r, stop)).collect() };
+            let values = |p: usize, m: &Measure| -> Vec<f64> {
+                ordered[p].iter().map(|(_, r)| (m.of)(r, stop)).collect()
+            };
             let best: Vec<Option<usize>> = MEASURES
                 .iter()
                 .map(|m| {
@@ -121,13 +132,16 @@ impl NbvEvaluation {
                     .iter()
                     .filter_map(|r| r.iter().find(|s| s.discovered >= stop).map(|s| s.step as f64))
                     .collect();
-                let decisions: Vec<f64> = mine.iter().flat_map(|r| r.iter().skip(1).map(|s| s.decision_ms)).collect();
+                let decisions: Vec<f64> =
+                    mine.iter().flat_map(|r| r.iter().skip(1).map(|s| s.decision_ms)).collect();
                 let mean = |f: &dyn Fn(&[StepRow]) -> f64| mine.iter().map(|r| f(r)).sum::<f64>() / n;
                 let intervals = [0, 1].map(|i| {
                     let e = boot.mean(&values(p, &MEASURES[i]));
                     Bounds { lo: e.map(|e| e.lo), hi: e.map(|e| e.hi) }
                 });
-                let diffs = [0, 1].map(|i| best[i].filter(|&b| b != p).and_then(|b| paired(&MEASURES[i], p, b)).map(|x| x.diff));
+                let diffs = [0, 1].map(|i| {
+                    best[i].filter(|&b| b != p).and_then(|b| paired(&MEASURES[i], p, b)).map(|x| x.diff)
+                });
                 summary.push(NbvSummaryRow {
                     policy: k.name().to_string(),
                     world: world.clone(),
@@ -136,9 +150,12 @@ impl NbvEvaluation {
                     q_auc_minmax: mean(&|r| auc(r, stop, |s| s.q_minmax)),
                     q_auc_occ: mean(&|r| auc(r, stop, |s| s.q_occ)),
                     q_auc_empty: mean(&|r| auc(r, stop, |s| s.q_empty)),
-                    occ_share: mean(&|r| r.last().map_or(0.0, |s| s.n_occ as f64 / (s.n_occ + s.n_empty).max(1) as f64)),
+                    occ_share: mean(&|r| {
+                        r.last().map_or(0.0, |s| s.n_occ as f64 / (s.n_occ + s.n_empty).max(1) as f64)
+                    }),
                     final_q: mean(&|r| r.last().unwrap().q),
-                    goals_to_70: (!reached.is_empty()).then(|| reached.iter().sum::<f64>() / reached.len() as f64),
+                    goals_to_70: (!reached.is_empty())
+                        .then(|| reached.iter().sum::<f64>() / reached.len() as f64),
                     reached: reached.len(),
                     decision_ms: decisions.iter().sum::<f64>() / decisions.len().max(1) as f64 + 0.0,
                     intervals,
@@ -150,7 +167,15 @@ impl NbvEvaluation {
                 for p in (0..kinds.len()).filter(|&p| p != b) {
                     if let Some(x) = paired(m, p, b) {
                         let (pn, bn) = (kinds[p].name(), kinds[b].name());
-                        comparisons.push(ComparisonRow::new(pn, world, m.name, bn, Against::BestBaseline, true, &x));
+                        comparisons.push(ComparisonRow::new(
+                            pn,
+                            world,
+                            m.name,
+                            bn,
+                            Against::BestBaseline,
+                            true,
+                            &x,
+                        ));
                     }
                 }
             }

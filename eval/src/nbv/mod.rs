@@ -155,7 +155,12 @@ pub struct Job {
 
 /// Run the experiment into `out` (which must not exist, or be empty); `progress(done,
 /// total)` after each run. Returns the folder.
-pub fn run(cfg: &EvalNbvConfig, label: &str, out: &Path, progress: impl Fn(usize, usize) + Sync) -> Result<PathBuf> {
+pub fn run(
+    cfg: &EvalNbvConfig,
+    label: &str,
+    out: &Path,
+    progress: impl Fn(usize, usize) + Sync,
+) -> Result<PathBuf> {
     cfg.kinds()?;
     let dir = OutDir::create(out, false)?;
     let ev = evaluate(cfg, label, progress)?;
@@ -164,7 +169,11 @@ pub fn run(cfg: &EvalNbvConfig, label: &str, out: &Path, progress: impl Fn(usize
 }
 
 /// Run the experiment; `progress(done, total)` after each run.
-pub fn evaluate(cfg: &EvalNbvConfig, label: &str, progress: impl Fn(usize, usize) + Sync) -> Result<NbvEvaluation> {
+pub fn evaluate(
+    cfg: &EvalNbvConfig,
+    label: &str,
+    progress: impl Fn(usize, usize) + Sync,
+) -> Result<NbvEvaluation> {
     let kinds = cfg.kinds()?;
     let predictor = match &cfg.policy.predictor {
         Some(name) => Predictor::load_named(name)?,
@@ -254,4 +263,3 @@ fn sim_config(cfg: &EvalNbvConfig, lidar: &LidarConfig, noise: usize, seed: u64)
         keep_scans: false,
     }
 }
-

@@ -1,8 +1,8 @@
 //! NBV-XP's `report.md` and `curves_<world>.png`, and the demo's section, from the
 //! [`NbvEvaluation`].
 
-use super::evaluation::{NbvEvaluation, NbvSummaryRow, q_at};
 use super::EvalNbvConfig;
+use super::evaluation::{NbvEvaluation, NbvSummaryRow, q_at};
 use crate::compare::Against;
 use crate::curve::x_grid;
 use crate::plot::{self, Band};
@@ -16,7 +16,8 @@ use sylva_env::error::Result;
 /// the mean and the min–max band of each policy (Fig 6.2).
 pub(super) fn curves(ev: &NbvEvaluation, path: &Path, world: &str, asset: usize) -> Result<()> {
     let xs = x_grid(ev.cfg.explore.stop_discovered);
-    let runs_per_policy = ev.jobs.iter().filter(|j| j.asset == asset && Some(&j.policy) == ev.kinds.first()).count();
+    let runs_per_policy =
+        ev.jobs.iter().filter(|j| j.asset == asset && Some(&j.policy) == ev.kinds.first()).count();
     let bands: Vec<Band> = ev
         .kinds
         .iter()
@@ -78,7 +79,8 @@ pub(super) fn markdown(ev: &NbvEvaluation) -> String {
         cfg.explore.stop_discovered,
         cfg.explore.stop_discovered
     );
-    let _ = writeln!(s, "| world | policy | runs | q_auc | final Q | goals to 70 % (reached) | decision ms |");
+    let _ =
+        writeln!(s, "| world | policy | runs | q_auc | final Q | goals to 70 % (reached) | decision ms |");
     let _ = writeln!(s, "|---|---|---|---|---|---|---|");
     for r in rows {
         let g = r.goals_to_70.map_or("–".to_string(), |g| format!("{g:.1}"));
@@ -114,8 +116,15 @@ pub(super) fn markdown(ev: &NbvEvaluation) -> String {
             let cell = |m: &str| {
                 ev.comparisons
                     .iter()
-                    .find(|c| &c.group == w && c.policy == k.name() && c.measure == m && c.against == Against::BestBaseline)
-                    .map_or("–".to_string(), |c| format!("{} (P {:.2}) vs {}", c.text(), c.p_improve, c.reference))
+                    .find(|c| {
+                        &c.group == w
+                            && c.policy == k.name()
+                            && c.measure == m
+                            && c.against == Against::BestBaseline
+                    })
+                    .map_or("–".to_string(), |c| {
+                        format!("{} (P {:.2}) vs {}", c.text(), c.p_improve, c.reference)
+                    })
             };
             let _ = writeln!(s, "| {w} | {} | {} | {} |", k.name(), cell("q_auc"), cell("final_q"));
         }
@@ -139,7 +148,9 @@ pub(super) fn markdown(ev: &NbvEvaluation) -> String {
         let best = |v: &[&&NbvSummaryRow]| {
             v.iter().max_by(|a, b| a.q_auc.total_cmp(&b.q_auc)).map(|r| (r.policy.clone(), r.q_auc)).unwrap()
         };
-        let mean = |v: &[&&NbvSummaryRow], f: fn(&NbvSummaryRow) -> f64| v.iter().map(|r| f(r)).sum::<f64>() / v.len() as f64;
+        let mean = |v: &[&&NbvSummaryRow], f: fn(&NbvSummaryRow) -> f64| {
+            v.iter().map(|r| f(r)).sum::<f64>() / v.len() as f64
+        };
         let (bn, bq) = best(&nbv);
         let (bb, bbq) = best(&base);
         let _ = writeln!(

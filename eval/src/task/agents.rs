@@ -86,7 +86,9 @@ impl EvalPolicy {
             || name.starts_with("muzero:")
             || name.starts_with("muzero+recovery:")
         {
-            return Err(Error::input(format!("agent name `{name}`: a built-in policy's name (choose another)")));
+            return Err(Error::input(format!(
+                "agent name `{name}`: a built-in policy's name (choose another)"
+            )));
         }
         Ok(EvalPolicy::Custom(CustomAgent { name: name.to_string(), make: Arc::new(make) }))
     }
@@ -103,7 +105,9 @@ impl EvalPolicy {
         match self {
             EvalPolicy::Step(k) => k.name().to_string(),
             EvalPolicy::MuZero { shown, recovery: None, .. } => format!("muzero:{}", shown.display()),
-            EvalPolicy::MuZero { shown, recovery: Some(_), .. } => format!("muzero+recovery:{}", shown.display()),
+            EvalPolicy::MuZero { shown, recovery: Some(_), .. } => {
+                format!("muzero+recovery:{}", shown.display())
+            }
             EvalPolicy::Custom(c) => c.name.clone(),
         }
     }
@@ -158,7 +162,13 @@ impl<const D: usize> MuZeroAgent<D> {
     /// The policy folder `path` (`sims` overrides its simulations), the recovery's random
     /// choices seeded by `seed`.
     pub fn load(path: &Path, sims: Option<usize>, rule: Option<Recovery>, seed: u64) -> Result<Self> {
-        Ok(MuZeroAgent { player: Player::load(path, sims)?, rule, seed, recovery: None, discovered: Vec::new() })
+        Ok(MuZeroAgent {
+            player: Player::load(path, sims)?,
+            rule,
+            seed,
+            recovery: None,
+            discovered: Vec::new(),
+        })
     }
 }
 

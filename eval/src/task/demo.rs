@@ -14,7 +14,12 @@ const SHOWN: usize = 10;
 /// seeds (`seeds` in 2D, the first of them in 3D, whose episodes take longer; training never
 /// uses them), each task's folder under `out`; markdown for the report. The policies are named
 /// `muzero:policies/<task>` wherever `policies` is.
-pub fn demo_section(out: &Path, policies: &Path, seeds: &[u64], progress: impl Fn(usize, usize) + Sync) -> Result<String> {
+pub fn demo_section(
+    out: &Path,
+    policies: &Path,
+    seeds: &[u64],
+    progress: impl Fn(usize, usize) + Sync,
+) -> Result<String> {
     let mut md = String::from("## Learned policies against the baselines (RL env, `sylva eval task`)\n\n");
     for task in ["coverage-2d", "quality-2d", "coverage-3d", "quality-3d"] {
         let pol = policies.join(task);
@@ -27,9 +32,13 @@ pub fn demo_section(out: &Path, policies: &Path, seeds: &[u64], progress: impl F
             continue;
         }
         let (cfg, label) = sylva_env::task::load(task)?;
-        let muzero = |recovery| EvalPolicy::MuZero { path: pol.clone(), shown: shown.clone(), sims: None, recovery };
-        let mut policies =
-            vec![muzero(None), muzero(Some(Recovery::default())), EvalPolicy::Step(StepPolicyKind::parse("closest-frontier")?)];
+        let muzero =
+            |recovery| EvalPolicy::MuZero { path: pol.clone(), shown: shown.clone(), sims: None, recovery };
+        let mut policies = vec![
+            muzero(None),
+            muzero(Some(Recovery::default())),
+            EvalPolicy::Step(StepPolicyKind::parse("closest-frontier")?),
+        ];
         let seeds = if cfg.dims == 2 {
             policies.push(EvalPolicy::Step(StepPolicyKind::parse("nbv-nobs")?));
             seeds
@@ -53,7 +62,10 @@ pub fn demo_section(out: &Path, policies: &Path, seeds: &[u64], progress: impl F
         );
         md += &crate::records::markdown_table(&result.summary, SHOWN);
         let stems = file_stems(&result.policies);
-        md += &format!("\nThe same episode (seed {}) as each policy played it (`--record 1`):\n\n", ev.seeds[0]);
+        md += &format!(
+            "\nThe same episode (seed {}) as each policy played it (`--record 1`):\n\n",
+            ev.seeds[0]
+        );
         md += &format!("| {} |\n|{}\n", result.policies.join(" | "), "---|".repeat(result.policies.len()));
         let gifs: Vec<String> = result
             .policies

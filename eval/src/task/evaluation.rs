@@ -3,9 +3,9 @@
 //! comparisons, and the per-episode best of the baselines. Files, report and demo are written
 //! from it.
 
+use super::EvalPolicy;
 use super::measures::{EpisodeRow, MEASURES, Measure, StallRule};
 use super::play::{Job, StepRec};
-use super::EvalPolicy;
 use crate::compare::{Against, Bootstrap, Bounds, ComparisonRow, Estimate};
 use crate::records::round_to;
 use serde::ser::SerializeStruct;
@@ -67,7 +67,12 @@ pub(crate) fn check_reference(reference: Option<&str>, names: &[String]) -> Resu
 impl Evaluation {
     /// The evaluation of `episodes` (one row per job) and their `steps`, the policies named
     /// `policies` in their order: the summary, the comparisons and the hindsight best follow.
-    pub fn new(setup: Setup, policies: Vec<String>, episodes: Vec<EpisodeRow>, steps: Vec<Vec<StepRec>>) -> Result<Evaluation> {
+    pub fn new(
+        setup: Setup,
+        policies: Vec<String>,
+        episodes: Vec<EpisodeRow>,
+        steps: Vec<Vec<StepRec>>,
+    ) -> Result<Evaluation> {
         check_reference(setup.reference.as_deref(), &policies)?;
         let task = setup.cfg.preset_name();
         let by = Episodes::new(&policies, &episodes);
@@ -79,14 +84,18 @@ impl Evaluation {
                 let mine = &by.of[p];
                 let n = mine.len().max(1) as f64;
                 let mean = |f: fn(&EpisodeRow) -> f64| mine.iter().map(|r| f(r)).sum::<f64>() / n;
-                let reached: Vec<f64> = mine.iter().filter_map(|r| r.steps_to_stop.map(|s| s as f64)).collect();
+                let reached: Vec<f64> =
+                    mine.iter().filter_map(|r| r.steps_to_stop.map(|s| s as f64)).collect();
                 let intervals = MEASURES.map(|m| {
                     let e = setup.bootstrap.mean(&mine.iter().map(|r| (m.of)(r)).collect::<Vec<_>>());
                     Bounds { lo: e.map(|e| e.lo), hi: e.map(|e| e.hi) }
                 });
                 let mut diffs = [None; 5];
                 for (k, m) in MEASURES.iter().enumerate() {
-                    diffs[k] = best[k].filter(|&b| b != p).and_then(|b| by.paired(&setup.bootstrap, m, p, b)).map(|x| x.diff);
+                    diffs[k] = best[k]
+                        .filter(|&b| b != p)
+                        .and_then(|b| by.paired(&setup.bootstrap, m, p, b))
+                        .map(|x| x.diff);
                 }
                 SummaryRow {
                     policy: name.clone(),
@@ -95,7 +104,8 @@ impl Evaluation {
                     return_mean: mean(|r| r.ret),
                     coverage_auc: mean(|r| r.coverage_auc),
                     q_auc: mean(|r| r.q_auc),
-                    steps_to_stop: (!reached.is_empty()).then(|| reached.iter().sum::<f64>() / reached.len() as f64),
+                    steps_to_stop: (!reached.is_empty())
+                        .then(|| reached.iter().sum::<f64>() / reached.len() as f64),
                     reached: reached.len(),
                     qroi_auc: mean(|r| r.qroi_auc),
                     stalled_share: mine.iter().filter(|r| r.stalled).count() as f64 / n,
@@ -111,7 +121,15 @@ impl Evaluation {
             for p in (0..policies.len()).filter(|&p| p != b) {
                 if let Some(x) = by.paired(&setup.bootstrap, m, p, b) {
                     let (pn, bn) = (&policies[p], &policies[b]);
-                    comparisons.push(ComparisonRow::new(pn, &task, m.name, bn, Against::BestBaseline, m.higher_is_better, &x));
+                    comparisons.push(ComparisonRow::new(
+                        pn,
+                        &task,
+                        m.name,
+                        bn,
+                        Against::BestBaseline,
+                        m.higher_is_better,
+                        &x,
+                    ));
                 }
             }
         }
@@ -120,12 +138,21 @@ impl Evaluation {
                 for p in (0..policies.len()).filter(|&p| p != r) {
                     if let Some(x) = by.paired(&setup.bootstrap, m, p, r) {
                         let (pn, rn) = (&policies[p], &policies[r]);
-                        comparisons.push(ComparisonRow::new(pn, &task, m.name, rn, Against::Reference, m.higher_is_better, &x));
+                        comparisons.push(ComparisonRow::new(
+                            pn,
+                            &task,
+                            m.name,
+                            rn,
+                            Against::Reference,
+                            m.higher_is_better,
+                            &x,
+                        ));
                     }
                 }
             }
         }
-        let baselines: Vec<&str> = policies.iter().filter(|n| EvalPolicy::is_baseline(n)).map(String::as_str).collect();
+        let baselines: Vec<&str> =
+            policies.iter().filter(|n| EvalPolicy::is_baseline(n)).map(String::as_str).collect();
         let hindsight = hindsight_best(&episodes, &baselines);
         Ok(Evaluation { setup, policies, episodes, steps, summary, comparisons, hindsight })
     }
@@ -320,7 +347,15 @@ mod tests {
     use super::*;
 
     fn row(policy: &str, seed: u64, qroi_auc: f64, q_auc: f64, coverage_auc: f64) -> EpisodeRow {
-        EpisodeRow { policy: policy.into(), seed, steps: 1, qroi_auc, q_auc, coverage_auc, ..Default::default() }
+        EpisodeRow {
+            policy: policy.into(),
+            seed,
+            steps: 1,
+            qroi_auc,
+            q_auc,
+            coverage_auc,
+            ..Default::default()
+        }
     }
 
     #[test]
@@ -363,7 +398,10 @@ mod tests {
         let mut episodes = Vec::new();
         for p in 0..3 {
             for s in 0..4 {
-                episodes.push(EpisodeRow { stalled: p == 2 && s == 0, ..row(&names[p], s as u64 + 1, qroi[p][s], 0.5, cov[p][s]) });
+                episodes.push(EpisodeRow {
+                    stalled: p == 2 && s == 0,
+                    ..row(&names[p], s as u64 + 1, qroi[p][s], 0.5, cov[p][s])
+                });
             }
         }
         let ev = Evaluation::new(setup(None), names.clone(), episodes.clone(), vec![vec![]; 12]).unwrap();
@@ -393,8 +431,15 @@ mod tests {
         // The same episodes give the same numbers; a reference adds its rows.
         let again = Evaluation::new(setup(None), names.clone(), episodes.clone(), vec![vec![]; 12]).unwrap();
         assert_eq!(again.summary, ev.summary);
-        let r = Evaluation::new(setup(Some("closest-frontier")), names.clone(), episodes.clone(), vec![vec![]; 12]).unwrap();
-        let against: Vec<&ComparisonRow> = r.comparisons.iter().filter(|c| c.against == Against::Reference).collect();
+        let r = Evaluation::new(
+            setup(Some("closest-frontier")),
+            names.clone(),
+            episodes.clone(),
+            vec![vec![]; 12],
+        )
+        .unwrap();
+        let against: Vec<&ComparisonRow> =
+            r.comparisons.iter().filter(|c| c.against == Against::Reference).collect();
         assert_eq!(against.len(), 2 * MEASURES.len());
         assert!(against.iter().all(|c| c.reference == "closest-frontier" && c.policy != "closest-frontier"));
         let e = Evaluation::new(setup(Some("nbv-foo")), names, episodes, vec![vec![]; 12]).unwrap_err();

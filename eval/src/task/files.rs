@@ -115,7 +115,10 @@ mod tests {
             summary.starts_with("policy,task,episodes,return_mean,coverage_auc,q_auc,steps_to_70,qroi_auc,stalled_share,decision_ms,return_mean_lo,return_mean_hi,coverage_auc_lo,"),
             "{summary}"
         );
-        assert!(summary.ends_with(",diff_stalled_share,diff_stalled_share_lo,diff_stalled_share_hi"), "{summary}");
+        assert!(
+            summary.ends_with(",diff_stalled_share,diff_stalled_share_lo,diff_stalled_share_hi"),
+            "{summary}"
+        );
         assert_eq!(
             records::columns::<crate::compare::ComparisonRow>().join(","),
             "policy,group,measure,reference,against,pairs,diff,diff_lo,diff_hi,p_improve,p_improve_lo,p_improve_hi,verdict"

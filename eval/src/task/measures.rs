@@ -185,7 +185,16 @@ mod tests {
     use super::*;
 
     fn rec(step: usize, discovered: f64, qroi: f64) -> StepRec {
-        StepRec { step, action: 1, reward: 0.0, discovered, q: 0.5, qroi, heatmap_total: 0.0, collision: false }
+        StepRec {
+            step,
+            action: 1,
+            reward: 0.0,
+            discovered,
+            q: 0.5,
+            qroi,
+            heatmap_total: 0.0,
+            collision: false,
+        }
     }
 
     #[test]
@@ -230,6 +239,15 @@ mod tests {
             crate::records::columns::<EpisodeRow>().join(","),
             "policy,task,seed,episode,world,steps,return,coverage_auc,q_auc,steps_to_70,final_discovered,final_q,collisions,terminated,qroi_auc,final_qroi,stalled,decision_ms"
         );
-        assert_eq!(MEASURES[4].columns, ["stalled_share_lo", "stalled_share_hi", "diff_stalled_share", "diff_stalled_share_lo", "diff_stalled_share_hi"]);
+        assert_eq!(
+            MEASURES[4].columns,
+            [
+                "stalled_share_lo",
+                "stalled_share_hi",
+                "diff_stalled_share",
+                "diff_stalled_share_lo",
+                "diff_stalled_share_hi"
+            ]
+        );
     }
 }

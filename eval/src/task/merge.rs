@@ -15,9 +15,15 @@ use sylva_env::task::TaskConfig;
 /// evaluated before). Each folder must be an evaluation of `cfg`'s task, no policy may appear
 /// in two, and every policy must have the same (seed, episode) set, so that all are measured on
 /// the same episodes. `reference`: as `--reference`.
-pub fn merge(cfg: TaskConfig, label: String, dirs: &[PathBuf], reference: Option<String>) -> Result<Evaluation> {
+pub fn merge(
+    cfg: TaskConfig,
+    label: String,
+    dirs: &[PathBuf],
+    reference: Option<String>,
+) -> Result<Evaluation> {
     let task = cfg.preset_name();
-    let (mut names, mut episodes, mut steps) = (Vec::<String>::new(), Vec::<EpisodeRow>::new(), Vec::<Vec<StepRec>>::new());
+    let (mut names, mut episodes, mut steps) =
+        (Vec::<String>::new(), Vec::<EpisodeRow>::new(), Vec::<Vec<StepRec>>::new());
     for d in dirs {
         if !d.join("episodes.csv").is_file() {
             return Err(Error::input(format!(
@@ -40,7 +46,11 @@ pub fn merge(cfg: TaskConfig, label: String, dirs: &[PathBuf], reference: Option
             }
             if !mine.contains(&row.policy) {
                 if names.contains(&row.policy) {
-                    return Err(Error::input(format!("{}: policy `{}` is in an earlier folder too", at(k), row.policy)));
+                    return Err(Error::input(format!(
+                        "{}: policy `{}` is in an earlier folder too",
+                        at(k),
+                        row.policy
+                    )));
                 }
                 mine.push(row.policy.clone());
             }
@@ -76,7 +86,8 @@ pub fn merge(cfg: TaskConfig, label: String, dirs: &[PathBuf], reference: Option
         return Err(Error::input("merge: the folders hold no episodes"));
     }
     let set = |p: &str| {
-        let mut v: Vec<(u64, usize)> = episodes.iter().filter(|r| r.policy == p).map(|r| (r.seed, r.episode)).collect();
+        let mut v: Vec<(u64, usize)> =
+            episodes.iter().filter(|r| r.policy == p).map(|r| (r.seed, r.episode)).collect();
         v.sort_unstable();
         v
     };

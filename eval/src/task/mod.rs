@@ -46,7 +46,9 @@ pub use demo::demo_section;
 pub use evaluation::{Evaluation, HindsightBest, Setup, SummaryRow, hindsight_best};
 pub use measures::{EpisodeRow, MEASURES, Measure, StallRule, coverage_auc, qroi_auc};
 pub use merge::merge;
-pub use options::{MAX_EPISODES_PER_SEED, MAX_RECORD, MAX_SEEDS, MAX_SIMS, Spelling, TaskEvalOptions, parse_seeds};
+pub use options::{
+    MAX_EPISODES_PER_SEED, MAX_RECORD, MAX_SEEDS, MAX_SIMS, Spelling, TaskEvalOptions, parse_seeds,
+};
 pub use play::{Job, Plan, StepRec, Trace, run_any_episode, run_episode};
 pub use report::markdown as report_markdown;
 /// The recovery behaviour of `muzero+recovery:PATH` (its steps count in `decision_ms`).

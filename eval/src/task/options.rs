@@ -2,8 +2,8 @@
 //! arguments of Python's `sylva.evaluate` and `sylva.ray`), checked into a [`TaskEval`]: the
 //! one place that states each limit and its message.
 
-use super::agents::parse_policies;
 use super::TaskEval;
+use super::agents::parse_policies;
 use sylva_env::config::Validate;
 use sylva_env::error::{Error, Result, check_range};
 use sylva_env::task::{Recovery, StepPolicyKind};
@@ -95,7 +95,10 @@ pub fn parse_seeds(text: &str, spelling: Spelling) -> Result<Vec<u64>> {
         .split(',')
         .map(str::trim)
         .filter(|s| !s.is_empty())
-        .map(|s| s.parse::<u64>().map_err(|_| Error::input(format!("{key} `{text}`: expected comma-separated integers"))))
+        .map(|s| {
+            s.parse::<u64>()
+                .map_err(|_| Error::input(format!("{key} `{text}`: expected comma-separated integers")))
+        })
         .collect::<Result<Vec<u64>>>()?;
     check_seed_count(seeds.len(), spelling)?;
     Ok(seeds)
@@ -130,8 +133,8 @@ impl TaskEval {
         check_range(src, &key("record"), o.record, 0, MAX_RECORD)?;
         let mut recovery = Recovery::default();
         if let Some(p) = &o.recovery_policy {
-            recovery.policy =
-                StepPolicyKind::parse(p).map_err(|e| Error::input(format!("{}: {e}", key("recovery_policy"))))?;
+            recovery.policy = StepPolicyKind::parse(p)
+                .map_err(|e| Error::input(format!("{}: {e}", key("recovery_policy"))))?;
         }
         if let Some(w) = o.recovery_window {
             if !(1..=Recovery::MAX_WINDOW).contains(&w) {
@@ -148,8 +151,11 @@ impl TaskEval {
         ev.episodes_per_seed = o.episodes_per_seed;
         ev.record = o.record;
         ev.reference = o.reference.clone();
-        super::evaluation::check_reference(ev.reference.as_deref(), &ev.policies.iter().map(|p| p.name()).collect::<Vec<_>>())
-            .map_err(|e| Error::input(e.to_string().replacen("--reference", &key("reference"), 1)))?;
+        super::evaluation::check_reference(
+            ev.reference.as_deref(),
+            &ev.policies.iter().map(|p| p.name()).collect::<Vec<_>>(),
+        )
+        .map_err(|e| Error::input(e.to_string().replacen("--reference", &key("reference"), 1)))?;
         Ok(ev)
     }
 }
@@ -161,24 +167,45 @@ mod tests {
     #[test]
     fn each_limit_is_stated_once_for_every_caller() {
         let o = |f: fn(&mut TaskEvalOptions)| {
-            let mut o = TaskEvalOptions { task: "coverage-2d".into(), policies: "random".into(), ..Default::default() };
+            let mut o = TaskEvalOptions {
+                task: "coverage-2d".into(),
+                policies: "random".into(),
+                ..Default::default()
+            };
             f(&mut o);
             o
         };
-        let err = |o: &TaskEvalOptions, s| TaskEval::from_options(o, s).err().map(|e| e.to_string()).unwrap_or_default();
+        let err = |o: &TaskEvalOptions, s| {
+            TaskEval::from_options(o, s).err().map(|e| e.to_string()).unwrap_or_default()
+        };
         let e = o(|o| o.episodes_per_seed = 0);
-        assert_eq!(err(&e, Spelling::Cli), "sylva eval: `--episodes-per-seed` = 0 is out of range (allowed 1 ..= 10000)");
-        assert_eq!(err(&e, Spelling::Python), "sylva.evaluate: `episodes_per_seed` = 0 is out of range (allowed 1 ..= 10000)");
+        assert_eq!(
+            err(&e, Spelling::Cli),
+            "sylva eval: `--episodes-per-seed` = 0 is out of range (allowed 1 ..= 10000)"
+        );
+        assert_eq!(
+            err(&e, Spelling::Python),
+            "sylva.evaluate: `episodes_per_seed` = 0 is out of range (allowed 1 ..= 10000)"
+        );
         assert!(err(&o(|o| o.sims = Some(0)), Spelling::Python).contains("`sims` = 0 is out of range"));
         assert!(err(&o(|o| o.record = 1001), Spelling::Cli).contains("`--record` = 1001 is out of range"));
-        assert_eq!(err(&o(|o| o.recovery_window = Some(0)), Spelling::Cli), "--recovery-window 0: allowed 1 to 1000");
+        assert_eq!(
+            err(&o(|o| o.recovery_window = Some(0)), Spelling::Cli),
+            "--recovery-window 0: allowed 1 to 1000"
+        );
         assert_eq!(err(&o(|o| o.seeds.clear()), Spelling::Python), "seeds: empty list");
-        assert!(err(&o(|o| o.reference = Some("nbv-rmin".into())), Spelling::Cli).starts_with("--reference `nbv-rmin`: not one of"));
+        assert!(
+            err(&o(|o| o.reference = Some("nbv-rmin".into())), Spelling::Cli)
+                .starts_with("--reference `nbv-rmin`: not one of")
+        );
         assert!(err(&o(|o| o.max_steps = Some(0)), Spelling::Cli).contains("max_steps"));
         let ok = TaskEval::from_options(&o(|o| o.reference = Some("random".into())), Spelling::Cli).unwrap();
         assert_eq!((ok.seeds.clone(), ok.reference.as_deref()), (vec![1, 2, 3], Some("random")));
         assert_eq!(parse_seeds(" 5, 6,7,", Spelling::Cli).unwrap(), [5, 6, 7]);
-        assert_eq!(parse_seeds("1..3", Spelling::Cli).unwrap_err().to_string(), "--seeds `1..3`: expected comma-separated integers");
+        assert_eq!(
+            parse_seeds("1..3", Spelling::Cli).unwrap_err().to_string(),
+            "--seeds `1..3`: expected comma-separated integers"
+        );
         assert_eq!(parse_seeds(" , ", Spelling::Cli).unwrap_err().to_string(), "--seeds: empty list");
     }
 }

@@ -68,12 +68,21 @@ impl Job {
 
 /// Play one episode of env seed `seed` with `agent` (reset first), the map's Q measured against
 /// the ground truth after every step.
-pub fn run_episode<const D: usize>(shared: &Arc<TaskShared>, agent: &mut dyn Agent<D>, seed: u64) -> Result<Trace> {
+pub fn run_episode<const D: usize>(
+    shared: &Arc<TaskShared>,
+    agent: &mut dyn Agent<D>,
+    seed: u64,
+) -> Result<Trace> {
     play(shared, agent, seed, None)
 }
 
 /// `run_episode` for an agent of either dimension (the task's).
-pub fn run_any_episode(shared: &Arc<TaskShared>, agent: AnyAgent, seed: u64, record: Option<&mut Recorder>) -> Result<Trace> {
+pub fn run_any_episode(
+    shared: &Arc<TaskShared>,
+    agent: AnyAgent,
+    seed: u64,
+    record: Option<&mut Recorder>,
+) -> Result<Trace> {
     match agent {
         AnyAgent::D2(mut a) => play::<2>(shared, &mut *a, seed, record),
         AnyAgent::D3(mut a) => play::<3>(shared, &mut *a, seed, record),
@@ -117,9 +126,9 @@ fn play<const D: usize>(
         let t0 = std::time::Instant::now();
         let a = agent.act(&env.turn(&obs).expect("reset"))?;
         decision += t0.elapsed();
-        let t = env.step_into(a, &mut obs).map_err(|e| {
-            Error::input(format!("agent `{}` at step {}: {e}", agent.name(), recs.len() - 1))
-        })?;
+        let t = env
+            .step_into(a, &mut obs)
+            .map_err(|e| Error::input(format!("agent `{}` at step {}: {e}", agent.name(), recs.len() - 1)))?;
         let q = q_now(&env);
         recs.push(StepRec {
             step: t.info.step,
@@ -188,9 +197,9 @@ impl Plan {
             .collect::<Result<Vec<_>>>()?;
         let jobs = (0..ev.policies.len())
             .flat_map(|policy| {
-                ev.seeds
-                    .iter()
-                    .flat_map(move |&seed| (0..ev.episodes_per_seed).map(move |episode| Job { policy, seed, episode }))
+                ev.seeds.iter().flat_map(move |&seed| {
+                    (0..ev.episodes_per_seed).map(move |episode| Job { policy, seed, episode })
+                })
             })
             .collect();
         Ok(Plan { ev, jobs, names, shareds })
@@ -207,10 +216,9 @@ impl Plan {
     }
 
     fn play_recorded(&self, j: usize, rec: Option<&mut Recorder>) -> Result<Trace> {
-        let job = *self
-            .jobs
-            .get(j)
-            .ok_or_else(|| Error::input(format!("job {j}: allowed 0 ..= {}", self.jobs.len().saturating_sub(1))))?;
+        let job = *self.jobs.get(j).ok_or_else(|| {
+            Error::input(format!("job {j}: allowed 0 ..= {}", self.jobs.len().saturating_sub(1)))
+        })?;
         let seed = job.env_seed();
         let agent = self.ev.policies[job.policy].agent(self.ev.cfg.dims, seeds::eval_agent(seed))?;
         run_any_episode(&self.shareds[job.policy], agent, seed, rec)
@@ -218,7 +226,11 @@ impl Plan {
 
     /// Play every job in parallel; `progress(done, total)` after each. With `record`, the
     /// first `ev.record` episodes of each policy are recorded into that folder.
-    pub(crate) fn play_all(&self, record: Option<&Path>, progress: impl Fn(usize, usize) + Sync) -> Result<Vec<Trace>> {
+    pub(crate) fn play_all(
+        &self,
+        record: Option<&Path>,
+        progress: impl Fn(usize, usize) + Sync,
+    ) -> Result<Vec<Trace>> {
         let stems = file_stems(&self.names);
         let done = AtomicUsize::new(0);
         let per_policy = self.ev.seeds.len() * self.ev.episodes_per_seed;

@@ -102,10 +102,8 @@ fn comparisons(ev: &Evaluation, against: Against) -> String {
     let measures = ["qroi_auc", "q_auc", "coverage_auc", "stalled_share", "return_mean"];
     let mut s = match against {
         Against::BestBaseline => {
-            let best: Vec<String> = measures
-                .iter()
-                .filter_map(|m| ev.best_baseline(m).map(|b| format!("{m} `{b}`")))
-                .collect();
+            let best: Vec<String> =
+                measures.iter().filter_map(|m| ev.best_baseline(m).map(|b| format!("{m} `{b}`"))).collect();
             format!(
                 "\n## Against the best baseline\n\nThe best step policy of each measure (by its mean): {}. Each \
                  cell: the mean paired difference over the episodes both played, its {:.0} % interval, and the \
@@ -174,7 +172,11 @@ pub fn curves(ev: &Evaluation, path: &Path) -> Result<()> {
     }
     plot::band_grid_sized(
         path,
-        &format!("{}: {} episodes per policy", cfg.preset_name(), ev.setup.seeds.len() * ev.setup.episodes_per_seed),
+        &format!(
+            "{}: {} episodes per policy",
+            cfg.preset_name(),
+            ev.setup.seeds.len() * ev.setup.episodes_per_seed
+        ),
         1,
         3,
         (640, 460),
