@@ -3,7 +3,8 @@
 (simulate in 3D and 2D, NBV-XP, task evaluations in 2D and 3D with learned policies, a merge,
 both studies, a smoke training run, the demo) and compares every output folder: each CSV
 column the old binary wrote must be in the new file with the same values (the new file may add
-columns), JSON files and .npy/.gif/.ply files must be equal, wall-clock values aside.
+columns), JSON files (numbers to 1e-15 relative) and .npy/.gif/.ply files must be equal,
+wall-clock values aside.
 
     python3 bench/same_outputs.py OLD_BINARY NEW_BINARY [--keep DIR] [--only NAME,NAME]
 
@@ -32,6 +33,8 @@ WALL_CLOCK_PARTS = ("time/", "_ms", "seconds", "per_s")
 COMMANDS = [
     ("simulate-3d", ["simulate", "--world", "tree-sparse-1", "--route", "random:6", "--out", "{out}"]),
     ("simulate-2d", ["simulate", "--dims", "2", "--route", "random:30", "--out", "{out}"]),
+    ("quality-3d", ["quality", "--gt", "{simulate-3d}/gt.npy", "--rec", "{simulate-3d}/map.npy", "--csv", "{out}.csv"]),
+    ("quality-2d", ["quality", "--gt", "{simulate-2d}/gt.npy", "--rec", "{simulate-2d}/map.npy", "--csv", "{out}.csv"]),
     ("eval-nbv", ["eval", "--config", "configs/eval-nbv-quick.toml", "--max-goals", "4", "--out", "{out}"]),
     (
         "eval-task-2d",
@@ -88,6 +91,20 @@ def compare_csv(old: pathlib.Path, new: pathlib.Path) -> list:
     return problems[:20]
 
 
+def same_json(a, b) -> bool:
+    """Equal JSON values, numbers to 1e-15 relative: serde_json's default float parser can be
+    one unit in the last place off, so a file written from numbers read back from JSON (as
+    `predictor train` once wrote its file) differs from one written from the numbers themselves
+    in the last digit."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(same_json(a[k], b[k]) for k in a)
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(same_json(x, y) for x, y in zip(a, b))
+    if isinstance(a, float) and isinstance(b, float):
+        return a == b or abs(a - b) <= 1e-15 * max(abs(a), abs(b))
+    return a == b
+
+
 def strip_wall_clock(v):
     if isinstance(v, dict):
         return {k: strip_wall_clock(x) for k, x in v.items() if not wall_clock(k)}
@@ -118,7 +135,7 @@ def compare_folder(old: pathlib.Path, new: pathlib.Path) -> tuple:
                 a, b = json.loads(f.read_text()), json.loads(g.read_text())
             except (UnicodeDecodeError, json.JSONDecodeError):
                 continue
-            if strip_wall_clock(a) != strip_wall_clock(b):
+            if not same_json(strip_wall_clock(a), strip_wall_clock(b)):
                 problems.append(f"{g}: differs")
         elif f.suffix in (".npy", ".gif", ".ply"):
             if f.read_bytes() != g.read_bytes():
@@ -149,6 +166,7 @@ def main() -> int:
             continue
         for side, binary in (("old", a.old), ("new", a.new)):
             out = root / side / name
+            out.parent.mkdir(parents=True, exist_ok=True)
             folders[side][name] = str(out)
             fill = {"out": str(out), **folders[side]}
             cmd = [binary] + [x.format(**fill) for x in args]
@@ -156,11 +174,19 @@ def main() -> int:
             if r.returncode != 0:
                 print(f"{name} ({side}): exit {r.returncode}: {r.stderr.strip()[-500:]}")
                 failed = True
-        single = [root / side / f"{name}.json" for side in ("old", "new")]
-        if all(f.is_file() for f in single):
-            same = strip_wall_clock(json.loads(single[0].read_text())) == strip_wall_clock(json.loads(single[1].read_text()))
-            print(f"{name}: 1 file compared, {'same' if same else 'differs'}")
-            failed |= not same
+        for ext in ("json", "csv"):
+            single = [root / side / f"{name}.{ext}" for side in ("old", "new")]
+            if not all(f.is_file() for f in single):
+                continue
+            if ext == "json":
+                a_, b_ = (strip_wall_clock(json.loads(f.read_text())) for f in single)
+                problems = [] if same_json(a_, b_) else [f"{single[1]}: differs"]
+            else:
+                problems = compare_csv(*single)
+            print(f"{name}: 1 file compared, {'same' if not problems else f'{len(problems)} differences'}")
+            for x in problems:
+                print(f"  {x}")
+            failed |= bool(problems)
         if (root / "old" / name).is_dir() and (root / "new" / name).is_dir():
             problems, checked = compare_folder(root / "old" / name, root / "new" / name)
             print(f"{name}: {checked} files compared, {'same' if not problems else f'{len(problems)} differences'}")

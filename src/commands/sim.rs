@@ -124,7 +124,7 @@ pub(super) fn quality(a: QualityArgs) -> Result<()> {
             a.rec.display()
         )));
     }
-    let (cubs, sum) = evaluate_arrays(&gshape, gt, rec, a.res, a.cuboid, &cfg)
+    let (cubs, sum) = evaluate_arrays(&gshape, gt, rec, sylva_env::grid::decimal_f64(a.res), a.cuboid, &cfg)
         .map_err(|e| Error::input(format!("{}: {e}", a.gt.display())))?;
     if a.json {
         let mut out = std::io::BufWriter::new(std::io::stdout().lock());

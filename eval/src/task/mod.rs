@@ -26,8 +26,10 @@
 //!         EvalPolicy::Step(StepPolicyKind::parse("closest-frontier")?),
 //!     ];
 //!     let result = TaskEval::new(task, &label, vec![1001, 1002], policies).run("out".as_ref(), |_, _| {})?;
-//!     println!("{:?}", result.summary[0].qroi_auc); // out/ holds the files
-//!     Ok(())
+//!     for c in result.comparisons.iter().filter(|c| c.measure == "qroi_auc") {
+//!         println!("{} against {}: {}", c.policy, c.reference, c.text()); // +0.0123 [-0.0050, +0.0301], tied
+//!     }
+//!     Ok(()) // out/ holds episodes.csv, steps.csv, summary.csv, comparisons.csv, curves.png, report.md
 //! }
 //! ```
 

@@ -3,8 +3,7 @@
 
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use sylva_env::grid::{Grid, GridSpec};
-use sylva_env::quality::*;
+use sylva_quality::*;
 
 const RES: f64 = 0.1;
 
@@ -240,14 +239,14 @@ fn ahd_grows_under_false_occupied_voxels() {
 #[test]
 fn evaluate_and_q_on_a_2d_map() {
     // 20×20 pixels at 0.1 m, 10-pixel cuboids: 4 cuboids. GT: one pixel in cuboid (0, 0).
-    let spec = GridSpec::new([0.0, 0.0], 0.1, [20, 20]);
-    let mut gt = Grid::filled(spec, 0.0f32);
-    gt.data[spec.linear([3, 3])] = 1.0;
-    let mut rec = Grid::filled(spec, 0.5f32);
-    rec.data[spec.linear([3, 3])] = 0.9; // cuboid (0,0): observed, COV 1
-    rec.data[spec.linear([15, 2])] = 0.3; // cuboid (1,0): observed empty, L1 = 99·0.5 + 0.3
+    let at = |i: usize, j: usize| i * 20 + j;
+    let mut gt = vec![0.0f32; 400];
+    gt[at(3, 3)] = 1.0;
+    let mut rec = vec![0.5f32; 400];
+    rec[at(3, 3)] = 0.9; // cuboid (0,0): observed, COV 1
+    rec[at(15, 2)] = 0.3; // cuboid (1,0): observed empty, L1 = 99·0.5 + 0.3
     let cfg = QualityConfig::default();
-    let cubs = evaluate(&rec, &gt, 10, &cfg, |_| true);
+    let cubs = evaluate(&rec, &gt, [20, 20], 0.1, 10, &cfg, |_| true);
     assert_eq!(cubs.len(), 4);
     let find = |i: usize, j: usize| cubs.iter().find(|c| c.index == vec![i, j]).unwrap();
     assert_eq!((find(0, 0).set, find(0, 0).observed, find(0, 0).metrics.cov), (Set::Occ, true, Some(1.0)));
@@ -265,7 +264,7 @@ fn evaluate_and_q_on_a_2d_map() {
     assert_eq!((s.n_occ, s.n_empty), (1, 1));
     assert!(close(s.q_occ, 1.0, 1e-12) && close(s.q_empty, 0.502, 1e-9));
     // A region of interest keeps only some cuboids.
-    assert_eq!(evaluate(&rec, &gt, 10, &cfg, |c| c[0] == 0).len(), 2);
+    assert_eq!(evaluate(&rec, &gt, [20, 20], 0.1, 10, &cfg, |c| c[0] == 0).len(), 2);
 }
 
 #[test]
