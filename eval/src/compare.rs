@@ -69,11 +69,17 @@ impl Bootstrap {
         Some(Estimate { mean, lo: quantile(&means, tail), hi: quantile(&means, 1.0 - tail) })
     }
 
-    /// `x` against `y`, paired: element i of both is the same episode. `None` for no pairs.
-    pub fn paired(&self, x: &[f64], y: &[f64]) -> Option<Paired> {
+    /// `x` against `y`, paired: element i of both is the same episode, in a measure where
+    /// larger is better (`higher_is_better`) or smaller is (the probability of improvement is
+    /// then P(X < Y)). `None` for no pairs.
+    pub fn paired(&self, x: &[f64], y: &[f64], higher_is_better: bool) -> Option<Paired> {
         assert_eq!(x.len(), y.len(), "paired samples");
         let diff: Vec<f64> = x.iter().zip(y).map(|(a, b)| a - b).collect();
-        let wins: Vec<f64> = x.iter().zip(y).map(|(a, b)| improvement(*a, *b)).collect();
+        let wins: Vec<f64> = x
+            .iter()
+            .zip(y)
+            .map(|(&a, &b)| if higher_is_better { improvement(a, b) } else { improvement(b, a) })
+            .collect();
         Some(Paired { pairs: x.len(), diff: self.mean(&diff)?, p_improve: self.mean(&wins)? })
     }
 }
@@ -96,7 +102,8 @@ pub struct Paired {
     pub pairs: usize,
     /// The mean of x − y per episode and its interval.
     pub diff: Estimate,
-    /// The share of episodes where x > y (ties counting ½), P(X > Y), and its interval.
+    /// The share of episodes where x is better than y (ties counting ½): P(X > Y), or
+    /// P(X < Y) where smaller is better; and its interval.
     pub p_improve: Estimate,
 }
 
@@ -169,7 +176,8 @@ pub struct ComparisonRow {
     /// The interval of `diff`: its upper end.
     #[serde(serialize_with = "d6")]
     pub diff_hi: f64,
-    /// P(policy > reference) over the episodes, ties counting ½.
+    /// The probability of improvement: the share of episodes where the policy's value is the
+    /// better one (the larger; the smaller for `stalled_share`), ties counting ½.
     #[serde(serialize_with = "d6")]
     pub p_improve: f64,
     /// The interval of `p_improve`: its lower end.
@@ -282,20 +290,24 @@ mod tests {
         // = (4 + ½) / 5.
         let y = [0.2, 0.5, 0.3, 0.7, 0.4];
         let x = [0.3, 0.6, 0.4, 0.8, 0.4];
-        let p = b.paired(&x, &y).unwrap();
+        let p = b.paired(&x, &y, true).unwrap();
         assert_eq!(p.pairs, 5);
         assert!((p.diff.mean - 0.08).abs() < 1e-12);
         assert!(p.diff.lo > 0.0 && p.diff.hi <= 0.1 + 1e-12, "{p:?}");
         assert!((p.p_improve.mean - 0.9).abs() < 1e-12);
         assert_eq!(Verdict::of(&p.diff, true), Verdict::Better);
         assert_eq!(Verdict::of(&p.diff, false), Verdict::Worse);
+        // Where smaller is better, the improvement is P(X < Y): (0 + ½) / 5.
+        let lower = b.paired(&x, &y, false).unwrap();
+        assert_eq!(lower.diff, p.diff);
+        assert!((lower.p_improve.mean - 0.1).abs() < 1e-12);
         // Against itself: exactly 0, tied.
-        let s = b.paired(&x, &x).unwrap();
+        let s = b.paired(&x, &x, true).unwrap();
         assert_eq!((s.diff.mean, s.diff.lo, s.diff.hi), (0.0, 0.0, 0.0));
         assert_eq!(s.p_improve.mean, 0.5);
         assert_eq!(Verdict::of(&s.diff, true), Verdict::Tied);
         // Wins and losses that cancel: tied.
-        let t = b.paired(&[1.0, 0.0, 1.0, 0.0], &[0.0, 1.0, 0.0, 1.0]).unwrap();
+        let t = b.paired(&[1.0, 0.0, 1.0, 0.0], &[0.0, 1.0, 0.0, 1.0], true).unwrap();
         assert_eq!(t.diff.mean, 0.0);
         assert!(t.diff.lo < 0.0 && t.diff.hi > 0.0);
         assert_eq!(Verdict::of(&t.diff, true), Verdict::Tied);

@@ -123,7 +123,7 @@ impl NbvEvaluation {
                     .iter()
                     .filter_map(|(key, r)| keyed[q].get(key).map(|s| ((m.of)(r, stop), (m.of)(s, stop))))
                     .unzip();
-                boot.paired(&x, &y)
+                boot.paired(&x, &y, true)
             };
             for (p, k) in kinds.iter().enumerate() {
                 let mine: Vec<&Vec<StepRow>> = ordered[p].iter().map(|(_, r)| *r).collect();

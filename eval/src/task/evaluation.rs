@@ -223,7 +223,7 @@ impl<'a> Episodes<'a> {
             .iter()
             .filter_map(|(k, r)| self.keyed[q].get(k).map(|s| ((m.of)(r), (m.of)(s))))
             .unzip();
-        b.paired(&x, &y)
+        b.paired(&x, &y, m.higher_is_better)
     }
 }
 

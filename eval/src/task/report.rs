@@ -109,7 +109,8 @@ fn comparisons(ev: &Evaluation, against: Against) -> String {
                  cell: the mean paired difference over the episodes both played, its {:.0} % interval, and the \
                  verdict — `better` or `worse` only where the interval excludes 0, `tied` otherwise (for \
                  stalled_share, lower is better); P = the probability of improvement P(X > Y), the share of \
-                 episodes where the policy's value is the larger, ties counting ½.\n\n",
+                 episodes where the policy's value is the better one (the larger; for stalled_share the \
+                 smaller), ties counting ½.\n\n",
                 best.join(", "),
                 100.0 * ev.setup.bootstrap.level
             )
