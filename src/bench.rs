@@ -7,6 +7,7 @@ use sylva_env::robot::{Pose, RobotConfig};
 use sylva_env::sensor::{Lidar, LidarConfig};
 use sylva_env::sim::{map_spec, random_poses, stats_spec};
 use sylva_env::stats::ViewpointStats;
+use sylva_env::task::N_ACTIONS;
 use sylva_env::world::{World, WorldConfig};
 
 use std::time::Instant;
@@ -200,12 +201,12 @@ pub struct NbvBench {
 
 pub fn bench_nbv(world_name: &str, repeats: usize) -> Result<NbvBench> {
     use sylva_env::explore::Plan;
-    use sylva_env::policy::{self, PolicyConfig, PolicyKind, Stat};
+    use sylva_env::policy::{self, NbvConfig, PolicyKind, Stat};
     use sylva_env::sim::{Project, Sim, SimConfig};
     let (wc, _) = config::load::<WorldConfig>("worlds", world_name)?;
     let w = std::sync::Arc::new(World::build(&wc, None)?);
     let map = MapConfig { height: 3.0, ..MapConfig::default() };
-    let cfg = PolicyConfig::default();
+    let cfg = NbvConfig::default();
     let sc = SimConfig {
         lidar: config::load::<LidarConfig>("lidars", "os1-16")?.0,
         map: map.clone(),
@@ -294,13 +295,13 @@ pub fn bench_env(task: &str, envs: usize, steps: usize, seed: u64) -> Result<Env
     let shared = TaskShared::new(cfg)?;
     let list = (0..envs).map(|_| AnyEnv::new(shared.clone())).collect::<Result<Vec<_>>>()?;
     let mut venv = VecEnv::new(list, AutoReset::NextStep)?;
-    let mut masks: Vec<[bool; 9]> = venv.reset(seed)?.iter().map(|i| i.action_mask).collect();
+    let mut masks: Vec<[bool; N_ACTIONS]> = venv.reset(seed)?.iter().map(|i| i.action_mask).collect();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-    let mut act = |masks: &[[bool; 9]]| -> Vec<usize> {
+    let mut act = |masks: &[[bool; N_ACTIONS]]| -> Vec<usize> {
         masks
             .iter()
             .map(|m| {
-                let ok: Vec<usize> = (0..9).filter(|&a| m[a]).collect();
+                let ok: Vec<usize> = (0..N_ACTIONS).filter(|&a| m[a]).collect();
                 ok[rng.random_range(0..ok.len())]
             })
             .collect()

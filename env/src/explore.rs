@@ -6,7 +6,7 @@
 
 use crate::error::{Error, Result, check_range};
 use crate::grid::{Cell, Grid, TernaryGrid};
-use crate::policy::{Costmap, Policy, PolicyConfig, View};
+use crate::policy::{Costmap, NbvConfig, Policy, View};
 use crate::predictor::Predictor;
 use crate::quality::{QTracker, QualityConfig};
 use crate::robot::{Mode, planner};
@@ -82,7 +82,7 @@ pub fn explore<const D: usize>(
     world: &std::sync::Arc<World>,
     sim_cfg: SimConfig,
     policy: &mut dyn Policy<D>,
-    policy_cfg: &PolicyConfig,
+    policy_cfg: &NbvConfig,
     explore_cfg: &ExploreConfig,
     quality_cfg: &QualityConfig,
     predictor: Option<&Predictor>,
@@ -186,7 +186,7 @@ pub struct Plan {
 impl Plan {
     /// Plan from the current pose on the map's ground projection `proj`; `None` if the robot
     /// is outside the grid.
-    pub fn new<const D: usize>(sim: &Sim<D>, proj: &TernaryGrid, cfg: &PolicyConfig) -> Option<Plan> {
+    pub fn new<const D: usize>(sim: &Sim<D>, proj: &TernaryGrid, cfg: &NbvConfig) -> Option<Plan> {
         let blocked = proj.inflate(sim.cfg.robot.radius);
         let costmap = Costmap::from_projection(proj, &blocked, sim.stats.spec.ground(), cfg.min_known);
         let robot_cell = costmap.cell_at([sim.pose.x, sim.pose.y])?;
@@ -198,7 +198,7 @@ impl Plan {
     pub fn view<'a, const D: usize>(
         &'a self,
         sim: &'a Sim<D>,
-        cfg: &'a PolicyConfig,
+        cfg: &'a NbvConfig,
         predictor: Option<&'a Predictor>,
     ) -> View<'a, D> {
         View {

@@ -5,9 +5,7 @@
 use sylva_env::config;
 use sylva_env::explore::{ExploreConfig, Plan, explore};
 use sylva_env::grid::{Cell, GridSpec, MapConfig, OccupancyMap};
-use sylva_env::policy::{
-    self, Aggregate, Costmap, PolicyConfig, PolicyKind, Stat, View, nbv, path_to_actions,
-};
+use sylva_env::policy::{self, Aggregate, Costmap, NbvConfig, PolicyKind, Stat, View, nbv, path_to_actions};
 use sylva_env::predictor::Predictor;
 use sylva_env::quality::{QTracker, QualityConfig};
 use sylva_env::robot::{Mode, RobotConfig};
@@ -72,8 +70,8 @@ fn never_seen_cuboids_have_the_clamped_surprisal_gain() {
     let stats = ViewpointStats::<2>::new(GridSpec::new([0.0, 0.0], 1.0, [5, 5]), 64);
     let cm = costmap(&["....."; 5]);
     let dist = cm.bfs([2, 2]);
-    let mut cfg = PolicyConfig::default();
-    let view = |cfg: &PolicyConfig| -> f64 {
+    let mut cfg = NbvConfig::default();
+    let view = |cfg: &NbvConfig| -> f64 {
         let v = View {
             costmap: &cm,
             dist: &dist,
@@ -120,7 +118,7 @@ fn sim_cfg(seed: u64) -> SimConfig {
 #[test]
 fn every_policy_picks_known_free_goals_and_visibility_matches_the_walk() {
     let w = world("tree-sparse-1");
-    let cfg = PolicyConfig::default();
+    let cfg = NbvConfig::default();
     let pred = Predictor::builtin(3);
     let tq = OccupancyMap::<3>::quantize(cfg.occupied_threshold);
     for (k, kind) in PolicyKind::ALL.iter().enumerate() {
@@ -174,7 +172,7 @@ fn every_policy_picks_known_free_goals_and_visibility_matches_the_walk() {
 #[test]
 fn a_seeded_run_is_reproducible_for_any_thread_count_and_q_is_incremental() {
     let w = world("tree-sparse-1");
-    let (pc, qc) = (PolicyConfig::default(), QualityConfig::default());
+    let (pc, qc) = (NbvConfig::default(), QualityConfig::default());
     let ec = ExploreConfig { max_goals: 4, ..ExploreConfig::default() };
     let mut sim = Sim::<3>::new(&w, sim_cfg(9)).unwrap();
     let gt = sim.ground_truth();
@@ -215,7 +213,7 @@ fn a_seeded_run_is_reproducible_for_any_thread_count_and_q_is_incremental() {
 #[test]
 fn husky_mode_drives_a_planned_path_to_each_goal() {
     let w = world("tree-sparse-1");
-    let (pc, qc) = (PolicyConfig::default(), QualityConfig::default());
+    let (pc, qc) = (NbvConfig::default(), QualityConfig::default());
     let ec = ExploreConfig { max_goals: 2, ..ExploreConfig::default() };
     let gt = Sim::<3>::new(&w, sim_cfg(2)).unwrap().ground_truth();
     let gt = sylva_env::grid::Grid { spec: gt.spec, data: gt.data.iter().map(|&v| v as f32).collect() };

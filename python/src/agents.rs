@@ -10,7 +10,7 @@ use rayon::prelude::*;
 use std::path::Path;
 use sylva_agent::policy::Player;
 use sylva_env::error::Result;
-use sylva_env::task::{Agent as RustAgent, AnyEnv, ExploreEnv};
+use sylva_env::task::{Agent as RustAgent, AnyEnv, ExploreEnv, N_ACTIONS};
 use sylva_eval::task::{EvalPolicy, Recovery, parse_policies};
 
 /// One env's agent for its current episode (None until its first step 0), and whether it was
@@ -250,9 +250,9 @@ impl Policy {
                 "observations of shape {shape:?}: the policy takes ({c}, {h}, {w}) observations, one per env"
             )));
         }
-        if masks.shape() != [n, 9] {
+        if masks.shape() != [n, N_ACTIONS] {
             return Err(PyValueError::new_err(format!(
-                "action masks of shape {:?}: allowed ({n}, 9)",
+                "action masks of shape {:?}: allowed ({n}, {N_ACTIONS})",
                 masks.shape()
             )));
         }
@@ -280,7 +280,7 @@ impl Policy {
                         *s = false;
                         p.observe(o);
                     }
-                    Ok(p.act(&masks[i * 9..(i + 1) * 9]))
+                    Ok(p.act(&masks[i * N_ACTIONS..(i + 1) * N_ACTIONS]))
                 })
                 .collect::<Result<Vec<_>>>()
         })

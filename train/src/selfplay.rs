@@ -2,6 +2,7 @@
 //! demonstrators (`[demo]`) and the recoveries of stalled games (`[recovery]`).
 
 use super::*;
+use sylva_env::task::N_ACTIONS;
 
 /// A demonstrator for one env (its dimension's step policy).
 enum Demo {
@@ -68,7 +69,7 @@ pub(crate) struct SelfPlay {
     pub(crate) games: Vec<Game>,
     /// The env's next step is its reset (NEXT_STEP autoreset) after an ended episode.
     pub(crate) resetting: Vec<bool>,
-    pub(crate) masks: Vec<[bool; 9]>,
+    pub(crate) masks: Vec<[bool; N_ACTIONS]>,
     pub(crate) search: Search,
     pub(crate) frames: usize,
     pub(crate) frame_len: usize,
@@ -196,7 +197,7 @@ impl SelfPlay {
         rng: &mut ChaCha8Rng,
         learner_steps: u64,
     ) -> Result<Vec<(Game, EpisodeStats)>> {
-        let (n, a_n) = (self.games.len(), 9);
+        let (n, a_n) = (self.games.len(), N_ACTIONS);
         for (i, g) in self.games.iter().enumerate() {
             let out = &mut self.stacked[i * self.input_len..(i + 1) * self.input_len];
             match g.frames_len() {

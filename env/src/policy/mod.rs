@@ -37,10 +37,10 @@ pub enum RminGain {
     Linear,
 }
 
-/// Policy constants (SPEC §9 defaults).
+/// The goal policies' constants, the `[policy]` table of task and NBV-XP configs (SPEC §9 defaults).
 #[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
-pub struct PolicyConfig {
+pub struct NbvConfig {
     /// Candidates lie within this distance of the robot, metres; also the cost normalizer.
     pub search_range: f32,
     /// Cuboids farther than this from a candidate are not visible, metres.
@@ -61,9 +61,9 @@ pub struct PolicyConfig {
     pub predictor: Option<String>,
 }
 
-impl Default for PolicyConfig {
+impl Default for NbvConfig {
     fn default() -> Self {
-        PolicyConfig {
+        NbvConfig {
             search_range: 10.0,
             sensor_range: 20.0,
             alpha: 2.0,
@@ -77,7 +77,7 @@ impl Default for PolicyConfig {
     }
 }
 
-impl crate::config::Validate for PolicyConfig {
+impl crate::config::Validate for NbvConfig {
     fn validate(&self, f: &str) -> Result<()> {
         check_range(f, "policy.search_range", self.search_range, 1.0, 1000.0)?;
         check_range(f, "policy.sensor_range", self.sensor_range, 0.5, 1000.0)?;
@@ -172,7 +172,7 @@ pub struct View<'a, const D: usize> {
     /// The quality predictor of `nbv-quality` (without it, that policy's gains are 0).
     pub predictor: Option<&'a Predictor>,
     /// The policy constants.
-    pub cfg: &'a PolicyConfig,
+    pub cfg: &'a NbvConfig,
 }
 
 impl<const D: usize> View<'_, D> {

@@ -21,7 +21,7 @@ pub use vec_env::{AutoReset, VecEnv, VecStep};
 use crate::config::Validate;
 use crate::error::{Error, Result, check_range};
 use crate::grid::MapConfig;
-use crate::policy::PolicyConfig;
+use crate::policy::NbvConfig;
 use crate::robot::{Mode, RobotConfig};
 use serde::{Deserialize, Serialize};
 
@@ -171,7 +171,7 @@ pub struct TaskConfig {
     pub robot: RobotConfig,
     /// The baselines' constants (and the 1 m grid's `min_known`).
     #[serde(default)]
-    pub policy: PolicyConfig,
+    pub policy: NbvConfig,
 }
 
 fn d_control() -> Mode {

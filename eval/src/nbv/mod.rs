@@ -21,7 +21,7 @@ use sylva_env::error::{Error, Result, check_range};
 use sylva_env::explore::{ExploreConfig, StepRow, explore};
 use sylva_env::grid::{Grid, MapConfig};
 use sylva_env::io::OutDir;
-use sylva_env::policy::{self, PolicyConfig, PolicyKind};
+use sylva_env::policy::{self, NbvConfig, PolicyKind};
 use sylva_env::predictor::Predictor;
 use sylva_env::quality::QualityConfig;
 use sylva_env::robot::{Mode, RobotConfig};
@@ -63,7 +63,7 @@ pub struct EvalNbvConfig {
     pub robot: RobotConfig,
     /// `[policy]`: the NBV settings (search range, α, gain variants, `nbv-quality`'s predictor; SPEC §9).
     #[serde(default)]
-    pub policy: PolicyConfig,
+    pub policy: NbvConfig,
     /// `[explore]`: the stopping rule, `stop_discovered` (0.7) and `max_goals` (100).
     #[serde(default)]
     pub explore: ExploreConfig,
