@@ -11,8 +11,14 @@
 ///
 /// Called before a learner or a policy first computes (`Learner::new`, `Player::load`) and by
 /// the CLI at startup, so a process computes in one mode on all its threads: results stay the
-/// same for any thread count.
+/// same for any thread count. On a pool thread that flushes already (its pool was set), it
+/// returns at once: a broadcast from inside a pool waits for every thread, and the waiting
+/// worker would start other queued work on its stack meanwhile (an evaluation loading a policy
+/// per episode nested one episode per load).
 pub fn flush_denormals() {
+    if rayon::current_thread_index().is_some() && flushing_here() {
+        return;
+    }
     flush_denormals_here();
     rayon::broadcast(|_| flush_denormals_here());
 }

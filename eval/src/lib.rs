@@ -11,6 +11,7 @@ pub mod plot;
 pub mod record;
 pub mod records;
 pub mod reference;
+pub mod rounds;
 pub mod scene;
 pub mod stats;
 pub mod study_metrics;

@@ -65,19 +65,18 @@ enum Slots {
 }
 
 /// The actions of `envs` (observations `obs`, `obs_len` values each), one slot each, in
-/// parallel; `env_of` picks each env's dimension.
+/// parallel.
 fn act_each<const D: usize>(
     slots: &mut [Slot<D>],
     envs: &[AnyEnv],
     obs: &[f32],
     obs_len: usize,
     make: impl Fn(u64) -> Result<Box<dyn RustAgent<D>>> + Sync,
-    env_of: impl Fn(&AnyEnv) -> &ExploreEnv<D> + Sync,
 ) -> Result<Vec<usize>> {
     slots
         .par_iter_mut()
         .enumerate()
-        .map(|(i, slot)| slot.act(&make, env_of(&envs[i]), &obs[i * obs_len..(i + 1) * obs_len]))
+        .map(|(i, slot)| slot.act(&make, envs[i].get::<D>()?, &obs[i * obs_len..(i + 1) * obs_len]))
         .collect()
 }
 
@@ -126,10 +125,6 @@ impl Agent {
                 obs,
                 obs_len,
                 |k| policy.agent_2d(seed_of(k)),
-                |e| match e {
-                    AnyEnv::D2(e) => e,
-                    AnyEnv::D3(_) => unreachable!("one dimension per VecEnv"),
-                },
             ),
             Slots::D3(s) => act_each(
                 s,
@@ -137,10 +132,6 @@ impl Agent {
                 obs,
                 obs_len,
                 |k| policy.agent_3d(seed_of(k)),
-                |e| match e {
-                    AnyEnv::D3(e) => e,
-                    AnyEnv::D2(_) => unreachable!("one dimension per VecEnv"),
-                },
             ),
         })
         .map_err(py_err)

@@ -17,6 +17,8 @@
 //! assert_eq!(q.q, 1.0);
 //! ```
 
+// Stencils over array axes and the six-element metric tables read best with an index.
+#![allow(clippy::needless_range_loop)]
 #![warn(missing_docs)]
 
 pub mod degrade;

@@ -2,32 +2,31 @@
 //! demonstrators (`[demo]`) and the recoveries of stalled games (`[recovery]`).
 
 use super::*;
-use sylva_env::task::N_ACTIONS;
+use sylva_env::task::{ExploreEnv, N_ACTIONS, Turn};
 
 /// A demonstrator for one env (its dimension's step policy).
-enum Demo {
+enum Demonstrator {
     D2(StepAgent<2>),
     D3(StepAgent<3>),
 }
 
-impl Demo {
-    pub(crate) fn new(kind: StepPolicyKind, dims: usize, seed: u64) -> Demo {
-        if dims == 2 { Demo::D2(StepAgent::new(kind, seed)) } else { Demo::D3(StepAgent::new(kind, seed)) }
+impl Demonstrator {
+    pub(crate) fn new(kind: StepPolicyKind, dims: usize, seed: u64) -> Demonstrator {
+        if dims == 2 { Demonstrator::D2(StepAgent::new(kind, seed)) } else { Demonstrator::D3(StepAgent::new(kind, seed)) }
     }
 
     /// The demonstrator's action in `env`, whose observation is `obs`.
     pub(crate) fn act(&mut self, env: &AnyEnv, obs: &[f32]) -> Result<usize> {
-        match (self, env) {
-            (Demo::D2(p), AnyEnv::D2(e)) => p.act(&e.turn(obs).expect("an episode")),
-            (Demo::D3(p), AnyEnv::D3(e)) => p.act(&e.turn(obs).expect("an episode")),
-            _ => unreachable!("a demonstrator has its env's dimension"),
+        match self {
+            Demonstrator::D2(p) => p.act(&turn(env.get::<2>()?, obs)?),
+            Demonstrator::D3(p) => p.act(&turn(env.get::<3>()?, obs)?),
         }
     }
 
     pub(crate) fn reset(&mut self) {
         match self {
-            Demo::D2(p) => p.forget(),
-            Demo::D3(p) => p.forget(),
+            Demonstrator::D2(p) => p.forget(),
+            Demonstrator::D3(p) => p.forget(),
         }
     }
 }
@@ -51,16 +50,22 @@ impl Rescue {
     /// the game's discovered ratio after each step so far).
     pub(crate) fn act(&mut self, env: &AnyEnv, obs: &[f32], discovered: &[f64]) -> Result<Option<usize>> {
         let t = discovered.len() - 1;
-        match (self, env) {
-            (Rescue::D2(r), AnyEnv::D2(e)) => {
-                r.active(t, |k| discovered[k]).map(|p| p.act(&e.turn(obs).expect("an episode"))).transpose()
+        match self {
+            Rescue::D2(r) => {
+                let e = env.get::<2>()?;
+                r.active(t, |k| discovered[k]).map(|p| p.act(&turn(e, obs)?)).transpose()
             }
-            (Rescue::D3(r), AnyEnv::D3(e)) => {
-                r.active(t, |k| discovered[k]).map(|p| p.act(&e.turn(obs).expect("an episode"))).transpose()
+            Rescue::D3(r) => {
+                let e = env.get::<3>()?;
+                r.active(t, |k| discovered[k]).map(|p| p.act(&turn(e, obs)?)).transpose()
             }
-            _ => unreachable!("a recovery has its env's dimension"),
         }
     }
+}
+
+/// The turn of `env`'s episode in progress whose observation is `obs`.
+fn turn<'a, const D: usize>(env: &'a ExploreEnv<D>, obs: &'a [f32]) -> Result<Turn<'a, D>> {
+    env.turn(obs).ok_or_else(|| sylva_env::error::Error::input("a self-play env has no episode: reset it first"))
 }
 
 /// Self-play: the envs, the games in progress and the search.
@@ -78,7 +83,7 @@ pub(crate) struct SelfPlay {
     pub(crate) sims: u64,
     pub(crate) search_secs: f64,
     /// The demonstrators of the first `demo.envs` envs, and which games in progress are theirs.
-    demos: Vec<Demo>,
+    demos: Vec<Demonstrator>,
     pub(crate) in_demo: Vec<bool>,
     pub(crate) demo_until: u64,
     /// The recovery rule, each self-play game's recovery and discovered ratio after each step.
@@ -100,11 +105,11 @@ impl SelfPlay {
             g.push_frame(&venv.obs[i * frame_len..(i + 1) * frame_len]);
         }
         let dims = venv.envs[0].shared().cfg.dims;
-        let demos: Vec<Demo> = match &cfg.demo {
+        let demos: Vec<Demonstrator> = match &cfg.demo {
             Some(d) => {
                 let kind = StepPolicyKind::parse(&d.policy)?;
                 (0..d.envs)
-                    .map(|i| Demo::new(kind, dims, sylva_env::seeds::demonstrator(cfg.seed, i)))
+                    .map(|i| Demonstrator::new(kind, dims, sylva_env::seeds::demonstrator(cfg.seed, i)))
                     .collect()
             }
             None => Vec::new(),

@@ -799,6 +799,17 @@ impl AnyEnv {
         })
     }
 
+    /// The env as its dimension's type: an error naming both dimensions when the env is of the
+    /// other one (an agent or a planner of `D`-dimensional episodes given this env).
+    pub fn get<const D: usize>(&self) -> Result<&ExploreEnv<D>> {
+        let (any, dims): (&dyn std::any::Any, usize) = match self {
+            AnyEnv::D2(e) => (e, 2),
+            AnyEnv::D3(e) => (e, 3),
+        };
+        any.downcast_ref()
+            .ok_or_else(|| Error::input(format!("a {D}D agent cannot act in a {dims}D env: the task has dims = {dims}")))
+    }
+
     /// The task data shared with the other envs.
     pub fn shared(&self) -> &Arc<TaskShared> {
         match self {

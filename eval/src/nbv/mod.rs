@@ -219,27 +219,25 @@ pub fn evaluate(
     }
     let done = AtomicUsize::new(0);
     progress(0, jobs.len());
-    let results: Vec<Vec<StepRow>> = jobs
-        .par_iter()
-        .map(|j| -> Result<Vec<StepRow>> {
-            let (w, gt) = &*worlds[j.world];
-            // The same simulation seed for every policy of a (world, noise, run).
-            let sim_seed = sylva_env::seeds::nbv_run(cfg.seed, j.seed, j.asset, j.noise, j.run);
-            let sc = sim_config(cfg, &lidar, j.noise, sim_seed);
-            let rows = match gt {
-                GroundTruth::D3(g) => {
-                    let mut p = policy::make::<3>(j.policy, sim_seed);
-                    explore(w, sc, p.as_mut(), &cfg.policy, &cfg.explore, &cfg.quality, Some(&predictor), g)?
-                }
-                GroundTruth::D2(g) => {
-                    let mut p = policy::make::<2>(j.policy, sim_seed);
-                    explore(w, sc, p.as_mut(), &cfg.policy, &cfg.explore, &cfg.quality, Some(&predictor), g)?
-                }
-            };
-            progress(done.fetch_add(1, Ordering::Relaxed) + 1, jobs.len());
-            Ok(rows)
-        })
-        .collect::<Result<_>>()?;
+    let results: Vec<Vec<StepRow>> = crate::rounds::try_map(jobs.len(), |k| -> Result<Vec<StepRow>> {
+        let j = &jobs[k];
+        let (w, gt) = &*worlds[j.world];
+        // The same simulation seed for every policy of a (world, noise, run).
+        let sim_seed = sylva_env::seeds::nbv_run(cfg.seed, j.seed, j.asset, j.noise, j.run);
+        let sc = sim_config(cfg, &lidar, j.noise, sim_seed);
+        let rows = match gt {
+            GroundTruth::D3(g) => {
+                let mut p = policy::make::<3>(j.policy, sim_seed);
+                explore(w, sc, p.as_mut(), &cfg.policy, &cfg.explore, &cfg.quality, Some(&predictor), g)?
+            }
+            GroundTruth::D2(g) => {
+                let mut p = policy::make::<2>(j.policy, sim_seed);
+                explore(w, sc, p.as_mut(), &cfg.policy, &cfg.explore, &cfg.quality, Some(&predictor), g)?
+            }
+        };
+        progress(done.fetch_add(1, Ordering::Relaxed) + 1, jobs.len());
+        Ok(rows)
+    })?;
     Ok(NbvEvaluation::new(cfg.clone(), label.to_string(), kinds, jobs, results))
 }
 

@@ -4,7 +4,6 @@
 use super::evaluation::Evaluation;
 use super::{EvalPolicy, TaskEval};
 use crate::record::{Recorder, file_stems};
-use rayon::prelude::*;
 use serde::Serialize;
 use std::path::Path;
 use std::sync::Arc;
@@ -234,28 +233,25 @@ impl Plan {
         let stems = file_stems(&self.names);
         let done = AtomicUsize::new(0);
         let per_policy = self.ev.seeds.len() * self.ev.episodes_per_seed;
-        (0..self.jobs.len())
-            .into_par_iter()
-            .map(|j| {
-                let job = self.jobs[j];
-                // The first `record` episodes of each policy (jobs are in policy, seed, episode order).
-                let k = j - job.policy * per_policy;
-                let mut rec = record.filter(|_| k < self.ev.record).map(|_| {
-                    Recorder::new(
-                        format!("{}   seed {}, episode {}", self.names[job.policy], job.seed, job.episode),
-                        self.ev.cfg.max_steps,
-                    )
-                });
-                let r = match (self.play_recorded(j, rec.as_mut()), rec, record) {
-                    (Ok(trace), Some(rec), Some(dir)) => rec
-                        .save(&dir.join(format!("{}-{}-{}", stems[job.policy], job.seed, job.episode)))
-                        .map(|_| trace),
-                    (r, _, _) => r,
-                };
-                progress(done.fetch_add(1, Ordering::Relaxed) + 1, self.jobs.len());
-                r
-            })
-            .collect()
+        crate::rounds::try_map(self.jobs.len(), |j| {
+            let job = self.jobs[j];
+            // The first `record` episodes of each policy (jobs are in policy, seed, episode order).
+            let k = j - job.policy * per_policy;
+            let mut rec = record.filter(|_| k < self.ev.record).map(|_| {
+                Recorder::new(
+                    format!("{}   seed {}, episode {}", self.names[job.policy], job.seed, job.episode),
+                    self.ev.cfg.max_steps,
+                )
+            });
+            let r = match (self.play_recorded(j, rec.as_mut()), rec, record) {
+                (Ok(trace), Some(rec), Some(dir)) => rec
+                    .save(&dir.join(format!("{}-{}-{}", stems[job.policy], job.seed, job.episode)))
+                    .map(|_| trace),
+                (r, _, _) => r,
+            };
+            progress(done.fetch_add(1, Ordering::Relaxed) + 1, self.jobs.len());
+            r
+        })
     }
 
     /// The evaluation of `traces`, the episode of every job in `jobs()` order.
@@ -287,5 +283,66 @@ impl Plan {
             .collect();
         let steps = traces.into_iter().map(|t| t.recs).collect();
         Evaluation::new(self.ev.setup(), self.names.clone(), episodes, steps)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::cell::Cell;
+
+    thread_local!(static DEPTH: Cell<usize> = const { Cell::new(0) });
+    static DEEPEST: AtomicUsize = AtomicUsize::new(0);
+
+    /// An agent that counts how many episodes are in progress on its thread's stack (made at
+    /// an episode's start, dropped at its end).
+    struct Probe;
+
+    impl Probe {
+        fn new() -> Probe {
+            let d = DEPTH.with(|c| {
+                c.set(c.get() + 1);
+                c.get()
+            });
+            DEEPEST.fetch_max(d, Ordering::SeqCst);
+            Probe
+        }
+    }
+
+    impl Drop for Probe {
+        fn drop(&mut self) {
+            DEPTH.with(|c| c.set(c.get() - 1));
+        }
+    }
+
+    impl<const D: usize> Agent<D> for Probe {
+        fn reset(&mut self, _: &sylva_env::task::Turn<'_, D>) -> Result<()> {
+            Ok(())
+        }
+        fn act(&mut self, turn: &sylva_env::task::Turn<'_, D>) -> Result<usize> {
+            Ok((1..9).find(|&a| turn.info.action_mask[a]).unwrap_or(0))
+        }
+    }
+
+    #[test]
+    fn episodes_do_not_nest_on_a_waiting_thread() {
+        // A worker waiting inside an episode must not start further episodes on its own stack
+        // (thousands of them overflowed it).
+        let (mut cfg, label) = sylva_env::task::load("coverage-2d").unwrap();
+        cfg.max_steps = 2;
+        // Each agent, once made, waits until every pool thread has run a closure (as loading a
+        // policy once set every thread's float mode): a worker waiting there runs queued tasks.
+        let probe = EvalPolicy::custom("probe", |_| {
+            let p = Probe::new();
+            rayon::broadcast(|_| ());
+            p
+        })
+        .unwrap();
+        let ev = TaskEval::new(cfg, &label, (1..=64).collect(), vec![probe]);
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+        let n = pool.install(|| ev.evaluate(|_, _| {})).unwrap().episodes.len();
+        assert_eq!(n, 64);
+        let d = DEEPEST.load(Ordering::SeqCst);
+        assert!(d <= 2, "{d} episodes in progress on one thread");
     }
 }
