@@ -11,11 +11,69 @@ use sylva_eval::task::{Evaluation, Plan, Spelling, StepRec, TaskEval, TaskEvalOp
 use sylva_train::EpisodeStats;
 use sylva_train::distributed::{Actor as RustActor, Played, RemoteLearner};
 
-/// One step record as a tuple: (step, action, reward, discovered, q, qroi, heatmap_total,
-/// collision).
-type StepTuple = (usize, usize, f64, f64, f64, f64, f64, bool);
-/// One episode: (world, terminated, decision_ms, steps).
-type EpisodeTuple = (String, bool, f64, Vec<StepTuple>);
+/// One step of a played job (steps.csv's quantities); in Python a dict keyed by the field names.
+#[derive(IntoPyObject, FromPyObject)]
+#[pyo3(from_item_all)]
+struct PlayedStep {
+    step: usize,
+    action: usize,
+    reward: f64,
+    discovered: f64,
+    q: f64,
+    qroi: f64,
+    heatmap_total: f64,
+    collision: bool,
+}
+
+/// One played job, as `EvalPlan.play` returns it and `EvalPlan.write` takes it back (a dict).
+#[derive(IntoPyObject, FromPyObject)]
+#[pyo3(from_item_all)]
+struct PlayedEpisode {
+    world: String,
+    terminated: bool,
+    decision_ms: f64,
+    steps: Vec<PlayedStep>,
+}
+
+impl From<Trace> for PlayedEpisode {
+    fn from(t: Trace) -> Self {
+        let steps = t
+            .recs
+            .into_iter()
+            .map(|r| PlayedStep {
+                step: r.step,
+                action: r.action,
+                reward: r.reward,
+                discovered: r.discovered,
+                q: r.q,
+                qroi: r.qroi,
+                heatmap_total: r.heatmap_total,
+                collision: r.collision,
+            })
+            .collect();
+        PlayedEpisode { world: t.world, terminated: t.terminated, decision_ms: t.decision_ms, steps }
+    }
+}
+
+impl From<PlayedEpisode> for Trace {
+    fn from(e: PlayedEpisode) -> Self {
+        let recs = e
+            .steps
+            .into_iter()
+            .map(|r| StepRec {
+                step: r.step,
+                action: r.action,
+                reward: r.reward,
+                discovered: r.discovered,
+                q: r.q,
+                qroi: r.qroi,
+                heatmap_total: r.heatmap_total,
+                collision: r.collision,
+            })
+            .collect();
+        Trace { world: e.world, terminated: e.terminated, decision_ms: e.decision_ms, recs }
+    }
+}
 
 /// `sylva eval task`'s evaluation as jobs (policy, seed, episode) that can be played in any
 /// process, and the output folder written from their episodes.
@@ -92,15 +150,10 @@ impl EvalPlan {
         self.plan.jobs().iter().map(|j| (self.plan.names[j.policy].clone(), j.seed, j.episode)).collect()
     }
 
-    /// Play job `j` (an index into `jobs()`): (world, terminated, decision_ms, steps).
-    fn play(&self, py: Python<'_>, j: usize) -> PyResult<EpisodeTuple> {
-        let t = crate::native(py, || self.plan.play(j)).map_err(py_err)?;
-        let recs = t
-            .recs
-            .iter()
-            .map(|r| (r.step, r.action, r.reward, r.discovered, r.q, r.qroi, r.heatmap_total, r.collision))
-            .collect();
-        Ok((t.world, t.terminated, t.decision_ms, recs))
+    /// Play job `j` (an index into `jobs()`): a dict with the world, whether it terminated,
+    /// decision_ms and its steps.
+    fn play(&self, py: Python<'_>, j: usize) -> PyResult<PlayedEpisode> {
+        Ok(crate::native(py, || self.plan.play(j)).map_err(py_err)?.into())
     }
 
     /// Check that `out` can receive the folder (the CLI's `--out` rules), before any job runs.
@@ -110,22 +163,8 @@ impl EvalPlan {
 
     /// Write the evaluation's folder `out` (the CLI's files) from `episodes`, `play`'s result
     /// for every job in order; returns its summary rows (as `sylva.evaluate`).
-    fn write<'py>(&self, py: Python<'py>, episodes: Vec<EpisodeTuple>, out: PathBuf) -> PyResult<Rows<'py>> {
-        let traces: Vec<Trace> =
-            episodes
-                .into_iter()
-                .map(|(world, terminated, decision_ms, recs)| Trace {
-                    world,
-                    terminated,
-                    decision_ms,
-                    recs: recs
-                        .into_iter()
-                        .map(|(step, action, reward, discovered, q, qroi, heatmap_total, collision)| {
-                            StepRec { step, action, reward, discovered, q, qroi, heatmap_total, collision }
-                        })
-                        .collect(),
-                })
-                .collect();
+    fn write<'py>(&self, py: Python<'py>, episodes: Vec<PlayedEpisode>, out: PathBuf) -> PyResult<Rows<'py>> {
+        let traces: Vec<Trace> = episodes.into_iter().map(Trace::from).collect();
         let ev = crate::native(py, || {
             let ev = self.plan.evaluation(traces)?;
             ev.write(&out).map(|_| ev)
@@ -139,11 +178,26 @@ fn train_config(config: &str) -> PyResult<sylva_train::TrainConfig> {
     Ok(sylva_train::load_config(config).map_err(py_err)?.0)
 }
 
-/// What `Actor.play` returns: (games as bytes, [(return, coverage, q)] of the games that
-/// ended, env steps, simulations, search seconds).
-type PlayedTuple<'py> = (Bound<'py, PyBytes>, Vec<(f64, f64, f64)>, u64, u64, f64);
-/// `PlayedTuple` as `Learner.add` takes it back.
-type PlayedIn = (Vec<u8>, Vec<(f64, f64, f64)>, u64, u64, f64);
+/// A self-play game that ended, as `Actor.play` reports it.
+#[derive(IntoPyObject, FromPyObject)]
+#[pyo3(from_item_all)]
+struct EndedGame {
+    ret: f64,
+    coverage: f64,
+    q: f64,
+}
+
+/// What `Actor.play` returns and `Learner.add` takes back, a dict: the games as bytes (`G`),
+/// the games that ended, env steps, simulations and search seconds.
+#[derive(IntoPyObject, FromPyObject)]
+#[pyo3(from_item_all)]
+struct PlayedGames<G> {
+    games: G,
+    ended: Vec<EndedGame>,
+    env_steps: u64,
+    sims: u64,
+    search_secs: f64,
+}
 
 /// A self-play actor of a training config (preset or file): its envs, games in progress and
 /// search, playing with the weights it was last sent.
@@ -167,7 +221,7 @@ impl Actor {
     }
 
     /// Step every env `steps` times.
-    fn play<'py>(&mut self, py: Python<'py>, steps: usize) -> PyResult<PlayedTuple<'py>> {
+    fn play<'py>(&mut self, py: Python<'py>, steps: usize) -> PyResult<PlayedGames<Bound<'py, PyBytes>>> {
         if !(1..=100_000).contains(&steps) {
             return Err(PyValueError::new_err(format!(
                 "steps = {steps} is out of range (allowed 1 ..= 100000)"
@@ -175,8 +229,14 @@ impl Actor {
         }
         let actor = &mut self.actor;
         let p = crate::native(py, || actor.play(steps)).map_err(py_err)?;
-        let stats = p.stats.iter().map(|s| (s.ret, s.coverage, s.q)).collect();
-        Ok((PyBytes::new(py, &p.games), stats, p.env_steps, p.sims, p.search_secs))
+        let ended = p.stats.iter().map(|s| EndedGame { ret: s.ret, coverage: s.coverage, q: s.q }).collect();
+        Ok(PlayedGames {
+            games: PyBytes::new(py, &p.games),
+            ended,
+            env_steps: p.env_steps,
+            sims: p.sims,
+            search_secs: p.search_secs,
+        })
     }
 }
 
@@ -219,9 +279,10 @@ impl Learner {
     }
 
     /// Take one `Actor.play` result into the replay buffer.
-    fn add(&mut self, py: Python<'_>, played: PlayedIn) -> PyResult<()> {
-        let (games, stats, env_steps, sims, search_secs) = played;
-        let stats = stats.into_iter().map(|(ret, coverage, q)| EpisodeStats { ret, coverage, q }).collect();
+    fn add(&mut self, py: Python<'_>, played: PlayedGames<Vec<u8>>) -> PyResult<()> {
+        let PlayedGames { games, ended, env_steps, sims, search_secs } = played;
+        let stats =
+            ended.into_iter().map(|g| EpisodeStats { ret: g.ret, coverage: g.coverage, q: g.q }).collect();
         let l = &mut self.learner;
         crate::native(py, || l.add(&Played { games, stats, env_steps, sims, search_secs })).map_err(py_err)
     }

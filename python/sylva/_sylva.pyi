@@ -1,6 +1,6 @@
 """Type stubs of sylva's native module (the envs; the Gymnasium classes wrap them)."""
 
-from typing import Optional
+from typing import Optional, TypedDict
 
 import numpy as np
 import numpy.typing as npt
@@ -88,9 +88,33 @@ class Policy:
         self, obs: npt.NDArray[np.float32], steps: list[int], masks: npt.NDArray[np.bool_]
     ) -> list[int]: ...
 
-StepTuple = tuple[int, int, float, float, float, float, float, bool]
-EpisodeTuple = tuple[str, bool, float, list[StepTuple]]
-PlayedTuple = tuple[bytes, list[tuple[float, float, float]], int, int, float]
+class PlayedStep(TypedDict):
+    step: int
+    action: int
+    reward: float
+    discovered: float
+    q: float
+    qroi: float
+    heatmap_total: float
+    collision: bool
+
+class PlayedEpisode(TypedDict):
+    world: str
+    terminated: bool
+    decision_ms: float
+    steps: list[PlayedStep]
+
+class EndedGame(TypedDict):
+    ret: float
+    coverage: float
+    q: float
+
+class PlayedGames(TypedDict):
+    games: bytes
+    ended: list[EndedGame]
+    env_steps: int
+    sims: int
+    search_secs: float
 
 class EvalPlan:
     """`sylva eval --task`'s jobs (policy, seed, episode), played in any process, and the
@@ -107,16 +131,16 @@ class EvalPlan:
         reference: Optional[str] = None,
     ) -> None: ...
     def jobs(self) -> list[tuple[str, int, int]]: ...
-    def play(self, j: int) -> EpisodeTuple: ...
+    def play(self, j: int) -> PlayedEpisode: ...
     def check_out(self, out: str) -> None: ...
-    def write(self, episodes: list[EpisodeTuple], out: str) -> list[dict]: ...
+    def write(self, episodes: list[PlayedEpisode], out: str) -> list[dict]: ...
 
 class Actor:
     """A self-play actor of a training config (preset or file), actor `index` of the run."""
 
     def __init__(self, config: str, index: int) -> None: ...
     def set_weights(self, weights: bytes, learner_steps: int) -> None: ...
-    def play(self, steps: int) -> PlayedTuple: ...
+    def play(self, steps: int) -> PlayedGames: ...
 
 class Learner:
     """The learner of a run whose self-play happens in `Actor`s, writing the run folder `out`."""
@@ -129,6 +153,6 @@ class Learner:
     def env_steps(self) -> int: ...
     @property
     def finished(self) -> bool: ...
-    def add(self, played: PlayedTuple) -> None: ...
+    def add(self, played: PlayedGames) -> None: ...
     def train(self) -> int: ...
     def export(self, out: str) -> str: ...

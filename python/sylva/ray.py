@@ -170,7 +170,7 @@ def bench(config: str = "smoke", actors=(1, 2), steps_per_call: int = 8, seconds
             while time.perf_counter() - t0 < seconds:
                 [done], _ = ray.wait(list(pending), num_returns=1)
                 a = pending.pop(done)
-                steps += ray.get(done)[2]
+                steps += ray.get(done)["env_steps"]
                 pending[a.play.remote(0, w, 0, steps_per_call)] = a
             secs = time.perf_counter() - t0
         finally:

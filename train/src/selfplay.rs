@@ -12,7 +12,11 @@ enum Demonstrator {
 
 impl Demonstrator {
     pub(crate) fn new(kind: StepPolicyKind, dims: usize, seed: u64) -> Demonstrator {
-        if dims == 2 { Demonstrator::D2(StepAgent::new(kind, seed)) } else { Demonstrator::D3(StepAgent::new(kind, seed)) }
+        if dims == 2 {
+            Demonstrator::D2(StepAgent::new(kind, seed))
+        } else {
+            Demonstrator::D3(StepAgent::new(kind, seed))
+        }
     }
 
     /// The demonstrator's action in `env`, whose observation is `obs`.
@@ -65,7 +69,8 @@ impl Rescue {
 
 /// The turn of `env`'s episode in progress whose observation is `obs`.
 fn turn<'a, const D: usize>(env: &'a ExploreEnv<D>, obs: &'a [f32]) -> Result<Turn<'a, D>> {
-    env.turn(obs).ok_or_else(|| sylva_env::error::Error::input("a self-play env has no episode: reset it first"))
+    env.turn(obs)
+        .ok_or_else(|| sylva_env::error::Error::input("a self-play env has no episode: reset it first"))
 }
 
 /// Self-play: the envs, the games in progress and the search.

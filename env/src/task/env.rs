@@ -806,8 +806,9 @@ impl AnyEnv {
             AnyEnv::D2(e) => (e, 2),
             AnyEnv::D3(e) => (e, 3),
         };
-        any.downcast_ref()
-            .ok_or_else(|| Error::input(format!("a {D}D agent cannot act in a {dims}D env: the task has dims = {dims}")))
+        any.downcast_ref().ok_or_else(|| {
+            Error::input(format!("a {D}D agent cannot act in a {dims}D env: the task has dims = {dims}"))
+        })
     }
 
     /// The task data shared with the other envs.

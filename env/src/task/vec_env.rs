@@ -21,6 +21,24 @@ pub enum AutoReset {
     SameStep,
 }
 
+/// One env's part of a [`VecStep`]: its reward, end flags and info, and under
+/// [`AutoReset::SameStep`] the ended episode's last observation and info.
+struct EnvStep {
+    reward: f64,
+    terminated: bool,
+    truncated: bool,
+    info: Info,
+    final_obs: Option<Vec<f32>>,
+    final_info: Option<Info>,
+}
+
+impl EnvStep {
+    /// A step after which the episode goes on (or the reset that begins one).
+    fn going(reward: f64, info: Info) -> Self {
+        EnvStep { reward, terminated: false, truncated: false, info, final_obs: None, final_info: None }
+    }
+}
+
 /// What one vectorised step returns besides the observation buffer.
 #[derive(Clone, Debug, Default)]
 pub struct VecStep {
@@ -168,15 +186,14 @@ impl<E: Env> VecEnv<E> {
             return Err(Error::input(format!("{} actions for {} envs", actions.len(), self.envs.len())));
         }
         let (n, seed, mode) = (self.obs_len, self.seed, self.mode);
-        type Out = (f64, bool, bool, Info, Option<Vec<f32>>, Option<Info>);
-        let outs: Vec<Out> = self
+        let outs: Vec<EnvStep> = self
             .envs
             .par_iter_mut()
             .zip(self.obs.par_chunks_mut(n))
             .zip(self.episodes.par_iter_mut().zip(self.needs_reset.par_iter_mut()))
             .zip(actions.par_iter())
             .enumerate()
-            .map(|(i, (((e, o), (ep, reset)), &a))| -> Result<Out> {
+            .map(|(i, (((e, o), (ep, reset)), &a))| -> Result<EnvStep> {
                 let fresh = |e: &mut E, o: &mut [f32], ep: &mut u64| {
                     *ep += 1;
                     e.reset_into(Some(crate::seeds::vec_env(seed, i, *ep)), &ResetOptions::default(), o)
@@ -184,33 +201,40 @@ impl<E: Env> VecEnv<E> {
                 if *reset {
                     *reset = false;
                     let info = fresh(e, o, ep)?;
-                    return Ok((0.0, false, false, info, None, None));
+                    return Ok(EnvStep::going(0.0, info));
                 }
                 let Transition { reward, terminated, truncated, info } = e.step_into(a, o)?;
                 if !(terminated || truncated) {
-                    return Ok((reward, false, false, info, None, None));
+                    return Ok(EnvStep::going(reward, info));
                 }
                 match mode {
                     AutoReset::NextStep => {
                         *reset = true;
-                        Ok((reward, terminated, truncated, info, None, None))
+                        Ok(EnvStep { reward, terminated, truncated, info, final_obs: None, final_info: None })
                     }
                     AutoReset::SameStep => {
                         let last = o.to_vec();
                         let first = fresh(e, o, ep)?;
-                        Ok((reward, terminated, truncated, first, Some(last), Some(info)))
+                        Ok(EnvStep {
+                            reward,
+                            terminated,
+                            truncated,
+                            info: first,
+                            final_obs: Some(last),
+                            final_info: Some(info),
+                        })
                     }
                 }
             })
             .collect::<Result<_>>()?;
         let mut s = VecStep::default();
-        for (r, te, tr, info, fo, fi) in outs {
-            s.rewards.push(r);
-            s.terminated.push(te);
-            s.truncated.push(tr);
-            s.infos.push(info);
-            s.final_obs.push(fo);
-            s.final_info.push(fi);
+        for o in outs {
+            s.rewards.push(o.reward);
+            s.terminated.push(o.terminated);
+            s.truncated.push(o.truncated);
+            s.infos.push(o.info);
+            s.final_obs.push(o.final_obs);
+            s.final_info.push(o.final_info);
         }
         Ok(s)
     }

@@ -64,8 +64,16 @@ fn distill(
     Ok(t)
 }
 
-/// A fitted forest with its test split (inputs, targets, predictions) and R² train / test.
-type Fitted = (crate::forest::Forest, Vec<Vec<f64>>, Vec<f64>, Vec<f64>, f64, f64);
+/// A fitted forest with its test split and R² on both splits.
+struct Fitted {
+    forest: crate::forest::Forest,
+    /// The test split's inputs, targets and the forest's predictions.
+    xt: Vec<Vec<f64>>,
+    yt: Vec<f64>,
+    pred: Vec<f64>,
+    r2_train: f64,
+    r2_test: f64,
+}
 
 /// What the predictor study found for one set (U_occ or U_empty).
 pub struct SetFit {
@@ -130,10 +138,17 @@ pub(super) fn predictor_study(
         let x: Vec<Vec<f64>> = sel.iter().map(|r| features(r)).collect();
         let y: Vec<f64> = sel.iter().map(|r| r.quality).collect();
         let forest = crate::forest::Forest::fit(&x[..n_train], &y[..n_train], fc)?;
-        let train = crate::forest::r2(&y[..n_train], &forest.predict(&x[..n_train])?);
+        let r2_train = crate::forest::r2(&y[..n_train], &forest.predict(&x[..n_train])?);
         let pred = forest.predict(&x[n_train..])?;
-        let test = crate::forest::r2(&y[n_train..], &pred);
-        Ok(Some((forest, x[n_train..].to_vec(), y[n_train..].to_vec(), pred, train, test)))
+        let r2_test = crate::forest::r2(&y[n_train..], &pred);
+        Ok(Some(Fitted {
+            forest,
+            xt: x[n_train..].to_vec(),
+            yt: y[n_train..].to_vec(),
+            pred,
+            r2_train,
+            r2_test,
+        }))
     };
     let mut kinds: Vec<&'static str> = rows.iter().map(|r| r.world_type).collect();
     kinds.sort();
@@ -153,7 +168,9 @@ pub(super) fn predictor_study(
             confusion: None,
             spearman: Vec::new(),
         };
-        if let Some((forest, xt, yt, pred, train, test)) = fit(&mut sel, occ as u64)? {
+        if let Some(Fitted { forest, xt, yt, pred, r2_train: train, r2_test: test }) =
+            fit(&mut sel, occ as u64)?
+        {
             out.r2 = Some((train, test));
             if !cfg.predictor.with_z {
                 let n_train = sel.len() - xt.len();
@@ -184,7 +201,7 @@ pub(super) fn predictor_study(
         for (kind, fits) in by_world.iter_mut() {
             let mut sub: Vec<&Row> =
                 rows.iter().filter(|r| r.observed && r.occ == occ && r.world_type == *kind).collect();
-            let r2 = fit(&mut sub, 17 + occ as u64)?.map(|f| (f.4, f.5));
+            let r2 = fit(&mut sub, 17 + occ as u64)?.map(|f| (f.r2_train, f.r2_test));
             fits[si] = (r2, sub.len());
         }
         sets.push(out);
