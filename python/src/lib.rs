@@ -153,6 +153,12 @@ impl Env {
         (self.shape[0], self.shape[1], self.shape[2])
     }
 
+    /// The task's `[observation] dtype`: `float32` or `uint8` (the Python env converts).
+    #[getter]
+    fn obs_dtype(&self) -> &'static str {
+        self.env.shared().cfg.observation.dtype.name()
+    }
+
     /// The number of actions (9).
     #[getter]
     fn n_actions(&self) -> usize {
@@ -258,6 +264,12 @@ impl VecEnv {
     fn obs_shape(&self) -> (usize, usize, usize) {
         let s = self.venv.envs[0].observation_space().shape;
         (s[0], s[1], s[2])
+    }
+
+    /// The task's `[observation] dtype`: `float32` or `uint8` (the Python env converts).
+    #[getter]
+    fn obs_dtype(&self) -> &'static str {
+        self.venv.envs[0].shared().cfg.observation.dtype.name()
     }
 
     /// Reset every env: env i plays episodes `derive_seed(seed, i, k)`, k = 0, 1, …

@@ -78,13 +78,31 @@ def _mode(m) -> AutoresetMode:
     raise ValueError(f"autoreset_mode {m!r}: allowed AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP")
 
 
+def _obs_space(core) -> spaces.Box:
+    """The observation space of a native env: float32 in [0, 1], or uint8 in [0, 255] where the
+    task says ``[observation] dtype = "uint8"``."""
+    if core.obs_dtype == "uint8":
+        return spaces.Box(0, 255, core.obs_shape, np.uint8)
+    return spaces.Box(0.0, 1.0, core.obs_shape, np.float32)
+
+
+def _quantize(obs: np.ndarray, out: Optional[np.ndarray] = None) -> np.ndarray:
+    """float32 observations in [0, 1] as uint8 in [0, 255]: the value × 255, rounded."""
+    if out is None:
+        out = np.empty(obs.shape, np.uint8)
+    np.rint(obs * np.float32(255.0), out=out, casting="unsafe")
+    return out
+
+
 class SylvaEnv(gymnasium.Env):
     """One exploration env: a task preset (``quality-2d``, ``quality-3d``, ``coverage-2d``,
     ``coverage-3d``, ...) or a task TOML file, with task keys overridden by keyword
     (``max_steps=100``, ``reward={"scale": 0.02}``).
 
-    Observations are float32 (C, H, W) in [0, 1]; the 9 actions are stay and the 8 moves;
-    ``info["action_mask"]`` says which are allowed. ``render()`` returns an RGB array.
+    Observations are float32 (C, H, W) in [0, 1], or uint8 in [0, 255] with
+    ``observation={"dtype": "uint8"}`` (the task key ``[observation] dtype``); the 9 actions are
+    stay and the 8 moves; ``info["action_mask"]`` says which are allowed. ``render()`` returns an
+    RGB array.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 8}
@@ -95,7 +113,8 @@ class SylvaEnv(gymnasium.Env):
         self._core = _sylva.Env(str(task), _overrides(overrides))
         self.task = str(task)
         self.render_mode = render_mode
-        self.observation_space = spaces.Box(0.0, 1.0, self._core.obs_shape, np.float32)
+        self.observation_space = _obs_space(self._core)
+        self._uint8 = self._core.obs_dtype == "uint8"
         self.action_space = spaces.Discrete(self._core.n_actions)
 
     def reset(self, *, seed: Optional[int] = None, options: Optional[dict] = None):
@@ -110,12 +129,12 @@ class SylvaEnv(gymnasium.Env):
         episode = int(seed) if seed is not None else int(self.np_random.integers(0, 2**63))
         obs, info = self._core.reset(episode)
         self._mask = info["action_mask"]
-        return obs, info
+        return (_quantize(obs) if self._uint8 else obs), info
 
     def step(self, action):
         obs, reward, terminated, truncated, info = self._core.step(int(action))
         self._mask = info["action_mask"]
-        return obs, reward, terminated, truncated, info
+        return (_quantize(obs) if self._uint8 else obs), reward, terminated, truncated, info
 
     def action_masks(self) -> np.ndarray:
         """The allowed actions of the next step (9 bools), as sb3-contrib's MaskablePPO asks
@@ -137,7 +156,8 @@ class SylvaVectorEnv(VectorEnv):
     ends resets that env; its action is ignored) or ``SAME_STEP`` (the ending step resets at
     once; ``info["final_obs"]`` and ``info["final_info"]`` hold the ended episode's last
     observation and info). With ``copy=False`` every step returns the same observation array,
-    overwritten in place (no allocation); with ``copy=True`` (the default) a copy.
+    overwritten in place (no allocation); with ``copy=True`` (the default) a copy. Observations
+    are float32 in [0, 1], or uint8 in [0, 255] with ``observation={"dtype": "uint8"}``.
     """
 
     def __init__(
@@ -160,7 +180,9 @@ class SylvaVectorEnv(VectorEnv):
         self.render_mode = render_mode
         self._seed = seed
         self.metadata = {"autoreset_mode": mode, "render_modes": ["rgb_array"], "render_fps": 8}
-        self.single_observation_space = spaces.Box(0.0, 1.0, self._core.obs_shape, np.float32)
+        self.single_observation_space = _obs_space(self._core)
+        # uint8 observations are written into one array, as the native env writes its float32s.
+        self._u8 = np.empty((self.num_envs, *self._core.obs_shape), np.uint8) if self._core.obs_dtype == "uint8" else None
         self.single_action_space = spaces.Discrete(9)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
@@ -177,7 +199,12 @@ class SylvaVectorEnv(VectorEnv):
         self._seed = None
         obs, infos = self._core.reset(int(seed))
         self._masks = infos["action_mask"]
-        return (obs.copy() if self.copy else obs), infos
+        return self._out(obs), infos
+
+    def _out(self, obs: np.ndarray) -> np.ndarray:
+        if self._u8 is not None:
+            obs = _quantize(obs, self._u8)
+        return obs.copy() if self.copy else obs
 
     def step(self, actions):
         a = np.asarray(actions, dtype=np.int64).reshape(-1)
@@ -187,13 +214,15 @@ class SylvaVectorEnv(VectorEnv):
         self._masks = infos["action_mask"]
         if self.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP and any(o is not None for o in final_obs):
             ended = np.array([o is not None for o in final_obs])
+            # Element by element: a list of equal-shaped arrays would broadcast into the array.
             fo = np.empty(self.num_envs, dtype=object)
-            fo[:] = final_obs
-            infos["final_obs"], infos["_final_obs"] = fo, ended
             fi = np.empty(self.num_envs, dtype=object)
-            fi[:] = final_info
+            for i, (o, inf) in enumerate(zip(final_obs, final_info)):
+                fo[i] = o if o is None or self._u8 is None else _quantize(o)
+                fi[i] = inf
+            infos["final_obs"], infos["_final_obs"] = fo, ended
             infos["final_info"], infos["_final_info"] = fi, ended
-        return (obs.copy() if self.copy else obs), rewards, terminated, truncated, infos
+        return self._out(obs), rewards, terminated, truncated, infos
 
     def action_masks(self) -> np.ndarray:
         """The allowed actions of every env's next step, (num_envs, 9) bools (sb3-contrib's
@@ -267,7 +296,9 @@ class Agent:
             if isinstance(self._core, _sylva.VecEnv):
                 return np.asarray(self._agent.act_vec(self._core), dtype=np.int64)
             return self._agent.act_env(self._core)
-        obs = np.asarray(obs, dtype=np.float32)
+        obs = np.asarray(obs)
+        # uint8 observations ([observation] dtype = "uint8") are the float32 ones × 255.
+        obs = obs.astype(np.float32) / np.float32(255.0) if obs.dtype == np.uint8 else obs.astype(np.float32, copy=False)
         mask = np.asarray(info["action_mask"], dtype=bool)
         if obs.ndim == 3:
             a = self._policy.act(np.ascontiguousarray(obs[None]), [int(info["step"])], np.ascontiguousarray(mask[None]))

@@ -253,3 +253,30 @@ def test_action_masks_are_the_last_infos():
     assert venv.action_masks().shape == (3, 9)
     _, _, _, _, infos = venv.step(np.zeros(3, dtype=np.int64))
     assert (venv.action_masks() == infos["action_mask"]).all()
+
+
+def test_uint8_observations_are_the_float32_ones_times_255_rounded():
+    f = sylva.make("coverage-2d", max_steps=4)
+    u = sylva.make("coverage-2d", max_steps=4, observation={"dtype": "uint8"})
+    assert u.observation_space == gymnasium.spaces.Box(0, 255, f.observation_space.shape, np.uint8)
+    check_env(gymnasium.make("sylva/coverage-2d-v0", max_steps=4, observation={"dtype": "uint8"}).unwrapped)
+    (of, _), (ou, _) = f.reset(seed=5), u.reset(seed=5)
+    for _ in range(4):
+        assert ou.dtype == np.uint8 and (ou == np.rint(of * 255)).all()
+        assert 0 < len(np.unique(ou)) < 256
+        a = int(np.flatnonzero(f.action_masks())[-1])
+        (of, *_), (ou, *_) = f.step(a), u.step(a)
+    # The vector env, with every env ending at the same step (each final_obs an array).
+    vf = sylva.make_vec("coverage-2d", num_envs=2, seed=1, max_steps=2, autoreset_mode="same-step")
+    vu = sylva.make_vec("coverage-2d", num_envs=2, seed=1, max_steps=2, autoreset_mode="same-step", observation={"dtype": "uint8"})
+    assert vu.single_observation_space.dtype == np.uint8
+    (of, _), (ou, _) = vf.reset(), vu.reset()
+    for _ in range(2):
+        (of, _, _, tf, inf), (ou, _, _, tu, inu) = vf.step(np.zeros(2)), vu.step(np.zeros(2))
+        assert ou.dtype == np.uint8 and (ou == np.rint(of * 255)).all()
+    assert tf.all() and tu.all()
+    for i in range(2):
+        assert inu["final_obs"][i].dtype == np.uint8 and (inu["final_obs"][i] == np.rint(inf["final_obs"][i] * 255)).all()
+        assert inu["final_info"][i]["step"] == 2
+    with pytest.raises(ValueError, match="unknown variant `float16`, expected `float32` or `uint8`"):
+        sylva.make("coverage-2d", observation={"dtype": "float16"})

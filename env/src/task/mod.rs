@@ -113,6 +113,32 @@ pub struct ObservationConfig {
     /// by the grid's longer side, capped at 1; 1 where no frontier is reachable and on cells
     /// that are not free (last, after the time channel).
     pub frontier_channel: bool,
+    /// The observation's element type in the Python envs: `float32` in [0, 1], or `uint8` in
+    /// [0, 255] (the value × 255, rounded; Atari's and EnvPool's convention, what Stable-
+    /// Baselines3's CnnPolicy expects, 4 × less replay memory). The Rust envs, the trainer and
+    /// the policies compute in float32 either way.
+    pub dtype: ObsDtype,
+}
+
+/// The element type of the Python envs' observations (`[observation] dtype`).
+#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum ObsDtype {
+    /// float32 in [0, 1].
+    #[default]
+    Float32,
+    /// uint8 in [0, 255]: the float32 value × 255, rounded.
+    Uint8,
+}
+
+impl ObsDtype {
+    /// The NumPy name: `float32` or `uint8`.
+    pub fn name(self) -> &'static str {
+        match self {
+            ObsDtype::Float32 => "float32",
+            ObsDtype::Uint8 => "uint8",
+        }
+    }
 }
 
 impl Default for ObservationConfig {
@@ -123,6 +149,7 @@ impl Default for ObservationConfig {
             time_channel: false,
             layer_channels: false,
             frontier_channel: false,
+            dtype: ObsDtype::Float32,
         }
     }
 }
