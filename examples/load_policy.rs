@@ -4,7 +4,7 @@
 //! `cargo run --release --example load_policy [POLICY_DIR]`; `cargo test` runs it too.
 
 use std::path::{Path, PathBuf};
-use sylva_agent::policy::PolicySpec;
+use sylva_agent::exported::PolicySpec;
 use sylva_env::error::Result;
 use sylva_env::task::{Agent, Env, ExploreEnv, ResetOptions, TaskConfig, TaskShared};
 use sylva_eval::task::MuZeroAgent;

@@ -200,8 +200,8 @@ pub struct NbvBench {
 }
 
 pub fn bench_nbv(world_name: &str, repeats: usize) -> Result<NbvBench> {
-    use sylva_env::explore::Plan;
-    use sylva_env::policy::{self, NbvConfig, PolicyKind, Stat};
+    use sylva_env::explore::PlanningState;
+    use sylva_env::goal::{self, NbvConfig, PolicyKind, Stat};
     use sylva_env::sim::{Project, Sim, SimConfig};
     let (wc, _) = config::load::<WorldConfig>("worlds", world_name)?;
     let w = std::sync::Arc::new(World::build(&wc, None)?);
@@ -232,33 +232,27 @@ pub fn bench_nbv(world_name: &str, repeats: usize) -> Result<NbvBench> {
         let mut times = Vec::new();
         for _ in 0..repeats.max(1) {
             let t = Instant::now();
-            let plan = Plan::new(&sim, &proj, &cfg).expect("the start is inside the grid");
+            let plan = PlanningState::new(&sim, &proj, &cfg).expect("the start is inside the grid");
             let view = plan.view(&sim, &cfg, Some(&predictor));
-            let d = policy::make::<3>(PolicyKind::Nbv(stat), 0).choose(&view);
+            let d = goal::make::<3>(PolicyKind::Nbv(stat), 0).choose(&view);
             times.push(1e3 * t.elapsed().as_secs_f64());
             candidates = d.map_or(0, |d| d.candidates);
         }
         times.sort_by(f64::total_cmp);
         per_policy_ms.insert(PolicyKind::Nbv(stat).name().to_string(), times[times.len() / 2]);
     }
-    let plan = Plan::new(&sim, &proj, &cfg).expect("inside");
+    let plan = PlanningState::new(&sim, &proj, &cfg).expect("inside");
     let view = plan.view(&sim, &cfg, None);
-    let cands = policy::nbv::candidates(&view);
+    let cands = goal::nbv::candidates(&view);
     let mut visible = 0usize;
-    let blockers = policy::nbv::blocker_cells(&sim.map, &sim.stats.spec, cfg.occupied_threshold);
+    let blockers = goal::nbv::blocker_cells(&sim.map, &sim.stats.spec, cfg.occupied_threshold);
     let tq = OccupancyMap::<3>::quantize(cfg.occupied_threshold);
     for &i in &cands {
         let c = view.costmap.spec.centre(view.costmap.spec.unlinear(i));
         let o = [c[0], c[1], sim.cfg.lidar.height];
-        policy::nbv::for_each_visible(
-            &sim.map,
-            &sim.stats.spec,
-            o,
-            cfg.sensor_range,
-            tq,
-            &blockers,
-            |_, _| visible += 1,
-        );
+        goal::nbv::for_each_visible(&sim.map, &sim.stats.spec, o, cfg.sensor_range, tq, &blockers, |_, _| {
+            visible += 1
+        });
     }
     Ok(NbvBench {
         decision_ms: per_policy_ms["nbv-nobs"],

@@ -298,7 +298,7 @@ fn exported_policies() {
     let src = Path::new("policies/coverage-2d");
     let spec = std::fs::read(src.join("policy.json")).unwrap();
     let model = std::fs::read(src.join("model.bpk")).unwrap();
-    let load = |dir: &Path| sylva_agent::policy::Player::load(dir, None).map(|_| ()).map_err(err);
+    let load = |dir: &Path| sylva_agent::exported::Player::load(dir, None).map(|_| ()).map_err(err);
     let dir = work_dir("policy-pair");
     std::fs::write(dir.join("model.bpk"), &model).unwrap();
     fuzz("policy-json", std::slice::from_ref(&spec), "policy.json", |f, _| {

@@ -20,6 +20,10 @@ use serde::{Deserialize, Serialize};
 use sylva_core::Validate;
 use sylva_core::error::{Result, check_range};
 
+/// Salt of the initial network weights' stream, from the learner's seed (the run seed; this
+/// crate sits below sylva-env, whose `seeds` module holds the other streams).
+const NET_INIT: u64 = 0x4E_E7;
+
 /// The `[learner]` table of a training config.
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
@@ -148,7 +152,7 @@ impl Learner {
     pub fn new(cfg: LearnerConfig, net_cfg: NetConfig, io: IoSpec, seed: u64) -> Result<Self> {
         crate::fp::flush_denormals();
         let device = Device::flex().autodiff();
-        let net = MuZeroNet::new(&net_cfg, &io, &device, &mut ChaCha8Rng::seed_from_u64(seed ^ 0x4E_E7))?;
+        let net = MuZeroNet::new(&net_cfg, &io, &device, &mut ChaCha8Rng::seed_from_u64(seed ^ NET_INIT))?;
         let mut adam = AdamConfig::new();
         if cfg.weight_decay > 0.0 {
             adam = adam.with_weight_decay(Some(WeightDecayConfig::new(cfg.weight_decay as f32)));

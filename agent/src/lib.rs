@@ -8,12 +8,12 @@
 
 pub mod bench;
 pub mod dense;
+pub mod exported;
 pub mod fp;
 pub mod learner;
 pub mod mcts;
 pub mod model;
 pub mod net;
-pub mod policy;
 pub mod replay;
 pub mod support;
 

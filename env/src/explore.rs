@@ -5,8 +5,8 @@
 //! the ground plane is known or `max_goals` goals.
 
 use crate::error::{Error, Result, check_range};
+use crate::goal::{Costmap, NbvConfig, Policy, View};
 use crate::grid::{Cell, Grid, TernaryGrid};
-use crate::policy::{Costmap, NbvConfig, Policy, View};
 use crate::predictor::Predictor;
 use crate::quality::{QTracker, QualityConfig};
 use crate::robot::{Mode, planner};
@@ -145,7 +145,7 @@ where
             break;
         }
         let t0 = Instant::now();
-        let Some(plan) = Plan::new(&sim, &proj, policy_cfg) else { break };
+        let Some(plan) = PlanningState::new(&sim, &proj, policy_cfg) else { break };
         let view = plan.view(&sim, policy_cfg, predictor);
         let decision = policy.choose(&view);
         let ms = 1e3 * t0.elapsed().as_secs_f64();
@@ -171,7 +171,7 @@ where
 
 /// The planning state of one decision: the inflated obstacles, the 1 m costmap and the
 /// breadth-first distances from the robot's cell.
-pub struct Plan {
+pub struct PlanningState {
     /// The map's ground projection with its obstacles inflated by the robot radius (true:
     /// the robot's centre may not enter the cell).
     pub blocked: Grid<bool, 2>,
@@ -183,15 +183,15 @@ pub struct Plan {
     pub dist: Vec<u32>,
 }
 
-impl Plan {
+impl PlanningState {
     /// Plan from the current pose on the map's ground projection `proj`; `None` if the robot
     /// is outside the grid.
-    pub fn new<const D: usize>(sim: &Sim<D>, proj: &TernaryGrid, cfg: &NbvConfig) -> Option<Plan> {
+    pub fn new<const D: usize>(sim: &Sim<D>, proj: &TernaryGrid, cfg: &NbvConfig) -> Option<PlanningState> {
         let blocked = proj.inflate(sim.cfg.robot.radius);
         let costmap = Costmap::from_projection(proj, &blocked, sim.stats.spec.ground(), cfg.min_known);
         let robot_cell = costmap.cell_at([sim.pose.x, sim.pose.y])?;
         let dist = costmap.bfs(robot_cell);
-        Some(Plan { blocked, costmap, robot_cell, dist })
+        Some(PlanningState { blocked, costmap, robot_cell, dist })
     }
 
     /// What a policy sees from this plan.

@@ -11,9 +11,9 @@
 
 pub mod config;
 pub mod explore;
+pub mod goal;
 pub mod grid;
 pub mod io;
-pub mod policy;
 pub mod predictor;
 pub mod quality;
 pub mod robot;

@@ -26,6 +26,12 @@ const ACTOR: u64 = 0xAC7_0000;
 const RECOVERY: u64 = 0x005E_5C0E;
 /// Salt of a training run's demonstrators.
 const DEMONSTRATOR: u64 = 0xDE30;
+/// Salt of a step agent's goal policy (from the step agent's seed).
+const GOAL_POLICY: u64 = 0x60A1;
+/// Salt of a recovery's escalation step agent (from the recovery's seed).
+const ESCALATION: u64 = 0xE5C;
+/// Offset of a tree model's growth seeds.
+const TREE_MODEL: u64 = 0x7EE5_0000;
 
 /// The seed of the degradations of the metric study's cuboids (`study metrics`).
 pub const DEGRADATION: u64 = 0x5EED;
@@ -91,6 +97,22 @@ pub fn recovery(vec_env_seed: u64, i: usize, episode: u64) -> u64 {
 /// The seed of demonstrator `i` of a training run seeded `seed`.
 pub fn demonstrator(seed: u64, i: usize) -> u64 {
     vec_env(seed ^ DEMONSTRATOR, i, 0)
+}
+
+/// The seed of the goal policy inside a step agent seeded `step_agent`.
+pub fn goal_policy(step_agent: u64) -> u64 {
+    step_agent ^ GOAL_POLICY
+}
+
+/// The seed of the escalation step agent of a recovery seeded `recovery` (its first fallback
+/// takes `recovery` itself).
+pub fn escalation(recovery: u64) -> u64 {
+    recovery ^ ESCALATION
+}
+
+/// The growth seed of tree model `model` (the random choices of its trunk and branches).
+pub fn tree_model(model: u64) -> u64 {
+    TREE_MODEL + model
 }
 
 /// The simulation seed of an NBV-XP run: the same for every policy of a (world, noise, run),

@@ -4,8 +4,8 @@
 
 use proptest::prelude::*;
 use std::sync::Arc;
+use sylva_env::goal::{Costmap, PolicyKind};
 use sylva_env::grid::Cell;
-use sylva_env::policy::{Costmap, PolicyKind};
 use sylva_env::sim::Project;
 use sylva_env::task::{
     AutoReset, Env, ExploreEnv, ResetOptions, StepPolicyKind, TaskConfig, TaskShared, VecEnv, load,

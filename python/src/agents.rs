@@ -8,7 +8,7 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use rayon::prelude::*;
 use std::path::Path;
-use sylva_agent::policy::Player;
+use sylva_agent::exported::Player;
 use sylva_env::error::Result;
 use sylva_env::task::{Agent as RustAgent, AnyEnv, ExploreEnv, N_ACTIONS};
 use sylva_eval::task::{EvalPolicy, Recovery, parse_policies};

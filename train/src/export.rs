@@ -1,8 +1,8 @@
-//! `sylva export`: a checkpoint of a run as an inference-only policy folder (agent::policy).
+//! `sylva export`: a checkpoint of a run as an inference-only policy folder (agent::exported).
 
 use crate::{TrainConfig, checkpoint};
 use std::path::{Path, PathBuf};
-use sylva_agent::policy::{FORMAT_VERSION, PolicySpec, Provenance};
+use sylva_agent::exported::{FORMAT_VERSION, PolicySpec, Provenance};
 use sylva_env::error::{Error, Result};
 use sylva_env::io::{OutDir, write_atomic};
 

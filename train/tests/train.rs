@@ -384,7 +384,7 @@ fn actors_feed_a_remote_learner_whose_loss_falls_and_whose_policy_loads() {
     assert!(rows.iter().any(|r| r[10] >= 1.0), "no episode ended");
     // The exported policy plays.
     let policy = learner.export(&out.join("policy")).unwrap();
-    let mut player = sylva_agent::policy::Player::load(&policy, None).unwrap();
+    let mut player = sylva_agent::exported::Player::load(&policy, None).unwrap();
     let io = player.spec.io;
     player.reset(&vec![0.5; io.channels * io.height * io.width]).unwrap();
     assert!(player.act(&[true; 9]) < 9);

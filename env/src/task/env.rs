@@ -525,7 +525,7 @@ impl<const D: usize> ExploreEnv<D> {
             next += n;
         }
         if self.shared.cfg.observation.frontier_channel {
-            let cm = crate::policy::costmap::Costmap { spec: e.view.spec, cells: e.view.cells.clone() };
+            let cm = crate::goal::costmap::Costmap { spec: e.view.spec, cells: e.view.cells.clone() };
             let dist = cm.bfs_from((0..n).filter(|&i| cm.is_frontier(i)));
             let side = e.view.spec.shape[0].max(e.view.spec.shape[1]) as f32;
             for ((o, &d), c) in out[next..next + n].iter_mut().zip(&dist).zip(&cm.cells) {

@@ -20,8 +20,8 @@ pub use vec_env::{AutoReset, VecEnv, VecStep};
 
 use crate::config::Validate;
 use crate::error::{Error, Result, check_range};
+use crate::goal::NbvConfig;
 use crate::grid::MapConfig;
-use crate::policy::NbvConfig;
 use crate::robot::{Mode, RobotConfig};
 use serde::{Deserialize, Serialize};
 

@@ -104,7 +104,7 @@ impl<const D: usize> Recovering<D> {
         Recovering {
             rule,
             fallback: StepAgent::new(rule.policy, seed),
-            escalate: StepAgent::new(rule.escalate, seed ^ 0xE5C),
+            escalate: StepAgent::new(rule.escalate, crate::seeds::escalation(seed)),
             since: None,
         }
     }

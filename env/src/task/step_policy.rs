@@ -6,8 +6,8 @@
 use super::N_ACTIONS;
 use super::agent::{Agent, Turn};
 use crate::error::{Error, Result};
-use crate::explore::Plan;
-use crate::policy::{self, Policy, PolicyKind, path_to_actions};
+use crate::explore::PlanningState;
+use crate::goal::{self, Policy, PolicyKind, path_to_actions};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::collections::VecDeque;
@@ -51,7 +51,7 @@ impl StepPolicyKind {
             v.push(StepPolicyKind::Random);
             return Ok(v);
         }
-        policy::parse_names(s, Self::parse)
+        goal::parse_names(s, Self::parse)
     }
 }
 
@@ -84,9 +84,10 @@ impl<const D: usize> StepAgent<D> {
     pub fn new(kind: StepPolicyKind, seed: u64) -> Self {
         let goal = match kind {
             StepPolicyKind::Random => None,
-            StepPolicyKind::Goal(k) => {
-                Some(GoalStep { goal: policy::make(k, seed ^ 0x60A1), queue: VecDeque::new() })
-            }
+            StepPolicyKind::Goal(k) => Some(GoalStep {
+                goal: goal::make(k, crate::seeds::goal_policy(seed)),
+                queue: VecDeque::new(),
+            }),
         };
         StepAgent { kind, goal, rng: ChaCha8Rng::seed_from_u64(seed) }
     }
@@ -140,7 +141,7 @@ impl<const D: usize> GoalStep<D> {
         self.queue.clear();
         let (sim, shared) = (turn.map.sim(), turn.map.shared);
         let cfg = &shared.cfg.policy;
-        if let Some(plan) = Plan::new(sim, &turn.map.ground().fine, cfg) {
+        if let Some(plan) = PlanningState::new(sim, &turn.map.ground().fine, cfg) {
             let view = plan.view(sim, cfg, Some(&shared.predictor));
             if let Some(d) = self.goal.choose(&view)
                 && let Some(path) = plan.costmap.path(plan.robot_cell, d.cell)

@@ -57,7 +57,7 @@ impl Default for TreeParams {
 
 /// Grow tree model `seed` and mesh it (base at the origin, growing up +z).
 pub fn tree(seed: u64, p: &TreeParams) -> Mesh {
-    let mut rng = ChaCha8Rng::seed_from_u64(0x7EE5_0000 + seed);
+    let mut rng = ChaCha8Rng::seed_from_u64(crate::seeds::tree_model(seed));
     let height = rng.random_range(p.height[0]..=p.height[1]);
     let trunk_h = height * rng.random_range(p.trunk_share[0]..=p.trunk_share[1]);
     let half_w = height * rng.random_range(p.crown_share[0]..=p.crown_share[1]);

@@ -12,8 +12,8 @@ use std::collections::BTreeMap;
 use std::io::Write;
 use sylva_env::error::Result;
 use sylva_env::explore::StepRow;
+use sylva_env::goal::PolicyKind;
 use sylva_env::io::{OutDir, write_atomic};
-use sylva_env::policy::PolicyKind;
 
 /// NBV-XP's results.
 #[derive(Clone, Debug)]

@@ -19,9 +19,9 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use sylva_env::config::{self, Validate};
 use sylva_env::error::{Error, Result, check_range};
 use sylva_env::explore::{ExploreConfig, StepRow, explore};
+use sylva_env::goal::{self, NbvConfig, PolicyKind};
 use sylva_env::grid::{Grid, MapConfig};
 use sylva_env::io::OutDir;
-use sylva_env::policy::{self, NbvConfig, PolicyKind};
 use sylva_env::predictor::Predictor;
 use sylva_env::quality::QualityConfig;
 use sylva_env::robot::{Mode, RobotConfig};
@@ -227,11 +227,11 @@ pub fn evaluate(
         let sc = sim_config(cfg, &lidar, j.noise, sim_seed);
         let rows = match gt {
             GroundTruth::D3(g) => {
-                let mut p = policy::make::<3>(j.policy, sim_seed);
+                let mut p = goal::make::<3>(j.policy, sim_seed);
                 explore(w, sc, p.as_mut(), &cfg.policy, &cfg.explore, &cfg.quality, Some(&predictor), g)?
             }
             GroundTruth::D2(g) => {
-                let mut p = policy::make::<2>(j.policy, sim_seed);
+                let mut p = goal::make::<2>(j.policy, sim_seed);
                 explore(w, sc, p.as_mut(), &cfg.policy, &cfg.explore, &cfg.quality, Some(&predictor), g)?
             }
         };

@@ -3,7 +3,7 @@
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-use sylva_agent::policy::{Player, PolicySpec};
+use sylva_agent::exported::{Player, PolicySpec};
 use sylva_env::error::{Error, Result};
 use sylva_env::task::{Agent, AnyAgent, Recovering, Recovery, StepPolicyKind, Turn, make_step_policy};
 
@@ -214,7 +214,7 @@ pub fn parse_policies(list: &str, sims: Option<usize>, recovery: Recovery) -> Re
         .map(str::trim)
         .flat_map(|n| if n == "all" { every.clone() } else { vec![n.to_string()] })
         .collect();
-    sylva_env::policy::parse_names(&list.join(","), |name| {
+    sylva_env::goal::parse_names(&list.join(","), |name| {
         let (path, recovery) = match (name.strip_prefix("muzero:"), name.strip_prefix("muzero+recovery:")) {
             (Some(p), _) => (p, None),
             (_, Some(p)) => (p, Some(recovery)),

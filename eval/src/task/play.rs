@@ -8,7 +8,7 @@ use serde::Serialize;
 use std::path::Path;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
-use sylva_agent::policy::PolicySpec;
+use sylva_agent::exported::PolicySpec;
 use sylva_env::error::{Error, Result};
 use sylva_env::seeds;
 use sylva_env::task::{Agent, AnyAgent, Env, ExploreEnv, ResetOptions, TaskConfig, TaskShared};

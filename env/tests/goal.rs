@@ -3,9 +3,9 @@
 //! policy, reproducible runs, and the incremental Q against a fresh evaluation.
 
 use sylva_env::config;
-use sylva_env::explore::{ExploreConfig, Plan, explore};
+use sylva_env::explore::{ExploreConfig, PlanningState, explore};
+use sylva_env::goal::{self, Aggregate, Costmap, NbvConfig, PolicyKind, Stat, View, nbv, path_to_actions};
 use sylva_env::grid::{Cell, GridSpec, MapConfig, OccupancyMap};
-use sylva_env::policy::{self, Aggregate, Costmap, NbvConfig, PolicyKind, Stat, View, nbv, path_to_actions};
 use sylva_env::predictor::Predictor;
 use sylva_env::quality::{QTracker, QualityConfig};
 use sylva_env::robot::{Mode, RobotConfig};
@@ -125,10 +125,10 @@ fn every_policy_picks_known_free_goals_and_visibility_matches_the_walk() {
         let mut sim = Sim::<3>::new(&w, sim_cfg(4)).unwrap();
         sim.map.track_above(10, cfg.occupied_threshold);
         sim.scan();
-        let mut p = policy::make::<3>(*kind, 11);
+        let mut p = goal::make::<3>(*kind, 11);
         for step in 0..3 {
             let proj = sim.project();
-            let plan = Plan::new(&sim, &proj, &cfg).unwrap();
+            let plan = PlanningState::new(&sim, &proj, &cfg).unwrap();
             let view = plan.view(&sim, &cfg, Some(&pred));
             let d = p.choose(&view).unwrap_or_else(|| {
                 let free = plan.costmap.cells.iter().filter(|c| **c == Cell::Free).count();
@@ -181,7 +181,7 @@ fn a_seeded_run_is_reproducible_for_any_thread_count_and_q_is_incremental() {
         let run = |threads: usize| {
             let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
             pool.install(|| {
-                let mut p = policy::make::<3>(kind, 5);
+                let mut p = goal::make::<3>(kind, 5);
                 explore(&w, sim_cfg(9), p.as_mut(), &pc, &ec, &qc, None, &gt).unwrap()
             })
         };
@@ -218,7 +218,7 @@ fn husky_mode_drives_a_planned_path_to_each_goal() {
     let gt = Sim::<3>::new(&w, sim_cfg(2)).unwrap().ground_truth();
     let gt = sylva_env::grid::Grid { spec: gt.spec, data: gt.data.iter().map(|&v| v as f32).collect() };
     let cfg = SimConfig { mode: Mode::Husky, ..sim_cfg(2) };
-    let mut p = policy::make::<3>(PolicyKind::ClosestFrontier, 1);
+    let mut p = goal::make::<3>(PolicyKind::ClosestFrontier, 1);
     let rows = explore(&w, cfg, p.as_mut(), &pc, &ec, &qc, None, &gt).unwrap();
     assert_eq!(rows.len(), 3);
     for r in &rows[1..] {
