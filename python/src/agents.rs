@@ -119,8 +119,8 @@ impl Agent {
         };
         let slots = self.slots.as_mut().expect("made above");
         crate::native(py, || match slots {
-            Slots::D2(s) => act_each(s, envs, obs, obs_len, |k| policy.agent_2d(seed_of(k))),
-            Slots::D3(s) => act_each(s, envs, obs, obs_len, |k| policy.agent_3d(seed_of(k))),
+            Slots::D2(s) => act_each(s, envs, obs, obs_len, |k| policy.agent_of::<2>(seed_of(k))),
+            Slots::D3(s) => act_each(s, envs, obs, obs_len, |k| policy.agent_of::<3>(seed_of(k))),
         })
         .map_err(py_err)
     }

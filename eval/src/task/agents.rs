@@ -120,28 +120,32 @@ impl EvalPolicy {
     /// The agent of one episode of a task in `dims` dimensions, its random choices seeded by
     /// `seed`.
     pub fn agent(&self, dims: usize, seed: u64) -> Result<AnyAgent> {
-        Ok(if dims == 2 { AnyAgent::D2(self.agent_2d(seed)?) } else { AnyAgent::D3(self.agent_3d(seed)?) })
+        Ok(if dims == 2 {
+            AnyAgent::D2(self.agent_of::<2>(seed)?)
+        } else {
+            AnyAgent::D3(self.agent_of::<3>(seed)?)
+        })
     }
 
-    /// The agent of one 2D episode, its random choices seeded by `seed`.
-    pub fn agent_2d(&self, seed: u64) -> Result<Box<dyn Agent<2>>> {
+    /// The agent of one `D`-dimensional episode (D = 2 or 3), its random choices seeded by
+    /// `seed`.
+    pub fn agent_of<const D: usize>(&self, seed: u64) -> Result<Box<dyn Agent<D>>> {
         match self {
-            EvalPolicy::Step(k) => Ok(make_step_policy::<2>(*k, seed)),
+            EvalPolicy::Step(k) => Ok(make_step_policy::<D>(*k, seed)),
             EvalPolicy::MuZero { path, sims, recovery, .. } => {
-                Ok(Box::new(MuZeroAgent::<2>::load(path, *sims, *recovery, seed)?))
+                Ok(Box::new(MuZeroAgent::<D>::load(path, *sims, *recovery, seed)?))
             }
-            EvalPolicy::Custom(c) => c.make.make_2d(seed),
-        }
-    }
-
-    /// The agent of one 3D episode, its random choices seeded by `seed`.
-    pub fn agent_3d(&self, seed: u64) -> Result<Box<dyn Agent<3>>> {
-        match self {
-            EvalPolicy::Step(k) => Ok(make_step_policy::<3>(*k, seed)),
-            EvalPolicy::MuZero { path, sims, recovery, .. } => {
-                Ok(Box::new(MuZeroAgent::<3>::load(path, *sims, *recovery, seed)?))
+            EvalPolicy::Custom(c) => {
+                // A caller's maker is a trait object, so it has one method per dimension; the
+                // one of D is picked by its type.
+                let made: Box<dyn std::any::Any> = match D {
+                    2 => Box::new(c.make.make_2d(seed)?),
+                    _ => Box::new(c.make.make_3d(seed)?),
+                };
+                made.downcast::<Box<dyn Agent<D>>>().map(|b| *b).map_err(|_| {
+                    Error::input(format!("agent `{}`: a task has 2 or 3 dimensions, not {D}", c.name))
+                })
             }
-            EvalPolicy::Custom(c) => c.make.make_3d(seed),
         }
     }
 }
@@ -271,6 +275,10 @@ mod tests {
         let ok = EvalPolicy::custom("mine", move |s| Wrap(make(s))).unwrap();
         assert_eq!(ok.name(), "mine");
         assert_eq!(ok.agent(3, 1).unwrap().dims(), 3);
+        assert_eq!(ok.agent(2, 1).unwrap().dims(), 2);
+        assert!(ok.agent_of::<2>(1).is_ok() && ok.agent_of::<3>(1).is_ok());
+        let e = ok.agent_of::<4>(1).err().expect("no 4D agent").to_string();
+        assert_eq!(e, "agent `mine`: a task has 2 or 3 dimensions, not 4");
         for bad in ["", "a,b", "closest-frontier", "random", "muzero:x", "muzero+recovery:x"] {
             let e = EvalPolicy::custom(bad, move |s| Wrap(make(s))).unwrap_err().to_string();
             assert!(e.contains("agent name"), "{bad}: {e}");
