@@ -13,7 +13,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use sylva_env::error::Result;
 use sylva_env::grid::{Cell, NEIGHBOURS8};
-use sylva_env::task::{Agent, StepPolicyKind, Turn};
+use sylva_env::rl::{Agent, StepPolicyKind, Turn};
 use sylva_eval::task::{EvalPolicy, Evaluation, TaskEval};
 
 /// Greedy for unknown ground near the next cell.
@@ -61,7 +61,7 @@ impl<const D: usize> Agent<D> for UnknownSeeker {
 /// The agent beside closest-frontier, on one episode of each of `seeds`, `max_steps` steps at
 /// most, written to `out`; returns the results.
 fn evaluate(out: &std::path::Path, seeds: Vec<u64>, max_steps: usize) -> Result<Evaluation> {
-    let (mut task, label) = sylva_env::task::load("quality-2d")?;
+    let (mut task, label) = sylva_env::rl::load("quality-2d")?;
     task.max_steps = max_steps;
     let policies = vec![
         EvalPolicy::custom("unknown-seeker", |seed| UnknownSeeker { rng: ChaCha8Rng::seed_from_u64(seed) })?,

@@ -6,7 +6,7 @@
 use std::path::{Path, PathBuf};
 use sylva_agent::exported::PolicySpec;
 use sylva_env::error::Result;
-use sylva_env::task::{Agent, Env, ExploreEnv, ResetOptions, TaskConfig, TaskShared};
+use sylva_env::rl::{Agent, Env, ExploreEnv, ResetOptions, TaskConfig, TaskShared};
 use sylva_eval::task::MuZeroAgent;
 
 /// Play one episode of seed `seed` with the policy in `dir`, at most `max_steps` steps; returns

@@ -7,10 +7,10 @@
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use sylva_env::error::Result;
-use sylva_env::task::{AutoReset, ExploreEnv, TaskShared, VecEnv};
+use sylva_env::rl::{AutoReset, ExploreEnv, TaskShared, VecEnv};
 
 fn main() -> Result<()> {
-    let (mut task, _label) = sylva_env::task::load("quality-2d")?;
+    let (mut task, _label) = sylva_env::rl::load("quality-2d")?;
     task.max_steps = 40;
     let shared = TaskShared::new(task)?;
     let envs = (0..8).map(|_| ExploreEnv::<2>::new(shared.clone())).collect::<Result<Vec<_>>>()?;

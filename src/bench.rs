@@ -3,11 +3,11 @@
 use sylva_env::config;
 use sylva_env::error::Result;
 use sylva_env::grid::{MapConfig, OccupancyMap, ScanPoint};
+use sylva_env::rl::N_ACTIONS;
 use sylva_env::robot::{Pose, RobotConfig};
 use sylva_env::sensor::{Lidar, LidarConfig};
 use sylva_env::sim::{map_spec, random_poses, stats_spec};
 use sylva_env::stats::ViewpointStats;
-use sylva_env::task::N_ACTIONS;
 use sylva_env::world::{World, WorldConfig};
 
 use std::time::Instant;
@@ -284,8 +284,8 @@ pub struct EnvBench {
 
 pub fn bench_env(task: &str, envs: usize, steps: usize, seed: u64) -> Result<EnvBench> {
     use rand::{RngExt, SeedableRng};
-    use sylva_env::task::{AnyEnv, AutoReset, TaskShared, VecEnv};
-    let (cfg, _) = sylva_env::task::load(task)?;
+    use sylva_env::rl::{AnyEnv, AutoReset, TaskShared, VecEnv};
+    let (cfg, _) = sylva_env::rl::load(task)?;
     let shared = TaskShared::new(cfg)?;
     let list = (0..envs).map(|_| AnyEnv::new(shared.clone())).collect::<Result<Vec<_>>>()?;
     let mut venv = VecEnv::new(list, AutoReset::NextStep)?;

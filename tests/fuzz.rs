@@ -270,7 +270,7 @@ fn toml_configs() {
         load::<sylva_env::sensor::LidarConfig>("lidars", &p(f)).map(|_| ()).map_err(err)
     });
     fuzz("task", &presets("tasks"), "t.toml", |f, _| {
-        load::<sylva_env::task::TaskConfig>("tasks", &p(f)).map(|_| ()).map_err(err)
+        load::<sylva_env::rl::TaskConfig>("tasks", &p(f)).map(|_| ()).map_err(err)
     });
     fuzz("train", &presets("train"), "c.toml", |f, _| {
         sylva_train::load_config(&p(f)).map(|_| ()).map_err(err)
@@ -370,7 +370,7 @@ fn evaluation_folders() {
     // other one intact.
     let dir = std::env::temp_dir().join(format!("sylva-fuzz-{}-eval", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
-    let (mut cfg, label) = sylva_env::task::load("coverage-2d").unwrap();
+    let (mut cfg, label) = sylva_env::rl::load("coverage-2d").unwrap();
     cfg.max_steps = 6;
     let policies =
         sylva_eval::task::parse_policies("random,closest-frontier", None, Default::default()).unwrap();

@@ -65,7 +65,7 @@ fn presets_state_only_what_they_change() {
         match (kind, *key) {
             ("worlds", _) => check::<sylva_env::world::WorldConfig>(key, text, &mut bad),
             ("lidars", _) => check::<sylva_env::sensor::LidarConfig>(key, text, &mut bad),
-            ("tasks", _) => check::<sylva_env::task::TaskConfig>(key, text, &mut bad),
+            ("tasks", _) => check::<sylva_env::rl::TaskConfig>(key, text, &mut bad),
             ("train", _) => check::<sylva_train::TrainConfig>(key, text, &mut bad),
             ("reference", _) => check::<sylva_eval::reference::Thesis>(key, text, &mut bad),
             ("", k) if k.starts_with("eval-nbv") => {

@@ -16,6 +16,7 @@ pub mod grid;
 pub mod io;
 pub mod predictor;
 pub mod quality;
+pub mod rl;
 pub mod robot;
 pub mod roi;
 pub mod scans;
@@ -23,7 +24,6 @@ pub mod seeds;
 pub mod sensor;
 pub mod sim;
 pub mod stats;
-pub mod task;
 pub mod world;
 
 /// The shared error type (crate `sylva-core`).

@@ -6,11 +6,11 @@ use proptest::prelude::*;
 use std::sync::Arc;
 use sylva_env::goal::{Costmap, PolicyKind};
 use sylva_env::grid::Cell;
-use sylva_env::sim::Project;
-use sylva_env::task::{
+use sylva_env::rl::{
     AutoReset, Env, ExploreEnv, ResetOptions, StepPolicyKind, TaskConfig, TaskShared, VecEnv, load,
     make_step_policy,
 };
+use sylva_env::sim::Project;
 
 fn shared(name: &str, edit: impl FnOnce(&mut TaskConfig)) -> Arc<TaskShared> {
     let (mut cfg, _) = load(name).unwrap();

@@ -114,7 +114,7 @@ impl Recorder {
     /// predicted by `pred`, and the episode's figures.
     pub fn end<const D: usize>(
         &mut self,
-        ep: &sylva_env::task::Episode<D>,
+        ep: &sylva_env::rl::Episode<D>,
         gt: &sylva_env::grid::Grid<f32, D>,
         pred: &sylva_env::predictor::Predictor,
     ) {

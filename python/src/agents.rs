@@ -10,7 +10,7 @@ use rayon::prelude::*;
 use std::path::Path;
 use sylva_agent::exported::Player;
 use sylva_env::error::Result;
-use sylva_env::task::{Agent as RustAgent, AnyEnv, ExploreEnv, N_ACTIONS};
+use sylva_env::rl::{Agent as RustAgent, AnyEnv, ExploreEnv, N_ACTIONS};
 use sylva_eval::task::{EvalPolicy, Recovery, parse_policies};
 
 /// One env's agent for its current episode (None until its first step 0), and whether it was

@@ -13,7 +13,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use std::sync::{Arc, Mutex};
 use sylva_env::error::Error;
-use sylva_env::task::{
+use sylva_env::rl::{
     AnyEnv, AutoReset, Env as _, Info, ResetOptions, TaskConfig, TaskShared, VecEnv as RustVecEnv,
 };
 
@@ -41,7 +41,7 @@ fn merge(base: &mut toml::Value, over: toml::Value) {
 /// The task preset or file `task`, with `overrides` (a JSON object of task keys, nested tables
 /// as objects) applied and the result validated as the CLI validates a task file.
 fn task_config(task: &str, overrides: Option<&str>) -> PyResult<TaskConfig> {
-    let (cfg, label) = sylva_env::task::load(task).map_err(py_err)?;
+    let (cfg, label) = sylva_env::rl::load(task).map_err(py_err)?;
     let Some(json) = overrides else { return Ok(cfg) };
     let over: serde_json::Value = serde_json::from_str(json)
         .map_err(|e| PyValueError::new_err(format!("task overrides: not JSON ({e})")))?;

@@ -25,7 +25,7 @@ pub(super) fn show(kind: &str, name: Option<&str>) -> Result<()> {
     let text = match kind {
         "world" => render::<sylva_env::world::WorldConfig>(dir, name)?,
         "lidar" => render::<sylva_env::sensor::LidarConfig>(dir, name)?,
-        "task" => render::<sylva_env::task::TaskConfig>(dir, name)?,
+        "task" => render::<sylva_env::rl::TaskConfig>(dir, name)?,
         "train" => render::<sylva_train::TrainConfig>(dir, name)?,
         "eval-nbv" => render::<sylva_eval::nbv::EvalNbvConfig>(dir, name)?,
         "study-metrics" => render::<sylva_eval::study_metrics::StudyMetricsConfig>(dir, name)?,

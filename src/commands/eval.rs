@@ -58,7 +58,7 @@ fn merge(a: &MergeArgs) -> Result<()> {
         Some(t) => t.clone(),
         None => folder_task(&a.dirs[0])?,
     };
-    let (cfg, label) = sylva_env::task::load(&task)?;
+    let (cfg, label) = sylva_env::rl::load(&task)?;
     let ev = sylva_eval::task::merge(cfg, label, &a.dirs, a.reference.clone())?;
     let dest = ev.write(&a.out)?;
     println!("{}", dest.join("report.md").display());

@@ -266,7 +266,7 @@ fn load(t: &mut Trainer, dir: &Path) -> std::result::Result<u64, Refused> {
     if games.len() != n
         || meta.masks.len() != n
         || meta.resetting.len() != n
-        || meta.masks.iter().any(|m| m.len() != sylva_env::task::N_ACTIONS)
+        || meta.masks.iter().any(|m| m.len() != sylva_env::rl::N_ACTIONS)
     {
         return Err(corrupt("games.bin", format!("{} games for {n} envs", games.len())));
     }

@@ -25,7 +25,7 @@ use sylva_agent::learner::{AgentModel, BurnEncoder, Learner, Losses};
 use sylva_agent::net::{IoSpec, MuZeroNet};
 use sylva_agent::replay::{Replay, codec};
 use sylva_env::error::{Error, Result};
-use sylva_env::task::TaskShared;
+use sylva_env::rl::TaskShared;
 
 /// What an actor's `play` returns: the games that ended (encoded), their episode measures,
 /// and how much it played.

@@ -29,7 +29,7 @@ use sylva_agent::net::{IoSpec, NetConfig};
 use sylva_agent::replay::{Game, Replay};
 use sylva_env::config::{self, Validate};
 use sylva_env::error::{Error, Result, check_range};
-use sylva_env::task::{
+use sylva_env::rl::{
     Agent, AnyEnv, AutoReset, Env, Recovering, Recovery, RecoveryConfig, StepAgent, StepPolicyKind,
     TaskConfig, TaskShared, VecEnv,
 };

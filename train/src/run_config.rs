@@ -154,7 +154,7 @@ pub fn load_config(arg: &str) -> Result<(TrainConfig, String)> {
 
 /// The task with the run's overrides, validated.
 pub fn task_config(cfg: &TrainConfig) -> Result<(TaskConfig, String)> {
-    let (mut task, label) = sylva_env::task::load(&cfg.task)?;
+    let (mut task, label) = sylva_env::rl::load(&cfg.task)?;
     if let Some(m) = cfg.max_steps {
         task.max_steps = m;
     }

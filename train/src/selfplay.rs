@@ -2,7 +2,7 @@
 //! demonstrators (`[demo]`) and the recoveries of stalled games (`[recovery]`).
 
 use super::*;
-use sylva_env::task::{ExploreEnv, N_ACTIONS, Turn};
+use sylva_env::rl::{ExploreEnv, N_ACTIONS, Turn};
 
 /// A demonstrator for one env (its dimension's step policy).
 enum Demonstrator {

@@ -175,7 +175,7 @@ fn resume_is_exact_and_damaged_checkpoints_fall_back() {
 
 #[test]
 fn demonstration_games_are_the_baselines_own_episodes() {
-    use sylva_env::task::{Env, ExploreEnv, ResetOptions, StepPolicyKind, TaskShared, make_step_policy};
+    use sylva_env::rl::{Env, ExploreEnv, ResetOptions, StepPolicyKind, TaskShared, make_step_policy};
     let out = tmp("demo");
     let demo = sylva_train::DemoConfig { policy: "closest-frontier".into(), envs: 2, until_step: 1 << 30 };
     let cfg = TrainConfig { learner_steps: 20, checkpoint_every: 20, demo: Some(demo), ..smoke() };
@@ -251,8 +251,8 @@ fn resume_is_exact_with_demonstrations_in_progress() {
 
 #[test]
 fn a_stalled_self_play_game_is_driven_by_the_recovery() {
-    use sylva_env::task::make_step_policy;
-    use sylva_env::task::{Env, ExploreEnv, RecoveryConfig, ResetOptions, StepPolicyKind, TaskShared};
+    use sylva_env::rl::make_step_policy;
+    use sylva_env::rl::{Env, ExploreEnv, RecoveryConfig, ResetOptions, StepPolicyKind, TaskShared};
     // min_gain 1: every game counts as stalled once it has `window` = 12 steps, so the closest
     // frontier drives steps 13..=24 of the smoke config's 24-step episodes (an escalation would
     // come after 12 more).
@@ -306,7 +306,7 @@ fn a_stalled_self_play_game_is_driven_by_the_recovery() {
 fn resume_is_exact_with_recoveries_in_progress() {
     // Stopped at step 20 with every self-play game in a recovery (min_gain 1), some of them
     // escalated to random frontiers (whose draws must be restored too).
-    let rule = sylva_env::task::RecoveryConfig { window: 3, min_gain: 1.0, ..Default::default() };
+    let rule = sylva_env::rl::RecoveryConfig { window: 3, min_gain: 1.0, ..Default::default() };
     assert_resume_exact("recovery-resume", |steps| TrainConfig {
         learner_steps: steps,
         recovery: Some(rule.clone()),

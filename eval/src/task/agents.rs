@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use sylva_agent::exported::{Player, PolicySpec};
 use sylva_env::error::{Error, Result};
-use sylva_env::task::{Agent, AnyAgent, Recovering, Recovery, StepPolicyKind, Turn, make_step_policy};
+use sylva_env::rl::{Agent, AnyAgent, Recovering, Recovery, StepPolicyKind, Turn, make_step_policy};
 
 /// A policy `sylva eval task` can run: a step policy (`random`, a goal policy through the
 /// planner), an exported MuZero policy (`muzero:PATH`, searched with `sims` simulations or the

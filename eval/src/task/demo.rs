@@ -4,7 +4,7 @@ use super::{EvalPolicy, TaskEval};
 use crate::record::file_stems;
 use std::path::Path;
 use sylva_env::error::Result;
-use sylva_env::task::{Recovery, StepPolicyKind};
+use sylva_env::rl::{Recovery, StepPolicyKind};
 
 /// The summary columns the demo's tables show.
 const SHOWN: usize = 10;
@@ -31,7 +31,7 @@ pub fn demo_section(
             );
             continue;
         }
-        let (cfg, label) = sylva_env::task::load(task)?;
+        let (cfg, label) = sylva_env::rl::load(task)?;
         let muzero =
             |recovery| EvalPolicy::MuZero { path: pol.clone(), shown: shown.clone(), sims: None, recovery };
         let mut policies = vec![

@@ -13,7 +13,7 @@ use serde::{Serialize, Serializer};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use sylva_env::error::{Error, Result};
-use sylva_env::task::TaskConfig;
+use sylva_env::rl::TaskConfig;
 
 /// What an evaluation ran, as its report states it.
 #[derive(Clone, Debug)]
@@ -378,7 +378,7 @@ mod tests {
 
     fn setup(reference: Option<&str>) -> Setup {
         Setup {
-            cfg: sylva_env::task::load("quality-2d").unwrap().0,
+            cfg: sylva_env::rl::load("quality-2d").unwrap().0,
             label: "quality-2d".into(),
             seeds: vec![1, 2, 3, 4],
             episodes_per_seed: 1,

@@ -9,7 +9,7 @@ use crate::compare::Bootstrap;
 use std::collections::HashMap;
 use std::path::PathBuf;
 use sylva_env::error::{Error, Result};
-use sylva_env::task::TaskConfig;
+use sylva_env::rl::TaskConfig;
 
 /// One evaluation of the policies of the folders `dirs` (e.g. a new policy beside baselines
 /// evaluated before). Each folder must be an evaluation of `cfg`'s task, no policy may appear

@@ -7,7 +7,7 @@
 //! A caller's own agent beside a baseline:
 //!
 //! ```no_run
-//! use sylva_env::{error::Result, task::{Agent, StepPolicyKind, Turn}};
+//! use sylva_env::{error::Result, rl::{Agent, StepPolicyKind, Turn}};
 //! use sylva_eval::task::{EvalPolicy, TaskEval};
 //!
 //! struct FirstMove;
@@ -20,7 +20,7 @@
 //! }
 //!
 //! fn main() -> Result<()> {
-//!     let (task, label) = sylva_env::task::load("quality-2d")?;
+//!     let (task, label) = sylva_env::rl::load("quality-2d")?;
 //!     let policies = vec![
 //!         EvalPolicy::custom("first-move", |_seed| FirstMove)?,
 //!         EvalPolicy::Step(StepPolicyKind::parse("closest-frontier")?),
@@ -54,12 +54,12 @@ pub use options::{
 pub use play::{Job, Plan, StepRec, Trace, run_any_episode, run_episode};
 pub use report::markdown as report_markdown;
 /// The recovery behaviour of `muzero+recovery:PATH` (its steps count in `decision_ms`).
-pub use sylva_env::task::Recovery;
+pub use sylva_env::rl::Recovery;
 
 use crate::compare::Bootstrap;
 use std::path::Path;
 use sylva_env::error::Result;
-use sylva_env::task::TaskConfig;
+use sylva_env::rl::TaskConfig;
 
 /// What to run.
 #[derive(Clone)]

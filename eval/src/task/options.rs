@@ -6,7 +6,7 @@ use super::TaskEval;
 use super::agents::parse_policies;
 use sylva_env::config::Validate;
 use sylva_env::error::{Error, Result, check_range};
-use sylva_env::task::{Recovery, StepPolicyKind};
+use sylva_env::rl::{Recovery, StepPolicyKind};
 
 /// Seeds in one evaluation at most.
 pub const MAX_SEEDS: usize = 100_000;
@@ -120,7 +120,7 @@ impl TaskEval {
     /// as `spelling` writes it); policy folders are read now.
     pub fn from_options(o: &TaskEvalOptions, spelling: Spelling) -> Result<TaskEval> {
         let (src, key) = (spelling.source(), |n: &str| spelling.key(n));
-        let (mut cfg, label) = sylva_env::task::load(&o.task)?;
+        let (mut cfg, label) = sylva_env::rl::load(&o.task)?;
         if let Some(v) = o.max_steps {
             cfg.max_steps = v;
         }

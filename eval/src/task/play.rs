@@ -10,8 +10,8 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use sylva_agent::exported::PolicySpec;
 use sylva_env::error::{Error, Result};
+use sylva_env::rl::{Agent, AnyAgent, Env, ExploreEnv, ResetOptions, TaskConfig, TaskShared};
 use sylva_env::seeds;
-use sylva_env::task::{Agent, AnyAgent, Env, ExploreEnv, ResetOptions, TaskConfig, TaskShared};
 
 /// One step of an episode (step 0: after the first scan).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
@@ -316,10 +316,10 @@ mod tests {
     }
 
     impl<const D: usize> Agent<D> for Probe {
-        fn reset(&mut self, _: &sylva_env::task::Turn<'_, D>) -> Result<()> {
+        fn reset(&mut self, _: &sylva_env::rl::Turn<'_, D>) -> Result<()> {
             Ok(())
         }
-        fn act(&mut self, turn: &sylva_env::task::Turn<'_, D>) -> Result<usize> {
+        fn act(&mut self, turn: &sylva_env::rl::Turn<'_, D>) -> Result<usize> {
             Ok((1..9).find(|&a| turn.info.action_mask[a]).unwrap_or(0))
         }
     }
@@ -328,7 +328,7 @@ mod tests {
     fn episodes_do_not_nest_on_a_waiting_thread() {
         // A worker waiting inside an episode must not start further episodes on its own stack
         // (thousands of them overflowed it).
-        let (mut cfg, label) = sylva_env::task::load("coverage-2d").unwrap();
+        let (mut cfg, label) = sylva_env::rl::load("coverage-2d").unwrap();
         cfg.max_steps = 2;
         // Each agent, once made, waits until every pool thread has run a closure (as loading a
         // policy once set every thread's float mode): a worker waiting there runs queued tasks.

@@ -76,7 +76,7 @@ pub struct Turn<'a, const D: usize> {
 ///
 /// ```
 /// use sylva_env::error::Result;
-/// use sylva_env::task::{Agent, Turn};
+/// use sylva_env::rl::{Agent, Turn};
 ///
 /// /// Always the first allowed move, else stay.
 /// struct FirstMove;
