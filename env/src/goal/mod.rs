@@ -5,6 +5,7 @@
 
 pub mod costmap;
 pub mod nbv;
+pub mod rrt;
 
 pub use costmap::{Costmap, path_to_actions};
 pub use nbv::Stat;
