@@ -7,73 +7,9 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyBytes;
 use std::path::PathBuf;
-use sylva_eval::task::{Evaluation, Plan, Spelling, StepRec, TaskEval, TaskEvalOptions, Trace};
+use sylva_eval::task::{Evaluation, Plan, Spelling, TaskEval, TaskEvalOptions, Trace};
 use sylva_train::EpisodeStats;
 use sylva_train::distributed::{Actor as RustActor, Played, RemoteLearner};
-
-/// One step of a played job (steps.csv's quantities); in Python a dict keyed by the field names.
-#[derive(IntoPyObject, FromPyObject)]
-#[pyo3(from_item_all)]
-struct PlayedStep {
-    step: usize,
-    action: usize,
-    reward: f64,
-    discovered: f64,
-    q: f64,
-    qroi: f64,
-    heatmap_total: f64,
-    collision: bool,
-}
-
-/// One played job, as `EvalPlan.play` returns it and `EvalPlan.write` takes it back (a dict).
-#[derive(IntoPyObject, FromPyObject)]
-#[pyo3(from_item_all)]
-struct PlayedEpisode {
-    world: String,
-    terminated: bool,
-    decision_ms: f64,
-    steps: Vec<PlayedStep>,
-}
-
-impl From<Trace> for PlayedEpisode {
-    fn from(t: Trace) -> Self {
-        let steps = t
-            .recs
-            .into_iter()
-            .map(|r| PlayedStep {
-                step: r.step,
-                action: r.action,
-                reward: r.reward,
-                discovered: r.discovered,
-                q: r.q,
-                qroi: r.qroi,
-                heatmap_total: r.heatmap_total,
-                collision: r.collision,
-            })
-            .collect();
-        PlayedEpisode { world: t.world, terminated: t.terminated, decision_ms: t.decision_ms, steps }
-    }
-}
-
-impl From<PlayedEpisode> for Trace {
-    fn from(e: PlayedEpisode) -> Self {
-        let recs = e
-            .steps
-            .into_iter()
-            .map(|r| StepRec {
-                step: r.step,
-                action: r.action,
-                reward: r.reward,
-                discovered: r.discovered,
-                q: r.q,
-                qroi: r.qroi,
-                heatmap_total: r.heatmap_total,
-                collision: r.collision,
-            })
-            .collect();
-        Trace { world: e.world, terminated: e.terminated, decision_ms: e.decision_ms, recs }
-    }
-}
 
 /// `sylva eval task`'s evaluation as jobs (policy, seed, episode) that can be played in any
 /// process, and the output folder written from their episodes.
@@ -150,10 +86,11 @@ impl EvalPlan {
         self.plan.jobs().iter().map(|j| (self.plan.names[j.policy].clone(), j.seed, j.episode)).collect()
     }
 
-    /// Play job `j` (an index into `jobs()`): a dict with the world, whether it terminated,
-    /// decision_ms and its steps.
-    fn play(&self, py: Python<'_>, j: usize) -> PyResult<PlayedEpisode> {
-        Ok(crate::native(py, || self.plan.play(j)).map_err(py_err)?.into())
+    /// Play job `j` (an index into `jobs()`): a dict of the episode's `Trace` (world,
+    /// terminated, decision_ms, recs: one dict per step).
+    fn play<'py>(&self, py: Python<'py>, j: usize) -> PyResult<Bound<'py, PyAny>> {
+        let t = crate::native(py, || self.plan.play(j)).map_err(py_err)?;
+        pythonize::pythonize(py, &t).map_err(|e| PyValueError::new_err(e.to_string()))
     }
 
     /// Check that `out` can receive the folder (the CLI's `--out` rules), before any job runs.
@@ -163,8 +100,13 @@ impl EvalPlan {
 
     /// Write the evaluation's folder `out` (the CLI's files) from `episodes`, `play`'s result
     /// for every job in order; returns its summary rows (as `sylva.evaluate`).
-    fn write<'py>(&self, py: Python<'py>, episodes: Vec<PlayedEpisode>, out: PathBuf) -> PyResult<Rows<'py>> {
-        let traces: Vec<Trace> = episodes.into_iter().map(Trace::from).collect();
+    fn write<'py>(&self, py: Python<'py>, episodes: Rows<'py>, out: PathBuf) -> PyResult<Rows<'py>> {
+        let traces = episodes
+            .iter()
+            .map(|e| {
+                pythonize::depythonize::<Trace>(e).map_err(|e| PyValueError::new_err(format!("episode: {e}")))
+            })
+            .collect::<PyResult<Vec<Trace>>>()?;
         let ev = crate::native(py, || {
             let ev = self.plan.evaluation(traces)?;
             ev.write(&out).map(|_| ev)

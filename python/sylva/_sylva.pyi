@@ -92,7 +92,7 @@ class Policy:
         self, obs: npt.NDArray[np.float32], steps: list[int], masks: npt.NDArray[np.bool_]
     ) -> list[int]: ...
 
-class PlayedStep(TypedDict):
+class StepRec(TypedDict):
     step: int
     action: int
     reward: float
@@ -102,11 +102,11 @@ class PlayedStep(TypedDict):
     heatmap_total: float
     collision: bool
 
-class PlayedEpisode(TypedDict):
+class Trace(TypedDict):
+    recs: list[StepRec]
     world: str
     terminated: bool
     decision_ms: float
-    steps: list[PlayedStep]
 
 class EndedGame(TypedDict):
     ret: float
@@ -135,9 +135,9 @@ class EvalPlan:
         reference: Optional[str] = None,
     ) -> None: ...
     def jobs(self) -> list[tuple[str, int, int]]: ...
-    def play(self, j: int) -> PlayedEpisode: ...
+    def play(self, j: int) -> Trace: ...
     def check_out(self, out: str) -> None: ...
-    def write(self, episodes: list[PlayedEpisode], out: str) -> list[dict]: ...
+    def write(self, episodes: list[Trace], out: str) -> list[dict]: ...
 
 class Actor:
     """A self-play actor of a training config (preset or file), actor `index` of the run."""

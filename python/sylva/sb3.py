@@ -46,14 +46,12 @@ class SylvaVecEnv(VecEnv):
         self.render_mode = None
         super().__init__(num_envs, self.venv.single_observation_space, self.venv.single_action_space)
         self._actions: Optional[np.ndarray] = None
-        self._next_seed = seed
 
     def reset(self):
-        seed = self._seeds[0] if self._seeds[0] is not None else self._next_seed
         if any(self._options):
             raise ValueError(f"reset options {self._options}: sylva's envs take none")
-        obs, infos = self.venv.reset(seed=seed)
-        self._next_seed = None
+        # None: the vector env's own next seed (the constructor's `seed` at the first reset).
+        obs, infos = self.venv.reset(seed=self._seeds[0])
         self._reset_seeds()
         self._reset_options()
         self.reset_infos = self._split(infos)

@@ -118,7 +118,7 @@ impl Tree {
             let (mut parent, mut cost) = (near, t.nodes[near].cost + dist(q, new));
             for &i in &around {
                 let c = t.nodes[i].cost + dist(t.nodes[i].p, new);
-                if c < cost && i != near && edge_free(t.nodes[i].p, new) {
+                if c < cost && edge_free(t.nodes[i].p, new) {
                     (parent, cost) = (i, c);
                 }
             }

@@ -4,7 +4,7 @@
 use super::evaluation::Evaluation;
 use super::{EvalPolicy, TaskEval};
 use crate::record::{Recorder, file_stems};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::path::Path;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -14,7 +14,7 @@ use sylva_env::rl::{Agent, AnyAgent, Env, ExploreEnv, ResetOptions, TaskConfig, 
 use sylva_env::seeds;
 
 /// One step of an episode (step 0: after the first scan).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct StepRec {
     /// Steps taken (0: the state after the reset's first scan).
     pub step: usize,
@@ -34,8 +34,8 @@ pub struct StepRec {
     pub collision: bool,
 }
 
-/// One played episode: what `play` recorded.
-#[derive(Clone, Debug, Default, PartialEq)]
+/// One played episode: what `play` recorded (serialized: what crosses between Ray's processes).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Trace {
     /// One record per step, step 0 (after the reset) first.
     pub recs: Vec<StepRec>,
