@@ -184,14 +184,17 @@ pub fn bench_predictor(predictor: &std::path::Path, scans: usize) -> Result<Pred
     })
 }
 
-/// `sylva bench nbv`: the time of one NBV decision (costmap, distances, visibility and gains of
-/// every candidate within the search range) in a tree world after a few goals.
+/// `sylva bench nbv`: the time of one goal decision (costmap, distances and the policy: for
+/// the one-step NBV policies the visibility and gains of every candidate within the search
+/// range; for `nbt-<stat>` and `rh-nbv` a replanning one, tree and gains) in a tree world
+/// after a few goals.
 #[derive(Debug, serde::Serialize)]
 pub struct NbvBench {
-    /// Median over `repeats` decisions of `nbv-nobs`, milliseconds.
+    /// Median over `repeats` decisions of the first policy timed, milliseconds.
     pub decision_ms: f64,
-    /// The same for every NBV policy, by name.
+    /// The same for every policy timed, by name.
     pub per_policy_ms: std::collections::BTreeMap<String, f64>,
+    /// Candidates (tree nodes for the tree planners) of the first policy timed.
     pub candidates: usize,
     /// Mean cuboids visible from a candidate.
     pub visible_per_candidate: f64,
@@ -199,9 +202,13 @@ pub struct NbvBench {
     pub world: String,
 }
 
-pub fn bench_nbv(world_name: &str, repeats: usize) -> Result<NbvBench> {
+pub fn bench_nbv(
+    world_name: &str,
+    repeats: usize,
+    kinds: &[sylva_env::goal::PolicyKind],
+) -> Result<NbvBench> {
     use sylva_env::explore::PlanningState;
-    use sylva_env::goal::{self, NbvConfig, PolicyKind, Stat};
+    use sylva_env::goal::{self, NbvConfig};
     use sylva_env::sim::{Project, Sim, SimConfig};
     let (wc, _) = config::load::<WorldConfig>("worlds", world_name)?;
     let w = std::sync::Arc::new(World::build(&wc, None)?);
@@ -228,18 +235,22 @@ pub fn bench_nbv(world_name: &str, repeats: usize) -> Result<NbvBench> {
     let proj = sim.project();
     let mut per_policy_ms = std::collections::BTreeMap::new();
     let mut candidates = 0;
-    for stat in [Stat::NObs, Stat::RMin, Stat::NOmega, Stat::Sigma, Stat::Quality] {
+    for &kind in kinds {
         let mut times = Vec::new();
-        for _ in 0..repeats.max(1) {
+        for r in 0..repeats.max(1) {
+            // A fresh policy: the tree planners replan.
+            let mut policy = goal::make::<3>(kind, r as u64);
             let t = Instant::now();
             let plan = PlanningState::new(&sim, &proj, &cfg).expect("the start is inside the grid");
             let view = plan.view(&sim, &cfg, Some(&predictor));
-            let d = goal::make::<3>(PolicyKind::Nbv(stat), 0).choose(&view);
+            let d = policy.choose(&view);
             times.push(1e3 * t.elapsed().as_secs_f64());
-            candidates = d.map_or(0, |d| d.candidates);
+            if kind == kinds[0] {
+                candidates = d.map_or(0, |d| d.candidates);
+            }
         }
         times.sort_by(f64::total_cmp);
-        per_policy_ms.insert(PolicyKind::Nbv(stat).name().to_string(), times[times.len() / 2]);
+        per_policy_ms.insert(kind.name().to_string(), times[times.len() / 2]);
     }
     let plan = PlanningState::new(&sim, &proj, &cfg).expect("inside");
     let view = plan.view(&sim, &cfg, None);
@@ -255,7 +266,7 @@ pub fn bench_nbv(world_name: &str, repeats: usize) -> Result<NbvBench> {
         });
     }
     Ok(NbvBench {
-        decision_ms: per_policy_ms["nbv-nobs"],
+        decision_ms: per_policy_ms[kinds[0].name()],
         per_policy_ms,
         candidates,
         visible_per_candidate: visible as f64 / cands.len().max(1) as f64,

@@ -440,7 +440,8 @@ pub(crate) enum BenchCmd {
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
-    /// Time of one Next-Best-View decision over all candidates within the search range.
+    /// Time of one goal decision (a replanning one for the tree planners) in a tree world after
+    /// a few goals.
     Nbv {
         #[arg(long)]
         json: bool,
@@ -448,6 +449,9 @@ pub(crate) enum BenchCmd {
         world: String,
         #[arg(long, default_value_t = 5)]
         repeats: usize,
+        /// Goal policies to time, comma-separated, or all (default: the five one-step NBV policies).
+        #[arg(long, default_value = "nbv-nobs,nbv-rmin,nbv-nomega,nbv-sigma,nbv-quality")]
+        policy: String,
     },
     /// Scans per second, 3D (os1-16) and 2D (planar-360), end to end.
     Sim {

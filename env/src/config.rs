@@ -87,6 +87,33 @@ pub fn parse<T: DeserializeOwned + Validate>(text: &str, label: &str) -> Result<
     Ok(cfg)
 }
 
+/// A config table whose defaults are a preset file (configs/`KIND`/`NAME`.toml), so that the
+/// constants live in the file: a table in a config overrides the preset's keys one by one
+/// (`over_preset`).
+pub trait Preset: DeserializeOwned {
+    /// The preset's kind (its folder under configs/).
+    const KIND: &'static str;
+    /// The preset's name.
+    const NAME: &'static str;
+
+    /// The preset itself.
+    fn preset() -> Self {
+        let text = preset_text(Self::KIND, Self::NAME).expect("the preset is embedded");
+        toml::from_str(text).expect("the embedded preset parses")
+    }
+}
+
+/// Deserialize a `Preset` table: the keys given over the preset's (for `deserialize_with`).
+pub fn over_preset<'de, D: serde::Deserializer<'de>, T: Preset>(d: D) -> std::result::Result<T, D::Error> {
+    use serde::Deserialize as _;
+    use serde::de::Error as _;
+    let given = toml::Table::deserialize(d)?;
+    let text = preset_text(T::KIND, T::NAME).expect("the preset is embedded");
+    let mut table: toml::Table = toml::from_str(text).expect("the embedded preset parses");
+    table.extend(given);
+    T::deserialize(table).map_err(|e| D::Error::custom(crate::error::one_line(e.message())))
+}
+
 fn summarize(names: &[&str]) -> String {
     if names.len() <= 12 {
         names.join(", ")

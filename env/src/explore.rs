@@ -181,6 +181,8 @@ pub struct PlanningState {
     pub robot_cell: crate::grid::Cell2,
     /// Breadth-first steps from `robot_cell` per costmap cell (`u32::MAX`: unreachable).
     pub dist: Vec<u32>,
+    /// `no_go` of the projection: where the robot's centre may not go.
+    pub no_go: Grid<bool, 2>,
 }
 
 impl PlanningState {
@@ -191,7 +193,16 @@ impl PlanningState {
         let costmap = Costmap::from_projection(proj, &blocked, sim.stats.spec.ground(), cfg.min_known);
         let robot_cell = costmap.cell_at([sim.pose.x, sim.pose.y])?;
         let dist = costmap.bfs(robot_cell);
-        Some(PlanningState { blocked, costmap, robot_cell, dist })
+        let mut no_go = no_go(proj, &blocked);
+        // The ground the lidar cannot see from where it stands (under its lowest beam).
+        let l = &sim.cfg.lidar;
+        let blind = if l.planar || l.fov_min_deg >= 0.0 {
+            0.0
+        } else {
+            l.height / (-l.fov_min_deg).to_radians().tan()
+        };
+        escape(&mut no_go, proj, [sim.pose.x, sim.pose.y], sim.cfg.robot.radius.max(blind));
+        Some(PlanningState { blocked, costmap, robot_cell, dist, no_go })
     }
 
     /// What a policy sees from this plan.
@@ -211,6 +222,37 @@ impl PlanningState {
             stats: &sim.stats,
             predictor,
             cfg,
+            no_go: &self.no_go,
+            lidar: &sim.cfg.lidar,
+        }
+    }
+}
+
+/// The cells of the ground projection `proj` where the robot's centre may not go: obstacles
+/// inflated by its radius (`blocked`) and unknown cells.
+pub fn no_go(proj: &TernaryGrid, blocked: &Grid<bool, 2>) -> Grid<bool, 2> {
+    Grid::from_fn(proj.spec, |i| blocked.data[i] || proj.data[i] == Cell::Unknown)
+}
+
+/// Open the cells of `no_go` within `radius` of the robot at `p` that hold no obstacle: an
+/// obstacle found within the robot's radius puts it inside its own inflation, and a robot put
+/// down where its lidar cannot see the ground (teleport) stands on unknown cells; the way out
+/// is through them.
+fn escape(no_go: &mut Grid<bool, 2>, proj: &TernaryGrid, p: [f32; 2], radius: f32) {
+    let spec = no_go.spec;
+    let k = (radius / spec.res).ceil() as i64;
+    let Some(c) = crate::grid::projection_cell(&spec, p) else { return };
+    for dx in -k..=k {
+        for dy in -k..=k {
+            let (x, y) = (c[0] as i64 + dx, c[1] as i64 + dy);
+            if x < 0 || y < 0 || x >= spec.shape[0] as i64 || y >= spec.shape[1] as i64 {
+                continue;
+            }
+            let cell = [x as usize, y as usize];
+            let q = spec.centre(cell);
+            if (q[0] - p[0]).hypot(q[1] - p[1]) <= radius && *proj.get(cell) != Cell::Occupied {
+                *no_go.get_mut(cell) = false;
+            }
         }
     }
 }
@@ -225,7 +267,7 @@ pub fn fine_path(
 ) -> Option<Vec<[f32; 2]>> {
     let spec = proj.spec;
     let (a, b) = (crate::grid::projection_cell(&spec, from)?, crate::grid::projection_cell(&spec, to)?);
-    let mut no_go = Grid::from_fn(spec, |i| blocked.data[i] || proj.data[i] == Cell::Unknown);
+    let mut no_go = no_go(proj, blocked);
     *no_go.get_mut(a) = false;
     let cells = planner::astar(&no_go, a, b)?;
     let mut pts: Vec<[f32; 2]> = std::iter::once(from)

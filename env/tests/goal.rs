@@ -71,6 +71,8 @@ fn never_seen_cuboids_have_the_clamped_surprisal_gain() {
     let cm = costmap(&["....."; 5]);
     let dist = cm.bfs([2, 2]);
     let mut cfg = NbvConfig::default();
+    let no_go = sylva_env::grid::Grid::from_fn(map.spec, |_| false);
+    let lidar = config::load::<LidarConfig>("lidars", "planar-360").unwrap().0;
     let view = |cfg: &NbvConfig| -> f64 {
         let v = View {
             costmap: &cm,
@@ -82,6 +84,8 @@ fn never_seen_cuboids_have_the_clamped_surprisal_gain() {
             stats: &stats,
             predictor: None,
             cfg,
+            no_go: &no_go,
+            lidar: &lidar,
         };
         let blockers = nbv::blocker_cells(&map, &stats.spec, cfg.occupied_threshold);
         nbv::expected_gain(&v, Stat::NObs, [2.5, 2.5], &blockers)
@@ -141,10 +145,17 @@ fn every_policy_picks_known_free_goals_and_visibility_matches_the_walk() {
                 )
             });
             let i = plan.costmap.spec.linear(d.cell);
-            assert_eq!(plan.costmap.cells[i], Cell::Free, "{} step {step}", kind.name());
             assert_ne!(d.cell, plan.robot_cell);
-            assert!(plan.dist[i] != u32::MAX, "reachable");
-            if !kind.is_baseline() {
+            let tree = matches!(kind, PolicyKind::Nbt(_) | PolicyKind::RhNbv);
+            if tree {
+                // The tree planners go through the known free ground at map resolution.
+                assert!(view.is_free([d.goal[0] as f64, d.goal[1] as f64]), "{} step {step}", kind.name());
+                assert_eq!(plan.costmap.cell_at(d.goal), Some(d.cell));
+            } else {
+                assert_eq!(plan.costmap.cells[i], Cell::Free, "{} step {step}", kind.name());
+                assert!(plan.dist[i] != u32::MAX, "reachable");
+            }
+            if let PolicyKind::Nbv(_) = kind {
                 assert!(plan.costmap.is_candidate(i));
                 let dx = d.goal[0] - sim.pose.x;
                 let dy = d.goal[1] - sim.pose.y;

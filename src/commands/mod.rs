@@ -107,9 +107,14 @@ pub(crate) fn run(cmd: Cmd) -> Result<()> {
             );
             Ok(())
         }
-        Cmd::Bench { what: BenchCmd::Nbv { json, world, repeats } } => {
+        Cmd::Bench { what: BenchCmd::Nbv { json, world, repeats, policy } } => {
+            let kinds = sylva_env::goal::PolicyKind::parse_list(&policy)?;
             print_json(
-                &crate::bench::bench_nbv(&world, in_range("bench nbv", "--repeats", repeats, 1, 1000)?)?,
+                &crate::bench::bench_nbv(
+                    &world,
+                    in_range("bench nbv", "--repeats", repeats, 1, 1000)?,
+                    &kinds,
+                )?,
                 json,
             );
             Ok(())

@@ -1,18 +1,25 @@
 //! Goal selection for exploration (SPEC §9, thesis §6.2): the four viewpoint-statistics
 //! Next-Best-View policies (eq 6.1–6.4), `nbv-quality` (gain = increase of predicted quality,
-//! the thesis's proposed combination, §6.3.2), and the frontier / random baselines. All of them
-//! choose a cell of the 1 m costmap, the ground projection of the statistics grid G.
+//! the thesis's proposed combination, §6.3.2), their next-best-trajectory forms on RRT*
+//! (`nbt-<stat>`, thesis §6.4.4), the receding-horizon planner `rh-nbv` (Bircher et al. 2016),
+//! and the frontier / random baselines. All of them choose a goal in a cell of the 1 m costmap,
+//! the ground projection of the statistics grid G.
 
 pub mod costmap;
+pub mod nbt;
 pub mod nbv;
+pub mod rh_nbv;
 pub mod rrt;
 
 pub use costmap::{Costmap, path_to_actions};
+pub use nbt::NbtConfig;
 pub use nbv::Stat;
+pub use rh_nbv::RhNbvConfig;
 
 use crate::error::{Error, Result, check_range};
-use crate::grid::{Cell, Cell2, OccupancyMap};
+use crate::grid::{Cell, Cell2, Grid, OccupancyMap};
 use crate::predictor::Predictor;
+use crate::sensor::LidarConfig;
 use crate::stats::ViewpointStats;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -60,6 +67,12 @@ pub struct NbvConfig {
     pub min_known: f64,
     /// `nbv-quality`'s predictor: `default-2d`, `default-3d` (built in) or a file.
     pub predictor: Option<String>,
+    /// `[policy.rh_nbv]`: the receding-horizon planner (configs/planners/rh-nbv.toml).
+    #[serde(deserialize_with = "crate::config::over_preset")]
+    pub rh_nbv: RhNbvConfig,
+    /// `[policy.nbt]`: the next-best-trajectory planner (configs/planners/nbt.toml).
+    #[serde(deserialize_with = "crate::config::over_preset")]
+    pub nbt: NbtConfig,
 }
 
 impl Default for NbvConfig {
@@ -74,6 +87,8 @@ impl Default for NbvConfig {
             occupied_threshold: 0.8,
             min_known: 0.5,
             predictor: None,
+            rh_nbv: RhNbvConfig::default(),
+            nbt: NbtConfig::default(),
         }
     }
 }
@@ -85,7 +100,9 @@ impl crate::config::Validate for NbvConfig {
         check_range(f, "policy.alpha", self.alpha, 0.0, 1e6)?;
         check_range(f, "policy.clamp", self.clamp, 1e-12, 1.0)?;
         check_range(f, "policy.occupied_threshold", self.occupied_threshold, 0.5, 0.999)?;
-        check_range(f, "policy.min_known", self.min_known, 0.0, 1.0)
+        check_range(f, "policy.min_known", self.min_known, 0.0, 1.0)?;
+        self.rh_nbv.validate(f)?;
+        self.nbt.validate(f)
     }
 }
 
@@ -94,6 +111,10 @@ impl crate::config::Validate for NbvConfig {
 pub enum PolicyKind {
     /// A Next-Best-View policy maximizing E\[U\] (eq 6.3–6.4) with the gain of `Stat`.
     Nbv(Stat),
+    /// A next-best-trajectory policy: the RRT* path of the highest E\[U\] for `Stat`.
+    Nbt(Stat),
+    /// `rh-nbv`: the receding-horizon NBV planner (Bircher et al. 2016).
+    RhNbv,
     /// `closest-frontier`: the reachable frontier cell nearest by path length.
     ClosestFrontier,
     /// `random-frontier`: a reachable frontier cell drawn uniformly.
@@ -103,13 +124,20 @@ pub enum PolicyKind {
 }
 
 impl PolicyKind {
-    /// Every policy, in report order: the four statistics policies, nbv-quality, baselines.
-    pub const ALL: [PolicyKind; 8] = [
+    /// Every policy, in report order: the four statistics policies and nbv-quality, their
+    /// next-best-trajectory forms, rh-nbv, the frontier and random baselines.
+    pub const ALL: [PolicyKind; 14] = [
         PolicyKind::Nbv(Stat::NObs),
         PolicyKind::Nbv(Stat::RMin),
         PolicyKind::Nbv(Stat::NOmega),
         PolicyKind::Nbv(Stat::Sigma),
         PolicyKind::Nbv(Stat::Quality),
+        PolicyKind::Nbt(Stat::NObs),
+        PolicyKind::Nbt(Stat::RMin),
+        PolicyKind::Nbt(Stat::NOmega),
+        PolicyKind::Nbt(Stat::Sigma),
+        PolicyKind::Nbt(Stat::Quality),
+        PolicyKind::RhNbv,
         PolicyKind::ClosestFrontier,
         PolicyKind::RandomFrontier,
         PolicyKind::RandomFree,
@@ -123,6 +151,12 @@ impl PolicyKind {
             PolicyKind::Nbv(Stat::NOmega) => "nbv-nomega",
             PolicyKind::Nbv(Stat::Sigma) => "nbv-sigma",
             PolicyKind::Nbv(Stat::Quality) => "nbv-quality",
+            PolicyKind::Nbt(Stat::NObs) => "nbt-nobs",
+            PolicyKind::Nbt(Stat::RMin) => "nbt-rmin",
+            PolicyKind::Nbt(Stat::NOmega) => "nbt-nomega",
+            PolicyKind::Nbt(Stat::Sigma) => "nbt-sigma",
+            PolicyKind::Nbt(Stat::Quality) => "nbt-quality",
+            PolicyKind::RhNbv => "rh-nbv",
             PolicyKind::ClosestFrontier => "closest-frontier",
             PolicyKind::RandomFrontier => "random-frontier",
             PolicyKind::RandomFree => "random-free",
@@ -147,9 +181,10 @@ impl PolicyKind {
         parse_names(s, Self::parse)
     }
 
-    /// Whether this is one of the thesis's baselines (not a statistics-based NBV policy).
+    /// Whether this is a baseline: a policy that does not use the viewpoint statistics
+    /// (frontier, random, rh-nbv).
     pub fn is_baseline(&self) -> bool {
-        !matches!(self, PolicyKind::Nbv(_))
+        !matches!(self, PolicyKind::Nbv(_) | PolicyKind::Nbt(_))
     }
 }
 
@@ -174,9 +209,45 @@ pub struct View<'a, const D: usize> {
     pub predictor: Option<&'a Predictor>,
     /// The policy constants.
     pub cfg: &'a NbvConfig,
+    /// The map's ground projection where the robot's centre may not go: inflated obstacles
+    /// and unknown cells (the tree planners' free space).
+    pub no_go: &'a Grid<bool, 2>,
+    /// The robot's lidar (the gain of `rh-nbv`).
+    pub lidar: &'a LidarConfig,
 }
 
 impl<const D: usize> View<'_, D> {
+    /// Whether the ground point `p` is known free and clear of inflated obstacles (the robot's
+    /// own cell always is).
+    pub fn is_free(&self, p: [f64; 2]) -> bool {
+        let spec = &self.no_go.spec;
+        let cell = |q: [f32; 2]| crate::grid::projection_cell(spec, q);
+        match cell([p[0] as f32, p[1] as f32]) {
+            Some(c) => !*self.no_go.get(c) || Some(c) == cell(self.robot),
+            None => false,
+        }
+    }
+
+    /// The ground box of the map, metres.
+    pub fn ground_box(&self) -> ([f64; 2], [f64; 2]) {
+        let s = &self.no_go.spec;
+        let hi = s.max_corner();
+        ([s.origin[0] as f64, s.origin[1] as f64], [hi[0] as f64, hi[1] as f64])
+    }
+
+    /// The first of `points` whose costmap cell is in the grid and not the robot's.
+    pub fn first_off_robot_cell(&self, points: &[[f64; 2]]) -> Option<usize> {
+        points.iter().position(|p| {
+            self.costmap.cell_at([p[0] as f32, p[1] as f32]).is_some_and(|c| c != self.robot_cell)
+        })
+    }
+
+    /// A goal at the ground point `p` (`None` outside the costmap).
+    pub fn decision_at(&self, p: [f64; 2], utility: f64, candidates: usize) -> Option<Decision> {
+        let goal = [p[0] as f32, p[1] as f32];
+        Some(Decision { cell: self.costmap.cell_at(goal)?, goal, utility, candidates })
+    }
+
     /// Reachable cells of the costmap other than the robot's, whose state passes `keep`.
     fn reachable(&self, keep: impl Fn(usize) -> bool) -> Vec<usize> {
         let here = self.costmap.spec.linear(self.robot_cell);
@@ -209,6 +280,8 @@ pub trait Policy<const D: usize>: Send {
 pub fn make<const D: usize>(kind: PolicyKind, seed: u64) -> Box<dyn Policy<D>> {
     match kind {
         PolicyKind::Nbv(stat) => Box::new(nbv::Nbv { stat }),
+        PolicyKind::Nbt(stat) => Box::new(nbt::Nbt::new(stat, seed)),
+        PolicyKind::RhNbv => Box::new(rh_nbv::RhNbv::new(seed)),
         _ => Box::new(Baseline { kind, rng: ChaCha8Rng::seed_from_u64(seed) }),
     }
 }

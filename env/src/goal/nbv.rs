@@ -2,8 +2,9 @@
 //! of the cuboids of G from a candidate, the predicted state Ĝ, the surprisal gains (eq 6.1),
 //! E\[I\] (eq 6.2) and E\[U\] = E\[I\] − α·cost (eq 6.3–6.4).
 
-use super::{Aggregate, Decision, Policy, PolicyKind, RminGain, View};
+use super::{Aggregate, Decision, NbvConfig, Policy, PolicyKind, RminGain, View};
 use crate::grid::{GridSpec, OccupancyMap, traverse};
+use crate::predictor::Predictor;
 use crate::stats::{CellStats, SECTORS, ViewpointStats, sector};
 use rayon::prelude::*;
 use serde::Serialize;
@@ -80,7 +81,7 @@ pub fn score_candidates<const D: usize>(view: &View<'_, D>, stat: Stat) -> Vec<(
 }
 
 /// The sensor origin at ground position `p`: the lidar height in 3D.
-fn origin<const D: usize>(p: [f32; 2], z: f32) -> [f32; D] {
+pub(crate) fn origin<const D: usize>(p: [f32; 2], z: f32) -> [f32; D] {
     std::array::from_fn(|a| if a < 2 { p[a] } else { z })
 }
 
@@ -549,17 +550,46 @@ fn gain<const D: usize>(
         Stat::RMin => {
             let r0 = st.r_min(i);
             let b = if r0.is_finite() { r0 } else { cfg.sensor_range } as f64;
-            let a = b.min(dist() as f64);
-            match cfg.r_min_gain {
-                _ if a >= b => 0.0,
-                RminGain::Surprisal => (a.max(cfg.clamp).ln() - b.max(cfg.clamp).ln()).abs(),
-                RminGain::Linear => b - a,
-            }
+            rmin_gain(cfg, b, b.min(dist() as f64))
         }
         Stat::Quality => {
-            let Some(p) = view.predictor else { return 0.0 };
+            if view.predictor.is_none() {
+                return 0.0;
+            }
             let (s0, hat) = predicted_from(st, i, c, o, robot_sector(), cfg.sensor_range);
-            (p.quality(&hat, occupied, cfg.sensor_range) - p.quality(&s0, occupied, cfg.sensor_range)) as f64
+            stat_gain(cfg, view.predictor, stat, &s0, &hat, occupied)
         }
+    }
+}
+
+/// The r_min gain (eq 6.1 or the authors' linear form) of a closest distance going from `b`
+/// to `a`.
+fn rmin_gain(cfg: &NbvConfig, b: f64, a: f64) -> f64 {
+    match cfg.r_min_gain {
+        _ if a >= b => 0.0,
+        RminGain::Surprisal => (a.max(cfg.clamp).ln() - b.max(cfg.clamp).ln()).abs(),
+        RminGain::Linear => b - a,
+    }
+}
+
+/// The gain g (eq 6.1, or Δ predicted quality) of a cuboid whose statistics go from `s0` to
+/// the predicted `hat` (`predicted`: a never-seen cuboid's r_min counts as the sensor range);
+/// `occupied` as in `gain`. The same formulas as the one-step gain, for any number of views.
+pub fn stat_gain(
+    cfg: &NbvConfig,
+    predictor: Option<&Predictor>,
+    stat: Stat,
+    s0: &CellStats,
+    hat: &CellStats,
+    occupied: bool,
+) -> f64 {
+    match stat {
+        Stat::NObs => surprisal_up(hat.n_obs as f64, s0.n_obs as f64, cfg.clamp),
+        Stat::NOmega => surprisal_up(hat.n_omega as f64, s0.n_omega as f64, cfg.clamp),
+        Stat::Sigma => surprisal_up(hat.sigma_theta as f64, s0.sigma_theta as f64, cfg.clamp),
+        Stat::RMin => rmin_gain(cfg, s0.r_min as f64, hat.r_min as f64),
+        Stat::Quality => predictor.map_or(0.0, |p| {
+            (p.quality(hat, occupied, cfg.sensor_range) - p.quality(s0, occupied, cfg.sensor_range)) as f64
+        }),
     }
 }

@@ -72,6 +72,11 @@ fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
     (a[0] - b[0]).hypot(a[1] - b[1])
 }
 
+/// A uniform sample of the box [`lo`, `hi`].
+pub fn sample(lo: [f64; 2], hi: [f64; 2], rng: &mut ChaCha8Rng) -> [f64; 2] {
+    [rng.random_range(lo[0]..=hi[0]), rng.random_range(lo[1]..=hi[1])]
+}
+
 /// Whether every point along the segment `a`–`b`, every `check` m and both ends, is free.
 pub fn segment_free(a: [f64; 2], b: [f64; 2], check: f64, free: &impl Fn([f64; 2]) -> bool) -> bool {
     let n = (dist(a, b) / check).ceil().max(1.0) as usize;
@@ -82,6 +87,11 @@ pub fn segment_free(a: [f64; 2], b: [f64; 2], check: f64, free: &impl Fn([f64; 2
 }
 
 impl Tree {
+    /// A tree of the start alone.
+    pub fn new(start: [f64; 2]) -> Tree {
+        Tree { nodes: vec![Node { p: start, parent: None, cost: 0.0 }], children: vec![Vec::new()] }
+    }
+
     /// The tree RRT* grows from `start` with `cfg.samples` uniform samples of the box
     /// [`lo`, `hi`]; `free(p)` says whether the point `p` may be on an edge.
     pub fn grow(
@@ -92,53 +102,80 @@ impl Tree {
         cfg: &RrtConfig,
         rng: &mut ChaCha8Rng,
     ) -> Tree {
-        let mut t =
-            Tree { nodes: vec![Node { p: start, parent: None, cost: 0.0 }], children: vec![Vec::new()] };
+        let mut t = Tree::new(start);
         if !free(start) {
             return t;
         }
-        let edge_free = |a, b| segment_free(a, b, cfg.check_step, free);
         for _ in 0..cfg.samples {
-            let s = [rng.random_range(lo[0]..=hi[0]), rng.random_range(lo[1]..=hi[1])];
-            let near = t.nearest(s);
-            let q = t.nodes[near].p;
-            let d = dist(q, s);
-            let new = if d <= cfg.step {
-                s
-            } else {
-                [q[0] + (s[0] - q[0]) * cfg.step / d, q[1] + (s[1] - q[1]) * cfg.step / d]
-            };
-            if !edge_free(q, new) {
-                continue;
-            }
-            let n = t.nodes.len() as f64 + 1.0;
-            let r = (cfg.gamma * (n.ln() / n).sqrt()).min(cfg.step);
-            let around: Vec<usize> = (0..t.nodes.len()).filter(|&i| dist(t.nodes[i].p, new) <= r).collect();
-            // The parent giving the shortest path; ties keep the lower index (determinism).
-            let (mut parent, mut cost) = (near, t.nodes[near].cost + dist(q, new));
-            for &i in &around {
-                let c = t.nodes[i].cost + dist(t.nodes[i].p, new);
-                if c < cost && edge_free(t.nodes[i].p, new) {
-                    (parent, cost) = (i, c);
-                }
-            }
-            let id = t.nodes.len();
-            t.nodes.push(Node { p: new, parent: Some(parent), cost });
-            t.children.push(Vec::new());
-            t.children[parent].push(id);
-            // Rewire: a neighbour whose path is shorter through the new node moves under it.
-            for &i in &around {
-                let c = cost + dist(new, t.nodes[i].p);
-                if i != parent && c < t.nodes[i].cost && edge_free(new, t.nodes[i].p) {
-                    let old = t.nodes[i].parent.expect("only the start has no parent, and it costs 0");
-                    t.children[old].retain(|&k| k != i);
-                    t.children[id].push(i);
-                    t.nodes[i].parent = Some(id);
-                    t.shift(i, c - t.nodes[i].cost);
-                }
-            }
+            let s = sample(lo, hi, rng);
+            t.extend(s, free, cfg, true);
         }
         t
+    }
+
+    /// One extension towards `s`: steer from the nearest node by at most `cfg.step`, and add
+    /// the new point if the edge is free. With `rewire` (RRT*), the new node's parent is the
+    /// neighbour within the rewiring radius that gives it the shortest path, and neighbours
+    /// whose path is shorter through it move under it; without (RRT), its parent is the
+    /// nearest node. Returns the new node's index.
+    pub fn extend(
+        &mut self,
+        s: [f64; 2],
+        free: &impl Fn([f64; 2]) -> bool,
+        cfg: &RrtConfig,
+        rewire: bool,
+    ) -> Option<usize> {
+        let edge_free = |a, b| segment_free(a, b, cfg.check_step, free);
+        let near = self.nearest(s);
+        let q = self.nodes[near].p;
+        let d = dist(q, s);
+        if d < 1e-9 {
+            return None;
+        }
+        let new = if d <= cfg.step {
+            s
+        } else {
+            [q[0] + (s[0] - q[0]) * cfg.step / d, q[1] + (s[1] - q[1]) * cfg.step / d]
+        };
+        if !edge_free(q, new) {
+            return None;
+        }
+        let (mut parent, mut cost) = (near, self.nodes[near].cost + dist(q, new));
+        let around: Vec<usize> = if rewire {
+            let n = self.nodes.len() as f64 + 1.0;
+            let r = (cfg.gamma * (n.ln() / n).sqrt()).min(cfg.step);
+            (0..self.nodes.len()).filter(|&i| dist(self.nodes[i].p, new) <= r).collect()
+        } else {
+            Vec::new()
+        };
+        // The parent giving the shortest path; ties keep the lower index (determinism).
+        for &i in &around {
+            let c = self.nodes[i].cost + dist(self.nodes[i].p, new);
+            if c < cost && edge_free(self.nodes[i].p, new) {
+                (parent, cost) = (i, c);
+            }
+        }
+        let id = self.nodes.len();
+        self.nodes.push(Node { p: new, parent: Some(parent), cost });
+        self.children.push(Vec::new());
+        self.children[parent].push(id);
+        // Rewire: a neighbour whose path is shorter through the new node moves under it.
+        for &i in &around {
+            let c = cost + dist(new, self.nodes[i].p);
+            if i != parent && c < self.nodes[i].cost && edge_free(new, self.nodes[i].p) {
+                let old = self.nodes[i].parent.expect("only the start has no parent, and it costs 0");
+                self.children[old].retain(|&k| k != i);
+                self.children[id].push(i);
+                self.nodes[i].parent = Some(id);
+                self.shift(i, c - self.nodes[i].cost);
+            }
+        }
+        Some(id)
+    }
+
+    /// The children of node `i`.
+    pub fn children(&self, i: usize) -> &[usize] {
+        &self.children[i]
     }
 
     /// Add `delta` to the cost of node `i` and of everything below it.

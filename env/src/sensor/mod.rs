@@ -113,6 +113,11 @@ impl Lidar {
         Lidar { config, dirs }
     }
 
+    /// The unit beam directions in the sensor frame, channel by channel, azimuths from 0.
+    pub fn dirs(&self) -> &[[f32; 3]] {
+        &self.dirs
+    }
+
     /// Beams per scan (channels × azimuth samples).
     pub fn beams(&self) -> usize {
         self.dirs.len()
