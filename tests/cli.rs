@@ -83,6 +83,22 @@ fn bad_input_is_one_line_exit_2_and_writes_nothing() {
         None,
     );
     assert_bad(&["bench", "sim", "--world", "nope"], "unknown world preset", None);
+    // The tree planners' parameters: each out of its range, or unknown, is a one-line error.
+    let ev = dir.join("planners.toml");
+    let base = std::fs::read_to_string("configs/eval-nbv-quick.toml").unwrap();
+    for (table, bad) in [
+        ("[policy.rh_nbv]\nlambda = -1.0\n", "`policy.rh_nbv.lambda` = -1 is out of range"),
+        ("[policy.rh_nbv]\nmin_nodes = 0\n", "`policy.rh_nbv.min_nodes` = 0 is out of range"),
+        ("[policy.rh_nbv]\nmax_nodes = 3\n", "`policy.rh_nbv.max_nodes` = 3 is out of range"),
+        ("[policy.rh_nbv]\nextension_range = 0.0\n", "`policy.rh_nbv.extension_range` = 0 is out of range"),
+        ("[policy.rh_nbv]\nnodes = 10\n", "unknown field `nodes`"),
+        ("[policy.nbt]\nsamples = 0\n", "`policy.nbt.samples` = 0 is out of range"),
+        ("[policy.nbt]\nstep = -2.0\n", "`policy.nbt.step` = -2 is out of range"),
+        ("[policy.nbt]\nreplan_every = 0\n", "`policy.nbt.replan_every` = 0 is out of range"),
+    ] {
+        std::fs::write(&ev, format!("{base}\n{table}")).unwrap();
+        assert_bad(&["eval", "nbv", "--config", ev.to_str().unwrap(), "--out", o], bad, Some(&out));
+    }
 }
 
 #[test]

@@ -278,6 +278,13 @@ fn toml_configs() {
     let nbv = vec![
         std::fs::read("configs/eval-nbv.toml").unwrap(),
         std::fs::read("configs/eval-nbv-quick.toml").unwrap(),
+        // The tree planners' tables over their presets.
+        [
+            std::fs::read("configs/eval-nbv-quick.toml").unwrap(),
+            b"\n[policy.rh_nbv]\nlambda = 0.25\nmax_nodes = 50\n[policy.nbt]\nsamples = 80\nreplan_every = 2\n"
+                .to_vec(),
+        ]
+        .concat(),
     ];
     fuzz("eval-nbv", &nbv, "e.toml", |f, _| {
         load::<sylva_eval::nbv::EvalNbvConfig>("", &p(f)).map(|_| ()).map_err(err)

@@ -238,3 +238,233 @@ fn husky_mode_drives_a_planned_path_to_each_goal() {
     }
     assert!(rows[2].discovered >= rows[0].discovered && rows[2].path_m > rows[1].path_m);
 }
+
+/// A 2D test world for the tree planners: a 20 m × 10 m map at 0.1 m, known free within 6 m of
+/// (2.5, 5.5) (one scan of clearing rays), unknown elsewhere, and `wall` (points hit twice:
+/// p above the threshold).
+struct Plane {
+    map: OccupancyMap<2>,
+    stats: ViewpointStats<2>,
+    costmap: Costmap,
+    dist: Vec<u32>,
+    no_go: sylva_env::grid::Grid<bool, 2>,
+    lidar: LidarConfig,
+}
+
+const START: [f32; 2] = [2.5, 5.5];
+
+impl Plane {
+    fn new(known_radius: f32, wall: &[[f32; 2]]) -> Plane {
+        use sylva_env::grid::ScanPoint;
+        let mc = MapConfig { res: 0.1, ..MapConfig::default() };
+        let mut map = OccupancyMap::<2>::new(GridSpec::new([0.0, 0.0], 0.1, [200, 100]), &mc);
+        let fan: Vec<ScanPoint<2>> = (0..3600)
+            .map(|k| {
+                let a = k as f32 * std::f32::consts::TAU / 3600.0;
+                ScanPoint { p: [START[0] + known_radius * a.cos(), START[1] + known_radius * a.sin()], ground: true }
+            })
+            .collect();
+        map.integrate(START, &fan);
+        let hits: Vec<ScanPoint<2>> = wall.iter().map(|&p| ScanPoint { p, ground: false }).collect();
+        for _ in 0..3 {
+            map.integrate(START, &hits);
+        }
+        let stats = ViewpointStats::<2>::new(GridSpec::new([0.0, 0.0], 1.0, [20, 10]), 64);
+        let costmap = costmap(&[".........."; 20]);
+        let dist = costmap.bfs([2, 5]);
+        let tq = OccupancyMap::<2>::quantize(0.8);
+        let no_go = sylva_env::grid::Grid::from_fn(map.spec, |i| {
+            let c = map.spec.unlinear(i);
+            !map.is_known_at(c) || map.exceeds_at(c, tq)
+        });
+        let lidar = config::load::<LidarConfig>("lidars", "planar-360").unwrap().0;
+        Plane { map, stats, costmap, dist, no_go, lidar }
+    }
+
+    fn view<'a>(&'a self, cfg: &'a NbvConfig) -> View<'a, 2> {
+        self.view_from(START, cfg)
+    }
+
+    fn view_from<'a>(&'a self, robot: [f32; 2], cfg: &'a NbvConfig) -> View<'a, 2> {
+        View {
+            costmap: &self.costmap,
+            dist: &self.dist,
+            robot_cell: self.costmap.cell_at(robot).unwrap(),
+            robot,
+            sensor_z: 0.42,
+            map: &self.map,
+            stats: &self.stats,
+            predictor: None,
+            cfg,
+            no_go: &self.no_go,
+            lidar: &self.lidar,
+        }
+    }
+}
+
+#[test]
+fn the_unknown_volume_is_the_area_the_rays_reach_before_an_obstacle() {
+    use goal::rh_nbv::{gain_dirs, unknown_volume};
+    let p = Plane::new(0.5, &[]);
+    let lidar = config::load::<LidarConfig>("lidars", "planar-360").unwrap().0;
+    let dirs = gain_dirs(&lidar, 360);
+    let tq = OccupancyMap::<2>::quantize(0.8);
+    // Far from the known disc: every voxel within 2 m is unknown, π·2² m² (the rays, 1° apart,
+    // miss a few voxels at the rim).
+    let open = unknown_volume(&p.map, [12.5, 5.5], 0.42, &dirs, 2.0, tq);
+    let disc = std::f64::consts::PI * 4.0;
+    assert!(open > 0.95 * disc && open < 1.1 * disc, "{open} against {disc}");
+    // Inside the known disc, only the ring between 0.5 m (known) and 2 m.
+    let ring = unknown_volume(&p.map, START, 0.42, &dirs, 2.0, tq);
+    let expect = std::f64::consts::PI * (4.0 - 0.25);
+    assert!((ring - expect).abs() < 0.08 * expect, "{ring} against {expect}");
+    // A wall 1 m east of the start, from y = 3.5 to 7.5, stops the rays that reach it.
+    let wall: Vec<[f32; 2]> = (0..40).map(|k| [START[0] + 1.05, 3.55 + k as f32 * 0.1]).collect();
+    let w = Plane::new(0.5, &wall);
+    let blocked = unknown_volume(&w.map, START, 0.42, &dirs, 2.0, tq);
+    // Behind the wall: the disc's segment beyond the wall, 2.29 m², is hidden; the hits'
+    // rays have cleared the triangle before it, at most 2.05 m² more.
+    assert!(blocked < ring - 2.0 && blocked > ring - 4.6, "{blocked} against {ring}");
+}
+
+#[test]
+fn rh_nbv_executes_the_first_edge_of_the_best_branch_and_seeds_the_next_tree_with_the_rest() {
+    use goal::rh_nbv::{gain_dirs, plan, unknown_volume};
+    use rand::SeedableRng;
+    let p = Plane::new(6.0, &[]);
+    let mut cfg = NbvConfig::default();
+    cfg.rh_nbv.gain_range = Some(3.0);
+    let view = p.view(&cfg);
+    let dirs = gain_dirs(&p.lidar, cfg.rh_nbv.gain_azimuths);
+    let tq = OccupancyMap::<2>::quantize(cfg.occupied_threshold);
+    let gain = |q: [f32; 2]| unknown_volume(&p.map, q, 0.42, &dirs, 3.0, tq);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    let t = plan(&view, &[], &mut rng, gain);
+    // Every score is the parent's plus the node's gain discounted by exp(−λ · path length).
+    for (i, n) in t.tree.nodes.iter().enumerate().skip(1) {
+        let own = gain([n.p[0] as f32, n.p[1] as f32]) * (-0.5 * n.cost).exp();
+        assert!((t.score[i] - t.score[n.parent.unwrap()] - own).abs() < 1e-9);
+    }
+    assert!(t.tree.nodes.len() > cfg.rh_nbv.min_nodes, "grown to min_nodes and past them to a gain");
+    let best = (1..t.score.len()).max_by(|&a, &b| t.score[a].total_cmp(&t.score[b]).then(b.cmp(&a))).unwrap();
+    assert_eq!(t.best, best);
+    // The only unknown ground within 3 m of the known disc lies east (the map ends at x = 0):
+    // the best branch heads there.
+    let branch = t.branch();
+    assert!(branch.last().unwrap()[0] > START[0] as f64 + 1.0, "{branch:?}");
+    // The policy: the same tree for the same seed; the goal is the first edge's end, 1 m away.
+    let mut policy = goal::make::<2>(PolicyKind::RhNbv, 0);
+    let d = policy.choose(&view).expect("a goal");
+    let first = {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+        let t = plan(&view, &[], &mut rng, gain);
+        t.branch()
+    };
+    assert_eq!(d.goal, [first[1][0] as f32, first[1][1] as f32]);
+    let step = ((d.goal[0] - START[0]).powi(2) + (d.goal[1] - START[1]).powi(2)).sqrt();
+    assert!((step - 1.0).abs() < 1e-5, "one edge of extension_range: {step}");
+    // The next tree starts with the rest of the branch: from the first edge's end, its points
+    // are the tree's first nodes.
+    let rest = &first[2..];
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    let next = plan(&p.view_from(d.goal, &cfg), rest, &mut rng, gain);
+    assert!(!rest.is_empty());
+    for (k, q) in rest.iter().enumerate() {
+        let n = next.tree.nodes[1 + k].p;
+        assert!((n[0] - q[0]).abs() < 1e-9 && (n[1] - q[1]).abs() < 1e-9, "remembered node {k}");
+    }
+    // Known everywhere: no gain in a full tree ends the exploration.
+    let all = Plane::new(30.0, &[]);
+    assert!(goal::make::<2>(PolicyKind::RhNbv, 0).choose(&all.view(&cfg)).is_none());
+}
+
+#[test]
+fn nbt_path_utilities_equal_each_path_scored_on_its_own_at_any_thread_count() {
+    use goal::nbt::{grow, path_utilities};
+    use goal::nbv::{arc_bits, blocker_cells, for_each_visible, stat_gain};
+    use rand::SeedableRng;
+    use sylva_env::stats::{CellStats, sector};
+    let w = world("tree-sparse-1");
+    let mut cfg = NbvConfig::default();
+    cfg.nbt.samples = 40;
+    let pred = Predictor::builtin(3);
+    let mut sim = Sim::<3>::new(&w, sim_cfg(4)).unwrap();
+    sim.map.track_above(10, cfg.occupied_threshold);
+    sim.scan();
+    sim.teleport([3.0, 0.0]);
+    let proj = sim.project();
+    let plan = PlanningState::new(&sim, &proj, &cfg).unwrap();
+    let view = plan.view(&sim, &cfg, Some(&pred));
+    let tree = grow(&view, &mut rand_chacha::ChaCha8Rng::seed_from_u64(3));
+    assert!(tree.nodes.len() > 20);
+    let g = &sim.stats.spec;
+    let blockers = blocker_cells(&sim.map, g, cfg.occupied_threshold);
+    let tq = OccupancyMap::<3>::quantize(cfg.occupied_threshold);
+    let visible: Vec<Vec<(usize, [f32; 3])>> = tree
+        .nodes
+        .iter()
+        .map(|n| {
+            let mut v = Vec::new();
+            let o = [n.p[0] as f32, n.p[1] as f32, 0.42];
+            for_each_visible(&sim.map, g, o, cfg.sensor_range, tq, &blockers, |i, c| v.push((i, c)));
+            v
+        })
+        .collect();
+    let pool = |n| rayon::ThreadPoolBuilder::new().num_threads(n).build().unwrap();
+    for stat in [Stat::NObs, Stat::RMin, Stat::NOmega, Stat::Sigma, Stat::Quality] {
+        let fast = path_utilities(&view, stat, &tree);
+        assert_eq!(fast, pool(1).install(|| path_utilities(&view, stat, &tree)), "1 thread");
+        assert_eq!(fast, pool(2).install(|| path_utilities(&view, stat, &tree)), "2 threads");
+        assert_eq!(fast[0], f64::NEG_INFINITY);
+        for n in 1..tree.nodes.len() {
+            // The path's nodes, root excluded, and each cuboid's views along it.
+            let mut path = vec![n];
+            while let Some(p) = tree.nodes[*path.last().unwrap()].parent {
+                path.push(p);
+            }
+            path.reverse();
+            let mut views: std::collections::BTreeMap<usize, (u32, f32, u32, [f32; 3])> = Default::default();
+            for w in path.windows(2) {
+                let (from, at) = (tree.nodes[w[0]].p, tree.nodes[w[1]].p);
+                for &(i, c) in &visible[w[1]] {
+                    let e = views.entry(i).or_insert((0, f32::INFINITY, 0, [0.0; 3]));
+                    let v = [at[0] as f32 - c[0], at[1] as f32 - c[1], 0.42 - c[2]];
+                    let r = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+                    e.0 += 1;
+                    e.1 = e.1.min(r);
+                    e.2 |= arc_bits(sector(from[0] as f32 - c[0], from[1] as f32 - c[1]), sector(v[0], v[1]));
+                    for d in 0..3 {
+                        e.3[d] += v[d] / r;
+                    }
+                }
+            }
+            let mut total = 0.0;
+            for (&i, &(m, r, bits, sum)) in &views {
+                let s = sim.stats.get(i);
+                let s0 = CellStats { r_min: if s.r_min.is_finite() { s.r_min } else { cfg.sensor_range }, ..s };
+                let u = sim.stats.sum_u(i);
+                let k = s.n_obs + m;
+                let len = (0..3).map(|d| (u[d] + sum[d]).powi(2)).sum::<f32>().sqrt();
+                let hat = CellStats {
+                    n_obs: k,
+                    r_min: s0.r_min.min(r),
+                    n_omega: (sim.stats.omega_bits(i) | bits).count_ones(),
+                    sigma_theta: if k <= 1 { 0.0 } else { (1.0 - len / k as f32).max(0.0) },
+                };
+                total += stat_gain(&cfg, Some(&pred), stat, &s0, &hat, blockers[i].is_some());
+            }
+            let e = if views.is_empty() { 0.0 } else { total / views.len() as f64 };
+            let u = e - cfg.alpha * tree.nodes[n].cost / cfg.search_range as f64;
+            assert!((fast[n] - u).abs() < 1e-9 * u.abs().max(1.0), "{stat:?} node {n}: {} against {u}", fast[n]);
+        }
+    }
+    // The policy's first goal is the first viewpoint of the best path, at any thread count.
+    let goal_of = |threads| {
+        pool(threads).install(|| goal::make::<3>(PolicyKind::Nbt(Stat::NObs), 9).choose(&view).map(|d| d.goal))
+    };
+    assert_eq!(goal_of(1), goal_of(2));
+    let rh = |threads| {
+        pool(threads).install(|| goal::make::<3>(PolicyKind::RhNbv, 9).choose(&view).map(|d| (d.goal, d.utility)))
+    };
+    assert_eq!(rh(1), rh(2));
+}
