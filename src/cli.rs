@@ -21,8 +21,8 @@ pub(crate) struct Cli {
 }
 
 /// The kinds of config `sylva config` prints.
-pub(crate) const CONFIG_KINDS: [&str; 7] =
-    ["world", "lidar", "task", "train", "eval-nbv", "study-metrics", "study-viewpoints"];
+pub(crate) const CONFIG_KINDS: [&str; 8] =
+    ["world", "lidar", "task", "train", "planner", "eval-nbv", "study-metrics", "study-viewpoints"];
 
 #[derive(Subcommand)]
 pub(crate) enum Cmd {

@@ -56,6 +56,18 @@ fn check<T: DeserializeOwned + Serialize + Validate>(key: &str, text: &str, bad:
     }
 }
 
+/// A preset that is its struct's `Default`: parses, validates, equals the default and prints
+/// back to itself.
+fn defaults<T: DeserializeOwned + Serialize + Validate + Default + PartialEq + std::fmt::Debug>(
+    key: &str,
+    text: &str,
+) {
+    let cfg = sylva_env::config::parse::<T>(text, key).unwrap();
+    assert_eq!(cfg, T::default(), "{key}");
+    let back: T = toml::from_str(&toml::to_string(&cfg).unwrap()).unwrap();
+    assert_eq!(back, cfg, "{key} prints back");
+}
+
 #[test]
 fn presets_state_only_what_they_change() {
     let mut bad = Vec::new();
@@ -77,6 +89,9 @@ fn presets_state_only_what_they_change() {
             ("", k) if k.starts_with("study-viewpoints") => {
                 check::<sylva_eval::study_viewpoints::StudyViewpointsConfig>(key, text, &mut bad)
             }
+            // The planners' presets are their tables' defaults: every key, each one valid.
+            ("planners", "planners/rh-nbv") => defaults::<sylva_env::goal::RhNbvConfig>(key, text),
+            ("planners", "planners/nbt") => defaults::<sylva_env::goal::NbtConfig>(key, text),
             _ => panic!("preset {key} has no config type in this test"),
         }
         seen += 1;

@@ -14,6 +14,7 @@ pub(super) fn show(kind: &str, name: Option<&str>) -> Result<()> {
         "lidar" => ("lidars", ""),
         "task" => ("tasks", ""),
         "train" => ("train", ""),
+        "planner" => ("planners", ""),
         k => ("", k),
     };
     let Some(name) = name else {
@@ -27,6 +28,12 @@ pub(super) fn show(kind: &str, name: Option<&str>) -> Result<()> {
         "lidar" => render::<sylva_env::sensor::LidarConfig>(dir, name)?,
         "task" => render::<sylva_env::rl::TaskConfig>(dir, name)?,
         "train" => render::<sylva_train::TrainConfig>(dir, name)?,
+        // Each planner's table has its own keys: the preset's name says which.
+        "planner" => match name.trim_end_matches(".toml").rsplit('/').next().unwrap_or(name) {
+            "rh-nbv" => render::<sylva_env::goal::RhNbvConfig>(dir, name)?,
+            "nbt" => render::<sylva_env::goal::NbtConfig>(dir, name)?,
+            _ => return Err(Error::input(format!("unknown planner `{name}`: allowed rh-nbv, nbt"))),
+        },
         "eval-nbv" => render::<sylva_eval::nbv::EvalNbvConfig>(dir, name)?,
         "study-metrics" => render::<sylva_eval::study_metrics::StudyMetricsConfig>(dir, name)?,
         "study-viewpoints" => render::<sylva_eval::study_viewpoints::StudyViewpointsConfig>(dir, name)?,

@@ -101,8 +101,8 @@ impl crate::config::Validate for NbvConfig {
         check_range(f, "policy.clamp", self.clamp, 1e-12, 1.0)?;
         check_range(f, "policy.occupied_threshold", self.occupied_threshold, 0.5, 0.999)?;
         check_range(f, "policy.min_known", self.min_known, 0.0, 1.0)?;
-        self.rh_nbv.validate(f)?;
-        self.nbt.validate(f)
+        crate::config::Validate::validate(&self.rh_nbv, f)?;
+        crate::config::Validate::validate(&self.nbt, f)
     }
 }
 

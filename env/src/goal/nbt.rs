@@ -46,17 +46,20 @@ impl Default for NbtConfig {
     }
 }
 
+impl crate::config::Validate for NbtConfig {
+    /// Every parameter in its range: a one-line error naming `file` and the key otherwise.
+    fn validate(&self, file: &str) -> Result<()> {
+        self.rrt().validate(file, "policy.nbt")?;
+        crate::error::check_range(file, "policy.nbt.replan_every", self.replan_every, 1, 10_000)
+    }
+}
+
 impl NbtConfig {
     /// The RRT* settings.
     pub fn rrt(&self) -> RrtConfig {
         RrtConfig { samples: self.samples, step: self.step, gamma: self.gamma, check_step: self.check_step }
     }
 
-    /// Every parameter in its range: a one-line error naming `file` and the key otherwise.
-    pub fn validate(&self, file: &str) -> Result<()> {
-        self.rrt().validate(file, "policy.nbt")?;
-        crate::error::check_range(file, "policy.nbt.replan_every", self.replan_every, 1, 10_000)
-    }
 }
 
 /// A next-best-trajectory policy: its statistic, random stream and the path it follows.

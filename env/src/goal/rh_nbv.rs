@@ -48,9 +48,9 @@ impl Default for RhNbvConfig {
     }
 }
 
-impl RhNbvConfig {
+impl crate::config::Validate for RhNbvConfig {
     /// Every parameter in its range: a one-line error naming `file` and the key otherwise.
-    pub fn validate(&self, file: &str) -> Result<()> {
+    fn validate(&self, file: &str) -> Result<()> {
         let k = |key: &str| format!("policy.rh_nbv.{key}");
         check_range(file, &k("lambda"), self.lambda, 0.0, 100.0)?;
         check_range(file, &k("extension_range"), self.extension_range, 0.05, 100.0)?;
@@ -62,6 +62,9 @@ impl RhNbvConfig {
         check_range(file, &k("gain_azimuths"), self.gain_azimuths, 4, 4096)?;
         check_range(file, &k("check_step"), self.check_step, 1e-3, self.extension_range)
     }
+}
+
+impl RhNbvConfig {
 
     /// The tree's RRT settings: edges of `extension_range`, no rewiring.
     fn rrt(&self) -> RrtConfig {
