@@ -496,3 +496,30 @@ fn the_frontier_channel_is_the_free_path_distance_to_the_nearest_frontier() {
         (obs, info) = (o, i);
     }
 }
+
+#[test]
+fn the_tree_planners_drive_the_rl_env_through_the_planner() {
+    // `all` holds them, and the trainer's `[demo]`/`[recovery]` names parse.
+    let all = StepPolicyKind::parse_list("all").unwrap();
+    for name in ["rh-nbv", "nbt-nobs", "nbt-quality"] {
+        let k = StepPolicyKind::parse(name).unwrap();
+        assert!(all.contains(&k) && k.name() == name);
+    }
+    for name in ["rh-nbv", "nbt-nomega"] {
+        let mut env = env2(|_| {});
+        let (mut obs, info) = env.reset(Some(5), &ResetOptions::default()).unwrap();
+        let start = info.cell;
+        let mut policy = make_step_policy::<2>(StepPolicyKind::parse(name).unwrap(), 2);
+        policy.reset(&env.turn(&obs).unwrap()).unwrap();
+        let mut moved = 0;
+        for _ in 0..20 {
+            let a = policy.act(&env.turn(&obs).unwrap()).unwrap();
+            assert!(env.action_mask()[a], "{name}: allowed actions only");
+            let (o, _, _, _, info) = env.step(a).unwrap();
+            obs = o;
+            moved += (a != 0 && !info.collision) as usize;
+        }
+        assert!(moved >= 15, "{name}: {moved} of 20 steps moved");
+        assert_ne!(env.turn(&obs).unwrap().info.cell, start, "{name} left its start");
+    }
+}

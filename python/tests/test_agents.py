@@ -34,7 +34,7 @@ def _evaluated(tmp_path, policy, seed, max_steps):
     return actions, ret
 
 
-@pytest.mark.parametrize("policy", ["closest-frontier", "random-frontier", "nbv-rmin"])
+@pytest.mark.parametrize("policy", ["closest-frontier", "random-frontier", "nbv-rmin", "rh-nbv", "nbt-nobs"])
 def test_a_baseline_agent_plays_the_evaluators_episode(tmp_path, policy):
     env = sylva.make("coverage-2d", max_steps=30)
     actions, ret = _episode(env, sylva.agent(policy, env), seed=3)
