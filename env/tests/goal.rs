@@ -261,7 +261,10 @@ impl Plane {
         let fan: Vec<ScanPoint<2>> = (0..3600)
             .map(|k| {
                 let a = k as f32 * std::f32::consts::TAU / 3600.0;
-                ScanPoint { p: [START[0] + known_radius * a.cos(), START[1] + known_radius * a.sin()], ground: true }
+                ScanPoint {
+                    p: [START[0] + known_radius * a.cos(), START[1] + known_radius * a.sin()],
+                    ground: true,
+                }
             })
             .collect();
         map.integrate(START, &fan);
@@ -441,7 +444,8 @@ fn nbt_path_utilities_equal_each_path_scored_on_its_own_at_any_thread_count() {
             let mut total = 0.0;
             for (&i, &(m, r, bits, sum)) in &views {
                 let s = sim.stats.get(i);
-                let s0 = CellStats { r_min: if s.r_min.is_finite() { s.r_min } else { cfg.sensor_range }, ..s };
+                let s0 =
+                    CellStats { r_min: if s.r_min.is_finite() { s.r_min } else { cfg.sensor_range }, ..s };
                 let u = sim.stats.sum_u(i);
                 let k = s.n_obs + m;
                 let len = (0..3).map(|d| (u[d] + sum[d]).powi(2)).sum::<f32>().sqrt();
@@ -455,16 +459,22 @@ fn nbt_path_utilities_equal_each_path_scored_on_its_own_at_any_thread_count() {
             }
             let e = if views.is_empty() { 0.0 } else { total / views.len() as f64 };
             let u = e - cfg.alpha * tree.nodes[n].cost / cfg.search_range as f64;
-            assert!((fast[n] - u).abs() < 1e-9 * u.abs().max(1.0), "{stat:?} node {n}: {} against {u}", fast[n]);
+            assert!(
+                (fast[n] - u).abs() < 1e-9 * u.abs().max(1.0),
+                "{stat:?} node {n}: {} against {u}",
+                fast[n]
+            );
         }
     }
     // The policy's first goal is the first viewpoint of the best path, at any thread count.
     let goal_of = |threads| {
-        pool(threads).install(|| goal::make::<3>(PolicyKind::Nbt(Stat::NObs), 9).choose(&view).map(|d| d.goal))
+        pool(threads)
+            .install(|| goal::make::<3>(PolicyKind::Nbt(Stat::NObs), 9).choose(&view).map(|d| d.goal))
     };
     assert_eq!(goal_of(1), goal_of(2));
     let rh = |threads| {
-        pool(threads).install(|| goal::make::<3>(PolicyKind::RhNbv, 9).choose(&view).map(|d| (d.goal, d.utility)))
+        pool(threads)
+            .install(|| goal::make::<3>(PolicyKind::RhNbv, 9).choose(&view).map(|d| (d.goal, d.utility)))
     };
     assert_eq!(rh(1), rh(2));
 }

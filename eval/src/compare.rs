@@ -149,6 +149,8 @@ pub enum Against {
     BestBaseline,
     /// The policy the user named (`--reference`).
     Reference,
+    /// The one-step form of a next-best-trajectory policy: `nbt-<stat>` against `nbv-<stat>`.
+    OneStep,
 }
 
 /// One line of `comparisons.csv`: a policy against another in one measure, over the episodes
@@ -163,7 +165,8 @@ pub struct ComparisonRow {
     pub measure: String,
     /// The policy it is compared with.
     pub reference: String,
-    /// Why that one: `best-baseline` or `reference` (`--reference`).
+    /// Why that one: `best-baseline`, `reference` (`--reference`) or `one-step` (an
+    /// `nbt-<stat>` against its `nbv-<stat>`).
     pub against: Against,
     /// Episodes (runs) both played.
     pub pairs: usize,

@@ -181,6 +181,14 @@ impl PolicyKind {
         parse_names(s, Self::parse)
     }
 
+    /// The one-step policy a next-best-trajectory policy extends: `nbt-<stat>` → `nbv-<stat>`.
+    pub fn one_step(&self) -> Option<PolicyKind> {
+        match self {
+            PolicyKind::Nbt(stat) => Some(PolicyKind::Nbv(*stat)),
+            _ => None,
+        }
+    }
+
     /// Whether this is a baseline: a policy that does not use the viewpoint statistics
     /// (frontier, random, rh-nbv).
     pub fn is_baseline(&self) -> bool {

@@ -59,7 +59,6 @@ impl NbtConfig {
     pub fn rrt(&self) -> RrtConfig {
         RrtConfig { samples: self.samples, step: self.step, gamma: self.gamma, check_step: self.check_step }
     }
-
 }
 
 /// A next-best-trajectory policy: its statistic, random stream and the path it follows.

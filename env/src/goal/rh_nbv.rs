@@ -65,7 +65,6 @@ impl crate::config::Validate for RhNbvConfig {
 }
 
 impl RhNbvConfig {
-
     /// The tree's RRT settings: edges of `extension_range`, no rewiring.
     fn rrt(&self) -> RrtConfig {
         RrtConfig { samples: 0, step: self.extension_range, gamma: 1.0, check_step: self.check_step }

@@ -179,6 +179,24 @@ impl NbvEvaluation {
                     }
                 }
             }
+            // Each next-best-trajectory policy against its one-step form, when both ran.
+            for (p, k) in kinds.iter().enumerate() {
+                let Some(o) = k.one_step().and_then(|o| kinds.iter().position(|&q| q == o)) else { continue };
+                for m in &MEASURES {
+                    if let Some(x) = paired(m, p, o) {
+                        let (pn, on) = (k.name(), kinds[o].name());
+                        comparisons.push(ComparisonRow::new(
+                            pn,
+                            world,
+                            m.name,
+                            on,
+                            Against::OneStep,
+                            true,
+                            &x,
+                        ));
+                    }
+                }
+            }
         }
         NbvEvaluation { cfg, label, kinds, jobs, runs, summary, comparisons }
     }

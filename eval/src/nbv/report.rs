@@ -104,30 +104,20 @@ pub(super) fn markdown(ev: &NbvEvaluation) -> String {
     }
     let _ = writeln!(
         s,
-        "\n## Against the best baseline\n\nIn each world type, every policy against the frontier or random \
-         baseline with the best mean of the measure, over the runs both made (the same world, noise \
+        "\n## Against the best baseline\n\nIn each world type, every policy against the baseline (frontier, \
+         random or rh-nbv) with the best mean of the measure, over the runs both made (the same world, noise \
          level and run): the mean paired difference, its 95 % interval, the verdict (`better` or `worse` \
          only where the interval excludes 0, `tied` otherwise) and P = P(X > Y), the share of runs where \
          the policy's value is the larger.\n"
     );
-    let _ = writeln!(s, "| world | policy | q_auc | final Q |\n|---|---|---|---|");
-    for w in &cfg.worlds {
-        for k in &ev.kinds {
-            let cell = |m: &str| {
-                ev.comparisons
-                    .iter()
-                    .find(|c| {
-                        &c.group == w
-                            && c.policy == k.name()
-                            && c.measure == m
-                            && c.against == Against::BestBaseline
-                    })
-                    .map_or("–".to_string(), |c| {
-                        format!("{} (P {:.2}) vs {}", c.text(), c.p_improve, c.reference)
-                    })
-            };
-            let _ = writeln!(s, "| {w} | {} | {} | {} |", k.name(), cell("q_auc"), cell("final_q"));
-        }
+    s += &against_table(ev, Against::BestBaseline);
+    if ev.comparisons.iter().any(|c| c.against == Against::OneStep) {
+        let _ = writeln!(
+            s,
+            "\n## Next-best trajectory against one-step NBV\n\nAs above, each `nbt-<stat>` against its \
+             `nbv-<stat>`.\n"
+        );
+        s += &against_table(ev, Against::OneStep);
     }
     let _ = writeln!(s, "\n## Statistics-based NBV against the baselines (thesis Fig 6.2)\n");
     let _ = writeln!(
@@ -199,4 +189,31 @@ pub fn demo_section(out: &Path, progress: impl Fn(usize, usize) + Sync) -> Resul
     );
     s += &crate::records::markdown_table(&ev.summary, SHOWN);
     Ok(s)
+}
+
+/// The rows of the comparisons `against` one kind of reference: one per world type and policy.
+fn against_table(ev: &NbvEvaluation, against: Against) -> String {
+    let mut s = String::from("| world | policy | q_auc | final Q |\n|---|---|---|---|\n");
+    for w in &ev.cfg.worlds {
+        for k in &ev.kinds {
+            let cell = |m: &str| {
+                ev.comparisons
+                    .iter()
+                    .find(|c| &c.group == w && c.policy == k.name() && c.measure == m && c.against == against)
+                    .map(|c| format!("{} (P {:.2}) vs {}", c.text(), c.p_improve, c.reference))
+            };
+            let (q, f) = (cell("q_auc"), cell("final_q"));
+            if against == Against::BestBaseline || q.is_some() {
+                let dash = || "–".to_string();
+                let _ = writeln!(
+                    s,
+                    "| {w} | {} | {} | {} |",
+                    k.name(),
+                    q.unwrap_or_else(dash),
+                    f.unwrap_or_else(dash)
+                );
+            }
+        }
+    }
+    s
 }

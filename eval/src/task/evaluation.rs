@@ -13,6 +13,7 @@ use serde::{Serialize, Serializer};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use sylva_env::error::{Error, Result};
+use sylva_env::goal::PolicyKind;
 use sylva_env::rl::TaskConfig;
 
 /// What an evaluation ran, as its report states it.
@@ -148,6 +149,26 @@ impl Evaluation {
                             &x,
                         ));
                     }
+                }
+            }
+        }
+        // Each next-best-trajectory policy against its one-step form, when both ran.
+        for (p, name) in policies.iter().enumerate() {
+            let one_step = PolicyKind::parse(name).ok().and_then(|k| k.one_step());
+            let Some(o) = one_step.and_then(|o| policies.iter().position(|n| n == o.name())) else {
+                continue;
+            };
+            for m in &MEASURES {
+                if let Some(x) = by.paired(&setup.bootstrap, m, p, o) {
+                    comparisons.push(ComparisonRow::new(
+                        name,
+                        &task,
+                        m.name,
+                        &policies[o],
+                        Against::OneStep,
+                        m.higher_is_better,
+                        &x,
+                    ));
                 }
             }
         }

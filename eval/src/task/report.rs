@@ -71,6 +71,7 @@ pub fn markdown(ev: &Evaluation) -> String {
     }
     s += &comparisons(ev, Against::BestBaseline);
     s += &comparisons(ev, Against::Reference);
+    s += &comparisons(ev, Against::OneStep);
     if let Some(b) = &ev.hindsight {
         let n = ev.policies.iter().filter(|n| super::EvalPolicy::is_baseline(n)).count();
         s += &format!(
@@ -119,6 +120,9 @@ fn comparisons(ev: &Evaluation, against: Against) -> String {
             "\n## Against `{}` (`--reference`)\n\nAs above, every policy against the reference.\n\n",
             ev.setup.reference.as_deref().unwrap_or_default()
         ),
+        Against::OneStep => "\n## Next-best trajectory against one-step NBV\n\nAs above, each `nbt-<stat>` \
+                             against its `nbv-<stat>`.\n\n"
+            .to_string(),
     };
     s += &format!("| policy | {} |\n|---|{}\n", measures.join(" | "), "---|".repeat(measures.len()));
     for p in &ev.policies {
