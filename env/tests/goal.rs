@@ -382,6 +382,7 @@ fn rh_nbv_executes_the_first_edge_of_the_best_branch_and_seeds_the_next_tree_wit
 }
 
 #[test]
+#[allow(clippy::needless_range_loop)]
 fn nbt_path_utilities_equal_each_path_scored_on_its_own_at_any_thread_count() {
     use goal::nbt::{grow, path_utilities};
     use goal::nbv::{arc_bits, blocker_cells, for_each_visible, stat_gain};

@@ -261,7 +261,7 @@ impl<const D: usize> Policy<D> for Nbt {
             (self.utility, self.nodes, self.since) = (utility[best], tree.nodes.len() - 1, 1);
         }
         let j = view.first_off_robot_cell(self.path.make_contiguous()).unwrap_or(self.path.len() - 1);
-        let goal = self.path.drain(..=j).last().expect("a path of at least one viewpoint");
+        let goal = self.path.drain(..=j).next_back().expect("a path of at least one viewpoint");
         view.decision_at(goal, self.utility, self.nodes)
     }
 }
