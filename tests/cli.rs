@@ -698,6 +698,31 @@ fn eval_nbv_quick_writes_steps_summary_curves_and_report() {
     // The start and up to 4 goals per policy.
     let steps = rows(&out.join("steps.csv"));
     assert!((3..=15).contains(&steps.len()), "{} step rows", steps.len());
+    // The tree planners: a next-best-trajectory policy is also compared with its one-step form.
+    let trees = tmp("eval-trees");
+    let o = sylva(&[
+        "eval",
+        "nbv",
+        "--config",
+        "configs/eval-nbv-quick.toml",
+        "--max-goals",
+        "3",
+        "--policies",
+        "nbv-nobs,nbt-nobs,rh-nbv",
+        "--out",
+        trees.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let summary = rows(&trees.join("summary.csv"));
+    let q = |p: &str| num(summary.iter().find(|r| r["policy"] == p).unwrap(), "q_auc");
+    let one_step: Vec<_> =
+        rows(&trees.join("comparisons.csv")).into_iter().filter(|c| c["against"] == "one-step").collect();
+    assert_eq!(one_step.len(), 2, "q_auc and final_q");
+    let c = one_step.iter().find(|c| c["measure"] == "q_auc").unwrap();
+    assert_eq!((c["policy"].as_str(), c["reference"].as_str()), ("nbt-nobs", "nbv-nobs"));
+    assert!((num(c, "diff") - (q("nbt-nobs") - q("nbv-nobs"))).abs() < 2e-6);
+    let report = std::fs::read_to_string(trees.join("report.md")).unwrap();
+    assert!(report.contains("## Next-best trajectory against one-step NBV"));
     for r in &steps {
         assert!((0.0..=1.0).contains(&num(r, "discovered")) && (0.0..=1.0).contains(&num(r, "q")), "{r:?}");
     }

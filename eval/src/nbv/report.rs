@@ -166,8 +166,9 @@ pub(super) fn markdown(ev: &NbvEvaluation) -> String {
 /// The summary columns the demo's table shows.
 const SHOWN: usize = 7;
 
-/// `sylva demo`'s policy comparison: configs/eval-nbv-quick.toml (two NBV policies and two
-/// baselines in the default tree world) into `out`; returns the report section.
+/// `sylva demo`'s policy comparison: configs/eval-nbv-quick.toml (two one-step NBV policies,
+/// the next-best trajectory, rh-nbv and two baselines in the default tree world) into `out`;
+/// returns the report section.
 pub fn demo_section(out: &Path, progress: impl Fn(usize, usize) + Sync) -> Result<String> {
     let label = "configs/eval-nbv-quick.toml (built in)";
     let text = config::PRESETS.iter().find(|(k, _)| *k == "eval-nbv-quick").expect("embedded").1;
