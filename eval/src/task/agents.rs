@@ -244,7 +244,7 @@ mod tests {
             parse_policies(list, None, Recovery::default()).unwrap().iter().map(EvalPolicy::name).collect()
         };
         let every = names("all");
-        assert_eq!(every.len(), 9, "{every:?}");
+        assert_eq!(every.len(), 15, "{every:?}");
         assert_eq!(every.last().map(String::as_str), Some("random"));
         let mixed = names("random,all");
         assert_eq!(mixed[0], "random");
