@@ -248,7 +248,7 @@ mod tests {
         assert_eq!(every.last().map(String::as_str), Some("random"));
         let mixed = names("random,all");
         assert_eq!(mixed[0], "random");
-        assert_eq!(mixed.len(), 9, "no policy twice: {mixed:?}");
+        assert_eq!(mixed.len(), 15, "no policy twice: {mixed:?}");
         assert_eq!(names("closest-frontier"), ["closest-frontier"]);
     }
 
