@@ -210,8 +210,8 @@ thread_local! {
 }
 
 /// The lidar's beam directions for the gain: its channels, `azimuths` each.
-pub fn gain_dirs(view_lidar: &crate::sensor::LidarConfig, azimuths: usize) -> Vec<[f32; 3]> {
-    Lidar::new(crate::sensor::LidarConfig { azimuth_samples: azimuths, ..view_lidar.clone() }).dirs().to_vec()
+pub fn gain_dirs(lidar: &crate::sensor::LidarConfig, azimuths: usize) -> Vec<[f32; 3]> {
+    Lidar::new(crate::sensor::LidarConfig { azimuth_samples: azimuths, ..lidar.clone() }).dirs().to_vec()
 }
 
 impl<const D: usize> Policy<D> for RhNbv {
