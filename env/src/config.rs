@@ -96,10 +96,15 @@ pub trait Preset: DeserializeOwned {
     /// The preset's name.
     const NAME: &'static str;
 
-    /// The preset itself.
-    fn preset() -> Self {
+    /// The preset's table.
+    fn table() -> toml::Table {
         let text = preset_text(Self::KIND, Self::NAME).expect("the preset is embedded");
         toml::from_str(text).expect("the embedded preset parses")
+    }
+
+    /// The preset itself.
+    fn preset() -> Self {
+        Self::deserialize(Self::table()).expect("the embedded preset is a valid table")
     }
 }
 
@@ -108,8 +113,7 @@ pub fn over_preset<'de, D: serde::Deserializer<'de>, T: Preset>(d: D) -> std::re
     use serde::Deserialize as _;
     use serde::de::Error as _;
     let given = toml::Table::deserialize(d)?;
-    let text = preset_text(T::KIND, T::NAME).expect("the preset is embedded");
-    let mut table: toml::Table = toml::from_str(text).expect("the embedded preset parses");
+    let mut table = T::table();
     table.extend(given);
     T::deserialize(table).map_err(|e| D::Error::custom(crate::error::one_line(e.message())))
 }

@@ -237,7 +237,7 @@ pub fn no_go(proj: &TernaryGrid, blocked: &Grid<bool, 2>) -> Grid<bool, 2> {
 /// Open the cells of `no_go` within `radius` of the robot at `p` that hold no obstacle: an
 /// obstacle found within the robot's radius puts it inside its own inflation, and a robot put
 /// down where its lidar cannot see the ground (teleport) stands on unknown cells; the way out
-/// is through them.
+/// is through them. The robot's own cell is always open.
 fn escape(no_go: &mut Grid<bool, 2>, proj: &TernaryGrid, p: [f32; 2], radius: f32) {
     let spec = no_go.spec;
     let k = (radius / spec.res).ceil() as i64;
@@ -255,6 +255,8 @@ fn escape(no_go: &mut Grid<bool, 2>, proj: &TernaryGrid, p: [f32; 2], radius: f3
             }
         }
     }
+    // The robot's own cell, whatever it holds: the tree starts there.
+    *no_go.get_mut(c) = false;
 }
 
 /// An A* path on the map's ground projection through known free cells clear of the inflated

@@ -218,22 +218,18 @@ pub struct View<'a, const D: usize> {
     /// The policy constants.
     pub cfg: &'a NbvConfig,
     /// The map's ground projection where the robot's centre may not go: inflated obstacles
-    /// and unknown cells (the tree planners' free space).
+    /// and unknown cells, the robot's surroundings opened (`PlanningState`; the tree
+    /// planners' free space).
     pub no_go: &'a Grid<bool, 2>,
     /// The robot's lidar (the gain of `rh-nbv`).
     pub lidar: &'a LidarConfig,
 }
 
 impl<const D: usize> View<'_, D> {
-    /// Whether the ground point `p` is known free and clear of inflated obstacles (the robot's
-    /// own cell always is).
+    /// Whether the ground point `p` is inside the map and not in `no_go`.
     pub fn is_free(&self, p: [f64; 2]) -> bool {
-        let spec = &self.no_go.spec;
-        let cell = |q: [f32; 2]| crate::grid::projection_cell(spec, q);
-        match cell([p[0] as f32, p[1] as f32]) {
-            Some(c) => !*self.no_go.get(c) || Some(c) == cell(self.robot),
-            None => false,
-        }
+        crate::grid::projection_cell(&self.no_go.spec, [p[0] as f32, p[1] as f32])
+            .is_some_and(|c| !*self.no_go.get(c))
     }
 
     /// The ground box of the map, metres.
