@@ -717,7 +717,8 @@ fn eval_nbv_quick_writes_steps_summary_curves_and_report() {
     let q = |p: &str| num(summary.iter().find(|r| r["policy"] == p).unwrap(), "q_auc");
     let one_step: Vec<_> =
         rows(&trees.join("comparisons.csv")).into_iter().filter(|c| c["against"] == "one-step").collect();
-    assert_eq!(one_step.len(), 2, "q_auc and final_q");
+    assert_eq!(one_step.len(), 3, "q_auc, final_q and q_auc_common");
+    assert!(one_step.iter().any(|c| c["measure"] == "q_auc_common" && c["pairs"] == "1"));
     let c = one_step.iter().find(|c| c["measure"] == "q_auc").unwrap();
     assert_eq!((c["policy"].as_str(), c["reference"].as_str()), ("nbt-nobs", "nbv-nobs"));
     assert!((num(c, "diff") - (q("nbt-nobs") - q("nbv-nobs"))).abs() < 2e-6);

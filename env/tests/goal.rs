@@ -314,20 +314,38 @@ fn the_unknown_volume_is_the_area_the_rays_reach_before_an_obstacle() {
     let tq = OccupancyMap::<2>::quantize(0.8);
     // Far from the known disc: every voxel within 2 m is unknown, π·2² m² (the rays, 1° apart,
     // miss a few voxels at the rim).
-    let open = unknown_volume(&p.map, [12.5, 5.5], 0.42, &dirs, 2.0, tq);
+    let open = unknown_volume(&p.map, [12.5, 5.5], 0.42, &dirs, 2.0, tq, f32::INFINITY);
     let disc = std::f64::consts::PI * 4.0;
     assert!(open > 0.95 * disc && open < 1.1 * disc, "{open} against {disc}");
     // Inside the known disc, only the ring between 0.5 m (known) and 2 m.
-    let ring = unknown_volume(&p.map, START, 0.42, &dirs, 2.0, tq);
+    let ring = unknown_volume(&p.map, START, 0.42, &dirs, 2.0, tq, f32::INFINITY);
     let expect = std::f64::consts::PI * (4.0 - 0.25);
     assert!((ring - expect).abs() < 0.08 * expect, "{ring} against {expect}");
     // A wall 1 m east of the start, from y = 3.5 to 7.5, stops the rays that reach it.
     let wall: Vec<[f32; 2]> = (0..40).map(|k| [START[0] + 1.05, 3.55 + k as f32 * 0.1]).collect();
     let w = Plane::new(0.5, &wall);
-    let blocked = unknown_volume(&w.map, START, 0.42, &dirs, 2.0, tq);
+    let blocked = unknown_volume(&w.map, START, 0.42, &dirs, 2.0, tq, f32::INFINITY);
     // Behind the wall: the disc's segment beyond the wall, 2.29 m², is hidden; the hits'
     // rays have cleared the triangle before it, at most 2.05 m² more.
     assert!(blocked < ring - 2.0 && blocked > ring - 4.6, "{blocked} against {ring}");
+}
+
+#[test]
+fn in_3d_the_gain_counts_only_the_unknown_voxels_below_gain_max_z() {
+    use goal::rh_nbv::unknown_volume;
+    // A never-observed 3D map of 0.1 m voxels; one beam east and one straight up, 1 m each, from
+    // (0.55, 0.55, 0.42): voxel x-columns 5..=15 of layer 4, and layers 4..=14 of column (5, 5).
+    let mc = MapConfig { res: 0.1, ..MapConfig::default() };
+    let map = OccupancyMap::<3>::new(GridSpec::new([0.0, 0.0, 0.0], 0.1, [30, 30, 20]), &mc);
+    let dirs = [[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]];
+    let tq = OccupancyMap::<3>::quantize(0.8);
+    let v = |max_z: f32| unknown_volume(&map, [0.55, 0.55], 0.42, &dirs, 1.0, tq, max_z);
+    // 11 + 11 voxels, the origin's counted once.
+    assert!((v(f32::INFINITY) - 21e-3).abs() < 1e-9, "{}", v(f32::INFINITY));
+    // Below 0.8 m: layers 0..8, so the whole east beam and layers 4..=7 of the upward one.
+    assert!((v(0.8) - 14e-3).abs() < 1e-9, "{}", v(0.8));
+    // Below 0.4 m: nothing the beams cross.
+    assert_eq!(v(0.4), 0.0);
 }
 
 #[test]
@@ -340,7 +358,7 @@ fn rh_nbv_executes_the_first_edge_of_the_best_branch_and_seeds_the_next_tree_wit
     let view = p.view(&cfg);
     let dirs = gain_dirs(&p.lidar, cfg.rh_nbv.gain_azimuths);
     let tq = OccupancyMap::<2>::quantize(cfg.occupied_threshold);
-    let gain = |q: [f32; 2]| unknown_volume(&p.map, q, 0.42, &dirs, 3.0, tq);
+    let gain = |q: [f32; 2]| unknown_volume(&p.map, q, 0.42, &dirs, 3.0, tq, f32::INFINITY);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
     let t = plan(&view, &[], &mut rng, gain);
     // Every score is the parent's plus the node's gain discounted by exp(−λ · path length).

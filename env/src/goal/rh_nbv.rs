@@ -31,6 +31,10 @@ pub struct RhNbvConfig {
     pub max_nodes: usize,
     /// Range of a node's gain, m (without it: the lidar's mapping range).
     pub gain_range: Option<f32>,
+    /// In 3D, only the unknown voxels below this height (m, map frame: the ground at 0) count
+    /// towards a node's gain, as nbvplanner counts only its exploration box (`bbx/maxZ`);
+    /// without it, every voxel of the map. The beams go on through the voxels above.
+    pub gain_max_z: Option<f32>,
     /// Azimuths cast per lidar channel for a node's gain.
     pub gain_azimuths: usize,
     /// Spacing of the collision checks along an edge, m.
@@ -58,6 +62,9 @@ impl crate::config::Validate for RhNbvConfig {
         check_range(file, &k("max_nodes"), self.max_nodes, self.min_nodes, 1_000_000)?;
         if let Some(r) = self.gain_range {
             check_range(file, &k("gain_range"), r, 0.1, 1000.0)?;
+        }
+        if let Some(z) = self.gain_max_z {
+            check_range(file, &k("gain_max_z"), z, 0.01, 1000.0)?;
         }
         check_range(file, &k("gain_azimuths"), self.gain_azimuths, 4, 4096)?;
         check_range(file, &k("check_step"), self.check_step, 1e-3, self.extension_range)
@@ -158,7 +165,8 @@ pub fn plan<const D: usize>(
 
 /// The unknown volume (m³ in 3D, m² in 2D) the lidar sees from ground position `p` (SPEC §9):
 /// `dirs` cast from the sensor origin to `range` through the map, each stopping at its first
-/// voxel above `tq`, the distinct never-observed voxels they cross counted. (nbvplanner tests
+/// voxel above `tq`, the distinct never-observed voxels they cross counted — in 3D only those
+/// whose layer lies below `max_z` (`f32::INFINITY`: all). (nbvplanner tests
 /// every voxel of a camera frustum with a ray of its own; for a 360° lidar of 20 m that is
 /// millions of voxels a node, so the lidar's own beams, fewer azimuths, stand in.)
 pub fn unknown_volume<const D: usize>(
@@ -168,8 +176,15 @@ pub fn unknown_volume<const D: usize>(
     dirs: &[[f32; 3]],
     range: f32,
     tq: i32,
+    max_z: f32,
 ) -> f64 {
     let o: [f32; D] = std::array::from_fn(|a| if a < 2 { p[a] } else { sensor_z });
+    // The first layer not counted, rounded as `ground_band` rounds the band's top.
+    let k_max = if D < 3 || max_z.is_infinite() {
+        usize::MAX
+    } else {
+        ((max_z - map.spec.origin[2]) / map.spec.res).round().max(0.0) as usize
+    };
     SEEN.with_borrow_mut(|seen| {
         // One bit per voxel, the words set listed to clear them after.
         seen.bits.resize(map.spec.len().div_ceil(64), 0);
@@ -180,7 +195,7 @@ pub fn unknown_volume<const D: usize>(
                 Some(l) => l <= tq,
                 None => {
                     let (w, b) = (lin / 64, 1u64 << (lin % 64));
-                    if seen.bits[w] & b == 0 {
+                    if cell.get(2).is_none_or(|&k| k < k_max) && seen.bits[w] & b == 0 {
                         if seen.bits[w] == 0 {
                             seen.words.push(w);
                         }
@@ -223,10 +238,11 @@ impl<const D: usize> Policy<D> for RhNbv {
         let cfg = &view.cfg.rh_nbv;
         let dirs = gain_dirs(view.lidar, cfg.gain_azimuths);
         let range = cfg.gain_range.unwrap_or(view.lidar.max_range);
+        let max_z = cfg.gain_max_z.unwrap_or(f32::INFINITY);
         let tq = OccupancyMap::<D>::quantize(view.cfg.occupied_threshold);
         let memory = std::mem::take(&mut self.memory);
         let plan = plan(view, &memory, &mut self.rng, |p| {
-            unknown_volume(view.map, p, view.sensor_z, &dirs, range, tq)
+            unknown_volume(view.map, p, view.sensor_z, &dirs, range, tq, max_z)
         });
         if plan.best == 0 {
             // No gain anywhere in a full tree: the planner's end of the exploration.

@@ -64,6 +64,19 @@ pub fn q_auc(rows: &[StepRow], stop: f64) -> f64 {
     auc(rows, stop, |r| r.q)
 }
 
+/// `q_auc_common`: the `q_auc` of two runs over the discovered range both reached, [0, d*]
+/// with d* = min(stop, the largest discovered ratio of each) — the like-for-like comparison of
+/// a pair where one run stops short of `stop` and `q_auc` would carry its final Q.
+pub fn q_auc_common(a: &[StepRow], b: &[StepRow], stop: f64) -> (f64, f64) {
+    let reach = |r: &[StepRow]| r.iter().map(|s| s.discovered).fold(0.0, f64::max);
+    let d = stop.min(reach(a)).min(reach(b));
+    let d = if d > 0.0 { d } else { stop };
+    (q_auc(a, d), q_auc(b, d))
+}
+
+/// The comparisons' measure of `q_auc_common`.
+const Q_AUC_COMMON: &str = "q_auc_common";
+
 /// `q_auc` of any per-step value.
 fn auc(rows: &[StepRow], stop: f64, q: fn(&StepRow) -> f64) -> f64 {
     auc_by(rows, stop, |r| r.discovered, q)
@@ -125,6 +138,13 @@ impl NbvEvaluation {
                     .unzip();
                 boot.paired(&x, &y, true)
             };
+            let paired_common = |p: usize, q: usize| -> Option<Paired> {
+                let (x, y): (Vec<f64>, Vec<f64>) = ordered[p]
+                    .iter()
+                    .filter_map(|(key, r)| keyed[q].get(key).map(|s| q_auc_common(r, s, stop)))
+                    .unzip();
+                boot.paired(&x, &y, true)
+            };
             for (p, k) in kinds.iter().enumerate() {
                 let mine: Vec<&Vec<StepRow>> = ordered[p].iter().map(|(_, r)| *r).collect();
                 let n = mine.len().max(1) as f64;
@@ -176,24 +196,30 @@ impl NbvEvaluation {
                             true,
                             &x,
                         ));
+                        if i == 0
+                            && let Some(c) = paired_common(p, b)
+                        {
+                            comparisons.push(ComparisonRow::new(
+                                pn,
+                                world,
+                                Q_AUC_COMMON,
+                                bn,
+                                Against::BestBaseline,
+                                true,
+                                &c,
+                            ));
+                        }
                     }
                 }
             }
             // Each next-best-trajectory policy against its one-step form, when both ran.
             for (p, k) in kinds.iter().enumerate() {
                 let Some(o) = k.one_step().and_then(|o| kinds.iter().position(|&q| q == o)) else { continue };
-                for m in &MEASURES {
-                    if let Some(x) = paired(m, p, o) {
-                        let (pn, on) = (k.name(), kinds[o].name());
-                        comparisons.push(ComparisonRow::new(
-                            pn,
-                            world,
-                            m.name,
-                            on,
-                            Against::OneStep,
-                            true,
-                            &x,
-                        ));
+                let (pn, on) = (k.name(), kinds[o].name());
+                let rows = MEASURES.iter().map(|m| (m.name, paired(m, p, o)));
+                for (m, x) in rows.chain([(Q_AUC_COMMON, paired_common(p, o))]) {
+                    if let Some(x) = x {
+                        comparisons.push(ComparisonRow::new(pn, world, m, on, Against::OneStep, true, &x));
                     }
                 }
             }
@@ -347,5 +373,48 @@ impl Serialize for NbvSummaryRow {
             st.serialize_field(m.columns[4], &d.map(|d| round_to(d.hi, 6)))?;
         }
         st.end()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn run(points: &[(f64, f64)]) -> Vec<StepRow> {
+        let row = |(step, &(discovered, q)): (usize, &(f64, f64))| StepRow {
+            step,
+            discovered,
+            q,
+            q_ahd: q,
+            q_all: q,
+            q_minmax: q,
+            q_occ: 0.0,
+            n_occ: 0,
+            q_empty: 0.0,
+            n_empty: 0,
+            path_m: 0.0,
+            decision_ms: 0.0,
+            goal_x: 0.0,
+            goal_y: 0.0,
+            candidates: 0,
+        };
+        points.iter().enumerate().map(row).collect()
+    }
+
+    #[test]
+    fn q_auc_common_integrates_both_runs_to_the_ratio_both_reached() {
+        // `a` stops at 0.28 discovered; `b` holds Q = 0.5 to 0.7. (0.28 puts 0.1 on the grid.)
+        let a = run(&[(0.1, 0.4), (0.28, 0.58)]);
+        let b = run(&[(0.1, 0.5), (0.5, 0.5), (0.7, 0.5)]);
+        // Over [0, 0.28]: a is 0.4 to 0.1, then linear to 0.58: (0.04 + 0.18 · 0.49) / 0.28.
+        let want = (0.04 + 0.18 * 0.49) / 0.28;
+        let (x, y) = q_auc_common(&a, &b, 0.7);
+        assert!((x - want).abs() < 1e-12 && (y - 0.5).abs() < 1e-12, "{x} {y}");
+        assert_eq!(q_auc_common(&b, &a, 0.7), (y, x));
+        // q_auc instead carries a's 0.58 from 0.28 to 0.7.
+        let carried = (0.04 + 0.18 * 0.49 + 0.42 * 0.58) / 0.7;
+        assert!((q_auc(&a, 0.7) - carried).abs() < 1e-12);
+        // Both past the stop: the plain q_auc.
+        assert_eq!(q_auc_common(&b, &b, 0.6), (q_auc(&b, 0.6), q_auc(&b, 0.6)));
     }
 }

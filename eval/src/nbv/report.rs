@@ -194,7 +194,9 @@ pub fn demo_section(out: &Path, progress: impl Fn(usize, usize) + Sync) -> Resul
 
 /// The rows of the comparisons `against` one kind of reference: one per world type and policy.
 fn against_table(ev: &NbvEvaluation, against: Against) -> String {
-    let mut s = String::from("| world | policy | q_auc | final Q |\n|---|---|---|---|\n");
+    let mut s = String::from(
+        "| world | policy | q_auc | final Q | q_auc to the discovered ratio both reached |\n|---|---|---|---|---|\n",
+    );
     for w in &ev.cfg.worlds {
         for k in &ev.kinds {
             let cell = |m: &str| {
@@ -203,15 +205,16 @@ fn against_table(ev: &NbvEvaluation, against: Against) -> String {
                     .find(|c| &c.group == w && c.policy == k.name() && c.measure == m && c.against == against)
                     .map(|c| format!("{} (P {:.2}) vs {}", c.text(), c.p_improve, c.reference))
             };
-            let (q, f) = (cell("q_auc"), cell("final_q"));
+            let (q, f, c) = (cell("q_auc"), cell("final_q"), cell("q_auc_common"));
             if against == Against::BestBaseline || q.is_some() {
                 let dash = || "–".to_string();
                 let _ = writeln!(
                     s,
-                    "| {w} | {} | {} | {} |",
+                    "| {w} | {} | {} | {} | {} |",
                     k.name(),
                     q.unwrap_or_else(dash),
-                    f.unwrap_or_else(dash)
+                    f.unwrap_or_else(dash),
+                    c.unwrap_or_else(dash)
                 );
             }
         }
