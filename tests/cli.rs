@@ -91,6 +91,7 @@ fn bad_input_is_one_line_exit_2_and_writes_nothing() {
         ("[policy.rh_nbv]\nmin_nodes = 0\n", "`policy.rh_nbv.min_nodes` = 0 is out of range"),
         ("[policy.rh_nbv]\nmax_nodes = 3\n", "`policy.rh_nbv.max_nodes` = 3 is out of range"),
         ("[policy.rh_nbv]\nextension_range = 0.0\n", "`policy.rh_nbv.extension_range` = 0 is out of range"),
+        ("[policy.rh_nbv]\ngain_max_z = 0.0\n", "`policy.rh_nbv.gain_max_z` = 0 is out of range"),
         ("[policy.rh_nbv]\nnodes = 10\n", "unknown field `nodes`"),
         ("[policy.nbt]\nsamples = 0\n", "`policy.nbt.samples` = 0 is out of range"),
         ("[policy.nbt]\nstep = -2.0\n", "`policy.nbt.step` = -2 is out of range"),

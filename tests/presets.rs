@@ -99,3 +99,22 @@ fn presets_state_only_what_they_change() {
     assert!(seen >= 60, "only {seen} presets embedded");
     assert!(bad.is_empty(), "{} restated defaults:\n{}", bad.len(), bad.join("\n"));
 }
+
+#[test]
+fn a_planner_table_given_in_a_config_overrides_its_preset_key_by_key_in_nested_tables() {
+    use sylva_env::goal::{Aggregate, NbtConfig};
+    let parse = |extra: &str| {
+        let text = format!("task = \"quality\"\ndims = 3\nlidar = \"os1-16\"\nmax_steps = 200\n{extra}");
+        config::parse::<sylva_env::rl::TaskConfig>(&text, "t.toml").map(|c| c.policy.nbt)
+    };
+    let preset = NbtConfig::default();
+    let given = parse("[policy.nbt]\nstep = 3.0\n[policy.nbt.aggregate]\nnobs = \"sum\"\n").unwrap();
+    assert_eq!(given.step, 3.0);
+    assert_eq!(given.aggregate.nobs, Aggregate::Sum);
+    // Every other key, nested ones included, keeps the preset's value.
+    let mut want = preset.clone();
+    (want.step, want.aggregate.nobs) = (3.0, Aggregate::Sum);
+    assert_eq!(given, want);
+    let e = parse("[policy.nbt.aggregate]\nnbos = \"sum\"\n").unwrap_err().to_string();
+    assert!(e.contains("t.toml") && e.contains("unknown field `nbos`") && !e.contains('\n'), "{e}");
+}

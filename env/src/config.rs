@@ -108,14 +108,27 @@ pub trait Preset: DeserializeOwned {
     }
 }
 
-/// Deserialize a `Preset` table: the keys given over the preset's (for `deserialize_with`).
+/// Deserialize a `Preset` table: the keys given over the preset's, key by key in nested
+/// tables too (for `deserialize_with`).
 pub fn over_preset<'de, D: serde::Deserializer<'de>, T: Preset>(d: D) -> std::result::Result<T, D::Error> {
     use serde::Deserialize as _;
     use serde::de::Error as _;
     let given = toml::Table::deserialize(d)?;
     let mut table = T::table();
-    table.extend(given);
+    merge(&mut table, given);
     T::deserialize(table).map_err(|e| D::Error::custom(crate::error::one_line(e.message())))
+}
+
+/// `given`'s keys over `base`'s; a table given over a table merges key by key.
+fn merge(base: &mut toml::Table, given: toml::Table) {
+    for (k, v) in given {
+        match (base.get_mut(&k), v) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(g)) => merge(b, g),
+            (_, v) => {
+                base.insert(k, v);
+            }
+        }
+    }
 }
 
 fn summarize(names: &[&str]) -> String {

@@ -409,6 +409,7 @@ fn nbt_path_utilities_equal_each_path_scored_on_its_own_at_any_thread_count() {
     let w = world("tree-sparse-1");
     let mut cfg = NbvConfig::default();
     cfg.nbt.samples = 40;
+    cfg.nbt.aggregate = goal::nbt::PerStat::all(Aggregate::Mean);
     let pred = Predictor::builtin(3);
     let mut sim = Sim::<3>::new(&w, sim_cfg(4)).unwrap();
     sim.map.track_above(10, cfg.occupied_threshold);
@@ -433,11 +434,19 @@ fn nbt_path_utilities_equal_each_path_scored_on_its_own_at_any_thread_count() {
         })
         .collect();
     let pool = |n| rayon::ThreadPoolBuilder::new().num_threads(n).build().unwrap();
+    // The same tree's utilities with the gains summed instead of averaged.
+    let sum_cfg = {
+        let mut c = cfg.clone();
+        c.nbt.aggregate = goal::nbt::PerStat::all(Aggregate::Sum);
+        c
+    };
+    let sum_view = plan.view(&sim, &sum_cfg, Some(&pred));
     for stat in [Stat::NObs, Stat::RMin, Stat::NOmega, Stat::Sigma, Stat::Quality] {
         let fast = path_utilities(&view, stat, &tree);
         assert_eq!(fast, pool(1).install(|| path_utilities(&view, stat, &tree)), "1 thread");
         assert_eq!(fast, pool(2).install(|| path_utilities(&view, stat, &tree)), "2 threads");
         assert_eq!(fast[0], f64::NEG_INFINITY);
+        let summed = path_utilities(&sum_view, stat, &tree);
         for n in 1..tree.nodes.len() {
             // The path's nodes, root excluded, and each cuboid's views along it.
             let mut path = vec![n];
@@ -477,12 +486,13 @@ fn nbt_path_utilities_equal_each_path_scored_on_its_own_at_any_thread_count() {
                 total += stat_gain(&cfg, Some(&pred), stat, &s0, &hat, blockers[i].is_some());
             }
             let e = if views.is_empty() { 0.0 } else { total / views.len() as f64 };
-            let u = e - cfg.alpha * tree.nodes[n].cost / cfg.search_range as f64;
-            assert!(
-                (fast[n] - u).abs() < 1e-9 * u.abs().max(1.0),
-                "{stat:?} node {n}: {} against {u}",
-                fast[n]
-            );
+            let cost = cfg.alpha * tree.nodes[n].cost / cfg.search_range as f64;
+            for (got, u, how) in [(fast[n], e - cost, "mean"), (summed[n], total - cost, "sum")] {
+                assert!(
+                    (got - u).abs() < 1e-9 * u.abs().max(1.0),
+                    "{stat:?} node {n} ({how}): {got} against {u}"
+                );
+            }
         }
     }
     // The policy's first goal is the first viewpoint of the best path, at any thread count.

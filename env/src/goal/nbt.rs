@@ -31,8 +31,45 @@ pub struct NbtConfig {
     pub gamma: f64,
     /// Spacing of the collision checks along an edge, m.
     pub check_step: f64,
+    /// How each statistic's path utility aggregates the gains of the cuboids its viewpoints
+    /// see (the one-step policies' `policy.aggregate` does not apply here).
+    pub aggregate: PerStat<Aggregate>,
     /// Decisions between replans.
     pub replan_every: usize,
+}
+
+/// One value per statistic of the `nbt-<stat>` policies.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct PerStat<T> {
+    /// `nbt-nobs`.
+    pub nobs: T,
+    /// `nbt-rmin`.
+    pub rmin: T,
+    /// `nbt-nomega`.
+    pub nomega: T,
+    /// `nbt-sigma`.
+    pub sigma: T,
+    /// `nbt-quality`.
+    pub quality: T,
+}
+
+impl<T: Copy> PerStat<T> {
+    /// The value for `stat`.
+    pub fn of(&self, stat: Stat) -> T {
+        match stat {
+            Stat::NObs => self.nobs,
+            Stat::RMin => self.rmin,
+            Stat::NOmega => self.nomega,
+            Stat::Sigma => self.sigma,
+            Stat::Quality => self.quality,
+        }
+    }
+
+    /// Every statistic set to `v`.
+    pub fn all(v: T) -> PerStat<T> {
+        PerStat { nobs: v, rmin: v, nomega: v, sigma: v, quality: v }
+    }
 }
 
 impl crate::config::Preset for NbtConfig {
@@ -207,7 +244,7 @@ pub fn path_utilities<const D: usize>(view: &View<'_, D>, stat: Stat, tree: &Tre
                 total += gain - current[i];
                 current[i] = gain;
             }
-            let e = match cfg.aggregate {
+            let e = match cfg.nbt.aggregate.of(stat) {
                 Aggregate::Sum => total,
                 Aggregate::Mean if seen == 0 => 0.0,
                 Aggregate::Mean => total / seen as f64,

@@ -190,7 +190,14 @@ pub fn unknown_volume<const D: usize>(
         seen.bits.resize(map.spec.len().div_ceil(64), 0);
         let mut count = 0usize;
         for d in dirs {
-            let e: [f32; D] = std::array::from_fn(|a| o[a] + range * d[a]);
+            // A rising beam counts nothing once above the counted layers: it ends there.
+            let r = if D == 3 && k_max != usize::MAX && d[2] > 0.0 {
+                let top = map.spec.origin[2] + k_max as f32 * map.spec.res;
+                range.min(((top - sensor_z) / d[2]).max(0.0))
+            } else {
+                range
+            };
+            let e: [f32; D] = std::array::from_fn(|a| o[a] + r * d[a]);
             traverse(&map.spec, o, e, |lin, cell, _| match map.observed_at(cell) {
                 Some(l) => l <= tq,
                 None => {
