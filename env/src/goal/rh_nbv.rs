@@ -33,7 +33,7 @@ pub struct RhNbvConfig {
     pub gain_range: Option<f32>,
     /// In 3D, only the unknown voxels below this height (m, map frame: the ground at 0) count
     /// towards a node's gain, as nbvplanner counts only its exploration box (`bbx/maxZ`);
-    /// without it, every voxel of the map. The beams go on through the voxels above.
+    /// without it or above the map, every voxel of the map.
     pub gain_max_z: Option<f32>,
     /// Azimuths cast per lidar channel for a node's gain.
     pub gain_azimuths: usize,
