@@ -10,7 +10,7 @@
 use super::rrt::{RrtConfig, Tree, sample};
 use super::{Decision, Policy, PolicyKind, View};
 use crate::error::{Result, check_range};
-use crate::grid::{OccupancyMap, traverse};
+use crate::grid::{OccupancyMap, layer_at, traverse};
 use crate::sensor::Lidar;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -179,24 +179,16 @@ pub fn unknown_volume<const D: usize>(
     max_z: f32,
 ) -> f64 {
     let o: [f32; D] = std::array::from_fn(|a| if a < 2 { p[a] } else { sensor_z });
-    // The first layer not counted, rounded as `ground_band` rounds the band's top.
-    let k_max = if D < 3 || max_z.is_infinite() {
-        usize::MAX
-    } else {
-        ((max_z - map.spec.origin[2]) / map.spec.res).round().max(0.0) as usize
-    };
+    // The first layer not counted (all of them: the map's top), and its height.
+    let k_max = if D < 3 { usize::MAX } else { layer_at(&map.spec, max_z) };
+    let top = if D < 3 { f32::INFINITY } else { map.spec.origin[2] + k_max as f32 * map.spec.res };
     SEEN.with_borrow_mut(|seen| {
         // One bit per voxel, the words set listed to clear them after.
         seen.bits.resize(map.spec.len().div_ceil(64), 0);
         let mut count = 0usize;
         for d in dirs {
             // A rising beam counts nothing once above the counted layers: it ends there.
-            let r = if D == 3 && k_max != usize::MAX && d[2] > 0.0 {
-                let top = map.spec.origin[2] + k_max as f32 * map.spec.res;
-                range.min(((top - sensor_z) / d[2]).max(0.0))
-            } else {
-                range
-            };
+            let r = if d[2] > 0.0 { range.min(((top - sensor_z) / d[2]).max(0.0)) } else { range };
             let e: [f32; D] = std::array::from_fn(|a| o[a] + r * d[a]);
             traverse(&map.spec, o, e, |lin, cell, _| match map.observed_at(cell) {
                 Some(l) => l <= tq,

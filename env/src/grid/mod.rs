@@ -8,7 +8,9 @@ mod projection;
 mod traversal;
 
 pub use map::{LOGODDS_SCALE, MapConfig, OccupancyMap, ScanPoint, SensorModel, logit, sigmoid};
-pub use projection::{Cell, NEIGHBOURS8, TernaryGrid, cell_at as projection_cell, ground_band, ground_cell};
+pub use projection::{
+    Cell, NEIGHBOURS8, TernaryGrid, cell_at as projection_cell, ground_band, ground_cell, layer_at,
+};
 pub use traversal::{traverse, traverse_skipping};
 
 /// `x.floor() as i64`, without the library call `floor` is on baseline x86-64 (the walks call

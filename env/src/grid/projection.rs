@@ -119,9 +119,13 @@ pub fn ground_band<const D: usize>(map: &OccupancyMap<D>, cfg: &MapConfig) -> [u
     if D < 3 {
         return [0, 0];
     }
-    let nz = map.spec.shape[2];
-    let layer = |z: f32| (((z - map.spec.origin[2]) / map.spec.res).round().max(0.0) as usize).min(nz);
-    [layer(cfg.band_min), layer(cfg.robot_height)]
+    [layer_at(&map.spec, cfg.band_min), layer_at(&map.spec, cfg.robot_height)]
+}
+
+/// The first layer of a 3D grid whose voxels lie at or above height `z` (the layer boundary
+/// nearest to z, within [0, the grid's layers]): the layers below it are `0..layer_at(z)`.
+pub fn layer_at<const D: usize>(spec: &GridSpec<D>, z: f32) -> usize {
+    (((z - spec.origin[2]) / spec.res).round().max(0.0) as usize).min(spec.shape[2])
 }
 
 /// The ground projection's state of cell (i, j) of a map (SPEC §3): in 3D, occupied if a voxel

@@ -37,6 +37,9 @@ pub struct NbvEvaluation {
 /// What pairs the runs of two policies: (spatial distribution, noise level, run).
 type RunKey = (u64, usize, usize);
 
+/// The two values a paired measure takes from a pair of runs.
+type PairOf<'a> = &'a dyn Fn(&[StepRow], &[StepRow]) -> (f64, f64);
+
 /// A measure of an NBV-XP run, as the summary averages and compares it.
 struct Measure {
     name: &'static str,
@@ -75,7 +78,7 @@ pub fn q_auc_common(a: &[StepRow], b: &[StepRow], stop: f64) -> (f64, f64) {
 }
 
 /// The comparisons' measure of `q_auc_common`.
-const Q_AUC_COMMON: &str = "q_auc_common";
+pub(crate) const Q_AUC_COMMON: &str = "q_auc_common";
 
 /// `q_auc` of any per-step value.
 fn auc(rows: &[StepRow], stop: f64, q: fn(&StepRow) -> f64) -> f64 {
@@ -131,20 +134,16 @@ impl NbvEvaluation {
                     best.map(|(p, _)| p)
                 })
                 .collect();
+            // Policy p against q over the runs both made, each pair's two values from `of`.
+            let paired_by = |p: usize, q: usize, of: PairOf| {
+                let (x, y): (Vec<f64>, Vec<f64>) =
+                    ordered[p].iter().filter_map(|(key, r)| keyed[q].get(key).map(|s| of(r, s))).unzip();
+                boot.paired(&x, &y, true)
+            };
             let paired = |m: &Measure, p: usize, q: usize| -> Option<Paired> {
-                let (x, y): (Vec<f64>, Vec<f64>) = ordered[p]
-                    .iter()
-                    .filter_map(|(key, r)| keyed[q].get(key).map(|s| ((m.of)(r, stop), (m.of)(s, stop))))
-                    .unzip();
-                boot.paired(&x, &y, true)
+                paired_by(p, q, &|r, s| ((m.of)(r, stop), (m.of)(s, stop)))
             };
-            let paired_common = |p: usize, q: usize| -> Option<Paired> {
-                let (x, y): (Vec<f64>, Vec<f64>) = ordered[p]
-                    .iter()
-                    .filter_map(|(key, r)| keyed[q].get(key).map(|s| q_auc_common(r, s, stop)))
-                    .unzip();
-                boot.paired(&x, &y, true)
-            };
+            let paired_common = |p: usize, q: usize| paired_by(p, q, &|r, s| q_auc_common(r, s, stop));
             for (p, k) in kinds.iter().enumerate() {
                 let mine: Vec<&Vec<StepRow>> = ordered[p].iter().map(|(_, r)| *r).collect();
                 let n = mine.len().max(1) as f64;

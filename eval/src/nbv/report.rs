@@ -2,7 +2,7 @@
 //! [`NbvEvaluation`].
 
 use super::EvalNbvConfig;
-use super::evaluation::{NbvEvaluation, NbvSummaryRow, q_at};
+use super::evaluation::{NbvEvaluation, NbvSummaryRow, Q_AUC_COMMON, q_at};
 use crate::compare::Against;
 use crate::curve::x_grid;
 use crate::plot::{self, Band};
@@ -205,7 +205,7 @@ fn against_table(ev: &NbvEvaluation, against: Against) -> String {
                     .find(|c| &c.group == w && c.policy == k.name() && c.measure == m && c.against == against)
                     .map(|c| format!("{} (P {:.2}) vs {}", c.text(), c.p_improve, c.reference))
             };
-            let (q, f, c) = (cell("q_auc"), cell("final_q"), cell("q_auc_common"));
+            let (q, f, c) = (cell("q_auc"), cell("final_q"), cell(Q_AUC_COMMON));
             if against == Against::BestBaseline || q.is_some() {
                 let dash = || "–".to_string();
                 let _ = writeln!(
