@@ -453,6 +453,38 @@ pub(crate) enum BenchCmd {
         #[arg(long, default_value = "nbv-nobs,nbv-rmin,nbv-nomega,nbv-sigma,nbv-quality")]
         policy: String,
     },
+    /// Self-play env steps per second of a training config (fresh network, demonstrations and
+    /// recoveries off), with the thread-seconds of each phase: scan, map, stats, heatmap,
+    /// observation, search, network, other. The per-core figure divides by the threads
+    /// (`--threads`).
+    Selfplay {
+        #[arg(long)]
+        json: bool,
+        /// Training config: preset (`quality-3d`) or file.
+        #[arg(long, default_value = "quality-3d")]
+        config: String,
+        /// Timed steps of every env (one batched search each).
+        #[arg(long, default_value_t = 40)]
+        steps: usize,
+        /// Untimed steps first.
+        #[arg(long, default_value_t = 5)]
+        warmup: usize,
+    },
+    /// Learner steps per second of a training config (its network, batch and unroll) on
+    /// synthetic games, with the batch and gradient thread-seconds.
+    Learner {
+        #[arg(long)]
+        json: bool,
+        /// Training config: preset (`quality-3d`) or file.
+        #[arg(long, default_value = "quality-3d")]
+        config: String,
+        /// Timed learner steps.
+        #[arg(long, default_value_t = 30)]
+        steps: usize,
+        /// Untimed steps first.
+        #[arg(long, default_value_t = 3)]
+        warmup: usize,
+    },
     /// Scans per second, 3D (os1-16) and 2D (planar-360), end to end.
     Sim {
         #[arg(long)]

@@ -990,6 +990,69 @@ fn bench_env_reports_json() {
 }
 
 #[test]
+fn bench_selfplay_and_learner_report_phases() {
+    // smoke: 8 envs, episodes of 24 steps, so 30 timed steps hold resets and episode ends.
+    let o = sylva(&["bench", "selfplay", "--config", "smoke", "--steps", "30", "--warmup", "0", "--json"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["envs"], 8);
+    assert_eq!(v["env_steps"], 240);
+    let (secs, threads) = (v["seconds"].as_f64().unwrap(), v["threads"].as_f64().unwrap());
+    let rate = v["env_steps_per_s"].as_f64().unwrap();
+    assert!((rate - 240.0 / secs).abs() < 1e-6 * rate);
+    assert!((v["env_steps_per_s_per_core"].as_f64().unwrap() - rate / threads).abs() < 1e-6 * rate);
+    assert!(v["scans_per_step"].as_f64().unwrap() >= 1.0);
+    let phases = v["phases"].as_array().unwrap();
+    let names: Vec<&str> = phases.iter().map(|p| p["phase"].as_str().unwrap()).collect();
+    assert_eq!(
+        names,
+        [
+            "scan",
+            "map",
+            "stats",
+            "heatmap",
+            "observation",
+            "search",
+            "network",
+            "reset",
+            "episode_q",
+            "other"
+        ]
+    );
+    let total: f64 = phases.iter().map(|p| p["thread_s"].as_f64().unwrap()).sum();
+    for p in phases {
+        let t = p["thread_s"].as_f64().unwrap();
+        assert!(t >= 0.0 && t <= secs * threads * 1.01, "{p}");
+        assert!((p["ms_per_step"].as_f64().unwrap() - t * 1e3 / 240.0).abs() < 1e-9, "{p}");
+        if !matches!(p["phase"].as_str(), Some("observation" | "other")) {
+            assert!(t > 0.0, "every timed phase ran: {p}");
+        }
+    }
+    // The phases and `other` add up to the wall clock on every thread.
+    assert!(total >= secs * threads * 0.99, "{total} thread-s of {secs} s × {threads}");
+    let o = sylva(&["bench", "learner", "--config", "smoke", "--steps", "3", "--warmup", "1", "--json"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(
+        (v["batch"].as_u64(), v["unroll"].as_u64(), v["learner_steps"].as_u64()),
+        (Some(32), Some(3), Some(3))
+    );
+    // Two frames of 3 planes and 2 action planes (smoke's net) on the 60 × 60 map of coverage-2d.
+    assert_eq!(v["input"][1], 60);
+    let secs = v["seconds"].as_f64().unwrap();
+    assert!((v["steps_per_s"].as_f64().unwrap() - 3.0 / secs).abs() < 1e-6 / secs);
+    let phases = v["phases"].as_array().unwrap();
+    assert_eq!(
+        phases.iter().map(|p| p["phase"].as_str().unwrap()).collect::<Vec<_>>(),
+        ["batch", "gradient"]
+    );
+    assert!(phases.iter().all(|p| p["thread_s"].as_f64().unwrap() > 0.0));
+    assert!(v["median_ms"].as_f64().unwrap() * 1e-3 <= secs);
+    assert_bad(&["bench", "selfplay", "--config", "smoke", "--steps", "0"], "--steps", None);
+    assert_bad(&["bench", "learner", "--config", "nope"], "unknown train preset `nope`", None);
+}
+
+#[test]
 fn train_smoke_and_bench_mcts() {
     let out = tmp("train");
     let o = sylva(&[

@@ -10,6 +10,7 @@ use crate::support::Support;
 use rand::{Rng, RngExt};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+use sylva_core::phases::{Phase, timed};
 
 /// y = x·W + b for a batch of rows; W is `inp × out`, row-major (burn's `Linear` layout).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -325,16 +326,18 @@ impl<E: Encoder> Model for SearchModel<E> {
         self.heads.actions
     }
     fn initial(&mut self, obs: &[f32], batch: usize, out: &mut Inference) {
-        let h = self.hidden_size();
-        out.resize(batch, h, self.heads.actions);
-        self.encoder.encode(obs, batch, &mut out.hidden[..batch * h]);
-        out.reward[..batch].fill(0.0);
-        let hidden = std::mem::take(&mut out.hidden);
-        self.heads.predict(&hidden, batch, out);
-        out.hidden = hidden;
+        timed(Phase::Network, || {
+            let h = self.hidden_size();
+            out.resize(batch, h, self.heads.actions);
+            self.encoder.encode(obs, batch, &mut out.hidden[..batch * h]);
+            out.reward[..batch].fill(0.0);
+            let hidden = std::mem::take(&mut out.hidden);
+            self.heads.predict(&hidden, batch, out);
+            out.hidden = hidden;
+        })
     }
     fn recurrent(&mut self, hidden: &[f32], actions: &[u8], out: &mut Inference) {
-        self.heads.recurrent(hidden, actions, out);
+        timed(Phase::Network, || self.heads.recurrent(hidden, actions, out))
     }
 }
 

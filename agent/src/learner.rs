@@ -19,6 +19,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use sylva_core::Validate;
 use sylva_core::error::{Result, check_range};
+use sylva_core::phases::{Phase, timed};
 
 /// Salt of the initial network weights' stream, from the learner's seed (the run seed; this
 /// crate sits below sylva-env, whose `seeds` module holds the other streams).
@@ -189,9 +190,12 @@ impl Learner {
         search: Option<&SearchConfig>,
         rng: &mut ChaCha8Rng,
     ) -> Losses {
-        let samples = replay.sample(self.cfg.batch, rng);
-        let batch = self.make_batch(replay, &samples, search, rng);
-        let (losses, v0) = self.step_on(&batch);
+        let (samples, batch) = timed(Phase::Batch, || {
+            let samples = replay.sample(self.cfg.batch, rng);
+            let batch = self.make_batch(replay, &samples, search, rng);
+            (samples, batch)
+        });
+        let (losses, v0) = timed(Phase::Gradient, || self.step_on(&batch));
         let pr: Vec<f32> = v0.iter().zip(&batch.z0).map(|(v, z)| ((v - z).abs() + 1e-6) as f32).collect();
         replay.update_priorities(&samples, &pr);
         losses

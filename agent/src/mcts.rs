@@ -12,6 +12,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use sylva_core::Validate;
 use sylva_core::error::{Result, check_range};
+use sylva_core::phases::{Phase, timed};
 
 /// Search constants (defaults: the MuZero paper's pUCT, mctx's Gumbel settings).
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
@@ -436,7 +437,9 @@ impl Search {
     ) -> SearchResult {
         // On a pool thread, the per-simulation parallel loops below start without the
         // cross-thread hand-off that a call from outside the pool pays each time.
-        rayon::scope(|_| self.run_in_pool(model, obs, masks, noise, temperature, rng))
+        timed(Phase::Search, || {
+            rayon::scope(|_| self.run_in_pool(model, obs, masks, noise, temperature, rng))
+        })
     }
 
     fn run_in_pool<M: Model>(

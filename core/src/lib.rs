@@ -1,11 +1,13 @@
 //! What every sylva crate shares and nothing else: the error type a library caller matches on,
-//! the validation contract of configs, atomic output (`out`) and stopping on request (`stop`). It sits below the simulator (`sylva-env`) and the
+//! the validation contract of configs, atomic output (`out`), stopping on request (`stop`) and the
+//! self-play bench's phase timers (`phases`). It sits below the simulator (`sylva-env`) and the
 //! agent (`sylva-agent`), so that neither depends on the other for it.
 
 #![warn(missing_docs)]
 
 pub mod error;
 pub mod out;
+pub mod phases;
 pub mod stop;
 
 pub use error::{Error, Result, check_range, one_line};

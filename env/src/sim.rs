@@ -12,6 +12,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 use std::sync::Arc;
+use sylva_core::phases::{Phase, timed};
 
 /// What a simulation needs besides the world.
 #[derive(Clone, Debug)]
@@ -195,7 +196,9 @@ impl<const D: usize> Sim<D> {
     pub fn scan(&mut self) {
         let est = noisy_pose(&self.pose, self.localization, &mut self.rng);
         let seed: u64 = self.rng.random();
-        let scan = self.lidar.scan3(&self.world.scene, &self.pose, &est, seed, self.cfg.map.ground_filter_z);
+        let scan = timed(Phase::Scan, || {
+            self.lidar.scan3(&self.world.scene, &self.pose, &est, seed, self.cfg.map.ground_filter_z)
+        });
         let origin: [f32; D] = std::array::from_fn(|a| scan.origin[a]);
         let points: Vec<ScanPoint<D>> = scan
             .points
@@ -203,8 +206,8 @@ impl<const D: usize> Sim<D> {
             .map(|p| ScanPoint { p: std::array::from_fn(|a| p.p[a]), ground: p.ground })
             .collect();
         self.points += points.len();
-        self.map.integrate(origin, &points);
-        self.stats.integrate(origin, &points);
+        timed(Phase::Map, || self.map.integrate(origin, &points));
+        timed(Phase::Stats, || self.stats.integrate(origin, &points));
         self.trajectory.push(TrajectoryRow {
             scan: self.trajectory.len(),
             t: self.time,

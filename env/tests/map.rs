@@ -140,7 +140,6 @@ fn tracked_counts_above_a_threshold_stay_exact() {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
     m.track_above(4, 0.6);
     let t = OccupancyMap::<3>::quantize(0.6);
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
     for scan in 0..60 {
         let o = [rng.random_range(0.0..2.4), rng.random_range(0.0..2.0), rng.random_range(0.0..1.0)];
         // Many rays through few voxels: hits rise above 0.6, later misses bring them down.
@@ -150,7 +149,8 @@ fn tracked_counts_above_a_threshold_stay_exact() {
                 ground: rng.random_bool(0.3),
             })
             .collect();
-        pool.install(|| m.integrate(o, &pts));
+        // From the test's thread: the parallel walk on the global pool.
+        m.integrate(o, &pts);
         for i in 0..6 {
             for j in 0..5 {
                 for k in 0..3 {
@@ -221,7 +221,6 @@ fn sequential_and_parallel_walks_agree<const D: usize>(spec: GridSpec<D>, seed: 
     par.log_changes();
     let mut cols = Vec::new();
     let hi = spec.max_corner();
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
     for scan in 0..40 {
         let o: [f32; D] = std::array::from_fn(|a| rng.random_range(spec.origin[a]..hi[a]));
         // Endpoints up to 30 % beyond the grid on each side; a small spot gets many hits.
@@ -240,7 +239,9 @@ fn sequential_and_parallel_walks_agree<const D: usize>(spec: GridSpec<D>, seed: 
             .collect();
         let before = states(&seq);
         seq.integrate(o, &pts);
-        pool.install(|| par.integrate(o, &pts));
+        // From the test's thread: the parallel walk on the global pool (from a rayon worker
+        // the scan would be walked in one task).
+        par.integrate(o, &pts);
         assert_same_maps(&seq, &par, 4, 0.6, scan);
         let after = states(&seq);
         let mut want: Vec<[usize; 2]> = (0..spec.len())
@@ -266,6 +267,28 @@ fn sequential_and_parallel_walks_agree<const D: usize>(spec: GridSpec<D>, seed: 
     assert!(!fresh.take_changes(&mut cols), "a log started after a scan missed its changes");
     assert!(fresh.take_changes(&mut cols) && cols.is_empty(), "and is complete from there");
     assert!(seq.known_count() > spec.len() / 4, "the scans reached the grid");
+    // On a rayon worker (a VecEnv's env) the parallel config walks each scan in one task: its
+    // log is complete, and the map is the sequential one.
+    let mut worker = OccupancyMap::<D>::new(spec, &par_cfg);
+    worker.track_above(4, 0.6);
+    worker.log_changes();
+    let mut again = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+    let mut seq2 = OccupancyMap::<D>::new(spec, &seq_cfg);
+    seq2.track_above(4, 0.6);
+    for scan in 0..10 {
+        let o: [f32; D] = std::array::from_fn(|a| again.random_range(spec.origin[a]..hi[a]));
+        let pts: Vec<ScanPoint<D>> = (0..300)
+            .map(|_| ScanPoint {
+                p: std::array::from_fn(|a| again.random_range(spec.origin[a]..hi[a])),
+                ground: again.random_bool(0.3),
+            })
+            .collect();
+        pool.install(|| worker.integrate(o, &pts));
+        seq2.integrate(o, &pts);
+        assert!(worker.take_changes(&mut cols), "scan {scan}: walked in one task on a worker");
+        assert_same_maps(&seq2, &worker, 4, 0.6, scan);
+    }
 }
 
 #[test]
@@ -293,7 +316,6 @@ fn rays_started_late_or_left_out_change_nothing() {
     let (mut seq, mut par) = (OccupancyMap::<2>::new(spec, &seq_cfg), OccupancyMap::<2>::new(spec, &par_cfg));
     seq.track_above(10, 0.8);
     par.track_above(10, 0.8);
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
     // Two discs the rays stop at.
     let discs = [([3.0f32, 1.0f32], 0.6f32), ([-4.0, -3.0], 1.0)];
     for scan in 0..40 {
@@ -322,7 +344,9 @@ fn rays_started_late_or_left_out_change_nothing() {
             })
             .collect();
         seq.integrate(o, &pts);
-        pool.install(|| par.integrate(o, &pts));
+        // From the test's thread: the parallel walk on the global pool (from a rayon worker
+        // the scan would be walked in one task).
+        par.integrate(o, &pts);
         assert_same_maps(&seq, &par, 10, 0.8, scan);
     }
     assert_eq!(par.rays_culled(), 0, "the parallel walk leaves nothing out");

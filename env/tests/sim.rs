@@ -76,6 +76,14 @@ fn same_seed_same_map_for_any_thread_count() {
         let b = run_bytes(&w, 2, dims, Mode::Teleport);
         let c = run_bytes(&w, 3, dims, Mode::Teleport);
         assert!(a == b && b == c, "{dims}D differs across thread counts");
+        // From the test's thread a 3D scan is walked in parallel chunks, from a pool's worker
+        // in one task: the same map.
+        let d = if dims == 3 {
+            fingerprint::<3>(&w, "os1-16", Mode::Teleport)
+        } else {
+            fingerprint::<2>(&w, "planar-360", Mode::Teleport)
+        };
+        assert!(a == d, "{dims}D: the walk outside a pool differs");
         assert!(a.0.iter().any(|&v| v != 0.5f32.to_bits()));
     }
 }

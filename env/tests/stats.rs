@@ -94,7 +94,6 @@ fn sequential_and_parallel_walks_agree() {
     {
         let (mut seq, mut par) = (ViewpointStats::<2>::new(spec, 1 << 20), ViewpointStats::<2>::new(spec, 5));
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-        let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
         let (lo, hi) = (spec.origin, spec.max_corner());
         let (w, h) = (hi[0] - lo[0], hi[1] - lo[1]);
         let mut longest = 0;
@@ -111,7 +110,8 @@ fn sequential_and_parallel_walks_agree() {
                 .collect();
             let before: Vec<u32> = (0..spec.len()).map(|i| seq.n_obs(i)).collect();
             seq.integrate(o, &pts);
-            pool.install(|| par.integrate(o, &pts));
+            // From the test's thread: the parallel walk on the global pool.
+            par.integrate(o, &pts);
             for i in 0..spec.len() {
                 assert_eq!(seq.get(i), par.get(i), "scan {scan} cell {i}");
                 assert_eq!(seq.sum_u(i), par.sum_u(i), "scan {scan} cell {i}");

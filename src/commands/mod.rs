@@ -132,6 +132,32 @@ pub(crate) fn run(cmd: Cmd) -> Result<()> {
             );
             Ok(())
         }
+        Cmd::Bench { what: BenchCmd::Selfplay { json, config, steps, warmup } } => {
+            let (cfg, label) = sylva_train::load_config(&config)?;
+            print_json(
+                &sylva_train::bench::bench_selfplay(
+                    &cfg,
+                    &label,
+                    in_range("bench selfplay", "--steps", steps, 1, 1_000_000)?,
+                    in_range("bench selfplay", "--warmup", warmup, 0, 1_000_000)?,
+                )?,
+                json,
+            );
+            Ok(())
+        }
+        Cmd::Bench { what: BenchCmd::Learner { json, config, steps, warmup } } => {
+            let (cfg, label) = sylva_train::load_config(&config)?;
+            print_json(
+                &sylva_train::bench::bench_learner(
+                    &cfg,
+                    &label,
+                    in_range("bench learner", "--steps", steps, 1, 1_000_000)?,
+                    in_range("bench learner", "--warmup", warmup, 0, 1_000_000)?,
+                )?,
+                json,
+            );
+            Ok(())
+        }
         Cmd::Bench { what: BenchCmd::Mcts { json, batch, sims, actions, net, gumbel, seed } } => {
             print_json(&sylva_agent::bench::bench_mcts(batch, sims, actions, &net, gumbel, seed)?, json);
             Ok(())

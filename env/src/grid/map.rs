@@ -1,6 +1,6 @@
 //! Log-odds occupancy map with the OctoMap sensor model (SPEC §3, thesis §3.1.1).
 
-use super::{Grid, GridSpec, marks_fit, traverse, traverse_skipping, with_marks};
+use super::{Grid, GridSpec, marks_fit, sequential, traverse, traverse_skipping, with_marks};
 use crate::error::{Result, check_range};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -157,15 +157,17 @@ pub struct OccupancyMap<const D: usize> {
     live: Vec<(u32, u64)>,
     /// Optional per-cuboid count of voxels above a threshold, kept up to date by `integrate`.
     above: Option<Above<D>>,
-    /// One bit per group of `GROUP` slots: every voxel of the group is known and at the
-    /// clamping minimum, so a miss changes nothing there and the sequential drain skips the
-    /// group without reading it (free space already mapped: most of what a 2D scan crosses);
-    /// the sequential walk jumps over a brick whose groups all are. Set by the drain, cleared
-    /// by any hit in the group (the only update that raises a voxel); constant during a walk.
+    /// One bit per slot, a byte per group of `GROUP` slots: the voxel is known and at the
+    /// clamping minimum, so a miss changes nothing there. The sequential drain skips a group
+    /// whose voxels all are without reading it (free space already mapped: most of what a 2D
+    /// scan crosses), the sequential walk jumps over a brick whose voxels all are, and a 3D
+    /// walk does not mark such a voxel (86 % of the voxels a quality-3d scan crosses are).
+    /// Set by the drain, cleared by a hit (the only update that raises a voxel); constant
+    /// during a walk; a bit left unset is only a skip missed.
     settled: Vec<u8>,
 }
 
-/// Slots per group of the sequential drain (and per `settled` bit).
+/// Slots per group of the sequential drain (and per `settled` byte).
 const GROUP: usize = 8;
 
 /// Per-cuboid counts of voxels with log-odds above a fixed threshold (the predictor's occ/empty
@@ -252,7 +254,7 @@ impl<const D: usize> OccupancyMap<D> {
             hits: Vec::new(),
             live: Vec::new(),
             above: None,
-            settled: vec![0; (slots / GROUP).div_ceil(8)],
+            settled: vec![0; slots / GROUP],
             spec,
         }
     }
@@ -277,19 +279,21 @@ impl<const D: usize> OccupancyMap<D> {
         (b << (brick_bits(D) * D)) | l
     }
 
-    /// Whether every group of brick `b` (C-order brick index) is settled: a walk may then
+    /// Whether every voxel of brick `b` (C-order brick index) is settled: a walk may then
     /// cross it without marking (the drain would skip its marks anyway).
     #[inline]
     fn brick_settled(&self, b: usize) -> bool {
-        // A brick's groups are whole bytes of `settled`: 1 in 2D, 8 in 3D.
-        let n = (1 << (brick_bits(D) * D)) / GROUP / 8;
-        let bytes = &self.settled[b * n..(b + 1) * n];
-        // One load and compare (the walk asks this at every brick it crosses).
-        match n {
-            1 => bytes[0] == u8::MAX,
-            8 => u64::from_ne_bytes(bytes.try_into().expect("8 bytes")) == u64::MAX,
-            _ => bytes.iter().all(|&v| v == u8::MAX),
-        }
+        // A brick's bits are whole bytes of `settled`: 8 in 2D, 64 (one cache line) in 3D.
+        let n = (1 << (brick_bits(D) * D)) / GROUP;
+        let words = self.settled[b * n..(b + 1) * n].chunks_exact(8);
+        // Whole words (the walk asks this at every brick it crosses).
+        words.fold(true, |all, w| all & (u64::from_ne_bytes(w.try_into().expect("8 bytes")) == u64::MAX))
+    }
+
+    /// Whether slot `i`'s voxel is settled (see `settled`).
+    #[inline]
+    fn slot_settled(&self, i: usize) -> bool {
+        self.settled[i / GROUP] & (1 << (i % GROUP)) != 0
     }
 
     /// The first cell of brick `b` (C-order brick index; off the hot path: it divides).
@@ -632,7 +636,7 @@ impl<const D: usize> OccupancyMap<D> {
     /// (a 3D scan), each visit updating the voxel at once. Both apply the same miss to the
     /// same voxels.
     fn walk<const TRACK: bool>(&mut self, origin: [f32; D], points: &[ScanPoint<D>], epoch: u32) {
-        if points.len() <= self.rays_per_task && marks_fit(self.cells.len()) {
+        if sequential(points.len(), self.rays_per_task) && marks_fit(self.cells.len()) {
             let slots = self.cells.len();
             let mut culled = 0;
             with_marks(slots + (slots >> (brick_bits(D) * D)), |scratch| {
@@ -658,8 +662,15 @@ impl<const D: usize> OccupancyMap<D> {
                         |_, b, c, is_end| {
                             if !is_end || pt.ground {
                                 // The walk's block is the brick: `slot` without its multiply.
-                                marks[Self::slot_in(b, c)] = 1;
-                                bricks[b] = 1;
+                                let i = Self::slot_in(b, c);
+                                // In 3D most voxels crossed are settled: the bit (in the
+                                // brick's line) spares the drain their map lines. In 2D the
+                                // drain's group test is cheaper than a test per visit.
+                                // Without a branch (which voxels are settled is data): a
+                                // settled voxel's mark is 0 already, as no walk marks it.
+                                let m = (D == 2 || !self.slot_settled(i)) as u8;
+                                marks[i] = m;
+                                bricks[b] |= m;
                             }
                             true
                         },
@@ -732,7 +743,7 @@ impl<const D: usize> OccupancyMap<D> {
                 let g = b * per + k;
                 let m = u64::from_le_bytes(chunk.try_into().expect("8 bytes"));
                 live[n] = (g as u32, m);
-                n += (m != 0 && self.settled[g / 8] & (1 << (g % 8)) == 0) as usize;
+                n += (m != 0 && self.settled[g] != u8::MAX) as usize;
             }
             brick_marks.fill(0);
         }
@@ -772,12 +783,12 @@ impl<const D: usize> OccupancyMap<D> {
                 }
                 continue;
             }
-            let mut at_min = true;
+            let mut at_min = 0u8;
             for k in 0..G {
                 *group[k].get_mut() = out[k];
-                at_min &= out[k] >> 16 != 0 && unpack_l(out[k]) == min;
+                at_min |= ((out[k] >> 16 != 0 && unpack_l(out[k]) == min) as u8) << k;
             }
-            self.settled[g / 8] |= (at_min as u8) << (g % 8);
+            self.settled[g] = at_min;
         }
         self.live = live;
     }
@@ -806,8 +817,7 @@ impl<const D: usize> OccupancyMap<D> {
             self.walk::<false>(origin, points, epoch);
         }
         for &(i, cuboid) in &hits {
-            let g = i as usize / GROUP;
-            self.settled[g / 8] &= !(1 << (g % 8));
+            self.settled[i as usize / GROUP] &= !(1 << (i as usize % GROUP));
             let c = &self.cells[i as usize];
             let old = unpack_l(c.load(Relaxed));
             let l = (old + self.model.hit).min(self.model.max);

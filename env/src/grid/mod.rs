@@ -224,10 +224,18 @@ pub(crate) fn with_marks<R>(n: usize, f: impl FnOnce(&mut [u8]) -> R) -> R {
     })
 }
 
-/// Whether a scratch set of `n` indices is small enough to keep per thread (a 2D map, any
-/// statistics grid); a 3D map's voxels are walked without it.
+/// Whether a scratch set of `n` indices is small enough to keep per thread (a 2D map, a
+/// quality-3d map of 60 × 60 × 3 m at 0.1 m, any statistics grid).
 pub(crate) fn marks_fit(n: usize) -> bool {
-    n <= 1 << 22
+    n <= 1 << 25
+}
+
+/// Whether a scan of `rays` rays is walked in one task (marks, then one drain) rather than
+/// in parallel chunks of `rays_per_task`: a small scan (a 2D lidar), or any scan on a thread
+/// already running one of many parallel jobs (a rayon worker: the envs of a VecEnv, each
+/// stepped as one job). Either walk gives the same map.
+pub(crate) fn sequential(rays: usize, rays_per_task: usize) -> bool {
+    rays <= rays_per_task || rayon::current_thread_index().is_some()
 }
 
 /// Call `f(i)` for every set index of `marks`, in increasing order, and clear it.

@@ -22,6 +22,7 @@ use crate::sim::{Sim, SimConfig};
 use crate::stats::ViewpointStats;
 use crate::world::{World, WorldConfig};
 use std::sync::Arc;
+use sylva_core::phases::{Phase, timed};
 
 /// Heights (m) at which a move's samples are tested against the world's true obstacles.
 const BODY_Z: [f32; 3] = [0.15, 0.45, 0.75];
@@ -593,6 +594,7 @@ impl<const D: usize> Env for ExploreEnv<D> {
         self.last_seed = seed;
         let sh = self.shared.clone();
         let cfg = &sh.cfg;
+        let started = sylva_core::phases::start();
         let asset = match options.asset {
             Some(a) if a < sh.worlds.len() => a,
             Some(a) => {
@@ -657,6 +659,7 @@ impl<const D: usize> Env for ExploreEnv<D> {
         let c = view.spec.centre(cell);
         sim.pose.x = c[0];
         sim.pose.y = c[1];
+        sylva_core::phases::stop(Phase::Reset, started);
         sim.scan();
         self.ep = Some(Episode {
             sim,
@@ -743,7 +746,7 @@ impl<const D: usize> Env for ExploreEnv<D> {
             let c = e.cell;
             e.trail.push(c);
         }
-        self.refresh();
+        timed(Phase::Heatmap, || self.refresh());
         let r = &cfg.reward;
         let gain = self.gain(before);
         let e = self.ep.as_mut().unwrap();
@@ -763,7 +766,7 @@ impl<const D: usize> Env for ExploreEnv<D> {
         let terminated = e.view.discovered() >= cfg.stop_discovered;
         let truncated = !terminated && e.step >= cfg.max_steps;
         e.done = terminated || truncated;
-        self.observe(obs);
+        timed(Phase::Observation, || self.observe(obs));
         Ok(Transition { reward, terminated, truncated, info: self.info() })
     }
 
@@ -819,13 +822,21 @@ impl AnyEnv {
         }
     }
 
+    /// Lidar scans of the episode in progress (its reset's first scan included; 0 before the
+    /// first reset).
+    pub fn episode_scans(&self) -> usize {
+        each!(self, e => e.ep.as_ref().map_or(0, |ep| ep.sim.trajectory.len()))
+    }
+
     /// Q (eq 6.5) of the current episode's map against the ground truth, measured now (None
     /// before the first reset).
     pub fn measure_q(&self) -> Option<f64> {
-        each!(self, e => {
-            let (gt, mut t) = e.q_tracker()?;
-            let sim = &e.ep.as_ref()?.sim;
-            Some(t.update(&sim.map, &sim.stats, &gt).q)
+        timed(Phase::EpisodeQ, || {
+            each!(self, e => {
+                let (gt, mut t) = e.q_tracker()?;
+                let sim = &e.ep.as_ref()?.sim;
+                Some(t.update(&sim.map, &sim.stats, &gt).q)
+            })
         })
     }
 }

@@ -1,6 +1,6 @@
 //! Viewpoint statistics per cuboid (SPEC §7, thesis §5.2.1, eq 5.1–5.5), 2D and 3D.
 
-use crate::grid::{GridSpec, ScanPoint, drain_marks, marks_fit, traverse, with_marks};
+use crate::grid::{GridSpec, ScanPoint, drain_marks, marks_fit, sequential, traverse, with_marks};
 use rayon::prelude::*;
 use serde::Serialize;
 use std::sync::atomic::{AtomicU32, Ordering::Relaxed};
@@ -127,14 +127,15 @@ impl<const D: usize> ViewpointStats<D> {
     }
 
     /// Update with one scan: the rays from `origin` to every returned point. A scan small
-    /// enough for one task (a 2D lidar) marks the crossed cells and then observes each once,
+    /// enough for one task (a 2D lidar), or any scan on a rayon worker (`grid::sequential`),
+    /// marks the crossed cells and then observes each once,
     /// in index order (`grid::with_marks`); a larger one walks its rays in parallel chunks,
     /// the first ray to reach a cell (per-cell stamp) observing it. Same result either way.
     pub fn integrate(&mut self, origin: [f32; D], points: &[ScanPoint<D>]) {
         self.epoch += 1;
         let epoch = self.epoch;
         let this = &*self;
-        if points.len() <= self.rays_per_task && marks_fit(self.spec.len()) {
+        if sequential(points.len(), self.rays_per_task) && marks_fit(self.spec.len()) {
             with_marks(self.spec.len(), |marks| {
                 for pt in points {
                     traverse(&this.spec, origin, pt.p, |i, _, _| {
