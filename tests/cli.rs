@@ -683,6 +683,9 @@ fn eval_nbv_quick_writes_steps_summary_curves_and_report() {
     for r in &summary {
         assert_eq!(num(r, "q_auc_lo"), num(r, "q_auc"));
         assert_eq!(num(r, "q_auc_hi"), num(r, "q_auc"));
+        // Q's parts, with their intervals.
+        assert!((0.0..=1.0).contains(&num(r, "q_auc_occ")) && (0.0..=1.0).contains(&num(r, "q_auc_empty")));
+        assert_eq!((num(r, "q_auc_occ_lo"), num(r, "q_auc_occ_hi")), (num(r, "q_auc_occ"), num(r, "q_auc_occ")));
     }
     let best = if num(&summary[1], "q_auc") >= num(&summary[2], "q_auc") { 1 } else { 2 };
     let d = num(&summary[0], "diff_q_auc");
@@ -718,7 +721,7 @@ fn eval_nbv_quick_writes_steps_summary_curves_and_report() {
     let q = |p: &str| num(summary.iter().find(|r| r["policy"] == p).unwrap(), "q_auc");
     let one_step: Vec<_> =
         rows(&trees.join("comparisons.csv")).into_iter().filter(|c| c["against"] == "one-step").collect();
-    assert_eq!(one_step.len(), 3, "q_auc, final_q and q_auc_common");
+    assert_eq!(one_step.len(), 5, "q_auc, final_q, q_auc_occ, q_auc_empty and q_auc_common");
     assert!(one_step.iter().any(|c| c["measure"] == "q_auc_common" && c["pairs"] == "1"));
     let c = one_step.iter().find(|c| c["measure"] == "q_auc").unwrap();
     assert_eq!((c["policy"].as_str(), c["reference"].as_str()), ("nbt-nobs", "nbv-nobs"));
@@ -795,6 +798,14 @@ fn eval_task_runs_policies_in_the_rl_env() {
         // 12 steps at most, coverage_auc a ratio.
         assert!(num(r, "steps") <= 12.0, "{r:?}");
         assert!((0.0..=1.0).contains(&num(r, "coverage_auc")), "{r:?}");
+        // qroi's parts: ratios, and qroi their weighted mean (so between them).
+        let (occ, empty, qroi) = (num(r, "qocc_auc"), num(r, "qempty_auc"), num(r, "qroi_auc"));
+        assert!((0.0..=1.0).contains(&occ) && (0.0..=1.0).contains(&empty), "{r:?}");
+        assert!(qroi >= occ.min(empty) - 1e-6 && qroi <= occ.max(empty) + 1e-6, "{r:?}");
+    }
+    for (s, e) in summary.iter().zip(&episodes) {
+        assert_eq!(num(s, "qocc_auc"), num(e, "qocc_auc"), "one episode: its value");
+        assert_eq!(num(s, "qempty_auc"), num(e, "qempty_auc"));
     }
     // Both policies saw the same episode: the same world.
     assert_eq!(episodes[0]["world"], episodes[1]["world"]);
@@ -820,7 +831,7 @@ fn eval_task_runs_policies_in_the_rl_env() {
     assert!(["worse", "tied"].contains(&c["verdict"].as_str()));
     assert!(
         header(&out.join("steps.csv"))
-            == "policy,seed,episode,step,action,reward,discovered,q,heatmap_total,collision,qroi"
+            == "policy,seed,episode,step,action,reward,discovered,q,heatmap_total,collision,qroi,qocc,qempty"
     );
     assert!(out.join("curves.png").is_file() && out.join("report.md").is_file());
     // The report's per-episode best of the two: the larger qroi_auc of their one episode.

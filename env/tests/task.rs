@@ -395,6 +395,19 @@ fn qroi_is_q_times_observed_over_the_region_on_a_real_episode() {
         })
         .sum();
     assert!((s.qroi - sum / cubs.len() as f64).abs() < 1e-9, "{} vs {}", s.qroi, sum / cubs.len() as f64);
+    // The split: each set's observed terms over that set's cuboids (by the ground truth), and
+    // qroi their weighted sum.
+    let occ: Vec<_> = cubs.iter().filter(|c| c.set == Set::Occ).collect();
+    let empty: Vec<_> = cubs.iter().filter(|c| c.set == Set::Empty).collect();
+    assert!(!occ.is_empty() && !empty.is_empty(), "both sets in the region");
+    assert_eq!(s.cuboids_occ, occ.len());
+    let occ_sum: f64 = occ.iter().filter(|c| c.observed).map(|c| c.metrics.cov.unwrap()).sum();
+    let empty_sum: f64 =
+        empty.iter().filter(|c| c.observed).map(|c| 1.0 - c.metrics.l1.unwrap() / voxels).sum();
+    assert!((s.qocc - occ_sum / occ.len() as f64).abs() < 1e-9, "qocc {}", s.qocc);
+    assert!((s.qempty - empty_sum / empty.len() as f64).abs() < 1e-9, "qempty {}", s.qempty);
+    let weighted = (s.qocc * occ.len() as f64 + s.qempty * empty.len() as f64) / cubs.len() as f64;
+    assert!((s.qroi - weighted).abs() < 1e-12);
 }
 
 #[test]

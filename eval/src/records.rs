@@ -121,6 +121,11 @@ decimals!(d3, d3_opt, 3);
 decimals!(d4, d4_opt, 4);
 decimals!(d6, d6_opt, 6);
 
+/// NaN: the value of a column that a file written before the column existed lacks.
+pub fn nan() -> f64 {
+    f64::NAN
+}
+
 /// Serialize a flag as `1`/`0`.
 pub fn flag01<S: Serializer>(v: &bool, s: S) -> std::result::Result<S::Ok, S::Error> {
     s.serialize_u8(*v as u8)

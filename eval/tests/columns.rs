@@ -29,8 +29,8 @@ fn docs_list_every_file_s_columns() {
     }
     // The task summary in three lists: the means, the intervals, the differences.
     let s = columns::<SummaryRow>();
-    assert_eq!(s.len(), 35);
-    for part in [&s[..10], &s[10..20], &s[20..]] {
+    assert_eq!(s.len(), 47);
+    for part in [&s[..12], &s[12..26], &s[26..]] {
         assert!(listed(&doc, part), "docs/cli.md does not list {}", part.join(","));
     }
 }

@@ -99,6 +99,8 @@ class StepRec(TypedDict):
     discovered: float
     q: float
     qroi: float
+    qocc: float
+    qempty: float
     heatmap_total: float
     collision: bool
 

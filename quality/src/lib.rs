@@ -420,6 +420,14 @@ pub struct Summary {
     /// set, an unobserved one counting 0, i.e. Q × observed / cuboids — how much good map there
     /// is, the ground-truth counterpart of the heatmap total.
     pub qroi: f64,
+    /// qroi's U_occ part (SPEC §10): the observed U_occ cuboids' COV summed over every U_occ
+    /// cuboid (by the ground truth) of the set, an unobserved one counting 0; 0 without U_occ.
+    pub qocc: f64,
+    /// qroi's U_empty part: the observed U_empty cuboids' 1 − L1/N summed over every U_empty
+    /// cuboid of the set; 0 without U_empty.
+    pub qempty: f64,
+    /// Cuboids of the set in U_occ (observed or not): qocc's denominator.
+    pub cuboids_occ: usize,
 }
 
 /// Q as the thesis writes eq 6.5: COV and L1 normalized by their minimum and maximum over the
@@ -459,6 +467,7 @@ pub fn summarize(cuboids: &[CuboidQuality], n_voxels: usize, worst_ahd: f64) -> 
         |it: &mut dyn Iterator<Item = f64>, n: usize| if n == 0 { 0.0 } else { it.sum::<f64>() / n as f64 };
     let (occ, empty): (Vec<&CuboidQuality>, Vec<&CuboidQuality>) =
         obs.iter().partition(|c| c.set == Set::Occ);
+    let all_occ = cuboids.iter().filter(|c| c.set == Set::Occ).count();
     Summary {
         q_occ: mean(&mut occ.iter().map(|c| term(c, false)), occ.len()),
         n_occ: occ.len(),
@@ -468,6 +477,9 @@ pub fn summarize(cuboids: &[CuboidQuality], n_voxels: usize, worst_ahd: f64) -> 
         q_ahd: mean(&mut obs.iter().map(|c| term(c, true)), obs.len()),
         q_all: mean(&mut cuboids.iter().map(|c| term(c, false)), cuboids.len()),
         qroi: mean(&mut obs.iter().map(|c| term(c, false)), cuboids.len()),
+        qocc: mean(&mut occ.iter().map(|c| term(c, false)), all_occ),
+        qempty: mean(&mut empty.iter().map(|c| term(c, false)), cuboids.len() - all_occ),
+        cuboids_occ: all_occ,
         cuboids: cuboids.len(),
         observed: obs.len(),
     }

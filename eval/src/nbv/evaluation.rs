@@ -47,8 +47,8 @@ struct Measure {
     of: fn(&[StepRow], f64) -> f64,
 }
 
-/// The compared measures: `q_auc` and the final Q.
-const MEASURES: [Measure; 2] = [
+/// The compared measures: `q_auc`, the final Q, and `q_auc` of Q's two parts.
+const MEASURES: [Measure; 4] = [
     Measure {
         name: "q_auc",
         columns: ["q_auc_lo", "q_auc_hi", "diff_q_auc", "diff_q_auc_lo", "diff_q_auc_hi"],
@@ -58,6 +58,22 @@ const MEASURES: [Measure; 2] = [
         name: "final_q",
         columns: ["final_q_lo", "final_q_hi", "diff_final_q", "diff_final_q_lo", "diff_final_q_hi"],
         of: |r, _| r.last().map_or(0.0, |s| s.q),
+    },
+    Measure {
+        name: "q_auc_occ",
+        columns: ["q_auc_occ_lo", "q_auc_occ_hi", "diff_q_auc_occ", "diff_q_auc_occ_lo", "diff_q_auc_occ_hi"],
+        of: |r, stop| auc(r, stop, |s| s.q_occ),
+    },
+    Measure {
+        name: "q_auc_empty",
+        columns: [
+            "q_auc_empty_lo",
+            "q_auc_empty_hi",
+            "diff_q_auc_empty",
+            "diff_q_auc_empty_lo",
+            "diff_q_auc_empty_hi",
+        ],
+        of: |r, stop| auc(r, stop, |s| s.q_empty),
     },
 ];
 
@@ -154,11 +170,11 @@ impl NbvEvaluation {
                 let decisions: Vec<f64> =
                     mine.iter().flat_map(|r| r.iter().skip(1).map(|s| s.decision_ms)).collect();
                 let mean = |f: &dyn Fn(&[StepRow]) -> f64| mine.iter().map(|r| f(r)).sum::<f64>() / n;
-                let intervals = [0, 1].map(|i| {
+                let intervals = std::array::from_fn(|i| {
                     let e = boot.mean(&values(p, &MEASURES[i]));
                     Bounds { lo: e.map(|e| e.lo), hi: e.map(|e| e.hi) }
                 });
-                let diffs = [0, 1].map(|i| {
+                let diffs = std::array::from_fn(|i| {
                     best[i].filter(|&b| b != p).and_then(|b| paired(&MEASURES[i], p, b)).map(|x| x.diff)
                 });
                 summary.push(NbvSummaryRow {
@@ -167,8 +183,8 @@ impl NbvEvaluation {
                     runs: mine.len(),
                     q_auc: mean(&|r| q_auc(r, stop)),
                     q_auc_minmax: mean(&|r| auc(r, stop, |s| s.q_minmax)),
-                    q_auc_occ: mean(&|r| auc(r, stop, |s| s.q_occ)),
-                    q_auc_empty: mean(&|r| auc(r, stop, |s| s.q_empty)),
+                    q_auc_occ: mean(&|r| (MEASURES[2].of)(r, stop)),
+                    q_auc_empty: mean(&|r| (MEASURES[3].of)(r, stop)),
                     occ_share: mean(&|r| {
                         r.last().map_or(0.0, |s| s.n_occ as f64 / (s.n_occ + s.n_empty).max(1) as f64)
                     }),
@@ -340,21 +356,21 @@ pub struct NbvSummaryRow {
     pub decision_ms: f64,
     /// `q_auc` of the thesis's min–max normalized Q (report only).
     pub q_auc_minmax: f64,
-    /// `q_auc` of Q's U_occ part, mean COV over the observed U_occ cuboids (report only).
+    /// `q_auc` of Q's U_occ part, mean COV over the observed U_occ cuboids.
     pub q_auc_occ: f64,
-    /// `q_auc` of Q's U_empty part, mean 1 − L1/N over the observed U_empty cuboids (report only).
+    /// `q_auc` of Q's U_empty part, mean 1 − L1/N over the observed U_empty cuboids.
     pub q_auc_empty: f64,
     /// Mean share of U_occ among the observed cuboids at the end of a run.
     pub occ_share: f64,
-    /// The intervals of the means of `q_auc` and `final_q`.
-    pub intervals: [Bounds; 2],
-    /// The paired differences of `q_auc` and `final_q` from the best baseline.
-    pub diffs: [Option<Estimate>; 2],
+    /// The intervals of the means of `q_auc`, `final_q`, `q_auc_occ`, `q_auc_empty`.
+    pub intervals: [Bounds; MEASURES.len()],
+    /// Their paired differences from the best baseline.
+    pub diffs: [Option<Estimate>; MEASURES.len()],
 }
 
 impl Serialize for NbvSummaryRow {
     fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
-        let mut st = s.serialize_struct("NbvSummaryRow", 7 + 5 * MEASURES.len())?;
+        let mut st = s.serialize_struct("NbvSummaryRow", 9 + 5 * MEASURES.len())?;
         st.serialize_field("policy", &self.policy)?;
         st.serialize_field("world", &self.world)?;
         st.serialize_field("runs", &self.runs)?;
@@ -362,6 +378,8 @@ impl Serialize for NbvSummaryRow {
         st.serialize_field("final_q", &round_to(self.final_q, 6))?;
         st.serialize_field("goals_to_70", &self.goals_to_70.map(|v| round_to(v, 2)))?;
         st.serialize_field("decision_ms", &round_to(self.decision_ms, 3))?;
+        st.serialize_field("q_auc_occ", &round_to(self.q_auc_occ, 6))?;
+        st.serialize_field("q_auc_empty", &round_to(self.q_auc_empty, 6))?;
         for (m, b) in MEASURES.iter().zip(&self.intervals) {
             st.serialize_field(m.columns[0], &b.lo.map(|v| round_to(v, 6)))?;
             st.serialize_field(m.columns[1], &b.hi.map(|v| round_to(v, 6)))?;

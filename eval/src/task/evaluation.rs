@@ -91,7 +91,7 @@ impl Evaluation {
                     let e = setup.bootstrap.mean(&mine.iter().map(|r| (m.of)(r)).collect::<Vec<_>>());
                     Bounds { lo: e.map(|e| e.lo), hi: e.map(|e| e.hi) }
                 });
-                let mut diffs = [None; 5];
+                let mut diffs = [None; MEASURES.len()];
                 for (k, m) in MEASURES.iter().enumerate() {
                     diffs[k] = best[k]
                         .filter(|&b| b != p)
@@ -111,6 +111,8 @@ impl Evaluation {
                     qroi_auc: mean(|r| r.qroi_auc),
                     stalled_share: mine.iter().filter(|r| r.stalled).count() as f64 / n,
                     decision_ms: mean(|r| r.decision_ms),
+                    qocc_auc: mean(|r| r.qocc_auc),
+                    qempty_auc: mean(|r| r.qempty_auc),
                     intervals,
                     diffs,
                 }
@@ -276,10 +278,14 @@ pub struct SummaryRow {
     pub stalled_share: f64,
     /// Mean over the episodes of their `decision_ms`, wall-clock milliseconds per step.
     pub decision_ms: f64,
+    /// Mean `qocc_auc` over the episodes.
+    pub qocc_auc: f64,
+    /// Mean `qempty_auc` over the episodes.
+    pub qempty_auc: f64,
     /// The interval of each measure's mean, in `MEASURES` order.
-    pub intervals: [Bounds; 5],
+    pub intervals: [Bounds; MEASURES.len()],
     /// The paired difference from each measure's best baseline, in `MEASURES` order.
-    pub diffs: [Option<Estimate>; 5],
+    pub diffs: [Option<Estimate>; MEASURES.len()],
 }
 
 impl SummaryRow {
@@ -291,6 +297,8 @@ impl SummaryRow {
             "q_auc" => self.q_auc,
             "qroi_auc" => self.qroi_auc,
             "stalled_share" => self.stalled_share,
+            "qocc_auc" => self.qocc_auc,
+            "qempty_auc" => self.qempty_auc,
             _ => f64::NAN,
         }
     }
@@ -298,7 +306,7 @@ impl SummaryRow {
 
 impl Serialize for SummaryRow {
     fn serialize<S: Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
-        let mut st = s.serialize_struct("SummaryRow", 10 + 5 * MEASURES.len())?;
+        let mut st = s.serialize_struct("SummaryRow", 12 + 5 * MEASURES.len())?;
         st.serialize_field("policy", &self.policy)?;
         st.serialize_field("task", &self.task)?;
         st.serialize_field("episodes", &self.episodes)?;
@@ -309,6 +317,8 @@ impl Serialize for SummaryRow {
         st.serialize_field("qroi_auc", &round_to(self.qroi_auc, 6))?;
         st.serialize_field("stalled_share", &round_to(self.stalled_share, 4))?;
         st.serialize_field("decision_ms", &round_to(self.decision_ms, 4))?;
+        st.serialize_field("qocc_auc", &round_to(self.qocc_auc, 6))?;
+        st.serialize_field("qempty_auc", &round_to(self.qempty_auc, 6))?;
         for (m, b) in MEASURES.iter().zip(&self.intervals) {
             st.serialize_field(m.columns[0], &b.lo.map(|v| round_to(v, 6)))?;
             st.serialize_field(m.columns[1], &b.hi.map(|v| round_to(v, 6)))?;

@@ -43,6 +43,12 @@ pub struct StepRow {
     /// qroi after the step.
     #[serde(serialize_with = "d6")]
     pub qroi: f64,
+    /// qroi's U_occ part after the step (NaN in a folder written without it).
+    #[serde(serialize_with = "d6", default = "crate::records::nan")]
+    pub qocc: f64,
+    /// qroi's U_empty part after the step (NaN in a folder written without it).
+    #[serde(serialize_with = "d6", default = "crate::records::nan")]
+    pub qempty: f64,
 }
 
 impl StepRow {
@@ -60,6 +66,8 @@ impl StepRow {
             heatmap_total: r.heatmap_total,
             collision: r.collision,
             qroi: r.qroi,
+            qocc: r.qocc,
+            qempty: r.qempty,
         }
     }
 
@@ -72,6 +80,8 @@ impl StepRow {
             discovered: self.discovered,
             q: self.q,
             qroi: self.qroi,
+            qocc: self.qocc,
+            qempty: self.qempty,
             heatmap_total: self.heatmap_total,
             collision: self.collision,
         }
@@ -108,15 +118,15 @@ mod tests {
     fn the_columns_of_each_file() {
         assert_eq!(
             records::columns::<StepRow>().join(","),
-            "policy,seed,episode,step,action,reward,discovered,q,heatmap_total,collision,qroi"
+            "policy,seed,episode,step,action,reward,discovered,q,heatmap_total,collision,qroi,qocc,qempty"
         );
         let summary = records::columns::<super::super::SummaryRow>().join(",");
         assert!(
-            summary.starts_with("policy,task,episodes,return_mean,coverage_auc,q_auc,steps_to_70,qroi_auc,stalled_share,decision_ms,return_mean_lo,return_mean_hi,coverage_auc_lo,"),
+            summary.starts_with("policy,task,episodes,return_mean,coverage_auc,q_auc,steps_to_70,qroi_auc,stalled_share,decision_ms,qocc_auc,qempty_auc,return_mean_lo,return_mean_hi,coverage_auc_lo,"),
             "{summary}"
         );
         assert!(
-            summary.ends_with(",diff_stalled_share,diff_stalled_share_lo,diff_stalled_share_hi"),
+            summary.ends_with(",diff_stalled_share,diff_stalled_share_lo,diff_stalled_share_hi,diff_qocc_auc,diff_qocc_auc_lo,diff_qocc_auc_hi,diff_qempty_auc,diff_qempty_auc_lo,diff_qempty_auc_hi"),
             "{summary}"
         );
         assert_eq!(

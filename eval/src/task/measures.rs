@@ -58,6 +58,13 @@ pub struct EpisodeRow {
     /// Wall-clock milliseconds spent choosing actions, per step.
     #[serde(serialize_with = "d4")]
     pub decision_ms: f64,
+    /// `qocc_auc`: qroi's U_occ part (`StepRec::qocc`) summed over steps 1..=max_steps, /
+    /// max_steps (NaN in a folder written without it).
+    #[serde(serialize_with = "d6", default = "crate::records::nan")]
+    pub qocc_auc: f64,
+    /// `qempty_auc`: qroi's U_empty part summed the same way.
+    #[serde(serialize_with = "d6", default = "crate::records::nan")]
+    pub qempty_auc: f64,
 }
 
 impl EpisodeRow {
@@ -94,6 +101,8 @@ impl EpisodeRow {
             final_qroi: last.qroi,
             stalled: stall.stalled(&recs.iter().map(|r| r.discovered).collect::<Vec<_>>()),
             decision_ms: trace.decision_ms,
+            qocc_auc: time_auc(recs, max_steps, |r| r.qocc),
+            qempty_auc: time_auc(recs, max_steps, |r| r.qempty),
             collisions: recs.iter().filter(|r| r.collision).count(),
             terminated: trace.terminated,
         }
@@ -131,12 +140,14 @@ macro_rules! measure {
 }
 
 /// The measures of a task evaluation, in the summary's order.
-pub const MEASURES: [Measure; 5] = [
+pub const MEASURES: [Measure; 7] = [
     measure!("return_mean", true, |r| r.ret),
     measure!("coverage_auc", true, |r| r.coverage_auc),
     measure!("q_auc", true, |r| r.q_auc),
     measure!("qroi_auc", true, |r| r.qroi_auc),
     measure!("stalled_share", false, |r| r.stalled as u8 as f64),
+    measure!("qocc_auc", true, |r| r.qocc_auc),
+    measure!("qempty_auc", true, |r| r.qempty_auc),
 ];
 
 /// When an episode counts as `stalled` (SPEC §10): `window` consecutive steps, all inside the
@@ -192,6 +203,9 @@ mod tests {
             discovered,
             q: 0.5,
             qroi,
+            // Two parts of which qroi is the mean weighted 1 : 3 (a quarter of U_occ cuboids).
+            qocc: 2.0 * qroi,
+            qempty: 2.0 * qroi / 3.0,
             heatmap_total: 0.0,
             collision: false,
         }
@@ -205,6 +219,11 @@ mod tests {
             [0.05, 0.1, 0.2, 0.4].iter().enumerate().map(|(t, &q)| rec(t, 0.0, q)).collect();
         assert!((qroi_auc(&recs, 5) - 0.3).abs() < 1e-12);
         assert!((qroi_auc(&recs, 3) - 0.7 / 3.0).abs() < 1e-12);
+        // An episode row's parts, summed the same way.
+        let trace = Trace { recs: recs.clone(), ..Default::default() };
+        let row = EpisodeRow::measure("p", "t", 1, 0, &trace, 5, 0.7, &StallRule::default());
+        assert!((row.qocc_auc - 0.6).abs() < 1e-12 && (row.qempty_auc - 0.2).abs() < 1e-12, "{row:?}");
+        assert!((row.qroi_auc - (row.qocc_auc + 3.0 * row.qempty_auc) / 4.0).abs() < 1e-12);
         let recs: Vec<StepRec> =
             [0.0, 0.1, 0.3, 0.6].iter().enumerate().map(|(t, &d)| rec(t, d, 0.0)).collect();
         assert!((coverage_auc(&recs, 4) - 1.6 / 4.0).abs() < 1e-12);
@@ -237,7 +256,7 @@ mod tests {
     fn the_episode_columns_are_the_files() {
         assert_eq!(
             crate::records::columns::<EpisodeRow>().join(","),
-            "policy,task,seed,episode,world,steps,return,coverage_auc,q_auc,steps_to_70,final_discovered,final_q,collisions,terminated,qroi_auc,final_qroi,stalled,decision_ms"
+            "policy,task,seed,episode,world,steps,return,coverage_auc,q_auc,steps_to_70,final_discovered,final_q,collisions,terminated,qroi_auc,final_qroi,stalled,decision_ms,qocc_auc,qempty_auc"
         );
         assert_eq!(
             MEASURES[4].columns,

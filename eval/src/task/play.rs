@@ -28,6 +28,10 @@ pub struct StepRec {
     pub q: f64,
     /// Q × observed / region cuboids (SPEC §10): the good map built so far.
     pub qroi: f64,
+    /// qroi's U_occ part: the observed occupied cuboids' COV over the region's U_occ cuboids.
+    pub qocc: f64,
+    /// qroi's U_empty part: the observed empty cuboids' 1 − L1/N over the region's U_empty cuboids.
+    pub qempty: f64,
     /// Sum of the predicted-quality heatmap after the step (the agent's estimate; no ground truth).
     pub heatmap_total: f64,
     /// The step's move was refused as a collision: the robot did not move.
@@ -114,6 +118,8 @@ fn play<const D: usize>(
         discovered: info.discovered,
         q: q0.q,
         qroi: q0.qroi,
+        qocc: q0.qocc,
+        qempty: q0.qempty,
         heatmap_total: info.heatmap_total,
         collision: false,
     }];
@@ -136,6 +142,8 @@ fn play<const D: usize>(
             discovered: t.info.discovered,
             q: q.q,
             qroi: q.qroi,
+            qocc: q.qocc,
+            qempty: q.qempty,
             heatmap_total: t.info.heatmap_total,
             collision: t.info.collision,
         });

@@ -42,6 +42,9 @@ pub fn markdown(ev: &Evaluation) -> String {
     s += &format!(
         "`qroi_auc` = qroi (Q × observed / region cuboids) summed over steps 1..={} the same way / {}; \
          `stalled` = an episode with {} consecutive steps gaining less than {} of discovered ratio; \
+         `qocc_auc`, `qempty_auc` = qroi's parts summed the same way: the observed occupied cuboids' COV \
+         over the region's occupied cuboids (by the ground truth), and the observed empty cuboids' \
+         1 − L1/N over its empty ones; \
          `decision ms` = the policy's wall-clock time per step. Brackets: {:.0} % percentile-bootstrap \
          intervals over the episodes ({} resamples).\n\n",
         c.max_steps,
@@ -51,15 +54,17 @@ pub fn markdown(ev: &Evaluation) -> String {
         100.0 * st.bootstrap.level,
         st.bootstrap.resamples
     );
-    s += "| policy | episodes | return | qroi_auc | q_auc | coverage_auc | stalled | decision ms | steps to 70 % (reached) |\n|---|---|---|---|---|---|---|---|---|\n";
+    s += "| policy | episodes | return | qroi_auc | qocc_auc | qempty_auc | q_auc | coverage_auc | stalled | decision ms | steps to 70 % (reached) |\n|---|---|---|---|---|---|---|---|---|---|---|\n";
     for r in &ev.summary {
         let g = r.steps_to_stop.map_or("–".to_string(), |g| format!("{g:.1}"));
         s += &format!(
-            "| {} | {} | {:.3} | {} | {} | {} | {} | {:.3} | {} ({}/{}) |\n",
+            "| {} | {} | {:.3} | {} | {} | {} | {} | {} | {} | {:.3} | {} ({}/{}) |\n",
             r.policy,
             r.episodes,
             r.return_mean,
             with_interval(r, 3, 4),
+            with_interval(r, 5, 4),
+            with_interval(r, 6, 4),
             with_interval(r, 2, 4),
             with_interval(r, 1, 4),
             with_interval(r, 4, 2),
@@ -100,7 +105,8 @@ fn comparisons(ev: &Evaluation, against: Against) -> String {
     if rows.is_empty() {
         return String::new();
     }
-    let measures = ["qroi_auc", "q_auc", "coverage_auc", "stalled_share", "return_mean"];
+    let measures =
+        ["qroi_auc", "qocc_auc", "qempty_auc", "q_auc", "coverage_auc", "stalled_share", "return_mean"];
     let mut s = match against {
         Against::BestBaseline => {
             let best: Vec<String> =
@@ -142,7 +148,8 @@ fn comparisons(ev: &Evaluation, against: Against) -> String {
 }
 
 /// `curves.png`: the mean and the min–max band per policy of the discovered ratio and of qroi
-/// against steps, and of Q against the discovered ratio.
+/// against steps, of Q against the discovered ratio, and of qroi's parts (qocc, qempty)
+/// against steps.
 pub fn curves(ev: &Evaluation, path: &Path) -> Result<()> {
     let cfg = &ev.setup.cfg;
     let steps: Vec<f64> = (0..=cfg.max_steps).map(|s| s as f64).collect();
@@ -157,6 +164,7 @@ pub fn curves(ev: &Evaluation, path: &Path) -> Result<()> {
     };
     let jobs = ev.jobs();
     let (mut cov, mut qual, mut qroi) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut qocc, mut qempty) = (Vec::new(), Vec::new());
     for (k, p) in ev.policies.iter().enumerate() {
         let runs: Vec<&[StepRec]> =
             jobs.iter().zip(&ev.steps).filter(|(j, _)| j.policy == k).map(|(_, r)| &r[..]).collect();
@@ -169,6 +177,8 @@ pub fn curves(ev: &Evaluation, path: &Path) -> Result<()> {
         };
         cov.push(band(p, color, &steps, at_step(|s| s.discovered)));
         qroi.push(band(p, color, &steps, at_step(|s| s.qroi)));
+        qocc.push(band(p, color, &steps, at_step(|s| s.qocc)));
+        qempty.push(band(p, color, &steps, at_step(|s| s.qempty)));
         let at_x: Vec<Vec<f64>> = xs
             .iter()
             .map(|&x| runs.iter().map(|r| value_at_by(r, x, |s| s.discovered, |s| s.q)).collect())
@@ -182,13 +192,15 @@ pub fn curves(ev: &Evaluation, path: &Path) -> Result<()> {
             cfg.preset_name(),
             ev.setup.seeds.len() * ev.setup.episodes_per_seed
         ),
-        1,
+        2,
         3,
         (640, 460),
         &[
             ("discovered ratio against steps".into(), "step".into(), cov),
             ("qroi (good map built) against steps".into(), "step".into(), qroi),
             ("Q against discovered ground".into(), "discovered ratio".into(), qual),
+            ("qocc (occupied cuboids' part of qroi) against steps".into(), "step".into(), qocc),
+            ("qempty (empty cuboids' part of qroi) against steps".into(), "step".into(), qempty),
         ],
     )
 }
