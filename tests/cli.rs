@@ -685,7 +685,10 @@ fn eval_nbv_quick_writes_steps_summary_curves_and_report() {
         assert_eq!(num(r, "q_auc_hi"), num(r, "q_auc"));
         // Q's parts, with their intervals.
         assert!((0.0..=1.0).contains(&num(r, "q_auc_occ")) && (0.0..=1.0).contains(&num(r, "q_auc_empty")));
-        assert_eq!((num(r, "q_auc_occ_lo"), num(r, "q_auc_occ_hi")), (num(r, "q_auc_occ"), num(r, "q_auc_occ")));
+        assert_eq!(
+            (num(r, "q_auc_occ_lo"), num(r, "q_auc_occ_hi")),
+            (num(r, "q_auc_occ"), num(r, "q_auc_occ"))
+        );
     }
     let best = if num(&summary[1], "q_auc") >= num(&summary[2], "q_auc") { 1 } else { 2 };
     let d = num(&summary[0], "diff_q_auc");
