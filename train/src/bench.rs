@@ -16,6 +16,12 @@ pub struct PhaseTime {
     pub ms_per_step: f64,
 }
 
+impl PhaseTime {
+    fn new(phase: &str, thread_s: f64, steps: u64) -> PhaseTime {
+        PhaseTime { phase: phase.into(), thread_s, ms_per_step: thread_s * 1e3 / steps as f64 }
+    }
+}
+
 /// `sylva bench selfplay`'s figures.
 #[derive(Clone, Debug, Serialize)]
 pub struct SelfPlayBench {
@@ -89,62 +95,55 @@ fn phase_name(p: Phase) -> &'static str {
 /// pool.
 pub fn bench_selfplay(cfg: &TrainConfig, label: &str, steps: usize, warmup: usize) -> Result<SelfPlayBench> {
     let threads = rayon::current_num_threads();
-    {
-        let cfg = TrainConfig { demo: None, recovery: None, ..cfg.clone() };
-        let (task, task_label) = task_config(&cfg)?;
-        let shared = TaskShared::new(task)?;
-        let io = io_of(&shared)?;
-        cfg.net.encoded(&io)?;
-        let learner = Learner::new(cfg.learner.clone(), cfg.net.clone(), io, cfg.seed)?;
-        let mut model = learner.inference();
-        let mut sp = SelfPlay::new(shared, &cfg, io)?;
-        let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
-        let temp = cfg.temperature_at(0);
-        for _ in 0..warmup {
-            sp.step(&mut model, temp, &mut rng, 0)?;
-        }
-        phases::enable(true);
-        let mut scanned = 0;
-        let t0 = Instant::now();
-        for _ in 0..steps {
-            let before = scans(&sp);
-            sp.step(&mut model, temp, &mut rng, 0)?;
-            // A reset episode's scans are all new.
-            scanned +=
-                scans(&sp).iter().zip(&before).map(|(&a, &b)| if a < b { a } else { a - b }).sum::<usize>();
-        }
-        let seconds = t0.elapsed().as_secs_f64();
-        let mut spent = phases::take();
-        phases::enable(false);
-        // The search's time holds its network calls: report them apart.
-        spent[Phase::Search as usize] -= spent[Phase::Network as usize];
-        let env_steps = (steps * cfg.envs) as u64;
-        let per = |s: f64| s * 1e3 / env_steps as f64;
-        let mut rows: Vec<PhaseTime> = PHASES
-            .iter()
-            .filter(|p| !matches!(p, Phase::Batch | Phase::Gradient))
-            .map(|&p| PhaseTime {
-                phase: phase_name(p).into(),
-                thread_s: spent[p as usize],
-                ms_per_step: per(spent[p as usize]),
-            })
-            .collect();
-        let other = (seconds * threads as f64 - rows.iter().map(|r| r.thread_s).sum::<f64>()).max(0.0);
-        rows.push(PhaseTime { phase: "other".into(), thread_s: other, ms_per_step: per(other) });
-        let rate = env_steps as f64 / seconds;
-        Ok(SelfPlayBench {
-            config: label.to_string(),
-            task: task_label,
-            envs: cfg.envs,
-            threads,
-            env_steps,
-            seconds,
-            env_steps_per_s: rate,
-            env_steps_per_s_per_core: rate / threads as f64,
-            scans_per_step: scanned as f64 / env_steps as f64,
-            phases: rows,
-        })
+    let cfg = TrainConfig { demo: None, recovery: None, ..cfg.clone() };
+    let (task, task_label) = task_config(&cfg)?;
+    let shared = TaskShared::new(task)?;
+    let io = io_of(&shared)?;
+    cfg.net.encoded(&io)?;
+    let learner = Learner::new(cfg.learner.clone(), cfg.net.clone(), io, cfg.seed)?;
+    let mut model = learner.inference();
+    let mut sp = SelfPlay::new(shared, &cfg, io)?;
+    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+    let temp = cfg.temperature_at(0);
+    for _ in 0..warmup {
+        sp.step(&mut model, temp, &mut rng, 0)?;
     }
+    phases::enable(true);
+    let mut scanned = 0;
+    let t0 = Instant::now();
+    for _ in 0..steps {
+        let before = scans(&sp);
+        sp.step(&mut model, temp, &mut rng, 0)?;
+        // A reset episode's scans are all new.
+        scanned +=
+            scans(&sp).iter().zip(&before).map(|(&a, &b)| if a < b { a } else { a - b }).sum::<usize>();
+    }
+    let seconds = t0.elapsed().as_secs_f64();
+    let mut spent = phases::take();
+    phases::enable(false);
+    // The search's time holds its network calls: report them apart.
+    spent[Phase::Search as usize] -= spent[Phase::Network as usize];
+    let env_steps = (steps * cfg.envs) as u64;
+    let mut rows: Vec<PhaseTime> = PHASES
+        .iter()
+        .filter(|p| !matches!(p, Phase::Batch | Phase::Gradient))
+        .map(|&p| PhaseTime::new(phase_name(p), spent[p as usize], env_steps))
+        .collect();
+    let other = (seconds * threads as f64 - rows.iter().map(|r| r.thread_s).sum::<f64>()).max(0.0);
+    rows.push(PhaseTime::new("other", other, env_steps));
+    let rate = env_steps as f64 / seconds;
+    Ok(SelfPlayBench {
+        config: label.to_string(),
+        task: task_label,
+        envs: cfg.envs,
+        threads,
+        env_steps,
+        seconds,
+        env_steps_per_s: rate,
+        env_steps_per_s_per_core: rate / threads as f64,
+        scans_per_step: scanned as f64 / env_steps as f64,
+        phases: rows,
+    })
 }
 
 /// Lidar scans of each env's episode in progress.
@@ -152,77 +151,71 @@ fn scans(sp: &SelfPlay) -> Vec<usize> {
     sp.venv.envs.iter().map(|e| e.episode_scans()).collect()
 }
 
-/// Gradient steps of `cfg`'s learner on a replay buffer of `games` synthetic games of
-/// `cfg.max_steps` (or 50) positions each: frames, policies and rewards drawn from a seeded
+/// Gradient steps of `cfg`'s learner on a replay buffer of synthetic games (4 batches of
+/// positions at least) of the task's `max_steps`, at most 50, positions each: frames, policies and rewards drawn from a seeded
 /// RNG (a step's cost depends on the shapes, not the values). `warmup` steps, then `steps`
 /// timed ones, on the current rayon pool.
 pub fn bench_learner(cfg: &TrainConfig, label: &str, steps: usize, warmup: usize) -> Result<LearnerBench> {
     use rand::RngExt;
     let threads = rayon::current_num_threads();
-    {
-        let (task, _) = task_config(cfg)?;
-        let io = io_of(&TaskShared::new(task.clone())?)?;
-        cfg.net.encoded(&io)?;
-        let mut learner = Learner::new(cfg.learner.clone(), cfg.net.clone(), io, cfg.seed)?;
-        let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
-        let mut replay =
-            Replay::new(cfg.learner.replay_capacity, cfg.learner.priority_alpha, cfg.learner.priority_beta);
-        let frame_len = io.channels * io.height * io.width;
-        let len = task.max_steps.min(50);
-        let games = (cfg.learner.batch * 4).div_ceil(len).max(4);
-        let mut obs = vec![0.0f32; frame_len];
-        for _ in 0..games {
-            let mut g = Game::new(frame_len, io.actions);
-            for t in 0..=len {
-                obs.iter_mut().for_each(|v| *v = rng.random::<f32>());
-                if t == len {
-                    g.push_frame(&obs);
-                    break;
-                }
-                let mut policy: Vec<f32> = (0..io.actions).map(|_| rng.random::<f32>()).collect();
-                let sum: f32 = policy.iter().sum();
-                policy.iter_mut().for_each(|p| *p /= sum);
-                let mask = vec![true; io.actions];
-                let action = rng.random_range(0..io.actions);
-                g.push(&obs, &mask, &policy, rng.random::<f32>(), action, rng.random::<f32>());
+    let (task, _) = task_config(cfg)?;
+    let io = io_of(&TaskShared::new(task.clone())?)?;
+    cfg.net.encoded(&io)?;
+    let mut learner = Learner::new(cfg.learner.clone(), cfg.net.clone(), io, cfg.seed)?;
+    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+    let mut replay =
+        Replay::new(cfg.learner.replay_capacity, cfg.learner.priority_alpha, cfg.learner.priority_beta);
+    let frame_len = io.channels * io.height * io.width;
+    let len = task.max_steps.min(50);
+    let games = (cfg.learner.batch * 4).div_ceil(len).max(4);
+    let mut obs = vec![0.0f32; frame_len];
+    for _ in 0..games {
+        let mut g = Game::new(frame_len, io.actions);
+        for t in 0..=len {
+            obs.iter_mut().for_each(|v| *v = rng.random::<f32>());
+            if t == len {
+                g.push_frame(&obs);
+                break;
             }
-            replay.push(g, cfg.learner.td_steps, cfg.learner.discount);
+            let mut policy: Vec<f32> = (0..io.actions).map(|_| rng.random::<f32>()).collect();
+            let sum: f32 = policy.iter().sum();
+            policy.iter_mut().for_each(|p| *p /= sum);
+            let mask = vec![true; io.actions];
+            let action = rng.random_range(0..io.actions);
+            g.push(&obs, &mask, &policy, rng.random::<f32>(), action, rng.random::<f32>());
         }
-        let search = (cfg.learner.reanalyse_fraction > 0.0).then_some(&cfg.search);
-        for _ in 0..warmup {
-            learner.train_step(&mut replay, search, &mut rng);
-        }
-        phases::enable(true);
-        let mut times = Vec::with_capacity(steps);
-        let t0 = Instant::now();
-        for _ in 0..steps {
-            let t = Instant::now();
-            learner.train_step(&mut replay, search, &mut rng);
-            times.push(t.elapsed().as_secs_f64());
-        }
-        let seconds = t0.elapsed().as_secs_f64();
-        let spent = phases::take();
-        phases::enable(false);
-        times.sort_by(f64::total_cmp);
-        let rows = [Phase::Batch, Phase::Gradient]
-            .iter()
-            .map(|&p| PhaseTime {
-                phase: phase_name(p).into(),
-                thread_s: spent[p as usize],
-                ms_per_step: spent[p as usize] * 1e3 / steps as f64,
-            })
-            .collect();
-        Ok(LearnerBench {
-            config: label.to_string(),
-            threads,
-            batch: cfg.learner.batch,
-            unroll: cfg.learner.unroll,
-            input: [cfg.net.input_planes(&io), io.height, io.width],
-            learner_steps: steps as u64,
-            seconds,
-            median_ms: times[times.len() / 2] * 1e3,
-            steps_per_s: steps as f64 / seconds,
-            phases: rows,
-        })
+        replay.push(g, cfg.learner.td_steps, cfg.learner.discount);
     }
+    let search = (cfg.learner.reanalyse_fraction > 0.0).then_some(&cfg.search);
+    for _ in 0..warmup {
+        learner.train_step(&mut replay, search, &mut rng);
+    }
+    phases::enable(true);
+    let mut times = Vec::with_capacity(steps);
+    let t0 = Instant::now();
+    for _ in 0..steps {
+        let t = Instant::now();
+        learner.train_step(&mut replay, search, &mut rng);
+        times.push(t.elapsed().as_secs_f64());
+    }
+    let seconds = t0.elapsed().as_secs_f64();
+    let spent = phases::take();
+    phases::enable(false);
+    times.sort_by(f64::total_cmp);
+    let rows = [Phase::Batch, Phase::Gradient]
+        .iter()
+        .map(|&p| PhaseTime::new(phase_name(p), spent[p as usize], steps as u64))
+        .collect();
+    Ok(LearnerBench {
+        config: label.to_string(),
+        threads,
+        batch: cfg.learner.batch,
+        unroll: cfg.learner.unroll,
+        input: [cfg.net.input_planes(&io), io.height, io.width],
+        learner_steps: steps as u64,
+        seconds,
+        median_ms: times[times.len() / 2] * 1e3,
+        steps_per_s: steps as f64 / seconds,
+        phases: rows,
+    })
 }
