@@ -135,6 +135,49 @@ pub struct Sim<const D: usize> {
     blocked: Option<Arc<Grid<bool, 2>>>,
 }
 
+impl<const D: usize> Clone for Sim<D> {
+    fn clone(&self) -> Self {
+        let Sim { world, cfg, lidar, map, stats, pose, time, trajectory, scans, points, rng, localization, ticks, blocked } =
+            self;
+        Sim {
+            world: world.clone(),
+            cfg: cfg.clone(),
+            lidar: lidar.clone(),
+            map: map.clone(),
+            stats: stats.clone(),
+            pose: *pose,
+            time: *time,
+            trajectory: trajectory.clone(),
+            scans: scans.clone(),
+            points: *points,
+            rng: rng.clone(),
+            localization: *localization,
+            ticks: *ticks,
+            blocked: blocked.clone(),
+        }
+    }
+
+    /// `clone`, reusing the map's and the statistics' storage (an oracle's copies).
+    fn clone_from(&mut self, src: &Self) {
+        let Sim { world, cfg, lidar, map, stats, pose, time, trajectory, scans, points, rng, localization, ticks, blocked } =
+            src;
+        self.world = world.clone();
+        self.cfg = cfg.clone();
+        self.lidar = lidar.clone();
+        self.map.clone_from(map);
+        self.stats.clone_from(stats);
+        self.pose = *pose;
+        self.time = *time;
+        self.trajectory.clone_from(trajectory);
+        self.scans.clone_from(scans);
+        self.points = *points;
+        self.rng = rng.clone();
+        self.localization = *localization;
+        self.ticks = *ticks;
+        self.blocked = blocked.clone();
+    }
+}
+
 /// Map grid of a world for a dimension: the window (and for 3D the height), origin aligned to
 /// the cuboid size so map, ground truth and statistics share one origin (SPEC §4).
 pub fn map_spec<const D: usize>(world: &World, map: &MapConfig) -> GridSpec<D> {

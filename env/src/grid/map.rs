@@ -236,6 +236,63 @@ fn unpack_l(w: u32) -> i32 {
     w as u16 as i16 as i32
 }
 
+impl<const D: usize> Clone for OccupancyMap<D> {
+    /// The same map (every voxel, stamp, count and settled bit), its scratch lists empty: what
+    /// the evaluation's oracles scan on to learn a move's true gain.
+    fn clone(&self) -> Self {
+        OccupancyMap {
+            spec: self.spec,
+            model: self.model,
+            cells: super::copy_atomics(&self.cells),
+            bricks: self.bricks,
+            epoch: self.epoch,
+            scans: self.scans,
+            rays_culled: self.rays_culled,
+            rays_per_task: self.rays_per_task,
+            hits: Vec::new(),
+            live: Vec::new(),
+            above: self.above.clone(),
+            settled: self.settled.clone(),
+        }
+    }
+
+    fn clone_from(&mut self, src: &Self) {
+        self.spec = src.spec;
+        self.model = src.model;
+        super::copy_atomics_into(&mut self.cells, &src.cells);
+        self.bricks = src.bricks;
+        self.epoch = src.epoch;
+        self.scans = src.scans;
+        self.rays_culled = src.rays_culled;
+        self.rays_per_task = src.rays_per_task;
+        self.above.clone_from(&src.above);
+        self.settled.clone_from(&src.settled);
+    }
+}
+
+impl<const D: usize> Clone for Above<D> {
+    fn clone(&self) -> Self {
+        Above {
+            side: self.side,
+            threshold_q: self.threshold_q,
+            spec: self.spec,
+            counts: super::copy_atomics(&self.counts),
+            changed: super::copy_atomics(&self.changed),
+            magic: self.magic,
+            log: self.log.clone(),
+            lost: self.lost,
+        }
+    }
+
+    fn clone_from(&mut self, src: &Self) {
+        (self.side, self.threshold_q, self.spec, self.magic, self.lost) =
+            (src.side, src.threshold_q, src.spec, src.magic, src.lost);
+        super::copy_atomics_into(&mut self.counts, &src.counts);
+        super::copy_atomics_into(&mut self.changed, &src.changed);
+        self.log.clone_from(&src.log);
+    }
+}
+
 impl<const D: usize> OccupancyMap<D> {
     /// An empty map over `spec` (every voxel unknown, p = 0.5) with `config`'s sensor model;
     /// panics if the grid needs 2³² storage slots or more.

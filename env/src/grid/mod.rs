@@ -7,7 +7,28 @@ mod map;
 mod projection;
 mod traversal;
 
+use std::sync::atomic::{AtomicU32, Ordering::Relaxed};
 pub use map::{LOGODDS_SCALE, MapConfig, OccupancyMap, ScanPoint, SensorModel, logit, sigmoid};
+
+/// A copy of atomic words (the map's and the statistics' cells), for `Clone`: read with
+/// relaxed loads, so it is a consistent copy only while no scan is being integrated (`&self`
+/// of a value no other thread writes).
+pub(crate) fn copy_atomics(v: &[AtomicU32]) -> Vec<AtomicU32> {
+    v.iter().map(|a| AtomicU32::new(a.load(Relaxed))).collect()
+}
+
+/// `copy_atomics` into `dst`, reusing its storage when the lengths agree (`clone_from`: an
+/// oracle copies a 43 MB map for every move it tries; a fresh allocation of it costs more in
+/// page faults than the copy).
+pub(crate) fn copy_atomics_into(dst: &mut Vec<AtomicU32>, src: &[AtomicU32]) {
+    if dst.len() != src.len() {
+        *dst = copy_atomics(src);
+        return;
+    }
+    for (d, s) in dst.iter_mut().zip(src) {
+        *d.get_mut() = s.load(Relaxed);
+    }
+}
 pub use projection::{
     Cell, NEIGHBOURS8, TernaryGrid, cell_at as projection_cell, ground_band, ground_cell, layer_at,
 };

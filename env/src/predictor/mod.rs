@@ -370,6 +370,7 @@ impl Bins {
 /// The predicted-quality heatmap of the ground layer (SPEC §8): one value per ground cuboid,
 /// recomputed only for cuboids whose statistics changed since the last update. `new_layer`
 /// gives the same map of a higher cuboid layer of a 3D statistics grid.
+#[derive(Clone)]
 pub struct Heatmap {
     /// The heatmap's grid: one cell per cuboid of its layer (the statistics grid's ground).
     pub spec: GridSpec<2>,

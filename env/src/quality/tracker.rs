@@ -10,6 +10,7 @@ use rayon::prelude::*;
 
 /// The Q metrics of a region's cuboids, cached and recomputed only for the cuboids whose
 /// statistics changed since the last update (SPEC §5, eq 6.5).
+#[derive(Clone)]
 pub struct QTracker<const D: usize> {
     n: usize,
     res: f64,

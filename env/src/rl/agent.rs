@@ -19,7 +19,7 @@ use crate::stats::ViewpointStats;
 #[derive(Clone, Copy)]
 pub struct RobotMap<'a, const D: usize> {
     pub(crate) ep: &'a Episode<D>,
-    pub(crate) shared: &'a TaskShared,
+    pub(crate) shared: &'a std::sync::Arc<TaskShared>,
 }
 
 impl<'a, const D: usize> RobotMap<'a, D> {

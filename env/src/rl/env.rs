@@ -14,7 +14,7 @@ use crate::config;
 use crate::error::{Error, Result};
 use crate::grid::{Cell, Grid, GridSpec, NEIGHBOURS8, OccupancyMap, ground_band, ground_cell};
 use crate::predictor::{Heatmap, Predictor};
-use crate::quality::{QTracker, QualityConfig};
+use crate::quality::QTracker;
 use crate::robot::Mode;
 use crate::roi::Roi;
 use crate::sensor::LidarConfig;
@@ -72,6 +72,7 @@ impl TaskShared {
 }
 
 /// The 1 m ground view, kept up to date incrementally.
+#[derive(Clone)]
 pub struct GroundView {
     /// The 1 m ground grid (the ground layer of the statistics grid).
     pub spec: GridSpec<2>,
@@ -305,6 +306,58 @@ pub struct Episode<const D: usize> {
     revisit: Option<(Vec<f32>, Vec<u32>)>,
 }
 
+impl<const D: usize> Clone for Episode<D> {
+    fn clone(&self) -> Self {
+        let mut e = Episode {
+            sim: self.sim.clone(),
+            heat: self.heat.clone(),
+            upper: Vec::new(),
+            view: self.view.clone(),
+            cell: self.cell,
+            step: 0,
+            done: false,
+            ret: 0.0,
+            asset: 0,
+            world_seed: 0,
+            trail: Vec::new(),
+            collision: false,
+            refused: Default::default(),
+            revisit: None,
+        };
+        e.clone_from(self);
+        e
+    }
+
+    /// `clone`, reusing the storage of the map, the statistics and the views.
+    fn clone_from(&mut self, src: &Self) {
+        let Episode {
+            sim,
+            heat,
+            upper,
+            view,
+            cell,
+            step,
+            done,
+            ret,
+            asset,
+            world_seed,
+            trail,
+            collision,
+            refused,
+            revisit,
+        } = src;
+        self.sim.clone_from(sim);
+        self.heat.clone_from(heat);
+        self.upper.clone_from(upper);
+        self.view.clone_from(view);
+        (self.cell, self.step, self.done, self.ret) = (*cell, *step, *done, *ret);
+        (self.asset, self.world_seed, self.collision) = (*asset, *world_seed, *collision);
+        self.trail.clone_from(trail);
+        self.refused.clone_from(refused);
+        self.revisit.clone_from(revisit);
+    }
+}
+
 /// The exploration env in `D` dimensions (2 or 3).
 pub struct ExploreEnv<const D: usize> {
     /// The task data shared with the other envs.
@@ -368,18 +421,20 @@ impl<const D: usize> ExploreEnv<D> {
     /// its region of interest (SPEC §5, eq 6.5): what evaluation measures and the agent never
     /// sees. None before the first reset.
     pub fn q_tracker(&self) -> Option<(Grid<f32, D>, QTracker<D>)> {
-        let sim = &self.ep.as_ref()?.sim;
-        let g = sim.ground_truth();
-        let gt = Grid { spec: g.spec, data: g.data.iter().map(|&v| v as f32).collect::<Vec<f32>>() };
-        let res = crate::grid::decimal_f64(sim.cfg.map.res);
-        let t = QTracker::<D>::new(
-            sim.stats.spec.shape,
-            self.shared.cfg.map.cuboid,
-            res,
-            QualityConfig::default(),
-            Roi::new(&sim.stats.spec).filter(),
-        );
-        Some((gt, t))
+        Some(super::oracle::truth_tracker(&self.ep.as_ref()?.sim, self.shared.cfg.map.cuboid))
+    }
+
+    /// An env playing a copy of episode `ep` of the task: what the oracles step on.
+    pub(crate) fn of_episode(shared: Arc<TaskShared>, ep: &Episode<D>) -> Self {
+        ExploreEnv { shared, episodes: 0, last_seed: 0, ep: Some(ep.clone()) }
+    }
+
+    /// Make this env a copy of episode `ep` again, reusing its storage.
+    pub(crate) fn copy_episode(&mut self, ep: &Episode<D>) {
+        match &mut self.ep {
+            Some(e) => e.clone_from(ep),
+            None => self.ep = Some(ep.clone()),
+        }
     }
 
     /// An env for the task, with no episode until the first reset; errors when the task's

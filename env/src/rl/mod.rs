@@ -5,6 +5,7 @@
 
 mod agent;
 mod env;
+mod oracle;
 mod recovery;
 mod render;
 mod spaces;
@@ -13,6 +14,7 @@ mod vec_env;
 
 pub use agent::{Agent, AnyAgent, RobotMap, Turn};
 pub use env::{AnyEnv, Episode, ExploreEnv, GroundView, TaskShared};
+pub use oracle::{Oracle, OracleConfig, OracleKind, make_oracle};
 pub use recovery::{Recovering, Recovery, RecoveryConfig};
 pub use spaces::{BoxSpace, Discrete};
 pub use step_policy::{StepAgent, StepPolicyKind, make_step_policy};
@@ -199,6 +201,9 @@ pub struct TaskConfig {
     /// The baselines' constants (and the 1 m grid's `min_known`).
     #[serde(default)]
     pub policy: NbvConfig,
+    /// The evaluation oracles' constants (`oracle-1`, `oracle-nbv`; SPEC §11).
+    #[serde(default)]
+    pub oracle: OracleConfig,
 }
 
 fn d_control() -> Mode {
@@ -256,7 +261,8 @@ impl Validate for TaskConfig {
         check_range(f, "observation.n_obs_max", self.observation.n_obs_max, 1.0, 1e9)?;
         self.map.validate(f)?;
         self.robot.validate(f)?;
-        self.policy.validate(f)
+        self.policy.validate(f)?;
+        self.oracle.validate(f)
     }
 }
 

@@ -55,6 +55,42 @@ pub struct ViewpointStats<const D: usize> {
     rays_per_task: usize,
 }
 
+impl<const D: usize> Clone for ViewpointStats<D> {
+    fn clone(&self) -> Self {
+        use crate::grid::copy_atomics;
+        ViewpointStats {
+            spec: self.spec,
+            n_obs: copy_atomics(&self.n_obs),
+            r_min: copy_atomics(&self.r_min),
+            omega: copy_atomics(&self.omega),
+            sum_u: self.sum_u.iter().map(|u| std::array::from_fn(|a| AtomicU32::new(u[a].load(Relaxed)))).collect(),
+            stamp: copy_atomics(&self.stamp),
+            epoch: self.epoch,
+            rays_per_task: self.rays_per_task,
+        }
+    }
+
+    fn clone_from(&mut self, src: &Self) {
+        use crate::grid::copy_atomics_into;
+        if self.sum_u.len() != src.sum_u.len() {
+            *self = src.clone();
+            return;
+        }
+        self.spec = src.spec;
+        copy_atomics_into(&mut self.n_obs, &src.n_obs);
+        copy_atomics_into(&mut self.r_min, &src.r_min);
+        copy_atomics_into(&mut self.omega, &src.omega);
+        for (d, s) in self.sum_u.iter_mut().zip(&src.sum_u) {
+            for a in 0..D {
+                *d[a].get_mut() = s[a].load(Relaxed);
+            }
+        }
+        copy_atomics_into(&mut self.stamp, &src.stamp);
+        self.epoch = src.epoch;
+        self.rays_per_task = src.rays_per_task;
+    }
+}
+
 fn atomic_f32(v: f32) -> AtomicU32 {
     AtomicU32::new(v.to_bits())
 }

@@ -5,7 +5,9 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use sylva_agent::exported::{Player, PolicySpec};
 use sylva_env::error::{Error, Result};
-use sylva_env::rl::{Agent, AnyAgent, Recovering, Recovery, StepPolicyKind, Turn, make_step_policy};
+use sylva_env::rl::{
+    Agent, AnyAgent, OracleKind, Recovering, Recovery, StepPolicyKind, Turn, make_oracle, make_step_policy,
+};
 
 /// A policy `sylva eval task` can run: a step policy (`random`, a goal policy through the
 /// planner), an exported MuZero policy (`muzero:PATH`, searched with `sims` simulations or the
@@ -27,6 +29,9 @@ pub enum EvalPolicy {
         /// The recovery behaviour of `muzero+recovery:PATH`; `None` for `muzero:PATH`.
         recovery: Option<Recovery>,
     },
+    /// An evaluation-only oracle (`oracle-1`, `oracle-nbv`): it reads the ground truth, so it
+    /// is never a baseline and `all` leaves it out.
+    Oracle(OracleKind),
     /// A caller's agent (`EvalPolicy::custom`).
     Custom(CustomAgent),
 }
@@ -83,6 +88,7 @@ impl EvalPolicy {
         }
         // A built-in's name would make the reports take the agent for that policy.
         if StepPolicyKind::parse(name).is_ok()
+            || OracleKind::parse(name).is_some()
             || name.starts_with("muzero:")
             || name.starts_with("muzero+recovery:")
         {
@@ -108,6 +114,7 @@ impl EvalPolicy {
             EvalPolicy::MuZero { shown, recovery: Some(_), .. } => {
                 format!("muzero+recovery:{}", shown.display())
             }
+            EvalPolicy::Oracle(k) => k.name().to_string(),
             EvalPolicy::Custom(c) => c.name.clone(),
         }
     }
@@ -115,6 +122,11 @@ impl EvalPolicy {
     /// Whether it is a baseline: a step policy (the comparisons' best baseline is one).
     pub fn is_baseline(name: &str) -> bool {
         StepPolicyKind::parse(name).is_ok()
+    }
+
+    /// Whether it is an oracle (`oracle-1`, `oracle-nbv`): a ceiling, read from the ground truth.
+    pub fn is_oracle(name: &str) -> bool {
+        OracleKind::parse(name).is_some()
     }
 
     /// The agent of one episode of a task in `dims` dimensions, its random choices seeded by
@@ -132,6 +144,7 @@ impl EvalPolicy {
     pub fn agent_of<const D: usize>(&self, seed: u64) -> Result<Box<dyn Agent<D>>> {
         match self {
             EvalPolicy::Step(k) => Ok(make_step_policy::<D>(*k, seed)),
+            EvalPolicy::Oracle(k) => Ok(make_oracle::<D>(*k, seed)),
             EvalPolicy::MuZero { path, sims, recovery, .. } => {
                 Ok(Box::new(MuZeroAgent::<D>::load(path, *sims, *recovery, seed)?))
             }
@@ -222,10 +235,13 @@ pub fn parse_policies(list: &str, sims: Option<usize>, recovery: Recovery) -> Re
         let (path, recovery) = match (name.strip_prefix("muzero:"), name.strip_prefix("muzero+recovery:")) {
             (Some(p), _) => (p, None),
             (_, Some(p)) => (p, Some(recovery)),
+            _ if OracleKind::parse(name).is_some() => {
+                return Ok(EvalPolicy::Oracle(OracleKind::parse(name).expect("an oracle")));
+            }
             _ => {
-                return StepPolicyKind::parse(name)
-                    .map(EvalPolicy::Step)
-                    .map_err(|e| Error::input(format!("{e}, muzero:PATH, muzero+recovery:PATH")));
+                return StepPolicyKind::parse(name).map(EvalPolicy::Step).map_err(|e| {
+                    Error::input(format!("{e}, oracle-1, oracle-nbv, muzero:PATH, muzero+recovery:PATH"))
+                });
             }
         };
         let path = PathBuf::from(path);
@@ -250,6 +266,9 @@ mod tests {
         assert_eq!(mixed[0], "random");
         assert_eq!(mixed.len(), 15, "no policy twice: {mixed:?}");
         assert_eq!(names("closest-frontier"), ["closest-frontier"]);
+        assert!(every.iter().all(|n| !EvalPolicy::is_oracle(n)), "`all` holds no oracle");
+        assert_eq!(names("oracle-nbv,all,oracle-1")[..2], ["oracle-nbv".to_string(), "nbv-nobs".into()]);
+        assert!(!EvalPolicy::is_baseline("oracle-1") && EvalPolicy::is_oracle("oracle-1"));
     }
 
     #[test]
@@ -279,7 +298,7 @@ mod tests {
         assert!(ok.agent_of::<2>(1).is_ok() && ok.agent_of::<3>(1).is_ok());
         let e = ok.agent_of::<4>(1).err().expect("no 4D agent").to_string();
         assert_eq!(e, "agent `mine`: a task has 2 or 3 dimensions, not 4");
-        for bad in ["", "a,b", "closest-frontier", "random", "muzero:x", "muzero+recovery:x"] {
+        for bad in ["", "a,b", "closest-frontier", "random", "oracle-1", "muzero:x", "muzero+recovery:x"] {
             let e = EvalPolicy::custom(bad, move |s| Wrap(make(s))).unwrap_err().to_string();
             assert!(e.contains("agent name"), "{bad}: {e}");
         }

@@ -200,6 +200,20 @@ impl Evaluation {
             .map(|c| c.reference.as_str())
     }
 
+    /// How far `policy`'s mean of `measure` (one where higher is better) goes from the best
+    /// baseline's (0) to the best oracle's (1); None without an oracle above the best baseline.
+    pub fn oracle_share(&self, policy: &str, measure: &str) -> Option<f64> {
+        let mean = |n: &str| self.summary.iter().find(|r| r.policy == n).map(|r| r.mean(measure));
+        let base = mean(self.best_baseline(measure)?)?;
+        let top = self
+            .summary
+            .iter()
+            .filter(|r| EvalPolicy::is_oracle(&r.policy))
+            .map(|r| r.mean(measure))
+            .fold(f64::NEG_INFINITY, f64::max);
+        (top > base).then(|| mean(policy).map(|m| (m - base) / (top - base))).flatten()
+    }
+
     /// Write the evaluation's files into `out` (which must not exist, or be empty): see
     /// [`super::files::write`].
     pub fn write(&self, out: &Path) -> Result<PathBuf> {
@@ -405,6 +419,34 @@ mod tests {
         assert!((b.q_auc - (0.55 + 0.45) / 2.0).abs() < 1e-12);
         assert!((b.coverage_auc - (0.70 + 0.50) / 2.0).abs() < 1e-12);
         assert_eq!(hindsight_best(&rows, &["a"]), None);
+    }
+
+    #[test]
+    fn oracles_are_no_baseline_and_set_the_far_end_of_the_share() {
+        // qroi_auc means: random 0.4, closest-frontier 0.3, muzero 0.5, oracle-1 0.6 (above
+        // every baseline, yet never the best baseline), oracle-nbv 0.55.
+        let names: Vec<String> =
+            ["muzero:p", "closest-frontier", "random", "oracle-1", "oracle-nbv"].map(String::from).to_vec();
+        let qroi = [0.5, 0.3, 0.4, 0.6, 0.55];
+        let cov = [0.6, 0.7, 0.5, 0.65, 0.8];
+        let episodes: Vec<EpisodeRow> = (0..5)
+            .flat_map(|p| (1..=4).map(move |s| (p, s)))
+            .map(|(p, s)| row(&names[p], s, qroi[p], 0.5, cov[p]))
+            .collect();
+        let ev = Evaluation::new(setup(None), names, episodes, vec![vec![]; 20]).unwrap();
+        assert_eq!(ev.best_baseline("qroi_auc"), Some("random"));
+        assert_eq!(ev.best_baseline("coverage_auc"), Some("closest-frontier"));
+        let share = |p: &str, m: &str| ev.oracle_share(p, m).unwrap();
+        // (0.5 − 0.4) / (0.6 − 0.4) and (0.6 − 0.7) / (0.8 − 0.7).
+        assert!((share("muzero:p", "qroi_auc") - 0.5).abs() < 1e-9);
+        assert!((share("random", "qroi_auc")).abs() < 1e-9);
+        assert!((share("muzero:p", "coverage_auc") + 1.0).abs() < 1e-9);
+        // q_auc: every policy 0.5, no oracle above the best baseline.
+        assert_eq!(ev.oracle_share("muzero:p", "q_auc"), None);
+        let h = ev.hindsight.unwrap();
+        assert!((h.qroi_auc - 0.4).abs() < 1e-12, "the hindsight best is of the baselines only");
+        let md = super::super::report::markdown(&ev);
+        assert!(md.contains("## Share of the way to the oracles") && md.contains("| muzero:p | 0.50 |"), "{md}");
     }
 
     fn setup(reference: Option<&str>) -> Setup {

@@ -199,7 +199,7 @@ impl Plan {
                     }
                     TaskShared::new(TaskConfig { observation: own.observation, ..ev.cfg.clone() })
                 }
-                EvalPolicy::Step(_) | EvalPolicy::Custom(_) => Ok(shared.clone()),
+                EvalPolicy::Step(_) | EvalPolicy::Oracle(_) | EvalPolicy::Custom(_) => Ok(shared.clone()),
             })
             .collect::<Result<Vec<_>>>()?;
         let jobs = (0..ev.policies.len())

@@ -77,6 +77,7 @@ pub fn markdown(ev: &Evaluation) -> String {
     s += &comparisons(ev, Against::BestBaseline);
     s += &comparisons(ev, Against::Reference);
     s += &comparisons(ev, Against::OneStep);
+    s += &oracle_shares(ev);
     if let Some(b) = &ev.hindsight {
         let n = ev.policies.iter().filter(|n| super::EvalPolicy::is_baseline(n)).count();
         s += &format!(
@@ -86,6 +87,29 @@ pub fn markdown(ev: &Evaluation) -> String {
         );
     }
     s += "\n![curves](curves.png)\n";
+    s
+}
+
+/// The section of each policy's share of the way from the best baseline to the best oracle,
+/// when the evaluation ran an oracle.
+fn oracle_shares(ev: &Evaluation) -> String {
+    if !ev.policies.iter().any(|p| super::EvalPolicy::is_oracle(p)) {
+        return String::new();
+    }
+    let measures = ["qroi_auc", "qocc_auc", "qempty_auc", "q_auc", "coverage_auc"];
+    let mut s = "\n## Share of the way to the oracles\n\nThe oracles (`oracle-1`, `oracle-nbv`) read the ground \
+                 truth to choose (SPEC §11): they are ceilings, never baselines. Each cell: the policy's mean as \
+                 a share of the way from the best baseline's mean (0) to the best oracle's (1); – where no \
+                 oracle's mean is above the best baseline's.\n\n"
+        .to_string();
+    s += &format!("| policy | {} |\n|---|{}\n", measures.join(" | "), "---|".repeat(measures.len()));
+    for p in ev.policies.iter().filter(|p| !super::EvalPolicy::is_oracle(p)) {
+        let cells: Vec<String> = measures
+            .iter()
+            .map(|m| ev.oracle_share(p, m).map_or("–".to_string(), |v| format!("{v:.2}")))
+            .collect();
+        s += &format!("| {p} | {} |\n", cells.join(" | "));
+    }
     s
 }
 
