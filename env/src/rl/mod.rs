@@ -160,6 +160,12 @@ impl Default for ObservationConfig {
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct TaskConfig {
+    /// The task's name in reports and the evaluation's `task` column (default
+    /// `<task>-<dims>d`, e.g. `quality-2d`): a variant that changes what is measured (the
+    /// budget, the stop) names itself, so that its evaluations are not merged with the
+    /// original's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub name: Option<String>,
     /// What the reward measures.
     pub task: TaskKind,
     /// 2 or 3: the dimension of the map and statistics (2D needs a planar lidar).
@@ -224,6 +230,13 @@ impl Validate for TaskConfig {
         if self.dims != 2 && self.dims != 3 {
             return Err(Error::input(format!("{f}: `dims` = {} (allowed: 2, 3)", self.dims)));
         }
+        if let Some(n) = &self.name
+            && (n.is_empty() || n.contains([',', '"', '\n', '\r']))
+        {
+            return Err(Error::input(format!(
+                "{f}: `name` = {n:?} (allowed: a non-empty name without commas, quotes or line breaks)"
+            )));
+        }
         if self.worlds.is_empty() {
             return Err(Error::input(format!(
                 "{f}: `worlds` is empty (allowed: rect, cross, helicoid, tree)"
@@ -267,9 +280,10 @@ impl Validate for TaskConfig {
 }
 
 impl TaskConfig {
-    /// The preset name of a task and dimension: `quality-2d`, `coverage-3d`, ...
+    /// The task's name: `name`, else that of its kind and dimension (`quality-2d`,
+    /// `coverage-3d`, ...).
     pub fn preset_name(&self) -> String {
-        format!("{}-{}d", self.task.name(), self.dims)
+        self.name.clone().unwrap_or_else(|| format!("{}-{}d", self.task.name(), self.dims))
     }
 
     /// Observation channels: heatmap, occupancy, robot, and if asked the four statistics, the

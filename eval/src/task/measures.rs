@@ -151,25 +151,32 @@ pub const MEASURES: [Measure; 7] = [
 ];
 
 /// When an episode counts as `stalled` (SPEC §10): `window` consecutive steps, all inside the
-/// episode, over which the discovered ratio grows by less than `min_gain`.
+/// episode, starting below `covered` discovered, over which the discovered ratio grows by less
+/// than `min_gain`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct StallRule {
     /// Steps in a window (SPEC §10: 50).
     pub window: usize,
     /// Growth of the discovered ratio below which a window stalls (SPEC §10: 0.005).
     pub min_gain: f64,
+    /// A window that starts at this discovered ratio or above is no stall: the region is
+    /// covered, there is little new ground left to gain (SPEC §10: 0.9; the `-long` tasks go
+    /// on after it, the others stop at 0.7 before it).
+    pub covered: f64,
 }
 
 impl Default for StallRule {
     fn default() -> Self {
-        StallRule { window: 50, min_gain: 0.005 }
+        StallRule { window: 50, min_gain: 0.005, covered: 0.9 }
     }
 }
 
 impl StallRule {
     /// Whether the episode's discovered ratio (one value per step, step 0 first) stalls.
     pub fn stalled(&self, discovered: &[f64]) -> bool {
-        discovered.windows(self.window + 1).any(|w| w[self.window] - w[0] < self.min_gain)
+        discovered
+            .windows(self.window + 1)
+            .any(|w| w[0] < self.covered && w[self.window] - w[0] < self.min_gain)
     }
 }
 
@@ -231,7 +238,7 @@ mod tests {
 
     #[test]
     fn stalled_needs_a_whole_window_inside_the_episode() {
-        let rule = StallRule { window: 3, min_gain: 0.005 };
+        let rule = StallRule { window: 3, min_gain: 0.005, covered: 0.9 };
         // 0.01 a step: never stalled.
         let steady: Vec<f64> = (0..10).map(|t| 0.01 * t as f64).collect();
         assert!(!rule.stalled(&steady));
@@ -248,6 +255,9 @@ mod tests {
         assert!(rule.stalled(&long));
         // Exactly min_gain over the window is progress.
         assert!(!rule.stalled(&[0.0, 0.0, 0.0, 0.005]));
+        // Flat once covered: no stall; flat just below: a stall.
+        assert!(!rule.stalled(&[0.5, 0.9, 0.9, 0.9, 0.9]));
+        assert!(rule.stalled(&[0.5, 0.89, 0.89, 0.89, 0.89]));
         assert!(!StallRule::default().stalled(&vec![0.0; 50]), "50 values are only 49 steps");
         assert!(StallRule::default().stalled(&vec![0.0; 51]));
     }

@@ -41,7 +41,7 @@ pub fn markdown(ev: &Evaluation) -> String {
     );
     s += &format!(
         "`qroi_auc` = qroi (Q × observed / region cuboids) summed over steps 1..={} the same way / {}; \
-         `stalled` = an episode with {} consecutive steps gaining less than {} of discovered ratio; \
+         `stalled` = an episode with {} consecutive steps, starting below {} discovered, gaining less than {} of discovered ratio; \
          `qocc_auc`, `qempty_auc` = qroi's parts summed the same way: the observed occupied cuboids' COV \
          over the region's occupied cuboids (by the ground truth), and the observed empty cuboids' \
          1 − L1/N over its empty ones; \
@@ -50,6 +50,7 @@ pub fn markdown(ev: &Evaluation) -> String {
         c.max_steps,
         c.max_steps,
         st.stall.window,
+        st.stall.covered,
         st.stall.min_gain,
         100.0 * st.bootstrap.level,
         st.bootstrap.resamples
