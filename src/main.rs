@@ -18,6 +18,16 @@ fn main() -> ExitCode {
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
+    // The learner allocates ~26 MB of tensor buffers afresh every step (burn's convolutions)
+    // and glibc, by default, maps buffers that large anew and hands freed heap back to the
+    // kernel, so each step page-faults them in again (19 ms of a 71 ms step; performance.md).
+    // Kept on the heap and not trimmed, they are reused.
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: called before any thread exists; both are valid mallopt parameters.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 32 << 20);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, 1 << 30);
+    }
     let cli = match Cli::try_parse() {
         Ok(c) => c,
         Err(e) => {
