@@ -52,7 +52,7 @@ __all__ = [
 ]
 
 #: The task presets registered with Gymnasium as ``sylva/<task>-v0``.
-TASKS = ("coverage-2d", "quality-2d", "coverage-3d", "quality-3d")
+TASKS = ("coverage-2d", "quality-2d", "coverage-3d", "quality-3d", "quality-2d-long", "quality-3d-long")
 
 
 def _overrides(overrides: dict) -> Optional[str]:
