@@ -137,8 +137,22 @@ pub struct Sim<const D: usize> {
 
 impl<const D: usize> Clone for Sim<D> {
     fn clone(&self) -> Self {
-        let Sim { world, cfg, lidar, map, stats, pose, time, trajectory, scans, points, rng, localization, ticks, blocked } =
-            self;
+        let Sim {
+            world,
+            cfg,
+            lidar,
+            map,
+            stats,
+            pose,
+            time,
+            trajectory,
+            scans,
+            points,
+            rng,
+            localization,
+            ticks,
+            blocked,
+        } = self;
         Sim {
             world: world.clone(),
             cfg: cfg.clone(),
@@ -159,8 +173,22 @@ impl<const D: usize> Clone for Sim<D> {
 
     /// `clone`, reusing the map's and the statistics' storage (an oracle's copies).
     fn clone_from(&mut self, src: &Self) {
-        let Sim { world, cfg, lidar, map, stats, pose, time, trajectory, scans, points, rng, localization, ticks, blocked } =
-            src;
+        let Sim {
+            world,
+            cfg,
+            lidar,
+            map,
+            stats,
+            pose,
+            time,
+            trajectory,
+            scans,
+            points,
+            rng,
+            localization,
+            ticks,
+            blocked,
+        } = src;
         self.world = world.clone();
         self.cfg = cfg.clone();
         self.lidar = lidar.clone();

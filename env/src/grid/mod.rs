@@ -7,8 +7,8 @@ mod map;
 mod projection;
 mod traversal;
 
-use std::sync::atomic::{AtomicU32, Ordering::Relaxed};
 pub use map::{LOGODDS_SCALE, MapConfig, OccupancyMap, ScanPoint, SensorModel, logit, sigmoid};
+use std::sync::atomic::{AtomicU32, Ordering::Relaxed};
 
 /// A copy of atomic words (the map's and the statistics' cells), for `Clone`: read with
 /// relaxed loads, so it is a consistent copy only while no scan is being integrated (`&self`

@@ -63,7 +63,11 @@ impl<const D: usize> Clone for ViewpointStats<D> {
             n_obs: copy_atomics(&self.n_obs),
             r_min: copy_atomics(&self.r_min),
             omega: copy_atomics(&self.omega),
-            sum_u: self.sum_u.iter().map(|u| std::array::from_fn(|a| AtomicU32::new(u[a].load(Relaxed)))).collect(),
+            sum_u: self
+                .sum_u
+                .iter()
+                .map(|u| std::array::from_fn(|a| AtomicU32::new(u[a].load(Relaxed))))
+                .collect(),
             stamp: copy_atomics(&self.stamp),
             epoch: self.epoch,
             rays_per_task: self.rays_per_task,

@@ -446,7 +446,10 @@ mod tests {
         let h = ev.hindsight.unwrap();
         assert!((h.qroi_auc - 0.4).abs() < 1e-12, "the hindsight best is of the baselines only");
         let md = super::super::report::markdown(&ev);
-        assert!(md.contains("## Share of the way to the oracles") && md.contains("| muzero:p | 0.50 |"), "{md}");
+        assert!(
+            md.contains("## Share of the way to the oracles") && md.contains("| muzero:p | 0.50 |"),
+            "{md}"
+        );
     }
 
     fn setup(reference: Option<&str>) -> Setup {
