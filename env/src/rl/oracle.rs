@@ -6,17 +6,16 @@
 
 use super::agent::{Agent, Turn};
 use super::env::{Episode, ExploreEnv};
-use super::step_policy::StepAgent;
+use super::step_policy::{Moves, StepAgent};
 use super::{Env, N_ACTIONS, StepPolicyKind};
 use crate::error::{Error, Result, check_range};
 use crate::explore::PlanningState;
-use crate::goal::{PolicyKind, nbv, path_to_actions};
+use crate::goal::{PolicyKind, nbv};
 use crate::grid::Grid;
 use crate::quality::QTracker;
 use crate::sim::Sim;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use std::collections::VecDeque;
 
 /// An oracle by name.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -99,7 +98,7 @@ pub struct Oracle<const D: usize> {
     /// candidates (a candidate's gain depends on the episode only, not on which copy).
     sims: Vec<Sim<D>>,
     /// `oracle-nbv`: the moves left of the path to the chosen view.
-    queue: VecDeque<u8>,
+    moves: Moves,
     /// Where nothing nearby raises qroi: `closest-frontier` through the planner.
     fallback: StepAgent<D>,
 }
@@ -118,7 +117,7 @@ impl<const D: usize> Oracle<D> {
             truth: None,
             envs: Vec::new(),
             sims: Vec::new(),
-            queue: VecDeque::new(),
+            moves: Moves::default(),
             fallback: StepAgent::new(StepPolicyKind::Goal(PolicyKind::ClosestFrontier), seed),
         }
     }
@@ -157,17 +156,9 @@ impl<const D: usize> Oracle<D> {
     /// `oracle-nbv`: the next move towards the best view, planning a new one when the last
     /// path is done or blocked.
     fn view_step(&mut self, turn: &Turn<'_, D>) -> Result<Option<usize>> {
-        let mask = turn.info.action_mask;
-        if turn.info.collision {
-            self.queue.clear();
+        if let Some(a) = self.moves.next(&turn.info) {
+            return Ok(Some(a));
         }
-        if let Some(&a) = self.queue.front()
-            && mask[a as usize]
-        {
-            self.queue.pop_front();
-            return Ok(Some(a as usize));
-        }
-        self.queue.clear();
         let (ep, shared) = (turn.map.ep, turn.map.shared);
         let (cfg, oc) = (&shared.cfg.policy, &shared.cfg.oracle);
         let Some(plan) = PlanningState::new(&ep.sim, &ep.view.fine, cfg) else {
@@ -203,24 +194,16 @@ impl<const D: usize> Oracle<D> {
                     .collect::<Vec<_>>()
             })
             .collect();
-        let rated: Vec<(usize, f64)> = scored.iter().map(|&(i, _, r)| (i, r)).collect();
-        let Some((cell, _)) = best(&rated) else {
+        let rated: Vec<(usize, f64)> = scored.iter().enumerate().map(|(k, s)| (k, s.2)).collect();
+        let Some((k, _)) = best(&rated) else {
             return Ok(None);
         };
-        let gain = scored.iter().find(|s| s.0 == cell).map_or(0.0, |s| s.1);
+        let (cell, gain, _) = scored[k];
         if gain < oc.min_gain {
             return Ok(None);
         }
-        if let Some(path) = plan.costmap.path(plan.robot_cell, spec.unlinear(cell)) {
-            self.queue.extend(path_to_actions(&path));
-        }
-        match self.queue.pop_front() {
-            Some(a) if mask[a as usize] && a != 0 => Ok(Some(a as usize)),
-            _ => {
-                self.queue.clear();
-                Ok(None)
-            }
-        }
+        let path = plan.costmap.path(plan.robot_cell, spec.unlinear(cell));
+        Ok(path.and_then(|p| self.moves.start(&p, &turn.info.action_mask)))
     }
 }
 
@@ -247,7 +230,7 @@ impl<const D: usize> Agent<D> for Oracle<D> {
 
     fn reset(&mut self, turn: &Turn<'_, D>) -> Result<()> {
         self.truth = Some(truth_tracker(&turn.map.ep.sim, turn.map.shared.cfg.map.cuboid));
-        self.queue.clear();
+        self.moves.clear();
         self.fallback.reset(turn)
     }
 

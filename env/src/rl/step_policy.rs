@@ -76,7 +76,48 @@ pub struct StepAgent<const D: usize> {
 /// A goal policy and the moves of its current plan.
 struct GoalStep<const D: usize> {
     goal: Box<dyn Policy<D>>,
-    queue: VecDeque<u8>,
+    moves: Moves,
+}
+
+/// The moves of a planned path, taken one by one while each is still allowed (the planner of
+/// the goal policies and of `oracle-nbv`).
+#[derive(Default)]
+pub(crate) struct Moves(VecDeque<u8>);
+
+impl Moves {
+    /// The plan's next move, if the last move went through and this one is allowed; else the
+    /// plan is dropped (the env's mask also leaves out moves it refused earlier from this
+    /// cell, so a plan through one is replanned).
+    pub(crate) fn next(&mut self, info: &super::Info) -> Option<usize> {
+        if !info.collision
+            && let Some(&a) = self.0.front()
+            && info.action_mask[a as usize]
+        {
+            self.0.pop_front();
+            return Some(a as usize);
+        }
+        self.0.clear();
+        None
+    }
+
+    /// Follow `path` (costmap cells from the robot's) from now on: its first move, if that is
+    /// an allowed move (else the plan is dropped).
+    pub(crate) fn start(&mut self, path: &[crate::grid::Cell2], mask: &[bool; N_ACTIONS]) -> Option<usize> {
+        self.0.clear();
+        self.0.extend(path_to_actions(path));
+        match self.0.pop_front() {
+            Some(a) if mask[a as usize] && a != 0 => Some(a as usize),
+            _ => {
+                self.0.clear();
+                None
+            }
+        }
+    }
+
+    /// Drop the plan.
+    pub(crate) fn clear(&mut self) {
+        self.0.clear();
+    }
 }
 
 impl<const D: usize> StepAgent<D> {
@@ -86,7 +127,7 @@ impl<const D: usize> StepAgent<D> {
             StepPolicyKind::Random => None,
             StepPolicyKind::Goal(k) => Some(GoalStep {
                 goal: goal::make(k, crate::seeds::goal_policy(seed)),
-                queue: VecDeque::new(),
+                moves: Moves::default(),
             }),
         };
         StepAgent { kind, goal, rng: ChaCha8Rng::seed_from_u64(seed) }
@@ -100,7 +141,7 @@ impl<const D: usize> StepAgent<D> {
     /// Drop the current plan (a new episode, or a recovery starting).
     pub fn forget(&mut self) {
         if let Some(g) = &mut self.goal {
-            g.queue.clear();
+            g.moves.clear();
         }
     }
 }
@@ -125,37 +166,22 @@ impl<const D: usize> Agent<D> for StepAgent<D> {
 
 impl<const D: usize> GoalStep<D> {
     fn choose(&mut self, turn: &Turn<'_, D>, rng: &mut ChaCha8Rng) -> usize {
-        if turn.info.collision {
-            // The last move was refused: the robot did not move, the rest of the plan is stale.
-            self.queue.clear();
+        if let Some(a) = self.moves.next(&turn.info) {
+            return a;
         }
-        // The env's mask also leaves out moves it refused earlier from this cell, so a plan
-        // through one is dropped here and replanned.
         let mask = turn.info.action_mask;
-        if let Some(&a) = self.queue.front()
-            && mask[a as usize]
-        {
-            self.queue.pop_front();
-            return a as usize;
-        }
-        self.queue.clear();
         let (sim, shared) = (turn.map.sim(), turn.map.shared);
         let cfg = &shared.cfg.policy;
         if let Some(plan) = PlanningState::new(sim, &turn.map.ground().fine, cfg) {
             let view = plan.view(sim, cfg, Some(&shared.predictor));
             if let Some(d) = self.goal.choose(&view)
                 && let Some(path) = plan.costmap.path(plan.robot_cell, d.cell)
+                && let Some(a) = self.moves.start(&path, &mask)
             {
-                self.queue.extend(path_to_actions(&path));
+                return a;
             }
         }
-        match self.queue.pop_front() {
-            Some(a) if mask[a as usize] && a != 0 => a as usize,
-            // No goal or no path: a random allowed move.
-            _ => {
-                self.queue.clear();
-                random_allowed(&mask, rng)
-            }
-        }
+        // No goal or no path: a random allowed move.
+        random_allowed(&mask, rng)
     }
 }
