@@ -28,6 +28,7 @@ pub fn task_eval(
     max_steps: Option<usize>,
     sims: Option<usize>,
     reference: Option<String>,
+    extra: Vec<sylva_eval::task::EvalPolicy>,
 ) -> PyResult<TaskEval> {
     let o = TaskEvalOptions {
         task: task.to_string(),
@@ -37,6 +38,7 @@ pub fn task_eval(
         max_steps,
         sims,
         reference,
+        extra,
         ..TaskEvalOptions::default()
     };
     TaskEval::from_options(&o, Spelling::Python).map_err(py_err)
@@ -77,7 +79,7 @@ impl EvalPlan {
         sims: Option<usize>,
         reference: Option<String>,
     ) -> PyResult<Self> {
-        let ev = task_eval(task, policies, seeds, episodes_per_seed, max_steps, sims, reference)?;
+        let ev = task_eval(task, policies, seeds, episodes_per_seed, max_steps, sims, reference, Vec::new())?;
         Ok(EvalPlan { plan: crate::native(py, || Plan::new(ev)).map_err(py_err)? })
     }
 

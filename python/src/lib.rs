@@ -6,6 +6,7 @@
 
 mod agents;
 mod distributed;
+mod external;
 
 use numpy::{PyArray1, PyArray2, PyArray3, PyArray4, PyArrayMethods, PyReadonlyArray1};
 use pyo3::exceptions::{PyOSError, PyValueError};
@@ -360,12 +361,20 @@ fn derive_seed(seed: u64, index: usize, episode: u64) -> u64 {
     sylva_env::seeds::vec_env(seed, index, episode)
 }
 
-/// Run `sylva eval task`'s evaluation: `policies` (the CLI's `--policies` list) on
-/// `episodes_per_seed` episodes of each seed; with `out`, its folder is written there (which
-/// must not exist or be empty). Returns (summary rows, comparison rows), dicts typed by the
-/// files' columns.
+/// The env seed of episode `episode` of seed `seed` in `sylva eval task` (every policy plays
+/// that episode from `reset(seed=...)` with this seed).
 #[pyfunction]
-#[pyo3(signature = (task, policies, seeds, out=None, episodes_per_seed=1, max_steps=None, sims=None, reference=None))]
+fn eval_episode_seed(seed: u64, episode: usize) -> u64 {
+    sylva_env::seeds::eval_episode(seed, episode)
+}
+
+/// Run `sylva eval task`'s evaluation: `policies` (the CLI's `--policies` list) and
+/// `externals` (Python agents: name, `act(obs, info) -> int`, the JSON of `[observation]` keys
+/// they see differently from the task, or None) on `episodes_per_seed` episodes of each seed;
+/// with `out`, its folder is written there (which must not exist or be empty). Returns (summary
+/// rows, comparison rows), dicts typed by the files' columns.
+#[pyfunction]
+#[pyo3(signature = (task, policies, seeds, out=None, episodes_per_seed=1, max_steps=None, sims=None, reference=None, externals=Vec::new()))]
 #[allow(clippy::too_many_arguments)]
 fn evaluate<'py>(
     py: Python<'py>,
@@ -377,14 +386,38 @@ fn evaluate<'py>(
     max_steps: Option<usize>,
     sims: Option<usize>,
     reference: Option<String>,
+    externals: Vec<(String, Py<PyAny>, Option<String>)>,
 ) -> PyResult<(distributed::Rows<'py>, distributed::Rows<'py>)> {
-    let ev = distributed::task_eval(task, policies, seeds, episodes_per_seed, max_steps, sims, reference)?;
+    let extra = externals
+        .into_iter()
+        .map(|(name, act, observation)| external_policy(py, task, &name, act, observation.as_deref()))
+        .collect::<PyResult<Vec<_>>>()?;
+    let ev =
+        distributed::task_eval(task, policies, seeds, episodes_per_seed, max_steps, sims, reference, extra)?;
     let result = native(py, || match &out {
         Some(out) => ev.run(out, |_, _| {}),
         None => ev.evaluate(|_, _| {}),
     })
     .map_err(py_err)?;
     Ok((distributed::summary_rows(py, &result)?, distributed::comparison_rows(py, &result)?))
+}
+
+/// A Python agent of `task` as an evaluated policy: `act` sees the task's observation with the
+/// `[observation]` keys of the JSON object `observation` changed.
+fn external_policy(
+    py: Python<'_>,
+    task: &str,
+    name: &str,
+    act: Py<PyAny>,
+    observation: Option<&str>,
+) -> PyResult<sylva_eval::task::EvalPolicy> {
+    let over = observation.map(|o| format!("{{\"observation\": {o}}}"));
+    let cfg = task_config(task, over.as_deref())?;
+    let s = native(py, || env_of(cfg.clone()).map(|e| e.observation_space().shape))?;
+    let shape = [s[0], s[1], s[2]];
+    let (act, dtype, label) = (Arc::new(act), cfg.observation.dtype, name.to_string());
+    let make = move |_seed: u64| external::External::new(&label, act.clone(), shape, dtype);
+    sylva_eval::task::EvalPolicy::custom_seeing(name, make, cfg.observation).map_err(py_err)
 }
 
 /// `--seeds` as the CLI reads it (comma-separated integers), with its messages.
@@ -409,6 +442,7 @@ fn _sylva(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<distributed::Actor>()?;
     m.add_class::<distributed::Learner>()?;
     m.add_function(wrap_pyfunction!(derive_seed, m)?)?;
+    m.add_function(wrap_pyfunction!(eval_episode_seed, m)?)?;
     m.add_function(wrap_pyfunction!(task_presets, m)?)?;
     m.add_function(wrap_pyfunction!(evaluate, m)?)?;
     m.add_function(wrap_pyfunction!(parse_seeds, m)?)?;

@@ -20,6 +20,9 @@ ground it discovers. The envs are sylva's Rust envs, the same as the CLI's (`syl
 
     rows = sylva.evaluate("quality-2d", ["closest-frontier", policy], seeds=[1, 2, 3])
 
+    mine = sylva.external("mine", lambda obs, info: int(info["action_mask"].argmax()))
+    rows = sylva.evaluate("quality-2d", ["closest-frontier", mine], seeds=[1, 2, 3])
+
 Spreading evaluations and self-play over a Ray cluster: ``sylva.ray`` (``python -m sylva.ray``).
 """
 
@@ -35,7 +38,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from . import _sylva
-from ._sylva import derive_seed, task_presets
+from ._sylva import derive_seed, eval_episode_seed, task_presets
 
 __all__ = [
     "SylvaEnv",
@@ -46,6 +49,9 @@ __all__ = [
     "agent",
     "load_policy",
     "evaluate",
+    "External",
+    "external",
+    "eval_episode_seed",
     "derive_seed",
     "task_presets",
     "TASKS",
@@ -327,10 +333,49 @@ def load_policy(path, env=None, sims: Optional[int] = None, recovery: bool = Fal
     return Agent(f"muzero{'+recovery' if recovery else ''}:{path}", env, sims)
 
 
+class External:
+    """A policy of yours as ``sylva.evaluate`` plays it: ``act(obs, info) -> int`` chooses each
+    step's action from the observation and the env's info dict (``info["action_mask"]``,
+    ``info["step"]``, …), and the evaluator measures it as it measures the built-in policies,
+    on the same episodes. Make one with ``sylva.external``."""
+
+    def __init__(self, name: str, act, observation: Optional[dict] = None):
+        if not callable(act):
+            raise TypeError(f"sylva.external({name!r}): `act` must be callable, not {type(act).__name__}")
+        if observation is not None and not isinstance(observation, dict):
+            raise TypeError(f"sylva.external({name!r}): `observation` must be a dict of [observation] keys")
+        self.name, self.act, self.observation = str(name), act, observation
+
+    def __repr__(self) -> str:
+        return f"sylva.External({self.name!r})"
+
+
+def external(name: str, act, observation: Optional[dict] = None) -> External:
+    """Your policy as an evaluated agent named ``name`` (the ``policy`` column; not a built-in
+    policy's name): ``act(obs, info)`` returns each step's action (0 ..= 8). ``obs`` is the
+    evaluated task's (C, H, W) observation with the ``[observation]`` keys of ``observation``
+    changed — the observation the policy was trained with, e.g. ``{"dtype": "uint8"}`` for
+    SB3's ``CnnPolicy``; the episodes, rewards and measures stay the task's. Episodes play in
+    parallel threads and ``act`` is called for them in turn (holding the GIL), so it must not
+    keep state between calls; an exception it raises, or an action that is not an int in
+    0 ..= 8, ends the evaluation with a ``ValueError`` naming the agent."""
+    return External(name, act, observation)
+
+
 def _names(policies) -> str:
-    if isinstance(policies, (str, Agent)):
+    if isinstance(policies, (str, Agent, External)):
         policies = [policies]
-    return ",".join(p.name if isinstance(p, Agent) else str(p) for p in policies)
+    return ",".join(p.name if isinstance(p, Agent) else str(p) for p in policies if not isinstance(p, External))
+
+
+def _externals(policies) -> list:
+    if isinstance(policies, (str, Agent, External)):
+        policies = [policies]
+    return [
+        (p.name, p.act, None if p.observation is None else _overrides(p.observation))
+        for p in policies
+        if isinstance(p, External)
+    ]
 
 
 def _seeds(seeds) -> list:
@@ -364,15 +409,24 @@ def evaluate(
 ) -> Evaluation:
     """``sylva eval task``'s evaluation: ``policies`` (names as the CLI takes them:
     ``closest-frontier``, ``nbv-rmin``, ``random``, ``muzero:policies/quality-2d``,
-    ``muzero+recovery:PATH``, ``all``, … — or ``Agent``s, which stand for their policy; a
-    list or a comma-separated string) on the same episodes of ``task``. With ``out`` the CLI's
+    ``muzero+recovery:PATH``, ``all``, … — or ``Agent``s, which stand for their policy, and
+    ``External``s, your own policies (``sylva.external``); a list or a comma-separated string)
+    on the same episodes of ``task``. With ``out`` the CLI's
     output folder is written there. Returns the summary (one dict per policy: ``qroi_auc``,
     ``qroi_auc_lo``, ``qroi_auc_hi``, ``diff_qroi_auc``, ``q_auc``, ``coverage_auc``,
     ``stalled_share``, ``decision_ms``, ``steps_to_70``, …), the numbers the CLI writes, with
     the comparisons as ``.comparisons``."""
     names, seeds = _names(policies), _seeds(seeds)
     summary, comparisons = _sylva.evaluate(
-        str(task), names, seeds, None if out is None else str(out), int(episodes_per_seed), max_steps, sims, reference
+        str(task),
+        names,
+        seeds,
+        None if out is None else str(out),
+        int(episodes_per_seed),
+        max_steps,
+        sims,
+        reference,
+        _externals(policies),
     )
     return Evaluation(summary, comparisons)
 

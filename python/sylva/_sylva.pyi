@@ -1,6 +1,6 @@
 """Type stubs of sylva's native module (the envs; the Gymnasium classes wrap them)."""
 
-from typing import Optional, TypedDict
+from typing import Any, Callable, Optional, TypedDict
 
 import numpy as np
 import numpy.typing as npt
@@ -48,6 +48,9 @@ class VecEnv:
 def derive_seed(seed: int, index: int, episode: int) -> int:
     """The seed of episode `episode` of env `index` of a VecEnv reset with `seed`."""
 
+def eval_episode_seed(seed: int, episode: int) -> int:
+    """The env seed of episode `episode` of seed `seed` in `sylva eval task`."""
+
 def task_presets() -> list[str]:
     """The task presets."""
 
@@ -60,9 +63,11 @@ def evaluate(
     max_steps: Optional[int] = None,
     sims: Optional[int] = None,
     reference: Optional[str] = None,
+    externals: list[tuple[str, Callable[[Any, dict], int], Optional[str]]] = ...,
 ) -> tuple[list[dict], list[dict]]:
-    """`sylva eval task`'s evaluation (its folder written to `out` when given); returns its
-    summary rows and comparison rows, typed by the files' columns."""
+    """`sylva eval task`'s evaluation (its folder written to `out` when given), with the Python
+    agents `externals` (name, act, JSON of their `[observation]` keys) beside `policies`;
+    returns its summary rows and comparison rows, typed by the files' columns."""
 
 def parse_seeds(text: str) -> list[int]:
     """`--seeds` as the CLI parses it: comma-separated integers, with the CLI's messages."""

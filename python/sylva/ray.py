@@ -26,7 +26,7 @@ import sys
 import time
 from typing import Optional
 
-from . import _names, _seeds, _sylva
+from . import _externals, _names, _seeds, _sylva
 
 __all__ = ["evaluate", "train", "bench"]
 
@@ -77,6 +77,8 @@ def evaluate(
     writes the same folder ``out`` and returns its summary rows."""
     if jobs_per_task < 1 or cpus_per_task < 1:
         raise ValueError("jobs_per_task and cpus_per_task: allowed 1 or more")
+    if _externals(policies):
+        raise ValueError("sylva.ray.evaluate: `sylva.external` agents run in this process; evaluate them with sylva.evaluate")
     args = (str(task), _names(policies), _seeds(seeds), int(episodes_per_seed), max_steps, sims, reference)
     plan = _sylva.EvalPlan(*args)  # checks every argument here, before the cluster sees them
     plan.check_out(str(out))

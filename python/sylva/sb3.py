@@ -11,8 +11,9 @@ SB3's interface, so that SB3 and sb3-contrib train on it directly:
     model = MaskablePPO("CnnPolicy", env, n_steps=64).learn(10_000)
 
 SB3's conventions: an episode that ends resets its env at once (the step returns the next
-episode's first observation; ``infos[i]["terminal_observation"]`` holds the ended one's last,
-``infos[i]["TimeLimit.truncated"]`` says it was cut at ``max_steps``); ``seed(s)`` seeds the
+episode's first observation; ``infos[i]`` is the ended episode's last info, with
+``infos[i]["terminal_observation"]`` its last observation and ``infos[i]["TimeLimit.truncated"]``
+saying it was cut at ``max_steps``; ``reset_infos[i]`` holds the next episode's first info); ``seed(s)`` seeds the
 next reset (env ``i`` then plays the episodes ``sylva.derive_seed(s, i, k)``);
 ``env_method("action_masks")`` gives each env's allowed actions, as MaskablePPO asks for them.
 ``observation={"dtype": "uint8"}`` gives uint8 observations in [0, 255], which SB3's
@@ -78,6 +79,10 @@ class SylvaVecEnv(VecEnv):
         out = self._split(infos)
         ended = terminated | truncated
         for i in np.flatnonzero(ended):
+            # SB3's convention (DummyVecEnv's): the step's info is the ended episode's last; the
+            # next episode's first goes to reset_infos.
+            self.reset_infos[i] = out[i]
+            out[i] = dict(infos["final_info"][i])
             out[i]["terminal_observation"] = infos["final_obs"][i]
             out[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
         return obs, rewards.astype(np.float32), ended, out

@@ -96,3 +96,61 @@ def test_agent_errors_are_value_and_type_errors():
         policy.act(np.zeros((1, 2, 3), np.float32), {"step": 0, "action_mask": np.ones(9, bool)})
     with pytest.raises(ValueError, match="`sims` = 0 is out of range"):
         sylva.load_policy(POLICY, sims=0)
+
+
+def _rule(obs, info):
+    """A deterministic rule that reads the observation: the allowed move picked by its sum."""
+    allowed = np.flatnonzero(info["action_mask"])
+    return int(allowed[int(obs.astype(np.int64).sum()) % len(allowed)])
+
+
+def test_an_external_agent_plays_the_evaluators_episodes_with_its_own_observation(tmp_path):
+    seeds, steps, seen = [5, 6], 25, {}
+    own = {"dtype": "uint8", "time_channel": True}
+
+    def act(obs, info):
+        seen.setdefault(int(info["world_seed"]), []).append((int(info["step"]), obs.copy()))
+        return _rule(obs, info)
+
+    mine = sylva.external("mine", act, observation=own)
+    rows = sylva.evaluate("coverage-2d", ["random", mine], seeds, tmp_path / "ev", max_steps=steps)
+    assert [r["policy"] for r in rows] == ["random", "mine"]
+    with open(tmp_path / "ev" / "episodes.csv", newline="") as f:
+        returns = {int(r["seed"]): float(r["return"]) for r in csv.DictReader(f) if r["policy"] == "mine"}
+    assert len(seen) == 2 and sorted(returns) == seeds
+    task_channels = sylva.make("coverage-2d").observation_space.shape[0]
+    for s in seeds:
+        # The same episode in a Python env of the agent's observation: the same observations
+        # step by step, the same return as the evaluator's.
+        env = sylva.make("coverage-2d", max_steps=steps, observation=own)
+        obs, info = env.reset(seed=sylva.eval_episode_seed(s, 0))
+        calls = seen[int(info["world_seed"])]
+        assert obs.dtype == np.uint8 and obs.shape[0] == task_channels + 1
+        ret, done, t = 0.0, False, 0
+        while not done:
+            assert calls[t][0] == info["step"] == t and (calls[t][1] == obs).all(), f"seed {s} step {t}"
+            obs, r, te, tr, info = env.step(_rule(obs, info))
+            ret, done, t = ret + r, te or tr, t + 1
+        assert t == len(calls) == steps
+        assert abs(ret - returns[s]) < 1e-5
+
+
+def test_external_agent_errors_name_the_agent_and_write_nothing(tmp_path):
+    def boom(obs, info):
+        raise RuntimeError("boom")
+
+    cases = [
+        (boom, "agent `bad`: `act` raised RuntimeError: boom"),
+        (lambda obs, info: 9, r"agent `bad`: `act` returned 9 \(allowed 0 ..= 8\)"),
+        (lambda obs, info: "x", "agent `bad`: `act` raised TypeError: returned 'x', not an int"),
+    ]
+    for act, message in cases:
+        with pytest.raises(ValueError, match=message):
+            sylva.evaluate("coverage-2d", [sylva.external("bad", act)], [1], tmp_path / "out", max_steps=5)
+        assert not (tmp_path / "out").exists()
+    with pytest.raises(ValueError, match="a built-in policy's name"):
+        sylva.evaluate("coverage-2d", [sylva.external("random", boom)], [1], max_steps=5)
+    with pytest.raises(TypeError, match="must be callable"):
+        sylva.external("x", 3)
+    with pytest.raises(ValueError, match="unknown field `colour`"):
+        sylva.evaluate("coverage-2d", [sylva.external("x", boom, observation={"colour": 1})], [1], max_steps=5)

@@ -47,12 +47,18 @@ def test_the_adapter_steps_as_the_same_step_vector_env():
         ro, rr, rt, rtr, ri = ref.step(a)
         assert (obs == ro).all() and np.allclose(rew, rr) and (done == (rt | rtr)).all()
         for i in range(n):
-            assert infos[i]["step"] == ri["step"][i]
             if done[i]:
                 ended += 1
+                # The ended episode's last info, as DummyVecEnv gives it; the next one's first
+                # in reset_infos.
+                last = ri["final_info"][i]
+                assert infos[i]["step"] == last["step"] >= 1
+                assert infos[i]["episode_return"] == last["episode_return"] != 0
+                assert ours.reset_infos[i]["step"] == ri["step"][i] == 0
                 assert (infos[i]["terminal_observation"] == ri["final_obs"][i]).all()
                 assert infos[i]["TimeLimit.truncated"] == bool(rtr[i] and not rt[i])
             else:
+                assert infos[i]["step"] == ri["step"][i]
                 assert "terminal_observation" not in infos[i]
     assert ended >= n  # every env ended at least once (max_steps = 6)
     # seed() seeds the next reset: the same episodes again.

@@ -6,7 +6,8 @@ use std::sync::Arc;
 use sylva_agent::exported::{Player, PolicySpec};
 use sylva_env::error::{Error, Result};
 use sylva_env::rl::{
-    Agent, AnyAgent, OracleKind, Recovering, Recovery, StepPolicyKind, Turn, make_oracle, make_step_policy,
+    Agent, AnyAgent, ObservationConfig, OracleKind, Recovering, Recovery, StepPolicyKind, Turn, make_oracle,
+    make_step_policy,
 };
 
 /// A policy `sylva eval task` can run: a step policy (`random`, a goal policy through the
@@ -58,11 +59,13 @@ where
     }
 }
 
-/// A caller's agent in an evaluation: its name (the `policy` column) and its maker.
+/// A caller's agent in an evaluation: its name (the `policy` column), its maker and the
+/// observation it sees (`None`: the evaluated task's).
 #[derive(Clone)]
 pub struct CustomAgent {
     name: String,
     make: Arc<dyn MakeAgent>,
+    observation: Option<ObservationConfig>,
 }
 
 impl std::fmt::Debug for CustomAgent {
@@ -73,7 +76,9 @@ impl std::fmt::Debug for CustomAgent {
 
 impl PartialEq for CustomAgent {
     fn eq(&self, other: &Self) -> bool {
-        self.name == other.name && Arc::ptr_eq(&self.make, &other.make)
+        self.name == other.name
+            && Arc::ptr_eq(&self.make, &other.make)
+            && self.observation == other.observation
     }
 }
 
@@ -96,7 +101,41 @@ impl EvalPolicy {
                 "agent name `{name}`: a built-in policy's name (choose another)"
             )));
         }
-        Ok(EvalPolicy::Custom(CustomAgent { name: name.to_string(), make: Arc::new(make) }))
+        Ok(EvalPolicy::Custom(CustomAgent {
+            name: name.to_string(),
+            make: Arc::new(make),
+            observation: None,
+        }))
+    }
+
+    /// A caller's agent (as [`EvalPolicy::custom`]) that sees `observation` (e.g. the one it was
+    /// trained with) instead of the evaluated task's; the episodes, rewards and measures stay
+    /// the task's, as for a `muzero:PATH` policy.
+    pub fn custom_seeing(
+        name: &str,
+        make: impl MakeAgent + 'static,
+        observation: ObservationConfig,
+    ) -> Result<EvalPolicy> {
+        let mut p = EvalPolicy::custom(name, make)?;
+        if let EvalPolicy::Custom(c) = &mut p {
+            c.observation = Some(observation);
+        }
+        Ok(p)
+    }
+
+    /// The observation the policy sees when it is not the evaluated task's: a `muzero:PATH`
+    /// policy's training task's (read from its `policy.json`), a caller's agent's own.
+    pub fn own_observation(&self) -> Result<Option<ObservationConfig>> {
+        match self {
+            EvalPolicy::MuZero { path, .. } => {
+                let spec = PolicySpec::read(path)?;
+                let label = format!("{} (task_config)", path.join("policy.json").display());
+                let own: sylva_env::rl::TaskConfig = sylva_env::config::parse(&spec.task_config, &label)?;
+                Ok(Some(own.observation))
+            }
+            EvalPolicy::Custom(c) => Ok(c.observation.clone()),
+            EvalPolicy::Step(_) | EvalPolicy::Oracle(_) => Ok(None),
+        }
     }
 
     /// An exported policy in folder `path`, named by that path (`muzero:PATH`), searched with
@@ -298,6 +337,12 @@ mod tests {
         assert!(ok.agent_of::<2>(1).is_ok() && ok.agent_of::<3>(1).is_ok());
         let e = ok.agent_of::<4>(1).err().expect("no 4D agent").to_string();
         assert_eq!(e, "agent `mine`: a task has 2 or 3 dimensions, not 4");
+        // Its own observation, when it has one, is what the evaluation shows it.
+        assert_eq!(ok.own_observation().unwrap(), None);
+        let own = ObservationConfig { time_channel: true, ..ObservationConfig::default() };
+        let seeing = EvalPolicy::custom_seeing("mine", move |s| Wrap(make(s)), own.clone()).unwrap();
+        assert_eq!(seeing.own_observation().unwrap(), Some(own));
+        assert_eq!(EvalPolicy::Step(StepPolicyKind::Random).own_observation().unwrap(), None);
         for bad in ["", "a,b", "closest-frontier", "random", "oracle-1", "muzero:x", "muzero+recovery:x"] {
             let e = EvalPolicy::custom(bad, move |s| Wrap(make(s))).unwrap_err().to_string();
             assert!(e.contains("agent name"), "{bad}: {e}");

@@ -3,7 +3,7 @@
 //! one place that states each limit and its message.
 
 use super::TaskEval;
-use super::agents::parse_policies;
+use super::agents::{EvalPolicy, parse_policies};
 use sylva_env::config::Validate;
 use sylva_env::error::{Error, Result, check_range};
 use sylva_env::rl::{Recovery, StepPolicyKind};
@@ -69,6 +69,9 @@ pub struct TaskEvalOptions {
     pub record: usize,
     /// A policy every other is compared with, beside the best baseline.
     pub reference: Option<String>,
+    /// Policies beside `policies` (a caller's agents, [`EvalPolicy::custom`]); `policies` may
+    /// then be empty.
+    pub extra: Vec<EvalPolicy>,
 }
 
 impl Default for TaskEvalOptions {
@@ -84,6 +87,7 @@ impl Default for TaskEvalOptions {
             recovery_window: None,
             record: 0,
             reference: None,
+            extra: Vec::new(),
         }
     }
 }
@@ -146,7 +150,11 @@ impl TaskEval {
             }
             recovery.window = w;
         }
-        let policies = parse_policies(&o.policies, o.sims, recovery)?;
+        let mut policies = match o.policies.trim() {
+            "" if !o.extra.is_empty() => Vec::new(),
+            list => parse_policies(list, o.sims, recovery)?,
+        };
+        policies.extend(o.extra.iter().cloned());
         let mut ev = TaskEval::new(cfg, &label, o.seeds.clone(), policies);
         ev.episodes_per_seed = o.episodes_per_seed;
         ev.record = o.record;

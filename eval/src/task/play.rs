@@ -8,7 +8,6 @@ use serde::{Deserialize, Serialize};
 use std::path::Path;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
-use sylva_agent::exported::PolicySpec;
 use sylva_env::error::{Error, Result};
 use sylva_env::rl::{Agent, AnyAgent, Env, ExploreEnv, ResetOptions, TaskConfig, TaskShared};
 use sylva_env::seeds;
@@ -189,17 +188,11 @@ impl Plan {
         let shareds = ev
             .policies
             .iter()
-            .map(|p| match p {
-                EvalPolicy::MuZero { path, .. } => {
-                    let spec = PolicySpec::read(path)?;
-                    let label = format!("{} (task_config)", path.join("policy.json").display());
-                    let own: TaskConfig = sylva_env::config::parse(&spec.task_config, &label)?;
-                    if own.observation == ev.cfg.observation {
-                        return Ok(shared.clone());
-                    }
-                    TaskShared::new(TaskConfig { observation: own.observation, ..ev.cfg.clone() })
+            .map(|p| match p.own_observation()? {
+                Some(own) if own != ev.cfg.observation => {
+                    TaskShared::new(TaskConfig { observation: own, ..ev.cfg.clone() })
                 }
-                EvalPolicy::Step(_) | EvalPolicy::Oracle(_) | EvalPolicy::Custom(_) => Ok(shared.clone()),
+                _ => Ok(shared.clone()),
             })
             .collect::<Result<Vec<_>>>()?;
         let jobs = (0..ev.policies.len())
