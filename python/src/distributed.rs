@@ -20,6 +20,7 @@ pub struct EvalPlan {
 
 /// The evaluation `sylva.evaluate` and `EvalPlan` run: the CLI's options, checked where the
 /// CLI's are.
+#[allow(clippy::too_many_arguments)]
 pub fn task_eval(
     task: &str,
     policies: &str,

@@ -41,6 +41,7 @@ fn task(a: &TaskArgs) -> Result<()> {
         recovery_window: a.recovery_window,
         record: a.record.unwrap_or(0),
         reference: a.reference.clone(),
+        extra: Vec::new(),
     };
     let ev = TaskEval::from_options(&o, Spelling::Cli)?;
     let pb = bar(1, "eval");
