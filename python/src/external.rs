@@ -5,39 +5,46 @@
 use crate::info_dict;
 use numpy::{PyArray1, PyArrayMethods};
 use pyo3::prelude::*;
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 use sylva_env::error::{Error, Result};
 use sylva_env::rl::{Agent, ObsDtype, Turn};
 
-/// `act(obs, info) -> int` for each step: `obs` the (C, H, W) observation in the agent's dtype,
-/// `info` the env's info dict. Episodes play in parallel threads, each call taking the GIL.
+/// `act(obs, info) -> int` for each step: `obs` the (C, H, W) observation in the dtype of the
+/// agent's own `[observation]` (the task the evaluation plays it in, `turn.map.task()`), `info`
+/// the env's info dict. Episodes play in parallel threads; the calls of one `act` are taken one
+/// at a time (the lock), because the GIL alone does not serialize them: torch and NumPy release
+/// it inside, and concurrent torch inference gave different actions from run to run.
 pub struct External {
     name: String,
-    act: Arc<Py<PyAny>>,
-    shape: [usize; 3],
-    dtype: ObsDtype,
+    act: Arc<Mutex<Py<PyAny>>>,
 }
 
 impl External {
-    /// The agent `name` calling `act` with observations of `shape` in `dtype`.
-    pub fn new(name: &str, act: Arc<Py<PyAny>>, shape: [usize; 3], dtype: ObsDtype) -> External {
-        External { name: name.to_string(), act, shape, dtype }
+    /// The agent `name` calling `act`.
+    pub fn new(name: &str, act: Arc<Mutex<Py<PyAny>>>) -> External {
+        External { name: name.to_string(), act }
     }
 
     fn call<const D: usize>(&self, turn: &Turn<'_, D>) -> Result<usize> {
         let fail = |e: PyErr| Error::input(format!("agent `{}`: `act` raised {e}", self.name));
+        let cfg = turn.map.task();
+        // The env's observation_space: channels × the ground grid.
+        let grid = turn.map.ground().spec.shape;
+        let shape = [cfg.channels(), grid[0], grid[1]];
+        // The lock first, then the GIL: a thread waiting for the lock holds no GIL.
+        let act = self.act.lock().unwrap_or_else(|e| e.into_inner());
         Python::attach(|py| {
-            let obs = match self.dtype {
-                ObsDtype::Float32 => PyArray1::from_slice(py, turn.obs).reshape(self.shape)?.into_any(),
+            let obs = match cfg.observation.dtype {
+                ObsDtype::Float32 => PyArray1::from_slice(py, turn.obs).reshape(shape)?.into_any(),
                 // The Python envs' conversion (`sylva._to_uint8`): the value × 255, rounded half
                 // to even as NumPy's `rint`.
                 ObsDtype::Uint8 => {
                     let q: Vec<u8> =
                         turn.obs.iter().map(|v| (v * 255.0f32).round_ties_even() as u8).collect();
-                    PyArray1::from_vec(py, q).reshape(self.shape)?.into_any()
+                    PyArray1::from_vec(py, q).reshape(shape)?.into_any()
                 }
             };
-            let out = self.act.call1(py, (obs, info_dict(py, &turn.info)?))?;
+            let out = act.call1(py, (obs, info_dict(py, &turn.info)?))?;
             let a: i64 = out.extract(py).map_err(|_| {
                 pyo3::exceptions::PyTypeError::new_err(format!(
                     "returned {}, not an int",

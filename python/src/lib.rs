@@ -390,7 +390,7 @@ fn evaluate<'py>(
 ) -> PyResult<(distributed::Rows<'py>, distributed::Rows<'py>)> {
     let extra = externals
         .into_iter()
-        .map(|(name, act, observation)| external_policy(py, task, &name, act, observation.as_deref()))
+        .map(|(name, act, observation)| external_policy(task, &name, act, observation.as_deref()))
         .collect::<PyResult<Vec<_>>>()?;
     let ev =
         distributed::task_eval(task, policies, seeds, episodes_per_seed, max_steps, sims, reference, extra)?;
@@ -405,7 +405,6 @@ fn evaluate<'py>(
 /// A Python agent of `task` as an evaluated policy: `act` sees the task's observation with the
 /// `[observation]` keys of the JSON object `observation` changed.
 fn external_policy(
-    py: Python<'_>,
     task: &str,
     name: &str,
     act: Py<PyAny>,
@@ -413,10 +412,8 @@ fn external_policy(
 ) -> PyResult<sylva_eval::task::EvalPolicy> {
     let over = observation.map(|o| format!("{{\"observation\": {o}}}"));
     let cfg = task_config(task, over.as_deref())?;
-    let s = native(py, || env_of(cfg.clone()).map(|e| e.observation_space().shape))?;
-    let shape = [s[0], s[1], s[2]];
-    let (act, dtype, label) = (Arc::new(act), cfg.observation.dtype, name.to_string());
-    let make = move |_seed: u64| external::External::new(&label, act.clone(), shape, dtype);
+    let (act, label) = (Arc::new(Mutex::new(act)), name.to_string());
+    let make = move |_seed: u64| external::External::new(&label, act.clone());
     sylva_eval::task::EvalPolicy::custom_seeing(name, make, cfg.observation).map_err(py_err)
 }
 

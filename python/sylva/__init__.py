@@ -362,18 +362,19 @@ def external(name: str, act, observation: Optional[dict] = None) -> External:
     return External(name, act, observation)
 
 
+def _listed(policies) -> list:
+    return [policies] if isinstance(policies, (str, Agent, External)) else list(policies)
+
+
 def _names(policies) -> str:
-    if isinstance(policies, (str, Agent, External)):
-        policies = [policies]
-    return ",".join(p.name if isinstance(p, Agent) else str(p) for p in policies if not isinstance(p, External))
+    named = [p for p in _listed(policies) if not isinstance(p, External)]
+    return ",".join(p.name if isinstance(p, Agent) else str(p) for p in named)
 
 
 def _externals(policies) -> list:
-    if isinstance(policies, (str, Agent, External)):
-        policies = [policies]
     return [
         (p.name, p.act, None if p.observation is None else _overrides(p.observation))
-        for p in policies
+        for p in _listed(policies)
         if isinstance(p, External)
     ]
 
