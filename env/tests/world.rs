@@ -1,6 +1,7 @@
 //! Worlds: placement rules, reproducibility, assets, ground truth (SPEC §1).
 
 use sylva_env::config::{self, preset_names};
+use sylva_env::grid::GridSpec;
 use sylva_env::world::{AssetKind, World, WorldConfig};
 
 fn world(name: &str, seed: Option<u64>) -> World {
@@ -103,6 +104,59 @@ fn ground_truth_is_the_asset_shell_only() {
     let (inner, outer) =
         (spec.index_of([0.95, 0.05, 1.05]).unwrap(), spec.index_of([1.05, 0.05, 1.05]).unwrap());
     assert!(gt.data[inner] == 1 || gt.data[outer] == 1);
+}
+
+/// The ground truth by brute force: every voxel of each triangle's bounding box, one voxel
+/// wider on each side, through the same triangle–box test.
+fn ground_truth_brute(w: &World, spec: &GridSpec<3>) -> Vec<u8> {
+    use parry3d::bounding_volume::Aabb;
+    use parry3d::math::Vec3;
+    use parry3d::query::details::intersection_test_aabb_triangle;
+    use parry3d::shape::Triangle;
+    let (verts, mut gt) = (&w.mesh().vertices, vec![0u8; spec.len()]);
+    for t in &w.mesh().triangles {
+        let [a, b, c] = t.map(|i| verts[i as usize]);
+        let tri = Triangle::new(Vec3::from(a), Vec3::from(b), Vec3::from(c));
+        let lo = spec.cell_of(std::array::from_fn(|k| a[k].min(b[k]).min(c[k])));
+        let hi = spec.cell_of(std::array::from_fn(|k| a[k].max(b[k]).max(c[k])));
+        let r: [(i64, i64); 3] =
+            std::array::from_fn(|k| ((lo[k] - 1).max(0), (hi[k] + 1).min(spec.shape[k] as i64 - 1)));
+        for i in r[0].0..=r[0].1 {
+            for j in r[1].0..=r[1].1 {
+                for k in r[2].0..=r[2].1 {
+                    let cell = [i as usize, j as usize, k as usize];
+                    let mn: [f32; 3] = std::array::from_fn(|a| spec.origin[a] + cell[a] as f32 * spec.res);
+                    let mx: [f32; 3] =
+                        std::array::from_fn(|a| spec.origin[a] + (cell[a] + 1) as f32 * spec.res);
+                    if intersection_test_aabb_triangle(&Aabb::new(Vec3::from(mn), Vec3::from(mx)), &tri) {
+                        gt[spec.linear(cell)] = 1;
+                    }
+                }
+            }
+        }
+    }
+    gt
+}
+
+#[test]
+fn ground_truth_equals_the_brute_force_rasterization() {
+    // Faces on voxel boundaries (rect, cross), slanted and curved faces (helicoid), small
+    // triangles (tree), on the map's grid and on one whose boundaries fall anywhere.
+    for name in ["rect-single", "cross-single", "helicoid-single", "tree-single"] {
+        let w = world(name, None);
+        for spec in [w.grid3(0.1, 3.0, 1.0), GridSpec::new([-4.03, -3.61, -0.017], 0.07, [120, 110, 50])] {
+            let fast = w.ground_truth(&spec).data;
+            let brute = ground_truth_brute(&w, &spec);
+            let marked = brute.iter().filter(|&&v| v != 0).count();
+            assert!(marked > 100, "{name}: {marked}");
+            assert!(
+                fast == brute,
+                "{name} at res {}: {} voxels differ",
+                spec.res,
+                fast.iter().zip(&brute).filter(|(a, b)| a != b).count()
+            );
+        }
+    }
 }
 
 #[test]

@@ -162,8 +162,9 @@ pub struct OccupancyMap<const D: usize> {
     /// whose voxels all are without reading it (free space already mapped: most of what a 2D
     /// scan crosses), the sequential walk jumps over a brick whose voxels all are, and a 3D
     /// walk does not mark such a voxel (86 % of the voxels a quality-3d scan crosses are).
-    /// Set by the drain, cleared by a hit (the only update that raises a voxel); constant
-    /// during a walk; a bit left unset is only a skip missed.
+    /// Set by the drain (and, from the start, for the padding slots outside the grid), cleared
+    /// by a hit (the only update that raises a voxel); constant during a walk; a bit left unset
+    /// is only a skip missed.
     settled: Vec<u8>,
 }
 
@@ -207,8 +208,8 @@ impl<const D: usize> Above<D> {
 /// 16×16 measured ~5 % faster than 8×8 while rays crossed the settled space near the robot
 /// brick by brick; since they start past it (`Unsettled::head`), 8×8 is ~1.4 % faster (it
 /// skips more of the bricks that are not settled; 4 + 4 alternated pairs).
-const fn brick_bits(_d: usize) -> usize {
-    3
+const fn brick_bits(d: usize) -> usize {
+    if d == 3 { 2 } else { 3 }
 }
 
 /// How many listed groups ahead the drain asks for map lines.
@@ -300,7 +301,7 @@ impl<const D: usize> OccupancyMap<D> {
         let bricks = spec.shape.map(|n| n.div_ceil(1 << brick_bits(D)));
         let slots = bricks.iter().product::<usize>() << (brick_bits(D) * D);
         assert!(slots < u32::MAX as usize, "grid too large for u32 indices");
-        OccupancyMap {
+        let mut map = OccupancyMap {
             model: SensorModel::from_config(config),
             cells: std::iter::repeat_with(|| AtomicU32::new(0)).take(slots).collect(),
             bricks,
@@ -313,6 +314,28 @@ impl<const D: usize> OccupancyMap<D> {
             above: None,
             settled: vec![0; slots / GROUP],
             spec,
+        };
+        map.settle_padding();
+        map
+    }
+
+    /// Mark the slots of the last bricks along each axis that lie outside the grid as settled:
+    /// no walk reaches them, so without the bits the bricks holding them (in 3D, the top layer
+    /// of a 30-voxel-high map) could never be crossed whole.
+    fn settle_padding(&mut self) {
+        let side = 1 << brick_bits(D);
+        for b in 0..self.bricks.iter().product::<usize>() {
+            let corner = self.brick_corner(b);
+            if (0..D).all(|a| corner[a] + side <= self.spec.shape[a]) {
+                continue;
+            }
+            let first = b << (brick_bits(D) * D);
+            for i in first..first + (1 << (brick_bits(D) * D)) {
+                let c = Self::unslot_in(corner, i);
+                if (0..D).any(|a| c[a] >= self.spec.shape[a]) {
+                    self.settled[i / GROUP] |= 1 << (i % GROUP);
+                }
+            }
         }
     }
 
@@ -840,12 +863,15 @@ impl<const D: usize> OccupancyMap<D> {
                 }
                 continue;
             }
-            let mut at_min = 0u8;
+            // An unmarked lane keeps its bit: the padding outside the grid is settled without
+            // a stamp.
+            let (mut at_min, mut unmarked) = (0u8, 0u8);
             for k in 0..G {
                 *group[k].get_mut() = out[k];
                 at_min |= ((out[k] >> 16 != 0 && unpack_l(out[k]) == min) as u8) << k;
+                unmarked |= ((m[k] == 0) as u8) << k;
             }
-            self.settled[g] = at_min;
+            self.settled[g] = at_min | (self.settled[g] & unmarked);
         }
         self.live = live;
     }

@@ -30,6 +30,8 @@ pub struct MetricsBench {
     pub l1_us: f64,
     /// Seconds to evaluate every cuboid of a 60 × 60 × 3 m region at 0.1 m (10 800 cuboids).
     pub map_eval_s: f64,
+    /// Seconds to rasterize the world's ground truth on that grid (SPEC §1), on the pool.
+    pub ground_truth_s: f64,
     /// Cuboids each metric was timed on.
     pub cuboids: usize,
     /// Mean Sinkhorn iterations per WD_occ.
@@ -53,7 +55,9 @@ pub fn bench_metrics(n_cuboids: usize) -> Result<MetricsBench> {
         map.integrate(s.origin, &s.points);
     }
     let rec = map.to_grid();
+    let t = Instant::now();
     let gtu = w.ground_truth(&spec);
+    let ground_truth_s = t.elapsed().as_secs_f64();
     let gt = crate::grid::Grid { spec, data: gtu.data.iter().map(|&v| v as f32).collect() };
     let cfg = QualityConfig::default();
     let n = map_cfg.cuboid;
@@ -111,6 +115,7 @@ pub fn bench_metrics(n_cuboids: usize) -> Result<MetricsBench> {
         wd_occ_single_us: time(&|r, g| quality::wd_occ(r, g, c, &cfg)),
         l1_us: time(&|r, _| quality::l1(r)),
         map_eval_s,
+        ground_truth_s,
         cuboids: pairs.len(),
         wd_iterations: iters as f64 / pairs.len() as f64,
         threads: rayon::current_num_threads(),

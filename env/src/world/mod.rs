@@ -293,32 +293,15 @@ impl World {
                 for t in chunk {
                     let [a, b, c] = t.map(|i| verts[i as usize]);
                     let tri = Triangle::new(Vec3::from(a), Vec3::from(b), Vec3::from(c));
-                    let lo: [f32; 3] = std::array::from_fn(|k| a[k].min(b[k]).min(c[k]));
-                    let hi: [f32; 3] = std::array::from_fn(|k| a[k].max(b[k]).max(c[k]));
-                    // Candidate voxels: the triangle's bounding box, one voxel wider for boundaries.
-                    let (clo, chi) = (spec.cell_of(lo), spec.cell_of(hi));
-                    let mut r = [(0i64, 0i64); 3];
-                    for k in 0..3 {
-                        r[k] = ((clo[k] - 1).max(0), (chi[k] + 1).min(spec.shape[k] as i64 - 1));
-                    }
-                    if (0..3).any(|k| r[k].0 > r[k].1) {
-                        continue;
-                    }
-                    for i in r[0].0..=r[0].1 {
-                        for j in r[1].0..=r[1].1 {
-                            for k in r[2].0..=r[2].1 {
-                                let c = [i as usize, j as usize, k as usize];
-                                let mn: [f32; 3] =
-                                    std::array::from_fn(|a| spec.origin[a] + c[a] as f32 * spec.res);
-                                let mx: [f32; 3] =
-                                    std::array::from_fn(|a| spec.origin[a] + (c[a] + 1) as f32 * spec.res);
-                                let aabb = Aabb::new(Vec3::from(mn), Vec3::from(mx));
-                                if intersection_test_aabb_triangle(&aabb, &tri) {
-                                    out.push(spec.linear(c) as u32);
-                                }
-                            }
+                    shell_candidates(spec, [a, b, c], |cell| {
+                        let mn: [f32; 3] =
+                            std::array::from_fn(|k| spec.origin[k] + cell[k] as f32 * spec.res);
+                        let mx: [f32; 3] =
+                            std::array::from_fn(|k| spec.origin[k] + (cell[k] + 1) as f32 * spec.res);
+                        if intersection_test_aabb_triangle(&Aabb::new(Vec3::from(mn), Vec3::from(mx)), &tri) {
+                            out.push(spec.linear(cell) as u32);
                         }
-                    }
+                    });
                 }
                 out
             })
@@ -393,4 +376,69 @@ fn place(c: &WorldConfig, seed: u64) -> Result<Vec<(Placement, usize)>> {
         out.push((placement, model));
     }
     Ok(out)
+}
+
+/// Call `f` with every voxel of `spec` that triangle `t` may touch, a superset of those the
+/// exact triangle–box test accepts: per axis the cells its bounding box overlaps, widened by
+/// `tol` (voxels are closed boxes: a face on a boundary touches both sides), and along the
+/// normal's largest axis only the cells of each column that the triangle's plane crosses over
+/// the column's cross-section (also widened by `tol`). The widening (10⁻³ of a voxel) is far
+/// above the f32 error of the test, so no voxel it accepts is left out. Without the plane's
+/// bound every cell of the bounding box, one voxel wider on each side, was tested: 27 for a
+/// triangle inside one voxel (a tree's triangles are mostly that small), the whole box for a
+/// large slanted one.
+fn shell_candidates(spec: &GridSpec<3>, t: [[f32; 3]; 3], mut f: impl FnMut([usize; 3])) {
+    let (res, tol) = (spec.res as f64, 1e-3 * spec.res as f64);
+    let p = t.map(|v| v.map(|x| x as f64));
+    let o = spec.origin.map(|x| x as f64);
+    // Cells overlapping [lo, hi] (closed, widened), clamped to the grid; None if empty.
+    let cells = |k: usize, lo: f64, hi: f64| -> Option<(usize, usize)> {
+        let a = (((lo - tol - o[k]) / res).floor() as i64).max(0);
+        let b = (((hi + tol - o[k]) / res).floor() as i64).min(spec.shape[k] as i64 - 1);
+        (a <= b).then_some((a as usize, b as usize))
+    };
+    let mut r = [(0usize, 0usize); 3];
+    for k in 0..3 {
+        let lo = p[0][k].min(p[1][k]).min(p[2][k]);
+        let hi = p[0][k].max(p[1][k]).max(p[2][k]);
+        match cells(k, lo, hi) {
+            Some(c) => r[k] = c,
+            None => return,
+        }
+    }
+    let e1 = [p[1][0] - p[0][0], p[1][1] - p[0][1], p[1][2] - p[0][2]];
+    let e2 = [p[2][0] - p[0][0], p[2][1] - p[0][1], p[2][2] - p[0][2]];
+    let n = [e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2], e1[0] * e2[1] - e1[1] * e2[0]];
+    let d = (0..3).fold(0, |m, k| if n[k].abs() > n[m].abs() { k } else { m });
+    let (u, v) = ((d + 1) % 3, (d + 2) % 3);
+    let w = n[0] * p[0][0] + n[1] * p[0][1] + n[2] * p[0][2];
+    // A degenerate triangle (no plane): the whole box.
+    let flat = n[d].abs() > 1e-12 * (e1.iter().chain(&e2).map(|x| x * x).sum::<f64>());
+    for i in r[u].0..=r[u].1 {
+        for j in r[v].0..=r[v].1 {
+            let (mut ks, mut ke) = r[d];
+            if flat {
+                // The plane's coordinate along d over the column's cross-section: extreme at
+                // its corners.
+                let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+                for cu in [i, i + 1] {
+                    for cv in [j, j + 1] {
+                        let (xu, xv) = (o[u] + cu as f64 * res, o[v] + cv as f64 * res);
+                        let x = (w - n[u] * xu - n[v] * xv) / n[d];
+                        lo = lo.min(x);
+                        hi = hi.max(x);
+                    }
+                }
+                match cells(d, lo, hi) {
+                    Some((a, b)) => (ks, ke) = (ks.max(a), ke.min(b)),
+                    None => continue,
+                }
+            }
+            for k in ks..=ke {
+                let mut c = [0; 3];
+                (c[u], c[v], c[d]) = (i, j, k);
+                f(c);
+            }
+        }
+    }
 }
