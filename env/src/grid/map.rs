@@ -166,6 +166,11 @@ pub struct OccupancyMap<const D: usize> {
     /// by a hit (the only update that raises a voxel); constant during a walk; a bit left unset
     /// is only a skip missed.
     settled: Vec<u8>,
+    /// One bit per brick: all its `settled` bits are set. What a walk asks at every brick it
+    /// enters, kept apart because it is 64 times smaller (23 KB for a quality-3d map, 1.4 MB of
+    /// `settled`): the test stays in the cache where the brick's `settled` word mostly missed
+    /// it (11 % of self-play's samples on that one load).
+    full: Vec<u64>,
 }
 
 /// Slots per group of the sequential drain (and per `settled` byte).
@@ -199,8 +204,10 @@ impl<const D: usize> Above<D> {
     }
 }
 
-/// log2 of the brick side, per dimension: 8³ bricks in 3D, 8×8 in 2D. The per-visit walk (3D)
-/// is bound by cache misses on the map: in plain C order a ray stepping across rows touches a
+/// log2 of the brick side, per dimension: 4³ bricks in 3D, 8×8 in 2D (64 voxels either way).
+/// In 3D, 51 % of the voxels a walk visited in 8³ bricks lay in 4³ blocks settled whole, which
+/// 4³ bricks let it skip (`sylva bench selfplay` quality-3d: map phase −15 %, 2 alternated
+/// pairs). The per-visit walk (3D) is bound by cache misses on the map: in plain C order a ray stepping across rows touches a
 /// new line per pixel, and adjacent rays far from the robot share none; 4×4 bricks (one
 /// 64-byte line) halved the lines a 2D ray touched (`bench env` quality-2d: 1.16×, median of 7
 /// alternated runs, when the 2D walk still updated the map per visit). The 2D walk now marks bytes and
@@ -211,6 +218,9 @@ impl<const D: usize> Above<D> {
 const fn brick_bits(d: usize) -> usize {
     if d == 3 { 2 } else { 3 }
 }
+
+// A brick is 64 slots in 2D and 3D: its `settled` bits are one word (`refresh_full`).
+const _: () = assert!(1 << (brick_bits(2) * 2) == 64 && 1 << (brick_bits(3) * 3) == 64);
 
 /// How many listed groups ahead the drain asks for map lines.
 const PREFETCH_AHEAD: usize = 8;
@@ -254,6 +264,7 @@ impl<const D: usize> Clone for OccupancyMap<D> {
             live: Vec::new(),
             above: self.above.clone(),
             settled: self.settled.clone(),
+            full: self.full.clone(),
         }
     }
 
@@ -268,6 +279,7 @@ impl<const D: usize> Clone for OccupancyMap<D> {
         self.rays_per_task = src.rays_per_task;
         self.above.clone_from(&src.above);
         self.settled.clone_from(&src.settled);
+        self.full.clone_from(&src.full);
     }
 }
 
@@ -313,6 +325,7 @@ impl<const D: usize> OccupancyMap<D> {
             live: Vec::new(),
             above: None,
             settled: vec![0; slots / GROUP],
+            full: vec![0; (slots >> (brick_bits(D) * D)).div_ceil(64)],
             spec,
         };
         map.settle_padding();
@@ -336,7 +349,16 @@ impl<const D: usize> OccupancyMap<D> {
                     self.settled[i / GROUP] |= 1 << (i % GROUP);
                 }
             }
+            self.refresh_full(b);
         }
+    }
+
+    /// Set brick `b`'s bit of `full` if all its voxels are settled (it never clears it: only a
+    /// hit unsettles a voxel, and the hit clears the bit).
+    #[inline]
+    fn refresh_full(&mut self, b: usize) {
+        let all = u64::from_ne_bytes(self.settled[b * 8..b * 8 + 8].try_into().expect("8 bytes")) == u64::MAX;
+        self.full[b / 64] |= (all as u64) << (b % 64);
     }
 
     /// Storage slot of an in-grid cell.
@@ -363,11 +385,7 @@ impl<const D: usize> OccupancyMap<D> {
     /// cross it without marking (the drain would skip its marks anyway).
     #[inline]
     fn brick_settled(&self, b: usize) -> bool {
-        // A brick's bits are whole bytes of `settled`: 8 in 2D, 64 (one cache line) in 3D.
-        let n = (1 << (brick_bits(D) * D)) / GROUP;
-        let words = self.settled[b * n..(b + 1) * n].chunks_exact(8);
-        // Whole words (the walk asks this at every brick it crosses).
-        words.fold(true, |all, w| all & (u64::from_ne_bytes(w.try_into().expect("8 bytes")) == u64::MAX))
+        self.full[b / 64] & (1 << (b % 64)) != 0
     }
 
     /// Whether slot `i`'s voxel is settled (see `settled`).
@@ -530,7 +548,7 @@ impl<const D: usize> OccupancyMap<D> {
 
     /// Bytes held by the map (for the memory budget).
     pub fn heap_bytes(&self) -> usize {
-        self.cells.len() * 4 + self.settled.len()
+        self.cells.len() * 4 + self.settled.len() + self.full.len() * 8
     }
 
     fn next_epoch(&mut self) {
@@ -872,6 +890,7 @@ impl<const D: usize> OccupancyMap<D> {
                 unmarked |= ((m[k] == 0) as u8) << k;
             }
             self.settled[g] = at_min | (self.settled[g] & unmarked);
+            self.refresh_full(g / per);
         }
         self.live = live;
     }
@@ -901,6 +920,8 @@ impl<const D: usize> OccupancyMap<D> {
         }
         for &(i, cuboid) in &hits {
             self.settled[i as usize / GROUP] &= !(1 << (i as usize % GROUP));
+            let b = i as usize >> (brick_bits(D) * D);
+            self.full[b / 64] &= !(1 << (b % 64));
             let c = &self.cells[i as usize];
             let old = unpack_l(c.load(Relaxed));
             let l = (old + self.model.hit).min(self.model.max);

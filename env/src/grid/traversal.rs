@@ -27,7 +27,7 @@ pub fn traverse<const D: usize>(
         return;
     }
     while w.total > 0 {
-        w.advance();
+        w.advance(1);
         if !visit(w.lin, w.cur, w.total == 0 && w.end_inside) {
             return;
         }
@@ -93,23 +93,43 @@ pub fn traverse_skipping<const D: usize>(
                 }
             }
             let (exit, exit_t) = loop {
-                let mut x = 0;
+                let (mut x, mut tx) = (0, t[0]);
                 for a in 1..D {
-                    x = if t[a] < t[x] { a } else { x };
+                    (x, tx) = if t[a] < tx { (a, t[a]) } else { (x, tx) };
                 }
-                if t[x] == NEVER {
+                if tx == NEVER {
                     return; // the walk ends in a skipped block
                 }
-                block = (block as i64 + w.step[x] * stride[x]) as usize;
-                if !skip(block) {
-                    break (x, t[x]);
+                // `Walk`'s arrays are indexed by constants only (the loops unroll), so that
+                // they stay in registers for the per-cell steps below; one index by a
+                // variable anywhere in the function put them on the stack (~10 % of the walk
+                // on loads after stores).
+                for a in 0..D {
+                    if a == x {
+                        block = (block as i64 + w.step[a] * stride[a]) as usize;
+                    }
                 }
-                steps[x] += side;
-                t[x] = if steps[x] <= w.remaining[x] { t[x] + side as i64 * w.t_delta[x] } else { NEVER };
+                if !skip(block) {
+                    break (x, tx);
+                }
+                for a in 0..D {
+                    if a == x {
+                        steps[a] += side;
+                        t[a] = if steps[a] <= w.remaining[a] {
+                            t[a] + side as i64 * w.t_delta[a]
+                        } else {
+                            NEVER
+                        };
+                    }
+                }
             };
             // Into the block: the exit axis's steps, then the other axes' boundaries that come
             // before it (counted from an estimate, settled by exact comparisons).
-            w.step_axis(exit, steps[exit]);
+            for a in 0..D {
+                if a == exit {
+                    w.step_axis(a, steps[a]);
+                }
+            }
             for a in 0..D {
                 let n = if a == exit { 0 } else { w.boundaries_before(a, exit_t, a < exit) };
                 if n > 0 {
@@ -124,8 +144,7 @@ pub fn traverse_skipping<const D: usize>(
             if w.total == 0 {
                 return;
             }
-            let a = w.advance();
-            if w.cur[a] & (side - 1) == if w.step[a] > 0 { 0 } else { side - 1 } {
+            if w.advance(side) {
                 break; // a new block: skip it or visit its first cell
             }
             if !visit(w.lin, block, w.cur, w.total == 0 && w.end_inside) {
@@ -262,10 +281,12 @@ impl<const D: usize> Walk<D> {
     }
 
     /// One unit step along the axis whose next boundary comes first (lowest axis on ties);
-    /// returns that axis. Written with selects rather than branches: which axis steps next is
-    /// data-dependent, and a mispredicted branch per voxel would cost more than the step.
+    /// returns whether it entered a new block of `side` cells a side (aligned to the grid).
+    /// Written with selects rather than branches: which axis steps next is data-dependent, and
+    /// a mispredicted branch per voxel would cost more than the step; and without an index by
+    /// the axis stepped (see `traverse_skipping`).
     #[inline(always)]
-    fn advance(&mut self) -> usize {
+    fn advance(&mut self, side: usize) -> bool {
         let mut best = 0usize;
         let mut best_t = self.t_max[0];
         for b in 1..D {
@@ -273,6 +294,7 @@ impl<const D: usize> Walk<D> {
             best_t = if less { self.t_max[b] } else { best_t };
             best = if less { b } else { best };
         }
+        let mut entered = false;
         for a in 0..D {
             let sel = a == best;
             self.cur[a] = (self.cur[a] as i64 + if sel { self.step[a] } else { 0 }) as usize;
@@ -280,9 +302,11 @@ impl<const D: usize> Walk<D> {
             self.remaining[a] -= sel as usize;
             let next = if self.remaining[a] == 0 { NEVER } else { self.t_max[a] + self.t_delta[a] };
             self.t_max[a] = if sel { next } else { self.t_max[a] };
+            let edge = if self.step[a] > 0 { 0 } else { side - 1 };
+            entered |= sel & (self.cur[a] & (side - 1) == edge);
         }
         self.total -= 1;
-        best
+        entered
     }
 
     /// How many of axis `a`'s remaining boundaries come before t = `limit` (also those at it
