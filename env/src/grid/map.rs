@@ -847,6 +847,8 @@ impl<const D: usize> OccupancyMap<D> {
         }
         // The brick and first cell of the last tracked group (the corner divides).
         let mut corner = (usize::MAX, [0; D]);
+        // The brick of the last group whose `settled` byte was written: its `full` bit is pending.
+        let mut pending = usize::MAX;
         for j in 0..n {
             // The listed groups' map lines are mostly not in cache: ask for them ahead.
             if let Some(&(ahead, _)) = live[..n].get(j + PREFETCH_AHEAD) {
@@ -890,7 +892,16 @@ impl<const D: usize> OccupancyMap<D> {
                 unmarked |= ((m[k] == 0) as u8) << k;
             }
             self.settled[g] = at_min | (self.settled[g] & unmarked);
-            self.refresh_full(g / per);
+            // A brick's groups are listed one after another: its `full` bit once, after them.
+            if g / per != pending {
+                if pending != usize::MAX {
+                    self.refresh_full(pending);
+                }
+                pending = g / per;
+            }
+        }
+        if pending != usize::MAX {
+            self.refresh_full(pending);
         }
         self.live = live;
     }
