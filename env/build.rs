@@ -3,7 +3,11 @@
 use std::{env, fs, path::Path};
 
 fn main() {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs");
+    // Read at run time, not `env!`: a build script compiled for one checkout is reused by
+    // another one whose crate hashes agree (a moved or second working tree), and must read
+    // that checkout's presets.
+    let manifest = env::var("CARGO_MANIFEST_DIR").expect("cargo sets CARGO_MANIFEST_DIR");
+    let root = Path::new(&manifest).join("../configs");
     println!("cargo:rerun-if-changed={}", root.display());
     let mut entries = Vec::new();
     collect(&root, &root, &mut entries);
