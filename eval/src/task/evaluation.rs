@@ -85,8 +85,7 @@ impl Evaluation {
                 let mine = &by.of[p];
                 let n = mine.len().max(1) as f64;
                 let mean = |f: fn(&EpisodeRow) -> f64| mine.iter().map(|r| f(r)).sum::<f64>() / n;
-                let reached: Vec<f64> =
-                    mine.iter().filter_map(|r| r.steps_to_stop.map(|s| s as f64)).collect();
+                let reached: Vec<f64> = mine.iter().filter_map(|r| r.steps_to_70.map(|s| s as f64)).collect();
                 let intervals = MEASURES.map(|m| {
                     let e = setup.bootstrap.mean(&mine.iter().map(|r| (m.of)(r)).collect::<Vec<_>>());
                     Bounds { lo: e.map(|e| e.lo), hi: e.map(|e| e.hi) }
@@ -105,7 +104,7 @@ impl Evaluation {
                     return_mean: mean(|r| r.ret),
                     coverage_auc: mean(|r| r.coverage_auc),
                     q_auc: mean(|r| r.q_auc),
-                    steps_to_stop: (!reached.is_empty())
+                    steps_to_70: (!reached.is_empty())
                         .then(|| reached.iter().sum::<f64>() / reached.len() as f64),
                     reached: reached.len(),
                     qroi_auc: mean(|r| r.qroi_auc),
@@ -282,8 +281,8 @@ pub struct SummaryRow {
     pub coverage_auc: f64,
     /// Mean `q_auc` over the episodes.
     pub q_auc: f64,
-    /// Mean steps to the stop ratio over the episodes that reached it (column `steps_to_70`).
-    pub steps_to_stop: Option<f64>,
+    /// Mean steps to 0.7 discovered (`MEASURED_RATIO`) over the episodes that reached it.
+    pub steps_to_70: Option<f64>,
     /// Episodes that reached `stop_discovered`.
     pub reached: usize,
     /// Mean `qroi_auc` over the episodes.
@@ -327,7 +326,7 @@ impl Serialize for SummaryRow {
         st.serialize_field("return_mean", &round_to(self.return_mean, 6))?;
         st.serialize_field("coverage_auc", &round_to(self.coverage_auc, 6))?;
         st.serialize_field("q_auc", &round_to(self.q_auc, 6))?;
-        st.serialize_field("steps_to_70", &self.steps_to_stop.map(|v| round_to(v, 2)))?;
+        st.serialize_field("steps_to_70", &self.steps_to_70.map(|v| round_to(v, 2)))?;
         st.serialize_field("qroi_auc", &round_to(self.qroi_auc, 6))?;
         st.serialize_field("stalled_share", &round_to(self.stalled_share, 4))?;
         st.serialize_field("decision_ms", &round_to(self.decision_ms, 4))?;

@@ -6,6 +6,11 @@ use crate::curve::auc_by;
 use crate::records::{any_flag, d4, d6, flag01};
 use serde::{Deserialize, Serialize};
 
+/// The discovered ratio `q_auc` integrates up to and `steps_to_70` counts the steps to (SPEC
+/// §10, Fig 6.2): the thesis's 70 %, also in the tasks that play on past it (the `-long` ones,
+/// `stop_discovered` 1), so that the columns mean one thing in every task.
+pub const MEASURED_RATIO: f64 = 0.7;
+
 /// One episode's outcome: a line of `episodes.csv` (the fields in its column order).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct EpisodeRow {
@@ -27,14 +32,13 @@ pub struct EpisodeRow {
     /// `coverage_auc` (SPEC §10): the discovered ratio summed over steps 1..=max_steps, / max_steps.
     #[serde(serialize_with = "d6")]
     pub coverage_auc: f64,
-    /// `q_auc` (SPEC §10): the area under Q against the discovered ratio on [0, `stop_discovered`],
-    /// divided by `stop_discovered`.
+    /// `q_auc` (SPEC §10): the area under Q against the discovered ratio on [0, 0.7]
+    /// (`MEASURED_RATIO`), divided by 0.7, whatever the task's `stop_discovered`.
     #[serde(serialize_with = "d6")]
     pub q_auc: f64,
-    /// First step at which the discovered ratio reached the task's `stop_discovered` (the
-    /// column `steps_to_70`: 0.7 in every preset); `None`: none did.
-    #[serde(rename = "steps_to_70")]
-    pub steps_to_stop: Option<usize>,
+    /// First step at which the discovered ratio reached 0.7 (`MEASURED_RATIO`; the column
+    /// `steps_to_70`), whatever the task's `stop_discovered`; `None`: none did.
+    pub steps_to_70: Option<usize>,
     /// Discovered ratio at the episode's end.
     #[serde(serialize_with = "d6")]
     pub final_discovered: f64,
@@ -69,8 +73,7 @@ pub struct EpisodeRow {
 
 impl EpisodeRow {
     /// The row of `trace`, policy `policy`'s episode `episode` of seed `seed` in a task
-    /// (`task`: its name) of `max_steps` steps that stops at `stop` discovered, stalls judged
-    /// by `stall`.
+    /// (`task`: its name) of `max_steps` steps, stalls judged by `stall`.
     #[allow(clippy::too_many_arguments)]
     pub fn measure(
         policy: &str,
@@ -79,7 +82,6 @@ impl EpisodeRow {
         episode: usize,
         trace: &Trace,
         max_steps: usize,
-        stop: f64,
         stall: &StallRule,
     ) -> EpisodeRow {
         let recs = &trace.recs;
@@ -93,8 +95,8 @@ impl EpisodeRow {
             steps: last.step,
             ret: recs.iter().map(|r| r.reward).sum(),
             coverage_auc: coverage_auc(recs, max_steps),
-            q_auc: auc_by(recs, stop, |r| r.discovered, |r| r.q),
-            steps_to_stop: recs.iter().find(|r| r.discovered >= stop).map(|r| r.step),
+            q_auc: auc_by(recs, MEASURED_RATIO, |r| r.discovered, |r| r.q),
+            steps_to_70: recs.iter().find(|r| r.discovered >= MEASURED_RATIO).map(|r| r.step),
             final_discovered: last.discovered,
             final_q: last.q,
             qroi_auc: qroi_auc(recs, max_steps),
@@ -228,12 +230,32 @@ mod tests {
         assert!((qroi_auc(&recs, 3) - 0.7 / 3.0).abs() < 1e-12);
         // An episode row's parts, summed the same way.
         let trace = Trace { recs: recs.clone(), ..Default::default() };
-        let row = EpisodeRow::measure("p", "t", 1, 0, &trace, 5, 0.7, &StallRule::default());
+        let row = EpisodeRow::measure("p", "t", 1, 0, &trace, 5, &StallRule::default());
         assert!((row.qocc_auc - 0.6).abs() < 1e-12 && (row.qempty_auc - 0.2).abs() < 1e-12, "{row:?}");
         assert!((row.qroi_auc - (row.qocc_auc + 3.0 * row.qempty_auc) / 4.0).abs() < 1e-12);
         let recs: Vec<StepRec> =
             [0.0, 0.1, 0.3, 0.6].iter().enumerate().map(|(t, &d)| rec(t, d, 0.0)).collect();
         assert!((coverage_auc(&recs, 4) - 1.6 / 4.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn steps_to_70_and_q_auc_stop_at_70_percent_in_a_task_that_plays_on() {
+        // Q = 0.5 up to 70 % discovered (reached at step 2), then 1.0: q_auc over [0, 0.7] is
+        // 0.5 and steps_to_70 is 2, whatever comes after (a `-long` task stops at 1.0).
+        let mut recs: Vec<StepRec> =
+            [0.0, 0.4, 0.7, 0.9, 1.0].iter().enumerate().map(|(t, &d)| rec(t, d, 0.0)).collect();
+        for r in recs.iter_mut().skip(3) {
+            r.q = 1.0;
+        }
+        let trace = Trace { recs, ..Default::default() };
+        let row = EpisodeRow::measure("p", "t", 1, 0, &trace, 4, &StallRule::default());
+        assert_eq!(row.steps_to_70, Some(2));
+        assert!((row.q_auc - 0.5).abs() < 1e-12, "{}", row.q_auc);
+        // Never at 70 %: no steps_to_70, and the last Q carried flat to 0.7.
+        let trace = Trace { recs: trace.recs[..2].to_vec(), ..Default::default() };
+        let row = EpisodeRow::measure("p", "t", 1, 0, &trace, 4, &StallRule::default());
+        assert_eq!(row.steps_to_70, None);
+        assert!((row.q_auc - 0.5).abs() < 1e-12, "{}", row.q_auc);
     }
 
     #[test]

@@ -277,7 +277,6 @@ impl Plan {
                     job.episode,
                     t,
                     cfg.max_steps,
-                    cfg.stop_discovered,
                     &self.ev.stall,
                 )
             })

@@ -57,7 +57,7 @@ pub fn markdown(ev: &Evaluation) -> String {
     );
     s += "| policy | episodes | return | qroi_auc | qocc_auc | qempty_auc | q_auc | coverage_auc | stalled | decision ms | steps to 70 % (reached) |\n|---|---|---|---|---|---|---|---|---|---|---|\n";
     for r in &ev.summary {
-        let g = r.steps_to_stop.map_or("–".to_string(), |g| format!("{g:.1}"));
+        let g = r.steps_to_70.map_or("–".to_string(), |g| format!("{g:.1}"));
         s += &format!(
             "| {} | {} | {:.3} | {} | {} | {} | {} | {} | {} | {:.3} | {} ({}/{}) |\n",
             r.policy,
