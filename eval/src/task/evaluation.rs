@@ -283,7 +283,7 @@ pub struct SummaryRow {
     pub q_auc: f64,
     /// Mean steps to 0.7 discovered (`MEASURED_RATIO`) over the episodes that reached it.
     pub steps_to_70: Option<f64>,
-    /// Episodes that reached `stop_discovered`.
+    /// Episodes that reached 0.7 discovered (those `steps_to_70` averages).
     pub reached: usize,
     /// Mean `qroi_auc` over the episodes.
     pub qroi_auc: f64,

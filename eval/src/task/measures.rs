@@ -74,7 +74,6 @@ pub struct EpisodeRow {
 impl EpisodeRow {
     /// The row of `trace`, policy `policy`'s episode `episode` of seed `seed` in a task
     /// (`task`: its name) of `max_steps` steps, stalls judged by `stall`.
-    #[allow(clippy::too_many_arguments)]
     pub fn measure(
         policy: &str,
         task: &str,
