@@ -152,17 +152,35 @@ fn share_within(from: &[bool], dist_to_other: &[f64], d_r: f64) -> f64 {
 /// Average Hausdorff distance (eq 4.5–4.7); √D·RES when U_rec (or U_gt) is empty.
 pub fn ahd(rec: &[f32], gt: &[f32], c: CuboidShape, cfg: &QualityConfig) -> f64 {
     let (ur, ug) = sets(rec, gt, cfg.threshold);
+    if !ur.contains(&true) || !ug.contains(&true) {
+        return c.worst_ahd();
+    }
+    ahd_of(&ur, &ug, &distances(&ur, c), c)
+}
+
+/// AHD of two non-empty sets, given the distances to U_rec (what COV needs too).
+fn ahd_of(ur: &[bool], ug: &[bool], to_rec: &[f64], c: CuboidShape) -> f64 {
     let mean_to = |from: &[bool], d: &[f64]| {
         let (s, n) =
             from.iter().zip(d).filter(|(f, _)| **f).fold((0.0, 0usize), |(s, n), (_, d)| (s + d, n + 1));
         s / n as f64
     };
-    if !ur.contains(&true) || !ug.contains(&true) {
-        return c.worst_ahd();
-    }
-    let d_ps = mean_to(&ur, &distances(&ug, c));
-    let d_sp = mean_to(&ug, &distances(&ur, c));
+    let d_ps = mean_to(ur, &distances(ug, c));
+    let d_sp = mean_to(ug, to_rec);
     d_ps.max(d_sp)
+}
+
+/// COV and AHD of one cuboid whose ground truth has an occupied voxel, from one set split and
+/// one distance transform to U_rec shared by both (the same values as `cov` and `ahd`).
+fn cov_ahd(rec: &[f32], gt: &[f32], c: CuboidShape, cfg: &QualityConfig) -> (f64, f64) {
+    let (ur, ug) = sets(rec, gt, cfg.threshold);
+    if !ur.contains(&true) {
+        return (0.0, c.worst_ahd());
+    }
+    let to_rec = distances(&ur, c);
+    let cov = share_within(&ug, &to_rec, cfg.reg_dist);
+    let ahd = if ug.contains(&true) { ahd_of(&ur, &ug, &to_rec, c) } else { c.worst_ahd() };
+    (cov, ahd)
 }
 
 /// Cohen's kappa (eq 4.8–4.9) of C_rec binarized at p̂ against C_gt; when N = f_c, 1 if the
@@ -359,14 +377,17 @@ fn metrics_of(
     let n = rec.len() as f64;
     let unless_q = |f: &dyn Fn() -> f64| if q_only { None } else { Some(f()) };
     let m = match (set, observed) {
-        (Set::Occ, true) => Metrics {
-            cov: Some(cov(rec, gt, c, cfg)),
-            acc: unless_q(&|| acc(rec, gt, c, cfg)),
-            ahd: Some(ahd(rec, gt, c, cfg)),
-            kap: unless_q(&|| kap(rec, gt, cfg)),
-            dkl: unless_q(&|| dkl(rec, gt, cfg)),
-            ..Default::default()
-        },
+        (Set::Occ, true) => {
+            let (cov, ahd) = cov_ahd(rec, gt, c, cfg);
+            Metrics {
+                cov: Some(cov),
+                acc: unless_q(&|| acc(rec, gt, c, cfg)),
+                ahd: Some(ahd),
+                kap: unless_q(&|| kap(rec, gt, cfg)),
+                dkl: unless_q(&|| dkl(rec, gt, cfg)),
+                ..Default::default()
+            }
+        }
         (Set::Occ, false) => Metrics {
             cov: Some(0.0),
             acc: unless_q(&|| 0.0),
@@ -503,7 +524,12 @@ pub fn evaluate<const D: usize>(
     let counts: [usize; D] = shape.map(|s| s / n);
     let side = [n; D];
     let c = CuboidShape { shape: &side, res };
-    let at = |g: &[f32], idx: [usize; D]| extract_with(idx, n, |v| g[linear(&shape, v)]);
+    let at = |g: &[f32], idx: [usize; D]| {
+        extract_rows(idx, n, |v, out| {
+            let i = linear(&shape, v);
+            out.extend_from_slice(&g[i..i + n])
+        })
+    };
     let mut cubs: Vec<CuboidQuality> = (0..counts.iter().product::<usize>())
         .into_par_iter()
         .filter_map(|ci| {
@@ -552,12 +578,29 @@ fn unlinear<const D: usize>(shape: &[usize; D], mut i: usize) -> [usize; D] {
 
 /// The values `get(cell)` of cuboid `idx` (n cells per side), C order.
 pub fn extract_with<const D: usize>(idx: [usize; D], n: usize, get: impl Fn([usize; D]) -> f32) -> Vec<f32> {
+    extract_rows(idx, n, |first, out| {
+        let mut c = first;
+        for k in 0..n {
+            c[D - 1] = first[D - 1] + k;
+            out.push(get(c));
+        }
+    })
+}
+
+/// The values of cuboid `idx` (n cells per side), C order, a row at a time: `row(first, out)`
+/// appends the n values of the row along the last axis that starts at cell `first`. Why:
+/// a row of a C-order array is one slice, and a map can read a row without a per-cell index.
+pub fn extract_rows<const D: usize>(
+    idx: [usize; D],
+    n: usize,
+    mut row: impl FnMut([usize; D], &mut Vec<f32>),
+) -> Vec<f32> {
     let total = n.pow(D as u32);
     let mut out = Vec::with_capacity(total);
     let mut local = [0usize; D];
-    for _ in 0..total {
-        out.push(get(std::array::from_fn(|a| idx[a] * n + local[a])));
-        for a in (0..D).rev() {
+    for _ in 0..total / n.max(1) {
+        row(std::array::from_fn(|a| idx[a] * n + local[a]), &mut out);
+        for a in (0..D - 1).rev() {
             local[a] += 1;
             if local[a] < n {
                 break;

@@ -444,6 +444,37 @@ impl<const D: usize> OccupancyMap<D> {
         if w >> 16 != 0 { sigmoid(unpack_l(w) as f32 / LOGODDS_SCALE) } else { 0.5 }
     }
 
+    /// Append `prob_at` of the `n` cells of the row along the last axis that starts at `first`.
+    /// Why: most cells of a row hold the same log-odds (unknown, or settled at the clamping
+    /// minimum), so the sigmoid of the previous cell is reused when its log-odds repeat.
+    pub fn probs_row(&self, first: [usize; D], n: usize, out: &mut Vec<f32>) {
+        let side = 1 << brick_bits(D);
+        let (mut c, end) = (first, first[D - 1] + n);
+        let mut last: Option<(u16, f32)> = None;
+        while c[D - 1] < end {
+            // The cells of a row inside one brick are consecutive slots.
+            let len = (side - (c[D - 1] & (side - 1))).min(end - c[D - 1]);
+            let s = self.slot(c);
+            for cell in &self.cells[s..s + len] {
+                let w = cell.load(Relaxed);
+                let p = if w >> 16 == 0 {
+                    0.5
+                } else {
+                    match last {
+                        Some((l, p)) if l == w as u16 => p,
+                        _ => {
+                            let p = sigmoid(unpack_l(w) as f32 / LOGODDS_SCALE);
+                            last = Some((w as u16, p));
+                            p
+                        }
+                    }
+                };
+                out.push(p);
+            }
+            c[D - 1] += len;
+        }
+    }
+
     /// The fixed-point log-odds of probability `p` (for `exceeds_at`).
     pub fn quantize(p: f32) -> i32 {
         (logit(p) * LOGODDS_SCALE).round() as i32

@@ -29,5 +29,8 @@ pub fn evaluate<const D: usize>(
 
 /// Copy cuboid `idx` (n per side) out of a grid, C order.
 pub fn extract<const D: usize>(g: &Grid<f32, D>, idx: [usize; D], n: usize) -> Vec<f32> {
-    extract_with(idx, n, |c| g.data[g.spec.linear(c)])
+    sylva_quality::extract_rows(idx, n, |c, out| {
+        let i = g.spec.linear(c);
+        out.extend_from_slice(&g.data[i..i + n])
+    })
 }

@@ -73,5 +73,5 @@ impl<const D: usize> QTracker<D> {
 
 /// The occupancy probabilities of cuboid `idx` (n voxels per side) of a map, C order.
 pub fn map_cuboid<const D: usize>(map: &OccupancyMap<D>, idx: [usize; D], n: usize) -> Vec<f32> {
-    super::extract_with(idx, n, |c| map.prob_at(c))
+    sylva_quality::extract_rows(idx, n, |first, out| map.probs_row(first, n, out))
 }
