@@ -132,6 +132,37 @@ fn any_exceeds_in_matches_a_cell_by_cell_scan() {
 }
 
 #[test]
+fn rows_of_probabilities_equal_prob_at() {
+    use rand::{RngExt, SeedableRng};
+    let cfg = MapConfig::default();
+    // Sides that are no multiple of the 4-cell bricks: rows start and end inside bricks.
+    let spec = GridSpec::new([0.0; 3], 0.1, [23, 19, 17]);
+    let mut m = OccupancyMap::<3>::new(spec, &cfg);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
+    for _ in 0..60 {
+        let o = [rng.random_range(0.0..2.3), rng.random_range(0.0..1.9), rng.random_range(0.0..1.7)];
+        let pts: Vec<ScanPoint<3>> = (0..30)
+            .map(|_| {
+                hit3([rng.random_range(0.0..2.3), rng.random_range(0.0..1.9), rng.random_range(0.0..1.7)])
+            })
+            .collect();
+        m.integrate(o, &pts);
+    }
+    let mut values = std::collections::BTreeSet::new();
+    for _ in 0..500 {
+        let first = [rng.random_range(0..23), rng.random_range(0..19), rng.random_range(0..17)];
+        let n = rng.random_range(1..=17 - first[2]);
+        let mut row = Vec::new();
+        m.probs_row(first, n, &mut row);
+        let want: Vec<f32> = (0..n).map(|k| m.prob_at([first[0], first[1], first[2] + k])).collect();
+        assert_eq!(row, want, "{first:?} + {n}");
+        values.extend(row.iter().map(|p| p.to_bits()));
+    }
+    // Unknown, free, clamped and occupied voxels were all read.
+    assert!(values.len() > 5, "{} distinct values", values.len());
+}
+
+#[test]
 fn tracked_counts_above_a_threshold_stay_exact() {
     use rand::{RngExt, SeedableRng};
     let cfg = MapConfig::default();

@@ -138,6 +138,77 @@ fn identical_cuboids() {
 }
 
 #[test]
+fn evaluate_gives_each_metric_functions_value() {
+    // `evaluate` computes COV and AHD from one shared distance transform: the values must be
+    // those of `cov` and `ahd` on their own, for covered, partial and empty reconstructions.
+    let cfg = QualityConfig::default();
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let n = 10;
+    let (cubs, side) = (3usize, 30usize);
+    let shape = [side, side, n];
+    let (mut gt, mut rec) = (vec![0.0f32; side * side * n], vec![0.5f32; side * side * n]);
+    let at = |i: usize, j: usize, k: usize| (i * side + j) * n + k;
+    for ci in 0..cubs {
+        for cj in 0..cubs {
+            let surf = random_surface(&mut rng, n);
+            let kind = rng.random_range(0..4);
+            for i in 0..n {
+                for j in 0..n {
+                    for k in 0..n {
+                        let g = surf[(i * n + j) * n + k];
+                        let r = match kind {
+                            0 => g * 0.9 + 0.05, // the surface
+                            1 => {
+                                if rng.random_bool(0.5) {
+                                    g * 0.9 + 0.05
+                                } else {
+                                    0.3
+                                }
+                            } // part of it
+                            2 => {
+                                if rng.random_bool(0.1) {
+                                    0.9
+                                } else {
+                                    0.2
+                                }
+                            } // noise
+                            _ => 0.2,            // nothing occupied
+                        };
+                        gt[at(ci * n + i, cj * n + j, k)] = g;
+                        rec[at(ci * n + i, cj * n + j, k)] = r;
+                    }
+                }
+            }
+        }
+    }
+    let side3 = [n; 3];
+    let c = CuboidShape { shape: &side3, res: RES };
+    let all = evaluate(&rec, &gt, shape, RES, n, &cfg, |_| true);
+    let mut occ = 0;
+    for q in &all {
+        let cut = |v: &[f32]| {
+            let mut out = Vec::new();
+            for i in 0..n {
+                for j in 0..n {
+                    for k in 0..n {
+                        out.push(v[at(q.index[0] * n + i, q.index[1] * n + j, q.index[2] * n + k)]);
+                    }
+                }
+            }
+            out
+        };
+        let (r, g) = (cut(&rec), cut(&gt));
+        if q.set == Set::Occ && q.observed {
+            occ += 1;
+            assert_eq!(q.metrics.cov, Some(cov(&r, &g, c, &cfg)), "{:?}", q.index);
+            assert_eq!(q.metrics.ahd, Some(ahd(&r, &g, c, &cfg)), "{:?}", q.index);
+            assert_eq!(q.metrics.acc, Some(acc(&r, &g, c, &cfg)), "{:?}", q.index);
+        }
+    }
+    assert_eq!(occ, cubs * cubs);
+}
+
+#[test]
 fn separable_sinkhorn_equals_dense() {
     let mut rng = ChaCha8Rng::seed_from_u64(2);
     let cfg = SinkhornConfig::default();
