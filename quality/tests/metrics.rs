@@ -156,23 +156,13 @@ fn evaluate_gives_each_metric_functions_value() {
                 for j in 0..n {
                     for k in 0..n {
                         let g = surf[(i * n + j) * n + k];
+                        // 0: the surface; 1: part of it; 2: noise; 3: nothing occupied.
                         let r = match kind {
-                            0 => g * 0.9 + 0.05, // the surface
-                            1 => {
-                                if rng.random_bool(0.5) {
-                                    g * 0.9 + 0.05
-                                } else {
-                                    0.3
-                                }
-                            } // part of it
-                            2 => {
-                                if rng.random_bool(0.1) {
-                                    0.9
-                                } else {
-                                    0.2
-                                }
-                            } // noise
-                            _ => 0.2,            // nothing occupied
+                            0 => g * 0.9 + 0.05,
+                            1 if rng.random_bool(0.5) => g * 0.9 + 0.05,
+                            1 => 0.3,
+                            2 if rng.random_bool(0.1) => 0.9,
+                            _ => 0.2,
                         };
                         gt[at(ci * n + i, cj * n + j, k)] = g;
                         rec[at(ci * n + i, cj * n + j, k)] = r;
