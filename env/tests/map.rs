@@ -96,14 +96,13 @@ fn hit3(p: [f32; 3]) -> ScanPoint<3> {
     ScanPoint { p, ground: false }
 }
 
-#[test]
-fn any_exceeds_in_matches_a_cell_by_cell_scan() {
-    use rand::{RngExt, SeedableRng};
-    let cfg = MapConfig::default();
+/// A 23 × 19 × 17-voxel map at 0.1 m (no side a multiple of the 4-voxel bricks) after `scans`
+/// scans of 30 hits each from random origins, all drawn from `rng`.
+fn scanned_map(rng: &mut rand_chacha::ChaCha8Rng, scans: usize) -> OccupancyMap<3> {
+    use rand::RngExt;
     let spec = GridSpec::new([0.0; 3], 0.1, [23, 19, 17]);
-    let mut m = OccupancyMap::<3>::new(spec, &cfg);
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
-    for _ in 0..40 {
+    let mut m = OccupancyMap::<3>::new(spec, &MapConfig::default());
+    for _ in 0..scans {
         let o = [rng.random_range(0.0..2.3), rng.random_range(0.0..1.9), rng.random_range(0.0..1.7)];
         let pts: Vec<ScanPoint<3>> = (0..30)
             .map(|_| {
@@ -112,6 +111,15 @@ fn any_exceeds_in_matches_a_cell_by_cell_scan() {
             .collect();
         m.integrate(o, &pts);
     }
+    m
+}
+
+#[test]
+fn any_exceeds_in_matches_a_cell_by_cell_scan() {
+    use rand::{RngExt, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    let m = scanned_map(&mut rng, 40);
+    let spec = m.spec;
     let t = OccupancyMap::<3>::quantize(0.6);
     let mut seen = [0usize; 2];
     for _ in 0..300 {
@@ -134,20 +142,9 @@ fn any_exceeds_in_matches_a_cell_by_cell_scan() {
 #[test]
 fn rows_of_probabilities_equal_prob_at() {
     use rand::{RngExt, SeedableRng};
-    let cfg = MapConfig::default();
-    // Sides that are no multiple of the 4-cell bricks: rows start and end inside bricks.
-    let spec = GridSpec::new([0.0; 3], 0.1, [23, 19, 17]);
-    let mut m = OccupancyMap::<3>::new(spec, &cfg);
+    // The map's sides are no multiple of the bricks: rows start and end inside bricks.
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
-    for _ in 0..60 {
-        let o = [rng.random_range(0.0..2.3), rng.random_range(0.0..1.9), rng.random_range(0.0..1.7)];
-        let pts: Vec<ScanPoint<3>> = (0..30)
-            .map(|_| {
-                hit3([rng.random_range(0.0..2.3), rng.random_range(0.0..1.9), rng.random_range(0.0..1.7)])
-            })
-            .collect();
-        m.integrate(o, &pts);
-    }
+    let m = scanned_map(&mut rng, 60);
     let mut values = std::collections::BTreeSet::new();
     for _ in 0..500 {
         let first = [rng.random_range(0..23), rng.random_range(0..19), rng.random_range(0..17)];

@@ -576,17 +576,6 @@ fn unlinear<const D: usize>(shape: &[usize; D], mut i: usize) -> [usize; D] {
     c
 }
 
-/// The values `get(cell)` of cuboid `idx` (n cells per side), C order.
-pub fn extract_with<const D: usize>(idx: [usize; D], n: usize, get: impl Fn([usize; D]) -> f32) -> Vec<f32> {
-    extract_rows(idx, n, |first, out| {
-        let mut c = first;
-        for k in 0..n {
-            c[D - 1] = first[D - 1] + k;
-            out.push(get(c));
-        }
-    })
-}
-
 /// The values of cuboid `idx` (n cells per side), C order, a row at a time: `row(first, out)`
 /// appends the n values of the row along the last axis that starts at cell `first`. Why:
 /// a row of a C-order array is one slice, and a map can read a row without a per-cell index.
