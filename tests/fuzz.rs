@@ -1,7 +1,7 @@
 //! Every reader a user can feed, fed random and mutated inputs: `.npy` arrays (quality inputs,
 //! saved scans), TOML configs (worlds, lidars, tasks, training, NBV-XP), exported policies
 //! (`policy.json` + `model.bpk`), checkpoint files (`meta.json`, `replay.bin`, `games.bin`),
-//! waypoint CSV, viewer scenes and evaluation folders (`eval merge`). Each input is a valid file mutated (truncated, bits flipped,
+//! waypoint CSV, pose files (TUM, KITTI, CSV), viewer scenes and evaluation folders (`eval merge`). Each input is a valid file mutated (truncated, bits flipped,
 //! bytes overwritten, a size field inflated, ranges inserted, deleted or repeated) or random
 //! bytes. A reader must never panic, must answer a bad input with a one-line error, and must
 //! never make an allocation larger than the input justifies (a declared size is checked
@@ -296,6 +296,24 @@ fn waypoint_csv() {
     let corpus = vec![b"x,y\n1.5,2\n-3,4.25\n".to_vec(), b"# goals\n0,0,extra\n10,10\n".to_vec()];
     fuzz("waypoints", &corpus, "w.csv", |f, _| {
         sylva_env::sim::read_waypoints(f.to_str().unwrap()).map(|_| ()).map_err(err)
+    });
+}
+
+#[test]
+fn pose_files() {
+    let corpus = vec![
+        b"# t x y z qx qy qz qw\n10.0 0 0 0 0 0 0 1\n11.5 2 0.5 0 0 0 0.7071068 0.7071068\n".to_vec(),
+        b"1 0 0 0 0 1 0 0 0 0 1 0\n0 -1 0 2 1 0 0 0 0 0 1 0\n".to_vec(),
+        b"timestamp,x,y,z,qx,qy,qz,qw\n1.0,0,0,0,0,0,0,1\n1.1,0.1,0,0,0,0,0,1\n".to_vec(),
+    ];
+    // Every input through the format detection and through each of the three parsers.
+    use sylva_assess::trajectory::{PoseFormat, Trajectory};
+    fuzz("poses", &corpus, "poses.txt", |f, _| {
+        let mut out = Trajectory::read(f, None).map(|_| ()).map_err(err);
+        for fmt in [PoseFormat::Tum, PoseFormat::Kitti, PoseFormat::Csv] {
+            out = out.and(Trajectory::read(f, Some(fmt)).map(|_| ()).map_err(err));
+        }
+        out
     });
 }
 

@@ -1,0 +1,9 @@
+//! sylva-assess: a map that a real robot built, judged cuboid by cuboid without ground truth
+//! (SPEC §12; thesis §3.2.2, the REAL experiment). [`entropy`] holds the no-ground-truth
+//! baselines that map-evaluation tools offer (Mean Map Entropy and Mean Plane Variance, Razlaw
+//! et al. 2015); [`trajectory`] reads the robot's poses and interpolates them at scan times.
+
+#![warn(missing_docs)]
+
+pub mod entropy;
+pub mod trajectory;
