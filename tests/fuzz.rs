@@ -1,7 +1,7 @@
 //! Every reader a user can feed, fed random and mutated inputs: `.npy` arrays (quality inputs,
 //! saved scans), TOML configs (worlds, lidars, tasks, training, NBV-XP), exported policies
 //! (`policy.json` + `model.bpk`), checkpoint files (`meta.json`, `replay.bin`, `games.bin`),
-//! waypoint CSV, pose files (TUM, KITTI, CSV), viewer scenes and evaluation folders (`eval merge`). Each input is a valid file mutated (truncated, bits flipped,
+//! waypoint CSV, pose files (TUM, KITTI, CSV), scans (PCD, PLY, LAS/LAZ, NPY), viewer scenes and evaluation folders (`eval merge`). Each input is a valid file mutated (truncated, bits flipped,
 //! bytes overwritten, a size field inflated, ranges inserted, deleted or repeated) or random
 //! bytes. A reader must never panic, must answer a bad input with a one-line error, and must
 //! never make an allocation larger than the input justifies (a declared size is checked
@@ -315,6 +315,100 @@ fn pose_files() {
         }
         out
     });
+}
+
+/// A small scan in each encoding of `format`, written by the libraries that write them.
+fn scan_corpus(format: &str) -> Vec<Vec<u8>> {
+    use pcd_rs::{DataKind, DynRecord, DynWriter, Field, Schema, ValueKind, WriterInit};
+    let dir = work_dir(&format!("corpus-{format}"));
+    let pts: Vec<[f32; 3]> = (0..40).map(|i| [i as f32 * 0.25, (i % 7) as f32, -(i as f32) / 9.0]).collect();
+    let mut out = Vec::new();
+    match format {
+        "pcd" => {
+            for (k, kind) in
+                [DataKind::Ascii, DataKind::Binary, DataKind::BinaryCompressed].into_iter().enumerate()
+            {
+                let p = dir.join(format!("{k}.pcd"));
+                let schema = Schema::from_iter([
+                    ("x", ValueKind::F32, 1),
+                    ("y", ValueKind::F32, 1),
+                    ("z", ValueKind::F32, 1),
+                ]);
+                let init = WriterInit {
+                    width: 8,
+                    height: 5,
+                    viewpoint: Default::default(),
+                    data_kind: kind,
+                    schema: Some(schema),
+                    version: None,
+                };
+                let mut w: DynWriter<_> = init.create(&p).unwrap();
+                for q in &pts {
+                    w.push(&DynRecord(q.iter().map(|&v| Field::F32(vec![v])).collect())).unwrap();
+                }
+                w.finish().unwrap();
+                out.push(std::fs::read(&p).unwrap());
+            }
+        }
+        "ply" => {
+            for enc in ["ascii", "binary_little_endian", "binary_big_endian"] {
+                let mut b = format!("ply\nformat {enc} 1.0\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\nproperty list uchar int idx\nend_header\n", pts.len()).into_bytes();
+                for q in &pts {
+                    match enc {
+                        "ascii" => b.extend(format!("{} {} {} 1 5\n", q[0], q[1], q[2]).bytes()),
+                        "binary_little_endian" => {
+                            q.iter().for_each(|v| b.extend(v.to_le_bytes()));
+                            b.push(1);
+                            b.extend(5i32.to_le_bytes());
+                        }
+                        _ => {
+                            q.iter().for_each(|v| b.extend(v.to_be_bytes()));
+                            b.push(1);
+                            b.extend(5i32.to_be_bytes());
+                        }
+                    }
+                }
+                out.push(b);
+            }
+        }
+        "las" => {
+            for (minor, compressed) in [(2, false), (4, false), (2, true)] {
+                let p = dir.join(format!("{minor}-{compressed}.las"));
+                let mut h = las::Builder::from((1, minor));
+                h.point_format = las::point::Format::new(1).unwrap();
+                h.point_format.is_compressed = compressed;
+                let mut w = las::Writer::from_path(&p, h.into_header().unwrap()).unwrap();
+                for (i, q) in pts.iter().enumerate() {
+                    let (x, y, z) = (q[0] as f64, q[1] as f64, q[2] as f64);
+                    w.write_point(las::Point { x, y, z, gps_time: Some(i as f64), ..Default::default() })
+                        .unwrap();
+                }
+                w.close().unwrap();
+                out.push(std::fs::read(&p).unwrap());
+            }
+        }
+        _ => {
+            let p = dir.join("a.npy");
+            let flat: Vec<f32> = pts.iter().flatten().copied().collect();
+            sylva_env::io::write_npy(&p, &[40, 3], &flat).unwrap();
+            out.push(std::fs::read(&p).unwrap());
+            let flat: Vec<f64> = flat.iter().map(|&v| v as f64).collect();
+            sylva_env::io::write_npy(&p, &[5, 8, 3], &flat).unwrap();
+            out.push(std::fs::read(&p).unwrap());
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    out
+}
+
+#[test]
+fn scan_files() {
+    for format in ["pcd", "ply", "las", "npy"] {
+        let corpus = scan_corpus(format);
+        fuzz(&format!("scan-{format}"), &corpus, &format!("scan.{format}"), |f, _| {
+            sylva_assess::cloud::Cloud::read(f, None).map(|_| ()).map_err(err)
+        });
+    }
 }
 
 #[test]

@@ -129,9 +129,9 @@ pub fn read_array(path: &Path, role: ArrayRole) -> Result<(Vec<usize>, Vec<f32>)
 }
 
 /// Reorder a Fortran-order (first axis fastest) array into C order.
-fn fortran_to_c(data: &[f32], shape: &[usize]) -> Vec<f32> {
+fn fortran_to_c<T: Copy + Default>(data: &[T], shape: &[usize]) -> Vec<T> {
     let n = data.len();
-    let mut out = vec![0.0; n];
+    let mut out = vec![T::default(); n];
     let mut idx = vec![0usize; shape.len()];
     for v in out.iter_mut() {
         // idx is the C-order multi-index of this output; find its Fortran offset.
@@ -149,6 +149,50 @@ fn fortran_to_c(data: &[f32], shape: &[usize]) -> Vec<f32> {
         }
     }
     out
+}
+
+/// Read a float32 or float64 `.npy` array of 1 to 3 axes as f64 values in C order, with its
+/// shape; values are returned as stored (non-finite ones included: a point cloud marks rays
+/// without return with NaN). The declared shape is checked against the file first.
+pub fn read_float_array(path: &Path) -> Result<(Vec<usize>, Vec<f64>)> {
+    let shown = path.display();
+    let bytes = fs::read(path).map_err(|e| Error::user_io(path, e))?;
+    let npy = npy_file(&bytes, &shown)?;
+    let shape: Vec<usize> = npy.shape().iter().map(|&v| v as usize).collect();
+    if !(1..=3).contains(&shape.len()) {
+        return Err(Error::input(format!("{shown}: shape {shape:?}: expected 1 to 3 axes")));
+    }
+    let npyz::DType::Plain(ts) = npy.dtype() else {
+        return Err(Error::input(format!(
+            "{shown}: structured dtype: expected a plain float32 or float64 array"
+        )));
+    };
+    let code = ts.to_string();
+    let item = match &code[1..] {
+        "f4" => 4,
+        "f8" => 8,
+        _ => {
+            return Err(Error::input(format!(
+                "{shown}: dtype {code} is not supported (allowed: float32, float64)"
+            )));
+        }
+    };
+    let values = shape.iter().try_fold(1usize, |a, &b| a.checked_mul(b));
+    if values.and_then(|n| n.checked_mul(item)).is_none_or(|b| b > bytes.len()) {
+        return Err(Error::input(format!(
+            "{shown}: shape {shape:?} of {code} needs more bytes than the file's {} (truncated or a damaged header)",
+            bytes.len()
+        )));
+    }
+    let fortran = npy.order() == npyz::Order::Fortran;
+    let truncated = |e: std::io::Error| Error::input(format!("{shown}: truncated or unreadable data ({e})"));
+    let data: Vec<f64> = if item == 4 {
+        npy.into_vec::<f32>().map_err(truncated)?.into_iter().map(f64::from).collect()
+    } else {
+        npy.into_vec::<f64>().map_err(truncated)?
+    };
+    let data = if fortran { fortran_to_c(&data, &shape) } else { data };
+    Ok((shape, data))
 }
 
 /// Read a float32 `.npy` array of shape (N, 3) (or empty), as in `scans/`.
