@@ -30,6 +30,10 @@ pub(crate) enum Cmd {
     Simulate(SimulateArgs),
     /// Integrate saved scans (`simulate --scans`) into a fresh map.
     Map(MapArgs),
+    /// How good a real lidar map is, cuboid by cuboid, without ground truth: scans and poses
+    /// in; the map, viewpoint statistics, predicted quality, MME and MPV per cuboid out
+    /// (docs/assess.md).
+    Assess(Box<AssessArgs>),
     /// The main job on built-in defaults: writes a report folder and prints its path.
     Demo {
         #[arg(long, default_value = "sylva-demo")]
@@ -126,6 +130,12 @@ pub(crate) struct SimulateArgs {
     /// Also write every scan's points (scans/scan_00000.npy ...) and origins.npy.
     #[arg(long)]
     pub(crate) scans: bool,
+    /// With --scans: write the scans in the sensor frame instead, as a robot logs them
+    /// (scans/scan_NNNNN.<pcd|ply|las|npy>; PCD and NPY organized, rows × columns of beams), and
+    /// poses.tum (the poses the map was built with, localization noise included): the input of
+    /// `sylva assess --scans DIR/scans --poses DIR/poses.tum`.
+    #[arg(long, value_name = "pcd|ply|las|npy", requires = "scans")]
+    pub(crate) scan_format: Option<String>,
     /// 3 (os1-16 lidar, 3D map) or 2 (planar-360 lidar, 2D map of the world sliced at lidar height).
     #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u8).range(2..=3))]
     pub(crate) dims: u8,
@@ -183,6 +193,50 @@ pub(crate) struct MapArgs {
     #[arg(long)]
     pub(crate) config: Option<String>,
     /// Output array M.npy (M.json is written beside it).
+    #[arg(long)]
+    pub(crate) out: PathBuf,
+}
+
+#[derive(clap::Args)]
+pub(crate) struct AssessArgs {
+    /// A folder of scans, one per file in the sensor frame (.pcd, .ply, .las, .laz, .npy),
+    /// taken in file-name order.
+    #[arg(long)]
+    pub(crate) scans: PathBuf,
+    /// The trajectory: TUM (`t x y z qx qy qz qw`), KITTI (3 × 4 per line, by order) or CSV
+    /// with a `timestamp,x,y,z,qx,qy,qz,qw` header.
+    #[arg(long)]
+    pub(crate) poses: PathBuf,
+    /// tum | kitti | csv; default: .csv files are CSV, else the first line's field count.
+    #[arg(long)]
+    pub(crate) pose_format: Option<String>,
+    /// The sensor's pose in the trajectory's body frame: x,y,z,qx,qy,qz,qw.
+    #[arg(long, allow_hyphen_values = true)]
+    pub(crate) extrinsic: Option<String>,
+    /// A scan farther than this from every pose is skipped, seconds.
+    #[arg(long, default_value_t = 0.1)]
+    pub(crate) max_pose_gap: f64,
+    /// Returns farther than this from the sensor are dropped, metres (also the range the
+    /// predictor assumes for a cuboid never seen closer).
+    #[arg(long, default_value_t = 20.0)]
+    pub(crate) max_range: f32,
+    /// Keep points with map-frame z in LO,HI only, metres.
+    #[arg(long, allow_hyphen_values = true, value_name = "LO,HI")]
+    pub(crate) z_range: Option<String>,
+    /// Voxel size, metres.
+    #[arg(long, default_value_t = MapConfig::default().res)]
+    pub(crate) res: f32,
+    /// Voxels per cuboid side (cuboid size = res · cuboid).
+    #[arg(long, default_value_t = MapConfig::default().cuboid)]
+    pub(crate) cuboid: usize,
+    /// Build the map on this grid (a grid.json of `simulate` or `assess`) instead of the box
+    /// around the scans.
+    #[arg(long)]
+    pub(crate) grid: Option<PathBuf>,
+    /// TOML with a `[map]` table (sensor model, ground filter).
+    #[arg(long)]
+    pub(crate) config: Option<String>,
+    /// Output folder (must not exist).
     #[arg(long)]
     pub(crate) out: PathBuf,
 }

@@ -21,6 +21,24 @@ pub(crate) fn grid_json<const D: usize>(spec: &GridSpec<D>, cuboid: usize) -> se
     })
 }
 
+/// stats.csv: the viewpoint statistics of every observed cuboid (`i,j,k,n_obs,r_min,n_omega,
+/// sigma_theta`; k = 0 in 2D; a cuboid never seen closer than the range has r_min = `max_range`).
+pub(crate) fn write_stats_csv<const D: usize>(
+    path: &Path,
+    stats: &sylva_env::stats::ViewpointStats<D>,
+    max_range: f32,
+) -> Result<()> {
+    write_atomic(path, |w| {
+        writeln!(w, "i,j,k,n_obs,r_min,n_omega,sigma_theta")?;
+        for (c, s) in &stats.observed() {
+            let k = if D == 3 { c[2] } else { 0 };
+            let r_min = if s.r_min.is_finite() { s.r_min } else { max_range };
+            writeln!(w, "{},{},{},{},{},{},{}", c[0], c[1], k, s.n_obs, r_min, s.n_omega, s.sigma_theta)?;
+        }
+        Ok(())
+    })
+}
+
 /// A per-cuboid value drawn over a top view: one value in [0, 1] per ground cuboid (C order
 /// over `counts`), None where there is none.
 pub(crate) struct Overlay<'a> {
@@ -198,16 +216,7 @@ where
     write_npy(&dir.join("gt.npy"), &gt.spec.shape, &gt.data)?;
     write_json(&dir.join("grid.json"), &grid_json(&spec, cfg.cuboid))?;
 
-    let observed = sim.stats.observed();
-    write_atomic(&dir.join("stats.csv"), |w| {
-        writeln!(w, "i,j,k,n_obs,r_min,n_omega,sigma_theta")?;
-        for (c, s) in &observed {
-            let k = if D == 3 { c[2] } else { 0 };
-            let r_min = if s.r_min.is_finite() { s.r_min } else { sim.cfg.lidar.max_range };
-            writeln!(w, "{},{},{},{},{},{},{}", c[0], c[1], k, s.n_obs, r_min, s.n_omega, s.sigma_theta)?;
-        }
-        Ok(())
-    })?;
+    write_stats_csv(&dir.join("stats.csv"), &sim.stats, sim.cfg.lidar.max_range)?;
 
     write_atomic(&dir.join("trajectory.csv"), |w| {
         writeln!(w, "scan,t,x,y,z,yaw,est_x,est_y,est_z,est_yaw")?;
@@ -294,7 +303,7 @@ where
         known_voxels: sim.map.known_count(),
         occupied_voxels: occupied.len(),
         gt_voxels: gt.data.iter().filter(|&&v| v != 0).count(),
-        observed_cuboids: observed.len(),
+        observed_cuboids: sim.stats.observed().len(),
         discovered_ratio: proj.discovered_ratio(roi),
         path_m,
         sim_time_s: sim.time,
@@ -309,4 +318,46 @@ where
     let facts = facts.into_iter().map(|(k, v)| (k.to_string(), v)).collect();
     Scene::new(title, sim, &gt01, (&measured, &predicted), facts).save(&dir.join("scene.json"))?;
     Ok(summary)
+}
+
+/// `simulate --scans --scan-format F`: every scan in the sensor frame (beam i's return at
+/// range r is r · dᵢ, dᵢ its direction; a beam without return is `None`), as
+/// scans/scan_NNNNN.<ext>, and poses.tum with the pose each scan was placed with (the
+/// estimated pose, the lidar's height above it, its yaw), replacing the map-frame scans/.
+pub(crate) fn write_sensor_scans(
+    sim: &Sim<3>,
+    format: sylva_assess::cloud::ScanFormat,
+    dir: &Path,
+) -> Result<()> {
+    let scans = dir.join("scans");
+    let _ = std::fs::remove_dir_all(&scans);
+    std::fs::create_dir_all(&scans)
+        .map_err(|e| sylva_env::Error::io(format!("creating {}", scans.display()), e))?;
+    let dirs = sim.lidar.dirs();
+    let width = sim.cfg.lidar.azimuth_samples;
+    for (k, (ranges, row)) in sim.scan_ranges.iter().zip(&sim.trajectory).enumerate() {
+        let entries: Vec<Option<[f32; 3]>> =
+            dirs.iter().zip(ranges).map(|(d, &r)| r.is_finite().then(|| d.map(|v| r * v))).collect();
+        let path = scans.join(format!("scan_{k:05}.{}", format.extension()));
+        sylva_assess::cloud::write_scan(&path, format, &entries, width, row.t as f64)?;
+    }
+    let height = sim.cfg.lidar.height;
+    write_atomic(&dir.join("poses.tum"), |w| {
+        writeln!(w, "# t x y z qx qy qz qw: the lidar's pose (map frame) of each scan in scans/, in order")?;
+        for r in &sim.trajectory {
+            let e = r.est;
+            let half = e.yaw as f64 / 2.0;
+            writeln!(
+                w,
+                "{} {} {} {} 0 0 {} {}",
+                r.t as f64,
+                e.x as f64,
+                e.y as f64,
+                (e.z + height) as f64,
+                half.sin(),
+                half.cos()
+            )?;
+        }
+        Ok(())
+    })
 }

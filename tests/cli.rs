@@ -1460,3 +1460,127 @@ fn config_prints_every_key_and_lists_presets() {
         None,
     );
 }
+
+fn read_f32_npy(path: &Path) -> Vec<f32> {
+    let b = std::fs::read(path).unwrap();
+    npyz::NpyFile::new(&b[..]).unwrap().into_vec::<f32>().unwrap()
+}
+
+#[test]
+fn assess_replays_simulated_sensor_frame_scans_in_every_format() {
+    // simulate writes its scans in the sensor frame with the poses it placed them with; assess
+    // on the same grid rebuilds the same map up to f32 rounding of the placement (a point
+    // within a few micrometres of a voxel boundary can land in the neighbour).
+    for format in ["pcd", "ply", "las", "npy"] {
+        let sim = tmp(&format!("as-sim-{format}"));
+        let out = tmp(&format!("as-out-{format}"));
+        let o = sylva(&[
+            "simulate",
+            "--route",
+            "random:4",
+            "--scans",
+            "--scan-format",
+            format,
+            "--out",
+            sim.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        assert_eq!(std::fs::read_dir(sim.join("scans")).unwrap().count(), 5);
+        let s = |p: &str| sim.join(p).to_str().unwrap().to_string();
+        let o = sylva(&[
+            "assess",
+            "--scans",
+            &s("scans"),
+            "--poses",
+            &s("poses.tum"),
+            "--grid",
+            &s("grid.json"),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        assert!(String::from_utf8_lossy(&o.stdout).starts_with("5 of 5 scans"));
+        let (a, b) = (read_f32_npy(&sim.join("map.npy")), read_f32_npy(&out.join("map.npy")));
+        assert_eq!(a.len(), b.len());
+        let same = a.iter().zip(&b).filter(|(x, y)| (*x - *y).abs() <= 1e-6).count();
+        assert!(
+            same as f64 >= 0.99998 * a.len() as f64,
+            "{format}: {} of {} voxels differ",
+            a.len() - same,
+            a.len()
+        );
+        let (sa, sb) = (
+            std::fs::read_to_string(sim.join("stats.csv")).unwrap(),
+            std::fs::read_to_string(out.join("stats.csv")).unwrap(),
+        );
+        let differ = sa.lines().zip(sb.lines()).filter(|(x, y)| x != y).count();
+        assert_eq!(sa.lines().count(), sb.lines().count());
+        assert!(differ * 1000 <= sa.lines().count(), "{format}: {differ} statistics rows differ");
+        let q = std::fs::read_to_string(out.join("quality.csv")).unwrap();
+        assert!(q.starts_with("i,j,k,x,y,z,observed,n_points,predicted,mme,mpv\n"));
+        assert_eq!(q.lines().count(), 1 + 60 * 60 * 6, "one row per cuboid");
+        let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+        assert!(report.contains("| scans integrated | 5 of 5 |"), "{report}");
+        let _ = std::fs::remove_dir_all(&sim);
+        let _ = std::fs::remove_dir_all(&out);
+    }
+    // Bad input: one line, exit 2, nothing written.
+    let out = tmp("as-bad");
+    let o = out.to_str().unwrap();
+    let sim = tmp("as-sim-bad");
+    assert!(
+        sylva(&[
+            "simulate",
+            "--route",
+            "random:1",
+            "--scans",
+            "--scan-format",
+            "npy",
+            "--out",
+            sim.to_str().unwrap()
+        ])
+        .status
+        .success()
+    );
+    let scans = sim.join("scans");
+    let sc = scans.to_str().unwrap();
+    let poses = sim.join("bad.tum");
+    std::fs::write(&poses, "0 0 0 0 0 0 0 1\n1 nan 0 0 0 0 0 1\n").unwrap();
+    assert_bad(
+        &["assess", "--scans", sc, "--poses", poses.to_str().unwrap(), "--out", o],
+        "bad.tum:2: `nan` is not a finite number",
+        Some(&out),
+    );
+    std::fs::write(&poses, "5 0 0 0 0 0 0 1\n").unwrap();
+    assert_bad(
+        &["assess", "--scans", sc, "--poses", poses.to_str().unwrap(), "--out", o],
+        "cannot tell the scans' times: 2 scans, 1 poses",
+        Some(&out),
+    );
+    let p = sim.join("poses.tum");
+    let p = p.to_str().unwrap();
+    let empty = sim.join("empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    assert_bad(
+        &["assess", "--scans", empty.to_str().unwrap(), "--poses", p, "--out", o],
+        "no scan files",
+        Some(&out),
+    );
+    assert_bad(
+        &["assess", "--scans", sc, "--poses", p, "--z-range", "3,1", "--out", o],
+        "--z-range `3,1`",
+        Some(&out),
+    );
+    assert_bad(
+        &["assess", "--scans", sc, "--poses", p, "--extrinsic", "0,0,0,0,0,0,3", "--out", o],
+        "--extrinsic: quaternion",
+        Some(&out),
+    );
+    assert_bad(
+        &["assess", "--scans", sc, "--poses", p, "--pose-format", "g2o", "--out", o],
+        "--pose-format `g2o`",
+        Some(&out),
+    );
+    assert_bad(&["assess", "--scans", sc, "--poses", p, "--grid", p, "--out", o], "--grid", Some(&out));
+    let _ = std::fs::remove_dir_all(&sim);
+}

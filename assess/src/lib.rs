@@ -8,4 +8,5 @@
 
 pub mod cloud;
 pub mod entropy;
+pub mod pipeline;
 pub mod trajectory;

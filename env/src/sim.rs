@@ -124,6 +124,8 @@ pub struct Sim<const D: usize> {
     pub trajectory: Vec<TrajectoryRow>,
     /// Every scan's points (map frame, 3D) and origin, if `keep_scans`.
     pub scans: Vec<Scan<3>>,
+    /// Every scan's ranges in beam order (as `Lidar::ranges` returns them), if `keep_scans`.
+    pub scan_ranges: Vec<Vec<f32>>,
     /// Points integrated so far (clearing rays of `max_range_clears` included).
     pub points: usize,
     rng: ChaCha8Rng,
@@ -147,6 +149,7 @@ impl<const D: usize> Clone for Sim<D> {
             time,
             trajectory,
             scans,
+            scan_ranges,
             points,
             rng,
             localization,
@@ -163,6 +166,7 @@ impl<const D: usize> Clone for Sim<D> {
             time: *time,
             trajectory: trajectory.clone(),
             scans: scans.clone(),
+            scan_ranges: scan_ranges.clone(),
             points: *points,
             rng: rng.clone(),
             localization: *localization,
@@ -183,6 +187,7 @@ impl<const D: usize> Clone for Sim<D> {
             time,
             trajectory,
             scans,
+            scan_ranges,
             points,
             rng,
             localization,
@@ -198,6 +203,7 @@ impl<const D: usize> Clone for Sim<D> {
         self.time = *time;
         self.trajectory.clone_from(trajectory);
         self.scans.clone_from(scans);
+        self.scan_ranges.clone_from(scan_ranges);
         self.points = *points;
         self.rng = rng.clone();
         self.localization = *localization;
@@ -242,6 +248,7 @@ impl<const D: usize> Sim<D> {
             time: 0.0,
             trajectory: Vec::new(),
             scans: Vec::new(),
+            scan_ranges: Vec::new(),
             points: 0,
             rng: ChaCha8Rng::seed_from_u64(cfg.seed),
             localization,
@@ -267,9 +274,8 @@ impl<const D: usize> Sim<D> {
     pub fn scan(&mut self) {
         let est = noisy_pose(&self.pose, self.localization, &mut self.rng);
         let seed: u64 = self.rng.random();
-        let scan = timed(Phase::Scan, || {
-            self.lidar.scan3(&self.world.scene, &self.pose, &est, seed, self.cfg.map.ground_filter_z)
-        });
+        let ranges = timed(Phase::Scan, || self.lidar.ranges(&self.world.scene, &self.pose, seed));
+        let scan = timed(Phase::Scan, || self.lidar.place(&ranges, &est, self.cfg.map.ground_filter_z));
         let origin: [f32; D] = std::array::from_fn(|a| scan.origin[a]);
         let points: Vec<ScanPoint<D>> = scan
             .points
@@ -287,6 +293,7 @@ impl<const D: usize> Sim<D> {
         });
         if self.cfg.keep_scans {
             self.scans.push(scan);
+            self.scan_ranges.push(ranges);
         }
     }
 

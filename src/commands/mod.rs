@@ -1,6 +1,7 @@
 //! What each subcommand does: load and check its inputs, call the crates, report. Every error
 //! is returned to `main`, which prints it on one line and picks the exit code.
 
+mod assess;
 mod config_cmd;
 mod eval;
 mod sim;
@@ -29,6 +30,7 @@ pub(crate) fn run(cmd: Cmd) -> Result<()> {
     match cmd {
         Cmd::Simulate(a) => sim::simulate(a),
         Cmd::Map(a) => sim::map(a),
+        Cmd::Assess(a) => assess::assess(*a),
         Cmd::Quality(a) => sim::quality(a),
         Cmd::Study { what: StudyCmd::Viewpoints { config, out } } => study::viewpoints(&config, &out),
         Cmd::Study { what: StudyCmd::Metrics { config, out } } => study::metrics(&config, &out),

@@ -25,6 +25,10 @@ pub(super) fn simulate(a: SimulateArgs) -> Result<()> {
     let (lidar, _) = config::load::<LidarConfig>("lidars", &lidar_name)?;
     let route: Route = a.route.parse()?;
     let mode: Mode = a.mode.parse().map_err(Error::input)?;
+    let scan_format = a.scan_format.as_deref().map(sylva_assess::cloud::ScanFormat::from_name).transpose()?;
+    if scan_format.is_some() && a.dims != 3 {
+        return Err(Error::input("--scan-format: sensor-frame scans are written for 3D runs (--dims 3)"));
+    }
     let out = OutDir::create(&a.out, false)?;
     let world = std::sync::Arc::new(World::build(&wc, a.seed)?);
     let cfg = SimConfig {
@@ -46,7 +50,11 @@ pub(super) fn simulate(a: SimulateArgs) -> Result<()> {
         let mut sim = Sim::<3>::new(&world, cfg)?;
         sim.run(&route, progress)?;
         pb.set_message("writing");
-        crate::export::write_sim(&sim, &sim.ground_truth(), &name, &out.tmp)?
+        let summary = crate::export::write_sim(&sim, &sim.ground_truth(), &name, &out.tmp)?;
+        if let Some(f) = scan_format {
+            crate::export::write_sensor_scans(&sim, f, &out.tmp)?;
+        }
+        summary
     } else {
         let mut sim = Sim::<2>::new(&world, cfg)?;
         sim.run(&route, progress)?;

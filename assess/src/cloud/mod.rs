@@ -11,6 +11,9 @@ mod las;
 mod npy;
 mod pcd;
 mod ply;
+mod write;
+
+pub use write::write_scan;
 
 use std::path::Path;
 use sylva_core::error::{Error, Result};

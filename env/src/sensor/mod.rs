@@ -159,14 +159,19 @@ impl Lidar {
     /// (`max_range_clears`) is a point at the max range flagged like a ground return: misses
     /// only.
     pub fn scan3(&self, scene: &Scene, truth: &Pose, est: &Pose, seed: u64, ground_z: f32) -> Scan<3> {
-        let ranges = self.ranges(scene, truth, seed);
+        self.place(&self.ranges(scene, truth, seed), est, ground_z)
+    }
+
+    /// The points of a 3D scan from its beams' `ranges` (as [`Lidar::ranges`] returns them),
+    /// placed with the estimated pose `est`.
+    pub fn place(&self, ranges: &[f32], est: &Pose, ground_z: f32) -> Scan<3> {
         let origin = [est.x, est.y, est.z + self.config.height];
         let (s, c) = est.yaw.sin_cos();
         let clears = self.config.max_range_clears;
         let points = self
             .dirs
             .iter()
-            .zip(&ranges)
+            .zip(ranges)
             .filter(|(_, r)| r.is_finite() || (clears && **r == f32::INFINITY))
             .map(|(d, &r)| {
                 let clearing = r == f32::INFINITY;

@@ -1,0 +1,288 @@
+//! The assessment of SPEC §12.4: scans and poses → the map, the viewpoint statistics, and each
+//! cuboid's predicted quality, point count, MME and MPV.
+
+use crate::cloud::{Cloud, ScanFormat};
+use crate::entropy::{EntropyConfig, point_entropy};
+use crate::trajectory::{Pose, Trajectory};
+use glamx::DVec3;
+use std::path::{Path, PathBuf};
+use sylva_core::error::{Error, Result};
+use sylva_env::grid::{GridSpec, MapConfig, OccupancyMap, ScanPoint};
+use sylva_env::predictor::Predictor;
+use sylva_env::quality::field::CuboidField;
+use sylva_env::stats::ViewpointStats;
+
+/// What `assess` does with the scans (SPEC §12.4); every field has a flag.
+#[derive(Clone, Debug)]
+pub struct AssessConfig {
+    /// The map's sensor model, resolution and cuboid size (`[map]` of a `--config` file).
+    pub map: MapConfig,
+    /// Returns farther than this from the sensor are dropped, metres; also the range that
+    /// caps a never-seen cuboid's r_min for the predictor.
+    pub max_range: f32,
+    /// Points outside [lo, hi] in map-frame z are dropped.
+    pub z_range: Option<(f32, f32)>,
+    /// A scan farther than this from every pose is skipped, seconds.
+    pub max_pose_gap: f64,
+    /// The sensor's pose in the body frame of the trajectory.
+    pub extrinsic: Pose,
+    /// MME / MPV neighbourhood.
+    pub entropy: EntropyConfig,
+    /// The map grid; by default the box of every origin and point, aligned to the cuboids.
+    pub grid: Option<GridSpec<3>>,
+}
+
+/// A scan that was not integrated, and why.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Skipped {
+    /// The file's name.
+    pub file: String,
+    /// Why (one line).
+    pub why: String,
+}
+
+/// Counts of what the scans held and what was dropped.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Counts {
+    /// Scans integrated.
+    pub scans: usize,
+    /// Points integrated.
+    pub points: usize,
+    /// Non-finite entries of unorganized clouds.
+    pub non_finite: usize,
+    /// Entries at the origin of unorganized clouds, and no-return entries of organized ones.
+    pub no_return: usize,
+    /// Returns beyond `max_range`.
+    pub beyond_range: usize,
+    /// Points outside `z_range`.
+    pub outside_z: usize,
+    /// Points outside the map grid (`--grid` only; their rays are integrated inside it).
+    pub outside_grid: usize,
+}
+
+/// Per cuboid of the statistics grid (C order): what `quality.csv` holds.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CuboidRow {
+    /// Cuboid index.
+    pub ijk: [usize; 3],
+    /// Centre, map frame, metres.
+    pub centre: [f32; 3],
+    /// Whether a ray crossed it (n_obs > 0).
+    pub observed: bool,
+    /// Map points inside it.
+    pub n_points: usize,
+    /// The predictor's estimate (SPEC §8); None where not observed.
+    pub predicted: Option<f32>,
+    /// Mean entropy of its points (SPEC §12.2); None where none has one.
+    pub mme: Option<f64>,
+    /// Mean plane variance of its points; None where none has one.
+    pub mpv: Option<f64>,
+}
+
+/// The result: the map, the statistics and the per-cuboid table.
+pub struct Assessment {
+    /// The occupancy map (SPEC §3).
+    pub map: OccupancyMap<3>,
+    /// The viewpoint statistics (SPEC §7), one cell per cuboid.
+    pub stats: ViewpointStats<3>,
+    /// One row per cuboid.
+    pub cuboids: Vec<CuboidRow>,
+    /// The map's MME and MPV over all its points.
+    pub mme: Option<f64>,
+    /// See `mme`.
+    pub mpv: Option<f64>,
+    /// The predicted Q: the mean predicted quality of the observed cuboids.
+    pub predicted_q: Option<f64>,
+    /// What was read and dropped.
+    pub counts: Counts,
+    /// Scans not integrated.
+    pub skipped: Vec<Skipped>,
+    /// How scan times were found (`file stamps`, `file names`, `order`).
+    pub timing: &'static str,
+}
+
+/// The scan files of `dir` (known extensions), sorted by name.
+pub fn scan_files(dir: &Path, format: Option<ScanFormat>) -> Result<Vec<PathBuf>> {
+    let rd = std::fs::read_dir(dir).map_err(|e| Error::user_io(dir, e))?;
+    let mut files: Vec<PathBuf> = rd
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.is_file() && ScanFormat::of(p).is_some_and(|f| format.is_none_or(|g| g == f)))
+        .collect();
+    files.sort();
+    if files.is_empty() {
+        return Err(Error::input(format!(
+            "--scans {}: no scan files (.pcd, .ply, .las, .laz, .npy) in the folder",
+            dir.display()
+        )));
+    }
+    Ok(files)
+}
+
+/// A time in a file name: the stem as a decimal number of seconds, or an integer of more than
+/// 15 digits as nanoseconds (ROS stamps).
+pub fn time_of_name(path: &Path) -> Option<f64> {
+    let stem = path.file_stem()?.to_str()?;
+    let stem = stem.strip_suffix(".las").unwrap_or(stem);
+    if stem.len() > 15 && stem.bytes().all(|b| b.is_ascii_digit()) {
+        return stem.parse::<u64>().ok().map(|ns| ns as f64 * 1e-9);
+    }
+    stem.parse::<f64>().ok().filter(|t| t.is_finite() && stem.bytes().any(|b| b.is_ascii_digit()))
+}
+
+/// Read every scan, place it with its pose, and build the map, the statistics and the table.
+pub fn assess(
+    files: &[PathBuf],
+    traj: &Trajectory,
+    cfg: &AssessConfig,
+    predictor: &Predictor,
+) -> Result<Assessment> {
+    let mut clouds = Vec::with_capacity(files.len());
+    for f in files {
+        clouds.push(Cloud::read(f, None)?);
+    }
+    // Scan times: the files' stamps, else their names, else by order.
+    let stamps: Option<Vec<f64>> = clouds.iter().map(|c| c.stamp).collect();
+    let names: Option<Vec<f64>> = files.iter().map(|f| time_of_name(f)).collect();
+    let by_order = traj.poses.len() == files.len();
+    let (times, timing) = match (stamps, names, &traj.times) {
+        (Some(t), _, Some(_)) => (Some(t), "file stamps"),
+        (_, Some(t), Some(_)) => (Some(t), "file names"),
+        _ if by_order => (None, "order"),
+        _ => {
+            return Err(Error::input(format!(
+                "cannot tell the scans' times: {} scans, {} poses{}; give the scans time stamps (LAS) or times as file names (e.g. 1629212345.123456.pcd), or as many poses as scans",
+                files.len(),
+                traj.poses.len(),
+                if traj.times.is_none() { " without times (KITTI)" } else { "" }
+            )));
+        }
+    };
+    let mut skipped = Vec::new();
+    let mut counts = Counts::default();
+    let mut placed: Vec<([f32; 3], Vec<[f32; 3]>)> = Vec::new();
+    let name = |f: &PathBuf| f.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    for (k, (f, cloud)) in files.iter().zip(&clouds).enumerate() {
+        let body = match &times {
+            Some(t) => match traj.at(t[k], cfg.max_pose_gap) {
+                Some(p) => p,
+                None => {
+                    skipped.push(Skipped {
+                        file: name(f),
+                        why: format!("no pose within {} s of its time {}", cfg.max_pose_gap, t[k]),
+                    });
+                    continue;
+                }
+            },
+            None => traj.poses[k],
+        };
+        let pose = body.compose(&cfg.extrinsic);
+        let origin = pose.t.as_vec3().to_array();
+        counts.non_finite += cloud.non_finite;
+        counts.no_return += cloud.at_origin + cloud.organized.as_ref().map_or(0, |o| o.no_return.len());
+        let mut pts = Vec::with_capacity(cloud.points.len());
+        for p in &cloud.points {
+            let ps = DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+            if ps.length() > cfg.max_range as f64 {
+                counts.beyond_range += 1;
+                continue;
+            }
+            let q = pose.apply(ps).as_vec3().to_array();
+            if let Some((lo, hi)) = cfg.z_range
+                && !(lo..=hi).contains(&q[2])
+            {
+                counts.outside_z += 1;
+                continue;
+            }
+            pts.push(q);
+        }
+        placed.push((origin, pts));
+    }
+    if placed.is_empty() {
+        return Err(Error::input(format!(
+            "no scan could be placed ({} skipped; first: {} — {})",
+            skipped.len(),
+            skipped.first().map_or("", |s| s.file.as_str()),
+            skipped.first().map_or("", |s| s.why.as_str())
+        )));
+    }
+    let cub = cfg.map.cuboid_size();
+    let spec = match cfg.grid {
+        Some(g) => g,
+        None => {
+            let mut lo = [f32::INFINITY; 3];
+            let mut hi = [f32::NEG_INFINITY; 3];
+            for (o, pts) in &placed {
+                for p in std::iter::once(o).chain(pts) {
+                    for a in 0..3 {
+                        lo[a] = lo[a].min(p[a]);
+                        hi[a] = hi[a].max(p[a]);
+                    }
+                }
+            }
+            // hi + res: a point exactly on a cuboid boundary still gets its own voxel.
+            GridSpec::covering(lo, hi.map(|v| v + cfg.map.res), cfg.map.res, cub)
+        }
+    };
+    // A point outside the grid still clears the voxels its ray crosses inside it (the map and
+    // the statistics clip rays), as in `simulate`; it is counted.
+    let inside = |p: &[f32; 3]| {
+        (0..3).all(|a| p[a] >= spec.origin[a] && p[a] < spec.origin[a] + spec.shape[a] as f32 * spec.res)
+    };
+    counts.outside_grid = placed.iter().map(|(_, pts)| pts.iter().filter(|p| !inside(p)).count()).sum();
+    let n = cfg.map.cuboid;
+    let sspec = GridSpec::new(spec.origin, cub, spec.shape.map(|s| s / n));
+    let mut map = OccupancyMap::new(spec, &cfg.map);
+    let mut stats = ViewpointStats::new(sspec, cfg.map.rays_per_task);
+    let mut sp = Vec::new();
+    for (o, pts) in &placed {
+        sp.clear();
+        sp.extend(pts.iter().map(|&p| ScanPoint { p, ground: p[2] < cfg.map.ground_filter_z }));
+        map.integrate(*o, &sp);
+        stats.integrate(*o, &sp);
+        counts.scans += 1;
+        counts.points += pts.len();
+    }
+    let cloud: Vec<[f32; 3]> = placed.into_iter().flat_map(|(_, p)| p).collect();
+    let pe = point_entropy(&cloud, &cfg.entropy);
+    let field = CuboidField::predicted(&stats, &map, predictor, cfg.map.display_threshold, cfg.max_range);
+    // Per cuboid: points, and sums of the defined entropies and plane variances.
+    let mut acc = vec![(0usize, 0.0f64, 0usize, 0.0f64, 0usize); sspec.len()];
+    for (k, p) in cloud.iter().enumerate() {
+        let c: Option<[usize; 3]> = (0..3)
+            .map(|a| {
+                let v = ((p[a] - sspec.origin[a]) / cub).floor();
+                (v >= 0.0 && (v as usize) < sspec.shape[a]).then_some(v as usize)
+            })
+            .collect::<Option<Vec<_>>>()
+            .map(|v| [v[0], v[1], v[2]]);
+        let Some(c) = c else { continue };
+        let a = &mut acc[sspec.linear(c)];
+        a.0 += 1;
+        if !pe.entropy[k].is_nan() {
+            a.1 += pe.entropy[k];
+            a.2 += 1;
+        }
+        if !pe.plane_variance[k].is_nan() {
+            a.3 += pe.plane_variance[k];
+            a.4 += 1;
+        }
+    }
+    let cuboids: Vec<CuboidRow> = (0..sspec.len())
+        .map(|i| {
+            let ijk = sspec.unlinear(i);
+            let a = acc[i];
+            CuboidRow {
+                ijk,
+                centre: sspec.centre(ijk),
+                observed: stats.get(i).n_obs > 0,
+                n_points: a.0,
+                predicted: field.values[i],
+                mme: (a.2 > 0).then(|| a.1 / a.2 as f64),
+                mpv: (a.4 > 0).then(|| a.3 / a.4 as f64),
+            }
+        })
+        .collect();
+    let pred: Vec<f64> = field.values.iter().flatten().map(|&v| v as f64).collect();
+    let predicted_q = (!pred.is_empty()).then(|| pred.iter().sum::<f64>() / pred.len() as f64);
+    Ok(Assessment { map, stats, cuboids, mme: pe.mme(), mpv: pe.mpv(), predicted_q, counts, skipped, timing })
+}
