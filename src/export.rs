@@ -51,7 +51,7 @@ pub(crate) struct Overlay<'a> {
 }
 
 /// The quality colour ramp, 0 → 1: red, yellow, green (the viewer's).
-fn quality_colour(q: f32) -> [u8; 3] {
+pub(crate) fn quality_colour(q: f32) -> [u8; 3] {
     const STOPS: [[f32; 3]; 3] = [[214.0, 26.0, 26.0], [242.0, 204.0, 38.0], [26.0, 166.0, 64.0]];
     let t = q.clamp(0.0, 1.0) * 2.0;
     let k = (t as usize).min(1);

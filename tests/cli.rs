@@ -1519,6 +1519,11 @@ fn assess_replays_simulated_sensor_frame_scans_in_every_format() {
         let q = std::fs::read_to_string(out.join("quality.csv")).unwrap();
         assert!(q.starts_with("i,j,k,x,y,z,observed,n_points,predicted,mme,mpv\n"));
         assert_eq!(q.lines().count(), 1 + 60 * 60 * 6, "one row per cuboid");
+        for f in ["grid.json", "map.ply", "topview.png", "topview-predicted.png"] {
+            assert!(out.join(f).is_file(), "{format}: {f}");
+        }
+        let ply = std::fs::read(out.join("map.ply")).unwrap();
+        assert!(String::from_utf8_lossy(&ply[..300]).contains("property uchar red"));
         let report = std::fs::read_to_string(out.join("report.md")).unwrap();
         assert!(report.contains("| scans integrated | 5 of 5 |"), "{report}");
         let _ = std::fs::remove_dir_all(&sim);

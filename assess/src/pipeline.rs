@@ -87,6 +87,10 @@ pub struct Assessment {
     pub stats: ViewpointStats<3>,
     /// One row per cuboid.
     pub cuboids: Vec<CuboidRow>,
+    /// The predicted quality of every cuboid (the `predicted` column as a field).
+    pub predicted: CuboidField<3>,
+    /// The sensor origin of every integrated scan, in order.
+    pub origins: Vec<[f32; 3]>,
     /// The map's MME and MPV over all its points.
     pub mme: Option<f64>,
     /// See `mme`.
@@ -242,6 +246,7 @@ pub fn assess(
         counts.scans += 1;
         counts.points += pts.len();
     }
+    let origins: Vec<[f32; 3]> = placed.iter().map(|(o, _)| *o).collect();
     let cloud: Vec<[f32; 3]> = placed.into_iter().flat_map(|(_, p)| p).collect();
     let pe = point_entropy(&cloud, &cfg.entropy);
     let field = CuboidField::predicted(&stats, &map, predictor, cfg.map.display_threshold, cfg.max_range);
@@ -284,5 +289,17 @@ pub fn assess(
         .collect();
     let pred: Vec<f64> = field.values.iter().flatten().map(|&v| v as f64).collect();
     let predicted_q = (!pred.is_empty()).then(|| pred.iter().sum::<f64>() / pred.len() as f64);
-    Ok(Assessment { map, stats, cuboids, mme: pe.mme(), mpv: pe.mpv(), predicted_q, counts, skipped, timing })
+    Ok(Assessment {
+        map,
+        stats,
+        cuboids,
+        predicted: field,
+        origins,
+        mme: pe.mme(),
+        mpv: pe.mpv(),
+        predicted_q,
+        counts,
+        skipped,
+        timing,
+    })
 }

@@ -234,6 +234,25 @@ pub fn write_ply(path: &Path, points: &[[f32; 3]]) -> Result<()> {
     })
 }
 
+/// Binary little-endian PLY with one coloured vertex per point (`red`, `green`, `blue` as
+/// uchar, as CloudCompare and MeshLab read them).
+pub fn write_ply_rgb(path: &Path, points: &[([f32; 3], [u8; 3])], comment: &str) -> Result<()> {
+    write_atomic(path, |w| {
+        write!(
+            w,
+            "ply\nformat binary_little_endian 1.0\ncomment {comment}\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\nproperty uchar red\nproperty uchar green\nproperty uchar blue\nend_header\n",
+            points.len()
+        )?;
+        for (p, c) in points {
+            for v in p {
+                w.write_all(&v.to_le_bytes())?;
+            }
+            w.write_all(c)?;
+        }
+        Ok(())
+    })
+}
+
 /// An RGB image to be saved as PNG.
 pub struct Image {
     /// Width in pixels.

@@ -108,6 +108,7 @@ pub(super) fn assess(a: AssessArgs) -> Result<()> {
     crate::export::write_stats_csv(&dir.join("stats.csv"), &r.stats, cfg.max_range)?;
     write_quality_csv(&dir.join("quality.csv"), &r)?;
     write_report(&dir.join("report.md"), &a, &r, files.len(), secs)?;
+    write_views(dir, &r, &cfg.map)?;
     let dest = out.commit()?;
     println!(
         "{} of {} scans, {} points, predicted Q {} -> {}",
@@ -229,4 +230,36 @@ fn write_report(path: &Path, a: &AssessArgs, r: &Assessment, files: usize, secs:
         }
         Ok(())
     })
+}
+
+/// topview.png, topview-predicted.png (as `simulate` draws them; the ground projection takes
+/// the map frame's z = 0 as the ground) and map.ply: the voxels with p > 0.8 coloured by their
+/// cuboid's predicted quality (grey where it has none).
+fn write_views(dir: &Path, r: &Assessment, map_cfg: &sylva_env::grid::MapConfig) -> Result<()> {
+    use crate::export::{Overlay, quality_colour, topview};
+    let proj = sylva_env::grid::TernaryGrid::from_map3(&r.map, map_cfg);
+    let traj: Vec<[f32; 2]> = r.origins.iter().map(|o| [o[0], o[1]]).collect();
+    topview(&proj, &traj, None)?.save(&dir.join("topview.png"))?;
+    let values = r.predicted.columns();
+    let o = Overlay { values: &values, counts: r.stats.spec.ground().shape, label: "cuboid Q, predicted" };
+    topview(&proj, &traj, Some(&o))?.save(&dir.join("topview-predicted.png"))?;
+    let spec = r.map.spec;
+    let n = map_cfg.cuboid;
+    let sspec = r.stats.spec;
+    let points: Vec<([f32; 3], [u8; 3])> = r
+        .map
+        .probabilities_iter()
+        .enumerate()
+        .filter(|&(_, p)| p > map_cfg.display_threshold)
+        .map(|(i, _)| {
+            let c = spec.unlinear(i);
+            let q = r.predicted.values[sspec.linear(c.map(|v| v / n))];
+            (spec.centre(c), q.map_or([128, 128, 128], quality_colour))
+        })
+        .collect();
+    sylva_env::io::write_ply_rgb(
+        &dir.join("map.ply"),
+        &points,
+        "sylva assess: occupied voxel centres, coloured by predicted cuboid quality",
+    )
 }
