@@ -3,9 +3,10 @@
 //! a point-cloud map without a reference that MapEval and AIS-Bonn's pointcloud_evaluation_tool
 //! report, here per point so that `assess` can average them per cuboid beside the predictor.
 //!
-//! The neighbours of a point are found in a grid of cubic cells of the search radius (a point's
-//! neighbours lie in its own cell and the 26 around it), kept as the points sorted by cell: a
-//! fixed-radius search over a whole cloud, where every point is also a query, needs no tree.
+//! The neighbours of a point are found in a grid of cubic cells of half the search radius (a
+//! point's neighbours lie in the 5 × 5 × 5 cells around its own), kept as the points sorted by
+//! cell, one array per axis: a fixed-radius search over a whole cloud, where every point is
+//! also a query, needs no tree.
 //! Measured on 10⁶ points against kiddo's `ImmutableKdTree` (`within(..).unsorted()`), one
 //! thread: 7.4 s against 41 s at ~700 neighbours a point, 0.46 s against 7.7 s at ~30
 //! (docs/choices.md).
@@ -79,18 +80,25 @@ struct Moments {
 }
 
 impl Moments {
-    #[inline]
-    fn add(&mut self, d: [f64; 3]) {
-        self.n += 1;
-        for (s, x) in self.s1.iter_mut().zip(d) {
-            *s += x;
+    /// Add the candidates `xs, ys, zs` within √`r2` of `p`: the offsets and their squared length
+    /// in f32, as PCL's radius search computes them, the sums in f64.
+    fn add_within(&mut self, xs: &[f32], ys: &[f32], zs: &[f32], p: [f32; 3], r2: f32) {
+        for ((&x, &y), &z) in xs.iter().zip(ys).zip(zs) {
+            let (dx, dy, dz) = (x - p[0], y - p[1], z - p[2]);
+            if dx * dx + dy * dy + dz * dz <= r2 {
+                let (dx, dy, dz) = (dx as f64, dy as f64, dz as f64);
+                self.n += 1;
+                self.s1[0] += dx;
+                self.s1[1] += dy;
+                self.s1[2] += dz;
+                self.s2[0] += dx * dx;
+                self.s2[1] += dy * dy;
+                self.s2[2] += dz * dz;
+                self.s2[3] += dx * dy;
+                self.s2[4] += dx * dz;
+                self.s2[5] += dy * dz;
+            }
         }
-        self.s2[0] += d[0] * d[0];
-        self.s2[1] += d[1] * d[1];
-        self.s2[2] += d[2] * d[2];
-        self.s2[3] += d[0] * d[1];
-        self.s2[4] += d[0] * d[2];
-        self.s2[5] += d[1] * d[2];
     }
 
     /// (h, v) of SPEC §12.2.
@@ -112,6 +120,10 @@ impl Moments {
     }
 }
 
+/// Cells per radius: a cell of r / SPLIT leaves a neighbourhood of (2·SPLIT + 1)³ cells, whose
+/// candidates cover less volume around the ball than 3³ cells of r do.
+const SPLIT: u32 = 2;
+
 /// h(p) and v(p) for every point of `points` (map frame, metres), in parallel; the result does
 /// not depend on the number of threads. Non-finite points are skipped (NaN) and are nobody's
 /// neighbour.
@@ -124,7 +136,7 @@ pub fn point_entropy(points: &[[f32; 3]], cfg: &EntropyConfig) -> PointEntropy {
     if finite.is_empty() {
         return PointEntropy { entropy, plane_variance };
     }
-    let r = cfg.radius;
+    let cell_size = cfg.radius / SPLIT as f64;
     let mut lo = [f64::INFINITY; 3];
     for &i in &finite {
         for a in 0..3 {
@@ -133,13 +145,17 @@ pub fn point_entropy(points: &[[f32; 3]], cfg: &EntropyConfig) -> PointEntropy {
     }
     // Cell (k, j, i) of a point, z first so that a row of cells along x is one key range.
     let cell = |p: &[f32; 3]| -> [u32; 3] {
-        let c = |a: usize| (((p[a] as f64 - lo[a]) / r).floor() as u64).min(u32::MAX as u64 - 1) as u32;
+        let c = |a: usize| {
+            (((p[a] as f64 - lo[a]) / cell_size).floor() as u64).min(u32::MAX as u64 - 2 * SPLIT as u64)
+                as u32
+        };
         [c(2), c(1), c(0)]
     };
     let mut order: Vec<([u32; 3], u32)> = finite.iter().map(|&i| (cell(&points[i as usize]), i)).collect();
     order.par_sort_unstable();
     let keys: Vec<[u32; 3]> = order.iter().map(|o| o.0).collect();
-    let sorted: Vec<[f32; 3]> = order.iter().map(|o| points[o.1 as usize]).collect();
+    let axis = |a: usize| -> Vec<f32> { order.iter().map(|o| points[o.1 as usize][a]).collect() };
+    let (xs, ys, zs) = (axis(0), axis(1), axis(2));
     // Runs of one cell: [start, end) in the sorted order.
     let mut runs = Vec::new();
     let mut start = 0;
@@ -149,17 +165,18 @@ pub fn point_entropy(points: &[[f32; 3]], cfg: &EntropyConfig) -> PointEntropy {
             start = s;
         }
     }
-    let r2 = r * r;
+    let r2 = (cfg.radius * cfg.radius) as f32;
+    const ROWS: usize = ((2 * SPLIT + 1) * (2 * SPLIT + 1)) as usize;
     let per_run: Vec<Vec<(f64, f64)>> = runs
         .par_iter()
         .map(|&(a, b)| {
             let [k, j, i] = keys[a];
-            let mut ranges = [(0usize, 0usize); 9];
+            let mut ranges = [(0usize, 0usize); ROWS];
             let mut m = 0;
-            for kk in k.saturating_sub(1)..=k + 1 {
-                for jj in j.saturating_sub(1)..=j + 1 {
-                    let first = [kk, jj, i.saturating_sub(1)];
-                    let last = [kk, jj, i + 1];
+            for kk in k.saturating_sub(SPLIT)..=k + SPLIT {
+                for jj in j.saturating_sub(SPLIT)..=j + SPLIT {
+                    let first = [kk, jj, i.saturating_sub(SPLIT)];
+                    let last = [kk, jj, i + SPLIT];
                     let s = keys.partition_point(|x| *x < first);
                     let e = s + keys[s..].partition_point(|x| *x <= last);
                     if e > s {
@@ -168,17 +185,12 @@ pub fn point_entropy(points: &[[f32; 3]], cfg: &EntropyConfig) -> PointEntropy {
                     }
                 }
             }
-            sorted[a..b]
-                .iter()
-                .map(|p| {
+            (a..b)
+                .map(|q| {
+                    let p = [xs[q], ys[q], zs[q]];
                     let mut mo = Moments::default();
                     for &(s, e) in &ranges[..m] {
-                        for q in &sorted[s..e] {
-                            let d = [0, 1, 2].map(|c| q[c] as f64 - p[c] as f64);
-                            if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] <= r2 {
-                                mo.add(d);
-                            }
-                        }
+                        mo.add_within(&xs[s..e], &ys[s..e], &zs[s..e], p, r2);
                     }
                     mo.values(cfg.min_neighbours)
                 })

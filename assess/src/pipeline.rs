@@ -103,6 +103,8 @@ pub struct Assessment {
     pub skipped: Vec<Skipped>,
     /// How scan times were found (`file stamps`, `file names`, `order`).
     pub timing: &'static str,
+    /// Seconds per phase: read, place, map, stats, entropy, predictor, cuboids.
+    pub seconds: Vec<(&'static str, f64)>,
 }
 
 /// The scan files of `dir` (known extensions), sorted by name.
@@ -140,10 +142,17 @@ pub fn assess(
     cfg: &AssessConfig,
     predictor: &Predictor,
 ) -> Result<Assessment> {
+    let mut seconds = Vec::new();
+    let mut clock = std::time::Instant::now();
+    let mut lap = |name: &'static str, seconds: &mut Vec<(&'static str, f64)>| {
+        seconds.push((name, clock.elapsed().as_secs_f64()));
+        clock = std::time::Instant::now();
+    };
     let mut clouds = Vec::with_capacity(files.len());
     for f in files {
         clouds.push(Cloud::read(f, None)?);
     }
+    lap("read", &mut seconds);
     // Scan times: the files' stamps, else their names, else by order.
     let stamps: Option<Vec<f64>> = clouds.iter().map(|c| c.stamp).collect();
     let names: Option<Vec<f64>> = files.iter().map(|f| time_of_name(f)).collect();
@@ -235,6 +244,7 @@ pub fn assess(
     counts.outside_grid = placed.iter().map(|(_, pts)| pts.iter().filter(|p| !inside(p)).count()).sum();
     let n = cfg.map.cuboid;
     let sspec = GridSpec::new(spec.origin, cub, spec.shape.map(|s| s / n));
+    lap("place", &mut seconds);
     let mut map = OccupancyMap::new(spec, &cfg.map);
     let mut stats = ViewpointStats::new(sspec, cfg.map.rays_per_task);
     let mut sp = Vec::new();
@@ -242,14 +252,22 @@ pub fn assess(
         sp.clear();
         sp.extend(pts.iter().map(|&p| ScanPoint { p, ground: p[2] < cfg.map.ground_filter_z }));
         map.integrate(*o, &sp);
-        stats.integrate(*o, &sp);
         counts.scans += 1;
         counts.points += pts.len();
     }
+    lap("map", &mut seconds);
+    for (o, pts) in &placed {
+        sp.clear();
+        sp.extend(pts.iter().map(|&p| ScanPoint { p, ground: p[2] < cfg.map.ground_filter_z }));
+        stats.integrate(*o, &sp);
+    }
+    lap("stats", &mut seconds);
     let origins: Vec<[f32; 3]> = placed.iter().map(|(o, _)| *o).collect();
     let cloud: Vec<[f32; 3]> = placed.into_iter().flat_map(|(_, p)| p).collect();
     let pe = point_entropy(&cloud, &cfg.entropy);
+    lap("entropy", &mut seconds);
     let field = CuboidField::predicted(&stats, &map, predictor, cfg.map.display_threshold, cfg.max_range);
+    lap("predictor", &mut seconds);
     // Per cuboid: points, and sums of the defined entropies and plane variances.
     let mut acc = vec![(0usize, 0.0f64, 0usize, 0.0f64, 0usize); sspec.len()];
     for (k, p) in cloud.iter().enumerate() {
@@ -287,6 +305,7 @@ pub fn assess(
             }
         })
         .collect();
+    lap("cuboids", &mut seconds);
     let pred: Vec<f64> = field.values.iter().flatten().map(|&v| v as f64).collect();
     let predicted_q = (!pred.is_empty()).then(|| pred.iter().sum::<f64>() / pred.len() as f64);
     Ok(Assessment {
@@ -301,5 +320,6 @@ pub fn assess(
         counts,
         skipped,
         timing,
+        seconds,
     })
 }

@@ -108,10 +108,12 @@ fn equals_a_brute_force_reference_on_a_random_cloud() {
     let pe = point_entropy(&pts, &cfg);
     let (mut defined, mut skipped) = (0, 0);
     for (i, p) in pts.iter().enumerate() {
+        // Offsets and their length in f32, as the spec (and PCL's radius search) has them.
         let nb: Vec<[f64; 3]> = pts
             .iter()
-            .map(|q| [0, 1, 2].map(|c| q[c] as f64 - p[c] as f64))
-            .filter(|d| d[0] * d[0] + d[1] * d[1] + d[2] * d[2] <= 0.09)
+            .map(|q| [0, 1, 2].map(|c| q[c] - p[c]))
+            .filter(|d| d[0] * d[0] + d[1] * d[1] + d[2] * d[2] <= 0.09f64 as f32)
+            .map(|d| d.map(f64::from))
             .collect();
         if nb.len() < 15 {
             assert!(pe.entropy[i].is_nan() && pe.plane_variance[i].is_nan());

@@ -197,7 +197,8 @@ fn write_report(path: &Path, a: &AssessArgs, r: &Assessment, files: usize, secs:
             r.mme.map_or("–".into(), |v| format!("{v:.4}")),
             r.mpv.map_or("–".into(), |v| format!("{v:.3e}"))
         )?;
-        writeln!(w, "| time | {secs:.1} s |\n")?;
+        let phases: Vec<String> = r.seconds.iter().map(|(k, v)| format!("{k} {v:.1}")).collect();
+        writeln!(w, "| time | {secs:.1} s ({} s) |\n", phases.join(", "))?;
         if !r.skipped.is_empty() {
             writeln!(w, "## Skipped scans ({})\n", r.skipped.len())?;
             for s in r.skipped.iter().take(20) {
