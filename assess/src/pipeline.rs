@@ -124,15 +124,22 @@ pub fn scan_files(dir: &Path, format: Option<ScanFormat>) -> Result<Vec<PathBuf>
     Ok(files)
 }
 
-/// A time in a file name: the stem as a decimal number of seconds, or an integer of more than
-/// 15 digits as nanoseconds (ROS stamps).
+/// A time in a file name: a stem of digits with a decimal point is seconds
+/// (`1629212345.123456`), one of more than 15 digits nanoseconds (a ROS stamp,
+/// `1629212345123456789`), one of 9 to 15 digits whole seconds; a shorter number is an index
+/// (`000012`), not a time.
 pub fn time_of_name(path: &Path) -> Option<f64> {
     let stem = path.file_stem()?.to_str()?;
-    let stem = stem.strip_suffix(".las").unwrap_or(stem);
-    if stem.len() > 15 && stem.bytes().all(|b| b.is_ascii_digit()) {
-        return stem.parse::<u64>().ok().map(|ns| ns as f64 * 1e-9);
+    let (int, frac) = stem.split_once('.').unwrap_or((stem, ""));
+    let digits = |s: &str| s.bytes().all(|b| b.is_ascii_digit());
+    if int.is_empty() || !digits(int) || !digits(frac) {
+        return None;
     }
-    stem.parse::<f64>().ok().filter(|t| t.is_finite() && stem.bytes().any(|b| b.is_ascii_digit()))
+    match (int.len(), frac.is_empty()) {
+        (16.., true) => stem.parse::<u64>().ok().map(|ns| ns as f64 * 1e-9),
+        (9.., true) | (_, false) => stem.parse::<f64>().ok(),
+        _ => None,
+    }
 }
 
 /// Read every scan, place it with its pose, and build the map, the statistics and the table.

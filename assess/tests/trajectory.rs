@@ -103,3 +103,17 @@ fn bad_files_get_one_line_errors_naming_file_and_line() {
     assert!(e.contains("first line of 3 fields"), "{e}");
     assert!(PoseFormat::from_name("g2o").unwrap_err().to_string().contains("tum, kitti or csv"));
 }
+
+#[test]
+fn times_in_file_names() {
+    use sylva_assess::pipeline::time_of_name;
+    let t = |n: &str| time_of_name(n.as_ref());
+    assert_eq!(t("1629212345.123456.pcd"), Some(1629212345.123456));
+    assert!((t("1629212345123456789.pcd").unwrap() - 1629212345.123456789).abs() < 1e-6);
+    assert_eq!(t("1629212345.las"), Some(1629212345.0));
+    assert_eq!(t("12.5.npy"), Some(12.5));
+    // Indices and other names are not times.
+    for n in ["000012.pcd", "scan_00003.pcd", "a1.ply", ".5.pcd", "1e9.pcd", "-3.0.pcd"] {
+        assert_eq!(t(n), None, "{n}");
+    }
+}
