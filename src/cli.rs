@@ -540,6 +540,18 @@ pub(crate) enum BenchCmd {
         warmup: usize,
     },
     /// Scans per second, 3D (os1-16) and 2D (planar-360), end to end.
+    /// `sylva assess`'s pipeline on a folder of scans (nothing written): seconds per phase
+    /// (read, place, map, stats, entropy, predictor, cuboids) and points per second.
+    Assess {
+        #[arg(long)]
+        json: bool,
+        /// A folder of scans, as `sylva assess --scans`.
+        #[arg(long)]
+        scans: PathBuf,
+        /// Their poses, as `sylva assess --poses`.
+        #[arg(long)]
+        poses: PathBuf,
+    },
     Sim {
         #[arg(long)]
         json: bool,

@@ -264,3 +264,34 @@ fn write_views(dir: &Path, r: &Assessment, map_cfg: &sylva_env::grid::MapConfig)
         "sylva assess: occupied voxel centres, coloured by predicted cuboid quality",
     )
 }
+
+/// `sylva bench assess`: the pipeline on `scans` and `poses` with the defaults.
+pub(super) fn bench(scans: &Path, poses: &Path) -> Result<serde_json::Value> {
+    let files = scan_files(scans, None)?;
+    let traj = Trajectory::read(poses, None)?;
+    let map = sylva_env::grid::MapConfig::default();
+    let cfg = AssessConfig {
+        map,
+        max_range: 20.0,
+        z_range: None,
+        max_pose_gap: 0.1,
+        extrinsic: Pose::IDENTITY,
+        entropy: EntropyConfig::default(),
+        grid: None,
+    };
+    let t = std::time::Instant::now();
+    let r = run(&files, &traj, &cfg, &Predictor::builtin(3))?;
+    let total = t.elapsed().as_secs_f64();
+    let seconds: serde_json::Map<String, serde_json::Value> =
+        r.seconds.iter().map(|(k, v)| (k.to_string(), (*v).into())).collect();
+    Ok(serde_json::json!({
+        "scans": r.counts.scans,
+        "points": r.counts.points,
+        "threads": rayon::current_num_threads(),
+        "seconds": seconds,
+        "total_s": total,
+        "points_per_s": r.counts.points as f64 / total,
+        "mme": r.mme,
+        "mpv": r.mpv,
+    }))
+}

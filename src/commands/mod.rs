@@ -88,6 +88,10 @@ pub(crate) fn run(cmd: Cmd) -> Result<()> {
             println!("{}", path.join("demo.md").display());
             Ok(())
         }
+        Cmd::Bench { what: BenchCmd::Assess { json, scans, poses } } => {
+            print_json(&assess::bench(&scans, &poses)?, json);
+            Ok(())
+        }
         Cmd::Bench { what: BenchCmd::Sim { json, world, scans_3d, scans_2d } } => {
             print_json(
                 &crate::bench::bench_sim(
