@@ -1526,6 +1526,14 @@ fn assess_replays_simulated_sensor_frame_scans_in_every_format() {
         assert!(String::from_utf8_lossy(&ply[..300]).contains("property uchar red"));
         let report = std::fs::read_to_string(out.join("report.md")).unwrap();
         assert!(report.contains("| scans integrated | 5 of 5 |"), "{report}");
+        if format == "npy" {
+            let o = sylva(&["bench", "assess", "--json", "--scans", &s("scans"), "--poses", &s("poses.tum")]);
+            let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+            assert_eq!(v["scans"], 5);
+            assert!(
+                v["seconds"]["entropy"].as_f64().unwrap() > 0.0 && v["points_per_s"].as_f64().unwrap() > 0.0
+            );
+        }
         let _ = std::fs::remove_dir_all(&sim);
         let _ = std::fs::remove_dir_all(&out);
     }

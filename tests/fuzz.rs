@@ -1,7 +1,7 @@
 //! Every reader a user can feed, fed random and mutated inputs: `.npy` arrays (quality inputs,
 //! saved scans), TOML configs (worlds, lidars, tasks, training, NBV-XP), exported policies
 //! (`policy.json` + `model.bpk`), checkpoint files (`meta.json`, `replay.bin`, `games.bin`),
-//! waypoint CSV, pose files (TUM, KITTI, CSV), scans (PCD, PLY, LAS/LAZ, NPY), viewer scenes and evaluation folders (`eval merge`). Each input is a valid file mutated (truncated, bits flipped,
+//! waypoint CSV, pose files (TUM, KITTI, CSV), scans (PCD, PLY, LAS/LAZ, NPY), grid.json, viewer scenes and evaluation folders (`eval merge`). Each input is a valid file mutated (truncated, bits flipped,
 //! bytes overwritten, a size field inflated, ranges inserted, deleted or repeated) or random
 //! bytes. A reader must never panic, must answer a bad input with a one-line error, and must
 //! never make an allocation larger than the input justifies (a declared size is checked
@@ -399,6 +399,15 @@ fn scan_corpus(format: &str) -> Vec<Vec<u8>> {
     }
     let _ = std::fs::remove_dir_all(&dir);
     out
+}
+
+#[test]
+fn grid_files() {
+    let corpus = vec![
+        br#"{"axes":"x,y,z","cuboid":10,"order":"C","origin":[-30.0,-30.0,0.0],"res":0.1,"shape":[600,600,60]}"#.to_vec(),
+        br#"{"origin":[1.5,-2,0],"res":0.05,"shape":[40,20,20],"cuboid":20}"#.to_vec(),
+    ];
+    fuzz("grid", &corpus, "grid.json", |f, _| sylva_assess::pipeline::read_grid(f).map(|_| ()).map_err(err));
 }
 
 #[test]

@@ -7,7 +7,6 @@ use std::path::Path;
 use sylva_assess::entropy::EntropyConfig;
 use sylva_assess::pipeline::{AssessConfig, Assessment, assess as run, scan_files};
 use sylva_assess::trajectory::{Pose, PoseFormat, Trajectory};
-use sylva_env::grid::GridSpec;
 use sylva_env::io::{OutDir, write_atomic, write_json, write_npy_iter};
 use sylva_env::predictor::Predictor;
 
@@ -18,37 +17,6 @@ fn parse_z_range(text: &str) -> Result<(f32, f32)> {
         [lo, hi] if lo < hi => Ok((lo, hi)),
         _ => Err(Error::input(format!("--z-range `{text}`: expected LO,HI in metres with LO < HI"))),
     }
-}
-
-/// A grid.json (`simulate`, `assess`): origin, res, shape, cuboid.
-fn read_grid(path: &Path) -> Result<(GridSpec<3>, usize)> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::user_io(path, e))?;
-    let bad = |m: &str| Error::input(format!("--grid {}: {m}", path.display()));
-    let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| bad(&format!("not JSON ({e})")))?;
-    let nums =
-        |key: &str| -> Option<Vec<f64>> { v.get(key)?.as_array()?.iter().map(|x| x.as_f64()).collect() };
-    let (Some(o), Some(sh), Some(res), Some(cub)) = (
-        nums("origin"),
-        nums("shape"),
-        v.get("res").and_then(|r| r.as_f64()),
-        v.get("cuboid").and_then(|c| c.as_u64()),
-    ) else {
-        return Err(bad("expected a 3D grid.json with origin, res, shape and cuboid"));
-    };
-    let ok = o.len() == 3 && sh.len() == 3 && o.iter().all(|x| x.is_finite()) && res > 0.0 && res <= 10.0;
-    let ok =
-        ok && (1..=1000).contains(&cub) && sh.iter().all(|&s| (1.0..=1e5).contains(&s) && s.fract() == 0.0);
-    if !ok || sh.iter().any(|&s| !(s as u64).is_multiple_of(cub)) {
-        return Err(bad(
-            "origin, res (0 < res ≤ 10), shape (1 ..= 100000, multiples of cuboid) or cuboid (1 ..= 1000) out of range",
-        ));
-    }
-    let spec = GridSpec::new(
-        [o[0] as f32, o[1] as f32, o[2] as f32],
-        res as f32,
-        [sh[0] as usize, sh[1] as usize, sh[2] as usize],
-    );
-    Ok((spec, cub as usize))
 }
 
 pub(super) fn assess(a: AssessArgs) -> Result<()> {
@@ -76,7 +44,7 @@ pub(super) fn assess(a: AssessArgs) -> Result<()> {
     file.map.cuboid = a.cuboid;
     let grid = match &a.grid {
         Some(g) => {
-            let (spec, cub) = read_grid(g)?;
+            let (spec, cub) = sylva_assess::pipeline::read_grid(g)?;
             file.map.res = spec.res;
             file.map.cuboid = cub;
             Some(spec)
