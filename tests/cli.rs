@@ -1470,7 +1470,8 @@ fn read_f32_npy(path: &Path) -> Vec<f32> {
 fn assess_replays_simulated_sensor_frame_scans_in_every_format() {
     // simulate writes its scans in the sensor frame with the poses it placed them with; assess
     // on the same grid rebuilds the same map up to f32 rounding of the placement (a point
-    // within a few micrometres of a voxel boundary can land in the neighbour).
+    // within a few micrometres of a voxel boundary can land in the neighbour). --max-range 25
+    // keeps the returns that range noise put beyond the lidar's 20 m, which simulate maps.
     for format in ["pcd", "ply", "las", "npy"] {
         let sim = tmp(&format!("as-sim-{format}"));
         let out = tmp(&format!("as-out-{format}"));
@@ -1495,6 +1496,8 @@ fn assess_replays_simulated_sensor_frame_scans_in_every_format() {
             &s("poses.tum"),
             "--grid",
             &s("grid.json"),
+            "--max-range",
+            "25",
             "--out",
             out.to_str().unwrap(),
         ]);
@@ -1504,7 +1507,7 @@ fn assess_replays_simulated_sensor_frame_scans_in_every_format() {
         assert_eq!(a.len(), b.len());
         let same = a.iter().zip(&b).filter(|(x, y)| (*x - *y).abs() <= 1e-6).count();
         assert!(
-            same as f64 >= 0.99998 * a.len() as f64,
+            same as f64 >= 0.99999 * a.len() as f64,
             "{format}: {} of {} voxels differ",
             a.len() - same,
             a.len()
