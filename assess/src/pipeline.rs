@@ -245,30 +245,32 @@ pub fn assess(
     };
     // A point outside the grid still clears the voxels its ray crosses inside it (the map and
     // the statistics clip rays), as in `simulate`; it is counted.
-    let inside = |p: &[f32; 3]| {
-        (0..3).all(|a| p[a] >= spec.origin[a] && p[a] < spec.origin[a] + spec.shape[a] as f32 * spec.res)
-    };
-    counts.outside_grid = placed.iter().map(|(_, pts)| pts.iter().filter(|p| !inside(p)).count()).sum();
+    counts.outside_grid =
+        placed.iter().map(|(_, pts)| pts.iter().filter(|p| spec.index_of(**p).is_none()).count()).sum();
     let n = cfg.map.cuboid;
     let sspec = GridSpec::new(spec.origin, cub, spec.shape.map(|s| s / n));
     lap("place", &mut seconds);
     let mut map = OccupancyMap::new(spec, &cfg.map);
     let mut stats = ViewpointStats::new(sspec, cfg.map.rays_per_task);
     let mut sp = Vec::new();
+    let (mut map_s, mut stats_s) = (0.0, 0.0);
     for (o, pts) in &placed {
         sp.clear();
         sp.extend(pts.iter().map(|&p| ScanPoint { p, ground: p[2] < cfg.map.ground_filter_z }));
+        let t = std::time::Instant::now();
         map.integrate(*o, &sp);
+        map_s += t.elapsed().as_secs_f64();
+        let t = std::time::Instant::now();
+        stats.integrate(*o, &sp);
+        stats_s += t.elapsed().as_secs_f64();
         counts.scans += 1;
         counts.points += pts.len();
     }
+    // One pass builds each scan's points once for both; `lap` restarts the clock, the two
+    // phases' own times replace its total.
     lap("map", &mut seconds);
-    for (o, pts) in &placed {
-        sp.clear();
-        sp.extend(pts.iter().map(|&p| ScanPoint { p, ground: p[2] < cfg.map.ground_filter_z }));
-        stats.integrate(*o, &sp);
-    }
-    lap("stats", &mut seconds);
+    *seconds.last_mut().expect("a lap was taken") = ("map", map_s);
+    seconds.push(("stats", stats_s));
     let origins: Vec<[f32; 3]> = placed.iter().map(|(o, _)| *o).collect();
     let cloud: Vec<[f32; 3]> = placed.into_iter().flat_map(|(_, p)| p).collect();
     let pe = point_entropy(&cloud, &cfg.entropy);
@@ -278,15 +280,8 @@ pub fn assess(
     // Per cuboid: points, and sums of the defined entropies and plane variances.
     let mut acc = vec![(0usize, 0.0f64, 0usize, 0.0f64, 0usize); sspec.len()];
     for (k, p) in cloud.iter().enumerate() {
-        let c: Option<[usize; 3]> = (0..3)
-            .map(|a| {
-                let v = ((p[a] - sspec.origin[a]) / cub).floor();
-                (v >= 0.0 && (v as usize) < sspec.shape[a]).then_some(v as usize)
-            })
-            .collect::<Option<Vec<_>>>()
-            .map(|v| [v[0], v[1], v[2]]);
-        let Some(c) = c else { continue };
-        let a = &mut acc[sspec.linear(c)];
+        let Some(i) = sspec.index_of(*p) else { continue };
+        let a = &mut acc[i];
         a.0 += 1;
         if !pe.entropy[k].is_nan() {
             a.1 += pe.entropy[k];

@@ -109,7 +109,7 @@ fn times_in_file_names() {
     use sylva_assess::pipeline::time_of_name;
     let t = |n: &str| time_of_name(n.as_ref());
     assert_eq!(t("1629212345.123456.pcd"), Some(1629212345.123456));
-    assert!((t("1629212345123456789.pcd").unwrap() - 1629212345.123456789).abs() < 1e-6);
+    assert!((t("1629212345123456789.pcd").unwrap() - 1_629_212_345.123_456_8).abs() < 1e-6);
     assert_eq!(t("1629212345.las"), Some(1629212345.0));
     assert_eq!(t("12.5.npy"), Some(12.5));
     // Indices and other names are not times.
