@@ -136,6 +136,14 @@ pub(crate) struct SimulateArgs {
     /// `sylva assess --scans DIR/scans --poses DIR/poses.tum`.
     #[arg(long, value_name = "pcd|ply|las|npy", requires = "scans")]
     pub(crate) scan_format: Option<String>,
+    /// Also survey the world with a terrestrial laser scanner from N stations (the thesis's REAL
+    /// ground truth): reference.ply (the asset returns, map frame) and reference.json (stations,
+    /// scanner, points), the `--reference` of `sylva assess`. 3D only.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u8).range(1..=16))]
+    pub(crate) tls: Option<u8>,
+    /// The scanner of `--tls`: a lidar preset (configs/lidars/) or .toml path.
+    #[arg(long, default_value = "tls-ts60", requires = "tls")]
+    pub(crate) tls_lidar: String,
     /// 3 (os1-16 lidar, 3D map) or 2 (planar-360 lidar, 2D map of the world sliced at lidar height).
     #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u8).range(2..=3))]
     pub(crate) dims: u8,
@@ -213,22 +221,41 @@ pub(crate) struct AssessArgs {
     /// The sensor's pose in the trajectory's body frame: x,y,z,qx,qy,qz,qw.
     #[arg(long, allow_hyphen_values = true)]
     pub(crate) extrinsic: Option<String>,
-    /// A scan farther than this from every pose is skipped, seconds.
-    #[arg(long, default_value_t = 0.1)]
-    pub(crate) max_pose_gap: f64,
+    /// A scan farther than this from every pose is skipped, seconds [default: 0.1].
+    #[arg(long)]
+    pub(crate) max_pose_gap: Option<f64>,
     /// Returns farther than this from the sensor are dropped, metres (also the range the
-    /// predictor assumes for a cuboid never seen closer).
-    #[arg(long, default_value_t = 20.0)]
-    pub(crate) max_range: f32,
-    /// Keep points with map-frame z in LO,HI only, metres.
+    /// predictor assumes for a cuboid never seen closer) [default: 20; `--preset real`: 10].
+    #[arg(long)]
+    pub(crate) max_range: Option<f32>,
+    /// Keep points with map-frame z in LO,HI only, metres [`--preset real`: 0,6].
     #[arg(long, allow_hyphen_values = true, value_name = "LO,HI")]
     pub(crate) z_range: Option<String>,
-    /// Voxel size, metres.
-    #[arg(long, default_value_t = MapConfig::default().res)]
-    pub(crate) res: f32,
-    /// Voxels per cuboid side (cuboid size = res · cuboid).
-    #[arg(long, default_value_t = MapConfig::default().cuboid)]
-    pub(crate) cuboid: usize,
+    /// Skip the scans taken while the robot turns faster than this, degrees per second (the
+    /// heading's change over 0.2 s of the trajectory) [`--preset real`: 10].
+    #[arg(long, value_name = "DEG_PER_S")]
+    pub(crate) skip_turning: Option<f64>,
+    /// Report only the cuboids whose centre lies in this ground box, map frame, metres.
+    #[arg(long, allow_hyphen_values = true, value_name = "X0,Y0,X1,Y1")]
+    pub(crate) roi: Option<String>,
+    /// Settings preset (configs/assess/, e.g. `real`: the thesis's REAL experiment) or a .toml
+    /// path; flags given override it.
+    #[arg(long)]
+    pub(crate) preset: Option<String>,
+    /// Voxel size, metres [default: 0.1].
+    #[arg(long)]
+    pub(crate) res: Option<f32>,
+    /// Voxels per cuboid side (cuboid size = res · cuboid) [default: 10].
+    #[arg(long)]
+    pub(crate) cuboid: Option<usize>,
+    /// A reference cloud of the site (PLY, PCD, LAS/LAZ, NPY; e.g. a Total Station scan) in the
+    /// map frame: rasterized into the ground truth, every cuboid is measured against it.
+    #[arg(long)]
+    pub(crate) reference: Option<PathBuf>,
+    /// The reference's frame → map frame: a rigid 4 × 4 matrix, 16 numbers row by row, inline
+    /// (comma-separated) or a file holding them.
+    #[arg(long, requires = "reference", allow_hyphen_values = true, value_name = "MATRIX|FILE")]
+    pub(crate) reference_transform: Option<String>,
     /// Build the map on this grid (a grid.json of `simulate` or `assess`) instead of the box
     /// around the scans.
     #[arg(long)]

@@ -277,7 +277,7 @@ where
             if D == 3 { [c[0], c[1], c[2]] } else { [c[0], c[1], z2d] }
         })
         .collect();
-    write_ply(&dir.join("map.ply"), &occupied)?;
+    write_ply(&dir.join("map.ply"), &occupied, "sylva occupied voxel centres")?;
 
     if sim.cfg.keep_scans {
         let dir = dir.join("scans");

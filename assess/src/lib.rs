@@ -9,4 +9,6 @@
 pub mod cloud;
 pub mod entropy;
 pub mod pipeline;
+pub mod preset;
+pub mod reference;
 pub mod trajectory;

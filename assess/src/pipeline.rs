@@ -30,6 +30,12 @@ pub struct AssessConfig {
     pub entropy: EntropyConfig,
     /// The map grid; by default the box of every origin and point, aligned to the cuboids.
     pub grid: Option<GridSpec<3>>,
+    /// A scan taken while the robot turns faster than this, degrees per second, is skipped
+    /// (thesis §3.2.2: orientation errors are largest while turning).
+    pub skip_turning: Option<f64>,
+    /// Only the cuboids whose centre lies in this ground box `[x0, y0, x1, y1]` (map frame,
+    /// metres) are reported, summed and correlated; the map is built from every scan.
+    pub roi: Option<[f32; 4]>,
 }
 
 /// A scan that was not integrated, and why.
@@ -85,7 +91,7 @@ pub struct Assessment {
     pub map: OccupancyMap<3>,
     /// The viewpoint statistics (SPEC §7), one cell per cuboid.
     pub stats: ViewpointStats<3>,
-    /// One row per cuboid.
+    /// One row per cuboid (in the region of interest, if one is given), C order.
     pub cuboids: Vec<CuboidRow>,
     /// The predicted quality of every cuboid (the `predicted` column as a field).
     pub predicted: CuboidField<3>,
@@ -95,7 +101,7 @@ pub struct Assessment {
     pub mme: Option<f64>,
     /// See `mme`.
     pub mpv: Option<f64>,
-    /// The predicted Q: the mean predicted quality of the observed cuboids.
+    /// The predicted Q: the mean predicted quality of the observed cuboids of `cuboids`.
     pub predicted_q: Option<f64>,
     /// What was read and dropped.
     pub counts: Counts,
@@ -164,6 +170,11 @@ pub fn assess(
     let stamps: Option<Vec<f64>> = clouds.iter().map(|c| c.stamp).collect();
     let names: Option<Vec<f64>> = files.iter().map(|f| time_of_name(f)).collect();
     let by_order = traj.poses.len() == files.len();
+    if cfg.skip_turning.is_some() && traj.times.is_none() {
+        return Err(Error::input(
+            "--skip-turning needs pose times to measure turning (TUM or CSV poses, not KITTI)",
+        ));
+    }
     let (times, timing) = match (stamps, names, &traj.times) {
         (Some(t), _, Some(_)) => (Some(t), "file stamps"),
         (_, Some(t), Some(_)) => (Some(t), "file names"),
@@ -195,6 +206,15 @@ pub fn assess(
             },
             None => traj.poses[k],
         };
+        if let (Some(limit), Some(t)) = (cfg.skip_turning, &times)
+            && let Some(rate) = traj.turn_rate(t[k]).filter(|&r| r > limit)
+        {
+            skipped.push(Skipped {
+                file: name(f),
+                why: format!("taken while turning at {rate:.1}°/s (--skip-turning {limit})"),
+            });
+            continue;
+        }
         let pose = body.compose(&cfg.extrinsic);
         let origin = pose.t.as_vec3().to_array();
         counts.non_finite += cloud.non_finite;
@@ -292,7 +312,10 @@ pub fn assess(
             a.4 += 1;
         }
     }
+    let in_roi =
+        |c: [f32; 3]| cfg.roi.is_none_or(|r| c[0] >= r[0] && c[0] < r[2] && c[1] >= r[1] && c[1] < r[3]);
     let cuboids: Vec<CuboidRow> = (0..sspec.len())
+        .filter(|&i| in_roi(sspec.centre(sspec.unlinear(i))))
         .map(|i| {
             let ijk = sspec.unlinear(i);
             let a = acc[i];
@@ -308,7 +331,7 @@ pub fn assess(
         })
         .collect();
     lap("cuboids", &mut seconds);
-    let pred: Vec<f64> = field.values.iter().flatten().map(|&v| v as f64).collect();
+    let pred: Vec<f64> = cuboids.iter().filter_map(|c| c.predicted).map(|v| v as f64).collect();
     let predicted_q = (!pred.is_empty()).then(|| pred.iter().sum::<f64>() / pred.len() as f64);
     Ok(Assessment {
         map,

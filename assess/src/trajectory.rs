@@ -244,6 +244,28 @@ impl Trajectory {
         let (pa, pb) = (self.poses[a], self.poses[b]);
         Some(Pose { t: pa.t.lerp(pb.t, u), q: pa.q.slerp(pb.q, u).normalize() })
     }
+
+    /// How fast the robot turns at time `t`, degrees per second: the change of heading (yaw
+    /// about the map's z axis) between the poses at `t − 0.1 s` and `t + 0.1 s`, each clamped
+    /// to the trajectory's span; `None` without times or where the span is shorter than that.
+    pub fn turn_rate(&self, t: f64) -> Option<f64> {
+        const H: f64 = 0.1;
+        let times = self.times.as_ref()?;
+        let (t0, t1) = ((t - H).max(times[0]), (t + H).min(*times.last()?));
+        if t1 - t0 < H {
+            return None;
+        }
+        let (a, b) = (self.at(t0, f64::INFINITY)?, self.at(t1, f64::INFINITY)?);
+        let d = yaw(b.q) - yaw(a.q);
+        let d = (d + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+        Some(d.abs().to_degrees() / (t1 - t0))
+    }
+}
+
+/// The heading of a rotation: the angle of its image of the x axis about the z axis.
+fn yaw(q: DQuat) -> f64 {
+    let x = q * DVec3::X;
+    x.y.atan2(x.x)
 }
 
 /// Indices of timestamp, x, y, z, qx, qy, qz, qw in a CSV header (names matched without case).

@@ -8,6 +8,7 @@
 pub mod error;
 pub mod out;
 pub mod phases;
+pub mod stats;
 pub mod stop;
 
 pub use error::{Error, Result, check_range, one_line};

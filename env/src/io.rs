@@ -218,11 +218,11 @@ pub fn read_points_npy(path: &Path) -> Result<Vec<[f32; 3]>> {
 }
 
 /// Binary little-endian PLY with one vertex per point (CloudCompare, MeshLab).
-pub fn write_ply(path: &Path, points: &[[f32; 3]]) -> Result<()> {
+pub fn write_ply(path: &Path, points: &[[f32; 3]], comment: &str) -> Result<()> {
     write_atomic(path, |w| {
         write!(
             w,
-            "ply\nformat binary_little_endian 1.0\ncomment sylva occupied voxel centres\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\nend_header\n",
+            "ply\nformat binary_little_endian 1.0\ncomment {comment}\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\nend_header\n",
             points.len()
         )?;
         for p in points {

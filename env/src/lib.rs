@@ -29,3 +29,4 @@ pub mod world;
 /// The shared error type (crate `sylva-core`).
 pub use sylva_core::error;
 pub use sylva_core::error::{Error, Result};
+pub use sylva_core::stats as core_stats;

@@ -1,4 +1,7 @@
-//! Small descriptive statistics used by the studies.
+//! Small descriptive statistics used by the studies; the rank statistics are
+//! `sylva_core::stats`'s (the map assessment uses them too).
+
+pub use sylva_env::core_stats::{pearson, ranks, spearman};
 
 /// The q-quantile (0..=1) of `v` by linear interpolation between order statistics (NumPy's
 /// default); NaN for an empty slice.
@@ -11,42 +14,6 @@ pub fn quantile(v: &[f64], q: f64) -> f64 {
     let pos = q.clamp(0.0, 1.0) * (s.len() - 1) as f64;
     let (lo, hi) = (pos.floor() as usize, pos.ceil() as usize);
     s[lo] + (s[hi] - s[lo]) * (pos - lo as f64)
-}
-
-/// Pearson correlation of two equally long samples; NaN if either is constant.
-pub fn pearson(a: &[f64], b: &[f64]) -> f64 {
-    let n = a.len() as f64;
-    let (ma, mb) = (a.iter().sum::<f64>() / n, b.iter().sum::<f64>() / n);
-    let (mut sab, mut saa, mut sbb) = (0.0, 0.0, 0.0);
-    for (x, y) in a.iter().zip(b) {
-        sab += (x - ma) * (y - mb);
-        saa += (x - ma) * (x - ma);
-        sbb += (y - mb) * (y - mb);
-    }
-    sab / (saa * sbb).sqrt()
-}
-
-/// Average ranks (1-based) of `v`, ties sharing the mean of their positions, and the sizes of
-/// the tie groups.
-pub fn ranks(v: &[f64]) -> (Vec<f64>, Vec<usize>) {
-    let mut idx: Vec<usize> = (0..v.len()).collect();
-    idx.sort_by(|&a, &b| v[a].total_cmp(&v[b]));
-    let mut r = vec![0.0; v.len()];
-    let mut ties = Vec::new();
-    let mut i = 0;
-    while i < idx.len() {
-        let mut j = i;
-        while j + 1 < idx.len() && v[idx[j + 1]] == v[idx[i]] {
-            j += 1;
-        }
-        let avg = (i + j) as f64 / 2.0 + 1.0;
-        for &k in &idx[i..=j] {
-            r[k] = avg;
-        }
-        ties.push(j - i + 1);
-        i = j + 1;
-    }
-    (r, ties)
 }
 
 /// One-sided Mann–Whitney U test, H₁: `a` is stochastically smaller than `b`, with the normal

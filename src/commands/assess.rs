@@ -6,6 +6,8 @@ use std::io::Write;
 use std::path::Path;
 use sylva_assess::entropy::EntropyConfig;
 use sylva_assess::pipeline::{AssessConfig, Assessment, assess as run, scan_files};
+use sylva_assess::preset::AssessPreset;
+use sylva_assess::reference::{Measured, parse_transform};
 use sylva_assess::trajectory::{Pose, PoseFormat, Trajectory};
 use sylva_env::io::{OutDir, write_atomic, write_json, write_npy_iter};
 use sylva_env::predictor::Predictor;
@@ -19,19 +21,45 @@ fn parse_z_range(text: &str) -> Result<(f32, f32)> {
     }
 }
 
-pub(super) fn assess(a: AssessArgs) -> Result<()> {
+fn parse_roi(text: &str) -> Result<[f32; 4]> {
+    let v: Vec<f32> =
+        text.split(',').filter_map(|s| s.trim().parse().ok()).filter(|v: &f32| v.is_finite()).collect();
+    match v[..] {
+        [x0, y0, x1, y1] if x0 < x1 && y0 < y1 => Ok([x0, y0, x1, y1]),
+        _ => Err(Error::input(format!(
+            "--roi `{text}`: expected X0,Y0,X1,Y1 in metres (map frame) with X0 < X1 and Y0 < Y1"
+        ))),
+    }
+}
+
+/// The settings: a flag given, else the preset's value, else the default.
+fn settings(a: &AssessArgs) -> Result<AssessConfig> {
     use sylva_env::config::Validate;
-    let format = a.pose_format.as_deref().map(PoseFormat::from_name).transpose()?;
+    let preset = match &a.preset {
+        Some(p) => sylva_env::config::load::<AssessPreset>("assess", p)?.0,
+        None => AssessPreset::default(),
+    };
     let extrinsic = match &a.extrinsic {
         Some(e) => Pose::parse_xyzq(e, "--extrinsic")?,
         None => Pose::IDENTITY,
     };
-    let z_range = a.z_range.as_deref().map(parse_z_range).transpose()?;
-    if !(a.max_pose_gap >= 0.0 && a.max_pose_gap <= 3600.0) {
-        return Err(Error::input(format!("--max-pose-gap {}: allowed 0 ..= 3600 seconds", a.max_pose_gap)));
+    let z_range = match &a.z_range {
+        Some(z) => Some(parse_z_range(z)?),
+        None => preset.z_range.map(|[lo, hi]| (lo, hi)),
+    };
+    let max_pose_gap = a.max_pose_gap.or(preset.max_pose_gap).unwrap_or(0.1);
+    if !(0.0..=3600.0).contains(&max_pose_gap) {
+        return Err(Error::input(format!("--max-pose-gap {max_pose_gap}: allowed 0 ..= 3600 seconds")));
     }
-    if !(a.max_range > 0.0 && a.max_range <= 1000.0) {
-        return Err(Error::input(format!("--max-range {}: allowed (0, 1000] metres", a.max_range)));
+    let max_range = a.max_range.or(preset.max_range).unwrap_or(20.0);
+    if !(max_range > 0.0 && max_range <= 1000.0) {
+        return Err(Error::input(format!("--max-range {max_range}: allowed (0, 1000] metres")));
+    }
+    let skip_turning = a.skip_turning.or(preset.skip_turning);
+    if let Some(v) = skip_turning
+        && !(0.0..=10_000.0).contains(&v)
+    {
+        return Err(Error::input(format!("--skip-turning {v}: allowed 0 ..= 10000 degrees per second")));
     }
     let mut file = match &a.config {
         None => sylva_env::sim::SimFile::default(),
@@ -40,8 +68,8 @@ pub(super) fn assess(a: AssessArgs) -> Result<()> {
             sylva_env::config::parse::<sylva_env::sim::SimFile>(&text, p)?
         }
     };
-    file.map.res = a.res;
-    file.map.cuboid = a.cuboid;
+    file.map.res = a.res.or(preset.res).unwrap_or(file.map.res);
+    file.map.cuboid = a.cuboid.or(preset.cuboid).unwrap_or(file.map.cuboid);
     let grid = match &a.grid {
         Some(g) => {
             let (spec, cub) = sylva_assess::pipeline::read_grid(g)?;
@@ -54,36 +82,70 @@ pub(super) fn assess(a: AssessArgs) -> Result<()> {
     file.map.validate("flags").map_err(|e| {
         Error::input(e.to_string().replace("flags: `res`", "--res").replace("flags: `cuboid`", "--cuboid"))
     })?;
-    let files = scan_files(&a.scans, None)?;
-    let traj = Trajectory::read(&a.poses, format)?;
-    let out = OutDir::create(&a.out, false)?;
     let cfg = AssessConfig {
         map: file.map.clone(),
-        max_range: a.max_range,
+        max_range,
         z_range,
-        max_pose_gap: a.max_pose_gap,
+        max_pose_gap,
         extrinsic,
         entropy: EntropyConfig::default(),
         grid,
+        skip_turning,
+        roi: a.roi.as_deref().map(parse_roi).transpose()?,
+    };
+    Ok(cfg)
+}
+
+pub(super) fn assess(a: AssessArgs) -> Result<()> {
+    let format = a.pose_format.as_deref().map(PoseFormat::from_name).transpose()?;
+    let cfg = settings(&a)?;
+    let transform = a.reference_transform.as_deref().map(parse_transform).transpose()?;
+    let files = scan_files(&a.scans, None)?;
+    let traj = Trajectory::read(&a.poses, format)?;
+    // The reference is read before anything is written, so a bad one leaves nothing behind.
+    let reference = match &a.reference {
+        Some(path) => {
+            let mut points = sylva_assess::cloud::Cloud::read(path, None)?.points;
+            if let Some(m) = &transform {
+                sylva_assess::reference::transform(&mut points, m);
+            }
+            Some((path, points))
+        }
+        None => None,
     };
     let t = std::time::Instant::now();
     let r = run(&files, &traj, &cfg, &Predictor::builtin(3))?;
+    let measured = match &reference {
+        Some((path, points)) => Some(sylva_assess::reference::measure(
+            &r,
+            points,
+            cfg.map.ground_filter_z,
+            &sylva_env::quality::QualityConfig::default(),
+            &path.display().to_string(),
+        )?),
+        None => None,
+    };
     let secs = t.elapsed().as_secs_f64();
+    let out = OutDir::create(&a.out, false)?;
     let dir = &out.tmp;
     let spec = r.map.spec;
     write_npy_iter(&dir.join("map.npy"), &spec.shape, r.map.probabilities_iter())?;
     write_json(&dir.join("grid.json"), &crate::export::grid_json(&spec, cfg.map.cuboid))?;
     crate::export::write_stats_csv(&dir.join("stats.csv"), &r.stats, cfg.max_range)?;
-    write_quality_csv(&dir.join("quality.csv"), &r)?;
-    write_report(&dir.join("report.md"), &a, &r, files.len(), secs)?;
+    write_quality_csv(&dir.join("quality.csv"), &r, measured.as_ref())?;
+    if let Some(m) = &measured {
+        write_npy_iter(&dir.join("reference.npy"), &spec.shape, m.raster.gt.data.iter().map(|&v| v as u8))?;
+    }
+    write_report(&dir.join("report.md"), &a, &cfg, &r, measured.as_ref(), files.len(), secs)?;
     write_views(dir, &r, &cfg.map)?;
     let dest = out.commit()?;
     println!(
-        "{} of {} scans, {} points, predicted Q {} -> {}",
+        "{} of {} scans, {} points, predicted Q {}{} -> {}",
         r.counts.scans,
         files.len(),
         r.counts.points,
         r.predicted_q.map_or("–".into(), |q| format!("{q:.4}")),
+        measured.as_ref().map_or(String::new(), |m| format!(", measured Q {:.4}", m.summary.q)),
         dest.display()
     );
     Ok(())
@@ -93,12 +155,18 @@ fn opt<T: std::fmt::Display>(v: Option<T>) -> String {
     v.map_or(String::new(), |v| v.to_string())
 }
 
-/// quality.csv: one row per cuboid of the statistics grid (C order).
-fn write_quality_csv(path: &Path, r: &Assessment) -> Result<()> {
+/// quality.csv: one row per cuboid of the statistics grid (C order); with a reference, its
+/// measured metrics and term of Q after the estimates (empty outside the reference's box).
+fn write_quality_csv(path: &Path, r: &Assessment, measured: Option<&Measured>) -> Result<()> {
+    use sylva_env::quality::Metrics;
     write_atomic(path, |w| {
-        writeln!(w, "i,j,k,x,y,z,observed,n_points,predicted,mme,mpv")?;
-        for c in &r.cuboids {
-            writeln!(
+        write!(w, "i,j,k,x,y,z,observed,n_points,predicted,mme,mpv")?;
+        if measured.is_some() {
+            write!(w, ",gt_occupied,{},q_term", Metrics::NAMES.join(","))?;
+        }
+        writeln!(w)?;
+        for (row, c) in r.cuboids.iter().enumerate() {
+            write!(
                 w,
                 "{},{},{},{},{},{},{},{},{},{},{}",
                 c.ijk[0],
@@ -113,12 +181,30 @@ fn write_quality_csv(path: &Path, r: &Assessment) -> Result<()> {
                 opt(c.mme.map(|v| format!("{v:.6}"))),
                 opt(c.mpv.map(|v| format!("{v:.8}"))),
             )?;
+            if let Some(m) = measured {
+                match &m.cuboids[row] {
+                    Some(q) => {
+                        let vals: Vec<String> = q.metrics.values().iter().map(|v| opt(*v)).collect();
+                        write!(w, ",{},{},{}", q.gt_occupied as u8, vals.join(","), opt(q.q_term))?;
+                    }
+                    None => write!(w, "{}", ",".repeat(Metrics::NAMES.len() + 2))?,
+                }
+            }
+            writeln!(w)?;
         }
         Ok(())
     })
 }
 
-fn write_report(path: &Path, a: &AssessArgs, r: &Assessment, files: usize, secs: f64) -> Result<()> {
+fn write_report(
+    path: &Path,
+    a: &AssessArgs,
+    cfg: &AssessConfig,
+    r: &Assessment,
+    measured: Option<&Measured>,
+    files: usize,
+    secs: f64,
+) -> Result<()> {
     let c = &r.counts;
     let spec = r.map.spec;
     let top = spec.shape.map(|s| s as f32 * spec.res);
@@ -146,7 +232,23 @@ fn write_report(path: &Path, a: &AssessArgs, r: &Assessment, files: usize, secs:
         writeln!(
             w,
             "| dropped: not finite / no return / beyond {} m / outside z / outside the grid | {} / {} / {} / {} / {} |",
-            a.max_range, c.non_finite, c.no_return, c.beyond_range, c.outside_z, c.outside_grid
+            cfg.max_range, c.non_finite, c.no_return, c.beyond_range, c.outside_z, c.outside_grid
+        )?;
+        writeln!(
+            w,
+            "| settings | {}max range {} m, z {}, {}, {} m voxels, {} m cuboids{} |",
+            a.preset.as_ref().map_or(String::new(), |p| format!("preset {p}: ")),
+            cfg.max_range,
+            cfg.z_range.map_or("not limited".into(), |(lo, hi)| format!("{lo}–{hi} m")),
+            cfg.skip_turning.map_or("every scan kept while turning".into(), |v| format!(
+                "scans turning > {v}°/s skipped"
+            )),
+            cfg.map.res,
+            cfg.map.cuboid_size(),
+            cfg.roi.map_or(String::new(), |b| format!(
+                ", cuboids in x {}–{}, y {}–{} m",
+                b[0], b[2], b[1], b[3]
+            ))
         )?;
         writeln!(
             w,
@@ -174,6 +276,9 @@ fn write_report(path: &Path, a: &AssessArgs, r: &Assessment, files: usize, secs:
             }
             writeln!(w)?;
         }
+        if let Some(m) = measured {
+            write_measured(w, a, m)?;
+        }
         writeln!(w, "## Predicted quality of the observed cuboids\n")?;
         writeln!(w, "| predicted | cuboids |\n|---|---|")?;
         for (k, n) in hist.iter().enumerate() {
@@ -199,6 +304,47 @@ fn write_report(path: &Path, a: &AssessArgs, r: &Assessment, files: usize, secs:
         }
         Ok(())
     })
+}
+
+/// report.md's section on the reference: what rasterizing it did, the measured Q, and the rank
+/// correlations of the estimates with the measured terms.
+fn write_measured(w: &mut dyn Write, a: &AssessArgs, m: &Measured) -> std::io::Result<()> {
+    let ra = &m.raster;
+    let s = &m.summary;
+    writeln!(w, "## Measured against the reference\n")?;
+    writeln!(
+        w,
+        "Reference: {}{}; {} points, {} rasterized into the map's voxels (reference.npy), {} outside the map, {} below the ground filter. Cuboids measured: the {} in the box of the rasterized points, ({:.1}, {:.1}, {:.1})–({:.1}, {:.1}, {:.1}) m.\n",
+        a.reference.as_ref().map_or(String::new(), |p| p.display().to_string()),
+        if a.reference_transform.is_some() { " (with --reference-transform)" } else { "" },
+        ra.points,
+        ra.inside,
+        ra.outside,
+        ra.ground,
+        s.cuboids,
+        ra.lo[0],
+        ra.lo[1],
+        ra.lo[2],
+        ra.hi[0],
+        ra.hi[1],
+        ra.hi[2]
+    )?;
+    writeln!(w, "| | |\n|---|---|")?;
+    writeln!(w, "| measured Q (eq 6.5, observed cuboids) | {:.4} over {} |", s.q, s.observed)?;
+    writeln!(w, "| occupied part (mean COV) | {:.4} over {} |", s.q_occ, s.n_occ)?;
+    writeln!(w, "| empty part (mean 1 − L1/N) | {:.4} over {} |", s.q_empty, s.n_empty)?;
+    writeln!(w, "| Q_AHD / Q_all | {:.4} / {:.4} |\n", s.q_ahd, s.q_all)?;
+    writeln!(
+        w,
+        "Spearman ρ of each no-ground-truth estimate with the measured term of Q (higher is better for each):\n"
+    )?;
+    writeln!(w, "| cuboids | estimate | ρ | n |\n|---|---|---|---|")?;
+    for r in &m.rho {
+        let set = if r.set == sylva_env::quality::Set::Occ { "occupied" } else { "empty" };
+        let rho = if r.rho.is_nan() { "–".into() } else { format!("{:+.3}", r.rho) };
+        writeln!(w, "| {set} | {} | {rho} | {} |", r.estimate, r.n)?;
+    }
+    writeln!(w)
 }
 
 /// topview.png, topview-predicted.png (as `simulate` draws them; the ground projection takes
@@ -246,6 +392,8 @@ pub(super) fn bench(scans: &Path, poses: &Path) -> Result<serde_json::Value> {
         extrinsic: Pose::IDENTITY,
         entropy: EntropyConfig::default(),
         grid: None,
+        skip_turning: None,
+        roi: None,
     };
     let t = std::time::Instant::now();
     let r = run(&files, &traj, &cfg, &Predictor::builtin(3))?;

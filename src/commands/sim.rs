@@ -26,6 +26,11 @@ pub(super) fn simulate(a: SimulateArgs) -> Result<()> {
     let route: Route = a.route.parse()?;
     let mode: Mode = a.mode.parse().map_err(Error::input)?;
     let scan_format = a.scan_format.as_deref().map(sylva_assess::cloud::ScanFormat::from_name).transpose()?;
+    let tls = match a.tls {
+        Some(n) if a.dims == 3 => Some((n as usize, config::load::<LidarConfig>("lidars", &a.tls_lidar)?)),
+        Some(_) => return Err(Error::input("--tls: a survey is made of 3D worlds (--dims 3)")),
+        None => None,
+    };
     if scan_format.is_some() && a.dims != 3 {
         return Err(Error::input("--scan-format: sensor-frame scans are written for 3D runs (--dims 3)"));
     }
@@ -54,6 +59,10 @@ pub(super) fn simulate(a: SimulateArgs) -> Result<()> {
         if let Some(f) = scan_format {
             crate::export::write_sensor_scans(&sim, f, &out.tmp)?;
         }
+        if let Some((n, (tls, label))) = &tls {
+            pb.set_message("surveying");
+            write_survey(&world, tls, label, *n, a.run_seed, &out.tmp)?;
+        }
         summary
     } else {
         let mut sim = Sim::<2>::new(&world, cfg)?;
@@ -73,6 +82,38 @@ pub(super) fn simulate(a: SimulateArgs) -> Result<()> {
         dest.display()
     );
     Ok(())
+}
+
+/// reference.ply and reference.json: the survey of `world` from `n` stations with `tls`.
+fn write_survey(
+    world: &World,
+    tls: &LidarConfig,
+    label: &str,
+    n: usize,
+    seed: u64,
+    dir: &std::path::Path,
+) -> Result<()> {
+    use sylva_env::sensor::tls;
+    let t = std::time::Instant::now();
+    let stations = tls::stations(&world.scene, world.half(), n, tls.height)?;
+    // The survey's noise stream is its own: salted so it shares no stream with the lidar's.
+    let points = tls::survey(&world.scene, tls, &stations, seed ^ 0x7153_7572_7665_7900);
+    sylva_env::io::write_ply(
+        &dir.join("reference.ply"),
+        &points,
+        "sylva simulate --tls: asset returns of a terrestrial laser scanner survey, map frame",
+    )?;
+    sylva_env::io::write_json(
+        &dir.join("reference.json"),
+        &serde_json::json!({
+            "scanner": label,
+            "step_deg": [360.0 / tls.azimuth_samples as f64, (tls.fov_max_deg - tls.fov_min_deg) as f64 / (tls.channels.max(2) - 1) as f64],
+            "stations": stations,
+            "points": points.len(),
+            "content": "asset returns only (no ground, no walls), map frame, metres",
+            "seconds": t.elapsed().as_secs_f64(),
+        }),
+    )
 }
 
 pub(super) fn map(a: MapArgs) -> Result<()> {

@@ -51,7 +51,11 @@ pub fn write_scan(
             }
             w.finish().map_err(|e| io(e.to_string()))
         }
-        ScanFormat::Ply => sylva_env::io::write_ply(path, &returns().copied().collect::<Vec<_>>()),
+        ScanFormat::Ply => sylva_env::io::write_ply(
+            path,
+            &returns().copied().collect::<Vec<_>>(),
+            "sylva scan, sensor frame",
+        ),
         ScanFormat::Las => {
             let mut b = las::Builder::from((1, 4));
             b.point_format = las::point::Format::new(1).map_err(|e| io(e.to_string()))?;

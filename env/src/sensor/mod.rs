@@ -2,6 +2,7 @@
 //! (SPEC §2, thesis Table 3.1).
 
 pub mod noise;
+pub mod tls;
 
 pub use noise::RangeNoise;
 
@@ -55,7 +56,8 @@ pub struct LidarConfig {
 
 impl crate::config::Validate for LidarConfig {
     fn validate(&self, f: &str) -> Result<()> {
-        check_range(f, "channels", self.channels, 1, 1024)?;
+        // A terrestrial scanner preset has thousands of rows (tls-ts60: 2701).
+        check_range(f, "channels", self.channels, 1, 8192)?;
         check_range(f, "azimuth_samples", self.azimuth_samples, 1, 1 << 16)?;
         check_range(f, "fov_min_deg", self.fov_min_deg, -90.0, 90.0)?;
         check_range(f, "fov_max_deg", self.fov_max_deg, self.fov_min_deg, 90.0)?;

@@ -146,6 +146,13 @@ impl Scene {
     /// `None`): the same result, the asset mesh skipped where the fan shows no asset.
     #[inline]
     pub fn cast_with(&self, fan: Option<&Fan>, o: [f32; 3], d: [f32; 3], max: f32) -> Option<f32> {
+        self.cast_surface(fan, o, d, max).map(|(t, _)| t)
+    }
+
+    /// `cast_with`, also telling what the ray hit: an asset (`true`) or the ground or a
+    /// wall (`false`).
+    #[inline]
+    pub fn cast_surface(&self, fan: Option<&Fan>, o: [f32; 3], d: [f32; 3], max: f32) -> Option<(f32, bool)> {
         let mut t = max;
         let mut hit = false;
         if d[2] < 0.0 {
@@ -178,10 +185,10 @@ impl Scene {
         if let Some(m) = assets {
             let ray = Ray::new(Vec3::from(o), Vec3::from(d));
             if let Some(ta) = m.cast_local_ray(&ray, t, true) {
-                return Some(ta);
+                return Some((ta, true));
             }
         }
-        hit.then_some(t)
+        hit.then_some((t, false))
     }
 
     /// Whether a robot of `radius` standing at `p` is clear of the walls and of every asset
