@@ -1600,3 +1600,174 @@ fn assess_replays_simulated_sensor_frame_scans_in_every_format() {
     assert_bad(&["assess", "--scans", sc, "--poses", p, "--grid", p, "--out", o], "--grid", Some(&out));
     let _ = std::fs::remove_dir_all(&sim);
 }
+
+fn read_u8_npy(path: &Path) -> Vec<u8> {
+    let b = std::fs::read(path).unwrap();
+    npyz::NpyFile::new(&b[..]).unwrap().into_vec::<u8>().unwrap()
+}
+
+#[test]
+fn assess_measures_a_simulated_survey_as_quality_measures_the_ground_truth() {
+    // simulate --tls 3 surveys the world; assess --reference rasterizes the survey on the
+    // simulation's grid and measures the map against it. Where the rasterized reference equals
+    // gt.npy in a cuboid, the cuboid's metrics equal `sylva quality`'s against gt.npy.
+    let sim = tmp("tls-sim");
+    let out = tmp("tls-out");
+    let s = |p: &str| sim.join(p).to_str().unwrap().to_string();
+    let o = sylva(&[
+        "simulate",
+        "--route",
+        "random:6",
+        "--scans",
+        "--scan-format",
+        "npy",
+        "--tls",
+        "3",
+        "--out",
+        sim.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let meta: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(sim.join("reference.json")).unwrap()).unwrap();
+    assert_eq!(meta["stations"].as_array().unwrap().len(), 3);
+    assert_eq!(meta["step_deg"], serde_json::json!([0.05, 0.05]));
+    let o = sylva(&[
+        "assess",
+        "--scans",
+        &s("scans"),
+        "--poses",
+        &s("poses.tum"),
+        "--grid",
+        &s("grid.json"),
+        "--max-range",
+        "25",
+        "--reference",
+        &s("reference.ply"),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        String::from_utf8_lossy(&o.stdout).contains("measured Q 0."),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
+    let qcsv = out.join("peer.csv");
+    let o = sylva(&[
+        "quality",
+        "--gt",
+        &s("gt.npy"),
+        "--rec",
+        out.join("map.npy").to_str().unwrap(),
+        "--csv",
+        qcsv.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (gt, reference) = (read_u8_npy(&sim.join("gt.npy")), read_u8_npy(&out.join("reference.npy")));
+    assert_eq!(gt.len(), reference.len());
+    assert!(gt.iter().zip(&reference).all(|(g, r)| *r == 0 || *g == 1), "a reference voxel outside gt.npy");
+    let (nx, ny, nz) = (600usize, 600usize, 60usize);
+    let cuboid_equal = |i: usize, j: usize, k: usize| {
+        (0..10).all(|a| {
+            (0..10).all(|b| {
+                let at = ((i * 10 + a) * ny + j * 10 + b) * nz + k * 10;
+                gt[at..at + 10] == reference[at..at + 10]
+            })
+        })
+    };
+    let ours = rows(&out.join("quality.csv"));
+    let peer = rows(&qcsv);
+    assert_eq!(ours.len(), peer.len());
+    let (mut compared, mut occupied) = (0, 0);
+    for (a, b) in ours.iter().zip(&peer) {
+        assert_eq!((&a["i"], &a["j"], &a["k"]), (&b["i"], &b["j"], &b["k"]));
+        let [i, j, k] = ["i", "j", "k"].map(|c| a[c].parse::<usize>().unwrap());
+        if a["gt_occupied"].is_empty() || !cuboid_equal(i, j, k) {
+            continue;
+        }
+        compared += 1;
+        occupied += (a["gt_occupied"] == "1") as usize;
+        assert_eq!(a["gt_occupied"] == "1", b["set"] == "occ");
+        for m in ["cov", "acc", "ahd", "kap", "dkl", "wd_occ", "l1"] {
+            assert_eq!(a[m], b[m], "cuboid {i},{j},{k}: {m}");
+        }
+        if b["observed"] == "1" {
+            let term = if b["set"] == "occ" { num(b, "cov") } else { 1.0 - num(b, "l1") / 1000.0 };
+            assert!((num(a, "q_term") - term).abs() < 1e-12);
+        } else {
+            assert!(a["q_term"].is_empty());
+        }
+    }
+    assert!(compared > 1000 && occupied > 50, "{compared} cuboids compared, {occupied} occupied");
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    for needle in ["## Measured against the reference", "| occupied | predicted |", "| empty | -mme |"] {
+        assert!(report.contains(needle), "{needle}: {report}");
+    }
+    // The thesis's settings as a preset; a flag overrides the preset's value; --roi narrows
+    // the table.
+    let roi = tmp("tls-roi");
+    let o = sylva(&[
+        "assess",
+        "--scans",
+        &s("scans"),
+        "--poses",
+        &s("poses.tum"),
+        "--preset",
+        "real",
+        "--skip-turning",
+        "10000",
+        "--roi",
+        "-5,-5,5,5",
+        "--out",
+        roi.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let report = std::fs::read_to_string(roi.join("report.md")).unwrap();
+    assert!(
+        report
+            .contains("| settings | preset real: max range 10 m, z 0–6 m, scans turning > 10000°/s skipped"),
+        "{report}"
+    );
+    let table = rows(&roi.join("quality.csv"));
+    let columns: std::collections::BTreeSet<(String, String)> =
+        table.iter().map(|r| (r["x"].clone(), r["y"].clone())).collect();
+    assert_eq!(columns.len(), 10 * 10, "the cuboid columns of the 10 × 10 m box");
+    assert!(table.iter().all(|r| num(r, "x").abs() < 5.0 && num(r, "y").abs() < 5.0));
+    // Teleported scans are 1 s apart with any heading between them: every scan but the
+    // first turns faster than 10°/s.
+    let turn = tmp("tls-turn");
+    let o = sylva(&[
+        "assess",
+        "--scans",
+        &s("scans"),
+        "--poses",
+        &s("poses.tum"),
+        "--skip-turning",
+        "10",
+        "--out",
+        turn.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let report = std::fs::read_to_string(turn.join("report.md")).unwrap();
+    assert!(report.contains("taken while turning at"), "{report}");
+    // A reference elsewhere, a bad transform: one line, exit 2, nothing written.
+    let bad = tmp("tls-bad");
+    let b = bad.to_str().unwrap();
+    let base =
+        ["assess", "--scans", &s("scans"), "--poses", &s("poses.tum"), "--reference", &s("reference.ply")];
+    let far = "1,0,0,1000, 0,1,0,0, 0,0,1,0, 0,0,0,1";
+    assert_bad(&[&base[..], &["--reference-transform", far, "--out", b]].concat(), "none of its", Some(&bad));
+    assert_bad(
+        &[&base[..], &["--reference-transform", "2,0,0,0,0,2,0,0,0,0,2,0,0,0,0,1", "--out", b]].concat(),
+        "is not a rotation",
+        Some(&bad),
+    );
+    assert_bad(
+        &["assess", "--scans", &s("scans"), "--poses", &s("poses.tum"), "--preset", "moon", "--out", b],
+        "moon",
+        Some(&bad),
+    );
+    for d in [sim, out, roi, turn] {
+        let _ = std::fs::remove_dir_all(d);
+    }
+}

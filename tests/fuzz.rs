@@ -269,6 +269,9 @@ fn toml_configs() {
     fuzz("lidar", &presets("lidars"), "l.toml", |f, _| {
         load::<sylva_env::sensor::LidarConfig>("lidars", &p(f)).map(|_| ()).map_err(err)
     });
+    fuzz("assess-preset", &presets("assess"), "a.toml", |f, _| {
+        load::<sylva_assess::preset::AssessPreset>("assess", &p(f)).map(|_| ()).map_err(err)
+    });
     fuzz("task", &presets("tasks"), "t.toml", |f, _| {
         load::<sylva_env::rl::TaskConfig>("tasks", &p(f)).map(|_| ()).map_err(err)
     });
@@ -314,6 +317,17 @@ fn pose_files() {
             out = out.and(Trajectory::read(f, Some(fmt)).map(|_| ()).map_err(err));
         }
         out
+    });
+}
+
+#[test]
+fn reference_transform_files() {
+    let corpus = vec![
+        b"1 0 0 0\n0 1 0 0\n0 0 1 0\n0 0 0 1\n".to_vec(),
+        b"[[0,-1,0,12.5],[1,0,0,-3],[0,0,1,0.25],[0,0,0,1]]".to_vec(),
+    ];
+    fuzz("transform", &corpus, "transform.txt", |f, _| {
+        sylva_assess::reference::parse_transform(f.to_str().unwrap()).map(|_| ()).map_err(err)
     });
 }
 

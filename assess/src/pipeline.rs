@@ -206,8 +206,10 @@ pub fn assess(
             },
             None => traj.poses[k],
         };
-        if let (Some(limit), Some(t)) = (cfg.skip_turning, &times)
-            && let Some(rate) = traj.turn_rate(t[k]).filter(|&r| r > limit)
+        // A scan taken by order is at its pose's time.
+        let t_scan = times.as_ref().map(|t| t[k]).or_else(|| traj.times.as_ref().map(|t| t[k]));
+        if let (Some(limit), Some(t)) = (cfg.skip_turning, t_scan)
+            && let Some(rate) = traj.turn_rate(t).filter(|&r| r > limit)
         {
             skipped.push(Skipped {
                 file: name(f),

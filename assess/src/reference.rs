@@ -128,6 +128,9 @@ pub struct Rho {
     pub rho: f64,
     /// Cuboids with both the estimate and a measured term.
     pub n: usize,
+    /// For `-mme` and `-mpv`: the predictor's ρ on the same cuboids (those where the points
+    /// are dense enough for MME), so that the two compare on one sample.
+    pub predicted_same: Option<f64>,
 }
 
 /// The map measured against a reference.
@@ -221,16 +224,19 @@ pub fn measure(
             ("-mpv", |r| r.mpv.map(|v| -v)),
         ];
         for (estimate, get) in estimates {
-            let (xs, ys): (Vec<f64>, Vec<f64>) = a
-                .cuboids
-                .iter()
-                .zip(&cuboids)
-                .filter_map(|(row, m)| {
-                    let m = m.as_ref().filter(|m| m.gt_occupied == (set == Set::Occ))?;
-                    Some((get(row)?, m.q_term?))
-                })
-                .unzip();
-            rho.push(Rho { set, estimate, rho: spearman(&xs, &ys), n: xs.len() });
+            let mut xs = Vec::new();
+            let mut ys = Vec::new();
+            let mut ps = Vec::new();
+            for (row, m) in a.cuboids.iter().zip(&cuboids) {
+                let Some(m) = m.as_ref().filter(|m| m.gt_occupied == (set == Set::Occ)) else { continue };
+                if let (Some(x), Some(y), Some(p)) = (get(row), m.q_term, row.predicted) {
+                    xs.push(x);
+                    ys.push(y);
+                    ps.push(p as f64);
+                }
+            }
+            let predicted_same = (estimate != "predicted").then(|| spearman(&ps, &ys));
+            rho.push(Rho { set, estimate, rho: spearman(&xs, &ys), n: xs.len(), predicted_same });
         }
     }
     Ok(Measured { raster, cuboids, summary, rho })

@@ -117,3 +117,21 @@ fn times_in_file_names() {
         assert_eq!(t(n), None, "{n}");
     }
 }
+
+#[test]
+fn turn_rate_is_the_heading_change_over_a_fifth_of_a_second() {
+    // Yaw 0 at t = 0, 90° at t = 1, 260° (= −100°) at t = 2: 90°/s, then 170°/s through the
+    // ±180° wrap.
+    let s = std::f64::consts::FRAC_1_SQRT_2;
+    let (s50, c50) = 50f64.to_radians().sin_cos();
+    let text = format!("0 0 0 0 0 0 0 1\n1 1 0 0 0 0 {s} {s}\n2 2 0 0 0 0 -{s50} {c50}\n");
+    let t = Trajectory::parse(&text, PoseFormat::Tum, "t.tum").unwrap();
+    for (at, want) in [(0.5, 90.0), (0.0, 90.0), (1.5, 170.0), (2.0, 170.0)] {
+        let r = t.turn_rate(at).unwrap();
+        assert!((r - want).abs() < 1e-6, "at {at}: {r}");
+    }
+    // Around t = 1 the window spans both segments: (0.1 · 90 + 0.1 · 170) / 0.2 = 130°/s.
+    assert!((t.turn_rate(1.0).unwrap() - 130.0).abs() < 1e-6);
+    let kitti = Trajectory::parse("1 0 0 0 0 1 0 0 0 0 1 0\n", PoseFormat::Kitti, "k").unwrap();
+    assert_eq!(kitti.turn_rate(0.0), None);
+}

@@ -338,11 +338,12 @@ fn write_measured(w: &mut dyn Write, a: &AssessArgs, m: &Measured) -> std::io::R
         w,
         "Spearman ρ of each no-ground-truth estimate with the measured term of Q (higher is better for each):\n"
     )?;
-    writeln!(w, "| cuboids | estimate | ρ | n |\n|---|---|---|---|")?;
+    writeln!(w, "| cuboids | estimate | ρ | n | predicted's ρ on the same cuboids |\n|---|---|---|---|---|")?;
+    let fmt = |v: f64| if v.is_nan() { "–".to_string() } else { format!("{v:+.3}") };
     for r in &m.rho {
         let set = if r.set == sylva_env::quality::Set::Occ { "occupied" } else { "empty" };
-        let rho = if r.rho.is_nan() { "–".into() } else { format!("{:+.3}", r.rho) };
-        writeln!(w, "| {set} | {} | {rho} | {} |", r.estimate, r.n)?;
+        let same = r.predicted_same.map_or(String::new(), fmt);
+        writeln!(w, "| {set} | {} | {} | {} | {same} |", r.estimate, fmt(r.rho), r.n)?;
     }
     writeln!(w)
 }
