@@ -21,8 +21,8 @@ pub(crate) struct Cli {
 }
 
 /// The kinds of config `sylva config` prints.
-pub(crate) const CONFIG_KINDS: [&str; 8] =
-    ["world", "lidar", "task", "train", "planner", "eval-nbv", "study-metrics", "study-viewpoints"];
+pub(crate) const CONFIG_KINDS: [&str; 9] =
+    ["world", "lidar", "task", "train", "planner", "assess", "eval-nbv", "study-metrics", "study-viewpoints"];
 
 #[derive(Subcommand)]
 pub(crate) enum Cmd {
@@ -136,6 +136,12 @@ pub(crate) struct SimulateArgs {
     /// `sylva assess --scans DIR/scans --poses DIR/poses.tum`.
     #[arg(long, value_name = "pcd|ply|las|npy", requires = "scans")]
     pub(crate) scan_format: Option<String>,
+    /// Place the scans with poses in a misaligned map frame: rotated by DEG degrees about an
+    /// axis through the world's centre drawn from --run-seed (a localization error that grows
+    /// with the distance from the centre, as a GPS-to-site transform error leaves it); added to
+    /// --noise's.
+    #[arg(long, value_name = "DEG")]
+    pub(crate) frame_error: Option<f32>,
     /// Also survey the world with a terrestrial laser scanner from N stations (the thesis's REAL
     /// ground truth): reference.ply (the asset returns, map frame) and reference.json (stations,
     /// scanner, points), the `--reference` of `sylva assess`. 3D only.

@@ -1666,7 +1666,7 @@ fn assess_measures_a_simulated_survey_as_quality_measures_the_ground_truth() {
     let (gt, reference) = (read_u8_npy(&sim.join("gt.npy")), read_u8_npy(&out.join("reference.npy")));
     assert_eq!(gt.len(), reference.len());
     assert!(gt.iter().zip(&reference).all(|(g, r)| *r == 0 || *g == 1), "a reference voxel outside gt.npy");
-    let (nx, ny, nz) = (600usize, 600usize, 60usize);
+    let (ny, nz) = (600usize, 60usize);
     let cuboid_equal = |i: usize, j: usize, k: usize| {
         (0..10).all(|a| {
             (0..10).all(|b| {

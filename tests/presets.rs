@@ -79,6 +79,7 @@ fn presets_state_only_what_they_change() {
             ("lidars", _) => check::<sylva_env::sensor::LidarConfig>(key, text, &mut bad),
             ("tasks", _) => check::<sylva_env::rl::TaskConfig>(key, text, &mut bad),
             ("train", _) => check::<sylva_train::TrainConfig>(key, text, &mut bad),
+            ("assess", _) => check::<sylva_assess::preset::AssessPreset>(key, text, &mut bad),
             ("reference", _) => check::<sylva_eval::reference::Thesis>(key, text, &mut bad),
             ("", k) if k.starts_with("eval-nbv") => {
                 check::<sylva_eval::nbv::EvalNbvConfig>(key, text, &mut bad)

@@ -1,11 +1,11 @@
 //! `--preset`: a named set of assessment settings (configs/assess/*.toml), so that a study's
 //! settings are a file; a flag given on the command line overrides the preset's value.
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use sylva_core::error::{Result, check_range};
 
 /// The settings a preset may fix; each is also a flag of `sylva assess`.
-#[derive(Clone, Debug, Default, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Default, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct AssessPreset {
     /// `--max-range`, metres.

@@ -131,6 +131,9 @@ pub struct Rho {
     /// For `-mme` and `-mpv`: the predictor's ρ on the same cuboids (those where the points
     /// are dense enough for MME), so that the two compare on one sample.
     pub predicted_same: Option<f64>,
+    /// For `-mme` and `-mpv`: the 95 % paired bootstrap interval of ρ(predicted) − ρ(this
+    /// estimate) on the same cuboids (SPEC §12.5); None where fewer than 10 cuboids.
+    pub difference: Option<(f64, f64)>,
 }
 
 /// The map measured against a reference.
@@ -235,11 +238,39 @@ pub fn measure(
                     ps.push(p as f64);
                 }
             }
-            let predicted_same = (estimate != "predicted").then(|| spearman(&ps, &ys));
-            rho.push(Rho { set, estimate, rho: spearman(&xs, &ys), n: xs.len(), predicted_same });
+            let other = estimate != "predicted";
+            let predicted_same = other.then(|| spearman(&ps, &ys));
+            let difference = (other && xs.len() >= 10).then(|| paired_interval(&ps, &xs, &ys));
+            rho.push(Rho { set, estimate, rho: spearman(&xs, &ys), n: xs.len(), predicted_same, difference });
         }
     }
     Ok(Measured { raster, cuboids, summary, rho })
+}
+
+/// The 95 % percentile interval of ρ(a, y) − ρ(b, y) over 2,000 resamples of the cuboids with
+/// replacement (seeded: the same data give the same interval); resamples where either ρ is
+/// undefined are left out.
+fn paired_interval(a: &[f64], b: &[f64], y: &[f64]) -> (f64, f64) {
+    use rand::{RngExt, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0x5EA4_3A11);
+    let n = y.len();
+    let (mut ra, mut rb, mut ry) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+    let mut d: Vec<f64> = (0..2000)
+        .filter_map(|_| {
+            for k in 0..n {
+                let i = rng.random_range(0..n);
+                (ra[k], rb[k], ry[k]) = (a[i], b[i], y[i]);
+            }
+            let v = spearman(&ra, &ry) - spearman(&rb, &ry);
+            v.is_finite().then_some(v)
+        })
+        .collect();
+    if d.is_empty() {
+        return (f64::NAN, f64::NAN);
+    }
+    d.sort_by(|x, y| x.total_cmp(y));
+    let at = |q: f64| d[((q * (d.len() - 1) as f64).round() as usize).min(d.len() - 1)];
+    (at(0.025), at(0.975))
 }
 
 fn bounds(points: &[[f32; 3]]) -> ([f32; 3], [f32; 3]) {
@@ -271,6 +302,15 @@ mod tests {
             let e = parse_transform(bad).unwrap_err().to_string();
             assert!(e.starts_with("--reference-transform `"), "{e}");
         }
+    }
+
+    #[test]
+    fn the_paired_interval_of_a_perfect_and_a_reversed_ranking_is_two() {
+        let y: Vec<f64> = (0..30).map(|i| (i * 7 % 30) as f64).collect();
+        let b: Vec<f64> = y.iter().map(|v| -v).collect();
+        assert_eq!(paired_interval(&y, &b, &y), (2.0, 2.0));
+        // Two equal estimates: every resample's difference is 0.
+        assert_eq!(paired_interval(&y, &y, &y), (0.0, 0.0));
     }
 
     #[test]

@@ -110,6 +110,18 @@ pub fn escalation(recovery: u64) -> u64 {
     recovery ^ ESCALATION
 }
 
+/// Salt of the axis of a run's misaligned map frame (`robot.frame_error_deg`).
+const FRAME_ERROR: u64 = 0xF7A3_E000;
+
+/// The seed of the misaligned map frame's axis of a run seeded `seed`.
+pub fn frame_error(seed: u64) -> u64 {
+    seed ^ FRAME_ERROR
+}
+
+/// Offset of the bush models' indices among the tree-growth seeds (`tree_model`): far above
+/// any tree model index.
+pub const BUSH_MODELS: u64 = 1 << 20;
+
 /// The growth seed of tree model `model` (the random choices of its trunk and branches).
 pub fn tree_model(model: u64) -> u64 {
     TREE_MODEL + model

@@ -130,6 +130,8 @@ pub struct Sim<const D: usize> {
     pub points: usize,
     rng: ChaCha8Rng,
     localization: [f32; 2],
+    /// The misaligned map frame (`robot.frame_error_deg`), if any.
+    frame: Option<crate::robot::FrameError>,
     /// Control steps driven so far in `husky` mode (a scan every `scan_period` of them).
     ticks: u64,
     /// The planning grid (`free_space`), computed on the first `run` and kept: the world
@@ -153,6 +155,7 @@ impl<const D: usize> Clone for Sim<D> {
             points,
             rng,
             localization,
+            frame,
             ticks,
             blocked,
         } = self;
@@ -170,6 +173,7 @@ impl<const D: usize> Clone for Sim<D> {
             points: *points,
             rng: rng.clone(),
             localization: *localization,
+            frame: *frame,
             ticks: *ticks,
             blocked: blocked.clone(),
         }
@@ -191,6 +195,7 @@ impl<const D: usize> Clone for Sim<D> {
             points,
             rng,
             localization,
+            frame,
             ticks,
             blocked,
         } = src;
@@ -207,6 +212,7 @@ impl<const D: usize> Clone for Sim<D> {
         self.points = *points;
         self.rng = rng.clone();
         self.localization = *localization;
+        self.frame = *frame;
         self.ticks = *ticks;
         self.blocked = blocked.clone();
     }
@@ -252,6 +258,10 @@ impl<const D: usize> Sim<D> {
             points: 0,
             rng: ChaCha8Rng::seed_from_u64(cfg.seed),
             localization,
+            frame: crate::robot::FrameError::new(
+                cfg.robot.frame_error_deg,
+                crate::seeds::frame_error(cfg.seed),
+            ),
             ticks: 0,
             blocked: None,
             cfg,
@@ -273,6 +283,7 @@ impl<const D: usize> Sim<D> {
     /// Take one scan at the current pose and integrate it into the map and the statistics.
     pub fn scan(&mut self) {
         let est = noisy_pose(&self.pose, self.localization, &mut self.rng);
+        let est = self.frame.map_or(est, |f| f.apply(&est, self.cfg.lidar.height));
         let seed: u64 = self.rng.random();
         let ranges = timed(Phase::Scan, || self.lidar.ranges(&self.world.scene, &self.pose, seed));
         let scan = timed(Phase::Scan, || self.lidar.place(&ranges, &est, self.cfg.map.ground_filter_z));

@@ -235,3 +235,58 @@ fn body_clearance_is_the_same_through_the_band_as_through_the_whole_mesh() {
         assert!(blocked > 500, "{name}: only {blocked} positions blocked");
     }
 }
+
+#[test]
+fn the_site_world_has_a_car_park_with_a_few_assets_and_a_park_of_trees_and_bushes_around_it() {
+    let w = world("site", None);
+    let c = &w.config;
+    let s = &c.site;
+    assert_eq!((c.size, s.car_park, s.inside), (100.0, [90.0, 60.0], 8));
+    assert_eq!(w.assets.len(), c.n_assets);
+    let inside = |p: &sylva_env::world::Placement, m: f32| {
+        p.x.abs() < s.car_park[0] / 2.0 - m && p.y.abs() < s.car_park[1] / 2.0 - m
+    };
+    let n_in = w.assets.iter().filter(|a| inside(&a.placement, 0.0)).count();
+    assert_eq!(n_in, s.inside);
+    // The inside ones keep the island margin from the car park's edge.
+    assert_eq!(w.assets.iter().filter(|a| inside(&a.placement, s.island_margin)).count(), s.inside);
+    let bushes = w.assets.iter().filter(|a| a.kind == AssetKind::Bush).count();
+    let trees = w.assets.iter().filter(|a| a.kind == AssetKind::Tree).count();
+    assert_eq!(bushes + trees, c.n_assets);
+    assert!((15..=35).contains(&bushes), "{bushes} bushes of {}", c.n_assets);
+    for (i, a) in w.assets.iter().enumerate() {
+        for b in &w.assets[..i] {
+            let (p, q) = (a.placement, b.placement);
+            assert!((p.x - q.x).hypot(p.y - q.y) >= c.min_spacing);
+        }
+    }
+    // A bush is low: its mesh stays below the bush height range times the largest scale.
+    for a in w.assets.iter().filter(|a| a.kind == AssetKind::Bush) {
+        let top = w.mesh().triangles[a.triangles.clone()]
+            .iter()
+            .flat_map(|t| t.iter().map(|&v| w.mesh().vertices[v as usize][2]))
+            .fold(0.0f32, f32::max);
+        assert!(top <= c.bush.height[1] * c.scale_z[1] * 1.2, "bush {top} m high");
+    }
+    // The same seed, the same site.
+    let again = world("site", None);
+    assert_eq!(format!("{:?}", again.assets[5].placement), format!("{:?}", w.assets[5].placement));
+}
+
+#[test]
+fn a_misaligned_frame_moves_poses_in_proportion_to_their_distance_from_the_centre() {
+    use sylva_env::robot::{FrameError, Pose};
+    assert!(FrameError::new(0.0, 3).is_none());
+    let f = FrameError::new(1.0, 3).unwrap();
+    let at = |x: f32, y: f32| {
+        let p = Pose::new(x, y, 0.3);
+        let q = f.apply(&p, 0.0);
+        ((q.x - p.x).powi(2) + (q.y - p.y).powi(2) + (q.z - p.z).powi(2)).sqrt()
+    };
+    assert!(at(0.0, 0.0) < 1e-6);
+    let (d10, d20) = (at(10.0, 5.0), at(20.0, 10.0));
+    assert!((d20 - 2.0 * d10).abs() < 1e-4, "{d10} {d20}");
+    // A rotation by 1° displaces a point at distance r by at most 2 r sin(0.5°).
+    let r = 10f32.hypot(5.0);
+    assert!(d10 > 0.0 && d10 <= 2.0 * r * 0.5f32.to_radians().sin() + 1e-5, "{d10}");
+}

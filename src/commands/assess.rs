@@ -135,6 +135,7 @@ pub(super) fn assess(a: AssessArgs) -> Result<()> {
     write_quality_csv(&dir.join("quality.csv"), &r, measured.as_ref())?;
     if let Some(m) = &measured {
         write_npy_iter(&dir.join("reference.npy"), &spec.shape, m.raster.gt.data.iter().map(|&v| v as u8))?;
+        write_json(&dir.join("measured.json"), &measured_json(m))?;
     }
     write_report(&dir.join("report.md"), &a, &cfg, &r, measured.as_ref(), files.len(), secs)?;
     write_views(dir, &r, &cfg.map)?;
@@ -306,6 +307,31 @@ fn write_report(
     })
 }
 
+/// measured.json: report.md's section on the reference, for scripts.
+fn measured_json(m: &Measured) -> serde_json::Value {
+    let num = |v: f64| if v.is_finite() { serde_json::json!(v) } else { serde_json::Value::Null };
+    let rho: Vec<serde_json::Value> = m
+        .rho
+        .iter()
+        .map(|r| {
+            serde_json::json!({
+                "set": r.set.name(),
+                "estimate": r.estimate,
+                "rho": num(r.rho),
+                "n": r.n,
+                "predicted_same": r.predicted_same.map(num),
+                "difference_95": r.difference.map(|(lo, hi)| [num(lo), num(hi)]),
+            })
+        })
+        .collect();
+    let ra = &m.raster;
+    serde_json::json!({
+        "summary": m.summary,
+        "rho": rho,
+        "reference": {"points": ra.points, "rasterized": ra.inside, "outside": ra.outside, "below_ground_filter": ra.ground},
+    })
+}
+
 /// report.md's section on the reference: what rasterizing it did, the measured Q, and the rank
 /// correlations of the estimates with the measured terms.
 fn write_measured(w: &mut dyn Write, a: &AssessArgs, m: &Measured) -> std::io::Result<()> {
@@ -338,12 +364,34 @@ fn write_measured(w: &mut dyn Write, a: &AssessArgs, m: &Measured) -> std::io::R
         w,
         "Spearman ρ of each no-ground-truth estimate with the measured term of Q (higher is better for each):\n"
     )?;
-    writeln!(w, "| cuboids | estimate | ρ | n | predicted's ρ on the same cuboids |\n|---|---|---|---|---|")?;
+    writeln!(
+        w,
+        "| cuboids | estimate | ρ | n | predicted's ρ on the same cuboids | difference, 95 % interval | the predictor is |\n|---|---|---|---|---|---|---|"
+    )?;
     let fmt = |v: f64| if v.is_nan() { "–".to_string() } else { format!("{v:+.3}") };
     for r in &m.rho {
         let set = if r.set == sylva_env::quality::Set::Occ { "occupied" } else { "empty" };
         let same = r.predicted_same.map_or(String::new(), fmt);
-        writeln!(w, "| {set} | {} | {} | {} | {same} |", r.estimate, fmt(r.rho), r.n)?;
+        let (interval, verdict) = match r.difference {
+            Some((lo, hi)) if lo.is_finite() => (
+                format!("[{}, {}]", fmt(lo), fmt(hi)),
+                if lo > 0.0 {
+                    "better"
+                } else if hi < 0.0 {
+                    "worse"
+                } else {
+                    "tied"
+                },
+            ),
+            _ => (String::new(), ""),
+        };
+        writeln!(
+            w,
+            "| {set} | {} | {} | {} | {same} | {interval} | {verdict} |",
+            r.estimate,
+            fmt(r.rho),
+            r.n
+        )?;
     }
     writeln!(w)
 }

@@ -15,6 +15,7 @@ pub(super) fn show(kind: &str, name: Option<&str>) -> Result<()> {
         "task" => ("tasks", ""),
         "train" => ("train", ""),
         "planner" => ("planners", ""),
+        "assess" => ("assess", ""),
         k => ("", k),
     };
     let Some(name) = name else {
@@ -28,6 +29,7 @@ pub(super) fn show(kind: &str, name: Option<&str>) -> Result<()> {
         "lidar" => render::<sylva_env::sensor::LidarConfig>(dir, name)?,
         "task" => render::<sylva_env::rl::TaskConfig>(dir, name)?,
         "train" => render::<sylva_train::TrainConfig>(dir, name)?,
+        "assess" => render::<sylva_assess::preset::AssessPreset>(dir, name)?,
         // Each planner's table has its own keys: the preset's name says which.
         "planner" => match name.trim_end_matches(".toml").rsplit('/').next().unwrap_or(name) {
             "rh-nbv" => render::<sylva_env::goal::RhNbvConfig>(dir, name)?,

@@ -19,7 +19,13 @@ fn load_sim_file(path: &Option<String>) -> Result<SimFile> {
 
 pub(super) fn simulate(a: SimulateArgs) -> Result<()> {
     let (wc, world_label) = config::load::<WorldConfig>("worlds", &a.world)?;
-    let file = load_sim_file(&a.config)?;
+    let mut file = load_sim_file(&a.config)?;
+    if let Some(deg) = a.frame_error {
+        file.robot.frame_error_deg = deg;
+        config::Validate::validate(&file.robot, "flags").map_err(|e| {
+            Error::input(e.to_string().replace("flags: `robot.frame_error_deg`", "--frame-error"))
+        })?;
+    }
     let lidar_name =
         a.lidar.clone().unwrap_or_else(|| if a.dims == 2 { "planar-360".into() } else { "os1-16".into() });
     let (lidar, _) = config::load::<LidarConfig>("lidars", &lidar_name)?;

@@ -76,6 +76,13 @@ pub struct RobotConfig {
     pub lookahead: f32,
     /// Localization noise (σ_pos m, σ_ori rad) per level, Table 3.2.
     pub localization: Vec<[f32; 2]>,
+    /// A misaligned map frame, degrees (thesis §3.2.2: the GPS → Total Station transform,
+    /// estimated from six points, left the localization "better in some areas of the map than
+    /// in some others"): the poses scans are placed with are rotated by this angle about an
+    /// axis through the world's centre on the ground, drawn from the run seed, so that the
+    /// error is 0 at the centre and grows with the distance from it (0.1° puts a pose 30 m away
+    /// up to 5 cm off). 0: none.
+    pub frame_error_deg: f32,
 }
 
 impl Default for RobotConfig {
@@ -91,6 +98,7 @@ impl Default for RobotConfig {
             teleport_step: 0.5,
             lookahead: 1.0,
             localization: vec![[0.0, 0.0], [0.005, 0.005], [0.05, 0.01]],
+            frame_error_deg: 0.0,
         }
     }
 }
@@ -105,6 +113,7 @@ impl crate::config::Validate for RobotConfig {
         check_range(f, "robot.scan_period", self.scan_period, 1.0 / self.control_hz, 10.0)?;
         check_range(f, "robot.teleport_step", self.teleport_step, 0.01, 10.0)?;
         check_range(f, "robot.lookahead", self.lookahead, 0.05, 10.0)?;
+        check_range(f, "robot.frame_error_deg", self.frame_error_deg, 0.0, 10.0)?;
         if self.localization.is_empty() {
             return Err(crate::Error::input(format!("{f}: `robot.localization` needs at least one level")));
         }
@@ -136,6 +145,49 @@ pub fn noisy_pose<R: Rng + ?Sized>(truth: &Pose, sigma: [f32; 2], rng: &mut R) -
         y: truth.y + n(sigma[0]),
         z: truth.z + n(sigma[0]),
         yaw: truth.yaw + n(sigma[1]),
+    }
+}
+
+/// The misaligned map frame of `RobotConfig::frame_error_deg`: a rotation about an axis
+/// through the map origin.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FrameError {
+    r: [[f32; 3]; 3],
+    yaw: f32,
+}
+
+impl FrameError {
+    /// A rotation by `deg` degrees about a unit axis drawn uniformly on the sphere from `seed`;
+    /// `None` for 0°.
+    pub fn new(deg: f32, seed: u64) -> Option<FrameError> {
+        use rand::{RngExt, SeedableRng};
+        if deg == 0.0 {
+            return None;
+        }
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let z: f32 = rng.random_range(-1.0..=1.0);
+        let phi: f32 = rng.random_range(0.0..std::f32::consts::TAU);
+        let s = (1.0 - z * z).sqrt();
+        let [x, y] = [s * phi.cos(), s * phi.sin()];
+        // Rodrigues' formula for the axis (x, y, z) and angle θ.
+        let (st, ct) = deg.to_radians().sin_cos();
+        let v = 1.0 - ct;
+        let r = [
+            [ct + x * x * v, x * y * v - z * st, x * z * v + y * st],
+            [y * x * v + z * st, ct + y * y * v, y * z * v - x * st],
+            [z * x * v - y * st, z * y * v + x * st, ct + z * z * v],
+        ];
+        Some(FrameError { r, yaw: r[1][0].atan2(r[0][0]) })
+    }
+
+    /// `p` (its sensor at `height` above the base) as the misaligned frame places it: the
+    /// sensor's position rotated, the heading turned by the rotation's heading change (roll and
+    /// pitch stay 0, as every pose of the simulator).
+    pub fn apply(&self, p: &Pose, height: f32) -> Pose {
+        let q = [p.x, p.y, p.z + height];
+        let m: [f32; 3] =
+            std::array::from_fn(|i| self.r[i][0] * q[0] + self.r[i][1] * q[1] + self.r[i][2] * q[2]);
+        Pose { x: m[0], y: m[1], z: m[2] - height, yaw: p.yaw + self.yaw }
     }
 }
 

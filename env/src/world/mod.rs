@@ -33,6 +33,9 @@ pub enum AssetKind {
     Helicoid,
     /// A bare tree grown by space colonization, shaped by `TreeParams` (SPEC §1).
     Tree,
+    /// A bush: the tree's growth with the world's `bush` parameters (low, wide, twiggy);
+    /// the `site` layout mixes bushes with trees.
+    Bush,
 }
 
 impl AssetKind {
@@ -43,6 +46,7 @@ impl AssetKind {
             AssetKind::Cross => "cross",
             AssetKind::Helicoid => "helicoid",
             AssetKind::Tree => "tree",
+            AssetKind::Bush => "bush",
         }
     }
 }
@@ -55,6 +59,30 @@ pub enum Layout {
     Cluster,
     /// One asset at the origin, unrotated and unscaled (FRONT / LAT experiments).
     Single,
+    /// A site like the thesis's REAL experiment (§3.2.2): an open car park (`site.car_park`,
+    /// centred) surrounded by a park of trees and bushes placed by the cluster process, with
+    /// `site.inside` of them standing in the car park.
+    Site,
+}
+
+/// The `site` layout's shape.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct SiteParams {
+    /// Side lengths of the car park along x and y, metres (thesis: about 5,400 m²).
+    pub car_park: [f32; 2],
+    /// Assets standing inside the car park (of `n_assets`), kept `island_margin` from its edge.
+    pub inside: usize,
+    /// Distance of an inside asset from the car park's edge, metres.
+    pub island_margin: f32,
+    /// Share of the assets that are bushes; the others are trees.
+    pub bush_share: f32,
+}
+
+impl Default for SiteParams {
+    fn default() -> Self {
+        SiteParams { car_park: [90.0, 60.0], inside: 8, island_margin: 4.0, bush_share: 0.4 }
+    }
 }
 
 /// A world preset (configs/worlds/*.toml). Defaults are SPEC §1's.
@@ -111,6 +139,12 @@ pub struct WorldConfig {
     /// Growth parameters of `tree` assets.
     #[serde(default)]
     pub tree: TreeParams,
+    /// Growth parameters of `bush` assets.
+    #[serde(default = "TreeParams::bush")]
+    pub bush: TreeParams,
+    /// The `site` layout's car park and mix.
+    #[serde(default)]
+    pub site: SiteParams,
     /// Shape of `helicoid` assets.
     #[serde(default)]
     pub helicoid: HelicoidParams,
@@ -171,22 +205,32 @@ impl crate::config::Validate for WorldConfig {
             check_range(f, &format!("{k}[0]"), r[0], 0.05, 20.0)?;
             check_range(f, &format!("{k}[1]"), r[1], r[0], 20.0)?;
         }
-        let t = &self.tree;
-        check_range(f, "tree.models", t.models, 1, 1000)?;
-        check_range(f, "tree.height[0]", t.height[0], 0.5, 50.0)?;
-        check_range(f, "tree.height[1]", t.height[1], t.height[0], 50.0)?;
-        check_range(f, "tree.attractors", t.attractors, 1, 100_000)?;
-        for (k, r) in [("trunk_share", t.trunk_share), ("crown_share", t.crown_share)] {
-            check_range(f, &format!("tree.{k}[0]"), r[0], 0.0, 1.0)?;
-            check_range(f, &format!("tree.{k}[1]"), r[1], r[0], 1.0)?;
+        for (name, t) in [("tree", &self.tree), ("bush", &self.bush)] {
+            check_range(f, &format!("{name}.models"), t.models, 1, 1000)?;
+            check_range(f, &format!("{name}.height[0]"), t.height[0], 0.5, 50.0)?;
+            check_range(f, &format!("{name}.height[1]"), t.height[1], t.height[0], 50.0)?;
+            check_range(f, &format!("{name}.attractors"), t.attractors, 1, 100_000)?;
+            for (k, r) in [("trunk_share", t.trunk_share), ("crown_share", t.crown_share)] {
+                check_range(f, &format!("{name}.{k}[0]"), r[0], 0.0, 1.0)?;
+                check_range(f, &format!("{name}.{k}[1]"), r[1], r[0], 1.0)?;
+            }
+            check_range(f, &format!("{name}.step"), t.step, 0.01, 5.0)?;
+            check_range(f, &format!("{name}.influence"), t.influence, t.step, 50.0)?;
+            check_range(f, &format!("{name}.kill"), t.kill, 0.0, t.influence)?;
+            check_range(f, &format!("{name}.tropism"), t.tropism, -10.0, 10.0)?;
+            check_range(f, &format!("{name}.tip_radius"), t.tip_radius, 0.001, 1.0)?;
+            check_range(f, &format!("{name}.pipe_exponent"), t.pipe_exponent, 1.0, 4.0)?;
+            check_range(f, &format!("{name}.max_iterations"), t.max_iterations, 1, 100_000)?;
         }
-        check_range(f, "tree.step", t.step, 0.01, 5.0)?;
-        check_range(f, "tree.influence", t.influence, t.step, 50.0)?;
-        check_range(f, "tree.kill", t.kill, 0.0, t.influence)?;
-        check_range(f, "tree.tropism", t.tropism, -10.0, 10.0)?;
-        check_range(f, "tree.tip_radius", t.tip_radius, 0.001, 1.0)?;
-        check_range(f, "tree.pipe_exponent", t.pipe_exponent, 1.0, 4.0)?;
-        check_range(f, "tree.max_iterations", t.max_iterations, 1, 100_000)?;
+        if self.layout == Layout::Site {
+            let site = &self.site;
+            check_range(f, "site.car_park[0]", site.car_park[0], 1.0, self.size)?;
+            check_range(f, "site.car_park[1]", site.car_park[1], 1.0, self.size)?;
+            check_range(f, "site.inside", site.inside, 0, self.n_assets)?;
+            let m = site.car_park[0].min(site.car_park[1]) / 2.0;
+            check_range(f, "site.island_margin", site.island_margin, 0.0, m)?;
+            check_range(f, "site.bush_share", site.bush_share, 0.0, 1.0)?;
+        }
         check_range(f, "start_yaw", self.start_yaw, -std::f32::consts::TAU, std::f32::consts::TAU)?;
         let h = &self.helicoid;
         check_range(f, "helicoid.turns", h.turns, 0.1, 50.0)?;
@@ -233,33 +277,34 @@ impl World {
     /// Build the world of `config`, placement drawn with `seed` (default: its distribution).
     pub fn build(config: &WorldConfig, seed: Option<u64>) -> Result<World> {
         let seed = seed.unwrap_or(config.distribution);
-        let placements = match config.layout {
-            Layout::Single => vec![(Placement { x: 0.0, y: 0.0, yaw: 0.0, scale_xy: 1.0, scale_z: 1.0 }, 0)],
-            Layout::Cluster => place(config, seed)?,
+        let placements: Vec<(Placement, AssetKind, usize)> = match config.layout {
+            Layout::Single => {
+                vec![(Placement { x: 0.0, y: 0.0, yaw: 0.0, scale_xy: 1.0, scale_z: 1.0 }, config.asset, 0)]
+            }
+            Layout::Cluster => place(config, seed)?.into_iter().map(|(p, m)| (p, config.asset, m)).collect(),
+            Layout::Site => place_site(config, seed)?,
         };
-        // Tree models are grown once each, in parallel; a model's shape depends on its index only.
-        let mut used: Vec<usize> = placements.iter().map(|p| p.1).collect();
-        used.sort_unstable();
+        // Models are grown once each, in parallel; a model's shape depends on its kind and index.
+        let mut used: Vec<(AssetKind, usize)> = placements.iter().map(|p| (p.1, p.2)).collect();
+        used.sort_unstable_by_key(|&(k, m)| (k as u8, m));
         used.dedup();
         let base = |kind: AssetKind, model: usize| match kind {
             AssetKind::Rect => mesh::rect(2.0, 2.0, 2.0),
             AssetKind::Cross => mesh::cross(2.0, 0.4, 2.0),
             AssetKind::Helicoid => mesh::helicoid(&config.helicoid),
             AssetKind::Tree => tree::tree(model as u64, &config.tree),
+            // Bush models draw from their own seeds, so that bush k is not tree k's skeleton.
+            AssetKind::Bush => tree::tree(crate::seeds::BUSH_MODELS + model as u64, &config.bush),
         };
-        let models: Vec<(usize, Mesh)> = used.par_iter().map(|&m| (m, base(config.asset, m))).collect();
+        let models: Vec<((AssetKind, usize), Mesh)> =
+            used.par_iter().map(|&(k, m)| ((k, m), base(k, m))).collect();
         let mut world_mesh = Mesh::default();
         let mut assets = Vec::with_capacity(placements.len());
-        for (placement, model) in placements {
+        for (placement, kind, model) in placements {
             let start = world_mesh.triangles.len();
-            let m = &models.iter().find(|(k, _)| *k == model).unwrap().1;
+            let m = &models.iter().find(|(k, _)| *k == (kind, model)).unwrap().1;
             world_mesh.append_transformed(m, &placement);
-            assets.push(Asset {
-                kind: config.asset,
-                model,
-                placement,
-                triangles: start..world_mesh.triangles.len(),
-            });
+            assets.push(Asset { kind, model, placement, triangles: start..world_mesh.triangles.len() });
         }
         let parts = assets.iter().map(|a| a.triangles.clone()).collect();
         let scene =
@@ -374,6 +419,85 @@ fn place(c: &WorldConfig, seed: u64) -> Result<Vec<(Placement, usize)>> {
         };
         let model = if c.asset == AssetKind::Tree { rng.random_range(0..c.tree.models) } else { 0 };
         out.push((placement, model));
+    }
+    Ok(out)
+}
+
+/// The `site` layout: the cluster process outside the car park for `n_assets − site.inside`
+/// assets, then `site.inside` assets uniform in the car park shrunk by `site.island_margin`;
+/// every asset a bush with probability `site.bush_share`, with the same spacing, start and
+/// scaling rules as `place`.
+fn place_site(c: &WorldConfig, seed: u64) -> Result<Vec<(Placement, AssetKind, usize)>> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let s = &c.site;
+    let lim = c.size / 2.0 - c.edge_margin;
+    let half = [s.car_park[0] / 2.0, s.car_park[1] / 2.0];
+    let in_park = |x: f32, y: f32, m: f32| x.abs() < half[0] - m && y.abs() < half[1] - m;
+    let n_out = c.n_assets - s.inside;
+    let n_parents = ((n_out as f32 * c.parents_per_50 / 50.0).round() as usize).max(1);
+    // Parents in the park ring, so that clusters grow there.
+    let mut parents: Vec<[f32; 2]> = Vec::with_capacity(n_parents);
+    for _ in 0..100_000 {
+        if parents.len() == n_parents {
+            break;
+        }
+        let (x, y) = (rng.random_range(-lim..=lim), rng.random_range(-lim..=lim));
+        if !in_park(x, y, 0.0) {
+            parents.push([x, y]);
+        }
+    }
+    if parents.len() < n_parents {
+        return Err(Error::input(
+            "world: `site.car_park` leaves no room for the park around it; shrink it or grow `size`",
+        ));
+    }
+    let mut out: Vec<(Placement, AssetKind, usize)> = Vec::with_capacity(c.n_assets);
+    let mut attempts = 0usize;
+    while out.len() < c.n_assets {
+        attempts += 1;
+        if attempts > 400_000 {
+            return Err(Error::input(format!(
+                "world: could not place {} assets with min_spacing {} m around and {} inside a {} × {} m car park (placed {}); lower n_assets, site.inside or min_spacing",
+                c.n_assets,
+                c.min_spacing,
+                s.inside,
+                s.car_park[0],
+                s.car_park[1],
+                out.len()
+            )));
+        }
+        let (x, y) = if out.len() < n_out {
+            let p = parents[rng.random_range(0..n_parents)];
+            let r = c.cluster_radius * rng.random::<f32>().sqrt();
+            let a = rng.random_range(0.0..std::f32::consts::TAU);
+            let (x, y) = (p[0] + r * a.cos(), p[1] + r * a.sin());
+            if x.abs() > lim || y.abs() > lim || in_park(x, y, 0.0) {
+                continue;
+            }
+            (x, y)
+        } else {
+            let m = s.island_margin;
+            (rng.random_range(-(half[0] - m)..=half[0] - m), rng.random_range(-(half[1] - m)..=half[1] - m))
+        };
+        let d2 = |q: [f32; 2]| (q[0] - x).powi(2) + (q[1] - y).powi(2);
+        if d2(c.start) < c.start_clearance.powi(2)
+            || out.iter().any(|(q, _, _)| d2([q.x, q.y]) < c.min_spacing.powi(2))
+        {
+            continue;
+        }
+        let placement = Placement {
+            x,
+            y,
+            yaw: rng.random_range(0.0..std::f32::consts::TAU),
+            scale_xy: rng.random_range(c.scale_xy[0]..=c.scale_xy[1]),
+            scale_z: rng.random_range(c.scale_z[0]..=c.scale_z[1]),
+        };
+        let (kind, models) = if rng.random::<f32>() < s.bush_share {
+            (AssetKind::Bush, c.bush.models)
+        } else {
+            (AssetKind::Tree, c.tree.models)
+        };
+        out.push((placement, kind, rng.random_range(0..models)));
     }
     Ok(out)
 }

@@ -55,6 +55,27 @@ impl Default for TreeParams {
     }
 }
 
+impl TreeParams {
+    /// A bush's growth: 1–2.2 m high, no clear bole, a crown about as wide as high, short
+    /// steps and thin twigs (the `bush` table's defaults).
+    pub fn bush() -> TreeParams {
+        TreeParams {
+            models: 8,
+            height: [1.0, 2.2],
+            trunk_share: [0.02, 0.08],
+            crown_share: [0.4, 0.55],
+            attractors: 160,
+            step: 0.15,
+            influence: 0.8,
+            kill: 0.25,
+            tropism: 0.1,
+            tip_radius: 0.008,
+            pipe_exponent: 2.5,
+            max_iterations: 120,
+        }
+    }
+}
+
 /// Grow tree model `seed` and mesh it (base at the origin, growing up +z).
 pub fn tree(seed: u64, p: &TreeParams) -> Mesh {
     let mut rng = ChaCha8Rng::seed_from_u64(crate::seeds::tree_model(seed));
