@@ -215,12 +215,30 @@ pub(crate) struct MapArgs {
 pub(crate) struct AssessArgs {
     /// A folder of scans, one per file in the sensor frame (.pcd, .ply, .las, .laz, .npy),
     /// taken in file-name order.
-    #[arg(long)]
-    pub(crate) scans: PathBuf,
+    #[arg(long, required_unless_present = "bag", conflicts_with = "bag")]
+    pub(crate) scans: Option<PathBuf>,
     /// The trajectory: TUM (`t x y z qx qy qz qw`), KITTI (3 × 4 per line, by order) or CSV
     /// with a `timestamp,x,y,z,qx,qy,qz,qw` header.
+    #[arg(long, required_unless_present = "bag", conflicts_with = "bag")]
+    pub(crate) poses: Option<PathBuf>,
+    /// A ROS 2 (.mcap) or ROS 1 (.bag) bag holding the clouds (sensor_msgs/PointCloud2) and
+    /// the poses, read as a stream.
     #[arg(long)]
-    pub(crate) poses: PathBuf,
+    pub(crate) bag: Option<PathBuf>,
+    /// With --bag: the cloud topic [default: the bag's only PointCloud2 topic].
+    #[arg(long, requires = "bag")]
+    pub(crate) cloud_topic: Option<String>,
+    /// With --bag: a geometry_msgs/PoseStamped or nav_msgs/Odometry topic of the body's poses
+    /// [default: the bag's only such topic].
+    #[arg(long, requires = "bag", conflicts_with = "tf")]
+    pub(crate) pose_topic: Option<String>,
+    /// With --bag: place each cloud by the /tf and /tf_static chain from this map frame to the
+    /// cloud's frame.
+    #[arg(long, value_name = "MAP_FRAME", requires = "bag")]
+    pub(crate) tf: Option<String>,
+    /// With --bag: print the bag's topics with their types and message counts, and stop.
+    #[arg(long, requires = "bag")]
+    pub(crate) list: bool,
     /// tum | kitti | csv; default: .csv files are CSV, else the first line's field count.
     #[arg(long)]
     pub(crate) pose_format: Option<String>,
@@ -270,8 +288,8 @@ pub(crate) struct AssessArgs {
     #[arg(long)]
     pub(crate) config: Option<String>,
     /// Output folder (must not exist).
-    #[arg(long)]
-    pub(crate) out: PathBuf,
+    #[arg(long, required_unless_present = "list")]
+    pub(crate) out: Option<PathBuf>,
 }
 
 #[derive(Subcommand)]

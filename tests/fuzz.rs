@@ -331,6 +331,66 @@ fn reference_transform_files() {
     });
 }
 
+/// Read a whole bag as `assess` does: its topics, then every message decoded by its type.
+fn read_bag(path: &Path) -> Outcome {
+    use sylva_assess::bag::{Bag, wire};
+    let bag = Bag::open(path).map_err(err)?;
+    let topics = bag.topics().map_err(err)?;
+    let names: Vec<&str> = topics.iter().map(|t| t.name.as_str()).collect();
+    let kinds: std::collections::HashMap<&str, String> =
+        topics.iter().map(|t| (t.name.as_str(), t.short_kind())).collect();
+    bag.each(&names, &mut |m| {
+        let r = match kinds[m.topic].as_str() {
+            "sensor_msgs/PointCloud2" => wire::point_cloud2(m.data, m.wire).map(|_| ()),
+            "geometry_msgs/PoseStamped" => wire::pose_stamped(m.data, m.wire).map(|_| ()),
+            "nav_msgs/Odometry" => wire::odometry(m.data, m.wire).map(|_| ()),
+            _ => wire::tf_message(m.data, m.wire).map(|_| ()),
+        };
+        r.map_err(sylva_env::Error::input)
+    })
+    .map_err(err)
+}
+
+#[test]
+fn bag_files() {
+    use sylva_assess::bag::wire::{Wire, encode};
+    let msgs = |wire: Wire| -> Vec<(&'static str, &'static str, u64, Vec<u8>)> {
+        let mut pose = encode::Writer::new(wire);
+        pose.header(1.0, "map");
+        pose.pose([1.0, 2.0, 0.5], [0.0, 0.0, 0.0, 1.0]);
+        let mut tf = encode::Writer::new(wire);
+        tf.u32(1);
+        tf.header(1.0, "map");
+        tf.string("lidar");
+        tf.pose([0.0, 0.0, 0.4], [0.0, 0.0, 0.0, 1.0]);
+        let pts = [[1.0f32, 0.0, 0.5], [2.0, 1.0, 0.0], [0.0, 0.0, 0.0], [3.0, -1.0, 0.25]];
+        vec![
+            ("/pose", "geometry_msgs/PoseStamped", 1_000_000_000, pose.buf),
+            ("/points", "sensor_msgs/PointCloud2", 1_500_000_000, encode::cloud(wire, 1.5, "lidar", 2, &pts)),
+            ("/tf", "tf2_msgs/TFMessage", 1_600_000_000, tf.buf),
+        ]
+    };
+    let ros1 = vec![encode::ros1_bag(&msgs(Wire::Ros1))];
+    fuzz("bag-ros1", &ros1, "b.bag", |f, _| read_bag(f));
+    let mut buf = std::io::Cursor::new(Vec::new());
+    {
+        let mut w = mcap::Writer::new(&mut buf).unwrap();
+        for (k, (topic, kind, t, data)) in msgs(Wire::Cdr).into_iter().enumerate() {
+            let s = w.add_schema(&kind.replace('/', "/msg/"), "ros2msg", b"").unwrap();
+            let c = w.add_channel(s, topic, "cdr", &Default::default()).unwrap();
+            let h = mcap::records::MessageHeader {
+                channel_id: c,
+                sequence: k as u32,
+                log_time: t,
+                publish_time: t,
+            };
+            w.write_to_known_channel(&h, &data).unwrap();
+        }
+        w.finish().unwrap();
+    }
+    fuzz("bag-mcap", &[buf.into_inner()], "b.mcap", |f, _| read_bag(f));
+}
+
 /// A small scan in each encoding of `format`, written by the libraries that write them.
 fn scan_corpus(format: &str) -> Vec<Vec<u8>> {
     use pcd_rs::{DataKind, DynRecord, DynWriter, Field, Schema, ValueKind, WriterInit};

@@ -6,6 +6,7 @@
 
 #![warn(missing_docs)]
 
+pub mod bag;
 pub mod cloud;
 pub mod entropy;
 pub mod pipeline;

@@ -1,6 +1,7 @@
 //! The assessment of SPEC §12.4: scans and poses → the map, the viewpoint statistics, and each
 //! cuboid's predicted quality, point count, MME and MPV.
 
+use crate::bag::Topic;
 use crate::cloud::{Cloud, ScanFormat};
 use crate::entropy::{EntropyConfig, point_entropy};
 use crate::trajectory::{Pose, Trajectory};
@@ -217,28 +218,52 @@ pub fn assess(
             });
             continue;
         }
-        let pose = body.compose(&cfg.extrinsic);
-        let origin = pose.t.as_vec3().to_array();
-        counts.non_finite += cloud.non_finite;
-        counts.no_return += cloud.at_origin + cloud.organized.as_ref().map_or(0, |o| o.no_return.len());
-        let mut pts = Vec::with_capacity(cloud.points.len());
-        for p in &cloud.points {
-            let ps = DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64);
-            if ps.length() > cfg.max_range as f64 {
-                counts.beyond_range += 1;
-                continue;
-            }
-            let q = pose.apply(ps).as_vec3().to_array();
-            if let Some((lo, hi)) = cfg.z_range
-                && !(lo..=hi).contains(&q[2])
-            {
-                counts.outside_z += 1;
-                continue;
-            }
-            pts.push(q);
-        }
-        placed.push((origin, pts));
+        placed.push(place(cloud, &body.compose(&cfg.extrinsic), cfg, &mut counts));
     }
+    lap("place", &mut seconds);
+    build(placed, skipped, counts, timing, seconds, cfg, predictor)
+}
+
+/// A cloud (sensor frame) placed in the map frame by the sensor's `pose`, with the range and
+/// height filters; what they dropped is counted.
+fn place(cloud: &Cloud, pose: &Pose, cfg: &AssessConfig, counts: &mut Counts) -> ([f32; 3], Vec<[f32; 3]>) {
+    let origin = pose.t.as_vec3().to_array();
+    counts.non_finite += cloud.non_finite;
+    counts.no_return += cloud.at_origin + cloud.organized.as_ref().map_or(0, |o| o.no_return.len());
+    let mut pts = Vec::with_capacity(cloud.points.len());
+    for p in &cloud.points {
+        let ps = DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+        if ps.length() > cfg.max_range as f64 {
+            counts.beyond_range += 1;
+            continue;
+        }
+        let q = pose.apply(ps).as_vec3().to_array();
+        if let Some((lo, hi)) = cfg.z_range
+            && !(lo..=hi).contains(&q[2])
+        {
+            counts.outside_z += 1;
+            continue;
+        }
+        pts.push(q);
+    }
+    (origin, pts)
+}
+
+/// The map, the statistics and the table from the placed scans.
+fn build(
+    placed: Vec<([f32; 3], Vec<[f32; 3]>)>,
+    skipped: Vec<Skipped>,
+    mut counts: Counts,
+    timing: &'static str,
+    mut seconds: Vec<(&'static str, f64)>,
+    cfg: &AssessConfig,
+    predictor: &Predictor,
+) -> Result<Assessment> {
+    let mut clock = std::time::Instant::now();
+    let mut lap = |name: &'static str, seconds: &mut Vec<(&'static str, f64)>| {
+        seconds.push((name, clock.elapsed().as_secs_f64()));
+        clock = std::time::Instant::now();
+    };
     if placed.is_empty() {
         return Err(Error::input(format!(
             "no scan could be placed ({} skipped; first: {} — {})",
@@ -271,7 +296,6 @@ pub fn assess(
         placed.iter().map(|(_, pts)| pts.iter().filter(|p| spec.index_of(**p).is_none()).count()).sum();
     let n = cfg.map.cuboid;
     let sspec = GridSpec::new(spec.origin, cub, spec.shape.map(|s| s / n));
-    lap("place", &mut seconds);
     let mut map = OccupancyMap::new(spec, &cfg.map);
     let mut stats = ViewpointStats::new(sspec, cfg.map.rays_per_task);
     let mut sp = Vec::new();
@@ -381,4 +405,155 @@ pub fn read_grid(path: &Path) -> Result<(GridSpec<3>, usize)> {
         [sh[0] as usize, sh[1] as usize, sh[2] as usize],
     );
     Ok((spec, cub as usize))
+}
+
+/// Where a bag's sensor poses come from.
+#[derive(Clone, Debug, PartialEq)]
+pub enum BagPoses {
+    /// A `geometry_msgs/PoseStamped` or `nav_msgs/Odometry` topic: the body's poses (the
+    /// extrinsic places the sensor on the body).
+    Topic(String),
+    /// The `/tf` and `/tf_static` chain from this map frame to each cloud's frame.
+    Tf(String),
+}
+
+/// The bag's topic named `name` (by name), or an error listing the bag's topics.
+pub fn find_topic<'a>(topics: &'a [Topic], name: &str, flag: &str, bag: &Path) -> Result<&'a Topic> {
+    topics.iter().find(|t| t.name == name).ok_or_else(|| {
+        Error::input(format!("{flag} {name}: not in {} (topics: {})", bag.display(), list_topics(topics)))
+    })
+}
+
+/// `name (type, count)` for each topic, for messages.
+pub fn list_topics(topics: &[Topic]) -> String {
+    topics
+        .iter()
+        .map(|t| format!("{} ({}, {})", t.name, t.short_kind(), t.count))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// The assessment of a ROS bag (SPEC §12.6): clouds from `cloud_topic`, placed with `poses`,
+/// each at its header stamp. Two passes over the bag, poses first; only the placed points are
+/// kept, so memory holds the map's points, not the bag.
+pub fn assess_bag(
+    path: &Path,
+    cloud_topic: &str,
+    poses: &BagPoses,
+    cfg: &AssessConfig,
+    predictor: &Predictor,
+) -> Result<Assessment> {
+    use crate::bag::{Bag, tf::TfTree, wire};
+    let t0 = std::time::Instant::now();
+    let bag = Bag::open(path)?;
+    let topics = bag.topics()?;
+    let cloud = find_topic(&topics, cloud_topic, "--cloud-topic", path)?;
+    if cloud.short_kind() != "sensor_msgs/PointCloud2" {
+        return Err(Error::input(format!(
+            "--cloud-topic {cloud_topic}: a {} topic; expected sensor_msgs/PointCloud2",
+            cloud.short_kind()
+        )));
+    }
+    let bad = |topic: &str, k: usize, e: String| {
+        Error::input(format!("--bag {}: {topic} message {k}: {e}", path.display()))
+    };
+    let mut traj = None;
+    let mut tree = TfTree::default();
+    match poses {
+        BagPoses::Topic(name) => {
+            let t = find_topic(&topics, name, "--pose-topic", path)?;
+            let odometry = match t.short_kind().as_str() {
+                "geometry_msgs/PoseStamped" => false,
+                "nav_msgs/Odometry" => true,
+                k => {
+                    return Err(Error::input(format!(
+                        "--pose-topic {name}: a {k} topic; expected geometry_msgs/PoseStamped or nav_msgs/Odometry"
+                    )));
+                }
+            };
+            let mut stamped: Vec<(f64, Pose)> = Vec::new();
+            bag.each(&[name.as_str()], &mut |m| {
+                let r = if odometry {
+                    wire::odometry(m.data, m.wire)
+                } else {
+                    wire::pose_stamped(m.data, m.wire)
+                };
+                let (h, p) = r.map_err(|e| bad(m.topic, stamped.len(), e))?;
+                stamped.push((h.stamp, p));
+                Ok(())
+            })?;
+            stamped.sort_by(|a, b| a.0.total_cmp(&b.0));
+            stamped.dedup_by(|b, a| a.0 == b.0);
+            if stamped.is_empty() {
+                return Err(Error::input(format!("--pose-topic {name}: no poses in {}", path.display())));
+            }
+            let (times, ps): (Vec<f64>, Vec<Pose>) = stamped.into_iter().unzip();
+            traj = Some(Trajectory { times: Some(times), poses: ps });
+        }
+        BagPoses::Tf(_) => {
+            let names: Vec<&str> =
+                ["/tf", "/tf_static"].into_iter().filter(|n| topics.iter().any(|t| t.name == *n)).collect();
+            if names.is_empty() {
+                return Err(Error::input(format!(
+                    "--tf: {} has no /tf or /tf_static topic (topics: {})",
+                    path.display(),
+                    list_topics(&topics)
+                )));
+            }
+            let mut k = 0;
+            bag.each(&names, &mut |m| {
+                for t in wire::tf_message(m.data, m.wire).map_err(|e| bad(m.topic, k, e))? {
+                    tree.add(t, m.topic == "/tf_static");
+                }
+                k += 1;
+                Ok(())
+            })?;
+            tree.finish();
+        }
+    }
+    let mut seconds = vec![("poses", t0.elapsed().as_secs_f64())];
+    let t1 = std::time::Instant::now();
+    let mut placed = Vec::new();
+    let mut skipped = Vec::new();
+    let mut counts = Counts::default();
+    let mut k = 0usize;
+    let gap = cfg.max_pose_gap;
+    bag.each(&[cloud_topic], &mut |m| {
+        let (h, c) = wire::point_cloud2(m.data, m.wire).map_err(|e| bad(m.topic, k, e))?;
+        let name = format!("{cloud_topic} #{k} ({:.3} s)", h.stamp);
+        k += 1;
+        let at = |t: f64| -> Result<Option<Pose>> {
+            match (poses, &traj) {
+                (BagPoses::Topic(_), Some(tr)) => Ok(tr.at(t, gap).map(|b| b.compose(&cfg.extrinsic))),
+                (BagPoses::Tf(map), _) => {
+                    let p = tree
+                        .pose(map, &h.frame_id, t, gap)
+                        .map_err(|e| Error::input(format!("--tf {map}: {e}")))?;
+                    Ok(p.map(|s| s.compose(&cfg.extrinsic)))
+                }
+                _ => unreachable!("a trajectory is read for a pose topic"),
+            }
+        };
+        let Some(pose) = at(h.stamp)? else {
+            skipped.push(Skipped { file: name, why: format!("no pose within {gap} s of its stamp") });
+            return Ok(());
+        };
+        if let Some(limit) = cfg.skip_turning {
+            let rate = match (at(h.stamp - 0.1)?, at(h.stamp + 0.1)?) {
+                (Some(a), Some(b)) => Some(crate::trajectory::heading_rate(&a, &b, 0.2)),
+                _ => traj.as_ref().and_then(|t| t.turn_rate(h.stamp)),
+            };
+            if let Some(rate) = rate.filter(|&r| r > limit) {
+                skipped.push(Skipped {
+                    file: name,
+                    why: format!("taken while turning at {rate:.1}°/s (--skip-turning {limit})"),
+                });
+                return Ok(());
+            }
+        }
+        placed.push(place(&c, &pose, cfg, &mut counts));
+        Ok(())
+    })?;
+    seconds.push(("read and place", t1.elapsed().as_secs_f64()));
+    build(placed, skipped, counts, "message stamps", seconds, cfg, predictor)
 }

@@ -256,10 +256,16 @@ impl Trajectory {
             return None;
         }
         let (a, b) = (self.at(t0, f64::INFINITY)?, self.at(t1, f64::INFINITY)?);
-        let d = yaw(b.q) - yaw(a.q);
-        let d = (d + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
-        Some(d.abs().to_degrees() / (t1 - t0))
+        Some(heading_rate(&a, &b, t1 - t0))
     }
+}
+
+/// How fast the heading turns from pose `a` to pose `b`, `dt` seconds later, degrees per
+/// second (SPEC §12.4).
+pub fn heading_rate(a: &Pose, b: &Pose, dt: f64) -> f64 {
+    let d = yaw(b.q) - yaw(a.q);
+    let d = (d + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+    d.abs().to_degrees() / dt
 }
 
 /// The heading of a rotation: the angle of its image of the x axis about the z axis.

@@ -5,7 +5,7 @@ use crate::cli::AssessArgs;
 use std::io::Write;
 use std::path::Path;
 use sylva_assess::entropy::EntropyConfig;
-use sylva_assess::pipeline::{AssessConfig, Assessment, assess as run, scan_files};
+use sylva_assess::pipeline::{AssessConfig, Assessment, BagPoses, assess as run, scan_files};
 use sylva_assess::preset::AssessPreset;
 use sylva_assess::reference::{Measured, parse_transform};
 use sylva_assess::trajectory::{Pose, PoseFormat, Trajectory};
@@ -96,12 +96,70 @@ fn settings(a: &AssessArgs) -> Result<AssessConfig> {
     Ok(cfg)
 }
 
+/// Where the scans come from.
+enum Source {
+    Files(Vec<std::path::PathBuf>, Trajectory),
+    /// The bag, its cloud topic, pose source and cloud count.
+    Bag(std::path::PathBuf, (String, BagPoses, u64)),
+}
+
+/// The bag's cloud topic and pose source: the flags', else the only topic of the right type.
+fn bag_topics(a: &AssessArgs, bag: &Path) -> Result<(String, BagPoses, u64)> {
+    use sylva_assess::pipeline::{find_topic, list_topics};
+    let topics = sylva_assess::bag::Bag::open(bag)?.topics()?;
+    let of = |kinds: &[&str]| -> Vec<&sylva_assess::bag::Topic> {
+        topics.iter().filter(|t| kinds.contains(&t.short_kind().as_str())).collect()
+    };
+    let only = |kinds: &[&str], flag: &str| -> Result<String> {
+        match of(kinds)[..] {
+            [t] => Ok(t.name.clone()),
+            _ => Err(Error::input(format!(
+                "{}: name the {} topic with {flag} (topics: {})",
+                bag.display(),
+                kinds.join(" or "),
+                list_topics(&topics)
+            ))),
+        }
+    };
+    let cloud = match &a.cloud_topic {
+        Some(c) => c.clone(),
+        None => only(&["sensor_msgs/PointCloud2"], "--cloud-topic")?,
+    };
+    let n = find_topic(&topics, &cloud, "--cloud-topic", bag)?.count;
+    let poses = match (&a.pose_topic, &a.tf) {
+        (_, Some(map)) => BagPoses::Tf(map.clone()),
+        (Some(p), None) => BagPoses::Topic(p.clone()),
+        (None, None) => BagPoses::Topic(only(
+            &["geometry_msgs/PoseStamped", "nav_msgs/Odometry"],
+            "--pose-topic (or use --tf MAP_FRAME)",
+        )?),
+    };
+    Ok((cloud, poses, n))
+}
+
 pub(super) fn assess(a: AssessArgs) -> Result<()> {
     let format = a.pose_format.as_deref().map(PoseFormat::from_name).transpose()?;
     let cfg = settings(&a)?;
     let transform = a.reference_transform.as_deref().map(parse_transform).transpose()?;
-    let files = scan_files(&a.scans, None)?;
-    let traj = Trajectory::read(&a.poses, format)?;
+    if a.list {
+        let bag = a.bag.as_ref().expect("clap: --list requires --bag");
+        let topics = sylva_assess::bag::Bag::open(bag)?.topics()?;
+        println!("topic\ttype\tmessages");
+        for t in &topics {
+            println!("{}\t{}\t{}", t.name, t.kind, t.count);
+        }
+        return Ok(());
+    }
+    let out_path = a.out.clone().expect("clap: --out is required without --list");
+    let source = match &a.bag {
+        Some(bag) => Source::Bag(bag.clone(), bag_topics(&a, bag)?),
+        None => {
+            let (scans, poses) = (a.scans.clone().expect("clap"), a.poses.clone().expect("clap"));
+            let files = scan_files(&scans, None)?;
+            let traj = Trajectory::read(&poses, format)?;
+            Source::Files(files, traj)
+        }
+    };
     // The reference is read before anything is written, so a bad one leaves nothing behind.
     let reference = match &a.reference {
         Some(path) => {
@@ -114,7 +172,31 @@ pub(super) fn assess(a: AssessArgs) -> Result<()> {
         None => None,
     };
     let t = std::time::Instant::now();
-    let r = run(&files, &traj, &cfg, &Predictor::builtin(3))?;
+    let predictor = Predictor::builtin(3);
+    let (r, total, line) = match &source {
+        Source::Files(files, traj) => (
+            run(files, traj, &cfg, &predictor)?,
+            files.len(),
+            format!(
+                "Scans: {} ({} files), poses: {}",
+                a.scans.as_ref().expect("clap").display(),
+                files.len(),
+                a.poses.as_ref().expect("clap").display()
+            ),
+        ),
+        Source::Bag(bag, (cloud, poses, n)) => (
+            sylva_assess::pipeline::assess_bag(bag, cloud, poses, &cfg, &predictor)?,
+            *n as usize,
+            format!(
+                "Bag: {}, clouds {cloud} ({n} messages), poses {}",
+                bag.display(),
+                match poses {
+                    BagPoses::Topic(t) => t.clone(),
+                    BagPoses::Tf(m) => format!("the /tf chain from {m}"),
+                }
+            ),
+        ),
+    };
     let measured = match &reference {
         Some((path, points)) => Some(sylva_assess::reference::measure(
             &r,
@@ -126,7 +208,7 @@ pub(super) fn assess(a: AssessArgs) -> Result<()> {
         None => None,
     };
     let secs = t.elapsed().as_secs_f64();
-    let out = OutDir::create(&a.out, false)?;
+    let out = OutDir::create(&out_path, false)?;
     let dir = &out.tmp;
     let spec = r.map.spec;
     write_npy_iter(&dir.join("map.npy"), &spec.shape, r.map.probabilities_iter())?;
@@ -137,13 +219,13 @@ pub(super) fn assess(a: AssessArgs) -> Result<()> {
         write_npy_iter(&dir.join("reference.npy"), &spec.shape, m.raster.gt.data.iter().map(|&v| v as u8))?;
         write_json(&dir.join("measured.json"), &measured_json(m))?;
     }
-    write_report(&dir.join("report.md"), &a, &cfg, &r, measured.as_ref(), files.len(), secs)?;
+    write_report(&dir.join("report.md"), &a, &line, &cfg, &r, measured.as_ref(), total, secs)?;
     write_views(dir, &r, &cfg.map)?;
     let dest = out.commit()?;
     println!(
         "{} of {} scans, {} points, predicted Q {}{} -> {}",
         r.counts.scans,
-        files.len(),
+        total,
         r.counts.points,
         r.predicted_q.map_or("–".into(), |q| format!("{q:.4}")),
         measured.as_ref().map_or(String::new(), |m| format!(", measured Q {:.4}", m.summary.q)),
@@ -197,9 +279,11 @@ fn write_quality_csv(path: &Path, r: &Assessment, measured: Option<&Measured>) -
     })
 }
 
+#[allow(clippy::too_many_arguments)]
 fn write_report(
     path: &Path,
     a: &AssessArgs,
+    source: &str,
     cfg: &AssessConfig,
     r: &Assessment,
     measured: Option<&Measured>,
@@ -219,14 +303,7 @@ fn write_report(
     }
     write_atomic(path, |w| {
         writeln!(w, "# Map assessment\n")?;
-        writeln!(
-            w,
-            "Scans: {} ({} files), poses: {}; scan times from {}.\n",
-            a.scans.display(),
-            files,
-            a.poses.display(),
-            r.timing
-        )?;
+        writeln!(w, "{source}; scan times from {}.\n", r.timing)?;
         writeln!(w, "| | |\n|---|---|")?;
         writeln!(w, "| scans integrated | {} of {files} |", c.scans)?;
         writeln!(w, "| points integrated | {} |", c.points)?;
