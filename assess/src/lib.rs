@@ -12,4 +12,5 @@ pub mod entropy;
 pub mod pipeline;
 pub mod preset;
 pub mod reference;
+pub mod request;
 pub mod trajectory;

@@ -423,6 +423,70 @@ fn parse_seeds(text: &str) -> PyResult<Vec<u64>> {
     sylva_eval::task::parse_seeds(text, sylva_eval::task::Spelling::Cli).map_err(py_err)
 }
 
+/// `sylva assess`'s per-cuboid table (its quality.csv columns, SPEC §12) for scan files and
+/// poses or a bag: a dict of float64 arrays, NaN where the file's cell is empty. Keywords are
+/// the CLI's flags (`z_range=(lo, hi)`, `roi=(x0, y0, x1, y1)`, `extrinsic=(x, y, z, qx, qy,
+/// qz, qw)`); nothing is written.
+#[pyfunction]
+#[pyo3(signature = (scans=None, poses=None, *, bag=None, cloud_topic=None, pose_topic=None, tf=None, pose_format=None, preset=None, extrinsic=None, z_range=None, max_pose_gap=None, max_range=None, skip_turning=None, roi=None, res=None, cuboid=None, grid=None, config=None, reference=None, reference_transform=None))]
+#[allow(clippy::too_many_arguments)]
+fn assess<'py>(
+    py: Python<'py>,
+    scans: Option<std::path::PathBuf>,
+    poses: Option<std::path::PathBuf>,
+    bag: Option<std::path::PathBuf>,
+    cloud_topic: Option<String>,
+    pose_topic: Option<String>,
+    tf: Option<String>,
+    pose_format: Option<String>,
+    preset: Option<String>,
+    extrinsic: Option<Vec<f64>>,
+    z_range: Option<(f32, f32)>,
+    max_pose_gap: Option<f64>,
+    max_range: Option<f32>,
+    skip_turning: Option<f64>,
+    roi: Option<(f32, f32, f32, f32)>,
+    res: Option<f32>,
+    cuboid: Option<usize>,
+    grid: Option<std::path::PathBuf>,
+    config: Option<String>,
+    reference: Option<std::path::PathBuf>,
+    reference_transform: Option<Vec<f64>>,
+) -> PyResult<Bound<'py, PyDict>> {
+    use sylva_assess::request::{Request, Settings, run, table};
+    let join = |v: &[f64]| v.iter().map(|x| x.to_string()).collect::<Vec<_>>().join(",");
+    let req = Request {
+        scans,
+        poses,
+        pose_format,
+        bag,
+        cloud_topic,
+        pose_topic,
+        tf,
+        reference,
+        reference_transform: reference_transform.as_deref().map(join),
+        settings: Settings {
+            preset,
+            extrinsic: extrinsic.as_deref().map(join),
+            z_range: z_range.map(|(lo, hi)| format!("{lo},{hi}")),
+            max_pose_gap,
+            max_range,
+            skip_turning,
+            roi: roi.map(|(a, b, c, d)| format!("{a},{b},{c},{d}")),
+            res,
+            cuboid,
+            grid,
+            config,
+        },
+    };
+    let outcome = native(py, || run(&req)).map_err(py_err)?;
+    let d = PyDict::new(py);
+    for (name, col) in table(&outcome) {
+        d.set_item(name, PyArray1::from_vec(py, col))?;
+    }
+    Ok(d)
+}
+
 /// The task presets.
 #[pyfunction]
 fn task_presets() -> Vec<String> {
@@ -443,5 +507,6 @@ fn _sylva(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(task_presets, m)?)?;
     m.add_function(wrap_pyfunction!(evaluate, m)?)?;
     m.add_function(wrap_pyfunction!(parse_seeds, m)?)?;
+    m.add_function(wrap_pyfunction!(assess, m)?)?;
     Ok(())
 }

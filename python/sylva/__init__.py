@@ -23,6 +23,8 @@ ground it discovers. The envs are sylva's Rust envs, the same as the CLI's (`syl
     mine = sylva.external("mine", lambda obs, info: int(info["action_mask"].argmax()))
     rows = sylva.evaluate("quality-2d", ["closest-frontier", mine], seeds=[1, 2, 3])
 
+    table = sylva.assess("scans/", "poses.tum", preset="real")  # a real map, per cuboid
+
 Spreading evaluations and self-play over a Ray cluster: ``sylva.ray`` (``python -m sylva.ray``).
 """
 
@@ -38,7 +40,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from . import _sylva
-from ._sylva import derive_seed, eval_episode_seed, task_presets
+from ._sylva import assess, derive_seed, eval_episode_seed, task_presets
 
 __all__ = [
     "SylvaEnv",
@@ -49,6 +51,7 @@ __all__ = [
     "agent",
     "load_policy",
     "evaluate",
+    "assess",
     "External",
     "external",
     "eval_episode_seed",

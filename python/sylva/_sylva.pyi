@@ -1,6 +1,6 @@
 """Type stubs of sylva's native module (the envs; the Gymnasium classes wrap them)."""
 
-from typing import Any, Callable, Optional, TypedDict
+from typing import Any, Callable, Optional, Sequence, TypedDict
 
 import numpy as np
 import numpy.typing as npt
@@ -68,6 +68,32 @@ def evaluate(
     """`sylva eval task`'s evaluation (its folder written to `out` when given), with the Python
     agents `externals` (name, act, JSON of their `[observation]` keys) beside `policies`;
     returns its summary rows and comparison rows, typed by the files' columns."""
+
+def assess(
+    scans: Optional[str] = None,
+    poses: Optional[str] = None,
+    *,
+    bag: Optional[str] = None,
+    cloud_topic: Optional[str] = None,
+    pose_topic: Optional[str] = None,
+    tf: Optional[str] = None,
+    pose_format: Optional[str] = None,
+    preset: Optional[str] = None,
+    extrinsic: Optional[Sequence[float]] = None,
+    z_range: Optional[tuple[float, float]] = None,
+    max_pose_gap: Optional[float] = None,
+    max_range: Optional[float] = None,
+    skip_turning: Optional[float] = None,
+    roi: Optional[tuple[float, float, float, float]] = None,
+    res: Optional[float] = None,
+    cuboid: Optional[int] = None,
+    grid: Optional[str] = None,
+    config: Optional[str] = None,
+    reference: Optional[str] = None,
+    reference_transform: Optional[Sequence[float]] = None,
+) -> dict[str, np.ndarray]:
+    """`sylva assess`'s per-cuboid table (quality.csv's columns) for scan files and poses or a
+    bag, as float64 arrays (NaN where the file's cell is empty); keywords are the CLI's flags."""
 
 def parse_seeds(text: str) -> list[int]:
     """`--seeds` as the CLI parses it: comma-separated integers, with the CLI's messages."""

@@ -5,142 +5,42 @@ use crate::cli::AssessArgs;
 use std::io::Write;
 use std::path::Path;
 use sylva_assess::entropy::EntropyConfig;
-use sylva_assess::pipeline::{AssessConfig, Assessment, BagPoses, assess as run, scan_files};
-use sylva_assess::preset::AssessPreset;
-use sylva_assess::reference::{Measured, parse_transform};
-use sylva_assess::trajectory::{Pose, PoseFormat, Trajectory};
+use sylva_assess::pipeline::{AssessConfig, Assessment, assess as run, scan_files};
+use sylva_assess::reference::Measured;
+use sylva_assess::request::{Request, Settings};
+use sylva_assess::trajectory::{Pose, Trajectory};
 use sylva_env::io::{OutDir, write_atomic, write_json, write_npy_iter};
 use sylva_env::predictor::Predictor;
 
-fn parse_z_range(text: &str) -> Result<(f32, f32)> {
-    let v: Vec<f32> =
-        text.split(',').filter_map(|s| s.trim().parse().ok()).filter(|v: &f32| v.is_finite()).collect();
-    match v[..] {
-        [lo, hi] if lo < hi => Ok((lo, hi)),
-        _ => Err(Error::input(format!("--z-range `{text}`: expected LO,HI in metres with LO < HI"))),
+/// The library's request for these flags.
+fn request(a: &AssessArgs) -> Request {
+    Request {
+        scans: a.scans.clone(),
+        poses: a.poses.clone(),
+        pose_format: a.pose_format.clone(),
+        bag: a.bag.clone(),
+        cloud_topic: a.cloud_topic.clone(),
+        pose_topic: a.pose_topic.clone(),
+        tf: a.tf.clone(),
+        reference: a.reference.clone(),
+        reference_transform: a.reference_transform.clone(),
+        settings: Settings {
+            preset: a.preset.clone(),
+            extrinsic: a.extrinsic.clone(),
+            z_range: a.z_range.clone(),
+            max_pose_gap: a.max_pose_gap,
+            max_range: a.max_range,
+            skip_turning: a.skip_turning,
+            roi: a.roi.clone(),
+            res: a.res,
+            cuboid: a.cuboid,
+            grid: a.grid.clone(),
+            config: a.config.clone(),
+        },
     }
-}
-
-fn parse_roi(text: &str) -> Result<[f32; 4]> {
-    let v: Vec<f32> =
-        text.split(',').filter_map(|s| s.trim().parse().ok()).filter(|v: &f32| v.is_finite()).collect();
-    match v[..] {
-        [x0, y0, x1, y1] if x0 < x1 && y0 < y1 => Ok([x0, y0, x1, y1]),
-        _ => Err(Error::input(format!(
-            "--roi `{text}`: expected X0,Y0,X1,Y1 in metres (map frame) with X0 < X1 and Y0 < Y1"
-        ))),
-    }
-}
-
-/// The settings: a flag given, else the preset's value, else the default.
-fn settings(a: &AssessArgs) -> Result<AssessConfig> {
-    use sylva_env::config::Validate;
-    let preset = match &a.preset {
-        Some(p) => sylva_env::config::load::<AssessPreset>("assess", p)?.0,
-        None => AssessPreset::default(),
-    };
-    let extrinsic = match &a.extrinsic {
-        Some(e) => Pose::parse_xyzq(e, "--extrinsic")?,
-        None => Pose::IDENTITY,
-    };
-    let z_range = match &a.z_range {
-        Some(z) => Some(parse_z_range(z)?),
-        None => preset.z_range.map(|[lo, hi]| (lo, hi)),
-    };
-    let max_pose_gap = a.max_pose_gap.or(preset.max_pose_gap).unwrap_or(0.1);
-    if !(0.0..=3600.0).contains(&max_pose_gap) {
-        return Err(Error::input(format!("--max-pose-gap {max_pose_gap}: allowed 0 ..= 3600 seconds")));
-    }
-    let max_range = a.max_range.or(preset.max_range).unwrap_or(20.0);
-    if !(max_range > 0.0 && max_range <= 1000.0) {
-        return Err(Error::input(format!("--max-range {max_range}: allowed (0, 1000] metres")));
-    }
-    let skip_turning = a.skip_turning.or(preset.skip_turning);
-    if let Some(v) = skip_turning
-        && !(0.0..=10_000.0).contains(&v)
-    {
-        return Err(Error::input(format!("--skip-turning {v}: allowed 0 ..= 10000 degrees per second")));
-    }
-    let mut file = match &a.config {
-        None => sylva_env::sim::SimFile::default(),
-        Some(p) => {
-            let text = std::fs::read_to_string(p).map_err(|e| Error::user_io(Path::new(p), e))?;
-            sylva_env::config::parse::<sylva_env::sim::SimFile>(&text, p)?
-        }
-    };
-    file.map.res = a.res.or(preset.res).unwrap_or(file.map.res);
-    file.map.cuboid = a.cuboid.or(preset.cuboid).unwrap_or(file.map.cuboid);
-    let grid = match &a.grid {
-        Some(g) => {
-            let (spec, cub) = sylva_assess::pipeline::read_grid(g)?;
-            file.map.res = spec.res;
-            file.map.cuboid = cub;
-            Some(spec)
-        }
-        None => None,
-    };
-    file.map.validate("flags").map_err(|e| {
-        Error::input(e.to_string().replace("flags: `res`", "--res").replace("flags: `cuboid`", "--cuboid"))
-    })?;
-    let cfg = AssessConfig {
-        map: file.map.clone(),
-        max_range,
-        z_range,
-        max_pose_gap,
-        extrinsic,
-        entropy: EntropyConfig::default(),
-        grid,
-        skip_turning,
-        roi: a.roi.as_deref().map(parse_roi).transpose()?,
-    };
-    Ok(cfg)
-}
-
-/// Where the scans come from.
-enum Source {
-    Files(Vec<std::path::PathBuf>, Trajectory),
-    /// The bag, its cloud topic, pose source and cloud count.
-    Bag(std::path::PathBuf, (String, BagPoses, u64)),
-}
-
-/// The bag's cloud topic and pose source: the flags', else the only topic of the right type.
-fn bag_topics(a: &AssessArgs, bag: &Path) -> Result<(String, BagPoses, u64)> {
-    use sylva_assess::pipeline::{find_topic, list_topics};
-    let topics = sylva_assess::bag::Bag::open(bag)?.topics()?;
-    let of = |kinds: &[&str]| -> Vec<&sylva_assess::bag::Topic> {
-        topics.iter().filter(|t| kinds.contains(&t.short_kind().as_str())).collect()
-    };
-    let only = |kinds: &[&str], flag: &str| -> Result<String> {
-        match of(kinds)[..] {
-            [t] => Ok(t.name.clone()),
-            _ => Err(Error::input(format!(
-                "{}: name the {} topic with {flag} (topics: {})",
-                bag.display(),
-                kinds.join(" or "),
-                list_topics(&topics)
-            ))),
-        }
-    };
-    let cloud = match &a.cloud_topic {
-        Some(c) => c.clone(),
-        None => only(&["sensor_msgs/PointCloud2"], "--cloud-topic")?,
-    };
-    let n = find_topic(&topics, &cloud, "--cloud-topic", bag)?.count;
-    let poses = match (&a.pose_topic, &a.tf) {
-        (_, Some(map)) => BagPoses::Tf(map.clone()),
-        (Some(p), None) => BagPoses::Topic(p.clone()),
-        (None, None) => BagPoses::Topic(only(
-            &["geometry_msgs/PoseStamped", "nav_msgs/Odometry"],
-            "--pose-topic (or use --tf MAP_FRAME)",
-        )?),
-    };
-    Ok((cloud, poses, n))
 }
 
 pub(super) fn assess(a: AssessArgs) -> Result<()> {
-    let format = a.pose_format.as_deref().map(PoseFormat::from_name).transpose()?;
-    let cfg = settings(&a)?;
-    let transform = a.reference_transform.as_deref().map(parse_transform).transpose()?;
     if a.list {
         let bag = a.bag.as_ref().expect("clap: --list requires --bag");
         let topics = sylva_assess::bag::Bag::open(bag)?.topics()?;
@@ -151,63 +51,9 @@ pub(super) fn assess(a: AssessArgs) -> Result<()> {
         return Ok(());
     }
     let out_path = a.out.clone().expect("clap: --out is required without --list");
-    let source = match &a.bag {
-        Some(bag) => Source::Bag(bag.clone(), bag_topics(&a, bag)?),
-        None => {
-            let (scans, poses) = (a.scans.clone().expect("clap"), a.poses.clone().expect("clap"));
-            let files = scan_files(&scans, None)?;
-            let traj = Trajectory::read(&poses, format)?;
-            Source::Files(files, traj)
-        }
-    };
-    // The reference is read before anything is written, so a bad one leaves nothing behind.
-    let reference = match &a.reference {
-        Some(path) => {
-            let mut points = sylva_assess::cloud::Cloud::read(path, None)?.points;
-            if let Some(m) = &transform {
-                sylva_assess::reference::transform(&mut points, m);
-            }
-            Some((path, points))
-        }
-        None => None,
-    };
-    let t = std::time::Instant::now();
-    let predictor = Predictor::builtin(3);
-    let (r, total, line) = match &source {
-        Source::Files(files, traj) => (
-            run(files, traj, &cfg, &predictor)?,
-            files.len(),
-            format!(
-                "Scans: {} ({} files), poses: {}",
-                a.scans.as_ref().expect("clap").display(),
-                files.len(),
-                a.poses.as_ref().expect("clap").display()
-            ),
-        ),
-        Source::Bag(bag, (cloud, poses, n)) => (
-            sylva_assess::pipeline::assess_bag(bag, cloud, poses, &cfg, &predictor)?,
-            *n as usize,
-            format!(
-                "Bag: {}, clouds {cloud} ({n} messages), poses {}",
-                bag.display(),
-                match poses {
-                    BagPoses::Topic(t) => t.clone(),
-                    BagPoses::Tf(m) => format!("the /tf chain from {m}"),
-                }
-            ),
-        ),
-    };
-    let measured = match &reference {
-        Some((path, points)) => Some(sylva_assess::reference::measure(
-            &r,
-            points,
-            cfg.map.ground_filter_z,
-            &sylva_env::quality::QualityConfig::default(),
-            &path.display().to_string(),
-        )?),
-        None => None,
-    };
-    let secs = t.elapsed().as_secs_f64();
+    let o = sylva_assess::request::run(&request(&a))?;
+    let (r, measured, cfg, total, line) = (&o.assessment, &o.measured, &o.config, o.offered, &o.source);
+    let secs = o.seconds;
     let out = OutDir::create(&out_path, false)?;
     let dir = &out.tmp;
     let spec = r.map.spec;

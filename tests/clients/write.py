@@ -2,7 +2,9 @@
 tools use, for tests/clients.rs: ROS 1 and ROS 2 (MCAP) bags by rosbags, an MCAP by
 mcap-ros2-support, and per-scan PCD (pypcd4), LAS (laspy) and PLY (plyfile) files.
 
-    python write.py SIM_DIR OUT_DIR
+    python write.py SIM_DIR OUT_DIR [bags]
+
+With `bags`, only the two rosbags bags are written (the large-bag memory measurement).
 
 SIM_DIR holds `simulate --scans --scan-format npy` output: scans/scan_NNNNN.npy (organized,
 rows x columns x 3, a beam without return at the origin) and poses.tum (the sensor's pose of
@@ -15,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 sim, out = Path(sys.argv[1]), Path(sys.argv[2])
+only_bags = sys.argv[3:] == ["bags"]
 out.mkdir(parents=True, exist_ok=True)
 T0 = 1000.0
 scans = [np.load(p) for p in sorted((sim / "scans").glob("scan_*.npy"))]
@@ -38,7 +41,7 @@ import laspy
 import plyfile
 import pypcd4
 
-for s, p in zip(scans, poses):
+for s, p in zip(scans, poses) if not only_bags else []:
     pts = s.reshape(-1, 3)
     pts = pts[np.any(pts != 0, axis=1)].astype(np.float32)
     name = f"{p[0] + T0:.6f}"
@@ -127,6 +130,8 @@ def plain(v):
 
 
 ts = get_typestore(Stores.ROS2_HUMBLE)
+if only_bags:
+    sys.exit(0)
 with open(out / "support.mcap", "wb") as f:
     w = McapWriter(f)
     schemas = {}

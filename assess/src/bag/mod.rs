@@ -1,5 +1,6 @@
 //! ROS bags (SPEC §12.6): ROS 2 MCAP files (the `mcap` crate) and ROS 1 `.bag` files (the
-//! `rosbag` crate), read as a stream of messages from a memory map, so a bag larger than memory
+//! `rosbag` crate), read as a stream of messages (MCAP from the file, ROS 1 from the `rosbag`
+//! crate's memory map), so a bag larger than memory
 //! is read a chunk at a time; [`wire`] decodes the messages `assess` needs.
 
 mod mcap_check;
@@ -76,10 +77,10 @@ pub struct Message<'a> {
     pub wire: Wire,
 }
 
-/// An open bag, memory-mapped.
+/// An open bag, its framing checked.
 pub struct Bag {
     path: String,
-    map: memmap2::Mmap,
+    len: usize,
     ros1: bool,
 }
 
@@ -99,13 +100,14 @@ impl Bag {
         };
         let file = std::fs::File::open(path).map_err(|e| Error::user_io(path, e))?;
         // Safety: the file is only read; a bag rewritten while `assess` reads it is the user's
-        // to avoid, as with any reader of a memory-mapped file.
+        // to avoid, as with any reader of a memory-mapped file. The map is dropped after the
+        // check, so its pages leave the process's memory.
         let map = unsafe { memmap2::Mmap::map(&file) }.map_err(|e| Error::user_io(path, e))?;
-        let bag = Bag { path: path.display().to_string(), map, ros1 };
+        let bag = Bag { path: path.display().to_string(), len: map.len(), ros1 };
         if ros1 {
-            ros1_index_pos(&bag.map).map_err(|e| bag.bad(e))?;
+            ros1_index_pos(&map).map_err(|e| bag.bad(e))?;
         } else {
-            mcap_check::check(&bag.map).map_err(|e| bag.bad(e))?;
+            mcap_check::check(&map).map_err(|e| bag.bad(e))?;
         }
         Ok(bag)
     }
@@ -187,7 +189,9 @@ impl Bag {
     /// length is an error, not a request for gigabytes.
     fn each_mcap(&self, f: &mut dyn FnMut(&mcap::Message) -> Result<()>) -> Result<()> {
         use mcap::sans_io::{LinearReaderOptions, MessageReadEvent, MessageReader};
-        let limit = 32 * self.map.len() + (8 << 20);
+        use std::io::Read;
+        let limit = 32 * self.len + (8 << 20);
+        let mut file = std::fs::File::open(&self.path).map_err(|e| self.bad(e))?;
         let options =
             LinearReaderOptions::default().with_record_length_limit(limit).with_prevalidate_chunk_crcs(true);
         let mut reader = MessageReader::new_with_options(options);
@@ -195,8 +199,8 @@ impl Bag {
         while let Some(event) = reader.next_event() {
             match event.map_err(|e| self.bad(e))? {
                 MessageReadEvent::ReadRequest(n) => {
-                    let k = n.min(self.map.len() - pos);
-                    reader.insert(k).copy_from_slice(&self.map[pos..pos + k]);
+                    let k = n.min(self.len - pos);
+                    file.read_exact(reader.insert(k)).map_err(|e| self.bad(e))?;
                     reader.notify_read(k);
                     pos += k;
                 }

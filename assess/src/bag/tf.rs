@@ -32,7 +32,8 @@ impl TfTree {
         }
     }
 
-    /// Sort every dynamic link by time (a later duplicate stamp replaces an earlier one).
+    /// Sort every dynamic link by time (of transforms with one stamp, the first is kept, as of
+    /// poses on a pose topic).
     pub fn finish(&mut self) {
         for link in self.links.values_mut() {
             let mut s = std::mem::take(&mut link.stamped);
@@ -40,9 +41,7 @@ impl TfTree {
             let mut times: Vec<f64> = Vec::with_capacity(s.len());
             let mut poses: Vec<Pose> = Vec::with_capacity(s.len());
             for (t, p) in s {
-                if times.last() == Some(&t) {
-                    *poses.last_mut().expect("a pose per time") = p;
-                } else {
+                if times.last() != Some(&t) {
                     times.push(t);
                     poses.push(p);
                 }
