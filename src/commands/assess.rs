@@ -60,13 +60,13 @@ pub(super) fn assess(a: AssessArgs) -> Result<()> {
     write_npy_iter(&dir.join("map.npy"), &spec.shape, r.map.probabilities_iter())?;
     write_json(&dir.join("grid.json"), &crate::export::grid_json(&spec, cfg.map.cuboid))?;
     crate::export::write_stats_csv(&dir.join("stats.csv"), &r.stats, cfg.max_range)?;
-    write_quality_csv(&dir.join("quality.csv"), &r, measured.as_ref())?;
-    if let Some(m) = &measured {
+    write_quality_csv(&dir.join("quality.csv"), r, measured.as_ref())?;
+    if let Some(m) = measured {
         write_npy_iter(&dir.join("reference.npy"), &spec.shape, m.raster.gt.data.iter().map(|&v| v as u8))?;
         write_json(&dir.join("measured.json"), &measured_json(m))?;
     }
-    write_report(&dir.join("report.md"), &a, &line, &cfg, &r, measured.as_ref(), total, secs)?;
-    write_views(dir, &r, &cfg.map)?;
+    write_report(&dir.join("report.md"), &a, line, cfg, r, measured.as_ref(), total, secs)?;
+    write_views(dir, r, &cfg.map)?;
     let dest = out.commit()?;
     println!(
         "{} of {} scans, {} points, predicted Q {}{} -> {}",
