@@ -1699,6 +1699,16 @@ fn assess_measures_a_simulated_survey_as_quality_measures_the_ground_truth() {
         }
     }
     assert!(compared > 1000 && occupied > 50, "{compared} cuboids compared, {occupied} occupied");
+    // scene.json: sylva view draws the assessed map, the rasterized reference as its ground
+    // truth, and both quality fields.
+    let scene: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("scene.json")).unwrap()).unwrap();
+    assert!(
+        scene["ground_truth"].as_str().is_some_and(|g| !g.is_empty())
+            && scene["facts"]["measured Q"].is_number()
+    );
+    let o = sylva(&["view", out.to_str().unwrap()]);
+    assert!(o.status.success() && out.join("view.html").is_file(), "{}", String::from_utf8_lossy(&o.stderr));
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();
     for needle in ["## Measured against the reference", "| occupied | predicted |", "| empty | -mme |"] {
         assert!(report.contains(needle), "{needle}: {report}");

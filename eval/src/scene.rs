@@ -83,8 +83,32 @@ impl Scene {
         (measured, predicted): (&CuboidField<D>, &CuboidField<D>),
         facts: BTreeMap<String, f64>,
     ) -> Scene {
-        let spec = sim.map.spec;
-        let t = sim.cfg.map.display_threshold;
+        let trajectory: Vec<[f32; 3]> =
+            sim.trajectory.iter().map(|r| [r.truth.x, r.truth.y, r.truth.z]).collect();
+        Scene::of_map(
+            title,
+            &sim.map,
+            (sim.cfg.map.cuboid, sim.cfg.map.display_threshold),
+            Some(gt),
+            (measured, predicted),
+            &trajectory,
+            facts,
+        )
+    }
+
+    /// The scene of any map (a simulation's, or one `sylva assess` built): its voxels above
+    /// `threshold`, cuboids of `cuboid` voxels, the ground truth `gt` (0/1 on the map's grid;
+    /// none: no voxel), the quality fields and the scan positions in order.
+    pub fn of_map<const D: usize>(
+        title: String,
+        map: &sylva_env::grid::OccupancyMap<D>,
+        (cuboid, threshold): (usize, f32),
+        gt: Option<&Grid<f32, D>>,
+        (measured, predicted): (&CuboidField<D>, &CuboidField<D>),
+        trajectory: &[[f32; 3]],
+        facts: BTreeMap<String, f64>,
+    ) -> Scene {
+        let spec = map.spec;
         let b64 = |v: Vec<u8>| base64::engine::general_purpose::STANDARD.encode(v);
         Scene {
             title,
@@ -92,17 +116,13 @@ impl Scene {
             origin: spec.origin.iter().map(|&v| decimal_f64(v)).collect(),
             res: decimal_f64(spec.res),
             shape: spec.shape.to_vec(),
-            cuboid: sim.cfg.map.cuboid,
-            threshold: decimal_f64(t),
-            occupied: indices(sim.map.probabilities_iter().map(|p| p > t)),
-            ground_truth: indices(gt.data.iter().map(|&v| v != 0.0)),
+            cuboid,
+            threshold: decimal_f64(threshold),
+            occupied: indices(map.probabilities_iter().map(|p| p > threshold)),
+            ground_truth: gt.map_or_else(String::new, |g| indices(g.data.iter().map(|&v| v != 0.0))),
             measured: b64(measured.to_bytes()),
             predicted: b64(predicted.to_bytes()),
-            trajectory: sim
-                .trajectory
-                .iter()
-                .map(|r| [r.truth.x, r.truth.y, r.truth.z].map(decimal_f64))
-                .collect(),
+            trajectory: trajectory.iter().map(|p| p.map(decimal_f64)).collect(),
             facts,
         }
     }

@@ -67,6 +67,7 @@ pub(super) fn assess(a: AssessArgs) -> Result<()> {
     }
     write_report(&dir.join("report.md"), &a, line, cfg, r, measured.as_ref(), total, secs)?;
     write_views(dir, r, &cfg.map)?;
+    write_scene(&dir.join("scene.json"), line, r, measured.as_ref(), &cfg.map)?;
     let dest = out.commit()?;
     println!(
         "{} of {} scans, {} points, predicted Q {}{} -> {}",
@@ -349,6 +350,45 @@ fn write_views(dir: &Path, r: &Assessment, map_cfg: &sylva_env::grid::MapConfig)
         &points,
         "sylva assess: occupied voxel centres, coloured by predicted cuboid quality",
     )
+}
+
+/// scene.json for `sylva view`: the map, the rasterized reference as the ground truth (none
+/// without one), each cuboid's predicted quality and, with a reference, its measured term of Q.
+fn write_scene(
+    path: &Path,
+    title: &str,
+    r: &Assessment,
+    measured: Option<&Measured>,
+    map_cfg: &sylva_env::grid::MapConfig,
+) -> Result<()> {
+    use sylva_env::quality::field::CuboidField;
+    let sspec = r.stats.spec;
+    let mut values = vec![None; sspec.len()];
+    if let Some(m) = measured {
+        for (row, c) in r.cuboids.iter().zip(&m.cuboids) {
+            values[sspec.linear(row.ijk)] = c.as_ref().and_then(|c| c.q_term).map(|q| q as f32);
+        }
+    }
+    let field = CuboidField { spec: sspec, values };
+    let mut facts = std::collections::BTreeMap::new();
+    facts.insert("scans".to_string(), r.counts.scans as f64);
+    facts.insert("points".to_string(), r.counts.points as f64);
+    if let Some(q) = r.predicted_q {
+        facts.insert("predicted Q".to_string(), q);
+    }
+    if let Some(m) = measured {
+        facts.insert("measured Q".to_string(), m.summary.q);
+    }
+    sylva_eval::scene::Scene::of_map(
+        title.to_string(),
+        &r.map,
+        (map_cfg.cuboid, map_cfg.display_threshold),
+        measured.map(|m| &m.raster.gt),
+        (&field, &r.predicted),
+        &r.origins,
+        facts,
+    )
+    .save(path)
 }
 
 /// `sylva bench assess`: the pipeline on `scans` and `poses` with the defaults.
