@@ -434,20 +434,21 @@ pub fn list_topics(topics: &[Topic]) -> String {
 }
 
 /// The assessment of a ROS bag (SPEC §12.6): clouds from `cloud_topic`, placed with `poses`,
-/// each at its header stamp. Two passes over the bag, poses first; only the placed points are
-/// kept, so memory holds the map's points, not the bag.
+/// each at its header stamp; `topics` are `bag.topics()` (read once by the caller). Two passes
+/// over the bag, poses first; only the placed points are kept, so memory holds the map's points,
+/// not the bag.
 pub fn assess_bag(
+    bag: &crate::bag::Bag,
+    topics: &[Topic],
     path: &Path,
     cloud_topic: &str,
     poses: &BagPoses,
     cfg: &AssessConfig,
     predictor: &Predictor,
 ) -> Result<Assessment> {
-    use crate::bag::{Bag, tf::TfTree, wire};
+    use crate::bag::{tf::TfTree, wire};
     let t0 = std::time::Instant::now();
-    let bag = Bag::open(path)?;
-    let topics = bag.topics()?;
-    let cloud = find_topic(&topics, cloud_topic, "--cloud-topic", path)?;
+    let cloud = find_topic(topics, cloud_topic, "--cloud-topic", path)?;
     if cloud.short_kind() != "sensor_msgs/PointCloud2" {
         return Err(Error::input(format!(
             "--cloud-topic {cloud_topic}: a {} topic; expected sensor_msgs/PointCloud2",
@@ -461,7 +462,7 @@ pub fn assess_bag(
     let mut tree = TfTree::default();
     match poses {
         BagPoses::Topic(name) => {
-            let t = find_topic(&topics, name, "--pose-topic", path)?;
+            let t = find_topic(topics, name, "--pose-topic", path)?;
             let odometry = match t.short_kind().as_str() {
                 "geometry_msgs/PoseStamped" => false,
                 "nav_msgs/Odometry" => true,
@@ -482,13 +483,9 @@ pub fn assess_bag(
                 stamped.push((h.stamp, p));
                 Ok(())
             })?;
-            stamped.sort_by(|a, b| a.0.total_cmp(&b.0));
-            stamped.dedup_by(|b, a| a.0 == b.0);
-            if stamped.is_empty() {
-                return Err(Error::input(format!("--pose-topic {name}: no poses in {}", path.display())));
-            }
-            let (times, ps): (Vec<f64>, Vec<Pose>) = stamped.into_iter().unzip();
-            traj = Some(Trajectory { times: Some(times), poses: ps });
+            traj = Some(Trajectory::from_stamped(stamped).ok_or_else(|| {
+                Error::input(format!("--pose-topic {name}: no poses in {}", path.display()))
+            })?);
         }
         BagPoses::Tf(_) => {
             let names: Vec<&str> =
@@ -497,7 +494,7 @@ pub fn assess_bag(
                 return Err(Error::input(format!(
                     "--tf: {} has no /tf or /tf_static topic (topics: {})",
                     path.display(),
-                    list_topics(&topics)
+                    list_topics(topics)
                 )));
             }
             let mut k = 0;

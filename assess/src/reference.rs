@@ -205,10 +205,7 @@ pub fn measure(
     let voxels = shape.len() as f64;
     let mut by_index = vec![None; sspec.len()];
     for c in &cubs {
-        let q_term = c.observed.then(|| match c.set {
-            Set::Occ => c.metrics.cov.unwrap_or(0.0),
-            Set::Empty => 1.0 - c.metrics.l1.unwrap_or(voxels) / voxels,
-        });
+        let q_term = c.observed.then(|| sylva_env::quality::q_term(c.set, &c.metrics, voxels));
         by_index[sspec.linear([c.index[0], c.index[1], c.index[2]])] = Some(MeasuredCuboid {
             gt_occupied: c.set == Set::Occ,
             observed: c.observed,

@@ -87,7 +87,12 @@ pub fn run(req: &Request) -> Result<Outcome> {
     let transform_m = req.reference_transform.as_deref().map(parse_transform).transpose()?;
     let format = req.pose_format.as_deref().map(PoseFormat::from_name).transpose()?;
     let source = match (&req.bag, &req.scans, &req.poses) {
-        (Some(bag), None, None) => Source::Bag(bag.clone(), bag_topics(req, bag)?),
+        (Some(path), None, None) => {
+            let bag = crate::bag::Bag::open(path)?;
+            let topics = bag.topics()?;
+            let chosen = bag_topics(req, path, &topics)?;
+            Source::Bag(path.clone(), bag, topics, chosen)
+        }
         (None, Some(scans), Some(poses)) => {
             Source::Files(scan_files(scans, None)?, Trajectory::read(poses, format)?)
         }
@@ -116,8 +121,8 @@ pub fn run(req: &Request) -> Result<Outcome> {
                 req.poses.as_ref().expect("matched").display()
             ),
         ),
-        Source::Bag(bag, (cloud, poses, n)) => (
-            assess_bag(bag, cloud, poses, &cfg, &predictor)?,
+        Source::Bag(bag, opened, topics, (cloud, poses, n)) => (
+            assess_bag(opened, topics, bag, cloud, poses, &cfg, &predictor)?,
             *n as usize,
             format!(
                 "Bag: {}, clouds {cloud} ({n} messages), poses {}",
@@ -277,12 +282,11 @@ impl Settings {
 enum Source {
     Files(Vec<PathBuf>, Trajectory),
     /// The bag, its cloud topic, pose source and cloud count.
-    Bag(PathBuf, (String, BagPoses, u64)),
+    Bag(PathBuf, crate::bag::Bag, Vec<crate::bag::Topic>, (String, BagPoses, u64)),
 }
 
 /// The bag's cloud topic and pose source: the flags', else the only topic of the right type.
-fn bag_topics(a: &Request, bag: &Path) -> Result<(String, BagPoses, u64)> {
-    let topics = crate::bag::Bag::open(bag)?.topics()?;
+fn bag_topics(a: &Request, bag: &Path, topics: &[crate::bag::Topic]) -> Result<(String, BagPoses, u64)> {
     let of = |kinds: &[&str]| -> Vec<&crate::bag::Topic> {
         topics.iter().filter(|t| kinds.contains(&t.short_kind().as_str())).collect()
     };
@@ -293,7 +297,7 @@ fn bag_topics(a: &Request, bag: &Path) -> Result<(String, BagPoses, u64)> {
                 "{}: name the {} topic with {flag} (topics: {})",
                 bag.display(),
                 kinds.join(" or "),
-                list_topics(&topics)
+                list_topics(topics)
             ))),
         }
     };
@@ -301,7 +305,7 @@ fn bag_topics(a: &Request, bag: &Path) -> Result<(String, BagPoses, u64)> {
         Some(c) => c.clone(),
         None => only(&["sensor_msgs/PointCloud2"], "--cloud-topic")?,
     };
-    let n = find_topic(&topics, &cloud, "--cloud-topic", bag)?.count;
+    let n = find_topic(topics, &cloud, "--cloud-topic", bag)?.count;
     let poses = match (&a.pose_topic, &a.tf) {
         (_, Some(map)) => BagPoses::Tf(map.clone()),
         (Some(p), None) => BagPoses::Topic(p.clone()),

@@ -223,6 +223,18 @@ impl Trajectory {
         Ok(Trajectory { times, poses })
     }
 
+    /// A trajectory of stamped poses in any order: sorted by time (stable, so of poses with one
+    /// stamp the first is kept); `None` where there are none.
+    pub fn from_stamped(mut stamped: Vec<(f64, Pose)>) -> Option<Trajectory> {
+        stamped.sort_by(|a, b| a.0.total_cmp(&b.0));
+        stamped.dedup_by(|b, a| a.0 == b.0);
+        if stamped.is_empty() {
+            return None;
+        }
+        let (times, poses) = stamped.into_iter().unzip();
+        Some(Trajectory { times: Some(times), poses })
+    }
+
     /// The pose at time `t`: linear between the two poses around it in position and slerp in
     /// rotation; at the first or last pose where `t` lies outside the trajectory by at most
     /// `max_gap`; `None` where `t` is farther than `max_gap` seconds from every pose, or the

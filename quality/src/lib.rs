@@ -476,12 +476,20 @@ pub fn q_minmax(cuboids: &[CuboidQuality]) -> f64 {
     if obs.is_empty() { 0.0 } else { total / obs.len() as f64 }
 }
 
+/// A cuboid's term of Q (eq 6.5): COV in U_occ, 1 − L1/N in U_empty, N = `n_voxels` (a missing
+/// metric at its worst value).
+pub fn q_term(set: Set, m: &Metrics, n_voxels: f64) -> f64 {
+    match set {
+        Set::Occ => m.cov.unwrap_or(0.0),
+        Set::Empty => 1.0 - m.l1.unwrap_or(n_voxels) / n_voxels,
+    }
+}
+
 /// Q, Q_AHD, Q_all of `cuboids`, each of `n_voxels` voxels and worst AHD `worst_ahd`.
 pub fn summarize(cuboids: &[CuboidQuality], n_voxels: usize, worst_ahd: f64) -> Summary {
     let term = |c: &CuboidQuality, use_ahd: bool| match c.set {
         Set::Occ if use_ahd => 1.0 - c.metrics.ahd.unwrap_or(worst_ahd) / worst_ahd,
-        Set::Occ => c.metrics.cov.unwrap_or(0.0),
-        Set::Empty => 1.0 - c.metrics.l1.unwrap_or(n_voxels as f64) / n_voxels as f64,
+        set => q_term(set, &c.metrics, n_voxels as f64),
     };
     let obs: Vec<&CuboidQuality> = cuboids.iter().filter(|c| c.observed).collect();
     let mean =

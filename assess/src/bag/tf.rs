@@ -36,19 +36,7 @@ impl TfTree {
     /// poses on a pose topic).
     pub fn finish(&mut self) {
         for link in self.links.values_mut() {
-            let mut s = std::mem::take(&mut link.stamped);
-            s.sort_by(|a, b| a.0.total_cmp(&b.0));
-            let mut times: Vec<f64> = Vec::with_capacity(s.len());
-            let mut poses: Vec<Pose> = Vec::with_capacity(s.len());
-            for (t, p) in s {
-                if times.last() != Some(&t) {
-                    times.push(t);
-                    poses.push(p);
-                }
-            }
-            if !times.is_empty() {
-                link.path = Some(Trajectory { times: Some(times), poses });
-            }
+            link.path = Trajectory::from_stamped(std::mem::take(&mut link.stamped));
         }
     }
 

@@ -2,7 +2,7 @@
 //! predicted from the viewpoint statistics (SPEC §8): what the quality overlays of the top views
 //! and the 3D viewer colour.
 
-use super::{QualityConfig, Set, evaluate};
+use super::{QualityConfig, evaluate};
 use crate::grid::{Grid, GridSpec, OccupancyMap};
 use crate::predictor::Predictor;
 use crate::stats::ViewpointStats;
@@ -33,12 +33,7 @@ impl<const D: usize> CuboidField<D> {
         let voxels = n.pow(D as u32) as f64;
         let values = evaluate(&rec, gt, n, cfg, |_| true)
             .iter()
-            .map(|c| {
-                c.observed.then(|| match c.set {
-                    Set::Occ => c.metrics.cov.unwrap_or(0.0) as f32,
-                    Set::Empty => (1.0 - c.metrics.l1.unwrap_or(voxels) / voxels) as f32,
-                })
-            })
+            .map(|c| c.observed.then(|| super::q_term(c.set, &c.metrics, voxels) as f32))
             .collect();
         CuboidField { spec, values }
     }
