@@ -3,7 +3,7 @@
 
 use crate::bag::Topic;
 use crate::cloud::{Cloud, ScanFormat};
-use crate::entropy::{EntropyConfig, point_entropy};
+use crate::entropy::{EntropyConfig, binned_entropy};
 use crate::trajectory::{Pose, Trajectory};
 use glamx::DVec3;
 use std::path::{Path, PathBuf};
@@ -246,6 +246,8 @@ fn place(cloud: &Cloud, pose: &Pose, cfg: &AssessConfig, counts: &mut Counts) ->
         }
         pts.push(q);
     }
+    // The filters can drop most of a scan; the map keeps only what is left.
+    pts.shrink_to_fit();
     (origin, pts)
 }
 
@@ -318,41 +320,31 @@ fn build(
     *seconds.last_mut().expect("a lap was taken") = ("map", map_s);
     seconds.push(("stats", stats_s));
     let origins: Vec<[f32; 3]> = placed.iter().map(|(o, _)| *o).collect();
-    let cloud: Vec<[f32; 3]> = placed.into_iter().flat_map(|(_, p)| p).collect();
-    let pe = point_entropy(&cloud, &cfg.entropy);
+    // One contiguous cloud for the neighbour search, each scan freed once copied.
+    let mut cloud: Vec<[f32; 3]> = Vec::with_capacity(counts.points);
+    for (_, pts) in placed {
+        cloud.extend_from_slice(&pts);
+    }
+    let pe = binned_entropy(&mut cloud, &cfg.entropy, sspec.len(), |p| sspec.index_of(*p));
+    drop(cloud);
     lap("entropy", &mut seconds);
     let field = CuboidField::predicted(&stats, &map, predictor, cfg.map.display_threshold, cfg.max_range);
     lap("predictor", &mut seconds);
-    // Per cuboid: points, and sums of the defined entropies and plane variances.
-    let mut acc = vec![(0usize, 0.0f64, 0usize, 0.0f64, 0usize); sspec.len()];
-    for (k, p) in cloud.iter().enumerate() {
-        let Some(i) = sspec.index_of(*p) else { continue };
-        let a = &mut acc[i];
-        a.0 += 1;
-        if !pe.entropy[k].is_nan() {
-            a.1 += pe.entropy[k];
-            a.2 += 1;
-        }
-        if !pe.plane_variance[k].is_nan() {
-            a.3 += pe.plane_variance[k];
-            a.4 += 1;
-        }
-    }
     let in_roi =
         |c: [f32; 3]| cfg.roi.is_none_or(|r| c[0] >= r[0] && c[0] < r[2] && c[1] >= r[1] && c[1] < r[3]);
     let cuboids: Vec<CuboidRow> = (0..sspec.len())
         .filter(|&i| in_roi(sspec.centre(sspec.unlinear(i))))
         .map(|i| {
             let ijk = sspec.unlinear(i);
-            let a = acc[i];
+            let a = &pe.bins[i];
             CuboidRow {
                 ijk,
                 centre: sspec.centre(ijk),
                 observed: stats.get(i).n_obs > 0,
-                n_points: a.0,
+                n_points: a.points,
                 predicted: field.values[i],
-                mme: (a.2 > 0).then(|| a.1 / a.2 as f64),
-                mpv: (a.4 > 0).then(|| a.3 / a.4 as f64),
+                mme: a.mme(),
+                mpv: a.mpv(),
             }
         })
         .collect();
@@ -365,8 +357,8 @@ fn build(
         cuboids,
         predicted: field,
         origins,
-        mme: pe.mme(),
-        mpv: pe.mpv(),
+        mme: pe.total.mme(),
+        mpv: pe.total.mpv(),
         predicted_q,
         counts,
         skipped,

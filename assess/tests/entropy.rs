@@ -1,9 +1,10 @@
 //! MME / MPV (SPEC §12.2) on hand-computed clouds and against a brute-force reference: every
 //! pair of points tested, the covariance summed directly, its eigenvalues by Jacobi rotations.
 
+use rand::seq::SliceRandom;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use sylva_assess::entropy::{EntropyConfig, point_entropy};
+use sylva_assess::entropy::{EntropyConfig, binned_entropy, point_entropy};
 
 /// A 3 × 3 × 3 lattice of spacing `s` around `c`.
 fn lattice(c: [f32; 3], s: f32) -> Vec<[f32; 3]> {
@@ -88,10 +89,9 @@ fn jacobi(mut a: [[f64; 3]; 3]) -> [f64; 3] {
     e
 }
 
-#[test]
-fn equals_a_brute_force_reference_on_a_random_cloud() {
-    let mut rng = ChaCha8Rng::seed_from_u64(7);
-    // A noisy ground plane, a noisy trunk and scattered points: flat, curved and sparse parts.
+/// A noisy ground plane, a noisy trunk and scattered points: flat, curved and sparse parts.
+fn forest_patch(seed: u64) -> Vec<[f32; 3]> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut pts: Vec<[f32; 3]> = Vec::new();
     for _ in 0..1500 {
         pts.push([rng.random_range(0.0..2.0), rng.random_range(0.0..2.0), rng.random_range(-0.01..0.01)]);
@@ -104,6 +104,12 @@ fn equals_a_brute_force_reference_on_a_random_cloud() {
     for _ in 0..200 {
         pts.push([rng.random_range(0.0..2.0), rng.random_range(0.0..2.0), rng.random_range(0.0..2.0)]);
     }
+    pts
+}
+
+#[test]
+fn equals_a_brute_force_reference_on_a_random_cloud() {
+    let pts = forest_patch(7);
     let cfg = EntropyConfig::default();
     let pe = point_entropy(&pts, &cfg);
     let (mut defined, mut skipped) = (0, 0);
@@ -150,6 +156,44 @@ fn equals_a_brute_force_reference_on_a_random_cloud() {
     let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
     assert_eq!(bits(&one.entropy), bits(&two.entropy));
     assert_eq!(bits(&one.plane_variance), bits(&pe.plane_variance));
+}
+
+#[test]
+fn bins_hold_the_means_of_their_points_whatever_the_order_and_threads() {
+    let mut pts = forest_patch(11);
+    pts.push([f32::NAN, 0.5, 0.5]);
+    let cfg = EntropyConfig::default();
+    let pe = point_entropy(&pts, &cfg);
+    // Four 1 m columns of the 2 m patch; points beyond it (none here but the NaN) in no bin.
+    let bin = |p: &[f32; 3]| -> Option<usize> {
+        (p[0].is_finite() && p[1].is_finite()).then(|| (p[0] as usize).min(1) * 2 + (p[1] as usize).min(1))
+    };
+    let run = |pts: &[[f32; 3]], threads: usize| {
+        let mut v = pts.to_vec();
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| binned_entropy(&mut v, &cfg, 4, bin))
+    };
+    let b = run(&pts, 2);
+    for k in 0..4 {
+        let of = |v: &[f64]| -> Vec<f64> {
+            pts.iter().zip(v).filter(|(p, x)| bin(p) == Some(k) && !x.is_nan()).map(|(_, x)| *x).collect()
+        };
+        let (h, v) = (of(&pe.entropy), of(&pe.plane_variance));
+        let mean = |x: &[f64]| x.iter().sum::<f64>() / x.len() as f64;
+        assert_eq!(b.bins[k].points, pts.iter().filter(|p| bin(p) == Some(k)).count());
+        assert_eq!((b.bins[k].n_entropy, b.bins[k].n_plane_variance), (h.len(), v.len()));
+        assert!((b.bins[k].mme().unwrap() - mean(&h)).abs() < 1e-12);
+        assert!((b.bins[k].mpv().unwrap() - mean(&v)).abs() < 1e-15);
+    }
+    assert_eq!(b.total.points, pts.len());
+    assert!((b.total.mme().unwrap() - pe.mme().unwrap()).abs() < 1e-12);
+    // Bit for bit the same with one thread, and with the points shuffled.
+    assert_eq!(run(&pts, 1), b);
+    pts.shuffle(&mut ChaCha8Rng::seed_from_u64(3));
+    assert_eq!(run(&pts, 2), b);
 }
 
 #[test]
