@@ -284,9 +284,25 @@ pub(crate) struct AssessArgs {
     /// around the scans.
     #[arg(long)]
     pub(crate) grid: Option<PathBuf>,
-    /// TOML with a `[map]` table (sensor model, ground filter).
+    /// TOML with a `[map]` table (sensor model, ground filter) and a `[robot]` table (its
+    /// `radius` for the suggested views).
     #[arg(long)]
     pub(crate) config: Option<String>,
+    /// The goal policy whose next views suggest.csv lists (a `sylva eval` policy name)
+    /// [default: nbv-rmin].
+    #[arg(long, value_name = "POLICY")]
+    pub(crate) suggest_policy: Option<String>,
+    /// How many views suggest.csv lists (NBV policies; other policies give one) [default: 5;
+    /// 0: no suggestions].
+    #[arg(long, value_name = "N")]
+    pub(crate) suggest: Option<usize>,
+    /// The fewest metres between two suggested views [default: 3].
+    #[arg(long, value_name = "METRES")]
+    pub(crate) suggest_spacing: Option<f32>,
+    /// The lidar the suggestions assume (preset of configs/lidars/ or .toml; its height is the
+    /// sensor's median height in the map frame) [default: os1-16].
+    #[arg(long, value_name = "LIDAR")]
+    pub(crate) suggest_lidar: Option<String>,
     /// Output folder (must not exist).
     #[arg(long, required_unless_present = "list")]
     pub(crate) out: Option<PathBuf>,

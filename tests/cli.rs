@@ -1529,6 +1529,11 @@ fn assess_replays_simulated_sensor_frame_scans_in_every_format() {
         assert!(String::from_utf8_lossy(&ply[..300]).contains("property uchar red"));
         let report = std::fs::read_to_string(out.join("report.md")).unwrap();
         assert!(report.contains("| scans integrated | 5 of 5 |"), "{report}");
+        let suggest = std::fs::read_to_string(out.join("suggest.csv")).unwrap();
+        let mut rows = suggest.lines();
+        assert_eq!(rows.next(), Some("rank,x,y,z,utility,path_m,visible,unobserved,mean_predicted"));
+        assert_eq!(rows.count(), 5, "{format}: five views by default\n{suggest}");
+        assert!(report.contains("## Suggested views\n\nWhere `nbv-rmin` would drive next"), "{report}");
         if format == "npy" {
             let o = sylva(&["bench", "assess", "--json", "--scans", &s("scans"), "--poses", &s("poses.tum")]);
             let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
@@ -1598,6 +1603,27 @@ fn assess_replays_simulated_sensor_frame_scans_in_every_format() {
         Some(&out),
     );
     assert_bad(&["assess", "--scans", sc, "--poses", p, "--grid", p, "--out", o], "--grid", Some(&out));
+    assert_bad(
+        &["assess", "--scans", sc, "--poses", p, "--suggest-policy", "muzero:x", "--out", o],
+        "--suggest-policy `muzero:x`: allowed nbv-nobs, nbv-rmin,",
+        Some(&out),
+    );
+    assert_bad(
+        &["assess", "--scans", sc, "--poses", p, "--suggest", "101", "--out", o],
+        "--suggest 101: allowed 0 ..= 100 views",
+        Some(&out),
+    );
+    assert_bad(
+        &["assess", "--scans", sc, "--poses", p, "--suggest-lidar", "os9", "--out", o],
+        "--suggest-lidar",
+        Some(&out),
+    );
+    // --suggest 0: no suggestions.
+    let o2 = sylva(&["assess", "--scans", sc, "--poses", p, "--suggest", "0", "--out", o]);
+    assert!(o2.status.success(), "{}", String::from_utf8_lossy(&o2.stderr));
+    assert!(!out.join("suggest.csv").exists());
+    assert!(!std::fs::read_to_string(out.join("report.md")).unwrap().contains("Suggested"));
+    let _ = std::fs::remove_dir_all(&out);
     let _ = std::fs::remove_dir_all(&sim);
 }
 

@@ -37,6 +37,8 @@ pub struct AssessConfig {
     /// Only the cuboids whose centre lies in this ground box `[x0, y0, x1, y1]` (map frame,
     /// metres) are reported, summed and correlated; the map is built from every scan.
     pub roi: Option<[f32; 4]>,
+    /// The views to suggest (SPEC §12.7).
+    pub suggest: crate::suggest::SuggestConfig,
 }
 
 /// A scan that was not integrated, and why.

@@ -8,10 +8,13 @@ use crate::pipeline::{
 };
 use crate::preset::AssessPreset;
 use crate::reference::{Measured, measure, parse_transform, transform};
+use crate::suggest::{SuggestConfig, Suggestions, suggest};
 use crate::trajectory::{Pose, PoseFormat, Trajectory};
 use std::path::{Path, PathBuf};
 use sylva_core::error::{Error, Result};
+use sylva_env::goal::{NbvConfig, PolicyKind};
 use sylva_env::predictor::Predictor;
+use sylva_env::sensor::LidarConfig;
 
 /// The settings of `sylva assess`, as given (None: the preset's value, else the default).
 #[derive(Clone, Debug, Default)]
@@ -36,8 +39,16 @@ pub struct Settings {
     pub cuboid: Option<usize>,
     /// `--grid` grid.json.
     pub grid: Option<PathBuf>,
-    /// `--config` TOML with a `[map]` table.
+    /// `--config` TOML with a `[map]` table (and `[robot]`: the radius of suggested views).
     pub config: Option<String>,
+    /// `--suggest-policy`: a goal policy of `sylva eval` [default: nbv-rmin].
+    pub suggest_policy: Option<String>,
+    /// `--suggest`: how many views [default: 5; 0: none].
+    pub suggest: Option<usize>,
+    /// `--suggest-spacing`, metres [default: 3].
+    pub suggest_spacing: Option<f32>,
+    /// `--suggest-lidar`: a lidar preset or .toml [default: os1-16].
+    pub suggest_lidar: Option<String>,
 }
 
 /// One assessment to make.
@@ -77,7 +88,9 @@ pub struct Outcome {
     pub offered: usize,
     /// One line naming the sources.
     pub source: String,
-    /// Seconds, the reference's measurement included.
+    /// The views to take next (SPEC §12.7); None with `--suggest 0`.
+    pub suggestions: Option<Suggestions>,
+    /// Seconds, the reference's measurement and the suggestions included.
     pub seconds: f64,
 }
 
@@ -144,12 +157,17 @@ pub fn run(req: &Request) -> Result<Outcome> {
         )?),
         None => None,
     };
+    let suggestions = match cfg.suggest.count {
+        0 => None,
+        _ => Some(suggest(&r, &cfg.map, &cfg.suggest, &predictor)?),
+    };
     Ok(Outcome {
         assessment: r,
         measured,
         config: cfg,
         offered,
         source: line,
+        suggestions,
         seconds: t.elapsed().as_secs_f64(),
     })
 }
@@ -273,8 +291,37 @@ impl Settings {
             grid,
             skip_turning,
             roi: a.roi.as_deref().map(parse_roi).transpose()?,
+            suggest: a.suggest_config(max_range, file.robot.radius)?,
         };
         Ok(cfg)
+    }
+}
+
+impl Settings {
+    fn suggest_config(&self, max_range: f32, robot_radius: f32) -> Result<SuggestConfig> {
+        let name = self.suggest_policy.as_deref().unwrap_or("nbv-rmin");
+        let policy = PolicyKind::parse(name).map_err(|_| {
+            Error::input(format!(
+                "--suggest-policy `{name}`: allowed {}",
+                PolicyKind::ALL.map(|k| k.name()).join(", ")
+            ))
+        })?;
+        let count = self.suggest.unwrap_or(5);
+        if count > 100 {
+            return Err(Error::input(format!("--suggest {count}: allowed 0 ..= 100 views")));
+        }
+        let spacing = self.suggest_spacing.unwrap_or(3.0);
+        if !(0.0..=1000.0).contains(&spacing) {
+            return Err(Error::input(format!("--suggest-spacing {spacing}: allowed 0 ..= 1000 metres")));
+        }
+        let lidar = sylva_env::config::load::<LidarConfig>(
+            "lidars",
+            self.suggest_lidar.as_deref().unwrap_or("os1-16"),
+        )
+        .map_err(|e| Error::input(format!("--suggest-lidar: {e}")))?
+        .0;
+        let nbv = NbvConfig { sensor_range: max_range.max(0.5), ..NbvConfig::default() };
+        Ok(SuggestConfig { policy, count, spacing, robot_radius, lidar, nbv })
     }
 }
 

@@ -6,12 +6,14 @@
 
 use crate::error::{Error, Result, check_range};
 use crate::goal::{Costmap, NbvConfig, Policy, View};
-use crate::grid::{Cell, Grid, TernaryGrid};
+use crate::grid::{Cell, Grid, GridSpec, OccupancyMap, TernaryGrid};
 use crate::predictor::Predictor;
 use crate::quality::{QTracker, QualityConfig};
 use crate::robot::{Mode, planner};
 use crate::roi::Roi;
+use crate::sensor::LidarConfig;
 use crate::sim::{Project, Sim, SimConfig};
+use crate::stats::ViewpointStats;
 use crate::world::World;
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
@@ -189,19 +191,40 @@ impl PlanningState {
     /// Plan from the current pose on the map's ground projection `proj`; `None` if the robot
     /// is outside the grid.
     pub fn new<const D: usize>(sim: &Sim<D>, proj: &TernaryGrid, cfg: &NbvConfig) -> Option<PlanningState> {
-        let blocked = proj.inflate(sim.cfg.robot.radius);
-        let costmap = Costmap::from_projection(proj, &blocked, sim.stats.spec.ground(), cfg.min_known);
-        let robot_cell = costmap.cell_at([sim.pose.x, sim.pose.y])?;
+        Self::at(
+            proj,
+            sim.stats.spec.ground(),
+            [sim.pose.x, sim.pose.y],
+            sim.cfg.robot.radius,
+            &sim.cfg.lidar,
+            cfg,
+        )
+    }
+
+    /// Plan from ground position `robot` on `proj` (a map's ground projection) for a robot of
+    /// collision radius `radius` carrying `lidar`, on the costmap grid `ground` (the ground of
+    /// the statistics grid); `None` if the robot is outside the grid. What `new` does for a
+    /// simulated robot, for any map (`sylva assess`'s suggested views).
+    pub fn at(
+        proj: &TernaryGrid,
+        ground: GridSpec<2>,
+        robot: [f32; 2],
+        radius: f32,
+        lidar: &LidarConfig,
+        cfg: &NbvConfig,
+    ) -> Option<PlanningState> {
+        let blocked = proj.inflate(radius);
+        let costmap = Costmap::from_projection(proj, &blocked, ground, cfg.min_known);
+        let robot_cell = costmap.cell_at(robot)?;
         let dist = costmap.bfs(robot_cell);
         let mut no_go = no_go(proj, &blocked);
         // The ground the lidar cannot see from where it stands (under its lowest beam).
-        let l = &sim.cfg.lidar;
-        let blind = if l.planar || l.fov_min_deg >= 0.0 {
+        let blind = if lidar.planar || lidar.fov_min_deg >= 0.0 {
             0.0
         } else {
-            l.height / (-l.fov_min_deg).to_radians().tan()
+            lidar.height / (-lidar.fov_min_deg).to_radians().tan()
         };
-        escape(&mut no_go, proj, [sim.pose.x, sim.pose.y], sim.cfg.robot.radius.max(blind));
+        escape(&mut no_go, proj, robot, radius.max(blind));
         Some(PlanningState { blocked, costmap, robot_cell, dist, no_go })
     }
 
@@ -212,18 +235,32 @@ impl PlanningState {
         cfg: &'a NbvConfig,
         predictor: Option<&'a Predictor>,
     ) -> View<'a, D> {
+        self.view_on(&sim.map, &sim.stats, [sim.pose.x, sim.pose.y], &sim.cfg.lidar, cfg, predictor)
+    }
+
+    /// What a policy sees from this plan, on `map` and `stats`, for the robot at ground
+    /// position `robot` with `lidar` (whose height is the z of the views it simulates).
+    pub fn view_on<'a, const D: usize>(
+        &'a self,
+        map: &'a OccupancyMap<D>,
+        stats: &'a ViewpointStats<D>,
+        robot: [f32; 2],
+        lidar: &'a LidarConfig,
+        cfg: &'a NbvConfig,
+        predictor: Option<&'a Predictor>,
+    ) -> View<'a, D> {
         View {
             costmap: &self.costmap,
             dist: &self.dist,
             robot_cell: self.robot_cell,
-            robot: [sim.pose.x, sim.pose.y],
-            sensor_z: sim.cfg.lidar.height,
-            map: &sim.map,
-            stats: &sim.stats,
+            robot,
+            sensor_z: lidar.height,
+            map,
+            stats,
             predictor,
             cfg,
             no_go: &self.no_go,
-            lidar: &sim.cfg.lidar,
+            lidar,
         }
     }
 }

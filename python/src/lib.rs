@@ -477,6 +477,9 @@ fn assess<'py>(
             cuboid,
             grid,
             config,
+            // The table holds no suggestions: none are planned.
+            suggest: Some(0),
+            ..Settings::default()
         },
     };
     let outcome = native(py, || run(&req)).map_err(py_err)?;

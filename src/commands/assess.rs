@@ -4,11 +4,11 @@ use super::*;
 use crate::cli::AssessArgs;
 use std::io::Write;
 use std::path::Path;
-use sylva_assess::entropy::EntropyConfig;
-use sylva_assess::pipeline::{AssessConfig, Assessment, assess as run, scan_files};
+use sylva_assess::pipeline::{Assessment, assess as run, scan_files};
 use sylva_assess::reference::Measured;
-use sylva_assess::request::{Request, Settings};
-use sylva_assess::trajectory::{Pose, Trajectory};
+use sylva_assess::request::{Outcome, Request, Settings};
+use sylva_assess::suggest::Suggestions;
+use sylva_assess::trajectory::Trajectory;
 use sylva_env::io::{OutDir, write_atomic, write_json, write_npy_iter};
 use sylva_env::predictor::Predictor;
 
@@ -36,6 +36,10 @@ fn request(a: &AssessArgs) -> Request {
             cuboid: a.cuboid,
             grid: a.grid.clone(),
             config: a.config.clone(),
+            suggest_policy: a.suggest_policy.clone(),
+            suggest: a.suggest,
+            suggest_spacing: a.suggest_spacing,
+            suggest_lidar: a.suggest_lidar.clone(),
         },
     }
 }
@@ -65,7 +69,10 @@ pub(super) fn assess(a: AssessArgs) -> Result<()> {
         write_npy_iter(&dir.join("reference.npy"), &spec.shape, m.raster.gt.data.iter().map(|&v| v as u8))?;
         write_json(&dir.join("measured.json"), &measured_json(m))?;
     }
-    write_report(&dir.join("report.md"), &a, line, cfg, r, measured.as_ref(), total, secs)?;
+    if let Some(s) = &o.suggestions {
+        write_suggest_csv(&dir.join("suggest.csv"), s)?;
+    }
+    write_report(&dir.join("report.md"), &a, &o, total, secs)?;
     write_views(dir, r, &cfg.map)?;
     write_scene(&dir.join("scene.json"), line, r, measured.as_ref(), &cfg.map)?;
     let dest = out.commit()?;
@@ -127,16 +134,8 @@ fn write_quality_csv(path: &Path, r: &Assessment, measured: Option<&Measured>) -
 }
 
 #[allow(clippy::too_many_arguments)]
-fn write_report(
-    path: &Path,
-    a: &AssessArgs,
-    source: &str,
-    cfg: &AssessConfig,
-    r: &Assessment,
-    measured: Option<&Measured>,
-    files: usize,
-    secs: f64,
-) -> Result<()> {
+fn write_report(path: &Path, a: &AssessArgs, o: &Outcome, files: usize, secs: f64) -> Result<()> {
+    let (source, cfg, r, measured) = (&o.source, &o.config, &o.assessment, o.measured.as_ref());
     let c = &r.counts;
     let spec = r.map.spec;
     let top = spec.shape.map(|s| s as f32 * spec.res);
@@ -204,6 +203,9 @@ fn write_report(
         if let Some(m) = measured {
             write_measured(w, a, m)?;
         }
+        if let Some(s) = &o.suggestions {
+            write_suggested(w, s)?;
+        }
         writeln!(w, "## Predicted quality of the observed cuboids\n")?;
         writeln!(w, "| predicted | cuboids |\n|---|---|")?;
         for (k, n) in hist.iter().enumerate() {
@@ -229,6 +231,64 @@ fn write_report(
         }
         Ok(())
     })
+}
+
+/// suggest.csv: the views to take next, best first (SPEC §12.7).
+fn write_suggest_csv(path: &Path, s: &Suggestions) -> Result<()> {
+    write_atomic(path, |w| {
+        writeln!(w, "rank,x,y,z,utility,path_m,visible,unobserved,mean_predicted")?;
+        for v in &s.views {
+            writeln!(
+                w,
+                "{},{},{},{},{:.6},{:.3},{},{},{}",
+                v.rank,
+                v.goal[0],
+                v.goal[1],
+                v.goal[2],
+                v.utility,
+                v.path_m,
+                v.visible,
+                v.unobserved,
+                opt(v.mean_predicted.map(|q| format!("{q:.4}")))
+            )?;
+        }
+        Ok(())
+    })
+}
+
+/// report.md's section on the suggested views.
+fn write_suggested(w: &mut dyn Write, s: &Suggestions) -> std::io::Result<()> {
+    writeln!(
+        w,
+        "## Suggested views
+
+Where `{}` would drive next from the last scan's position ({:.1}, {:.1}), \
+         chosen among {} candidates (suggest.csv):
+",
+        s.policy, s.from[0], s.from[1], s.candidates
+    )?;
+    if s.views.is_empty() {
+        return writeln!(w, "No goal is reachable on this map's known free ground.\n");
+    }
+    writeln!(
+        w,
+        "| rank | goal (m) | E[U] | path (m) | visible cuboids | not yet observed | their mean predicted |\n|---|---|---|---|---|---|---|"
+    )?;
+    for v in &s.views {
+        writeln!(
+            w,
+            "| {} | ({:.1}, {:.1}) | {:.4} | {:.1} | {} | {} | {} |",
+            v.rank,
+            v.goal[0],
+            v.goal[1],
+            v.utility,
+            v.path_m,
+            v.visible,
+            v.unobserved,
+            v.mean_predicted.map_or("–".into(), |q| format!("{q:.3}"))
+        )?;
+    }
+    writeln!(w)
 }
 
 /// measured.json: report.md's section on the reference, for scripts.
@@ -395,18 +455,7 @@ fn write_scene(
 pub(super) fn bench(scans: &Path, poses: &Path) -> Result<serde_json::Value> {
     let files = scan_files(scans, None)?;
     let traj = Trajectory::read(poses, None)?;
-    let map = sylva_env::grid::MapConfig::default();
-    let cfg = AssessConfig {
-        map,
-        max_range: 20.0,
-        z_range: None,
-        max_pose_gap: 0.1,
-        extrinsic: Pose::IDENTITY,
-        entropy: EntropyConfig::default(),
-        grid: None,
-        skip_turning: None,
-        roi: None,
-    };
+    let cfg = Settings::default().resolve()?;
     let t = std::time::Instant::now();
     let r = run(&files, &traj, &cfg, &Predictor::builtin(3))?;
     let total = t.elapsed().as_secs_f64();
