@@ -299,10 +299,11 @@ pub(crate) struct AssessArgs {
     /// The fewest metres between two suggested views [default: 3].
     #[arg(long, value_name = "METRES")]
     pub(crate) suggest_spacing: Option<f32>,
-    /// The lidar the suggestions assume (preset of configs/lidars/ or .toml; its height is the
-    /// sensor's median height in the map frame) [default: os1-16].
-    #[arg(long, value_name = "LIDAR")]
-    pub(crate) suggest_lidar: Option<String>,
+    /// The lidar that took the scans (preset of configs/lidars/ or .toml): with
+    /// `max_range_clears`, the no-return entries of its organized clouds clear the map along
+    /// its beams; also the suggested views' lidar [default: os1-16].
+    #[arg(long)]
+    pub(crate) lidar: Option<String>,
     /// Output folder (must not exist).
     #[arg(long, required_unless_present = "list")]
     pub(crate) out: Option<PathBuf>,

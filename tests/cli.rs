@@ -1614,8 +1614,8 @@ fn assess_replays_simulated_sensor_frame_scans_in_every_format() {
         Some(&out),
     );
     assert_bad(
-        &["assess", "--scans", sc, "--poses", p, "--suggest-lidar", "os9", "--out", o],
-        "--suggest-lidar",
+        &["assess", "--scans", sc, "--poses", p, "--lidar", "os9", "--out", o],
+        "--lidar: unknown lidar preset `os9`",
         Some(&out),
     );
     // --suggest 0: no suggestions.
@@ -1625,6 +1625,94 @@ fn assess_replays_simulated_sensor_frame_scans_in_every_format() {
     assert!(!std::fs::read_to_string(out.join("report.md")).unwrap().contains("Suggested"));
     let _ = std::fs::remove_dir_all(&out);
     let _ = std::fs::remove_dir_all(&sim);
+}
+
+#[test]
+fn assess_clears_along_the_no_return_beams_of_a_clearing_lidar() {
+    // A lidar whose beams without a return clear the map: simulate maps them as misses up to
+    // the max range, and its organized scans keep them at the origin; assess with the same
+    // --lidar rebuilds the same map, without it every such beam is left out.
+    let sim = tmp("as-clear-sim");
+    let lidar = sim.with_extension("toml");
+    let os1 =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/lidars/os1-16.toml"))
+            .unwrap();
+    std::fs::write(
+        &lidar,
+        os1.replace("name = \"os1-16\"", "name = \"os1-16-clearing\"") + "max_range_clears = true\n",
+    )
+    .unwrap();
+    let l = lidar.to_str().unwrap();
+    let o = sylva(&[
+        "simulate",
+        "--lidar",
+        l,
+        "--route",
+        "random:4",
+        "--scans",
+        "--scan-format",
+        "npy",
+        "--out",
+        sim.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s = |p: &str| sim.join(p).to_str().unwrap().to_string();
+    let map = read_f32_npy(&sim.join("map.npy"));
+    let (scans, poses, grid) = (s("scans"), s("poses.tum"), s("grid.json"));
+    for (with, differ_at_most) in [(true, map.len() / 100_000), (false, usize::MAX)] {
+        let out = tmp(&format!("as-clear-{with}"));
+        let mut args = vec!["assess", "--scans", &scans, "--poses", &poses, "--grid", &grid];
+        args.extend(["--max-range", "25", "--suggest", "0", "--out", out.to_str().unwrap()]);
+        if with {
+            args.extend(["--lidar", l]);
+        }
+        let o = sylva(&args);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let b = read_f32_npy(&out.join("map.npy"));
+        let differ = map.iter().zip(&b).filter(|(x, y)| (*x - *y).abs() > 1e-6).count();
+        let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+        if with {
+            assert!(differ <= differ_at_most, "{differ} of {} voxels differ", map.len());
+            assert_eq!(
+                std::fs::read_to_string(sim.join("stats.csv")).unwrap(),
+                std::fs::read_to_string(out.join("stats.csv")).unwrap()
+            );
+            assert!(
+                report.contains("| no-return beams integrated as clearing rays (os1-16-clearing) |"),
+                "{report}"
+            );
+        } else {
+            assert!(differ > map.len() / 100, "without the lidar's clearing rays the map differs: {differ}");
+            assert!(!report.contains("clearing rays"));
+        }
+        let _ = std::fs::remove_dir_all(&out);
+    }
+    // An organized cloud of another shape than the lidar's beams: one line, exit 2.
+    let out = tmp("as-clear-bad");
+    let wide = sim.with_extension("wide.toml");
+    std::fs::write(
+        &wide,
+        std::fs::read_to_string(&lidar).unwrap().replace("azimuth_samples = 512", "azimuth_samples = 1024"),
+    )
+    .unwrap();
+    assert_bad(
+        &[
+            "assess",
+            "--scans",
+            &s("scans"),
+            "--poses",
+            &s("poses.tum"),
+            "--lidar",
+            wide.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        "scan_00000.npy: an organized cloud of 16 rows × 512 columns, but --lidar os1-16-clearing has 16 × 1024 beams",
+        Some(&out),
+    );
+    let _ = std::fs::remove_dir_all(&sim);
+    let _ = std::fs::remove_file(&lidar);
+    let _ = std::fs::remove_file(&wide);
 }
 
 fn read_u8_npy(path: &Path) -> Vec<u8> {

@@ -11,6 +11,7 @@ use sylva_core::error::{Error, Result};
 use sylva_env::grid::{GridSpec, MapConfig, OccupancyMap, ScanPoint};
 use sylva_env::predictor::Predictor;
 use sylva_env::quality::field::CuboidField;
+use sylva_env::sensor::{Lidar, LidarConfig};
 use sylva_env::stats::ViewpointStats;
 
 /// What `assess` does with the scans (SPEC §12.4); every field has a flag.
@@ -37,6 +38,9 @@ pub struct AssessConfig {
     /// Only the cuboids whose centre lies in this ground box `[x0, y0, x1, y1]` (map frame,
     /// metres) are reported, summed and correlated; the map is built from every scan.
     pub roi: Option<[f32; 4]>,
+    /// The lidar that took the scans: with `max_range_clears`, the no-return entries of its
+    /// organized clouds are clearing rays along its beams (SPEC §12.3).
+    pub lidar: LidarConfig,
     /// The views to suggest (SPEC §12.7).
     pub suggest: crate::suggest::SuggestConfig,
 }
@@ -67,6 +71,8 @@ pub struct Counts {
     pub outside_z: usize,
     /// Points outside the map grid (`--grid` only; their rays are integrated inside it).
     pub outside_grid: usize,
+    /// No-return entries integrated as clearing rays (a `max_range_clears` lidar).
+    pub clearing: usize,
 }
 
 /// Per cuboid of the statistics grid (C order): what `quality.csv` holds.
@@ -193,7 +199,8 @@ pub fn assess(
     };
     let mut skipped = Vec::new();
     let mut counts = Counts::default();
-    let mut placed: Vec<([f32; 3], Vec<[f32; 3]>)> = Vec::new();
+    let mut placed: Vec<Placed> = Vec::new();
+    let clearing = Clearing::of(cfg);
     let name = |f: &PathBuf| f.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     for (k, (f, cloud)) in files.iter().zip(&clouds).enumerate() {
         let body = match &times {
@@ -220,19 +227,69 @@ pub fn assess(
             });
             continue;
         }
-        placed.push(place(cloud, &body.compose(&cfg.extrinsic), cfg, &mut counts));
+        placed.push(place(
+            cloud,
+            &body.compose(&cfg.extrinsic),
+            cfg,
+            clearing.as_ref(),
+            &mut counts,
+            &name(f),
+        )?);
     }
     lap("place", &mut seconds);
     build(placed, skipped, counts, timing, seconds, cfg, predictor)
 }
 
+/// One scan placed in the map frame.
+struct Placed {
+    /// The sensor's origin.
+    origin: [f32; 3],
+    /// The returns kept by the filters.
+    points: Vec<[f32; 3]>,
+    /// The ends of the clearing rays (misses all the way).
+    clearing: Vec<[f32; 3]>,
+}
+
+/// The beams of a `max_range_clears` lidar: the direction of each organized entry.
+struct Clearing {
+    dirs: Vec<[f32; 3]>,
+    width: usize,
+    height: usize,
+    /// The clearing rays' length: the lidar's range, at most `max_range`.
+    range: f32,
+    name: String,
+}
+
+impl Clearing {
+    fn of(cfg: &AssessConfig) -> Option<Clearing> {
+        let l = &cfg.lidar;
+        l.max_range_clears.then(|| Clearing {
+            dirs: Lidar::new(l.clone()).dirs().to_vec(),
+            width: l.azimuth_samples,
+            height: l.channels,
+            range: l.max_range.min(cfg.max_range),
+            name: l.name.clone(),
+        })
+    }
+}
+
 /// A cloud (sensor frame) placed in the map frame by the sensor's `pose`, with the range and
-/// height filters; what they dropped is counted.
-fn place(cloud: &Cloud, pose: &Pose, cfg: &AssessConfig, counts: &mut Counts) -> ([f32; 3], Vec<[f32; 3]>) {
+/// height filters; what they dropped is counted. With `clearing`, an organized cloud's
+/// no-return entries become clearing rays along the lidar's beams (an organized cloud of
+/// another shape is an error naming `scan`).
+fn place(
+    cloud: &Cloud,
+    pose: &Pose,
+    cfg: &AssessConfig,
+    clearing: Option<&Clearing>,
+    counts: &mut Counts,
+    scan: &str,
+) -> Result<Placed> {
     let origin = pose.t.as_vec3().to_array();
     counts.non_finite += cloud.non_finite;
     counts.no_return += cloud.at_origin + cloud.organized.as_ref().map_or(0, |o| o.no_return.len());
-    let mut pts = Vec::with_capacity(cloud.points.len());
+    let in_z = |q: &[f32; 3]| cfg.z_range.is_none_or(|(lo, hi)| (lo..=hi).contains(&q[2]));
+    let mut points = Vec::with_capacity(cloud.points.len());
     for p in &cloud.points {
         let ps = DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64);
         if ps.length() > cfg.max_range as f64 {
@@ -240,22 +297,39 @@ fn place(cloud: &Cloud, pose: &Pose, cfg: &AssessConfig, counts: &mut Counts) ->
             continue;
         }
         let q = pose.apply(ps).as_vec3().to_array();
-        if let Some((lo, hi)) = cfg.z_range
-            && !(lo..=hi).contains(&q[2])
-        {
+        if !in_z(&q) {
             counts.outside_z += 1;
             continue;
         }
-        pts.push(q);
+        points.push(q);
     }
     // The filters can drop most of a scan; the map keeps only what is left.
-    pts.shrink_to_fit();
-    (origin, pts)
+    points.shrink_to_fit();
+    let mut ends = Vec::new();
+    if let (Some(c), Some(o)) = (clearing, &cloud.organized) {
+        if (o.width, o.height) != (c.width, c.height) {
+            return Err(Error::input(format!(
+                "{scan}: an organized cloud of {} rows × {} columns, but --lidar {} has {} × {} beams",
+                o.height, o.width, c.name, c.height, c.width
+            )));
+        }
+        for &i in &o.no_return {
+            let d = c.dirs[i as usize];
+            let ps = DVec3::new(d[0] as f64, d[1] as f64, d[2] as f64) * c.range as f64;
+            let q = pose.apply(ps).as_vec3().to_array();
+            // Like a return, a ray ending outside the height band is left out.
+            if in_z(&q) {
+                ends.push(q);
+            }
+        }
+        counts.clearing += ends.len();
+    }
+    Ok(Placed { origin, points, clearing: ends })
 }
 
 /// The map, the statistics and the table from the placed scans.
 fn build(
-    placed: Vec<([f32; 3], Vec<[f32; 3]>)>,
+    placed: Vec<Placed>,
     skipped: Vec<Skipped>,
     mut counts: Counts,
     timing: &'static str,
@@ -282,8 +356,9 @@ fn build(
         None => {
             let mut lo = [f32::INFINITY; 3];
             let mut hi = [f32::NEG_INFINITY; 3];
-            for (o, pts) in &placed {
-                for p in std::iter::once(o).chain(pts) {
+            // The clearing rays' ends do not widen the box: they mark nothing occupied.
+            for pl in &placed {
+                for p in std::iter::once(&pl.origin).chain(&pl.points) {
                     for a in 0..3 {
                         lo[a] = lo[a].min(p[a]);
                         hi[a] = hi[a].max(p[a]);
@@ -297,35 +372,37 @@ fn build(
     // A point outside the grid still clears the voxels its ray crosses inside it (the map and
     // the statistics clip rays), as in `simulate`; it is counted.
     counts.outside_grid =
-        placed.iter().map(|(_, pts)| pts.iter().filter(|p| spec.index_of(**p).is_none()).count()).sum();
+        placed.iter().map(|pl| pl.points.iter().filter(|p| spec.index_of(**p).is_none()).count()).sum();
     let n = cfg.map.cuboid;
     let sspec = GridSpec::new(spec.origin, cub, spec.shape.map(|s| s / n));
     let mut map = OccupancyMap::new(spec, &cfg.map);
     let mut stats = ViewpointStats::new(sspec, cfg.map.rays_per_task);
     let mut sp = Vec::new();
     let (mut map_s, mut stats_s) = (0.0, 0.0);
-    for (o, pts) in &placed {
+    for pl in &placed {
         sp.clear();
-        sp.extend(pts.iter().map(|&p| ScanPoint { p, ground: p[2] < cfg.map.ground_filter_z }));
+        sp.extend(pl.points.iter().map(|&p| ScanPoint { p, ground: p[2] < cfg.map.ground_filter_z }));
+        // A clearing ray is flagged like a ground return: misses only (as `simulate` has it).
+        sp.extend(pl.clearing.iter().map(|&p| ScanPoint { p, ground: true }));
         let t = std::time::Instant::now();
-        map.integrate(*o, &sp);
+        map.integrate(pl.origin, &sp);
         map_s += t.elapsed().as_secs_f64();
         let t = std::time::Instant::now();
-        stats.integrate(*o, &sp);
+        stats.integrate(pl.origin, &sp);
         stats_s += t.elapsed().as_secs_f64();
         counts.scans += 1;
-        counts.points += pts.len();
+        counts.points += pl.points.len();
     }
     // One pass builds each scan's points once for both; `lap` restarts the clock, the two
     // phases' own times replace its total.
     lap("map", &mut seconds);
     *seconds.last_mut().expect("a lap was taken") = ("map", map_s);
     seconds.push(("stats", stats_s));
-    let origins: Vec<[f32; 3]> = placed.iter().map(|(o, _)| *o).collect();
+    let origins: Vec<[f32; 3]> = placed.iter().map(|pl| pl.origin).collect();
     // One contiguous cloud for the neighbour search, each scan freed once copied.
     let mut cloud: Vec<[f32; 3]> = Vec::with_capacity(counts.points);
-    for (_, pts) in placed {
-        cloud.extend_from_slice(&pts);
+    for pl in placed {
+        cloud.extend_from_slice(&pl.points);
     }
     let pe = binned_entropy(&mut cloud, &cfg.entropy, sspec.len(), |p| sspec.index_of(*p));
     drop(cloud);
@@ -507,6 +584,7 @@ pub fn assess_bag(
     let mut placed = Vec::new();
     let mut skipped = Vec::new();
     let mut counts = Counts::default();
+    let clearing = Clearing::of(cfg);
     let mut k = 0usize;
     let gap = cfg.max_pose_gap;
     bag.each(&[cloud_topic], &mut |m| {
@@ -542,7 +620,7 @@ pub fn assess_bag(
                 return Ok(());
             }
         }
-        placed.push(place(&c, &pose, cfg, &mut counts));
+        placed.push(place(&c, &pose, cfg, clearing.as_ref(), &mut counts, &name)?);
         Ok(())
     })?;
     seconds.push(("read and place", t1.elapsed().as_secs_f64()));

@@ -47,8 +47,8 @@ pub struct Settings {
     pub suggest: Option<usize>,
     /// `--suggest-spacing`, metres [default: 3].
     pub suggest_spacing: Option<f32>,
-    /// `--suggest-lidar`: a lidar preset or .toml [default: os1-16].
-    pub suggest_lidar: Option<String>,
+    /// `--lidar`: the lidar that took the scans, a preset or .toml [default: os1-16].
+    pub lidar: Option<String>,
 }
 
 /// One assessment to make.
@@ -281,6 +281,15 @@ impl Settings {
                 e.to_string().replace("flags: `res`", "--res").replace("flags: `cuboid`", "--cuboid"),
             )
         })?;
+        let lidar = sylva_env::config::load::<LidarConfig>("lidars", a.lidar.as_deref().unwrap_or("os1-16"))
+            .map_err(|e| Error::input(format!("--lidar: {e}")))?
+            .0;
+        if lidar.planar {
+            return Err(Error::input(format!(
+                "--lidar {}: a planar lidar; assess builds 3D maps",
+                lidar.name
+            )));
+        }
         let cfg = AssessConfig {
             map: file.map.clone(),
             max_range,
@@ -291,14 +300,20 @@ impl Settings {
             grid,
             skip_turning,
             roi: a.roi.as_deref().map(parse_roi).transpose()?,
-            suggest: a.suggest_config(max_range, file.robot.radius)?,
+            suggest: a.suggest_config(max_range, file.robot.radius, &lidar)?,
+            lidar,
         };
         Ok(cfg)
     }
 }
 
 impl Settings {
-    fn suggest_config(&self, max_range: f32, robot_radius: f32) -> Result<SuggestConfig> {
+    fn suggest_config(
+        &self,
+        max_range: f32,
+        robot_radius: f32,
+        lidar: &LidarConfig,
+    ) -> Result<SuggestConfig> {
         let name = self.suggest_policy.as_deref().unwrap_or("nbv-rmin");
         let policy = PolicyKind::parse(name).map_err(|_| {
             Error::input(format!(
@@ -314,14 +329,8 @@ impl Settings {
         if !(0.0..=1000.0).contains(&spacing) {
             return Err(Error::input(format!("--suggest-spacing {spacing}: allowed 0 ..= 1000 metres")));
         }
-        let lidar = sylva_env::config::load::<LidarConfig>(
-            "lidars",
-            self.suggest_lidar.as_deref().unwrap_or("os1-16"),
-        )
-        .map_err(|e| Error::input(format!("--suggest-lidar: {e}")))?
-        .0;
         let nbv = NbvConfig { sensor_range: max_range.max(0.5), ..NbvConfig::default() };
-        Ok(SuggestConfig { policy, count, spacing, robot_radius, lidar, nbv })
+        Ok(SuggestConfig { policy, count, spacing, robot_radius, lidar: lidar.clone(), nbv })
     }
 }
 

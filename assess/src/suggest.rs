@@ -30,8 +30,8 @@ pub struct SuggestConfig {
     pub spacing: f32,
     /// The robot's collision radius, metres (obstacles are inflated by it).
     pub robot_radius: f32,
-    /// The lidar the policy assumes (the blind radius around the robot, `rh-nbv`'s rays);
-    /// its height is set to the sensor's median height in the map frame.
+    /// The lidar (`--lidar`): the blind radius around the robot, `rh-nbv`'s rays; its height
+    /// is set to the sensor's median height in the map frame.
     pub lidar: LidarConfig,
     /// The policies' constants; `sensor_range` is the assessment's `max_range` (a cuboid
     /// farther than what the map keeps would gain nothing from a view).

@@ -428,7 +428,7 @@ fn parse_seeds(text: &str) -> PyResult<Vec<u64>> {
 /// the CLI's flags (`z_range=(lo, hi)`, `roi=(x0, y0, x1, y1)`, `extrinsic=(x, y, z, qx, qy,
 /// qz, qw)`); nothing is written.
 #[pyfunction]
-#[pyo3(signature = (scans=None, poses=None, *, bag=None, cloud_topic=None, pose_topic=None, tf=None, pose_format=None, preset=None, extrinsic=None, z_range=None, max_pose_gap=None, max_range=None, skip_turning=None, roi=None, res=None, cuboid=None, grid=None, config=None, reference=None, reference_transform=None))]
+#[pyo3(signature = (scans=None, poses=None, *, bag=None, cloud_topic=None, pose_topic=None, tf=None, pose_format=None, preset=None, extrinsic=None, z_range=None, max_pose_gap=None, max_range=None, skip_turning=None, roi=None, res=None, cuboid=None, grid=None, config=None, lidar=None, reference=None, reference_transform=None))]
 #[allow(clippy::too_many_arguments)]
 fn assess<'py>(
     py: Python<'py>,
@@ -450,6 +450,7 @@ fn assess<'py>(
     cuboid: Option<usize>,
     grid: Option<std::path::PathBuf>,
     config: Option<String>,
+    lidar: Option<String>,
     reference: Option<std::path::PathBuf>,
     reference_transform: Option<Vec<f64>>,
 ) -> PyResult<Bound<'py, PyDict>> {
@@ -477,6 +478,7 @@ fn assess<'py>(
             cuboid,
             grid,
             config,
+            lidar,
             // The table holds no suggestions: none are planned.
             suggest: Some(0),
             ..Settings::default()

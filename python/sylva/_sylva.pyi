@@ -89,6 +89,7 @@ def assess(
     cuboid: Optional[int] = None,
     grid: Optional[str] = None,
     config: Optional[str] = None,
+    lidar: Optional[str] = None,
     reference: Optional[str] = None,
     reference_transform: Optional[Sequence[float]] = None,
 ) -> dict[str, np.ndarray]:

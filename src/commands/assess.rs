@@ -39,7 +39,7 @@ fn request(a: &AssessArgs) -> Request {
             suggest_policy: a.suggest_policy.clone(),
             suggest: a.suggest,
             suggest_spacing: a.suggest_spacing,
-            suggest_lidar: a.suggest_lidar.clone(),
+            lidar: a.lidar.clone(),
         },
     }
 }
@@ -158,6 +158,13 @@ fn write_report(path: &Path, a: &AssessArgs, o: &Outcome, files: usize, secs: f6
             "| dropped: not finite / no return / beyond {} m / outside z / outside the grid | {} / {} / {} / {} / {} |",
             cfg.max_range, c.non_finite, c.no_return, c.beyond_range, c.outside_z, c.outside_grid
         )?;
+        if c.clearing > 0 {
+            writeln!(
+                w,
+                "| no-return beams integrated as clearing rays ({}) | {} |",
+                cfg.lidar.name, c.clearing
+            )?;
+        }
         writeln!(
             w,
             "| settings | {}max range {} m, z {}, {}, {} m voxels, {} m cuboids{} |",
