@@ -63,11 +63,13 @@ pub(crate) fn quality_colour(q: f32) -> [u8; 3] {
 /// occupied black (grown by a pixel on every side so that a trunk reads as a dot) — with the scan positions
 /// (red dots) joined in order by the trajectory (solid where the robot drove, faint where it
 /// teleported), the start (green), a legend and a 10 m scale bar. With an `overlay`, each
-/// cuboid that has a value is tinted by the quality ramp (half the pixel's colour).
+/// cuboid that has a value is tinted by the quality ramp (half the pixel's colour). `views`
+/// (`assess`'s suggested views, best first) are blue rings numbered by rank.
 pub(crate) fn topview(
     proj: &TernaryGrid,
     trajectory: &[[f32; 2]],
     overlay: Option<&Overlay>,
+    views: &[[f32; 2]],
 ) -> Result<Image> {
     let [nx, ny] = proj.spec.shape;
     let mut img = Image::new(nx, ny, [150, 150, 150]);
@@ -129,16 +131,28 @@ pub(crate) fn topview(
             root.draw(&Circle::new(px(p), 6, RGBColor(30, 170, 60).filled())).map_err(draw)?;
             root.draw(&Circle::new(px(p), 6, BLACK.stroke_width(1))).map_err(draw)?;
         }
-        // Legend (top left) and a 10 m scale bar (bottom left).
+        let blue = RGBColor(30, 90, 220);
         let font = ("sans-serif", 12).into_font().color(&BLACK);
-        let bottom = if overlay.is_some() { 140 } else { 92 };
+        for (k, &p) in views.iter().enumerate() {
+            let (x, y) = px(p);
+            root.draw(&Circle::new((x, y), 7, WHITE.filled())).map_err(draw)?;
+            root.draw(&Circle::new((x, y), 7, blue.stroke_width(2))).map_err(draw)?;
+            root.draw_text(&(k + 1).to_string(), &font.color(&blue), (x - 3, y - 6)).map_err(draw)?;
+        }
+        // Legend (top left) and a 10 m scale bar (bottom left).
+        let extra = if views.is_empty() { 0 } else { 16 };
+        let bottom = extra + if overlay.is_some() { 140 } else { 92 };
         let right = if overlay.is_some() { 150 } else { 118 };
         root.draw(&Rectangle::new([(6, 6), (right, bottom)], RGBColor(255, 255, 255).mix(0.85).filled()))
             .map_err(draw)?;
         root.draw(&Rectangle::new([(6, 6), (right, bottom)], BLACK.stroke_width(1))).map_err(draw)?;
+        if !views.is_empty() {
+            root.draw(&Circle::new((18, 98), 6, blue.stroke_width(2))).map_err(draw)?;
+            root.draw_text("suggested views", &font, (30, 92)).map_err(draw)?;
+        }
         if let Some(o) = overlay {
-            root.draw_text(o.label, &font, (12, 94)).map_err(draw)?;
-            let (x0, x1, y) = (12, right - 12, 110);
+            root.draw_text(o.label, &font, (12, 94 + extra)).map_err(draw)?;
+            let (x0, x1, y) = (12, right - 12, 110 + extra);
             for x in x0..x1 {
                 let [r, g, b] = quality_colour((x - x0) as f32 / (x1 - x0 - 1) as f32);
                 root.draw(&PathElement::new(vec![(x, y), (x, y + 9)], RGBColor(r, g, b))).map_err(draw)?;
@@ -252,7 +266,7 @@ where
 
     let proj = sim.project();
     let traj: Vec<[f32; 2]> = sim.trajectory.iter().map(|r| [r.truth.x, r.truth.y]).collect();
-    topview(&proj, &traj, None)?.save(&dir.join("topview.png"))?;
+    topview(&proj, &traj, None, &[])?.save(&dir.join("topview.png"))?;
     // The ground truth as the quality metrics read it (0/1 floats), once for both uses.
     let gt01 = Grid { spec: gt.spec, data: gt.data.iter().map(|&v| v as f32).collect::<Vec<f32>>() };
     let (measured, predicted) = sylva_eval::scene::fields(sim, &gt01, &Predictor::builtin(D));
@@ -263,7 +277,7 @@ where
     ] {
         let values = field.columns();
         let o = Overlay { values: &values, counts, label };
-        topview(&proj, &traj, Some(&o))?.save(&dir.join(file))?;
+        topview(&proj, &traj, Some(&o), &[])?.save(&dir.join(file))?;
     }
 
     let z2d = sim.cfg.lidar.height;

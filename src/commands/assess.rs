@@ -73,7 +73,7 @@ pub(super) fn assess(a: AssessArgs) -> Result<()> {
         write_suggest_csv(&dir.join("suggest.csv"), s)?;
     }
     write_report(&dir.join("report.md"), &a, &o, total, secs)?;
-    write_views(dir, r, &cfg.map)?;
+    write_views(dir, r, &cfg.map, o.suggestions.as_ref())?;
     write_scene(&dir.join("scene.json"), line, r, measured.as_ref(), &cfg.map)?;
     let dest = out.commit()?;
     println!(
@@ -390,14 +390,21 @@ fn write_measured(w: &mut dyn Write, a: &AssessArgs, m: &Measured) -> std::io::R
 /// topview.png, topview-predicted.png (as `simulate` draws them; the ground projection takes
 /// the map frame's z = 0 as the ground) and map.ply: the voxels with p > 0.8 coloured by their
 /// cuboid's predicted quality (grey where it has none).
-fn write_views(dir: &Path, r: &Assessment, map_cfg: &sylva_env::grid::MapConfig) -> Result<()> {
+fn write_views(
+    dir: &Path,
+    r: &Assessment,
+    map_cfg: &sylva_env::grid::MapConfig,
+    suggestions: Option<&Suggestions>,
+) -> Result<()> {
     use crate::export::{Overlay, quality_colour, topview};
     let proj = sylva_env::grid::TernaryGrid::from_map3(&r.map, map_cfg);
     let traj: Vec<[f32; 2]> = r.origins.iter().map(|o| [o[0], o[1]]).collect();
-    topview(&proj, &traj, None)?.save(&dir.join("topview.png"))?;
+    let views: Vec<[f32; 2]> =
+        suggestions.map_or(Vec::new(), |s| s.views.iter().map(|v| [v.goal[0], v.goal[1]]).collect());
+    topview(&proj, &traj, None, &views)?.save(&dir.join("topview.png"))?;
     let values = r.predicted.columns();
     let o = Overlay { values: &values, counts: r.stats.spec.ground().shape, label: "cuboid Q, predicted" };
-    topview(&proj, &traj, Some(&o))?.save(&dir.join("topview-predicted.png"))?;
+    topview(&proj, &traj, Some(&o), &views)?.save(&dir.join("topview-predicted.png"))?;
     let spec = r.map.spec;
     let n = map_cfg.cuboid;
     let sspec = r.stats.spec;
