@@ -24,9 +24,9 @@ for noise in 0 1 2; do
   for world in tree-sparse-1 tree-dense-1; do
     run "$world-n$noise" "--world $world --route random:40 --noise $noise" ""
   done
-  run "site-n$noise" "--world site --mode husky --route random:6 --noise $noise" "--preset real"
+  run "site-n$noise" "--world site --mode husky --route random:12 --noise $noise" "--preset real"
 done
-run "site-n1-frame0.1" "--world site --mode husky --route random:6 --noise 1 --frame-error 0.1" "--preset real"
+run "site-n1-frame0.1" "--world site --mode husky --route random:12 --noise 1 --frame-error 0.1" "--preset real"
 python3 - "$out" <<'PY'
 import json, pathlib, sys
 root = pathlib.Path(sys.argv[1])
