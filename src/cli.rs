@@ -67,12 +67,17 @@ pub(crate) enum Cmd {
     /// Export a run's checkpoint as an inference-only policy folder (for `muzero:PATH`).
     Export {
         /// The run folder (runs/NAME).
-        run: PathBuf,
+        #[arg(required_unless_present = "onnx")]
+        run: Option<PathBuf>,
         /// Checkpoint step (default: the newest valid one).
-        #[arg(long)]
+        #[arg(long, conflicts_with = "onnx")]
         step: Option<u64>,
-        #[arg(long)]
-        out: PathBuf,
+        /// The policy folder to write (with model.bpk, policy.json and the ONNX files).
+        #[arg(long, required_unless_present = "onnx", conflicts_with = "onnx")]
+        out: Option<PathBuf>,
+        /// Add the ONNX files of its networks to this existing policy folder instead.
+        #[arg(long, value_name = "POLICY_DIR", conflicts_with = "run")]
+        onnx: Option<PathBuf>,
     },
     /// Map quality per cuboid (COV, ACC, AHD, KAP, DKL, WD_occ, L1) and Q of a reconstruction
     /// against its ground truth.

@@ -1306,6 +1306,19 @@ fn export_and_evaluate_a_trained_policy() {
     assert_eq!(spec["provenance"]["run"], run.file_name().unwrap().to_str().unwrap());
     assert!(spec["provenance"]["config"].as_str().unwrap().contains("task = \"coverage-2d\""));
     assert!(pol.join("model.bpk").is_file());
+    // The networks as ONNX files, listed in policy.json; --onnx rewrites them identically.
+    let files: Vec<&str> =
+        spec["onnx"]["files"].as_array().unwrap().iter().map(|f| f["file"].as_str().unwrap()).collect();
+    assert_eq!(files, ["representation.onnx", "dynamics.onnx", "prediction.onnx"]);
+    assert_eq!(spec["onnx"]["files"][1]["inputs"][1]["name"], "action");
+    let before: Vec<Vec<u8>> = files.iter().map(|f| std::fs::read(pol.join(f)).unwrap()).collect();
+    let o = sylva(&["export", "--onnx", pol.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for (f, b) in files.iter().zip(&before) {
+        assert_eq!(&std::fs::read(pol.join(f)).unwrap(), b, "{f}");
+    }
+    let missing = tmp("exp-none");
+    assert_bad(&["export", "--onnx", missing.to_str().unwrap()], "does not exist", Some(&missing));
     let ev = tmp("exp-eval");
     let name = format!("muzero:{},random", pol.display());
     let o = sylva(&[

@@ -64,6 +64,9 @@ pub struct PolicySpec {
     pub search: SearchConfig,
     /// Where the policy came from.
     pub provenance: Provenance,
+    /// The networks' ONNX files in the folder, when exported (`crate::onnx`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub onnx: Option<crate::onnx::OnnxSpec>,
 }
 
 impl PolicySpec {
@@ -100,6 +103,38 @@ impl PolicySpec {
     }
 }
 
+/// The network of policy folder `dir` (whose `policy.json` is `spec`) with its weights.
+pub fn load_net(dir: &Path, spec: &PolicySpec, device: &Device) -> Result<MuZeroNet> {
+    let p = dir.join("model.bpk");
+    // The declared network must fit the weights file before it is built (4 bytes a weight).
+    let bytes = std::fs::metadata(&p).map_err(|e| Error::user_io(&p, e))?.len();
+    let params = spec.net.parameters(&spec.io);
+    if params.saturating_mul(4) > bytes {
+        return Err(Error::input(format!(
+            "{}: policy.json declares a network of {params} weights, more than the {bytes} bytes of {} hold",
+            dir.join("policy.json").display(),
+            p.display()
+        )));
+    }
+    let net = MuZeroNet::new(&spec.net, &spec.io, device, &mut ChaCha8Rng::seed_from_u64(0))?;
+    net.try_load_file(&p).map_err(|e| {
+        Error::input(format!("{}: the weights do not fit the network of policy.json ({e})", p.display()))
+    })
+}
+
+/// Add the ONNX files of its networks to policy folder `dir` (`sylva export --onnx`) and
+/// record them in its `policy.json`.
+pub fn add_onnx(dir: &Path) -> Result<PolicySpec> {
+    let mut spec = PolicySpec::read(dir)?;
+    let net = load_net(dir, &spec, &Device::flex())?;
+    spec.onnx = Some(crate::onnx::export(&net, &spec.net, &spec.io, dir)?);
+    let json = serde_json::to_string_pretty(&spec).map_err(|e| Error::input(format!("policy.json: {e}")))?;
+    sylva_core::out::write_atomic(&dir.join("policy.json"), |w| {
+        std::io::Write::write_all(w, json.as_bytes())
+    })?;
+    Ok(spec)
+}
+
 /// A loaded policy playing one env at a time.
 pub struct Player {
     /// The policy's `policy.json`, with the search budget as overridden at load.
@@ -120,21 +155,7 @@ impl Player {
             spec.search.simulations = s;
         }
         let device = Device::flex();
-        let p = dir.join("model.bpk");
-        // The declared network must fit the weights file before it is built (4 bytes a weight).
-        let bytes = std::fs::metadata(&p).map_err(|e| Error::user_io(&p, e))?.len();
-        let params = spec.net.parameters(&spec.io);
-        if params.saturating_mul(4) > bytes {
-            return Err(Error::input(format!(
-                "{}: policy.json declares a network of {params} weights, more than the {bytes} bytes of {} hold",
-                dir.join("policy.json").display(),
-                p.display()
-            )));
-        }
-        let net = MuZeroNet::new(&spec.net, &spec.io, &device, &mut ChaCha8Rng::seed_from_u64(0))?;
-        let net = net.try_load_file(&p).map_err(|e| {
-            Error::input(format!("{}: the weights do not fit the network of policy.json ({e})", p.display()))
-        })?;
+        let net = load_net(dir, &spec, &device)?;
         let heads = net.heads(&spec.net, spec.io.actions);
         let io = spec.io;
         let planes = spec.net.input_planes(&io);

@@ -14,6 +14,7 @@ pub mod learner;
 pub mod mcts;
 pub mod model;
 pub mod net;
+pub mod onnx;
 pub mod replay;
 pub mod support;
 

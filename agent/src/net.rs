@@ -156,6 +156,13 @@ pub fn scale_latent(s: Tensor<2>) -> Tensor<2> {
     (s - lo.clone()) / (hi - lo).clamp_min(1e-5)
 }
 
+/// `scale_latent` with the operations burn's ONNX exporter lowers (`MuZeroNet::represent_onnx`).
+fn scale_latent_onnx(s: Tensor<2>) -> Tensor<2> {
+    let lo = s.clone().min_dim_with_indices(1).0;
+    let hi = s.clone().max_dim_with_indices(1).0;
+    (s - lo.clone()) / (relu(hi - lo - 1e-5) + 1e-5)
+}
+
 impl MuZeroNet {
     /// Fresh weights: burn's default scheme (uniform ±1/√fan_in for weights and biases), drawn
     /// from `rng` — burn's own generator is one per process, so concurrent runs would share it.
@@ -219,6 +226,30 @@ impl MuZeroNet {
     pub fn predict(&self, s: Tensor<2>) -> Prediction {
         let y = relu(self.pred1.forward(s));
         Prediction { policy: self.policy.forward(y.clone()), value: self.value.forward(y) }
+    }
+
+    /// h, g and f as the ONNX files hold them (`crate::onnx`): the same functions spelled with
+    /// the operations burn's exporter lowers — a row's min and max by the reductions that
+    /// also return indices, and max(d, 10⁻⁵) as relu(d − 10⁻⁵) + 10⁻⁵ (equal to within a
+    /// rounding of d). Tests hold them to the training forms within 10⁻⁶.
+    pub fn represent_onnx(&self, x: Tensor<4>) -> Tensor<2> {
+        let mut x = x;
+        for c in &self.convs {
+            x = relu(c.forward(x));
+        }
+        scale_latent_onnx(self.repr_out.forward(x.flatten::<2>(1, 3)))
+    }
+
+    /// g of `represent_onnx`'s kind: (latent, one-hot action) → (next latent, reward logits).
+    pub fn dynamics_onnx(&self, (s, a): (Tensor<2>, Tensor<2>)) -> (Tensor<2>, Tensor<2>) {
+        let x = relu(self.dyn1.forward(Tensor::cat(vec![s, a], 1)));
+        (scale_latent_onnx(self.dyn2.forward(x.clone())), self.reward.forward(x))
+    }
+
+    /// f of `represent_onnx`'s kind: latent → (policy logits, value logits).
+    pub fn predict_onnx(&self, s: Tensor<2>) -> (Tensor<2>, Tensor<2>) {
+        let p = self.predict(s);
+        (p.policy, p.value)
     }
 
     /// Every parameter, in a fixed order (convs, then the dense layers): for comparisons.

@@ -42,8 +42,15 @@ pub(crate) fn run(cmd: Cmd) -> Result<()> {
             println!("{}", view::view(&dir, out.as_deref())?.display());
             Ok(())
         }
-        Cmd::Export { run, step, out } => {
-            let dir = sylva_train::export::export(&run, step, &out)?;
+        Cmd::Export { run, step, out, onnx } => {
+            let dir = match (run, out, onnx) {
+                (_, _, Some(dir)) => {
+                    sylva_agent::exported::add_onnx(&dir)?;
+                    dir
+                }
+                (Some(run), Some(out), None) => sylva_train::export::export(&run, step, &out)?,
+                _ => unreachable!("clap: a run and --out, or --onnx"),
+            };
             println!("{}", dir.display());
             Ok(())
         }

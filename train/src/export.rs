@@ -77,11 +77,14 @@ pub fn write_policy(
             train_episodes: train_episodes(&run.join("metrics.csv"), at.0),
             eval: serde_json::Value::Null,
         },
+        onnx: None,
     };
     let od = OutDir::create(out, false)?;
     model(&od.path("model.bpk"))?;
     let json = serde_json::to_string_pretty(&spec).map_err(|e| Error::input(format!("policy.json: {e}")))?;
     write_atomic(&od.path("policy.json"), |w| std::io::Write::write_all(w, json.as_bytes()))?;
+    // The networks as ONNX files beside the weights, recorded in policy.json.
+    sylva_agent::exported::add_onnx(&od.tmp)?;
     od.commit()
 }
 

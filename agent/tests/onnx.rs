@@ -1,0 +1,114 @@
+//! The ONNX files of a network: the forms of h, g and f that burn's exporter lowers equal the
+//! training forms; the files are opset 18, named and described as the spec says, with a
+//! dynamic batch, and keep only the weights their nodes use. With `SYLVA_ONNX_PYTHON` set to
+//! a Python that has `onnx` and `onnxruntime`, tests/onnx_check.py also runs the files there
+//! against burn's outputs.
+
+use burn::tensor::Device;
+use onnx_ir::{Message, ModelProto};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use sylva_agent::net::{IoSpec, MuZeroNet, NetConfig, tensor2, tensor4, to_vec};
+use sylva_agent::onnx::{Dim, export};
+
+const IO: IoSpec = IoSpec { channels: 3, height: 12, width: 12, actions: 9 };
+
+fn tiny() -> NetConfig {
+    NetConfig {
+        frames: 2,
+        conv: vec![[8, 3], [8, 2]],
+        latent: 16,
+        units: 24,
+        value_support: 5,
+        reward_support: 3,
+    }
+}
+
+fn close(a: &[f32], b: &[f32], tol: f32, what: &str) {
+    assert_eq!(a.len(), b.len(), "{what}");
+    let worst = a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max);
+    assert!(worst <= tol, "{what}: max |Δ| = {worst}");
+}
+
+#[test]
+fn onnx_forms_equal_the_networks_and_the_files_are_named_and_pruned() {
+    let dev = Device::flex();
+    let net = MuZeroNet::new(&tiny(), &IO, &dev, &mut ChaCha8Rng::seed_from_u64(4)).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let n = 7;
+    let planes = tiny().input_planes(&IO);
+    let obs: Vec<f32> = (0..n * planes * 144).map(|_| rng.random::<f32>()).collect();
+    let x = || tensor4(obs.clone(), [n, planes, 12, 12], &dev);
+    let s = net.represent(x());
+    close(&to_vec(net.represent_onnx(x())), &to_vec(s.clone()), 1e-6, "h");
+    let mut a = vec![0.0f32; n * IO.actions];
+    for r in 0..n {
+        a[r * IO.actions + r % IO.actions] = 1.0;
+    }
+    let act = tensor2(a.clone(), n, IO.actions, &dev);
+    let (s1, r1) = net.dynamics(s.clone(), act.clone());
+    let (s2, r2) = net.dynamics_onnx((s.clone(), act));
+    close(&to_vec(s2), &to_vec(s1), 1e-6, "g latent");
+    close(&to_vec(r2), &to_vec(r1), 0.0, "g reward");
+    let p = net.predict(s.clone());
+    let (pl, vl) = net.predict_onnx(s.clone());
+    close(&to_vec(pl), &to_vec(p.policy.clone()), 0.0, "f policy");
+    close(&to_vec(vl), &to_vec(p.value.clone()), 0.0, "f value");
+
+    let dir = std::env::temp_dir().join(format!("sylva-onnx-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let spec = export(&net, &tiny(), &IO, &dir).unwrap();
+    assert_eq!(spec.opset, 18);
+    let names: Vec<&str> = spec.files.iter().map(|f| f.file.as_str()).collect();
+    assert_eq!(names, ["representation.onnx", "dynamics.onnx", "prediction.onnx"]);
+    let mut weights = 0;
+    for f in &spec.files {
+        let m = ModelProto::parse_from_bytes(&std::fs::read(dir.join(&f.file)).unwrap()).unwrap();
+        assert_eq!(m.producer_name, "sylva");
+        assert!(m.opset_import.iter().any(|o| o.domain.is_empty() && o.version == 18), "{}", f.file);
+        let g = m.graph.as_ref().unwrap();
+        for (v, want) in g.input.iter().zip(&f.inputs).chain(g.output.iter().zip(&f.outputs)) {
+            assert_eq!(v.name, want.name, "{}", f.file);
+            assert!(!v.doc_string.is_empty());
+            let dims = &v.type_.as_ref().unwrap().tensor_type().shape.dim;
+            assert_eq!(dims.len(), want.shape.len(), "{} {}", f.file, v.name);
+            assert_eq!(dims[0].dim_param(), "batch", "{} {}: a dynamic batch", f.file, v.name);
+            for (d, w) in dims.iter().zip(&want.shape).skip(1) {
+                assert_eq!(Dim::Fixed(d.dim_value() as usize), *w, "{} {}", f.file, v.name);
+            }
+        }
+        assert_eq!((g.input.len(), g.output.len()), (f.inputs.len(), f.outputs.len()));
+        let used: std::collections::HashSet<&str> =
+            g.node.iter().flat_map(|n| n.input.iter().map(String::as_str)).collect();
+        assert!(g.initializer.iter().all(|t| used.contains(t.name.as_str())), "{}: unused weights", f.file);
+        weights += g.initializer.iter().map(|t| t.float_data.len().max(t.raw_data.len() / 4)).sum::<usize>();
+    }
+    // Every weight of the network is in exactly one file (the scalar constants aside).
+    let params = tiny().parameters(&IO) as usize;
+    assert!(weights >= params && weights < params + 64, "{weights} stored, {params} parameters");
+
+    if let Ok(python) = std::env::var("SYLVA_ONNX_PYTHON") {
+        let write = |name: &str, v: &[f32]| {
+            let bytes: Vec<u8> = v.iter().flat_map(|x| x.to_le_bytes()).collect();
+            std::fs::write(dir.join(name), bytes).unwrap();
+        };
+        write("observation.f32", &obs);
+        write("action.f32", &a);
+        write("latent.f32", &to_vec(s.clone()));
+        let (s1, r1) = net.dynamics(s.clone(), tensor2(a.clone(), n, IO.actions, &dev));
+        write("next_latent.f32", &to_vec(s1));
+        write("reward_logits.f32", &to_vec(r1));
+        write("policy_logits.f32", &to_vec(p.policy));
+        write("value_logits.f32", &to_vec(p.value));
+        let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/onnx_check.py");
+        let o = std::process::Command::new(python).arg(script).arg(&dir).arg(n.to_string()).output().unwrap();
+        assert!(
+            o.status.success(),
+            "{}{}",
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr)
+        );
+        println!("{}", String::from_utf8_lossy(&o.stdout));
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
