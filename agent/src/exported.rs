@@ -126,13 +126,23 @@ pub fn load_net(dir: &Path, spec: &PolicySpec, device: &Device) -> Result<MuZero
 /// record them in its `policy.json`.
 pub fn add_onnx(dir: &Path) -> Result<PolicySpec> {
     let mut spec = PolicySpec::read(dir)?;
-    let net = load_net(dir, &spec, &Device::flex())?;
-    spec.onnx = Some(crate::onnx::export(&net, &spec.net, &spec.io, dir)?);
-    let json = serde_json::to_string_pretty(&spec).map_err(|e| Error::input(format!("policy.json: {e}")))?;
-    sylva_core::out::write_atomic(&dir.join("policy.json"), |w| {
-        std::io::Write::write_all(w, json.as_bytes())
-    })?;
+    write_onnx(dir, &mut spec)?;
+    write_spec(dir, &spec)?;
     Ok(spec)
+}
+
+/// Export the ONNX files of the network in `dir` (its `model.bpk`, as `spec` declares it)
+/// into `dir`, and record them in `spec`.
+pub fn write_onnx(dir: &Path, spec: &mut PolicySpec) -> Result<()> {
+    let net = load_net(dir, spec, &Device::flex())?;
+    spec.onnx = Some(crate::onnx::export(&net, &spec.net, &spec.io, dir)?);
+    Ok(())
+}
+
+/// Write `spec` as `dir/policy.json`.
+pub fn write_spec(dir: &Path, spec: &PolicySpec) -> Result<()> {
+    let json = serde_json::to_string_pretty(spec).map_err(|e| Error::input(format!("policy.json: {e}")))?;
+    sylva_core::out::write_atomic(&dir.join("policy.json"), |w| std::io::Write::write_all(w, json.as_bytes()))
 }
 
 /// A loaded policy playing one env at a time.

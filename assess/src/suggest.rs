@@ -118,26 +118,35 @@ pub fn suggest_on(
     };
     let view = plan.view_on(a.map, a.stats, robot, &lidar, &cfg.nbv, Some(predictor));
     let cm = &plan.costmap;
-    let first = match cfg.count {
-        0 => None,
-        _ => make::<3>(cfg.policy, 0).choose(&view),
-    };
-    let Some(first) = first else { return Ok(none(0)) };
-    let mut chosen: Vec<(Cell2, [f32; 2], f64)> = vec![(first.cell, first.goal, first.utility)];
-    if let PolicyKind::Nbv(stat) = cfg.policy {
-        let mut scored = score_candidates(&view, stat);
-        // Best first; ties by cell index, as the policy breaks them.
-        scored.sort_by(|x, y| y.1.total_cmp(&x.1).then(x.0.cmp(&y.0)));
-        for (i, u) in scored {
-            if chosen.len() >= cfg.count {
-                break;
+    if cfg.count == 0 {
+        return Ok(none(0));
+    }
+    // An NBV policy's decision is its best-scored candidate (ties by cell index, as
+    // `Nbv::choose` breaks them), so its candidates are scored once for every view.
+    let (chosen, candidates): (Vec<(Cell2, [f32; 2], f64)>, usize) = match cfg.policy {
+        PolicyKind::Nbv(stat) => {
+            let mut scored = score_candidates(&view, stat);
+            scored.sort_by(|x, y| y.1.total_cmp(&x.1).then(x.0.cmp(&y.0)));
+            let mut chosen: Vec<(Cell2, [f32; 2], f64)> = Vec::new();
+            for &(i, u) in &scored {
+                if chosen.len() >= cfg.count {
+                    break;
+                }
+                let cell = cm.spec.unlinear(i);
+                let c = cm.spec.centre(cell);
+                if chosen.iter().all(|v| (v.1[0] - c[0]).hypot(v.1[1] - c[1]) >= cfg.spacing) {
+                    chosen.push((cell, [c[0], c[1]], u));
+                }
             }
-            let cell = cm.spec.unlinear(i);
-            let c = cm.spec.centre(cell);
-            if chosen.iter().all(|v| (v.1[0] - c[0]).hypot(v.1[1] - c[1]) >= cfg.spacing) {
-                chosen.push((cell, [c[0], c[1]], u));
-            }
+            (chosen, scored.len())
         }
+        _ => match make::<3>(cfg.policy, 0).choose(&view) {
+            Some(d) => (vec![(d.cell, d.goal, d.utility)], d.candidates),
+            None => (Vec::new(), 0),
+        },
+    };
+    if chosen.is_empty() {
+        return Ok(none(0));
     }
     let blockers = blocker_cells(a.map, &a.stats.spec, cfg.nbv.occupied_threshold);
     let tq = OccupancyMap::<3>::quantize(cfg.nbv.occupied_threshold);
@@ -176,5 +185,5 @@ pub fn suggest_on(
             }
         })
         .collect();
-    Ok(Suggestions { policy: cfg.policy.name(), from, candidates: first.candidates, views })
+    Ok(Suggestions { policy: cfg.policy.name(), from, candidates, views })
 }

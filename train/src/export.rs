@@ -4,7 +4,7 @@ use crate::{TrainConfig, checkpoint};
 use std::path::{Path, PathBuf};
 use sylva_agent::exported::{FORMAT_VERSION, PolicySpec, Provenance};
 use sylva_env::error::{Error, Result};
-use sylva_env::io::{OutDir, write_atomic};
+use sylva_env::io::OutDir;
 
 /// Export checkpoint `step` (default: the newest valid one) of run `run` into `out`.
 pub fn export(run: &Path, step: Option<u64>, out: &Path) -> Result<PathBuf> {
@@ -59,7 +59,7 @@ pub fn write_policy(
     model: impl FnOnce(&Path) -> Result<()>,
     out: &Path,
 ) -> Result<PathBuf> {
-    let spec = PolicySpec {
+    let mut spec = PolicySpec {
         format: "sylva-policy".into(),
         version: FORMAT_VERSION,
         task: cfg.task.clone(),
@@ -81,10 +81,9 @@ pub fn write_policy(
     };
     let od = OutDir::create(out, false)?;
     model(&od.path("model.bpk"))?;
-    let json = serde_json::to_string_pretty(&spec).map_err(|e| Error::input(format!("policy.json: {e}")))?;
-    write_atomic(&od.path("policy.json"), |w| std::io::Write::write_all(w, json.as_bytes()))?;
     // The networks as ONNX files beside the weights, recorded in policy.json.
-    sylva_agent::exported::add_onnx(&od.tmp)?;
+    sylva_agent::exported::write_onnx(&od.tmp, &mut spec)?;
+    sylva_agent::exported::write_spec(&od.tmp, &spec)?;
     od.commit()
 }
 
