@@ -567,6 +567,37 @@ pub(crate) enum BenchCmd {
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
+    /// An exported policy on burn and on the burn-free runtime (its ONNX files), side by side
+    /// on the same evaluation episodes: steps where the actions differ, output differences,
+    /// decision time; `--dump DIR` also writes the inputs and burn's outputs for onnxruntime.
+    Runtime {
+        #[arg(long)]
+        json: bool,
+        /// The policy folder (`policy.json`, `model.bpk`, the ONNX files).
+        #[arg(long)]
+        policy: PathBuf,
+        /// Task preset or file (default: the task of the policy's evaluation, else its
+        /// training task).
+        #[arg(long)]
+        task: Option<String>,
+        /// Episodes, on seeds `--seed`, `--seed` + 1, …
+        #[arg(long, default_value_t = 20)]
+        episodes: usize,
+        #[arg(long, default_value_t = 1001)]
+        seed: u64,
+        /// Simulations per search (default: the policy's own).
+        #[arg(long)]
+        sims: Option<usize>,
+        /// Steps per episode at most (default: the task's).
+        #[arg(long)]
+        max_steps: Option<usize>,
+        /// Folder to write the dump into (must not exist, or be empty).
+        #[arg(long)]
+        dump: Option<PathBuf>,
+        /// Steps to dump at most: an equal share of each episode, its first steps.
+        #[arg(long, default_value_t = 1000)]
+        dump_rows: usize,
+    },
     /// Time of one goal decision (a replanning one for the tree planners) in a tree world after
     /// a few goals.
     Nbv {

@@ -1,7 +1,7 @@
 //! Every reader a user can feed, fed random and mutated inputs: `.npy` arrays (quality inputs,
 //! saved scans), TOML configs (worlds, lidars, tasks, training, NBV-XP), exported policies
-//! (`policy.json` + `model.bpk`), checkpoint files (`meta.json`, `replay.bin`, `games.bin`),
-//! waypoint CSV, pose files (TUM, KITTI, CSV), scans (PCD, PLY, LAS/LAZ, NPY), grid.json, viewer scenes and evaluation folders (`eval merge`). Each input is a valid file mutated (truncated, bits flipped,
+//! (`policy.json` + `model.bpk`, and the ONNX files the burn-free runtime reads), checkpoint
+//! files (`meta.json`, `replay.bin`, `games.bin`), waypoint CSV, pose files (TUM, KITTI, CSV), scans (PCD, PLY, LAS/LAZ, NPY), grid.json, viewer scenes and evaluation folders (`eval merge`). Each input is a valid file mutated (truncated, bits flipped,
 //! bytes overwritten, a size field inflated, ranges inserted, deleted or repeated) or random
 //! bytes. A reader must never panic, must answer a bad input with a one-line error, and must
 //! never make an allocation larger than the input justifies (a declared size is checked
@@ -512,6 +512,27 @@ fn exported_policies() {
         load(f.parent().unwrap())
     });
     let _ = std::fs::remove_dir_all(&dir);
+    // The burn-free runtime's readers: policy.json beside the ONNX files, then each ONNX file
+    // mutated beside the others.
+    use sylva_agent::exported::{Backend, Player};
+    let files = ["representation.onnx", "dynamics.onnx", "prediction.onnx"];
+    let native = |dir: &Path| Player::open(dir, None, Backend::Native).map(|_| ()).map_err(err);
+    let copy_all = |to: &Path, except: &str| {
+        for name in files.iter().chain(&["policy.json"]).filter(|n| **n != except) {
+            std::fs::copy(src.join(name), to.join(name)).unwrap();
+        }
+    };
+    fuzz("policy-json-onnx", std::slice::from_ref(&spec), "policy.json", |f, _| {
+        copy_all(f.parent().unwrap(), "policy.json");
+        native(f.parent().unwrap())
+    });
+    for name in files {
+        let bytes = std::fs::read(src.join(name)).unwrap();
+        fuzz(&format!("onnx-{name}"), &[bytes], name, |f, _| {
+            copy_all(f.parent().unwrap(), name);
+            native(f.parent().unwrap())
+        });
+    }
 }
 
 /// A small run's checkpoint, made once for the checkpoint readers.

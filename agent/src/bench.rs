@@ -125,7 +125,8 @@ pub fn bench_mcts(
 
 /// Median µs of one batched g + f call: dense path vs burn, same sizes.
 fn recurrent_costs(batch: usize, units: usize, actions: usize, seed: u64) -> Result<(f64, f64)> {
-    use crate::net::{IoSpec, MuZeroNet, NetConfig, tensor2};
+    use crate::arch::{IoSpec, NetConfig};
+    use crate::net::{MuZeroNet, tensor2};
     use burn::tensor::Device;
     let cfg =
         NetConfig { frames: 1, conv: vec![], latent: units, units, value_support: 10, reward_support: 10 };

@@ -3,12 +3,19 @@
 //! the task and its config, provenance) — and the player that runs one in an env (`muzero:PATH`
 //! in `sylva eval`): frame stacking, a noise-free search, the most valuable action.
 
+use crate::arch::{IoSpec, NetConfig};
+#[cfg(feature = "burn")]
 use crate::dense::SearchModel;
+#[cfg(feature = "burn")]
 use crate::learner::BurnEncoder;
-use crate::mcts::{Search, SearchConfig};
-use crate::net::{IoSpec, MuZeroNet, NetConfig};
+use crate::mcts::{Search, SearchConfig, SearchResult};
+use crate::model::{Inference, Model};
+#[cfg(feature = "burn")]
+use crate::net::MuZeroNet;
 use crate::replay::Game;
+#[cfg(feature = "burn")]
 use burn::module::Module;
+#[cfg(feature = "burn")]
 use burn::tensor::Device;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -103,6 +110,7 @@ impl PolicySpec {
     }
 }
 
+#[cfg(feature = "burn")]
 /// The network of policy folder `dir` (whose `policy.json` is `spec`) with its weights.
 pub fn load_net(dir: &Path, spec: &PolicySpec, device: &Device) -> Result<MuZeroNet> {
     let p = dir.join("model.bpk");
@@ -122,6 +130,7 @@ pub fn load_net(dir: &Path, spec: &PolicySpec, device: &Device) -> Result<MuZero
     })
 }
 
+#[cfg(feature = "burn")]
 /// Add the ONNX files of its networks to policy folder `dir` (`sylva export --onnx`) and
 /// record them in its `policy.json`.
 pub fn add_onnx(dir: &Path) -> Result<PolicySpec> {
@@ -131,6 +140,7 @@ pub fn add_onnx(dir: &Path) -> Result<PolicySpec> {
     Ok(spec)
 }
 
+#[cfg(feature = "burn")]
 /// Export the ONNX files of the network in `dir` (its `model.bpk`, as `spec` declares it)
 /// into `dir`, and record them in `spec`.
 pub fn write_onnx(dir: &Path, spec: &mut PolicySpec) -> Result<()> {
@@ -145,11 +155,53 @@ pub fn write_spec(dir: &Path, spec: &PolicySpec) -> Result<()> {
     sylva_core::out::write_atomic(&dir.join("policy.json"), |w| std::io::Write::write_all(w, json.as_bytes()))
 }
 
+/// The networks a player runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Backend {
+    /// burn (flex) on `model.bpk`: the networks as training runs them.
+    #[cfg(feature = "burn")]
+    Burn,
+    /// The burn-free runtime on the ONNX files' weights (`onnx::load`): what a robot's build
+    /// without the `burn` feature runs.
+    Native,
+}
+
+impl Backend {
+    /// The backend of a build: burn where it is built in.
+    #[cfg(feature = "burn")]
+    pub const DEFAULT: Backend = Backend::Burn;
+    /// The backend of a build: burn where it is built in.
+    #[cfg(not(feature = "burn"))]
+    pub const DEFAULT: Backend = Backend::Native;
+
+    /// Its name: `burn` or `native`.
+    pub fn name(self) -> &'static str {
+        match self {
+            #[cfg(feature = "burn")]
+            Backend::Burn => "burn",
+            Backend::Native => "native",
+        }
+    }
+
+    /// `burn` or `native`; `what` names the option in the error.
+    pub fn parse(s: &str, what: &str) -> Result<Backend> {
+        match s {
+            #[cfg(feature = "burn")]
+            "burn" => Ok(Backend::Burn),
+            "native" => Ok(Backend::Native),
+            _ => Err(Error::input(format!(
+                "{what}: unknown backend `{s}` (allowed: {})",
+                if cfg!(feature = "burn") { "burn, native" } else { "native (this build has no burn)" }
+            ))),
+        }
+    }
+}
+
 /// A loaded policy playing one env at a time.
 pub struct Player {
     /// The policy's `policy.json`, with the search budget as overridden at load.
     pub spec: PolicySpec,
-    model: SearchModel<BurnEncoder>,
+    model: Box<dyn Model + Send>,
     search: Search,
     game: Game,
     stacked: Vec<f32>,
@@ -157,29 +209,47 @@ pub struct Player {
 }
 
 impl Player {
-    /// Load `dir`; `sims` overrides the search budget.
+    /// Load `dir` on the build's default backend; `sims` overrides the search budget.
     pub fn load(dir: &Path, sims: Option<usize>) -> Result<Player> {
+        Player::open(dir, sims, Backend::DEFAULT)
+    }
+
+    /// Load `dir` on `backend`; `sims` overrides the search budget.
+    pub fn open(dir: &Path, sims: Option<usize>, backend: Backend) -> Result<Player> {
+        let spec = PolicySpec::read(dir)?;
+        let model: Box<dyn Model + Send> = match backend {
+            #[cfg(feature = "burn")]
+            Backend::Burn => {
+                let device = Device::flex();
+                let net = load_net(dir, &spec, &device)?;
+                let heads = net.heads(&spec.net, spec.io.actions);
+                let io = spec.io;
+                let shape = [spec.net.input_planes(&io), io.height, io.width];
+                Box::new(SearchModel { encoder: BurnEncoder { net, device, shape }, heads })
+            }
+            Backend::Native => Box::new(crate::onnx::load(dir, &spec)?),
+        };
+        Ok(Player::with_model(spec, model, sims))
+    }
+
+    /// A player of policy `spec` on networks `model` (one that computes the spec's network:
+    /// an onnxruntime session, say); `sims` overrides the search budget.
+    pub fn with_model(mut spec: PolicySpec, model: Box<dyn Model + Send>, sims: Option<usize>) -> Player {
         crate::fp::flush_denormals();
-        let mut spec = PolicySpec::read(dir)?;
         if let Some(s) = sims {
             spec.search.simulations = s;
         }
-        let device = Device::flex();
-        let net = load_net(dir, &spec, &device)?;
-        let heads = net.heads(&spec.net, spec.io.actions);
         let io = spec.io;
         let planes = spec.net.input_planes(&io);
-        let model =
-            SearchModel { encoder: BurnEncoder { net, device, shape: [planes, io.height, io.width] }, heads };
         let search = Search::new(spec.search.clone(), 1, spec.net.latent, io.actions);
-        Ok(Player {
+        Player {
             game: Game::new(io.channels * io.height * io.width, io.actions),
             stacked: vec![0.0; planes * io.height * io.width],
             rng: ChaCha8Rng::seed_from_u64(0),
             model,
             search,
             spec,
-        })
+        }
     }
 
     /// A new episode from its first observation.
@@ -203,11 +273,41 @@ impl Player {
     /// The action for the current observation (searched without noise, the final action as
     /// the search picks it at temperature 0); then call `observe` with the next observation.
     pub fn act(&mut self, mask: &[bool]) -> usize {
-        let t = self.game.frames_len() - 1;
-        self.game.stacked(t, self.spec.net.frames, &mut self.stacked);
-        let r = self.search.run(&mut self.model, &self.stacked, mask, false, 0.0, &mut self.rng);
+        let r = self.decide(mask);
         self.game.push_step(mask, &r.policy, r.value[0], r.action[0], 0.0);
         r.action[0]
+    }
+
+    /// The search of `act` on the current observation, recording nothing: its action, root
+    /// policy and values (then `act`, `follow` or `observe` go on as without it).
+    pub fn decide(&mut self, mask: &[bool]) -> SearchResult {
+        let t = self.game.frames_len() - 1;
+        self.game.stacked(t, self.spec.net.frames, &mut self.stacked);
+        self.search.run(&mut self.model, &self.stacked, mask, false, 0.0, &mut self.rng)
+    }
+
+    /// The network input of the current step (the stacked frames and action planes that
+    /// `decide` searches from).
+    pub fn stacked_input(&mut self) -> &[f32] {
+        let t = self.game.frames_len() - 1;
+        self.game.stacked(t, self.spec.net.frames, &mut self.stacked);
+        &self.stacked
+    }
+
+    /// h then f on the current step's input (the root of `decide`'s search): latent, policy
+    /// logits, value.
+    pub fn initial(&mut self) -> Inference {
+        self.stacked_input();
+        let mut out = Inference::default();
+        self.model.initial(&self.stacked, 1, &mut out);
+        out
+    }
+
+    /// g then f on latents `hidden` (one row per action of `actions`).
+    pub fn recurrent(&mut self, hidden: &[f32], actions: &[u8]) -> Inference {
+        let mut out = Inference::default();
+        self.model.recurrent(hidden, actions, &mut out);
+        out
     }
 
     /// Record an action chosen by another policy (a recovery behaviour) in place of `act`, so

@@ -3,10 +3,11 @@
 //! and the latent's gradient halved at each dynamics step, as in the paper's pseudocode), Adam
 //! with L2 weight decay; and the inference model the search uses.
 
+use crate::arch::{IoSpec, NetConfig};
 use crate::dense::{Encoder, SearchModel};
 use crate::mcts::{Search, SearchConfig};
 use crate::model::{Inference, Model};
-use crate::net::{IoSpec, MuZeroNet, NetConfig, tensor2, tensor4, to_vec};
+use crate::net::{MuZeroNet, tensor2, tensor4, to_vec};
 use crate::replay::{Replay, Sampled};
 use crate::support::Support;
 use burn::module::Module;

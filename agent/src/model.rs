@@ -37,3 +37,19 @@ pub trait Model {
     /// Dynamics then prediction: `hidden` = B × hidden_size, one action per row.
     fn recurrent(&mut self, hidden: &[f32], actions: &[u8], out: &mut Inference);
 }
+
+/// A boxed model is a model (players hold theirs as `Box<dyn Model + Send>`).
+impl<M: Model + ?Sized> Model for Box<M> {
+    fn hidden_size(&self) -> usize {
+        (**self).hidden_size()
+    }
+    fn actions(&self) -> usize {
+        (**self).actions()
+    }
+    fn initial(&mut self, obs: &[f32], batch: usize, out: &mut Inference) {
+        (**self).initial(obs, batch, out)
+    }
+    fn recurrent(&mut self, hidden: &[f32], actions: &[u8], out: &mut Inference) {
+        (**self).recurrent(hidden, actions, out)
+    }
+}

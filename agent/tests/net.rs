@@ -2,9 +2,10 @@
 
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use sylva_agent::arch::{IoSpec, NetConfig};
 use sylva_agent::learner::{Learner, LearnerConfig};
 use sylva_agent::model::{Inference, Model};
-use sylva_agent::net::{IoSpec, NetConfig, tensor2, tensor4, to_vec};
+use sylva_agent::net::{tensor2, tensor4, to_vec};
 use sylva_agent::replay::{Game, Replay};
 use sylva_agent::support::Support;
 

@@ -1,6 +1,7 @@
 //! The ONNX files of a network: the forms of h, g and f that burn's exporter lowers equal the
 //! training forms; the files are opset 18, named and described as the spec says, with a
-//! dynamic batch, and keep only the weights their nodes use. With `SYLVA_ONNX_PYTHON` set to
+//! dynamic batch, and keep only the weights their nodes use. The burn-free runtime computes
+//! burn's outputs from them, and refuses files that do not fit `policy.json`. With `SYLVA_ONNX_PYTHON` set to
 //! a Python that has `onnx` and `onnxruntime`, tests/onnx_check.py also runs the files there
 //! against burn's outputs.
 
@@ -8,7 +9,10 @@ use burn::tensor::Device;
 use onnx_ir::{Message, ModelProto};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use sylva_agent::net::{IoSpec, MuZeroNet, NetConfig, tensor2, tensor4, to_vec};
+use sylva_agent::arch::{IoSpec, NetConfig};
+use sylva_agent::exported::{Backend, FORMAT_VERSION, Player, PolicySpec, Provenance, write_spec};
+use sylva_agent::mcts::SearchConfig;
+use sylva_agent::net::{MuZeroNet, tensor2, tensor4, to_vec};
 use sylva_agent::onnx::{Dim, export};
 
 const IO: IoSpec = IoSpec { channels: 3, height: 12, width: 12, actions: 9 };
@@ -110,5 +114,91 @@ fn onnx_forms_equal_the_networks_and_the_files_are_named_and_pruned() {
         );
         println!("{}", String::from_utf8_lossy(&o.stdout));
     }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A policy folder holding only `policy.json` and the ONNX files of `net` (network `cfg` on
+/// observations `io`).
+fn onnx_folder(net: &MuZeroNet, cfg: &NetConfig, io: &IoSpec, dir: &std::path::Path) -> PolicySpec {
+    std::fs::create_dir_all(dir).unwrap();
+    let onnx = export(net, cfg, io, dir).unwrap();
+    let spec = PolicySpec {
+        format: "sylva-policy".into(),
+        version: FORMAT_VERSION,
+        task: "test".into(),
+        task_config: String::new(),
+        net: cfg.clone(),
+        io: *io,
+        search: SearchConfig::default(),
+        provenance: Provenance::default(),
+        onnx: Some(onnx),
+    };
+    write_spec(dir, &spec).unwrap();
+    spec
+}
+
+#[test]
+fn the_runtime_runs_the_onnx_weights_as_burn_does_and_refuses_files_that_do_not_fit() {
+    // Sizes the kernels do not divide: a valid convolution leaves the last row and columns.
+    let io = IoSpec { channels: 3, height: 13, width: 14, actions: 9 };
+    let dev = Device::flex();
+    let net = MuZeroNet::new(&tiny(), &io, &dev, &mut ChaCha8Rng::seed_from_u64(6)).unwrap();
+    let dir = std::env::temp_dir().join(format!("sylva-runtime-{}", std::process::id()));
+    let spec = onnx_folder(&net, &tiny(), &io, &dir);
+    let mut player = Player::open(&dir, None, Backend::Native).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let len = io.channels * io.height * io.width;
+    let planes = tiny().input_planes(&io);
+    let mut obs = || (0..len).map(|_| rng.random::<f32>()).collect::<Vec<f32>>();
+    player.reset(&obs()).unwrap();
+    let heads = net.heads(&tiny(), io.actions);
+    for step in 0..4 {
+        if step > 0 {
+            player.observe(&obs());
+        }
+        let input = player.stacked_input().to_vec();
+        let got = player.initial();
+        let s = net.represent(tensor4(input, [1, planes, io.height, io.width], &dev));
+        close(&got.hidden, &to_vec(s.clone()), 1e-6, "h");
+        let p = net.predict(s.clone());
+        close(&got.logits, &to_vec(p.policy), 1e-5, "f policy");
+        let a = player.act(&[true; 9]) as u8;
+        let g = player.recurrent(&got.hidden, &[a]);
+        let mut want = sylva_agent::Inference::default();
+        let mut h = heads.clone();
+        h.recurrent(&got.hidden, &[a], &mut want);
+        assert_eq!((g.hidden, g.reward, g.logits), (want.hidden, want.reward, want.logits), "g + f");
+        player.follow(&[true; 9], a as usize);
+    }
+
+    // Files that do not fit policy.json.
+    let err =
+        |dir: &std::path::Path| Player::open(dir, None, Backend::Native).err().expect("an error").to_string();
+    let mut other = spec.clone();
+    other.net.units = 20;
+    write_spec(&dir, &other).unwrap();
+    let e = err(&dir);
+    assert!(e.contains("dynamics.onnx: weight `dyn1.weight` is [25, 24]") && e.contains("[25, 20]"), "{e}");
+    let mut other = spec.clone();
+    other.onnx = None;
+    write_spec(&dir, &other).unwrap();
+    assert!(err(&dir).contains("no `onnx` section"), "{}", err(&dir));
+    write_spec(&dir, &spec).unwrap();
+    std::fs::copy(dir.join("prediction.onnx"), dir.join("dynamics.onnx")).unwrap();
+    let e = err(&dir);
+    assert!(e.contains("dynamics.onnx: inputs [latent], policy.json says [latent, action]"), "{e}");
+    std::fs::write(dir.join("dynamics.onnx"), b"\x08\x07garbage").unwrap();
+    assert!(err(&dir).contains("dynamics.onnx: not an ONNX model"), "{}", err(&dir));
+    std::fs::remove_file(dir.join("dynamics.onnx")).unwrap();
+    assert!(err(&dir).contains("dynamics.onnx"), "{}", err(&dir));
+    // Another network's files (other conv strides) under this policy.json.
+    let cfg2 = NetConfig { conv: vec![[8, 2], [8, 3]], ..tiny() };
+    let net2 = MuZeroNet::new(&cfg2, &io, &dev, &mut ChaCha8Rng::seed_from_u64(8)).unwrap();
+    let dir2 = dir.join("other");
+    onnx_folder(&net2, &cfg2, &io, &dir2);
+    std::fs::copy(dir2.join("representation.onnx"), dir.join("representation.onnx")).unwrap();
+    std::fs::copy(dir2.join("dynamics.onnx"), dir.join("dynamics.onnx")).unwrap();
+    let e = err(&dir);
+    assert!(e.contains("representation.onnx: Conv node 0 is not conv 0"), "{e}");
     let _ = std::fs::remove_dir_all(&dir);
 }

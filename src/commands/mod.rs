@@ -171,6 +171,31 @@ pub(crate) fn run(cmd: Cmd) -> Result<()> {
             );
             Ok(())
         }
+        Cmd::Bench {
+            what: BenchCmd::Runtime { json, policy, task, episodes, seed, sims, max_steps, dump, dump_rows },
+        } => {
+            let episodes = in_range("bench runtime", "--episodes", episodes, 1, 100_000)?;
+            if let Some(s) = sims {
+                in_range("bench runtime", "--sims", s, 1, sylva_eval::task::MAX_SIMS)?;
+            }
+            if let Some(m) = max_steps {
+                in_range("bench runtime", "--max-steps", m, 1, 1_000_000)?;
+            }
+            let rows = in_range("bench runtime", "--dump-rows", dump_rows, 1, 1_000_000)?;
+            let seeds = (0..episodes as u64).map(|k| seed.wrapping_add(k)).collect();
+            print_json(
+                &sylva_eval::task::bench_runtime(
+                    &policy,
+                    task.as_deref(),
+                    seeds,
+                    sims,
+                    max_steps,
+                    dump.as_deref().map(|d| (d, rows)),
+                )?,
+                json,
+            );
+            Ok(())
+        }
         Cmd::Bench { what: BenchCmd::Mcts { json, batch, sims, actions, net, gumbel, seed } } => {
             print_json(&sylva_agent::bench::bench_mcts(batch, sims, actions, &net, gumbel, seed)?, json);
             Ok(())

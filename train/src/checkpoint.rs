@@ -17,8 +17,8 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::io::{BufReader, BufWriter, Write};
 use std::path::{Path, PathBuf};
+use sylva_agent::arch::{IoSpec, NetConfig};
 use sylva_agent::learner::Losses;
-use sylva_agent::net::{IoSpec, NetConfig};
 use sylva_agent::replay::codec;
 use sylva_env::error::{Error, Result};
 

@@ -53,7 +53,7 @@ pub fn export(run: &Path, step: Option<u64>, out: &Path) -> Result<PathBuf> {
 pub fn write_policy(
     cfg: &TrainConfig,
     task_config: String,
-    (net, io): (&sylva_agent::net::NetConfig, sylva_agent::net::IoSpec),
+    (net, io): (&sylva_agent::arch::NetConfig, sylva_agent::arch::IoSpec),
     run: &Path,
     at: (u64, u64, f64),
     model: impl FnOnce(&Path) -> Result<()>,

@@ -34,6 +34,7 @@
 //! ```
 
 mod agents;
+mod backends;
 mod demo;
 mod evaluation;
 pub mod files;
@@ -44,6 +45,7 @@ mod play;
 mod report;
 
 pub use agents::{CustomAgent, EvalPolicy, MakeAgent, MuZeroAgent, parse_policies};
+pub use backends::{Disagreement, RuntimeBench, bench_runtime};
 pub use demo::demo_section;
 pub use evaluation::{Evaluation, HindsightBest, Setup, SummaryRow, hindsight_best};
 pub use measures::{EpisodeRow, MEASURES, Measure, StallRule, coverage_auc, qroi_auc};
