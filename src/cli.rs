@@ -594,7 +594,7 @@ pub(crate) enum BenchCmd {
         /// Folder to write the dump into (must not exist, or be empty).
         #[arg(long)]
         dump: Option<PathBuf>,
-        /// Steps to dump at most: an equal share of each episode, its first steps.
+        /// Steps to dump at most: the first ones, episode after episode in seed order.
         #[arg(long, default_value_t = 1000)]
         dump_rows: usize,
     },

@@ -17,26 +17,38 @@ fn read_f32_npy(path: &Path) -> Vec<f32> {
     npyz::NpyFile::new(&b[..]).unwrap().into_vec::<f32>().unwrap()
 }
 
+/// The venv's Python (tests/clients/setup.sh, run once per process), or `None` where there is
+/// no `python3` with `venv` (a failure under `SYLVA_PYTHON_TEST=1`).
+fn venv_python() -> Option<String> {
+    static PYTHON: std::sync::OnceLock<Option<String>> = std::sync::OnceLock::new();
+    PYTHON
+        .get_or_init(|| {
+            let required = std::env::var("SYLVA_PYTHON_TEST").is_ok_and(|v| v == "1");
+            let has_python = Command::new("python3")
+                .args(["-c", "import venv, ensurepip"])
+                .output()
+                .is_ok_and(|o| o.status.success());
+            if !has_python {
+                assert!(!required, "SYLVA_PYTHON_TEST=1 but python3 with venv is not available");
+                eprintln!("clients: python3 with venv not found, the robot-library files are not tested");
+                return None;
+            }
+            let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+            let o = Command::new("bash")
+                .arg(root.join("tests/clients/setup.sh"))
+                .arg(root.join("target/clients-venv"))
+                .output()
+                .expect("run setup.sh");
+            assert!(o.status.success(), "tests/clients/setup.sh: {}", String::from_utf8_lossy(&o.stderr));
+            Some(String::from_utf8_lossy(&o.stdout).trim().to_string())
+        })
+        .clone()
+}
+
 #[test]
 fn bags_and_scan_files_written_by_robot_libraries_give_the_native_map() {
-    let required = std::env::var("SYLVA_PYTHON_TEST").is_ok_and(|v| v == "1");
-    let has_python = Command::new("python3")
-        .args(["-c", "import venv, ensurepip"])
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if !has_python {
-        assert!(!required, "SYLVA_PYTHON_TEST=1 but python3 with venv is not available");
-        eprintln!("clients: python3 with venv not found, the robot-library files are not tested");
-        return;
-    }
+    let Some(python) = venv_python() else { return };
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
-    let o = Command::new("bash")
-        .arg(root.join("tests/clients/setup.sh"))
-        .arg(root.join("target/clients-venv"))
-        .output()
-        .expect("run setup.sh");
-    assert!(o.status.success(), "tests/clients/setup.sh: {}", String::from_utf8_lossy(&o.stderr));
-    let python = String::from_utf8_lossy(&o.stdout).trim().to_string();
     let dir = std::env::temp_dir().join(format!("sylva-clients-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let p = |s: &str| dir.join(s).to_str().unwrap().to_string();
@@ -120,6 +132,55 @@ fn bags_and_scan_files_written_by_robot_libraries_give_the_native_map() {
             assert!(err.contains("/ouster/points (sensor_msgs/PointCloud2, 5)"), "{err}");
         }
         assert!(!out.exists(), "{args:?} wrote its folder");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// onnxruntime runs the shipped policies' ONNX files as burn runs their networks: on the inputs
+/// of 1,000 steps of evaluation episodes of each (`sylva bench runtime --dump`), h, g and f
+/// within 1e-5 of burn, every file passing onnx's checker (tests/clients/onnx_check.py).
+#[test]
+fn onnxruntime_equals_burn_on_evaluation_steps_of_the_shipped_policies() {
+    let Some(python) = venv_python() else { return };
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let dir = std::env::temp_dir().join(format!("sylva-onnxruntime-{}", std::process::id()));
+    // Episodes enough for 1,000 steps (the 2D coverage episodes of seeds 1001-1020 end sooner).
+    for (name, episodes) in
+        [("quality-2d", "20"), ("coverage-2d", "30"), ("quality-3d", "20"), ("coverage-3d", "20")]
+    {
+        let policy = root.join("policies").join(name);
+        let dump = dir.join(name);
+        let o = sylva(&[
+            "bench",
+            "runtime",
+            "--policy",
+            policy.to_str().unwrap(),
+            "--episodes",
+            episodes,
+            "--dump",
+            dump.to_str().unwrap(),
+            "--json",
+        ]);
+        assert!(o.status.success(), "{name}: {}", String::from_utf8_lossy(&o.stderr));
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        assert_eq!(v["dumped_rows"].as_u64(), Some(1000), "{name}: {v}");
+        assert_eq!(v["different_action"].as_u64(), Some(0), "{name}: {v}");
+        let o = Command::new(&python)
+            .arg(root.join("tests/clients/onnx_check.py"))
+            .arg(&policy)
+            .arg(&dump)
+            .output()
+            .unwrap();
+        assert!(
+            o.status.success(),
+            "{name}: {}{}",
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        assert_eq!(r["rows"].as_u64(), Some(1000), "{name}: {r}");
+        eprintln!("{name}: {r}");
+        let _ = std::fs::remove_dir_all(&dump);
     }
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -2,10 +2,11 @@
 //! training forms; the files are opset 18, named and described as the spec says, with a
 //! dynamic batch, and keep only the weights their nodes use. The burn-free runtime computes
 //! burn's outputs from them, and refuses files that do not fit `policy.json`. With `SYLVA_ONNX_PYTHON` set to
-//! a Python that has `onnx` and `onnxruntime`, tests/onnx_check.py also runs the files there
-//! against burn's outputs.
+//! a Python that has `onnx` and `onnxruntime`, tests/clients/onnx_check.py also runs the files
+//! there against burn's outputs (tests/clients.rs does so for the shipped policies).
 
 use burn::tensor::Device;
+use npyz::WriterBuilder;
 use onnx_ir::{Message, ModelProto};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -92,20 +93,36 @@ fn onnx_forms_equal_the_networks_and_the_files_are_named_and_pruned() {
     assert!(weights >= params && weights < params + 64, "{weights} stored, {params} parameters");
 
     if let Ok(python) = std::env::var("SYLVA_ONNX_PYTHON") {
-        let write = |name: &str, v: &[f32]| {
-            let bytes: Vec<u8> = v.iter().flat_map(|x| x.to_le_bytes()).collect();
-            std::fs::write(dir.join(name), bytes).unwrap();
+        // The folder as `sylva bench runtime --dump` writes one (tests/clients/onnx_check.py).
+        let write = |name: &str, shape: &[u64], v: &[f32]| {
+            let f = std::fs::File::create(dir.join(format!("{name}.npy"))).unwrap();
+            let mut w = npyz::WriteOptions::new().default_dtype().shape(shape).writer(f).begin_nd().unwrap();
+            w.extend(v.iter().copied()).unwrap();
+            w.finish().unwrap();
         };
-        write("observation.f32", &obs);
-        write("action.f32", &a);
-        write("latent.f32", &to_vec(s.clone()));
+        let rows = n as u64;
+        write("observation", &[rows, planes as u64, 12, 12], &obs);
+        let actions: Vec<i64> = (0..n).map(|r| (r % IO.actions) as i64).collect();
+        let f = std::fs::File::create(dir.join("action.npy")).unwrap();
+        let mut w = npyz::WriteOptions::new().default_dtype().shape(&[rows]).writer(f).begin_nd().unwrap();
+        w.extend(actions).unwrap();
+        w.finish().unwrap();
         let (s1, r1) = net.dynamics(s.clone(), tensor2(a.clone(), n, IO.actions, &dev));
-        write("next_latent.f32", &to_vec(s1));
-        write("reward_logits.f32", &to_vec(r1));
-        write("policy_logits.f32", &to_vec(p.policy));
-        write("value_logits.f32", &to_vec(p.value));
-        let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/onnx_check.py");
-        let o = std::process::Command::new(python).arg(script).arg(&dir).arg(n.to_string()).output().unwrap();
+        let q = net.predict(s1.clone());
+        for (name, t) in [
+            ("latent", s.clone()),
+            ("next_latent", s1),
+            ("reward_logits", r1),
+            ("policy_logits", p.policy),
+            ("value_logits", p.value),
+            ("next_policy_logits", q.policy),
+            ("next_value_logits", q.value),
+        ] {
+            let width = t.dims()[1] as u64;
+            write(name, &[rows, width], &to_vec(t));
+        }
+        let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../tests/clients/onnx_check.py");
+        let o = std::process::Command::new(python).arg(script).arg(&dir).arg(&dir).output().unwrap();
         assert!(
             o.status.success(),
             "{}{}",

@@ -96,7 +96,8 @@ struct StepCheck {
 struct Shared {
     policy: std::path::PathBuf,
     sims: Option<usize>,
-    /// Inputs kept per episode for the dump (its first steps).
+    /// Inputs kept per episode for the dump (its first steps; the dump takes the first of all
+    /// in seed order).
     keep: usize,
     steps: Mutex<Vec<StepCheck>>,
 }
@@ -246,12 +247,8 @@ pub fn bench_runtime(
         None => None,
     };
     let rows = dump.map_or(0, |(_, n)| n);
-    let shared = Arc::new(Shared {
-        policy: policy.to_path_buf(),
-        sims,
-        keep: rows.div_ceil(seeds.len().max(1)),
-        steps: Mutex::new(Vec::new()),
-    });
+    let shared =
+        Arc::new(Shared { policy: policy.to_path_buf(), sims, keep: rows, steps: Mutex::new(Vec::new()) });
     let own = EvalPolicy::muzero(policy, sims, None).own_observation()?.expect("a policy's own observation");
     let agent = EvalPolicy::custom_seeing("backends", Maker(shared.clone()), own)?;
     let ev = TaskEval::new(cfg, &label, seeds.clone(), vec![agent]);
