@@ -5,7 +5,7 @@
 #                                        sylva-python crate) with the package's Python files,
 #                                        staged beside LIB; what `cargo test` runs (tests/python.rs)
 # The venv is target/python-venv (kept between runs). Needs python3 (with venv) and the
-# registries (PyPI for maturin, numpy, gymnasium, pytest, ray).
+# registries (PyPI for maturin, numpy, gymnasium, pytest, ray, onnxruntime).
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 root="$(dirname "$here")"
@@ -21,7 +21,7 @@ if [ ! -x "$venv/bin/python" ]; then
 fi
 pip=("$venv/bin/python" -m pip install -q --disable-pip-version-check)
 if [ -n "$prebuilt" ]; then
-  "${pip[@]}" "numpy>=1.24" "gymnasium>=1.0" "pytest>=8" "ray>=2.40"
+  "${pip[@]}" "numpy>=1.24" "gymnasium>=1.0" "pytest>=8" "ray>=2.40" "onnxruntime==1.32.0"
   stage="$(dirname "$prebuilt")/python-pkg"
   rm -rf "$stage" && mkdir -p "$stage/sylva"
   cp "$here"/sylva/*.py "$here"/sylva/*.pyi "$here"/sylva/py.typed "$stage/sylva/"
@@ -31,7 +31,7 @@ if [ -n "$prebuilt" ]; then
   export PYTHONPATH="$stage${PYTHONPATH:+:$PYTHONPATH}"
   cd "$stage" && exec "$venv/bin/python" -m pytest -q -p no:cacheprovider --rootdir "$here" "$here/tests" "$@"
 else
-  "${pip[@]}" "maturin>=1.16,<2" "numpy>=1.24" "gymnasium>=1.0" "pytest>=8" "ray>=2.40"
+  "${pip[@]}" "maturin>=1.16,<2" "numpy>=1.24" "gymnasium>=1.0" "pytest>=8" "ray>=2.40" "onnxruntime==1.32.0"
   # Built in the workspace's target folder, so the crates cargo built are reused.
   export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$root/target}"
   (cd "$here" && VIRTUAL_ENV="$venv" PATH="$venv/bin:$PATH" maturin develop --release -q)

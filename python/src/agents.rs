@@ -8,7 +8,7 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use rayon::prelude::*;
 use std::path::Path;
-use sylva_agent::exported::Player;
+use sylva_agent::exported::{Backend, Player, PolicySpec};
 use sylva_env::error::Result;
 use sylva_env::rl::{Agent as RustAgent, AnyEnv, ExploreEnv, N_ACTIONS};
 use sylva_eval::task::{EvalPolicy, Recovery, parse_policies};
@@ -163,12 +163,30 @@ impl Agent {
     }
 }
 
+/// Policy folder `dir` on `backend`: `burn` (model.bpk), `native` (the burn-free runtime on
+/// the ONNX files) or `onnx` (the ONNX files on onnxruntime).
+fn player(py: Python<'_>, dir: &Path, sims: Option<usize>, backend: &str) -> PyResult<Player> {
+    match backend {
+        "onnx" => {
+            let spec = PolicySpec::read(dir).map_err(py_err)?;
+            let model = crate::onnxruntime::OrtModel::new(py, dir, &spec)?;
+            Ok(Player::with_model(spec, Box::new(model), sims))
+        }
+        _ => {
+            let b = Backend::parse(backend, "sylva.load_policy(backend=…)")
+                .map_err(|_| PyValueError::new_err(format!("sylva.load_policy: backend `{backend}` (allowed: burn, native, onnx)")))?;
+            Player::open(dir, sims, b).map_err(py_err)
+        }
+    }
+}
+
 /// An exported MuZero policy (`sylva export`'s folder) playing N envs from their
 /// observations: the frames stacked as in training, one search per step without noise.
 #[pyclass(module = "sylva._sylva", unsendable)]
 pub struct Policy {
     dir: std::path::PathBuf,
     sims: Option<usize>,
+    backend: String,
     players: Vec<Player>,
     started: Vec<bool>,
     obs_shape: (usize, usize, usize),
@@ -177,17 +195,18 @@ pub struct Policy {
 #[pymethods]
 impl Policy {
     #[new]
-    #[pyo3(signature = (path, sims=None))]
-    fn new(path: std::path::PathBuf, sims: Option<usize>) -> PyResult<Self> {
+    #[pyo3(signature = (path, sims=None, backend="burn"))]
+    fn new(py: Python<'_>, path: std::path::PathBuf, sims: Option<usize>, backend: &str) -> PyResult<Self> {
         if let Some(s) = sims {
             sylva_env::error::check_range("sylva.load_policy", "sims", s, 1, sylva_eval::task::MAX_SIMS)
                 .map_err(py_err)?;
         }
-        let p = Player::load(Path::new(&path), sims).map_err(py_err)?;
+        let p = player(py, &path, sims, backend)?;
         let io = p.spec.io;
         Ok(Policy {
             dir: path,
             sims,
+            backend: backend.to_string(),
             obs_shape: (io.channels, io.height, io.width),
             players: vec![p],
             started: vec![false],
@@ -236,7 +255,7 @@ impl Policy {
             )));
         }
         while self.players.len() < n {
-            self.players.push(Player::load(&self.dir, self.sims).map_err(py_err)?);
+            self.players.push(player(py, &self.dir, self.sims, &self.backend)?);
             self.started.push(false);
         }
         let obs = obs.as_slice().map_err(|e| PyValueError::new_err(e.to_string()))?;

@@ -7,6 +7,7 @@
 mod agents;
 mod distributed;
 mod external;
+mod onnxruntime;
 
 use numpy::{PyArray1, PyArray2, PyArray3, PyArray4, PyArrayMethods, PyReadonlyArray1};
 use pyo3::exceptions::{PyOSError, PyValueError};

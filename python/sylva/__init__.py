@@ -276,7 +276,7 @@ class Agent:
     starts the agent's episode.
     """
 
-    def __init__(self, name: str, env=None, sims: Optional[int] = None, seed: Optional[int] = None):
+    def __init__(self, name: str, env=None, sims: Optional[int] = None, seed: Optional[int] = None, backend: str = "burn"):
         name = str(name)
         if seed is not None and not 0 <= int(seed) < 2**64:
             raise ValueError(f"seed {seed}: allowed 0 ..= 2**64 - 1")
@@ -284,10 +284,12 @@ class Agent:
         self.name = name
         self._core = None if env is None else _core_of(env)
         self._agent = self._policy = None
-        if self._core is not None:
+        if self._core is not None and (backend == "burn" or not name.startswith("muzero:")):
             self._agent = _sylva.Agent(name, sims, seed)
         elif name.startswith("muzero:"):
-            self._policy = _sylva.Policy(name[len("muzero:") :], sims)
+            # Another backend acts from the env's observations and masks, as without an env.
+            self._core = None
+            self._policy = _sylva.Policy(name[len("muzero:") :], sims, backend)
             #: The task an exported policy was trained on: its observations are that task's.
             self.task = self._policy.task
         else:
@@ -326,14 +328,23 @@ def agent(name: str, env=None, sims: Optional[int] = None, seed: Optional[int] =
     return Agent(name, env, sims, seed)
 
 
-def load_policy(path, env=None, sims: Optional[int] = None, recovery: bool = False) -> Agent:
+def load_policy(path, env=None, sims: Optional[int] = None, recovery: bool = False, backend: str = "burn") -> Agent:
     """An exported policy (``sylva export``'s folder, e.g. ``policies/quality-3d``) as an
     agent. Without ``env`` it acts from the observations and action masks alone; with
     ``recovery=True`` (which needs ``env``) the planner takes over while the robot stalls, as
-    ``muzero+recovery:PATH``."""
+    ``muzero+recovery:PATH``.
+
+    ``backend`` picks the networks the search runs on: ``"burn"`` (``model.bpk``, as training
+    runs them), ``"native"`` (sylva's burn-free runtime on the folder's ONNX files) or
+    ``"onnx"`` (the ONNX files on onnxruntime, which must be installed). The search is sylva's
+    in each; ``"native"`` and ``"onnx"`` check the files against ``policy.json`` first."""
+    if backend not in ("burn", "native", "onnx"):
+        raise ValueError(f"load_policy: backend {backend!r} (allowed: 'burn', 'native', 'onnx')")
     if recovery and env is None:
         raise ValueError("load_policy(recovery=True) plans on the robot's map: give it the env it plays")
-    return Agent(f"muzero{'+recovery' if recovery else ''}:{path}", env, sims)
+    if recovery and backend != "burn":
+        raise ValueError("load_policy(recovery=True) runs on the burn backend (backend='burn')")
+    return Agent(f"muzero{'+recovery' if recovery else ''}:{path}", env, sims, backend=backend)
 
 
 class External:
