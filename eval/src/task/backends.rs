@@ -70,6 +70,11 @@ pub struct RuntimeBench {
     pub burn_decision_ms: f64,
     /// Median milliseconds of one decision, the burn-free runtime.
     pub native_decision_ms: f64,
+    /// Median milliseconds of h + f on one input (the search's first network call; its other
+    /// calls, g + f, run on the same dense layers in both), burn.
+    pub burn_initial_ms: f64,
+    /// The same, the burn-free runtime.
+    pub native_initial_ms: f64,
     /// Rayon threads of the process.
     pub threads: usize,
     /// Rows written to the dump folder (0 without one).
@@ -89,6 +94,8 @@ struct StepCheck {
     diffs: [f64; 5],
     burn_ms: f64,
     native_ms: f64,
+    /// h + f at the root, burn and the runtime.
+    h_ms: (f64, f64),
     /// The stacked input, kept for the dump.
     input: Option<Vec<f32>>,
 }
@@ -182,7 +189,12 @@ impl<const D: usize> Agent<D> for Both {
             (time(&mut self.burn), n)
         };
         let (ab, an) = (rb.action[0], rn.action[0]);
-        let (ib, inn) = (self.burn.initial(), self.native.initial());
+        let t = Instant::now();
+        let ib = self.burn.initial();
+        let hb = 1e3 * t.elapsed().as_secs_f64();
+        let t = Instant::now();
+        let inn = self.native.initial();
+        let hn = 1e3 * t.elapsed().as_secs_f64();
         // g + f of both on burn's latent, for the action taken.
         let gb = self.burn.recurrent(&ib.hidden, &[ab as u8]);
         let gn = self.native.recurrent(&ib.hidden, &[ab as u8]);
@@ -202,6 +214,7 @@ impl<const D: usize> Agent<D> for Both {
             ],
             burn_ms: tb,
             native_ms: tn,
+            h_ms: (hb, hn),
             input,
         });
         self.burn.follow(mask, ab);
@@ -293,6 +306,8 @@ pub fn bench_runtime(
         max_reward_diff: max(4),
         burn_decision_ms: median(steps.iter().map(|s| s.burn_ms).collect()),
         native_decision_ms: median(steps.iter().map(|s| s.native_ms).collect()),
+        burn_initial_ms: median(steps.iter().map(|s| s.h_ms.0).collect()),
+        native_initial_ms: median(steps.iter().map(|s| s.h_ms.1).collect()),
         threads: rayon::current_num_threads(),
         dumped_rows,
         disagreements,
