@@ -173,8 +173,11 @@ fn player(py: Python<'_>, dir: &Path, sims: Option<usize>, backend: &str) -> PyR
             Ok(Player::with_model(spec, Box::new(model), sims))
         }
         _ => {
-            let b = Backend::parse(backend, "sylva.load_policy(backend=…)")
-                .map_err(|_| PyValueError::new_err(format!("sylva.load_policy: backend `{backend}` (allowed: burn, native, onnx)")))?;
+            let b = Backend::parse(backend, "sylva.load_policy(backend=…)").map_err(|_| {
+                PyValueError::new_err(format!(
+                    "sylva.load_policy: backend `{backend}` (allowed: burn, native, onnx)"
+                ))
+            })?;
             Player::open(dir, sims, b).map_err(py_err)
         }
     }

@@ -61,7 +61,9 @@ fn run(py: Python<'_>, session: &Py<PyAny>, feeds: &[(&str, Bound<'_, PyAny>)]) 
     let mut rows = Vec::new();
     for o in outs.try_iter()? {
         let a: PyReadonlyArrayDyn<'_, f32> = o?.extract()?;
-        rows.push(a.as_slice().map(<[f32]>::to_vec).unwrap_or_else(|_| a.as_array().iter().copied().collect()));
+        rows.push(
+            a.as_slice().map(<[f32]>::to_vec).unwrap_or_else(|_| a.as_array().iter().copied().collect()),
+        );
     }
     Ok(rows)
 }
@@ -91,13 +93,21 @@ impl OrtModel {
         self.predict(py, &hidden, batch, out)
     }
 
-    fn recurrent_py(&self, py: Python<'_>, hidden: &[f32], actions: &[u8], out: &mut Inference) -> PyResult<()> {
+    fn recurrent_py(
+        &self,
+        py: Python<'_>,
+        hidden: &[f32],
+        actions: &[u8],
+        out: &mut Inference,
+    ) -> PyResult<()> {
         let batch = actions.len();
         let mut onehot = vec![0.0f32; batch * self.actions];
         for (r, &a) in actions.iter().enumerate() {
             onehot[r * self.actions + a as usize] = 1.0;
         }
-        let s = PyArray1::from_slice(py, &hidden[..batch * self.latent]).reshape([batch, self.latent])?.into_any();
+        let s = PyArray1::from_slice(py, &hidden[..batch * self.latent])
+            .reshape([batch, self.latent])?
+            .into_any();
         let a = PyArray1::from_vec(py, onehot).reshape([batch, self.actions])?.into_any();
         let r = run(py, &self.sessions[1], &[("latent", s), ("action", a)])?;
         out.resize(batch, self.latent, self.actions);
