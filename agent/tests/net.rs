@@ -2,25 +2,14 @@
 
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use sylva_agent::arch::{IoSpec, NetConfig};
 use sylva_agent::learner::{Learner, LearnerConfig};
 use sylva_agent::model::{Inference, Model};
 use sylva_agent::net::{tensor2, tensor4, to_vec};
 use sylva_agent::replay::{Game, Replay};
 use sylva_agent::support::Support;
 
-const IO: IoSpec = IoSpec { channels: 3, height: 12, width: 12, actions: 9 };
-
-fn tiny() -> NetConfig {
-    NetConfig {
-        frames: 2,
-        conv: vec![[8, 3], [8, 2]],
-        latent: 16,
-        units: 24,
-        value_support: 5,
-        reward_support: 3,
-    }
-}
+mod common;
+use common::{IO, tiny};
 
 #[test]
 fn dense_heads_equal_the_burn_network() {

@@ -16,18 +16,8 @@ use sylva_agent::mcts::SearchConfig;
 use sylva_agent::net::{MuZeroNet, tensor2, tensor4, to_vec};
 use sylva_agent::onnx::{Dim, export};
 
-const IO: IoSpec = IoSpec { channels: 3, height: 12, width: 12, actions: 9 };
-
-fn tiny() -> NetConfig {
-    NetConfig {
-        frames: 2,
-        conv: vec![[8, 3], [8, 2]],
-        latent: 16,
-        units: 24,
-        value_support: 5,
-        reward_support: 3,
-    }
-}
+mod common;
+use common::{IO, tiny};
 
 fn close(a: &[f32], b: &[f32], tol: f32, what: &str) {
     assert_eq!(a.len(), b.len(), "{what}");
