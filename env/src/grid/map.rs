@@ -332,6 +332,32 @@ impl<const D: usize> OccupancyMap<D> {
         map
     }
 
+    /// The map whose `probabilities` are `probs` (C order over `spec`, as `map.npy` holds
+    /// them): for reading a saved map back (`sylva plan`). A voxel at exactly 0.5 is unknown, any
+    /// other known with the fixed-point log-odds nearest logit(p), so that a map written by
+    /// sylva reads back voxel for voxel (the round trip of `sigmoid` and `quantize` is exact at
+    /// `LOGODDS_SCALE`). It counts as one integrated scan.
+    pub fn from_probabilities(spec: GridSpec<D>, config: &MapConfig, probs: &[f32]) -> Self {
+        assert_eq!(probs.len(), spec.len(), "one probability per voxel");
+        let mut map = Self::new(spec, config);
+        map.epoch = 1;
+        map.scans = 1;
+        let n_last = spec.shape[D - 1];
+        for (row, chunk) in probs.chunks(n_last).enumerate() {
+            let mut c = spec.unlinear(row * n_last);
+            for (k, &p) in chunk.iter().enumerate() {
+                if p == 0.5 {
+                    continue;
+                }
+                c[D - 1] = k;
+                let q = Self::quantize(p.clamp(1e-6, 1.0 - 1e-6)).clamp(i16::MIN as i32, i16::MAX as i32);
+                let s = map.slot(c);
+                map.cells[s].store(pack(1, q), Relaxed);
+            }
+        }
+        map
+    }
+
     /// Mark the slots of the last bricks along each axis that lie outside the grid as settled:
     /// no walk reaches them, so without the bits the bricks holding them (in 3D, the top layer
     /// of a 30-voxel-high map) could never be crossed whole.

@@ -106,7 +106,11 @@ pub struct GroundView {
 }
 
 impl GroundView {
-    fn new<const D: usize>(map: &OccupancyMap<D>, stats: &ViewpointStats<D>, cfg: &TaskConfig) -> Self {
+    pub(crate) fn new<const D: usize>(
+        map: &OccupancyMap<D>,
+        stats: &ViewpointStats<D>,
+        cfg: &TaskConfig,
+    ) -> Self {
         let spec = stats.spec.ground();
         let fine_spec = map.spec.ground();
         let k = (spec.res / fine_spec.res).round() as usize;
@@ -144,7 +148,7 @@ impl GroundView {
     /// Recompute the cells where a map voxel changed state since the last update: from the
     /// map's change log when it is complete (2D: only the listed map cells), else every map
     /// cell of each 1 m cell whose `changed_in` stamp moved (3D). Same result either way.
-    fn update<const D: usize>(&mut self, map: &mut OccupancyMap<D>) {
+    pub(crate) fn update<const D: usize>(&mut self, map: &mut OccupancyMap<D>) {
         self.epoch += 1;
         let mut dirty = Vec::new();
         let mut log = std::mem::take(&mut self.log);
@@ -542,52 +546,8 @@ impl<const D: usize> ExploreEnv<D> {
     /// Write the observation (C × H × W, row = x index, column = y index).
     pub fn observe(&self, out: &mut [f32]) {
         let e = self.ep.as_ref().expect("an episode");
-        let n = e.view.spec.len();
-        assert_eq!(out.len(), self.shared.cfg.channels() * n, "observation buffer size");
-        out[..n].copy_from_slice(e.heat.values());
-        for (o, c) in out[n..2 * n].iter_mut().zip(&e.view.cells) {
-            *o = match c {
-                Cell::Free => 0.0,
-                Cell::Unknown => 0.5,
-                Cell::Occupied => 1.0,
-            };
-        }
-        out[2 * n..3 * n].fill(0.0);
-        out[2 * n + e.view.spec.linear(e.cell)] = 1.0;
-        let mut next = 3 * n;
-        if self.shared.cfg.observation.stat_channels {
-            let stats = &e.sim.stats;
-            let ln_max = (1.0 + self.shared.cfg.observation.n_obs_max).ln();
-            let range = self.shared.lidar.max_range;
-            for c in 0..n {
-                let [i, j] = e.view.spec.unlinear(c);
-                let sc: [usize; D] = std::array::from_fn(|a| [i, j, 0][a]);
-                let s = stats.get(stats.spec.linear(sc));
-                out[3 * n + c] = ((1.0 + s.n_obs as f32).ln() / ln_max).min(1.0);
-                out[4 * n + c] = if s.r_min.is_finite() { (s.r_min / range).min(1.0) } else { 1.0 };
-                out[5 * n + c] = s.n_omega as f32 / 32.0;
-                out[6 * n + c] = s.sigma_theta.clamp(0.0, 1.0);
-            }
-            next += 4 * n;
-        }
-        if self.shared.cfg.observation.layer_channels {
-            for h in &e.upper {
-                out[next..next + n].copy_from_slice(h.values());
-                next += n;
-            }
-        }
-        if self.shared.cfg.observation.time_channel {
-            out[next..next + n].fill((e.step as f32 / self.shared.cfg.max_steps as f32).min(1.0));
-            next += n;
-        }
-        if self.shared.cfg.observation.frontier_channel {
-            let cm = crate::goal::costmap::Costmap { spec: e.view.spec, cells: e.view.cells.clone() };
-            let dist = cm.bfs_from((0..n).filter(|&i| cm.is_frontier(i)));
-            let side = e.view.spec.shape[0].max(e.view.spec.shape[1]) as f32;
-            for ((o, &d), c) in out[next..next + n].iter_mut().zip(&dist).zip(&cm.cells) {
-                *o = if *c == Cell::Free && d != u32::MAX { (d as f32 / side).min(1.0) } else { 1.0 };
-            }
-        }
+        let parts = Observed { view: &e.view, heat: &e.heat, upper: &e.upper, stats: &e.sim.stats };
+        write_observation(&self.shared, &parts, e.cell, e.step, out);
     }
 
     /// The robot at `p` is clear of the world's true obstacles.
@@ -911,5 +871,71 @@ impl Env for AnyEnv {
     }
     fn render(&self) -> image::RgbImage {
         each!(self, e => e.render())
+    }
+}
+
+/// What an observation is made of besides the robot's cell and the step: the 1 m ground view,
+/// the heatmaps and the statistics (an episode's, or a saved map's: `rl::saved`).
+pub(crate) struct Observed<'a, const D: usize> {
+    pub(crate) view: &'a GroundView,
+    pub(crate) heat: &'a Heatmap,
+    pub(crate) upper: &'a [Heatmap],
+    pub(crate) stats: &'a ViewpointStats<D>,
+}
+
+/// The observation (SPEC §10; C × H × W, row = x index, column = y index) of the robot at
+/// `cell` after `step` steps.
+pub(crate) fn write_observation<const D: usize>(
+    shared: &TaskShared,
+    o: &Observed<'_, D>,
+    cell: [usize; 2],
+    step: usize,
+    out: &mut [f32],
+) {
+    let n = o.view.spec.len();
+    assert_eq!(out.len(), shared.cfg.channels() * n, "observation buffer size");
+    out[..n].copy_from_slice(o.heat.values());
+    for (v, c) in out[n..2 * n].iter_mut().zip(&o.view.cells) {
+        *v = match c {
+            Cell::Free => 0.0,
+            Cell::Unknown => 0.5,
+            Cell::Occupied => 1.0,
+        };
+    }
+    out[2 * n..3 * n].fill(0.0);
+    out[2 * n + o.view.spec.linear(cell)] = 1.0;
+    let mut next = 3 * n;
+    if shared.cfg.observation.stat_channels {
+        let stats = &o.stats;
+        let ln_max = (1.0 + shared.cfg.observation.n_obs_max).ln();
+        let range = shared.lidar.max_range;
+        for c in 0..n {
+            let [i, j] = o.view.spec.unlinear(c);
+            let sc: [usize; D] = std::array::from_fn(|a| [i, j, 0][a]);
+            let s = stats.get(stats.spec.linear(sc));
+            out[3 * n + c] = ((1.0 + s.n_obs as f32).ln() / ln_max).min(1.0);
+            out[4 * n + c] = if s.r_min.is_finite() { (s.r_min / range).min(1.0) } else { 1.0 };
+            out[5 * n + c] = s.n_omega as f32 / 32.0;
+            out[6 * n + c] = s.sigma_theta.clamp(0.0, 1.0);
+        }
+        next += 4 * n;
+    }
+    if shared.cfg.observation.layer_channels {
+        for h in o.upper {
+            out[next..next + n].copy_from_slice(h.values());
+            next += n;
+        }
+    }
+    if shared.cfg.observation.time_channel {
+        out[next..next + n].fill((step as f32 / shared.cfg.max_steps as f32).min(1.0));
+        next += n;
+    }
+    if shared.cfg.observation.frontier_channel {
+        let cm = crate::goal::costmap::Costmap { spec: o.view.spec, cells: o.view.cells.clone() };
+        let dist = cm.bfs_from((0..n).filter(|&i| cm.is_frontier(i)));
+        let side = o.view.spec.shape[0].max(o.view.spec.shape[1]) as f32;
+        for ((o, &d), c) in out[next..next + n].iter_mut().zip(&dist).zip(&cm.cells) {
+            *o = if *c == Cell::Free && d != u32::MAX { (d as f32 / side).min(1.0) } else { 1.0 };
+        }
     }
 }

@@ -166,6 +166,61 @@ impl<const D: usize> ViewpointStats<D> {
         }
     }
 
+    /// Statistics over `spec` holding `cells` (grid index and its statistics, as `stats.csv`
+    /// lists them): for reading a saved map back (`sylva plan`). Each cell's `get` returns its
+    /// statistics bit for bit: Ω holds n_Ω sectors, and Σu a vector whose length gives σ_θ
+    /// exactly (searched among the f32 neighbours of k(1 − σ_θ)). Errors name the first cell
+    /// that cannot be held (an index outside the grid, n_Ω above the sectors, σ_θ outside
+    /// [0, 1] or not reachable with its n_obs).
+    pub fn from_cells(
+        spec: GridSpec<D>,
+        rays_per_task: usize,
+        cells: &[([usize; D], CellStats)],
+    ) -> std::result::Result<Self, String> {
+        let s = Self::new(spec, rays_per_task);
+        for (c, v) in cells {
+            if (0..D).any(|a| c[a] >= spec.shape[a]) {
+                return Err(format!("cuboid {c:?} lies outside the {:?} cuboid grid", spec.shape));
+            }
+            if v.n_omega > u32::BITS || !(0.0..=1.0).contains(&v.sigma_theta) || v.r_min.is_nan() {
+                return Err(format!(
+                    "cuboid {c:?}: n_omega {} (at most {}), sigma_theta {} (0 ..= 1), r_min {}",
+                    v.n_omega,
+                    u32::BITS,
+                    v.sigma_theta,
+                    v.r_min
+                ));
+            }
+            let i = spec.linear(*c);
+            s.n_obs[i].store(v.n_obs, Relaxed);
+            s.r_min[i].store(v.r_min.to_bits(), Relaxed);
+            s.omega[i].store(if v.n_omega == 32 { u32::MAX } else { (1u32 << v.n_omega) - 1 }, Relaxed);
+            if v.n_obs > 1 {
+                let k = v.n_obs as f32;
+                let sigma = |r: f32| (1.0 - r / k).max(0.0);
+                let mut r = k * (1.0 - v.sigma_theta);
+                // sqrt(r²) = r in binary floating point, so Σu = (r, 0, 0) gives get's R = r.
+                let found = (0..64).find_map(|n: i32| {
+                    [n, -n]
+                        .into_iter()
+                        .map(|d| f32::from_bits((r.to_bits() as i32 + d).max(0) as u32))
+                        .find(|&c| c.is_finite() && (c * c).sqrt() == c && sigma(c) == v.sigma_theta)
+                });
+                r = found.ok_or_else(|| {
+                    format!(
+                        "cuboid {c:?}: sigma_theta {} with n_obs {} is not 1 − R/k of any R",
+                        v.sigma_theta, v.n_obs
+                    )
+                })?;
+                s.sum_u[i][0].store(r.to_bits(), Relaxed);
+            }
+            if s.get(i) != *v {
+                return Err(format!("cuboid {c:?}: {v:?} cannot be held ({:?})", s.get(i)));
+            }
+        }
+        Ok(s)
+    }
+
     /// Update with one scan: the rays from `origin` to every returned point. A scan small
     /// enough for one task (a 2D lidar), or any scan on a rayon worker (`grid::sequential`),
     /// marks the crossed cells and then observes each once,
