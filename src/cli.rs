@@ -64,6 +64,36 @@ pub(crate) enum Cmd {
         #[arg(long)]
         steps: Option<u64>,
     },
+    /// One decision on a map that exists: the next move of a robot at --pose, the cell
+    /// --steps moves ahead and the heatmap there (docs/plan.md).
+    Plan {
+        /// A map folder: `simulate`'s, `assess`'s or a state `eval --record-states` wrote.
+        #[arg(long)]
+        map: PathBuf,
+        /// `muzero:DIR`, `muzero+recovery:DIR` or a goal policy (`nbv-rmin`, `closest-frontier`, …).
+        #[arg(long)]
+        policy: String,
+        /// The robot's position `x,y` (metres, the map frame; a yaw `,yaw` may follow, unused:
+        /// the policies decide from the position).
+        #[arg(long, allow_hyphen_values = true)]
+        pose: String,
+        /// Moves to look ahead for the goal cell (1-1000).
+        #[arg(long, default_value_t = 1)]
+        steps: usize,
+        /// The episode step of the map (the observation's time channel; default: the recorded
+        /// state's, else 0).
+        #[arg(long)]
+        step: Option<usize>,
+        /// The task of a goal policy on a folder without `state.json` (default quality-2d or
+        /// quality-3d, by the map's dimension).
+        #[arg(long)]
+        task: Option<String>,
+        /// Simulations of a muzero search (default: the policy's own).
+        #[arg(long)]
+        sims: Option<usize>,
+        #[arg(long)]
+        json: bool,
+    },
     /// Export a run's checkpoint as an inference-only policy folder (for `muzero:PATH`).
     Export {
         /// The run folder (runs/NAME).
@@ -443,6 +473,11 @@ pub(crate) struct TaskArgs {
     /// `record/<policy>-<seed>-<episode>.gif` (0-1000, default 0).
     #[arg(long)]
     pub(crate) record: Option<usize>,
+    /// With --record: also write the state of each recorded episode at these steps
+    /// (comma-separated) as map folders `record/<policy>-<seed>-<episode>-stepT/` for
+    /// `sylva plan`.
+    #[arg(long)]
+    pub(crate) record_states: Option<String>,
     /// Also compare every policy with this one (one of --policies), beside the best baseline.
     #[arg(long)]
     pub(crate) reference: Option<String>,
@@ -504,6 +539,8 @@ pub(crate) struct LegacyEvalArgs {
     pub(crate) recovery_window: Option<usize>,
     #[arg(long, hide = true)]
     pub(crate) record: Option<usize>,
+    #[arg(long, hide = true)]
+    pub(crate) record_states: Option<String>,
     #[arg(long, hide = true)]
     pub(crate) merge: Option<String>,
     #[arg(long, hide = true)]

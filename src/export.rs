@@ -3,41 +3,11 @@
 use std::io::Write;
 use std::path::Path;
 use sylva_env::error::Result;
-use sylva_env::grid::{Cell, Grid, GridSpec, TernaryGrid, decimal_f64};
+use sylva_env::grid::{Cell, Grid, TernaryGrid};
 use sylva_env::io::{Image, write_atomic, write_json, write_npy, write_npy_iter, write_ply};
 use sylva_env::predictor::Predictor;
 use sylva_env::sim::{Project, Sim};
 use sylva_eval::scene::Scene;
-
-/// Grid metadata written beside every array (`grid.json`).
-pub(crate) fn grid_json<const D: usize>(spec: &GridSpec<D>, cuboid: usize) -> serde_json::Value {
-    serde_json::json!({
-        "origin": spec.origin.iter().map(|&v| decimal_f64(v)).collect::<Vec<f64>>(),
-        "res": decimal_f64(spec.res),
-        "shape": spec.shape.to_vec(),
-        "cuboid": cuboid,
-        "axes": if D == 3 { "x,y,z" } else { "x,y" },
-        "order": "C",
-    })
-}
-
-/// stats.csv: the viewpoint statistics of every observed cuboid (`i,j,k,n_obs,r_min,n_omega,
-/// sigma_theta`; k = 0 in 2D; a cuboid never seen closer than the range has r_min = `max_range`).
-pub(crate) fn write_stats_csv<const D: usize>(
-    path: &Path,
-    stats: &sylva_env::stats::ViewpointStats<D>,
-    max_range: f32,
-) -> Result<()> {
-    write_atomic(path, |w| {
-        writeln!(w, "i,j,k,n_obs,r_min,n_omega,sigma_theta")?;
-        for (c, s) in &stats.observed() {
-            let k = if D == 3 { c[2] } else { 0 };
-            let r_min = if s.r_min.is_finite() { s.r_min } else { max_range };
-            writeln!(w, "{},{},{},{},{},{},{}", c[0], c[1], k, s.n_obs, r_min, s.n_omega, s.sigma_theta)?;
-        }
-        Ok(())
-    })
-}
 
 /// A per-cuboid value drawn over a top view: one value in [0, 1] per ground cuboid (C order
 /// over `counts`), None where there is none.
@@ -228,9 +198,9 @@ where
     let cfg = &sim.cfg.map;
     write_npy_iter(&dir.join("map.npy"), &spec.shape, sim.map.probabilities_iter())?;
     write_npy(&dir.join("gt.npy"), &gt.spec.shape, &gt.data)?;
-    write_json(&dir.join("grid.json"), &grid_json(&spec, cfg.cuboid))?;
+    write_json(&dir.join("grid.json"), &sylva_env::mapfiles::grid_json(&spec, cfg.cuboid))?;
 
-    write_stats_csv(&dir.join("stats.csv"), &sim.stats, sim.cfg.lidar.max_range)?;
+    sylva_env::mapfiles::write_stats_csv(&dir.join("stats.csv"), &sim.stats, sim.cfg.lidar.max_range)?;
 
     write_atomic(&dir.join("trajectory.csv"), |w| {
         writeln!(w, "scan,t,x,y,z,yaw,est_x,est_y,est_z,est_yaw")?;

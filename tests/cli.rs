@@ -1908,3 +1908,123 @@ fn assess_measures_a_simulated_survey_as_quality_measures_the_ground_truth() {
         let _ = std::fs::remove_dir_all(d);
     }
 }
+
+/// `sylva plan` on the states an evaluation recorded (`--record-states`) decides as the
+/// evaluated policy did at that step: a learned policy at every recorded step (its history
+/// stacked from the state), a goal policy where it plans afresh (step 0; later it may still be
+/// following an older plan). Bad input is a one-line error.
+#[test]
+fn plan_decides_as_the_evaluation_did_on_its_recorded_states() {
+    let out = tmp("plan-eval");
+    let o = sylva(&[
+        "eval",
+        "--task",
+        "quality-2d",
+        "--policies",
+        "muzero:policies/quality-2d,nbv-rmin",
+        "--seeds",
+        "1001",
+        "--record",
+        "1",
+        "--record-states",
+        "0,1,5,12",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let plan = |dir: &Path, policy: &str, steps: &str| -> (serde_json::Value, serde_json::Value) {
+        let state: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("state.json")).unwrap()).unwrap();
+        let pose = format!("{},{}", state["pose"][0], state["pose"][1]);
+        let o = sylva(&[
+            "plan",
+            "--map",
+            dir.to_str().unwrap(),
+            "--policy",
+            policy,
+            "--pose",
+            &pose,
+            "--steps",
+            steps,
+            "--json",
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        (serde_json::from_slice(&o.stdout).unwrap(), state)
+    };
+    for t in [0, 1, 5, 12] {
+        let dir = out.join(format!("record/muzero-quality-2d-1001-0-step{t}"));
+        let (r, state) = plan(&dir, "muzero:policies/quality-2d", "4");
+        assert_eq!(r["action"], state["action"], "step {t}: {r}");
+        assert_eq!(r["step"].as_u64(), Some(t));
+        assert_eq!(r["history"].as_u64(), Some(t.min(2)), "the policy stacks 2 frames");
+        assert_eq!(r["cell"], state["cell"]);
+        assert_eq!(r["path"].as_array().unwrap().len(), 5, "{r}");
+        assert_eq!(r["path"][1], r["next_cell"]);
+        assert!(r["planner_goal"].is_null());
+    }
+    let dir = out.join("record/nbv-rmin-1001-0-step0");
+    let (r, state) = plan(&dir, "nbv-rmin", "3");
+    assert_eq!(r["action"], state["action"], "{r}");
+    assert!(r["planner_goal"].is_array() && r["decision_ms"].as_f64().unwrap() > 0.0);
+    // The text form.
+    let s = sylva(&[
+        "plan",
+        "--map",
+        dir.to_str().unwrap(),
+        "--policy",
+        "nbv-rmin",
+        "--pose",
+        &format!("{},{}", state["pose"][0], state["pose"][1]),
+    ]);
+    let text = String::from_utf8_lossy(&s.stdout);
+    assert!(text.starts_with("next move: action ") && text.contains("the planner's goal"), "{text}");
+
+    // Bad input.
+    let d = dir.to_str().unwrap();
+    assert_bad(
+        &["plan", "--map", d, "--policy", "nbv-rmin", "--pose", "1000,0"],
+        "lies outside the map",
+        None,
+    );
+    assert_bad(&["plan", "--map", d, "--policy", "nbv-rmin", "--pose", "1,x"], "--pose `1,x`", None);
+    assert_bad(&["plan", "--map", d, "--policy", "nbv-everything", "--pose", "0,0"], "unknown policy", None);
+    // Inside an obstacle: the centre of the 1 m cell nearest to which a voxel seen occupied
+    // again and again (p > 0.8, at step 12) lies.
+    let dir12 = out.join("record/nbv-rmin-1001-0-step12");
+    let b = std::fs::read(dir12.join("map.npy")).unwrap();
+    let probs = npyz::NpyFile::new(&b[..]).unwrap().into_vec::<f32>().unwrap();
+    let grid: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir12.join("grid.json")).unwrap()).unwrap();
+    let (res, ny) = (grid["res"].as_f64().unwrap(), grid["shape"][1].as_u64().unwrap() as usize);
+    let origin = [0, 1].map(|a| grid["origin"][a].as_f64().unwrap());
+    let centre = |i: usize| [0, 1].map(|a| origin[a] + res * ([i / ny, i % ny][a] as f64 + 0.5));
+    let cell_centre = |p: [f64; 2]| [0, 1].map(|a| origin[a] + ((p[a] - origin[a]).floor() + 0.5));
+    let off = |i: usize| {
+        let (p, c) = (centre(i), cell_centre(centre(i)));
+        (p[0] - c[0]).hypot(p[1] - c[1])
+    };
+    let i = (0..probs.len()).filter(|&i| probs[i] > 0.8).min_by(|&a, &b| off(a).total_cmp(&off(b))).unwrap();
+    let xy = cell_centre(centre(i));
+    let d12 = dir12.to_str().unwrap();
+    let pose = format!("{},{}", xy[0], xy[1]);
+    assert_bad(&["plan", "--map", d12, "--policy", "nbv-rmin", "--pose", &pose], "inside an obstacle", None);
+    let bare = tmp("plan-bare");
+    std::fs::create_dir_all(&bare).unwrap();
+    for f in ["grid.json", "map.npy"] {
+        std::fs::copy(dir.join(f), bare.join(f)).unwrap();
+    }
+    assert_bad(
+        &["plan", "--map", bare.to_str().unwrap(), "--policy", "nbv-rmin", "--pose", "0,0"],
+        "no stats.csv",
+        None,
+    );
+    std::fs::write(bare.join("stats.csv"), "i,j,k,n_obs,r_min,n_omega,sigma_theta\n1,2,0,3,4.5,40,0.2\n")
+        .unwrap();
+    assert_bad(
+        &["plan", "--map", bare.to_str().unwrap(), "--policy", "nbv-rmin", "--pose", "0,0"],
+        "stats.csv line 2",
+        None,
+    );
+    let _ = std::fs::remove_dir_all(&bare);
+    let _ = std::fs::remove_dir_all(&out);
+}

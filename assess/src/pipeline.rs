@@ -449,33 +449,15 @@ fn build(
 /// A grid.json (`simulate`, `assess`): the grid and its voxels per cuboid side; `--grid` in
 /// its messages.
 pub fn read_grid(path: &Path) -> Result<(GridSpec<3>, usize)> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::user_io(path, e))?;
-    let bad = |m: &str| Error::input(format!("--grid {}: {m}", path.display()));
-    let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| bad(&format!("not JSON ({e})")))?;
-    let nums =
-        |key: &str| -> Option<Vec<f64>> { v.get(key)?.as_array()?.iter().map(|x| x.as_f64()).collect() };
-    let (Some(o), Some(sh), Some(res), Some(cub)) = (
-        nums("origin"),
-        nums("shape"),
-        v.get("res").and_then(|r| r.as_f64()),
-        v.get("cuboid").and_then(|c| c.as_u64()),
-    ) else {
-        return Err(bad("expected a 3D grid.json with origin, res, shape and cuboid"));
-    };
-    let ok = o.len() == 3 && sh.len() == 3 && o.iter().all(|x| x.is_finite()) && res > 0.0 && res <= 10.0;
-    let ok =
-        ok && (1..=1000).contains(&cub) && sh.iter().all(|&s| (1.0..=1e5).contains(&s) && s.fract() == 0.0);
-    if !ok || sh.iter().any(|&s| !(s as u64).is_multiple_of(cub)) {
-        return Err(bad(
-            "origin, res (0 < res ≤ 10), shape (1 ..= 100000, multiples of cuboid) or cuboid (1 ..= 1000) out of range",
-        ));
+    let with_flag = |e: Error| Error::input(format!("--grid {e}"));
+    let (o, res, sh, cub) = sylva_env::mapfiles::read_grid_any(path).map_err(with_flag)?;
+    if o.len() != 3 {
+        return Err(Error::input(format!(
+            "--grid {}: expected a 3D grid.json (origin, res, shape and cuboid)",
+            path.display()
+        )));
     }
-    let spec = GridSpec::new(
-        [o[0] as f32, o[1] as f32, o[2] as f32],
-        res as f32,
-        [sh[0] as usize, sh[1] as usize, sh[2] as usize],
-    );
-    Ok((spec, cub as usize))
+    Ok((GridSpec::new([o[0], o[1], o[2]], res, [sh[0], sh[1], sh[2]]), cub))
 }
 
 /// Where a bag's sensor poses come from.

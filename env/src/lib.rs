@@ -14,6 +14,7 @@ pub mod explore;
 pub mod goal;
 pub mod grid;
 pub mod io;
+pub mod mapfiles;
 pub mod predictor;
 pub mod quality;
 pub mod rl;

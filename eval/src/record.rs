@@ -26,6 +26,9 @@ pub struct Recorder {
     ret: f64,
     encoder: Option<gif::Encoder<Vec<u8>>>,
     scene: Option<crate::scene::Scene>,
+    /// Steps whose state to record (`--record-states`), and those recorded.
+    pub(crate) state_steps: Vec<usize>,
+    pub(crate) states: Vec<(crate::states::Captured, Vec<usize>)>,
 }
 
 impl Recorder {
@@ -40,7 +43,15 @@ impl Recorder {
             ret: 0.0,
             encoder: None,
             scene: None,
+            state_steps: Vec::new(),
+            states: Vec::new(),
         }
+    }
+
+    /// Also record the state of the episode at each step of `steps` (`--record-states`).
+    pub fn with_states(mut self, steps: &[usize]) -> Recorder {
+        self.state_steps = steps.to_vec();
+        self
     }
 
     /// Count step `rec`, and when it is one of the kept steps or `last`, add its frame: the
@@ -127,8 +138,8 @@ impl Recorder {
             Some(crate::scene::Scene::new(self.title.clone(), sim, gt, (&measured, &predicted), facts));
     }
 
-    /// Write the GIF to `stem.gif` and the final map (`end`) to `stem.scene.json`, atomically;
-    /// nothing for what was not added.
+    /// Write the GIF to `stem.gif`, the final map (`end`) to `stem.scene.json` and each
+    /// recorded state to the folder `stem-stepT`, atomically; nothing for what was not added.
     pub fn save(self, stem: &Path) -> Result<()> {
         let with =
             |ext: &str| stem.with_file_name(format!("{}.{ext}", stem.file_name().unwrap().to_string_lossy()));
@@ -138,6 +149,10 @@ impl Recorder {
         }
         if let Some(scene) = self.scene {
             scene.save(&with("scene.json"))?;
+        }
+        for (state, shape) in &self.states {
+            let name = format!("{}-step{}", stem.file_name().unwrap().to_string_lossy(), state.step());
+            state.save(&stem.with_file_name(name), shape)?;
         }
         Ok(())
     }

@@ -62,8 +62,8 @@ pub(super) fn assess(a: AssessArgs) -> Result<()> {
     let dir = &out.tmp;
     let spec = r.map.spec;
     write_npy_iter(&dir.join("map.npy"), &spec.shape, r.map.probabilities_iter())?;
-    write_json(&dir.join("grid.json"), &crate::export::grid_json(&spec, cfg.map.cuboid))?;
-    crate::export::write_stats_csv(&dir.join("stats.csv"), &r.stats, cfg.max_range)?;
+    write_json(&dir.join("grid.json"), &sylva_env::mapfiles::grid_json(&spec, cfg.map.cuboid))?;
+    sylva_env::mapfiles::write_stats_csv(&dir.join("stats.csv"), &r.stats, cfg.max_range)?;
     write_quality_csv(&dir.join("quality.csv"), r, measured.as_ref())?;
     if let Some(m) = measured {
         write_npy_iter(&dir.join("reference.npy"), &spec.shape, m.raster.gt.data.iter().map(|&v| v as u8))?;

@@ -40,6 +40,10 @@ fn task(a: &TaskArgs) -> Result<()> {
         recovery_policy: a.recovery_policy.clone(),
         recovery_window: a.recovery_window,
         record: a.record.unwrap_or(0),
+        record_states: match &a.record_states {
+            Some(v) => sylva_eval::task::parse_steps(v)?,
+            None => Vec::new(),
+        },
         reference: a.reference.clone(),
         extra: Vec::new(),
     };
@@ -103,6 +107,7 @@ fn legacy(a: LegacyEvalArgs) -> Result<()> {
                     ("--recovery-policy", a.recovery_policy.is_some()),
                     ("--recovery-window", a.recovery_window.is_some()),
                     ("--record", a.record.is_some()),
+                    ("--record-states", a.record_states.is_some()),
                 ],
                 "--merge (the merged folders' episodes are used as they are)",
             )?;
@@ -113,7 +118,7 @@ fn legacy(a: LegacyEvalArgs) -> Result<()> {
         (Some(task), None) => {
             refuse_flags(
                 &nbv_flags,
-                "--task (allowed there: --seeds, --policies, --episodes-per-seed, --max-steps, --sims, --recovery-policy, --recovery-window, --record, --reference, --merge; the task file holds the rest)",
+                "--task (allowed there: --seeds, --policies, --episodes-per-seed, --max-steps, --sims, --recovery-policy, --recovery-window, --record, --record-states, --reference, --merge; the task file holds the rest)",
             )?;
             self::task(&TaskArgs {
                 task,
@@ -126,6 +131,7 @@ fn legacy(a: LegacyEvalArgs) -> Result<()> {
                 recovery_policy: a.recovery_policy,
                 recovery_window: a.recovery_window,
                 record: a.record,
+                record_states: a.record_states,
                 reference: a.reference,
             })
         }
@@ -133,6 +139,7 @@ fn legacy(a: LegacyEvalArgs) -> Result<()> {
             let task_only = [
                 ("--merge", merge.is_some()),
                 ("--record", a.record.is_some()),
+                ("--record-states", a.record_states.is_some()),
                 ("--episodes-per-seed", a.episodes_per_seed.is_some()),
                 ("--sims", a.sims.is_some()),
                 ("--max-steps", a.max_steps.is_some()),

@@ -42,6 +42,54 @@ pub(crate) fn run(cmd: Cmd) -> Result<()> {
             println!("{}", view::view(&dir, out.as_deref())?.display());
             Ok(())
         }
+        Cmd::Plan { map, policy, pose, steps, step, task, sims, json } => {
+            let p: Vec<f32> = pose
+                .split(',')
+                .map(|v| v.trim().parse::<f32>())
+                .collect::<std::result::Result<_, _>>()
+                .ok()
+                .filter(|p: &Vec<f32>| (2..=3).contains(&p.len()) && p.iter().all(|v| v.is_finite()))
+                .ok_or_else(|| {
+                    sylva_env::error::Error::input(format!(
+                        "--pose `{pose}`: expected x,y or x,y,yaw (metres, radians)"
+                    ))
+                })?;
+            if let Some(s) = sims {
+                in_range("plan", "--sims", s, 1, sylva_eval::task::MAX_SIMS)?;
+            }
+            let r = sylva_eval::plan::plan(&sylva_eval::plan::PlanRequest {
+                map,
+                policy,
+                pose: [p[0], p[1]],
+                steps,
+                step,
+                task,
+                sims,
+            })?;
+            if json {
+                print_json(&r, true);
+            } else {
+                println!(
+                    "next move: action {} ({:+}, {:+}) to cell {:?} (x {:.2}, y {:.2})",
+                    r.action, r.delta[0], r.delta[1], r.next_cell, r.next_position[0], r.next_position[1]
+                );
+                println!(
+                    "goal {} move(s) ahead: cell {:?} (x {:.2}, y {:.2}), heatmap {:.3} (here {:.3}){}",
+                    r.path.len() - 1,
+                    r.goal_cell,
+                    r.goal_position[0],
+                    r.goal_position[1],
+                    r.heat_at_goal,
+                    r.heat_here,
+                    r.planner_goal.map(|g| format!("; the planner's goal: cell {g:?}")).unwrap_or_default()
+                );
+                println!(
+                    "decision: {:.2} ms ({}, step {}, {} earlier observation(s))",
+                    r.decision_ms, r.policy, r.step, r.history
+                );
+            }
+            Ok(())
+        }
         Cmd::Export { run, step, out, onnx } => {
             let dir = match (run, out, onnx) {
                 (_, _, Some(dir)) => {

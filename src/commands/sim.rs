@@ -145,7 +145,7 @@ pub(super) fn map(a: MapArgs) -> Result<()> {
         std::fs::create_dir_all(dir).map_err(|e| Error::user_io(dir, e))?;
     }
     let json_path = a.out.with_extension("json");
-    let mut meta = crate::export::grid_json(&spec, file.map.cuboid);
+    let mut meta = sylva_env::mapfiles::grid_json(&spec, file.map.cuboid);
     meta["scans"] = scans.scans.len().into();
     meta["points"] = scans.scans.iter().map(|s| s.len()).sum::<usize>().into();
     meta["integrate_s"] = secs.into();

@@ -51,7 +51,8 @@ pub use evaluation::{Evaluation, HindsightBest, Setup, SummaryRow, hindsight_bes
 pub use measures::{EpisodeRow, MEASURES, Measure, StallRule, coverage_auc, qroi_auc};
 pub use merge::merge;
 pub use options::{
-    MAX_EPISODES_PER_SEED, MAX_RECORD, MAX_SEEDS, MAX_SIMS, Spelling, TaskEvalOptions, parse_seeds,
+    MAX_EPISODES_PER_SEED, MAX_RECORD, MAX_RECORD_STATES, MAX_SEEDS, MAX_SIMS, Spelling, TaskEvalOptions,
+    parse_seeds, parse_steps,
 };
 pub use play::{Job, Plan, StepRec, Trace, run_any_episode, run_episode};
 pub use report::markdown as report_markdown;
@@ -80,6 +81,9 @@ pub struct TaskEval {
     pub stall: StallRule,
     /// Episodes of each policy to record as GIFs in `record/` (`--record`; 0 by default).
     pub record: usize,
+    /// Steps of each recorded episode whose state to record for `sylva plan`
+    /// (`--record-states`; none by default).
+    pub record_states: Vec<usize>,
     /// A policy every other is compared with, beside the best baseline (`--reference`).
     pub reference: Option<String>,
 }
@@ -96,6 +100,7 @@ impl TaskEval {
             episodes_per_seed: 1,
             stall: StallRule::default(),
             record: 0,
+            record_states: Vec::new(),
             reference: None,
         }
     }

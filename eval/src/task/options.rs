@@ -14,6 +14,23 @@ pub const MAX_SEEDS: usize = 100_000;
 pub const MAX_EPISODES_PER_SEED: usize = 10_000;
 /// Simulations per search at most (`--sims`).
 pub const MAX_SIMS: usize = 10_000;
+/// Recorded states per episode at most (`--record-states`: each a map folder of the size of
+/// `simulate`'s).
+pub const MAX_RECORD_STATES: usize = 16;
+
+/// `--record-states`: comma-separated step numbers (blank items skipped).
+pub fn parse_steps(text: &str) -> Result<Vec<usize>> {
+    text.split(',')
+        .map(str::trim)
+        .filter(|s| !s.is_empty())
+        .map(|s| {
+            s.parse::<usize>().map_err(|_| {
+                Error::input(format!("--record-states `{text}`: expected comma-separated step numbers"))
+            })
+        })
+        .collect()
+}
+
 /// Episodes of each policy recorded at most (`--record`).
 pub const MAX_RECORD: usize = 1000;
 
@@ -67,6 +84,8 @@ pub struct TaskEvalOptions {
     pub recovery_window: Option<usize>,
     /// Episodes of each policy to record.
     pub record: usize,
+    /// Steps of each recorded episode whose state to record (`--record-states`).
+    pub record_states: Vec<usize>,
     /// A policy every other is compared with, beside the best baseline.
     pub reference: Option<String>,
     /// Policies beside `policies` (a caller's agents, [`EvalPolicy::custom`]); `policies` may
@@ -86,6 +105,7 @@ impl Default for TaskEvalOptions {
             recovery_policy: None,
             recovery_window: None,
             record: 0,
+            record_states: Vec::new(),
             reference: None,
             extra: Vec::new(),
         }
@@ -158,6 +178,23 @@ impl TaskEval {
         let mut ev = TaskEval::new(cfg, &label, o.seeds.clone(), policies);
         ev.episodes_per_seed = o.episodes_per_seed;
         ev.record = o.record;
+        if !o.record_states.is_empty() && o.record == 0 {
+            return Err(Error::input(format!(
+                "{}: records the states of recorded episodes; give {} ≥ 1 too",
+                key("record_states"),
+                key("record")
+            )));
+        }
+        if o.record_states.len() > MAX_RECORD_STATES || o.record_states.iter().any(|&t| t >= ev.cfg.max_steps)
+        {
+            return Err(Error::input(format!(
+                "{} {:?}: allowed up to {MAX_RECORD_STATES} steps, each below the task's max_steps {}",
+                key("record_states"),
+                o.record_states,
+                ev.cfg.max_steps
+            )));
+        }
+        ev.record_states = o.record_states.clone();
         ev.reference = o.reference.clone();
         super::evaluation::check_reference(
             ev.reference.as_deref(),

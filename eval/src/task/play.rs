@@ -126,10 +126,33 @@ fn play<const D: usize>(
         r.frame(&recs[0], false, || env.render())?;
     }
     let mut decision = std::time::Duration::ZERO;
+    // With `--record-states`: the last observations and the actions after them.
+    let keep_history = record.as_deref().is_some_and(|r| !r.state_steps.is_empty());
+    let mut history: std::collections::VecDeque<(Vec<f32>, usize)> = Default::default();
     loop {
+        let step = recs.len() - 1;
+        if let Some(r) = record.as_deref_mut().filter(|r| r.state_steps.contains(&step)) {
+            let e = env.episode().expect("reset");
+            let task = toml::to_string(cfg).map_err(|e| Error::input(format!("the task's TOML: {e}")))?;
+            let shape = vec![cfg.channels(), e.view().spec.shape[0], e.view().spec.shape[1]];
+            let h: Vec<(Vec<f32>, usize)> = history.iter().cloned().collect();
+            let state = crate::states::Captured::new(e, &agent.name(), seed, task, cfg.map.cuboid, &h, shape);
+            r.states.push((state, e.map().spec.shape.to_vec()));
+        }
         let t0 = std::time::Instant::now();
         let a = agent.act(&env.turn(&obs).expect("reset"))?;
         decision += t0.elapsed();
+        if let Some((state, _)) =
+            record.as_deref_mut().and_then(|r| r.states.last_mut()).filter(|s| s.0.step() == step)
+        {
+            state.took(a);
+        }
+        if keep_history {
+            history.push_back((obs.clone(), a));
+            if history.len() > crate::states::HISTORY {
+                history.pop_front();
+            }
+        }
         let t = env
             .step_into(a, &mut obs)
             .map_err(|e| Error::input(format!("agent `{}` at step {}: {e}", agent.name(), recs.len() - 1)))?;
@@ -243,6 +266,7 @@ impl Plan {
                     format!("{}   seed {}, episode {}", self.names[job.policy], job.seed, job.episode),
                     self.ev.cfg.max_steps,
                 )
+                .with_states(&self.ev.record_states)
             });
             let r = match (self.play_recorded(j, rec.as_mut()), rec, record) {
                 (Ok(trace), Some(rec), Some(dir)) => rec
