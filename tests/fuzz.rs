@@ -1,7 +1,7 @@
 //! Every reader a user can feed, fed random and mutated inputs: `.npy` arrays (quality inputs,
 //! saved scans), TOML configs (worlds, lidars, tasks, training, NBV-XP), exported policies
 //! (`policy.json` + `model.bpk`, and the ONNX files the burn-free runtime reads), checkpoint
-//! files (`meta.json`, `replay.bin`, `games.bin`), waypoint CSV, pose files (TUM, KITTI, CSV), scans (PCD, PLY, LAS/LAZ, NPY), grid.json, viewer scenes and evaluation folders (`eval merge`). Each input is a valid file mutated (truncated, bits flipped,
+//! files (`meta.json`, `replay.bin`, `games.bin`), waypoint CSV, map folders (`stats.csv`, `state.json`), pose files (TUM, KITTI, CSV), scans (PCD, PLY, LAS/LAZ, NPY), grid.json, viewer scenes and evaluation folders (`eval merge`). Each input is a valid file mutated (truncated, bits flipped,
 //! bytes overwritten, a size field inflated, ranges inserted, deleted or repeated) or random
 //! bytes. A reader must never panic, must answer a bad input with a one-line error, and must
 //! never make an allocation larger than the input justifies (a declared size is checked
@@ -482,6 +482,26 @@ fn grid_files() {
         br#"{"origin":[1.5,-2,0],"res":0.05,"shape":[40,20,20],"cuboid":20}"#.to_vec(),
     ];
     fuzz("grid", &corpus, "grid.json", |f, _| sylva_assess::pipeline::read_grid(f).map(|_| ()).map_err(err));
+}
+
+/// The files `sylva plan` reads from a map folder besides the arrays: stats.csv and a recorded
+/// state's state.json (grid.json: `grid_files`).
+#[test]
+fn map_folder_files() {
+    let stats = b"i,j,k,n_obs,r_min,n_omega,sigma_theta\n3,4,0,12,2.5,7,0.41\n5,5,1,1,19.999,1,0\n0,0,2,3,0.75,2,0.125\n".to_vec();
+    fuzz("stats-csv", &[stats], "stats.csv", |f, _| {
+        sylva_env::mapfiles::read_stats_csv::<3>(f, [6, 6, 3]).map(|_| ()).map_err(err)
+    });
+    let state = br#"{"format":"sylva-state","policy":"nbv-rmin","env_seed":1001,"step":5,"pose":[-4.5,-4.5,0.3],"cell":[25,25],"action":1,"task_config":"task = \"quality\"\n","history_actions":[1,1,3]}"#.to_vec();
+    fuzz("state-json", &[state], "state.json", |f, _| {
+        sylva_eval::states::read_state(f.parent().unwrap()).map(|_| ()).map_err(err)
+    });
+    let grid =
+        br#"{"axes":"x,y","cuboid":10,"order":"C","origin":[-30.0,-30.0],"res":0.1,"shape":[600,600]}"#
+            .to_vec();
+    fuzz("grid-any", &[grid], "grid.json", |f, _| {
+        sylva_env::mapfiles::read_grid_any(f).map(|_| ()).map_err(err)
+    });
 }
 
 #[test]

@@ -493,6 +493,30 @@ fn assess<'py>(
     Ok(d)
 }
 
+/// `sylva plan`: one decision on a map folder for a robot at `pose` (x, y; metres), as a dict
+/// of the command's JSON fields.
+#[pyfunction]
+#[pyo3(signature = (map, policy, pose, steps=1, step=None, task=None, sims=None))]
+#[allow(clippy::too_many_arguments)]
+fn plan<'py>(
+    py: Python<'py>,
+    map: std::path::PathBuf,
+    policy: String,
+    pose: (f32, f32),
+    steps: usize,
+    step: Option<usize>,
+    task: Option<String>,
+    sims: Option<usize>,
+) -> PyResult<Bound<'py, PyAny>> {
+    if let Some(s) = sims {
+        sylva_env::error::check_range("sylva.plan", "sims", s, 1, sylva_eval::task::MAX_SIMS)
+            .map_err(py_err)?;
+    }
+    let req = sylva_eval::plan::PlanRequest { map, policy, pose: [pose.0, pose.1], steps, step, task, sims };
+    let r = native(py, || sylva_eval::plan::plan(&req)).map_err(py_err)?;
+    pythonize::pythonize(py, &r).map_err(|e| PyValueError::new_err(e.to_string()))
+}
+
 /// The task presets.
 #[pyfunction]
 fn task_presets() -> Vec<String> {
@@ -511,6 +535,7 @@ fn _sylva(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(derive_seed, m)?)?;
     m.add_function(wrap_pyfunction!(eval_episode_seed, m)?)?;
     m.add_function(wrap_pyfunction!(task_presets, m)?)?;
+    m.add_function(wrap_pyfunction!(plan, m)?)?;
     m.add_function(wrap_pyfunction!(evaluate, m)?)?;
     m.add_function(wrap_pyfunction!(parse_seeds, m)?)?;
     m.add_function(wrap_pyfunction!(assess, m)?)?;

@@ -40,7 +40,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from . import _sylva
-from ._sylva import assess, derive_seed, eval_episode_seed, task_presets
+from ._sylva import assess, derive_seed, eval_episode_seed, plan, task_presets
 
 __all__ = [
     "SylvaEnv",
@@ -52,6 +52,7 @@ __all__ = [
     "load_policy",
     "evaluate",
     "assess",
+    "plan",
     "External",
     "external",
     "eval_episode_seed",

@@ -96,6 +96,19 @@ def assess(
     """`sylva assess`'s per-cuboid table (quality.csv's columns) for scan files and poses or a
     bag, as float64 arrays (NaN where the file's cell is empty); keywords are the CLI's flags."""
 
+def plan(
+    map: str,
+    policy: str,
+    pose: tuple[float, float],
+    steps: int = 1,
+    step: Optional[int] = None,
+    task: Optional[str] = None,
+    sims: Optional[int] = None,
+) -> dict[str, Any]:
+    """`sylva plan`: one decision of `policy` (`muzero:DIR`, `muzero+recovery:DIR` or a goal
+    policy) on the map folder `map` for a robot at `pose` (x, y; metres): the command's JSON
+    fields (`action`, `next_cell`, `goal_cell`, `path`, `heat_at_goal`, `decision_ms`, …)."""
+
 def parse_seeds(text: str) -> list[int]:
     """`--seeds` as the CLI parses it: comma-separated integers, with the CLI's messages."""
 
@@ -113,7 +126,7 @@ class Agent:
 class Policy:
     """An exported MuZero policy playing N envs from their observations and action masks."""
 
-    def __init__(self, path: str, sims: Optional[int] = None) -> None: ...
+    def __init__(self, path: str, sims: Optional[int] = None, backend: str = "burn") -> None: ...
     @property
     def obs_shape(self) -> tuple[int, int, int]: ...
     @property

@@ -3,8 +3,10 @@ onnxruntime (the ONNX files) — chooses the same action at every step of the sa
 a backend that cannot run is a one-line error. SYLVA_BACKEND_EPISODES sets the episodes per
 policy (default 2; docs/onnx.md reports 20)."""
 
+import json
 import os
 import shutil
+import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -51,3 +53,24 @@ def test_a_backend_that_cannot_run_is_refused(tmp_path):
             sylva.load_policy(str(bad), backend=backend)
     with pytest.raises(ValueError, match="recovery=True"):
         sylva.load_policy(str(POLICIES / "quality-2d"), env=sylva.make("quality-2d"), recovery=True, backend="onnx")
+
+
+def test_plan_decides_as_the_evaluation_did(tmp_path):
+    """sylva.plan on a state `sylva eval --record-states` wrote (the CLI records states)."""
+    out = tmp_path / "ev"
+    policy = f"muzero:{POLICIES / 'quality-2d'}"
+    exe = Path(__file__).resolve().parents[2] / "target" / "release" / "sylva"
+    if not exe.exists():
+        pytest.skip("the sylva binary is not built")
+    subprocess.run(
+        [str(exe), "eval", "--task", "quality-2d", "--policies", policy, "--seeds", "1001", "--record", "1",
+         "--record-states", "3", "--out", str(out)],
+        check=True, capture_output=True,
+    )
+    state_dir = out / "record" / "muzero-quality-2d-1001-0-step3"
+    state = json.loads((state_dir / "state.json").read_text())
+    r = sylva.plan(str(state_dir), policy, tuple(state["pose"][:2]), steps=3)
+    assert r["action"] == state["action"]
+    assert len(r["path"]) == 4 and r["history"] == 2
+    with pytest.raises(ValueError, match="outside the map"):
+        sylva.plan(str(state_dir), policy, (1e4, 0.0))
