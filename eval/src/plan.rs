@@ -112,7 +112,10 @@ pub fn plan(req: &PlanRequest) -> Result<PlanResult> {
         Some(p) => {
             let spec = PolicySpec::read(Path::new(p))?;
             let label = format!("{} (task_config)", Path::new(p).join("policy.json").display());
-            let cfg = task_of(state.as_ref(), dir, || sylva_env::config::parse(&spec.task_config, &label))?;
+            let own: TaskConfig = sylva_env::config::parse(&spec.task_config, &label)?;
+            // The policy sees its own training task's observation, as in `sylva eval`.
+            let mut cfg = task_of(state.as_ref(), dir, || Ok(own.clone()))?;
+            cfg.observation = own.observation;
             (cfg, Some((p, spec)))
         }
         None => {
@@ -206,7 +209,7 @@ fn plan_in<const D: usize>(
                 Some(s) if s.cell == cell && frames > 1 => read_history(&req.map, s, len)?,
                 _ => Vec::new(),
             };
-            if hist.len() < frames.saturating_sub(1).min(step) {
+            if !hist.is_empty() && hist.len() < frames.saturating_sub(1).min(step) {
                 return Err(Error::input(format!(
                     "{}: the policy stacks {frames} frames, the recorded state holds {} earlier observations",
                     req.map.display(),
@@ -330,19 +333,18 @@ fn plan_in<const D: usize>(
     })
 }
 
-/// `history.npy` of a recorded state with the action after each observation.
+/// `history.npy` of a recorded state with the action after each observation; none when its
+/// observations are not of `len` values (recorded with another policy's observation).
 fn read_history(dir: &Path, s: &StateFile, len: usize) -> Result<Vec<(Vec<f32>, usize)>> {
     let p = dir.join("history.npy");
     let n = s.history_actions.len();
     if n == 0 {
         return Ok(Vec::new());
     }
-    let (shape, values) = read_array(&p, ArrayRole::Probability)?;
+    let (_, values) = read_array(&p, ArrayRole::Probability)?;
     if values.len() != n * len {
-        return Err(Error::input(format!(
-            "{}: shape {shape:?}, state.json lists {n} observations of {len} values",
-            p.display()
-        )));
+        // Another observation than the policy's (a state recorded for another policy).
+        return Ok(Vec::new());
     }
     if s.history_actions.iter().any(|&a| a >= N_ACTIONS) {
         return Err(Error::input(format!(
