@@ -281,8 +281,7 @@ impl Player {
     /// The search of `act` on the current observation, recording nothing: its action, root
     /// policy and values (then `act`, `follow` or `observe` go on as without it).
     pub fn decide(&mut self, mask: &[bool]) -> SearchResult {
-        let t = self.game.frames_len() - 1;
-        self.game.stacked(t, self.spec.net.frames, &mut self.stacked);
+        self.stacked_input();
         self.search.run(&mut self.model, &self.stacked, mask, false, 0.0, &mut self.rng)
     }
 

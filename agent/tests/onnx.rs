@@ -97,19 +97,10 @@ fn onnx_forms_equal_the_networks_and_the_files_are_named_and_pruned() {
         let mut w = npyz::WriteOptions::new().default_dtype().shape(&[rows]).writer(f).begin_nd().unwrap();
         w.extend(actions).unwrap();
         w.finish().unwrap();
-        let (s1, r1) = net.dynamics(s.clone(), tensor2(a.clone(), n, IO.actions, &dev));
-        let q = net.predict(s1.clone());
-        for (name, t) in [
-            ("latent", s.clone()),
-            ("next_latent", s1),
-            ("reward_logits", r1),
-            ("policy_logits", p.policy),
-            ("value_logits", p.value),
-            ("next_policy_logits", q.policy),
-            ("next_value_logits", q.value),
-        ] {
-            let width = t.dims()[1] as u64;
-            write(name, &[rows, width], &to_vec(t));
+        let acts: Vec<u8> = (0..n).map(|r| (r % IO.actions) as u8).collect();
+        for (name, values) in sylva_agent::onnx::reference(&net, &tiny(), &IO, &obs, &acts) {
+            let width = (values.len() / n) as u64;
+            write(&name, &[rows, width], &values);
         }
         let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../tests/clients/onnx_check.py");
         let o = std::process::Command::new(python).arg(script).arg(&dir).arg(&dir).output().unwrap();

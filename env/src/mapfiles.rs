@@ -25,15 +25,20 @@ pub fn grid_json<const D: usize>(spec: &GridSpec<D>, cuboid: usize) -> serde_jso
 /// stats.csv: the viewpoint statistics of every observed cuboid (`i,j,k,n_obs,r_min,n_omega,
 /// sigma_theta`; k = 0 in 2D; a cuboid never seen closer than the range has r_min = `max_range`).
 pub fn write_stats_csv<const D: usize>(path: &Path, stats: &ViewpointStats<D>, max_range: f32) -> Result<()> {
-    let rows: Vec<([usize; 3], CellStats)> = stats
+    write_stats_rows(path, &stats_rows(stats, max_range))
+}
+
+/// stats.csv's rows of `stats`: each observed cuboid (i, j, k; k = 0 in 2D) and its
+/// statistics, r_min = `max_range` where infinite.
+pub fn stats_rows<const D: usize>(stats: &ViewpointStats<D>, max_range: f32) -> Vec<([usize; 3], CellStats)> {
+    stats
         .observed()
         .into_iter()
         .map(|(c, s)| {
             let r_min = if s.r_min.is_finite() { s.r_min } else { max_range };
             ([c[0], c[1], if D == 3 { c[2] } else { 0 }], CellStats { r_min, ..s })
         })
-        .collect();
-    write_stats_rows(path, &rows)
+        .collect()
 }
 
 /// stats.csv from its rows (cuboid i, j, k and its statistics).

@@ -66,14 +66,7 @@ impl Captured {
     ) -> Captured {
         let sim = ep.sim();
         let stats = ep.stats();
-        let rows = stats
-            .observed()
-            .into_iter()
-            .map(|(c, s)| {
-                let r_min = if s.r_min.is_finite() { s.r_min } else { sim.cfg.lidar.max_range };
-                ([c[0], c[1], if D == 3 { c[2] } else { 0 }], CellStats { r_min, ..s })
-            })
-            .collect();
+        let rows = sylva_env::mapfiles::stats_rows(stats, sim.cfg.lidar.max_range);
         Captured {
             file: StateFile {
                 format: "sylva-state".into(),

@@ -109,15 +109,14 @@ fn name(bytes: &[u8], file: &OnnxFile) -> Result<Vec<u8>> {
 /// them, f's policy and value logits on both the latents and the next latents. The names are
 /// the files' output names (`next_` before f's on the next latents).
 pub fn reference(
-    dir: &Path,
-    spec: &crate::exported::PolicySpec,
+    net: &MuZeroNet,
+    cfg: &NetConfig,
+    io: &IoSpec,
     obs: &[f32],
     actions: &[u8],
-) -> Result<Vec<(String, Vec<f32>)>> {
+) -> Vec<(String, Vec<f32>)> {
     use crate::net::{tensor2, tensor4, to_vec};
     let device = Device::flex();
-    let net = crate::exported::load_net(dir, spec, &device)?;
-    let (cfg, io) = (&spec.net, &spec.io);
     let n = actions.len();
     let planes = cfg.input_planes(io);
     let latent = net.represent(tensor4(
@@ -132,7 +131,7 @@ pub fn reference(
     let (next, reward) = net.dynamics(latent.clone(), tensor2(onehot, n, io.actions, &device));
     let p = net.predict(latent.clone());
     let q = net.predict(next.clone());
-    let outputs = [
+    [
         ("latent", latent),
         ("next_latent", next),
         ("reward_logits", reward),
@@ -143,6 +142,5 @@ pub fn reference(
     ]
     .into_iter()
     .map(|(k, t)| (k.to_string(), to_vec(t)))
-    .collect();
-    Ok(outputs)
+    .collect()
 }

@@ -508,10 +508,7 @@ impl<const D: usize> ExploreEnv<D> {
     /// The target cell of move `a` (1..=8) from the robot's cell, if inside the grid.
     fn target(&self, a: usize) -> Option<[usize; 2]> {
         let e = self.ep.as_ref()?;
-        let (di, dj) = NEIGHBOURS8[a - 1];
-        let (x, y) = (e.cell[0] as i64 + di, e.cell[1] as i64 + dj);
-        let [nx, ny] = e.view.spec.shape.map(|v| v as i64);
-        (x >= 0 && y >= 0 && x < nx && y < ny).then_some([x as usize, y as usize])
+        move_target(&e.view.spec, e.cell, a)
     }
 
     /// Stay, and every move into a known free 1 m cell.
@@ -528,19 +525,8 @@ impl<const D: usize> ExploreEnv<D> {
     }
 
     fn refresh(&mut self) {
-        let pred = &self.shared.predictor;
-        let cfg = &self.shared.cfg;
         let e = self.ep.as_mut().expect("an episode");
-        e.view.update(&mut e.sim.map);
-        for h in std::iter::once(&mut e.heat).chain(&mut e.upper) {
-            h.update(
-                pred,
-                &e.sim.stats,
-                &e.sim.map,
-                cfg.policy.occupied_threshold,
-                self.shared.lidar.max_range,
-            );
-        }
+        refresh(&self.shared, &mut e.view, (&mut e.heat, &mut e.upper), &mut e.sim.map, &e.sim.stats);
     }
 
     /// Write the observation (C × H × W, row = x index, column = y index).
@@ -653,20 +639,7 @@ impl<const D: usize> Env for ExploreEnv<D> {
         let mut sim = Sim::<D>::new(&world, sim_cfg)?;
         sim.map.track_above(cfg.map.cuboid, cfg.policy.occupied_threshold);
         sim.map.log_changes();
-        let heat = Heatmap::new(&sim.stats.spec);
-        let upper = if D == 3 && (cfg.reward.all_layers || cfg.observation.layer_channels) {
-            let layers = sim.stats.spec.shape[D - 1];
-            if layers != cfg.layers() {
-                return Err(Error::input(format!(
-                    "the statistics grid has {layers} cuboid layers, the task's map height {} m gives {}",
-                    cfg.map.height,
-                    cfg.layers()
-                )));
-            }
-            (1..layers).map(|k| Heatmap::new_layer(&sim.stats.spec, k)).collect()
-        } else {
-            Vec::new()
-        };
+        let (heat, upper) = heatmaps(cfg, &sim.stats.spec)?;
         let view = GroundView::new(&sim.map, &sim.stats, cfg);
         let cell = crate::grid::projection_cell(&view.spec, [sim.pose.x, sim.pose.y])
             .ok_or_else(|| Error::input("the world's start lies outside its grid"))?;
@@ -937,5 +910,50 @@ pub(crate) fn write_observation<const D: usize>(
         for ((o, &d), c) in out[next..next + n].iter_mut().zip(&dist).zip(&cm.cells) {
             *o = if *c == Cell::Free && d != u32::MAX { (d as f32 / side).min(1.0) } else { 1.0 };
         }
+    }
+}
+
+/// The cell move `a` (1..=8) leads to from `cell` on the 1 m grid `spec`, if inside it.
+pub(crate) fn move_target(spec: &GridSpec<2>, cell: [usize; 2], a: usize) -> Option<[usize; 2]> {
+    let (di, dj) = NEIGHBOURS8[a - 1];
+    let (x, y) = (cell[0] as i64 + di, cell[1] as i64 + dj);
+    let [nx, ny] = spec.shape.map(|v| v as i64);
+    (x >= 0 && y >= 0 && x < nx && y < ny).then_some([x as usize, y as usize])
+}
+
+/// The ground heatmap and, when the task observes or rewards them (3D), those of the cuboid
+/// layers above it, over the statistics grid `stats`; errors when its layers are not the task's.
+pub(crate) fn heatmaps<const D: usize>(
+    cfg: &TaskConfig,
+    stats: &GridSpec<D>,
+) -> Result<(Heatmap, Vec<Heatmap>)> {
+    let upper = if D == 3 && (cfg.reward.all_layers || cfg.observation.layer_channels) {
+        let layers = stats.shape[D - 1];
+        if layers != cfg.layers() {
+            return Err(Error::input(format!(
+                "the statistics grid has {layers} cuboid layers, the task's map height {} m gives {}",
+                cfg.map.height,
+                cfg.layers()
+            )));
+        }
+        (1..layers).map(|k| Heatmap::new_layer(stats, k)).collect()
+    } else {
+        Vec::new()
+    };
+    Ok((Heatmap::new(stats), upper))
+}
+
+/// Bring the ground view and the heatmaps up to date with `map` and `stats` (after a scan, or
+/// once for a saved map).
+pub(crate) fn refresh<const D: usize>(
+    shared: &TaskShared,
+    view: &mut GroundView,
+    (heat, upper): (&mut Heatmap, &mut [Heatmap]),
+    map: &mut OccupancyMap<D>,
+    stats: &ViewpointStats<D>,
+) {
+    view.update(map);
+    for h in std::iter::once(heat).chain(upper) {
+        h.update(&shared.predictor, stats, map, shared.cfg.policy.occupied_threshold, shared.lidar.max_range);
     }
 }

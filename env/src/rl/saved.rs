@@ -4,9 +4,9 @@
 //! standing on it are the env's (`sylva plan`).
 
 use super::N_ACTIONS;
-use super::env::{GroundView, Observed, TaskShared, write_observation};
+use super::env::{GroundView, Observed, TaskShared, heatmaps, move_target, refresh, write_observation};
 use crate::error::{Error, Result};
-use crate::grid::{Cell, NEIGHBOURS8, OccupancyMap};
+use crate::grid::{Cell, OccupancyMap};
 use crate::predictor::Heatmap;
 use crate::stats::ViewpointStats;
 
@@ -36,25 +36,9 @@ impl<const D: usize> SavedMap<D> {
         }
         map.track_above(side, cfg.policy.occupied_threshold);
         map.log_changes();
-        let mut heat = Heatmap::new(&stats.spec);
-        let mut upper: Vec<Heatmap> = if D == 3 && (cfg.reward.all_layers || cfg.observation.layer_channels) {
-            let layers = stats.spec.shape[D - 1];
-            if layers != cfg.layers() {
-                return Err(Error::input(format!(
-                    "the statistics grid has {layers} cuboid layers, the task's map height {} m gives {}",
-                    cfg.map.height,
-                    cfg.layers()
-                )));
-            }
-            (1..layers).map(|k| Heatmap::new_layer(&stats.spec, k)).collect()
-        } else {
-            Vec::new()
-        };
+        let (mut heat, mut upper) = heatmaps(cfg, &stats.spec)?;
         let mut view = GroundView::new(&map, &stats, cfg);
-        view.update(&mut map);
-        for h in std::iter::once(&mut heat).chain(&mut upper) {
-            h.update(&shared.predictor, &stats, &map, cfg.policy.occupied_threshold, shared.lidar.max_range);
-        }
+        refresh(shared, &mut view, (&mut heat, &mut upper), &mut map, &stats);
         Ok(SavedMap { map, stats, view, heat, upper })
     }
 
@@ -103,10 +87,7 @@ impl<const D: usize> SavedMap<D> {
 
     /// The cell move `a` (1..=8) leads to from `cell`, if inside the grid.
     pub fn target(&self, cell: [usize; 2], a: usize) -> Option<[usize; 2]> {
-        let (di, dj) = NEIGHBOURS8[a - 1];
-        let (x, y) = (cell[0] as i64 + di, cell[1] as i64 + dj);
-        let [nx, ny] = self.view.spec.shape.map(|v| v as i64);
-        (x >= 0 && y >= 0 && x < nx && y < ny).then_some([x as usize, y as usize])
+        move_target(&self.view.spec, cell, a)
     }
 
     /// The observation of the robot at `cell` after `step` steps of an episode of task

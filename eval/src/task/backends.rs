@@ -330,12 +330,13 @@ fn write_dump(
     let actions: Vec<u8> = kept.iter().map(|s| s.burn_action as u8).collect();
     write_npy(&out.path("observation.npy"), &[n, planes, io.height, io.width], &obs)?;
     write_npy(&out.path("action.npy"), &[n], &actions.iter().map(|&a| a as i64).collect::<Vec<_>>())?;
+    let net = sylva_agent::exported::load_net(policy, spec, &sylva_agent::net::Device::flex())?;
     // In blocks, so that burn's intermediate tensors stay small.
     let mut outputs: Vec<(String, Vec<f32>)> = Vec::new();
     for (k, block) in actions.chunks(100).enumerate() {
         let len = planes * io.height * io.width;
         let o = &obs[k * 100 * len..(k * 100 + block.len()) * len];
-        let part = sylva_agent::onnx::reference(policy, spec, o, block)?;
+        let part = sylva_agent::onnx::reference(&net, &spec.net, &io, o, block);
         if outputs.is_empty() {
             outputs = part;
         } else {
